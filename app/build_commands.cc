@@ -225,8 +225,11 @@ void RunInfo(const std::string& path) {
                tmax * 1e-3, smin * 1e-6, smax * 1e-6, unsafe);
     fmt::print("released     {} entries with released nodes ({} node releases, at most {} in one entry)", released_entries,
                released_total, released_max);
-    const char* names[] = {"", "min down tension", "max down tension", "min stroke", "max stroke"};
-    for (const auto& [st, n] : by_limit) fmt::print("; {} at {}", n, names[st]);
+    for (const auto& [st, n] : by_limit)
+      fmt::print("; {} at {}", n,
+                 st >= 1 && st <= static_cast<int>(calib::NodeStatus::kMaxMainStress)
+                     ? calib::NodeStatusName(static_cast<calib::NodeStatus>(st))
+                     : "an unknown status code (" + std::to_string(st) + ")");
     fmt::print("\n");
   }
   for (size_t k = 0; k < db.status.size(); ++k)

@@ -16,11 +16,20 @@ namespace {
 
 json ReportJson(const models::ReflectorModel& m, const calib::CalibrationReport& r) {
   json released = json::array();
-  for (const auto& rn : r.released)
-    released.push_back({{"id", m.geometry().ids[rn.node]}, {"limit", calib::NodeStatusName(rn.limit)},
-                        {"limit_value", rn.limit_value},
-                        {"limit_unit", rn.limit == calib::NodeStatus::kMinStroke || rn.limit == calib::NodeStatus::kMaxStroke ? "m" : "N"},
-                        {"shape_error_m", rn.shape_error_m}});
+  for (const auto& rn : r.released) {
+    const bool stroke = rn.limit == calib::NodeStatus::kMinStroke || rn.limit == calib::NodeStatus::kMaxStroke;
+    const bool stress = rn.limit == calib::NodeStatus::kMaxMainStress;
+    json j = {{"id", m.geometry().ids[rn.node]}, {"limit", calib::NodeStatusName(rn.limit)},
+              {"limit_value", rn.limit_value}, {"limit_unit", stroke ? "m" : stress ? "Pa" : "N"},
+              {"shape_error_m", rn.shape_error_m}};
+    if (stress && rn.cable >= 0) {
+      // The main cable held at the allowable stress, by its two end nodes.
+      const fem::Cable& c = m.structure().cables[rn.cable];
+      j["main_cable"] = {m.geometry().ids[c.end_a], m.geometry().ids[c.end_b]};
+      j["holds"] = rn.follows ? "follows the other end (equal shape errors)" : "the cable at the allowable stress";
+    }
+    released.push_back(j);
+  }
   return {{"converged", r.converged},
           {"message", r.message},
           {"iterations", r.iterations},

@@ -1,9 +1,12 @@
-// Virtual-calibration benchmark on the bundled FAST model (single thread):
-//   cold:  one calibration at (az 0, zen 0, 20 C) from the base state;
-//   path:  warm calibrations along az 30, zen 2..38 step 2 at 20 C, each from the
-//          previous apex (zen 0 is the cold result: the same axis);
-//   temp:  warm calibrations of the same apexes (zen 0..38) at 25 C, each from the
-//          same apex at 20 C.
+// Virtual-calibration benchmark on the bundled FAST model (single thread), at 24
+// apexes P spread over the cap (zenith 5, 12, 19, 26, 33, 39 deg; four azimuths per
+// ring, each ring turned by 22.5 deg), at two temperatures T0 in {-10, 20} C, as a
+// database build meets them:
+//   cold:  the neighbour Q of P (11 m away on the 300 m sphere of apexes, i.e. 2.1 deg:
+//          inward in zenith for even samples, along azimuth for odd ones) calibrated
+//          from the base state at T0 (timed as "cold");
+//   apex:  P at T0, warm from Q (the first entry of a build chain);
+//   temp:  P at T0 + 5 C, warm from P at T0 (the other entries of a chain).
 // Reports per calibration and the median/min per warm calibration (time, Newton
 // iterations, factorisations, verification), and extrapolates the database build.
 //
@@ -20,6 +23,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -88,7 +92,7 @@ double Median(std::vector<double> v) {
 
 struct Row {
   std::string label;
-  double zen = 0, t = 0;
+  double az = 0, zen = 0, t = 0;
   CalibrationResult r;
   double cpu_s = 0;  // thread CPU time of Calibrate()
 };
@@ -110,9 +114,9 @@ CalibrationResult Timed(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis
 
 void Print(const Row& row) {
   const auto& p = row.r.report;
-  std::printf("%-5s zen %4.1f T %4.1f: %7.1f ms (cpu %7.1f), %2d it %2d fact %3d krylov %d rounds, %3zu released, verify %6.1f ms "
+  std::printf("%-5s az %5.1f zen %4.1f T %5.1f: %7.1f ms (cpu %7.1f), %2d it %2d fact %3d krylov %d rounds, %3zu released, verify %6.1f ms "
               "(%d it %d fact) diff %.1e m, shape %.1e m, eq %.1e N%s\n",
-              row.label.c_str(), row.zen, row.t, 1e3 * p.time_s, 1e3 * row.cpu_s, p.iterations, p.factorizations, p.krylov_iterations,
+              row.label.c_str(), row.az, row.zen, row.t, 1e3 * p.time_s, 1e3 * row.cpu_s, p.iterations, p.factorizations, p.krylov_iterations,
               p.active_set_rounds, p.released.size(), 1e3 * p.verification_time_s, p.verification_iterations,
               p.verification_factorizations, p.verification_max_diff_m, p.max_shape_error_m, p.equilibrium_residual_n,
               p.converged ? "" : (" FAILED: " + p.message).c_str());
@@ -135,24 +139,31 @@ void Summarise(const char* what, const std::vector<Row>& rows) {
               [&] { double s = 0; for (double x : fa) s += x; return s; }(), Median(kr), 1e3 * Median(vt));
 }
 
-// Runs the two warm sequences with `cal` from the cold result.
-void WarmSequences(VirtualCalibrator& cal, const ReflectorModel& m, const CalibrationResult& cold, std::vector<Row>* path,
-                   std::vector<Row>* temp) {
-  const double az = 30.0;
-  std::vector<const CalibrationResult*> at20;
-  Row first{"path", 0.0, 20.0, cold};
-  path->push_back(first);
-  for (double z = 2.0; z <= 38.0 + 1e-9; z += 2.0) {
-    Row row{"path", z, 20.0, {}};
-    row.r = Timed(cal, Paraboloid(m.config(), az, z).axis(), 20.0, &path->back().r, &row.cpu_s);
-    path->push_back(std::move(row));
-  }
-  for (size_t k = 0; k < path->size(); ++k) {
-    const double z = (*path)[k].zen;
-    Row row{"temp", z, 25.0, {}};
-    row.r = Timed(cal, Paraboloid(m.config(), az, z).axis(), 25.0, &(*path)[k].r, &row.cpu_s);
-    temp->push_back(std::move(row));
-  }
+// The benchmark's sequence on `cal`: for every sample apex and base temperature, the
+// neighbour cold, the apex warm from it, the apex 5 C warmer warm from that.
+void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, std::vector<Row>* cold, std::vector<Row>* apex,
+               std::vector<Row>* temp) {
+  constexpr double kStepDeg = 11.0 / 300.0 * 180.0 / M_PI;  // 11 m on the 300 m sphere
+  const double zeniths[] = {5, 12, 19, 26, 33, 39};
+  int sample = 0;
+  for (int ring = 0; ring < 6; ++ring)
+    for (int j = 0; j < 4; ++j, ++sample) {
+      const double az = 90.0 * j + 22.5 * ring, zen = zeniths[ring];
+      const bool radial = sample % 2 == 0;
+      const double qaz = radial ? az : az + kStepDeg / std::sin(zen * M_PI / 180.0);
+      const double qzen = radial ? zen - kStepDeg : zen;
+      for (const double t0 : {-10.0, 20.0}) {
+        Row q{"cold", qaz, qzen, t0, {}};
+        q.r = Timed(cal, Paraboloid(m.config(), qaz, qzen).axis(), t0, nullptr, &q.cpu_s);
+        Row p{"apex", az, zen, t0, {}};
+        p.r = Timed(cal, Paraboloid(m.config(), az, zen).axis(), t0, &q.r, &p.cpu_s);
+        Row pt{"temp", az, zen, t0 + 5.0, {}};
+        pt.r = Timed(cal, Paraboloid(m.config(), az, zen).axis(), t0 + 5.0, &p.r, &pt.cpu_s);
+        cold->push_back(std::move(q));
+        apex->push_back(std::move(p));
+        temp->push_back(std::move(pt));
+      }
+    }
 }
 
 }  // namespace
@@ -176,24 +187,35 @@ int main(int argc, char** argv) {
   const ReflectorModel m = ReflectorModel::Load(args.model);
   VirtualCalibrator cal(m, args.options);
 
-  Row cold{"cold", 0.0, 20.0, {}};
-  cold.r = Timed(cal, Paraboloid(m.config(), 0.0, 0.0).axis(), 20.0, nullptr, &cold.cpu_s);
-  Print(cold);
-  std::vector<Row> path, temp;
-  WarmSequences(cal, m, cold.r, &path, &temp);
-  for (size_t k = 1; k < path.size(); ++k) Print(path[k]);
-  for (const Row& r : temp) Print(r);
+  std::vector<Row> cold, apex, temp;
+  Sequences(cal, m, &cold, &apex, &temp);
+  for (size_t k = 0; k < cold.size(); ++k) Print(cold[k]), Print(apex[k]), Print(temp[k]);
 
-  std::vector<Row> warm_path(path.begin() + 1, path.end()), warm(warm_path);
+  std::vector<Row> warm(apex);
   warm.insert(warm.end(), temp.begin(), temp.end());
+  auto at = [](const std::vector<Row>& rows, double t0) {
+    std::vector<Row> out;
+    for (const Row& r : rows)
+      if (r.t == t0) out.push_back(r);
+    return out;
+  };
   std::printf("\n");
-  std::printf("cold (az 0, zen 0, 20 C)  : %.1f ms (cpu %.1f ms), %d Newton it, %d factorisations\n",
-              1e3 * cold.r.report.time_s, 1e3 * cold.cpu_s,
-              cold.r.report.iterations, cold.r.report.factorizations);
-  Summarise("warm, apex +2 deg", warm_path);
-  Summarise("warm, 20 C -> 25 C", temp);
+  Summarise("cold (neighbours)", cold);
+  Summarise("warm, apex step, -10 C", at(apex, -10.0));
+  Summarise("warm, apex step, 20 C", at(apex, 20.0));
+  Summarise("warm, apex step", apex);
+  Summarise("warm, -10 -> -5 C", at(temp, -5.0));
+  Summarise("warm, 20 -> 25 C", at(temp, 25.0));
+  Summarise("warm, temperature step", temp);
   Summarise("warm, all", warm);
-  int failed = !cold.r.report.converged;
+  int unsafe = 0, released_stress = 0;
+  for (const Row& r : warm) {
+    unsafe += !r.r.report.safe;
+    for (const auto& rn : r.r.report.released) released_stress += rn.limit == fastcal::calib::NodeStatus::kMaxMainStress;
+  }
+  std::printf("warm: %d unsafe; %d node releases at the main-cable stress limit\n", unsafe, released_stress);
+  int failed = 0;
+  for (const Row& r : cold) failed += !r.r.report.converged;
   for (const Row& r : warm) failed += !r.r.report.converged;
   double worst_shape = 0, worst_verify = 0;
   for (const Row& r : warm) {
@@ -210,13 +232,14 @@ int main(int argc, char** argv) {
               "chains scale perfectly on 2 free cores, no I/O)\n",
               entries, 1e3 * Median(tw), 1e3 * Median(cw), entries * Median(tw) / 2.0 / 60.0, entries * Median(cw) / 2.0 / 60.0);
 
-  std::vector<const Row*> all{&cold};
-  for (const Row& r : warm) all.push_back(&r);
+  std::vector<const Row*> all;
+  for (const auto* rows : {&cold, &apex, &temp})
+    for (const Row& r : *rows) all.push_back(&r);
   if (!args.dump.empty()) {
     std::ofstream out(args.dump);
     out.precision(17);
     for (const Row* r : all) {
-      out << r->label << ' ' << r->zen << ' ' << r->t;
+      out << r->label << ' ' << r->az << ' ' << r->zen << ' ' << r->t;
       for (int i = 0; i < r->r.strokes_m.size(); ++i) out << ' ' << r->r.strokes_m[i];
       out << '\n';
     }
@@ -230,8 +253,8 @@ int main(int argc, char** argv) {
     for (; std::getline(in, line) && k < all.size(); ++k) {
       std::istringstream ls(line);
       std::string label;
-      double z, t;
-      ls >> label >> z >> t;
+      double a, z, t;
+      ls >> label >> a >> z >> t;
       for (int i = 0; i < all[k]->r.strokes_m.size(); ++i) {
         double v;
         ls >> v;
@@ -242,12 +265,14 @@ int main(int argc, char** argv) {
   }
   if (args.determinism) {
     VirtualCalibrator cal2(m, args.options);
-    const CalibrationResult cold2 = cal2.Calibrate(Paraboloid(m.config(), 0.0, 0.0).axis(), 20.0);
-    std::vector<Row> path2, temp2;
-    WarmSequences(cal2, m, cold2, &path2, &temp2);
-    double worst = (cold2.strokes_m - cold.r.strokes_m).lpNorm<Eigen::Infinity>();
-    for (size_t k = 0; k < path.size(); ++k) worst = std::max(worst, (path2[k].r.strokes_m - path[k].r.strokes_m).lpNorm<Eigen::Infinity>());
-    for (size_t k = 0; k < temp.size(); ++k) worst = std::max(worst, (temp2[k].r.strokes_m - temp[k].r.strokes_m).lpNorm<Eigen::Infinity>());
+    std::vector<Row> cold2, apex2, temp2;
+    Sequences(cal2, m, &cold2, &apex2, &temp2);
+    double worst = 0;
+    for (size_t k = 0; k < cold.size(); ++k) {
+      worst = std::max(worst, (cold2[k].r.strokes_m - cold[k].r.strokes_m).lpNorm<Eigen::Infinity>());
+      worst = std::max(worst, (apex2[k].r.strokes_m - apex[k].r.strokes_m).lpNorm<Eigen::Infinity>());
+      worst = std::max(worst, (temp2[k].r.strokes_m - temp[k].r.strokes_m).lpNorm<Eigen::Infinity>());
+    }
     std::printf("determinism: same sequence on a fresh calibrator, max |dS| = %.3e m (%s)\n", worst,
                 worst == 0 ? "bit-identical" : "DIFFERS");
   }

@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -23,6 +24,7 @@ const char* NodeStatusName(NodeStatus s) {
     case NodeStatus::kMaxTension: return "max_down_tension";
     case NodeStatus::kMinStroke: return "min_stroke";
     case NodeStatus::kMaxStroke: return "max_stroke";
+    case NodeStatus::kMaxMainStress: return "max_main_stress";
   }
   return "?";
 }
@@ -68,7 +70,18 @@ struct VirtualCalibrator::Workspace {
   std::vector<int> gs_pos;                        // (n+i, n+i)
   std::vector<std::array<int, 9>> diag_pos;       // (dof(i,k), dof(i,l))
   std::vector<std::array<int, 3>> node_dofs;
+  // The main cables at each net node: cable index, the other end, and the positions of
+  // (n+i, dof(other,k)) -- where a kMaxMainStress row of node i depends on the other end.
+  struct MainNeighbour {
+    int cable = 0, other = 0;
+    std::array<int, 3> pos{};
+  };
+  std::vector<std::vector<MainNeighbour>> main_neighbours;
   std::vector<double> values;
+  // The equilibrium residual that one ulp of error in the node coordinates causes:
+  // eps * max |x| * max over nodes of the sum of the cable stiffnesses EA / L0 at the
+  // node [N]. A residual below it is as good as exact (its backward error is round-off).
+  double round_off_floor_n = 0;
   CoupledLU lu;
   Gmres gmres;
   const models::ReflectorModel& model;
@@ -120,9 +133,21 @@ struct VirtualCalibrator::Workspace {
       for (int k = 0; k < 3; ++k) cols[n + i].push_back(node_dofs[i][k]);
       cols[n + i].push_back(n + i);
     }
+    main_neighbours.resize(m);
+    for (int c = model.main_begin(); c < model.main_end(); ++c) {
+      const int a = s.cables[c].end_a, b = s.cables[c].end_b;
+      if (a < 0 || a >= m || b < 0 || b >= m) throw std::logic_error("calibration: a main cable does not join two net nodes");
+      main_neighbours[a].push_back({c, b, {}});
+      main_neighbours[b].push_back({c, a, {}});
+      for (int k = 0; k < 3; ++k) {
+        cols[node_dofs[b][k]].push_back(n + a);
+        cols[node_dofs[a][k]].push_back(n + b);
+      }
+    }
     col_ptr.assign(big_n + 1, 0);
     for (int c = 0; c < big_n; ++c) {
       std::sort(cols[c].begin(), cols[c].end());
+      cols[c].erase(std::unique(cols[c].begin(), cols[c].end()), cols[c].end());
       row_idx.insert(row_idx.end(), cols[c].begin(), cols[c].end());
       col_ptr[c + 1] = static_cast<int>(row_idx.size());
     }
@@ -147,9 +172,37 @@ struct VirtualCalibrator::Workspace {
         gu_pos[i][k] = find(n + i, node_dofs[i][k]);
       }
       gs_pos[i] = find(n + i, n + i);
+      for (MainNeighbour& nb : main_neighbours[i])
+        for (int k = 0; k < 3; ++k) nb.pos[k] = find(n + i, node_dofs[nb.other][k]);
     }
     values.assign(row_idx.size(), 0.0);
+    std::vector<double> k_sum(s.nodes.size(), 0.0);
+    for (const fem::Cable& c : s.cables) {
+      const double k = c.ea_n / c.unstressed_length_m;
+      k_sum[c.end_a] += k;
+      if (c.end_b >= 0 && c.end_b < static_cast<int>(k_sum.size())) k_sum[c.end_b] += k;
+    }
+    double r_max = 0;
+    for (const auto& nd : s.nodes) r_max = std::max(r_max, nd.position_m.norm());
+    round_off_floor_n = std::numeric_limits<double>::epsilon() * r_max * *std::max_element(k_sum.begin(), k_sum.end());
     ResetVerifier();
+  }
+};
+
+// The active set: each actuator's condition, its limit value [N, m or Pa], how often
+// its status changed, and the main cable that a kMaxMainStress node holds (else -1).
+struct VirtualCalibrator::ActiveSet {
+  std::vector<NodeStatus> status;
+  std::vector<double> limit;
+  std::vector<int> changes;
+  std::vector<int> cable;
+  std::vector<char> partner;  // kMaxMainStress: 1 if the node follows the cable's other end (g_i = g_other)
+  void Change(const models::ModelConfig& cfg, int i, NodeStatus next, int main_cable = -1, bool follows = false) {
+    status[i] = next;
+    limit[i] = LimitOf(cfg, next);
+    cable[i] = next == NodeStatus::kMaxMainStress ? main_cable : -1;
+    partner[i] = next == NodeStatus::kMaxMainStress && follows;
+    changes[i]++;
   }
 };
 
@@ -173,6 +226,7 @@ double LimitOf(const models::ModelConfig& cfg, NodeStatus st) {
     case NodeStatus::kMaxTension: return cfg.down_max_tension_n;
     case NodeStatus::kMinStroke: return cfg.stroke_min_m;
     case NodeStatus::kMaxStroke: return cfg.stroke_max_m;
+    case NodeStatus::kMaxMainStress: return cfg.main_allowable_stress_pa;
     default: return 0.0;
   }
 }
@@ -188,11 +242,11 @@ struct ConditionRow {
 
 }  // namespace
 
-bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c, std::vector<NodeStatus>* status_io,
-                               std::vector<double>* limit_io, std::vector<int>* changes, Eigen::VectorXd* u_io,
-                               Eigen::VectorXd* s_io, CalibrationReport* rep) {
-  std::vector<NodeStatus>& status = *status_io;
-  std::vector<double>& limit = *limit_io;
+bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set,
+                               Eigen::VectorXd* u_io, Eigen::VectorXd* s_io, CalibrationReport* rep) {
+  ActiveSet& as = *set;
+  const std::vector<NodeStatus>& status = as.status;
+  const std::vector<double>& limit = as.limit;
   const auto& cfg = model_.config();
   Workspace& w = *ws_;
   const models::ReflectorModel& mdl = model_;
@@ -261,6 +315,35 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
           row.d_s = wg;
           nm.lim = std::max(nm.lim, std::abs(ss[i] - limit[i]) * wg);
           break;
+        case NodeStatus::kMaxMainStress: {
+          const fem::Cable& mc = w.s.cables[as.cable[i]];
+          const int o = mc.end_a == i ? mc.end_b : mc.end_a;
+          const auto nb = std::find_if(w.main_neighbours[i].begin(), w.main_neighbours[i].end(),
+                                       [&](const Workspace::MainNeighbour& q) { return q.cable == as.cable[i]; });
+          if (as.partner[i]) {
+            // Follows the other end: equal shape errors, g_i - g_o = 0 (scaled).
+            Vec3 gi, go;
+            const double e = target.ShapeError(i, x, &gi) - target.ShapeError(o, st.Position(w.s, o), &go);
+            row.value = wg * e;
+            row.d_x = wg * gi;
+            nm.lim = std::max(nm.lim, std::abs(row.value));
+            if (jac)
+              for (int c = 0; c < 3; ++c) w.values[nb->pos[c]] = -wg * go[c];
+            break;
+          }
+          // The main cable's tension held at A sigma_allow (A = EA / E); the taut
+          // branch k (L - l0) throughout, as for the down cables above.
+          const Vec3 d = x - st.Position(w.s, o);
+          const double len = d.norm();
+          const double l0m = mc.unstressed_length_m * (1 + mc.alpha_per_k * dt);
+          const double k = mc.ea_n / l0m;
+          row.value = k * (len - l0m) - mc.ea_n / cfg.e_pa * limit[i];
+          row.d_x = k / len * d;
+          nm.lim = std::max(nm.lim, std::abs(row.value));
+          if (jac)
+            for (int c = 0; c < 3; ++c) w.values[nb->pos[c]] = -row.d_x[c];
+          break;
+        }
       }
       f[n + i] = row.value;
       if (jac) {
@@ -295,7 +378,7 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
   Eigen::VectorXd rhs(n + m);
   for (int it = 0; it < options_.max_newton_iterations; ++it) {
     const bool shape_ok = nm.shape <= options_.shape_tolerance_m && nm.lim <= options_.limit_tolerance_n;
-    const bool eq_ok = nm.eq <= options_.force_tolerance_n ||
+    const bool eq_ok = nm.eq <= std::max(options_.force_tolerance_n, w.round_off_floor_n) ||
                        (last_step <= options_.step_tolerance_m && nm.eq >= 0.5 * prev_eq && nm.eq < 1e-3);
     rep->equilibrium_residual_n = nm.eq;
     if (shape_ok && eq_ok) return true;
@@ -395,9 +478,7 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
       else if (s[i] < cfg.stroke_min_m - 1e-9) next = NodeStatus::kMinStroke;
       else if (s[i] > cfg.stroke_max_m + 1e-9) next = NodeStatus::kMaxStroke;
       if (next == NodeStatus::kTracking) continue;
-      status[i] = next;
-      limit[i] = LimitOf(cfg, next);
-      (*changes)[i]++;
+      as.Change(cfg, i, next);
       ++released;
     }
     if (released > 0) nm = evaluate(u, s, true);
@@ -407,18 +488,19 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
   return false;
 }
 
-bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double temperature_c, std::vector<NodeStatus>* status_io,
-                                       std::vector<double>* limit_io, std::vector<int>* changes, Eigen::VectorXd* u,
-                                       Eigen::VectorXd* s, CalibrationReport* rep) {
-  std::vector<NodeStatus>& status = *status_io;
-  std::vector<double>& limit = *limit_io;
+bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double temperature_c, ActiveSet* set,
+                                       Eigen::VectorXd* u, Eigen::VectorXd* s, CalibrationReport* rep) {
+  ActiveSet& as = *set;
+  const std::vector<NodeStatus>& status = as.status;
   const auto& cfg = model_.config();
   const Workspace& w = *ws_;
   const int m = w.m;
   const double dt = temperature_c - cfg.reference_temperature_c;
+  const double tol = options_.limit_tolerance_n;
+  const Vec3& axis = target.to->paraboloid().axis();
   for (int round = 0; round < options_.max_active_set_rounds; ++round) {
     rep->active_set_rounds++;
-    if (!Newton(target, temperature_c, status_io, limit_io, changes, u, s, rep)) return false;
+    if (!Newton(target, temperature_c, set, u, s, rep)) return false;
     fem::State st;
     st.u = *u;
     const fem::LoadCase lc = model_.MakeLoadCase(*s, temperature_c);
@@ -431,31 +513,56 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
       const double si = (*s)[i];
       NodeStatus next = status[i];
       if (status[i] == NodeStatus::kTracking) {
-        if (tension < cfg.down_min_tension_n - options_.limit_tolerance_n) next = NodeStatus::kMinTension;
-        else if (tension > cfg.down_max_tension_n + options_.limit_tolerance_n) next = NodeStatus::kMaxTension;
+        if (tension < cfg.down_min_tension_n - tol) next = NodeStatus::kMinTension;
+        else if (tension > cfg.down_max_tension_n + tol) next = NodeStatus::kMaxTension;
         else if (si < cfg.stroke_min_m - 1e-9) next = NodeStatus::kMinStroke;
         else if (si > cfg.stroke_max_m + 1e-9) next = NodeStatus::kMaxStroke;
       } else {
         // A released node tracks again if tracking would move it back inside its
         // limit: the down cable pulls the node outward (away from the centre), and a
-        // larger stroke moves the actuator top toward the centre.
-        const double g = target.ShapeError(i, x);
-        const bool back = (status[i] == NodeStatus::kMinTension && g < 0) || (status[i] == NodeStatus::kMaxTension && g > 0) ||
-                          (status[i] == NodeStatus::kMinStroke && g > 0) || (status[i] == NodeStatus::kMaxStroke && g < 0);
-        if (back && (*changes)[i] < options_.max_status_changes) next = NodeStatus::kTracking;
+        // larger stroke moves the actuator top toward the centre. For a held main
+        // cable: if the node's linearised move onto its target, dx = -g grad g /
+        // |grad g|^2 (its neighbours are on theirs), would shorten the cable.
+        Vec3 grad;
+        const double g = target.ShapeError(i, x, &grad);
+        bool back = (status[i] == NodeStatus::kMinTension && g < 0) || (status[i] == NodeStatus::kMaxTension && g > 0) ||
+                    (status[i] == NodeStatus::kMinStroke && g > 0) || (status[i] == NodeStatus::kMaxStroke && g < 0);
+        if (status[i] == NodeStatus::kMaxMainStress) {
+          const fem::Cable& mc = w.s.cables[as.cable[i]];
+          const int o = mc.end_a == i ? mc.end_b : mc.end_a;
+          const Vec3 d = x - st.Position(w.s, o);
+          // A follower tracks again when the cable's holding end no longer holds it.
+          back = as.partner[i] ? !(status[o] == NodeStatus::kMaxMainStress && as.cable[o] == as.cable[i] && !as.partner[o])
+                               : d.dot(-g * grad / grad.squaredNorm()) < 0;
+        }
+        if (back && as.changes[i] < options_.max_status_changes) next = NodeStatus::kTracking;
         else if (si < cfg.stroke_min_m - 1e-9) next = NodeStatus::kMinStroke;
         else if (si > cfg.stroke_max_m + 1e-9) next = NodeStatus::kMaxStroke;
-        else if (status[i] != NodeStatus::kMaxTension && tension > cfg.down_max_tension_n + options_.limit_tolerance_n)
+        else if (status[i] != NodeStatus::kMaxTension && tension > cfg.down_max_tension_n + tol)
           next = NodeStatus::kMaxTension;
-        else if (status[i] != NodeStatus::kMinTension && tension < cfg.down_min_tension_n - options_.limit_tolerance_n)
+        else if (status[i] != NodeStatus::kMinTension && tension < cfg.down_min_tension_n - tol)
           next = NodeStatus::kMinTension;
       }
       if (next != status[i]) {
-        status[i] = next;
-        limit[i] = LimitOf(cfg, next);
-        (*changes)[i]++;
+        as.Change(cfg, i, next, as.cable[i], as.partner[i]);
         changed++;
       }
+    }
+    // Main cables above the allowable stress: each releases one tracking end node, the
+    // one farther from the paraboloid axis (toward the rim), held at the allowable.
+    // A cable with no tracking end stays a reported violation.
+    for (int c = model_.main_begin(); c < model_.main_end(); ++c) {
+      const fem::Cable& mc = w.s.cables[c];
+      const Vec3 xa = st.Position(w.s, mc.end_a), xb = st.Position(w.s, mc.end_b);
+      const double t = fem::EvaluateCable(xa, xb, mc.ea_n, mc.unstressed_length_m * (1 + mc.alpha_per_k * dt)).tension_n;
+      if (t <= mc.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa + tol) continue;
+      const bool ta = status[mc.end_a] == NodeStatus::kTracking, tb = status[mc.end_b] == NodeStatus::kTracking;
+      if (!ta && !tb) continue;
+      const int r = !tb || (ta && xa.normalized().dot(axis) < xb.normalized().dot(axis)) ? mc.end_a : mc.end_b;
+      as.Change(cfg, r, NodeStatus::kMaxMainStress, c);
+      changed++;
+      const int o = r == mc.end_a ? mc.end_b : mc.end_a;
+      if (status[o] == NodeStatus::kTracking) as.Change(cfg, o, NodeStatus::kMaxMainStress, c, true), changed++;
     }
     if (changed == 0) return true;
   }
@@ -480,8 +587,11 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
 
   // The start of the continuation path.
   Eigen::VectorXd u, s;
-  std::vector<NodeStatus> status(m, NodeStatus::kTracking);
-  std::vector<double> limit(m, 0.0);
+  ActiveSet as;
+  as.status.assign(m, NodeStatus::kTracking);
+  as.cable.assign(m, -1);
+  as.partner.assign(m, 0);
+  std::vector<NodeStatus>& status = as.status;
   std::unique_ptr<TargetSurface> from_target;
   double from_t = cfg.reference_temperature_c;
   double step = options_.cold_start_step;
@@ -489,6 +599,15 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
     u = warm->state.u;
     s = warm->strokes_m;
     status = warm->status;
+    if (warm->stress_cable.size() == static_cast<size_t>(m) && warm->stress_follows.size() == static_cast<size_t>(m)) {
+      as.cable = warm->stress_cable;
+      as.partner = warm->stress_follows;
+    } else {
+      // A status without its cables (read back from a database): its stress-held
+      // nodes start tracking; the active set finds them again.
+      for (NodeStatus& st : status)
+        if (st == NodeStatus::kMaxMainStress) st = NodeStatus::kTracking;
+    }
     from_target = std::make_unique<TargetSurface>(Paraboloid(cfg, warm->axis), mdl.geometry().nodes_m);
     if (options_.geometric_predictor) {
       // The geometric part of the stroke change (eq. 12-13) and the radial node motion
@@ -510,8 +629,9 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
     u = Eigen::VectorXd::Zero(w.n);
     s = mdl.base_strokes();
   }
-  for (int i = 0; i < m; ++i) limit[i] = LimitOf(cfg, status[i]);
-  std::vector<int> changes(m, 0);
+  as.limit.resize(m);
+  for (int i = 0; i < m; ++i) as.limit[i] = LimitOf(cfg, status[i]);
+  as.changes.assign(m, 0);
   bool ok = true;
   double lambda = 0;
   int halvings = 0;
@@ -519,13 +639,11 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
     const double next = std::min(1.0, lambda + step);
     BlendedTarget bt{from_target.get(), &target, next};
     Eigen::VectorXd u_try = u, s_try = s;
-    std::vector<NodeStatus> status_try = status;
-    std::vector<double> limit_try = limit;
-    std::vector<int> changes_try = changes;
+    ActiveSet as_try = as;
     rep.message.clear();
-    if (SolveActiveSet(bt, from_t + next * (temperature_c - from_t), &status_try, &limit_try, &changes_try, &u_try, &s_try, &rep)) {
+    if (SolveActiveSet(bt, from_t + next * (temperature_c - from_t), &as_try, &u_try, &s_try, &rep)) {
       lambda = next;
-      u = u_try, s = s_try, status = status_try, limit = limit_try, changes = changes_try;
+      u = u_try, s = s_try, as = as_try;
       step = std::min(1.0, 2 * step);
     } else if (++halvings > options_.max_continuation_halvings) {
       ok = false;
@@ -538,6 +656,8 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
   res.strokes_m = s;
   res.state.u = u;
   res.status = status;
+  res.stress_cable = as.cable;
+  res.stress_follows = as.partner;
 
   // Report.
   const fem::LoadCase lc = mdl.MakeLoadCase(s, temperature_c);
@@ -550,7 +670,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
     if (status[i] == NodeStatus::kTracking) rep.max_shape_error_m = std::max(rep.max_shape_error_m, std::abs(g));
     else {
       rep.max_shape_error_released_m = std::max(rep.max_shape_error_released_m, std::abs(g));
-      rep.released.push_back({i, status[i], limit[i], g});
+      rep.released.push_back({i, status[i], as.limit[i], g, as.cable[i], as.partner[i] != 0});
     }
     if (target.in_aperture(i)) {
       sum2 += g * g;
@@ -562,6 +682,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
   rep.min_down_tension_n = rep.min_main_stress_pa = rep.min_stroke_m = INFINITY;
   rep.max_down_tension_n = rep.max_main_stress_pa = rep.max_stroke_m = -INFINITY;
   rep.slack_cables = 0;
+  int over_stressed = 0;  // main cables above the allowable by more than limit_tolerance_n (in tension)
   for (size_t k = 0; k < cr.size(); ++k) {
     rep.slack_cables += cr[k].slack;
     const fem::Cable& c = w.s.cables[k];
@@ -572,6 +693,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
       const double sigma = cr[k].tension_n / (c.ea_n / cfg.e_pa);
       rep.min_main_stress_pa = std::min(rep.min_main_stress_pa, sigma);
       rep.max_main_stress_pa = std::max(rep.max_main_stress_pa, sigma);
+      over_stressed += cr[k].tension_n > c.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa + options_.limit_tolerance_n;
     }
   }
   rep.min_stroke_m = s.minCoeff();
@@ -583,9 +705,9 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
     rep.violations.push_back(fmt::format("down-cable tension {:.1f} N above {:.1f} N", rep.max_down_tension_n, cfg.down_max_tension_n));
   if (!(rep.min_main_stress_pa > 0))
     rep.violations.push_back(fmt::format("a main cable is slack (stress {:.3g} MPa)", rep.min_main_stress_pa * 1e-6));
-  if (rep.max_main_stress_pa > cfg.main_allowable_stress_pa)
-    rep.violations.push_back(fmt::format("main-cable stress {:.1f} MPa above the allowable {:.1f} MPa",
-                                         rep.max_main_stress_pa * 1e-6, cfg.main_allowable_stress_pa * 1e-6));
+  if (over_stressed > 0)
+    rep.violations.push_back(fmt::format("main-cable stress {:.1f} MPa above the allowable {:.1f} MPa ({} cables)",
+                                         rep.max_main_stress_pa * 1e-6, cfg.main_allowable_stress_pa * 1e-6, over_stressed));
   if (rep.min_stroke_m < cfg.stroke_min_m - 1e-9 || rep.max_stroke_m > cfg.stroke_max_m + 1e-9)
     rep.violations.push_back(fmt::format("strokes {:.4f}..{:.4f} m outside the actuator range", rep.min_stroke_m, rep.max_stroke_m));
   rep.safe = rep.violations.empty();

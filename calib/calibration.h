@@ -5,13 +5,16 @@
 //
 // Method: Newton on the coupled sparse system in (u, s) -- nodal equilibrium R(u, s) = 0
 // and one condition per actuator: the node's shape error g_i = 0 (tracking), or, for a
-// released node, its down-cable tension or its stroke held at the violated limit --
+// released node, its down-cable tension, its stroke, or the stress of one of its main
+// cables held at the violated limit --
 // solved by inexact Newton-Krylov: GMRES on the coupled system, preconditioned by the
 // UMFPACK LU of an earlier Jacobian (symbolic analysis once; the numeric factor is
 // refreshed only when GMRES does not converge in max_krylov_iterations, so a warm start
 // usually needs no factorisation at all). No dense sensitivity matrix is formed. The released set is found by an active-set
 // iteration that terminates (bounded rounds; a node that changes status too often is
-// kept released). An independent forward solve with only the final strokes verifies
+// kept released). A main cable above the allowable stress releases one of its end
+// nodes -- the tracking one farther from the paraboloid axis (the rim side) -- whose
+// condition becomes "this cable's stress = allowable". An independent forward solve with only the final strokes verifies
 // the result.
 //
 // A calibrator owns solver workspaces: use one per thread.
@@ -39,12 +42,15 @@
 
 namespace fastcal::calib {
 
-enum class NodeStatus { kTracking = 0, kMinTension, kMaxTension, kMinStroke, kMaxStroke };
+// Stored in databases as int8 (docs/database.md): values are part of the file format.
+enum class NodeStatus { kTracking = 0, kMinTension, kMaxTension, kMinStroke, kMaxStroke, kMaxMainStress };
 const char* NodeStatusName(NodeStatus s);
 
 struct CalibrationOptions {
   double shape_tolerance_m = 1e-7;     // every tracking node within this of its target
-  double force_tolerance_n = 1e-6;     // largest equilibrium residual, or ...
+  // Largest equilibrium residual, or the round-off floor of the node coordinates
+  // (eps max|x| max_node sum EA/L0, ~5e-6 N for FAST) if larger, or ...
+  double force_tolerance_n = 1e-6;
   double step_tolerance_m = 1e-11;     // ... a stalled residual after a step this small
   int max_newton_iterations = 40;      // per active-set round
   int max_active_set_rounds = 30;
@@ -89,8 +95,10 @@ struct CalibrationOptions {
 struct ReleasedNode {
   int node = 0;
   NodeStatus limit = NodeStatus::kTracking;
-  double limit_value = 0;  // N for tension limits, m for stroke limits
+  double limit_value = 0;  // N for tension limits, m for stroke limits, Pa for the main-cable stress
   double shape_error_m = 0;
+  int cable = -1;          // kMaxMainStress: the structure's index of the main cable held
+  bool follows = false;    // kMaxMainStress: follows the cable's other end (equal shape errors)
 };
 
 struct CalibrationReport {
@@ -121,7 +129,7 @@ struct CalibrationReport {
   std::string BriefReport() const;
 };
 
-// The limit value of a released status [N or m].
+// The limit value of a released status [N, m or Pa].
 double LimitOf(const models::ModelConfig& config, NodeStatus status);
 
 struct CalibrationResult {
@@ -130,6 +138,12 @@ struct CalibrationResult {
   Eigen::VectorXd strokes_m;
   fem::State state;
   std::vector<NodeStatus> status;
+  // Per actuator: the main cable (structure index) of a kMaxMainStress node, else -1;
+  // stress_follows: 1 if the node follows that cable's other end (equal shape errors),
+  // 0 if it holds the cable at the allowable stress. A warm start without them (a
+  // status read back from a database) starts its kMaxMainStress nodes tracking.
+  std::vector<int> stress_cable;
+  std::vector<char> stress_follows;
   CalibrationReport report;
 };
 
@@ -157,13 +171,12 @@ class VirtualCalibrator {
 
  private:
   struct Workspace;
-  bool Newton(const BlendedTarget& target, double temperature_c, std::vector<NodeStatus>* status,
-              std::vector<double>* limit, std::vector<int>* changes, Eigen::VectorXd* u, Eigen::VectorXd* s,
-              CalibrationReport* report);
+  struct ActiveSet;
+  bool Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u,
+              Eigen::VectorXd* s, CalibrationReport* report);
   // Active-set rounds at one continuation point; false if Newton fails.
-  bool SolveActiveSet(const BlendedTarget& target, double temperature_c, std::vector<NodeStatus>* status,
-                      std::vector<double>* limit, std::vector<int>* changes, Eigen::VectorXd* u, Eigen::VectorXd* s,
-                      CalibrationReport* report);
+  bool SolveActiveSet(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u,
+                      Eigen::VectorXd* s, CalibrationReport* report);
   const models::ReflectorModel& model_;
   CalibrationOptions options_;
   std::unique_ptr<Workspace> ws_;

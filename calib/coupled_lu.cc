@@ -1,3 +1,5 @@
+#include <cstdio>
+#include <cstdlib>
 #include "calib/coupled_lu.h"
 
 #include <umfpack.h>
@@ -66,6 +68,7 @@ bool CoupledLU::Factorize(const std::vector<double>& values) {
     Clear();
     return false;
   }
+  if (std::getenv("FASTCAL_LU_STATS")) std::fprintf(stderr, "LU n %d nnzA %d LNZ %.0f UNZ %.0f strategy %.0f ordering %.0f flops %.3g\n", m.n, m.col_ptr->back(), info[UMFPACK_LNZ], info[UMFPACK_UNZ], info[UMFPACK_STRATEGY_USED], info[UMFPACK_ORDERING_USED], info[UMFPACK_FLOPS]);
   return true;
 }
 

@@ -1,6 +1,7 @@
 // Virtual calibration on the bundled FAST model: exactness, the forward re-solve,
 // the geometric stroke, the safety limits over a sweep, and continuity.
 #include "calib/calibration.h"
+#include "fem/elements.h"
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -86,6 +87,45 @@ TEST(CalibCalibration, SweepOfApexesAndTemperaturesIsConvergedAndSafe) {
         prev = r;
       }
     }
+}
+
+// At -10 C the apex (222.015, 23.610) of the default layout stretches the main cable
+// B410-B411, just outside the aperture rim, to 970.6 MPa with every node tracking (the
+// first full database stored it unsafe). The active set must release its ends and hold
+// the cable at the allowable 930 MPa, keep every aperture node on the paraboloid, and
+// end safe.
+TEST(CalibCalibration, MainCableAboveTheAllowableStressIsHeldAtItByReleasingItsEnds) {
+  const models::ReflectorModel& m = Model();
+  const auto& cfg = m.config();
+  VirtualCalibrator cal(m);
+  const Paraboloid p(cfg, 222.0153481173698, 23.60993805892314);
+  const CalibrationResult r = cal.Calibrate(p.axis(), -10.0);
+  ASSERT_TRUE(r.report.converged) << r.report.BriefReport();
+  EXPECT_TRUE(r.report.safe) << fmt::format("{}", fmt::join(r.report.violations, "; "));
+  EXPECT_LE(r.report.max_main_stress_pa, cfg.main_allowable_stress_pa * (1 + 1e-9));
+  EXPECT_LE(r.report.max_shape_error_m, 1e-6);
+  EXPECT_LE(r.report.verification_max_diff_m, 1e-6);
+  const TargetSurface target(p, m.geometry().nodes_m);
+  const fem::Structure& s = m.structure();
+  int held = 0;
+  for (const ReleasedNode& rn : r.report.released) {
+    if (rn.limit != NodeStatus::kMaxMainStress) continue;
+    ++held;
+    ASSERT_GE(rn.cable, m.main_begin());
+    ASSERT_LT(rn.cable, m.main_end());
+    const fem::Cable& c = s.cables[rn.cable];
+    EXPECT_TRUE(c.end_a == rn.node || c.end_b == rn.node);
+    EXPECT_FALSE(target.in_aperture(rn.node)) << m.geometry().ids[rn.node] << " inside the aperture";
+    EXPECT_EQ(r.stress_cable[rn.node], rn.cable);
+    // The held cable is at the allowable stress (to the limit tolerance, 1e-3 N).
+    const double l0 = c.unstressed_length_m * (1 + c.alpha_per_k * (-10.0 - cfg.reference_temperature_c));
+    const double tension =
+        fem::EvaluateCable(r.state.Position(s, c.end_a), r.state.Position(s, c.end_b), c.ea_n, l0).tension_n;
+    EXPECT_NEAR(tension, c.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa, 2e-3) << m.geometry().ids[rn.node];
+    std::printf("%s held at the allowable stress on %s-%s, shape error %.4f m\n", m.geometry().ids[rn.node].c_str(),
+                m.geometry().ids[c.end_a].c_str(), m.geometry().ids[c.end_b].c_str(), rn.shape_error_m);
+  }
+  EXPECT_GE(held, 1);
 }
 
 }  // namespace
