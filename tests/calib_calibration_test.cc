@@ -65,9 +65,12 @@ TEST(CalibCalibration, SweepOfApexesAndTemperaturesIsConvergedAndSafe) {
       for (size_t k = 0; k < std::size(zeniths); ++k) {
         const Paraboloid p(m.config(), az, zeniths[k]);
         const CalibrationResult r = cal.Calibrate(p.axis(), t, k ? &prev : nullptr);
-        std::printf("T %5.1f az %5.1f zen %4.1f: %zu released, RMS %.4f m (tracking %.1e m), tension %.1f..%.1f kN, %.2f s\n",
+        std::printf("T %5.1f az %5.1f zen %4.1f: %zu released, RMS %.4f m (tracking %.1e m), tension %.1f..%.1f kN, "
+                    "main stress %.0f..%.0f MPa, strokes %.3f..%.3f m, %d Newton it, %.2f s\n",
                     t, az, zeniths[k], r.report.released.size(), r.report.shape_rms_m, r.report.shape_rms_tracking_m,
-                    r.report.min_down_tension_n * 1e-3, r.report.max_down_tension_n * 1e-3, r.report.time_s);
+                    r.report.min_down_tension_n * 1e-3, r.report.max_down_tension_n * 1e-3, r.report.min_main_stress_pa * 1e-6,
+                    r.report.max_main_stress_pa * 1e-6, r.report.min_stroke_m, r.report.max_stroke_m, r.report.iterations,
+                    r.report.time_s);
         ASSERT_TRUE(r.report.converged) << r.report.BriefReport();
         EXPECT_TRUE(r.report.safe) << fmt::format("{}", fmt::join(r.report.violations, "; "));
         EXPECT_LE(r.report.max_shape_error_m, 1e-6);
