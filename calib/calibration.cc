@@ -1,9 +1,9 @@
 #include "calib/calibration.h"
 
-#include "calib/coupled_lu.h"
 #include "calib/gmres.h"
 #include "fem/assembler.h"
 #include "fem/elements.h"
+#include "fem/sparse_lu.h"
 
 #include <algorithm>
 #include <chrono>
@@ -82,7 +82,7 @@ struct VirtualCalibrator::Workspace {
   // eps * max |x| * max over nodes of the sum of the cable stiffnesses EA / L0 at the
   // node [N]. A residual below it is as good as exact (its backward error is round-off).
   double round_off_floor_n = 0;
-  CoupledLU lu;
+  fem::SparseLU lu;
   Gmres gmres;
   const models::ReflectorModel& model;
   const fem::EquilibriumOptions verifier_options;

@@ -180,7 +180,7 @@ TEST(CalibCalibration, StrokesAreContinuousAlongAPathOfApexes) {
 }  // namespace
 }  // namespace fastcal::calib
 
-#include "calib/coupled_lu.h"
+#include "fem/sparse_lu.h"
 #include "calib/gmres.h"
 
 namespace fastcal::calib {
@@ -214,7 +214,7 @@ TEST(CalibKrylov, GmresSolvesAndAnExactPreconditionerTakesOneIteration) {
   g.Solve(op, id, b, o, &x2);
   EXPECT_EQ((x - x2).lpNorm<Eigen::Infinity>(), 0.0);
 
-  // The same matrix in compressed columns, factorised by CoupledLU.
+  // The same matrix in compressed columns, factorised by fem::SparseLU.
   std::vector<int> cp(n + 1, 0), ri;
   std::vector<double> v;
   for (int c = 0; c < n; ++c) {
@@ -222,7 +222,7 @@ TEST(CalibKrylov, GmresSolvesAndAnExactPreconditionerTakesOneIteration) {
       if (a(r, c) != 0) ri.push_back(r), v.push_back(a(r, c));
     cp[c + 1] = static_cast<int>(ri.size());
   }
-  CoupledLU lu;
+  fem::SparseLU lu;
   lu.Analyze(n, cp, ri, v);
   ASSERT_TRUE(lu.Factorize(v));
   Eigen::VectorXd y;
