@@ -250,6 +250,24 @@ void ReflectorModel::FormFind(const fem::FormFindingOptions& ff) {
   }
 }
 
+ReflectorModel ReflectorModel::WithCableProperties(const std::vector<double>& l0, const std::vector<double>& ea,
+                                                   const std::string& tag) const {
+  const size_t nc = structure_.cables.size();
+  if (l0.size() != nc || ea.size() != nc)
+    throw std::invalid_argument(fmt::format("cable properties: {} lengths and {} stiffnesses for {} cables", l0.size(), ea.size(), nc));
+  ReflectorModel m = *this;
+  std::string bytes = hash_ + "\n" + tag + "\n";
+  for (size_t k = 0; k < nc; ++k) {
+    if (!(std::isfinite(l0[k]) && l0[k] > 0 && std::isfinite(ea[k]) && ea[k] > 0))
+      throw std::invalid_argument(fmt::format("cable {}: unstressed length {} m and EA {} N must be finite and > 0", k, l0[k], ea[k]));
+    m.structure_.cables[k].unstressed_length_m = l0[k];
+    m.structure_.cables[k].ea_n = ea[k];
+    bytes += ExactDouble(l0[k]) + "," + ExactDouble(ea[k]) + "\n";
+  }
+  m.hash_ = Sha256Hex(bytes);
+  return m;
+}
+
 Eigen::VectorXd ReadStrokes(const std::string& path, const ReflectorModel& model) {
   const CsvTable t = CsvTable::Read(path, {"id", "stroke_m"});
   const int n = model.num_nodes();

@@ -111,8 +111,19 @@ class ReflectorModel {
   // Form-found tensions at the base state, one per cable [N].
   const std::vector<double>& base_tensions() const { return base_tensions_; }
   const fem::FormFindingSummary& form_finding_summary() const { return ff_summary_; }
-  // sha256 of the model file's text and the three tables (hex).
+  // sha256 of the model file's text and the three tables (hex); for a model from
+  // WithCableProperties, of the parent's hash, the tag and the new properties.
   const std::string& hash() const { return hash_; }
+
+  // A copy with every cable's unstressed length L0 (at T0) [m] and axial stiffness EA
+  // [N] replaced (one value per cable, in cable order; all finite and > 0, else
+  // std::invalid_argument): an as-built or an updated model (calib/twin.h). Everything
+  // else is kept -- the base strokes S0, the ring girder's self-stress, the loads -- so
+  // the base load case is an exact equilibrium at u = 0 only for the form-found
+  // properties (solvers start from u = 0 and find the new equilibrium). `tag` (e.g.
+  // "twin seed 7") names the change in the hash.
+  ReflectorModel WithCableProperties(const std::vector<double>& unstressed_length_m, const std::vector<double>& ea_n,
+                                     const std::string& tag) const;
   // Total lumped gravity load [N] and its parts.
   double total_weight_n() const { return total_weight_n_; }
   double panel_weight_n() const { return panel_weight_n_; }

@@ -19,6 +19,7 @@ fastcal_test(fem_ccx_deck_test fastcal_fem)
 fastcal_test(fem_ccx_peer_test fastcal_models)
 fastcal_test(calib_paraboloid_test fastcal_calib)
 fastcal_test(calib_calibration_test fastcal_calib)
+fastcal_test(calib_twin_test fastcal_calib)
 add_test(NAME app/cli_calibrate COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_calibrate_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 # Unit tests, one executable per file, names "<module>/<Suite>.<Test>".
 include(${CMAKE_CURRENT_SOURCE_DIR}/mesh_interp_tests.cmake)
