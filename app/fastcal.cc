@@ -7,6 +7,7 @@
 #include "app/error_study_commands.h"
 #include "app/model_commands.h"
 #include "app/query_commands.h"
+#include "app/twin_commands.h"
 
 #include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
@@ -32,6 +33,7 @@ int main(int argc, char** argv) {
   fastcal::app::RegisterBuildCommands(&app);
   fastcal::app::RegisterQueryCommands(&app);
   fastcal::app::RegisterErrorStudyCommands(&app);
+  fastcal::app::RegisterTwinCommands(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

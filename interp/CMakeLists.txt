@@ -8,6 +8,7 @@ add_library(fastcal_interp
   triangle_locator.cc
   temperature_spline.cc
   interpolator.cc
-  error_study.cc)
+  error_study.cc
+  twin_study.cc)
 target_include_directories(fastcal_interp PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(fastcal_interp PUBLIC fastcal_mesh fastcal_calib Eigen3::Eigen fmt::fmt)

@@ -1,0 +1,340 @@
+#include "app/twin_commands.h"
+
+#include "app/common.h"
+#include "calib/model_update.h"
+#include "calib/site_calibration.h"
+#include "calib/twin.h"
+#include "interp/twin_study.h"
+
+#include <cmath>
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+namespace fastcal::app {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct TwinArgs {
+  std::string model, twin_file;
+  std::uint64_t seed = 1;
+};
+
+void AddTwinOptions(CLI::App* cmd, TwinArgs* a) {
+  AddModelOption(cmd, &a->model);
+  cmd->add_option("--twin", a->twin_file, "Twin deviations file (TOML) [default: models/fast/twin.toml]");
+  cmd->add_option("--seed", a->seed, "Seed of the twin (deviations, reference error, measurement noise)")->capture_default_str();
+}
+
+calib::TwinConfig LoadTwin(const TwinArgs& a) {
+  const std::string path = a.twin_file.empty() ? calib::DefaultTwinPath() : a.twin_file;
+  spdlog::info("twin file {}, seed {}", path, a.seed);
+  return calib::LoadTwinConfig(path);
+}
+
+json Stats(const Eigen::VectorXd& v) {
+  return {{"mean", v.mean()}, {"rms", std::sqrt(v.squaredNorm() / v.size())}, {"min", v.minCoeff()}, {"max", v.maxCoeff()}};
+}
+
+json TwinJson(const calib::Twin& t, const models::ReflectorModel& m) {
+  json params = json::array();
+  for (const auto& p : t.config().parameters)
+    params.push_back({{"key", p.key}, {"value", p.value}, {"unit", p.unit}, {"source", p.source}, {"note", p.note}});
+  const Eigen::VectorXd e_gpa = t.truth().ea_scale * m.config().e_pa * 1e-9;
+  return {{"file", t.config().path},
+          {"seed", t.seed()},
+          {"parameters", params},
+          {"as_built_sha256", t.as_built().hash()},
+          {"main_length_error_m", Stats(t.truth().main_length_m)},
+          {"down_length_error_m", Stats(t.truth().down_length_m)},
+          {"actuator_offset_m", Stats(t.truth().actuator_offset_m)},
+          {"cable_modulus_gpa", Stats(e_gpa)},
+          {"reference_offset_m", {t.reference_error().offset_m.x(), t.reference_error().offset_m.y(), t.reference_error().offset_m.z()}},
+          {"reference_rotation_rad",
+           {t.reference_error().rotation_rad.x(), t.reference_error().rotation_rad.y(), t.reference_error().rotation_rad.z()}}};
+}
+
+json RecordJson(const interp::ShapeRecord& r) {
+  return {{"label", r.label}, {"azimuth_deg", r.azimuth_deg}, {"zenith_deg", r.zenith_deg}, {"temperature_c", r.temperature_c},
+          {"measured_rms_m", r.measured_rms_m}, {"true_rms_m", r.true_rms_m}, {"iterations", r.iterations},
+          {"measurements", r.measurements}, {"converged", r.converged}, {"message", r.message},
+          {"scored_nodes", std::count(r.scored.begin(), r.scored.end(), true)}};
+}
+
+int RunTwin(const TwinArgs& a, const std::string& out_dir) {
+  const models::ReflectorModel m = LoadModel(a.model);
+  const calib::TwinConfig c = LoadTwin(a);
+  calib::Twin twin(m, c, a.seed);
+  fs::create_directories(out_dir);
+  const Eigen::VectorXd eff = calib::EffectiveDownLengthTruth(&twin);
+  std::string csv = "id,down_length_error_m,actuator_offset_m,effective_down_length_m,down_ea_scale\n";
+  for (int i = 0; i < m.num_nodes(); ++i)
+    csv += fmt::format("{},{:.9e},{:.9e},{:.9e},{:.9e}\n", m.geometry().ids[i], twin.truth().down_length_m[i],
+                       twin.truth().actuator_offset_m[i], eff[i], twin.truth().ea_scale[m.down_begin() + i]);
+  WriteFileAtomically((fs::path(out_dir) / "twin_truth.csv").string(), csv);
+  const calib::TwinResponse rest = twin.Apply(m.base_strokes(), m.config().reference_temperature_c);
+  const Eigen::VectorXd g = calib::ShapeErrors(m, nullptr, rest.positions_m);
+  json j = TwinJson(twin, m);
+  j["format"] = "fastcal-twin";
+  j["software"] = SoftwareVersion();
+  j["model"] = ModelJson(m);
+  j["rest_state_radial_error_m"] = Stats(g);
+  WriteFileAtomically((fs::path(out_dir) / "twin.json").string(), j.dump(1));
+  spdlog::info("twin seed {}: down-cable errors RMS {:.2f} mm, actuator offsets RMS {:.2f} mm, modulus {:.1f} GPa mean; at the "
+               "nominal S0 the nodes are {:.2f} mm RMS off the sphere (largest {:.1f} mm)",
+               a.seed, std::sqrt(twin.truth().down_length_m.squaredNorm() / m.num_nodes()) * 1e3,
+               std::sqrt(twin.truth().actuator_offset_m.squaredNorm() / m.num_nodes()) * 1e3,
+               twin.truth().ea_scale.mean() * m.config().e_pa * 1e-9, std::sqrt(g.squaredNorm() / g.size()) * 1e3,
+               g.cwiseAbs().maxCoeff() * 1e3);
+  spdlog::info("wrote {}/twin_truth.csv and {}/twin.json", out_dir, out_dir);
+  return 0;
+}
+
+struct SiteArgs {
+  TwinArgs twin;
+  bool base_sphere = false;
+  double azimuth_deg = 0, zenith_deg = 0, temperature_c = 20, epsilon_mm = 3, base_epsilon_mm = 2;
+  int repeats = 1, base_repeats = 3, max_iterations = 12;
+  double gain = 1.0;
+  std::string out = "site_strokes.csv", report = "site_report.json";
+};
+
+int RunSiteCalibrate(const SiteArgs& a) {
+  RequireFinite("--azimuth-deg", a.azimuth_deg);
+  RequireFinite("--zenith-deg", a.zenith_deg);
+  RequireFinite("--temperature-c", a.temperature_c);
+  if (a.zenith_deg < 0 || a.zenith_deg > 40) throw std::runtime_error(fmt::format("--zenith-deg {} is outside [0, 40] deg", a.zenith_deg));
+  const models::ReflectorModel m = LoadModel(a.twin.model);
+  if (a.temperature_c < m.config().min_temperature_c || a.temperature_c > m.config().max_temperature_c)
+    throw std::runtime_error(fmt::format("--temperature-c {} is outside the model's range [{}, {}] degC", a.temperature_c,
+                                         m.config().min_temperature_c, m.config().max_temperature_c));
+  calib::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
+  calib::SiteCalibrationOptions base;
+  base.tolerance_m = a.base_epsilon_mm * 1e-3;
+  base.repeats = a.base_repeats;
+  base.max_iterations = a.max_iterations;
+  base.gain = a.gain;
+  std::string why;
+  if (!base.Check(&why)) throw std::runtime_error("base-sphere options: " + why);
+  const int n = m.num_nodes();
+  const std::vector<bool> all(n, true);
+  // The base sphere first (at T0 when a paraboloid follows): the stroke baseline.
+  const double tb = a.base_sphere ? a.temperature_c : m.config().reference_temperature_c;
+  calib::SiteCalibrationResult r = calib::SiteCalibrate(&twin, nullptr, tb, m.base_strokes(), all, all, base);
+  spdlog::info("base sphere at {} degC: {}", tb, r.BriefReport());
+  json j;
+  j["format"] = "fastcal-site-calibration";
+  j["software"] = SoftwareVersion();
+  j["model"] = ModelJson(m);
+  j["twin"] = TwinJson(twin, m);
+  auto rj = [](const calib::SiteCalibrationResult& s) {
+    return json{{"converged", s.converged}, {"message", s.message}, {"iterations", s.iterations}, {"measurements", s.measurements},
+                {"measured_rms_m", s.measured_rms_m}, {"true_rms_m", s.true_rms_m}, {"min_down_tension_n", s.min_down_tension_n},
+                {"time_s", s.time_s}};
+  };
+  j["base_sphere"] = rj(r);
+  j["base_sphere"]["temperature_c"] = tb;
+  if (!a.base_sphere) {
+    if (!r.converged) {
+      WriteFileAtomically(a.report, j.dump(1));
+      throw std::runtime_error(fmt::format("the base sphere did not reach epsilon ({}); {} says so", r.message, a.report));
+    }
+    const Eigen::VectorXd s0_correction = r.strokes_m - m.base_strokes();
+    calib::VirtualCalibrator cal(m);
+    const calib::Paraboloid para(m.config(), a.azimuth_deg, a.zenith_deg);
+    const calib::CalibrationResult vc = cal.Calibrate(para.axis(), a.temperature_c);
+    if (!vc.report.converged) throw std::runtime_error("the nominal virtual calibration failed: " + vc.report.BriefReport());
+    const calib::TargetSurface target(para, m.geometry().nodes_m);
+    std::vector<bool> adjust(n), scored(n);
+    for (int i = 0; i < n; ++i) {
+      adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
+      scored[i] = adjust[i] && target.in_aperture(i);
+    }
+    calib::SiteCalibrationOptions po = base;
+    po.tolerance_m = a.epsilon_mm * 1e-3;
+    po.repeats = a.repeats;
+    if (!po.Check(&why)) throw std::runtime_error("paraboloid options: " + why);
+    r = calib::SiteCalibrate(&twin, &target, a.temperature_c, vc.strokes_m + s0_correction, adjust, scored, po);
+    spdlog::info("paraboloid ({}, {}) at {} degC: {}", a.azimuth_deg, a.zenith_deg, a.temperature_c, r.BriefReport());
+    j["paraboloid"] = rj(r);
+    j["paraboloid"]["apex"] = {{"azimuth_deg", a.azimuth_deg}, {"zenith_deg", a.zenith_deg}};
+    j["paraboloid"]["temperature_c"] = a.temperature_c;
+    j["paraboloid"]["released_in_virtual_calibration"] = vc.report.released.size();
+  }
+  WriteFileAtomically(a.report, j.dump(1));
+  if (!r.converged)
+    throw std::runtime_error(fmt::format("the site calibration did not reach epsilon ({}); {} says so, no strokes written", r.message, a.report));
+  WriteFileAtomically(a.out, models::StrokesCsv(r.strokes_m, m));
+  spdlog::info("wrote {} and {}", a.out, a.report);
+  return 0;
+}
+
+struct StudyArgs {
+  TwinArgs twin;
+  std::string out_dir = "twin-study";
+  bool skip_update = false, skip_end_to_end = false;
+  int samples = 20, threads = 2, update_iterations = 10;
+  std::uint64_t sample_seed = 1;
+  std::string temperatures = "0,10,20,30";
+};
+
+int RunStudy(const StudyArgs& a) {
+  const models::ReflectorModel m = LoadModel(a.twin.model);
+  calib::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
+  fs::create_directories(a.out_dir);
+  auto out = [&](const std::string& f) { return (fs::path(a.out_dir) / f).string(); };
+  const auto log = [](const std::string& s) { spdlog::info("{}", s); };
+  json j;
+  j["format"] = "fastcal-twin-study";
+  j["software"] = SoftwareVersion();
+  j["model"] = ModelJson(m);
+  j["twin"] = TwinJson(twin, m);
+  // Section 4.
+  interp::Section4Options so;
+  const interp::Section4Result s4 = interp::RunSection4(m, &twin, so, log);
+  j["section4"] = {{"apex", {{"azimuth_deg", so.apex_azimuth_deg}, {"zenith_deg", so.apex_zenith_deg}}},
+                   {"triangle_in_default_layout", s4.triangle},
+                   {"base_sphere", RecordJson(s4.base)},
+                   {"open_loop", RecordJson(s4.open_loop)},
+                   {"open_loop_nominal", RecordJson(s4.open_loop_nominal)},
+                   {"time_s", s4.time_s}};
+  for (const auto& p : s4.paraboloids) j["section4"]["paraboloids"].push_back(RecordJson(p));
+  {
+    std::string csv = "id,x_m,y_m,z_m,base_measured_m,base_true_m,open_loop_measured_m,open_loop_true_m,open_loop_scored,"
+                      "open_loop_nominal_true_m\n";
+    for (int i = 0; i < m.num_nodes(); ++i) {
+      const auto& x = m.geometry().nodes_m[i];
+      csv += fmt::format("{},{:.4f},{:.4f},{:.4f},{:.17g},{:.17g},{:.17g},{:.17g},{},{:.17g}\n", m.geometry().ids[i], x.x(), x.y(), x.z(),
+                         s4.base.measured_error_m[i], s4.base.true_error_m[i], s4.open_loop.measured_error_m[i],
+                         s4.open_loop.true_error_m[i], s4.open_loop.scored[i] ? 1 : 0, s4.open_loop_nominal.true_error_m[i]);
+    }
+    WriteFileAtomically(out("section4_nodes.csv"), csv);
+    std::string pc = "label,azimuth_deg,zenith_deg,temperature_c,measured_rms_m,true_rms_m,iterations,converged\n";
+    for (const auto* r : {&s4.base}) (void)r;
+    for (const auto& p : s4.paraboloids)
+      pc += fmt::format("{},{:.4f},{:.4f},{},{:.17g},{:.17g},{},{}\n", p.label, p.azimuth_deg, p.zenith_deg, p.temperature_c,
+                        p.measured_rms_m, p.true_rms_m, p.iterations, p.converged ? 1 : 0);
+    WriteFileAtomically(out("section4_paraboloids.csv"), pc);
+  }
+  WriteFileAtomically(out("study.json"), j.dump(1));
+  if (a.skip_update) return 0;
+  // Model update.
+  calib::ModelUpdateOptions uo;
+  uo.num_threads = a.threads;
+  uo.max_iterations = a.update_iterations;
+  const std::vector<calib::ObservedState> obs = interp::Section4Observations(s4, twin, so);
+  spdlog::info("model update from {} calibrated states ({} down-cable corrections, modulus, reference offset)", obs.size(), m.num_nodes());
+  const calib::ModelUpdateResult up = calib::UpdateModel(m, obs, uo);
+  spdlog::info("{}", up.summary.BriefReport());
+  const Eigen::VectorXd truth = calib::EffectiveDownLengthTruth(&twin);
+  const Eigen::VectorXd err = up.down_length_m - truth;
+  const double e_twin = twin.truth().ea_scale.mean();
+  spdlog::info("down-cable corrections: truth RMS {:.2f} mm, estimate error RMS {:.3f} mm (largest {:.2f} mm); EA scale {:.4f} "
+               "(twin mean {:.4f}); reference offset ({:.2f}, {:.2f}, {:.2f}) mm (truth ({:.2f}, {:.2f}, {:.2f}) mm)",
+               std::sqrt(truth.squaredNorm() / truth.size()) * 1e3, std::sqrt(err.squaredNorm() / err.size()) * 1e3,
+               err.cwiseAbs().maxCoeff() * 1e3, up.ea_scale, e_twin, up.reference_offset_m.x() * 1e3,
+               up.reference_offset_m.y() * 1e3, up.reference_offset_m.z() * 1e3, twin.reference_error().offset_m.x() * 1e3,
+               twin.reference_error().offset_m.y() * 1e3, twin.reference_error().offset_m.z() * 1e3);
+  {
+    std::string csv = "id,truth_effective_down_length_m,estimated_down_length_m\n";
+    for (int i = 0; i < m.num_nodes(); ++i) csv += fmt::format("{},{:.9e},{:.9e}\n", m.geometry().ids[i], truth[i], up.down_length_m[i]);
+    WriteFileAtomically(out("update_down_cables.csv"), csv);
+  }
+  j["update"] = {{"summary", up.summary.BriefReport()}, {"ceres", up.summary.ceres_report},
+                 {"initial_rms_m", up.summary.initial_rms_m}, {"final_rms_m", up.summary.final_rms_m},
+                 {"down_truth_rms_m", std::sqrt(truth.squaredNorm() / truth.size())},
+                 {"down_error_rms_m", std::sqrt(err.squaredNorm() / err.size())}, {"down_error_max_m", err.cwiseAbs().maxCoeff()},
+                 {"ea_scale", up.ea_scale}, {"ea_scale_twin_mean", e_twin},
+                 {"reference_offset_m", {up.reference_offset_m.x(), up.reference_offset_m.y(), up.reference_offset_m.z()}},
+                 {"time_s", up.summary.time_s}};
+  WriteFileAtomically(out("study.json"), j.dump(1));
+  if (a.skip_end_to_end) return 0;
+  // End to end.
+  const models::ReflectorModel updated = calib::ApplyDeviations(m, up.AsDeviations(m), "model update");
+  interp::EndToEndOptions eo;
+  eo.samples = a.samples;
+  eo.seed = a.sample_seed;
+  eo.threads = a.threads;
+  eo.work_dir = a.out_dir;
+  eo.temperatures_c.clear();
+  for (size_t p = 0, q; p < a.temperatures.size(); p = q + 1) {
+    q = a.temperatures.find(',', p);
+    if (q == std::string::npos) q = a.temperatures.size();
+    const std::string tok = a.temperatures.substr(p, q - p);
+    try {
+      eo.temperatures_c.push_back(std::stod(tok));
+    } catch (const std::exception&) {
+      throw std::runtime_error(fmt::format("--temperatures-c: '{}' is not a number", tok));
+    }
+  }
+  const interp::EndToEndResult e2e = interp::RunEndToEnd(m, updated, &twin, s4.base.strokes_m, eo, log);
+  std::string csv = "azimuth_deg,zenith_deg,temperature_c,rms_nominal_uncorrected_m,rms_nominal_m,rms_updated_m\n";
+  for (const auto& s : e2e.samples)
+    csv += fmt::format("{:.4f},{:.4f},{:.3f},{:.6e},{:.6e},{:.6e}\n", s.azimuth_deg, s.zenith_deg, s.temperature_c,
+                       s.rms_nominal_uncorrected_m, s.rms_nominal_m, s.rms_updated_m);
+  WriteFileAtomically(out("end_to_end.csv"), csv);
+  j["end_to_end"] = {{"samples", e2e.samples.size()}, {"temperatures_c", eo.temperatures_c},
+                     {"mean_rms_nominal_uncorrected_m", e2e.mean_rms_nominal_uncorrected_m},
+                     {"mean_rms_nominal_m", e2e.mean_rms_nominal_m}, {"mean_rms_updated_m", e2e.mean_rms_updated_m},
+                     {"max_rms_nominal_m", e2e.max_rms_nominal_m}, {"max_rms_updated_m", e2e.max_rms_updated_m},
+                     {"build_time_s", e2e.build_time_s}, {"time_s", e2e.time_s}};
+  WriteFileAtomically(out("study.json"), j.dump(1));
+  spdlog::info("end to end over {} samples: true aperture RMS nominal {:.2f} mm mean ({:.2f} max), updated {:.2f} mm mean ({:.2f} max); "
+               "nominal without the base-sphere correction {:.1f} mm", e2e.samples.size(), e2e.mean_rms_nominal_m * 1e3,
+               e2e.max_rms_nominal_m * 1e3, e2e.mean_rms_updated_m * 1e3, e2e.max_rms_updated_m * 1e3,
+               e2e.mean_rms_nominal_uncorrected_m * 1e3);
+  return 0;
+}
+
+}  // namespace
+
+void RegisterTwinCommands(CLI::App* app) {
+  {
+    auto* cmd = app->add_subcommand("twin", "Draw a simulated as-built FAST (seeded deviations) and write its truth");
+    static TwinArgs a;
+    static std::string out_dir = "twin";
+    AddTwinOptions(cmd, &a);
+    cmd->add_option("--out-dir", out_dir, "Output folder: twin_truth.csv, twin.json")->capture_default_str();
+    cmd->callback([&] { RunTwin(a, out_dir); });
+  }
+  {
+    auto* cmd = app->add_subcommand("site-calibrate",
+                                    "Site calibration on the twin (paper 3.5): the base sphere, then (unless --base-sphere) one paraboloid");
+    static SiteArgs a;
+    AddTwinOptions(cmd, &a.twin);
+    cmd->add_flag("--base-sphere", a.base_sphere, "Calibrate only the base sphere (at --temperature-c)");
+    cmd->add_option("--azimuth-deg", a.azimuth_deg, "Paraboloid apex: source azimuth, from +x toward +y [deg]")->capture_default_str();
+    cmd->add_option("--zenith-deg", a.zenith_deg, "Paraboloid apex: zenith angle, 0..40 [deg]")->capture_default_str();
+    cmd->add_option("--temperature-c", a.temperature_c, "Temperature of the paraboloid (or of the base sphere) [degC]")->capture_default_str();
+    cmd->add_option("--epsilon-mm", a.epsilon_mm, "Paraboloid: measured aperture RMS to reach [mm]")->capture_default_str();
+    cmd->add_option("--base-epsilon-mm", a.base_epsilon_mm, "Base sphere: measured RMS to reach [mm]")->capture_default_str();
+    cmd->add_option("--repeats", a.repeats, "Paraboloid: measurements averaged per iteration")->capture_default_str();
+    cmd->add_option("--base-repeats", a.base_repeats, "Base sphere: measurements averaged per iteration")->capture_default_str();
+    cmd->add_option("--max-iterations", a.max_iterations, "Corrections before giving up")->capture_default_str();
+    cmd->add_option("--gain", a.gain, "Fraction of the radial correction applied, (0, 1.5]")->capture_default_str();
+    cmd->add_option("--out", a.out, "Recorded strokes (CSV id,stroke_m [m])")->capture_default_str();
+    cmd->add_option("--report", a.report, "Report (JSON)")->capture_default_str();
+    cmd->callback([&] { RunSiteCalibrate(a); });
+  }
+  {
+    auto* cmd = app->add_subcommand("twin-study",
+                                    "Paper section 4 on the twin, the model update (Ceres) and the open-loop error end to end");
+    static StudyArgs a;
+    AddTwinOptions(cmd, &a.twin);
+    cmd->add_option("--out-dir", a.out_dir, "Output folder (CSV, JSON, the two patch databases)")->capture_default_str();
+    cmd->add_flag("--skip-update", a.skip_update, "Stop after section 4");
+    cmd->add_flag("--skip-end-to-end", a.skip_end_to_end, "Stop after the model update");
+    cmd->add_option("--samples", a.samples, "End to end: random (apex, temperature) samples")->capture_default_str();
+    cmd->add_option("--sample-seed", a.sample_seed, "End to end: seed of the samples")->capture_default_str();
+    cmd->add_option("--temperatures-c", a.temperatures, "End to end: database temperatures, comma list [degC]")->capture_default_str();
+    cmd->add_option("--threads", a.threads, "Threads (database builds, model-update states)")->capture_default_str();
+    cmd->add_option("--update-iterations", a.update_iterations, "Model update: Ceres iterations")->capture_default_str();
+    cmd->callback([&] { RunStudy(a); });
+  }
+}
+
+}  // namespace fastcal::app

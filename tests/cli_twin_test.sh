@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# End-to-end: `fastcal twin`, `fastcal site-calibrate` and `fastcal twin-study
+# --skip-update` on the bundled model; the seeded pipeline is reproducible bit for bit;
+# bad input gives a clear error. Usage: cli_twin_test.sh FASTCAL PYTHON
+set -u
+fastcal=$1 py=$2
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail=0
+check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+export OPENBLAS_NUM_THREADS=1
+
+"$fastcal" -q twin --seed 4 --out-dir "$work/t"
+check "twin exits 0 and writes 2226 truths" "[ $? -eq 0 ] && [ \$(wc -l < '$work/t/twin_truth.csv') -eq 2227 ]"
+check "twin.json has the deviations in range" "'$py' -c \"
+import json,sys; j=json.load(open('$work/t/twin.json'))
+d=j['down_length_error_m']; e=j['cable_modulus_gpa']
+sys.exit(0 if abs(d['min'])<=0.02 and d['max']<=0.02 and d['rms']>0.009 and 180<=e['min'] and e['max']<=200 else 1)\""
+
+"$fastcal" -q site-calibrate --seed 4 --base-sphere --temperature-c 20 --out "$work/b.csv" --report "$work/b.json"
+check "base-sphere site calibration reaches 2 mm" "[ $? -eq 0 ] && '$py' -c \"
+import json,sys; b=json.load(open('$work/b.json'))['base_sphere']
+sys.exit(0 if b['converged'] and b['measured_rms_m'][-1] < 2e-3 and b['measured_rms_m'][0] > 5e-3 else 1)\""
+"$fastcal" -q site-calibrate --seed 4 --base-epsilon-mm 0.1 --max-iterations 2 --base-sphere --out "$work/x.csv" --report "$work/x.json" 2>"$work/err"
+check "an unreachable epsilon fails with a message and no strokes" "[ $? -ne 0 ] && grep -q 'did not reach epsilon' '$work/err' && [ ! -e '$work/x.csv' ]"
+"$fastcal" -q site-calibrate --seed 4 --zenith-deg 41 --out "$work/x.csv" --report "$work/x.json" 2>"$work/err"
+check "zenith above 40 deg is refused" "[ $? -ne 0 ] && grep -q 'zenith-deg 41 is outside' '$work/err'"
+printf '[twin]\nformat_version = 1\n' > "$work/bad.toml"
+"$fastcal" -q twin --twin "$work/bad.toml" --out-dir "$work/bad" 2>"$work/err"
+check "a twin file without its values is refused, naming the key" "[ $? -ne 0 ] && grep -q 'main_cable.length_error_half_width: missing' '$work/err'"
+
+for r in 1 2; do
+  "$fastcal" -q twin-study --seed 4 --skip-update --out-dir "$work/s$r"
+  check "twin-study (section 4) run $r exits 0" "[ $? -eq 0 ]"
+done
+check "the seeded section 4 is reproducible bit for bit" \
+  "cmp -s '$work/s1/section4_nodes.csv' '$work/s2/section4_nodes.csv' && cmp -s '$work/s1/section4_paraboloids.csv' '$work/s2/section4_paraboloids.csv'"
+check "section 4: base < 2 mm, six paraboloids < 3 mm, open loop < 5 mm (measured)" "'$py' -c \"
+import json,sys; s=json.load(open('$work/s1/study.json'))['section4']
+ok = s['base_sphere']['measured_rms_m'] < 2e-3 and len(s['paraboloids']) == 6 and all(p['measured_rms_m'] < 3e-3 for p in s['paraboloids'])
+sys.exit(0 if ok and s['open_loop']['measured_rms_m'] < 5e-3 else 1)\""
+exit $fail
