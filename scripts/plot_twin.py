@@ -61,7 +61,8 @@ def main():
     fig, axs = plt.subplots(1, 2, figsize=(11, 5))
     for ax, key, what in zip(axs, ["base_measured_m", "base_true_m"], ["measured", "true (twin)"]):
         e = n[key] * 1e3
-        sc = node_map(ax, x, y, e, "base sphere, %s radial error: %.2f mm RMS (2226 nodes)" % (what, np.sqrt(np.mean(e ** 2))), 5)
+        sc = node_map(ax, x, y, e, "%s: %.2f mm RMS (2226 nodes)" % (what, np.sqrt(np.mean(e ** 2))), 5)
+    fig.suptitle("base sphere calibrated on the twin at 20 degC: radial shape error (cf. the paper's Fig. 9)")
     fig.colorbar(sc, ax=axs, label="radial shape error [mm] (+ outward)")
     fig.savefig(os.path.join(fig_dir, "twin-fig9.png"), dpi=110)
     plt.close(fig)
@@ -71,8 +72,8 @@ def main():
     for ax, key, what in zip(axs, ["open_loop_measured_m", "open_loop_true_m"], ["measured", "true (twin)"]):
         e = n[key][s] * 1e3
         ax.scatter(x[~s], y[~s], s=2, c="0.85")
-        sc = node_map(ax, x[s], y[s], e, "open loop (269.29, 26.41) at 6 degC, %s: %.2f mm RMS (%d nodes)" %
-                      (what, np.sqrt(np.mean(e ** 2)), s.sum()), 6)
+        sc = node_map(ax, x[s], y[s], e, "%s: %.2f mm RMS (%d aperture nodes)" % (what, np.sqrt(np.mean(e ** 2)), s.sum()), 6)
+    fig.suptitle("paraboloid (269.29, 26.41) interpolated from six site calibrations, open loop at 6 degC (cf. Fig. 11)")
     fig.colorbar(sc, ax=axs, label="shape error along the radius [mm] (+ outward)")
     fig.savefig(os.path.join(fig_dir, "twin-fig11.png"), dpi=110)
     plt.close(fig)

@@ -258,3 +258,33 @@ TEST(CalibModelUpdate, ASmallTwinIsRecoveredWithinItsNoise) {
 
 }  // namespace
 }  // namespace fastcal::calib
+
+namespace fastcal::calib {
+namespace {
+
+TEST(CalibModelUpdate, BadInputsAreClearErrors) {
+  const models::ReflectorModel& m = Model();
+  ModelUpdateOptions o;
+  EXPECT_THROW(UpdateModel(m, {}, o), std::invalid_argument);
+  ObservedState st;
+  st.label = "s";
+  st.strokes_m = m.base_strokes();
+  st.measured_m = m.geometry().nodes_m;
+  o.down_cables = {m.num_nodes()};
+  try {
+    UpdateModel(m, {st}, o);
+    FAIL() << "accepted an actuator index out of range";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("out of range"), std::string::npos) << e.what();
+  }
+  o.down_cables = {0};
+  st.measured_m.pop_back();
+  EXPECT_THROW(UpdateModel(m, {st}, o), std::invalid_argument);
+  o.down_prior_sigma_m = 0;
+  std::string why;
+  EXPECT_FALSE(o.Check(&why));
+  EXPECT_NE(why.find("down_prior_sigma_m"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace fastcal::calib
