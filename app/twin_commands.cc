@@ -180,10 +180,42 @@ struct StudyArgs {
   int samples = 20, threads = 2, update_iterations = 10;
   std::uint64_t sample_seed = 1;
   std::string temperatures = "0,10,20,30";
+  std::vector<std::string> extra_states;  // "azimuth_deg,zenith_deg,temperature_c"
 };
+
+// Splits "a,b,c" into numbers; throws naming the option.
+std::vector<double> Numbers(const std::string& option, const std::string& text) {
+  std::vector<double> v;
+  for (size_t p = 0, q; p <= text.size(); p = q + 1) {
+    q = text.find(',', p);
+    if (q == std::string::npos) q = text.size();
+    const std::string tok = text.substr(p, q - p);
+    size_t used = 0;
+    double x = NAN;
+    try {
+      x = std::stod(tok, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != tok.size() || tok.empty() || !std::isfinite(x))
+      throw std::runtime_error(fmt::format("{}: '{}' is not a finite number (in '{}')", option, tok, text));
+    v.push_back(x);
+  }
+  return v;
+}
 
 int RunStudy(const StudyArgs& a) {
   const models::ReflectorModel m = LoadModel(a.twin.model);
+  // Check the extra states and the temperatures before any work.
+  std::vector<std::vector<double>> extra;
+  for (const std::string& e : a.extra_states) {
+    extra.push_back(Numbers("--extra-state", e));
+    const std::vector<double>& v = extra.back();
+    if (v.size() != 3 || v[1] < 0 || v[1] > 40 || v[2] < m.config().min_temperature_c || v[2] > m.config().max_temperature_c)
+      throw std::runtime_error(fmt::format("--extra-state '{}': need azimuth_deg,zenith_deg,temperature_c with zenith in [0, 40] "
+                                           "deg and the temperature in the model's range", e));
+  }
+  const std::vector<double> e2e_temperatures = Numbers("--temperatures-c", a.temperatures);
   calib::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
   fs::create_directories(a.out_dir);
   auto out = [&](const std::string& f) { return (fs::path(a.out_dir) / f).string(); };
@@ -226,7 +258,35 @@ int RunStudy(const StudyArgs& a) {
   calib::ModelUpdateOptions uo;
   uo.num_threads = a.threads;
   uo.max_iterations = a.update_iterations;
-  const std::vector<calib::ObservedState> obs = interp::Section4Observations(s4, twin, so);
+  std::vector<calib::ObservedState> obs = interp::Section4Observations(s4, twin, so);
+  // Extra site-calibrated paraboloids (other apexes and temperatures) for the update.
+  for (size_t k = 0; k < extra.size(); ++k) {
+    const std::string& e = a.extra_states[k];
+    const std::vector<double>& v = extra[k];
+    calib::VirtualCalibrator cal(m);
+    const calib::Paraboloid para(m.config(), v[0], v[1]);
+    const calib::CalibrationResult vc = cal.Calibrate(para.axis(), v[2]);
+    if (!vc.report.converged) throw std::runtime_error("--extra-state " + e + ": virtual calibration failed: " + vc.report.BriefReport());
+    const calib::TargetSurface target(para, m.geometry().nodes_m);
+    std::vector<bool> adjust(m.num_nodes()), scored(m.num_nodes());
+    for (int i = 0; i < m.num_nodes(); ++i) {
+      adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
+      scored[i] = adjust[i] && target.in_aperture(i);
+    }
+    const calib::SiteCalibrationResult sc = calib::SiteCalibrate(&twin, &target, v[2], vc.strokes_m + (s4.base.strokes_m - m.base_strokes()),
+                                                                 adjust, scored, so.paraboloid);
+    spdlog::info("extra state ({}, {}) at {} degC: {}", v[0], v[1], v[2], sc.BriefReport());
+    j["extra_states"].push_back({{"azimuth_deg", v[0]}, {"zenith_deg", v[1]}, {"temperature_c", v[2]},
+                                 {"measured_rms_m", sc.measured_rms_m.back()}, {"true_rms_m", sc.true_rms_m.back()},
+                                 {"iterations", sc.iterations}, {"converged", sc.converged}});
+    calib::ObservedState st;
+    st.label = "extra " + e;
+    st.strokes_m = sc.strokes_m;
+    st.temperature_c = v[2];
+    st.measured_m = sc.measured_m;
+    st.sigma_m = std::max(twin.config().noise_sigma_m / std::sqrt(static_cast<double>(so.paraboloid.repeats)), 1e-4);
+    obs.push_back(st);
+  }
   spdlog::info("model update from {} calibrated states ({} down-cable corrections, modulus, reference offset)", obs.size(), m.num_nodes());
   const calib::ModelUpdateResult up = calib::UpdateModel(m, obs, uo);
   spdlog::info("{}", up.summary.BriefReport());
@@ -244,7 +304,7 @@ int RunStudy(const StudyArgs& a) {
     for (int i = 0; i < m.num_nodes(); ++i) csv += fmt::format("{},{:.9e},{:.9e}\n", m.geometry().ids[i], truth[i], up.down_length_m[i]);
     WriteFileAtomically(out("update_down_cables.csv"), csv);
   }
-  j["update"] = {{"summary", up.summary.BriefReport()}, {"ceres", up.summary.ceres_report},
+  j["update"] = {{"states", obs.size()}, {"summary", up.summary.BriefReport()}, {"ceres", up.summary.ceres_report},
                  {"initial_rms_m", up.summary.initial_rms_m}, {"final_rms_m", up.summary.final_rms_m},
                  {"down_truth_rms_m", std::sqrt(truth.squaredNorm() / truth.size())},
                  {"down_error_rms_m", std::sqrt(err.squaredNorm() / err.size())}, {"down_error_max_m", err.cwiseAbs().maxCoeff()},
@@ -260,17 +320,7 @@ int RunStudy(const StudyArgs& a) {
   eo.seed = a.sample_seed;
   eo.threads = a.threads;
   eo.work_dir = a.out_dir;
-  eo.temperatures_c.clear();
-  for (size_t p = 0, q; p < a.temperatures.size(); p = q + 1) {
-    q = a.temperatures.find(',', p);
-    if (q == std::string::npos) q = a.temperatures.size();
-    const std::string tok = a.temperatures.substr(p, q - p);
-    try {
-      eo.temperatures_c.push_back(std::stod(tok));
-    } catch (const std::exception&) {
-      throw std::runtime_error(fmt::format("--temperatures-c: '{}' is not a number", tok));
-    }
-  }
+  eo.temperatures_c = e2e_temperatures;
   const interp::EndToEndResult e2e = interp::RunEndToEnd(m, updated, &twin, s4.base.strokes_m, eo, log);
   std::string csv = "azimuth_deg,zenith_deg,temperature_c,rms_nominal_uncorrected_m,rms_nominal_m,rms_updated_m\n";
   for (const auto& s : e2e.samples)
@@ -333,6 +383,8 @@ void RegisterTwinCommands(CLI::App* app) {
     cmd->add_option("--temperatures-c", a.temperatures, "End to end: database temperatures, comma list [degC]")->capture_default_str();
     cmd->add_option("--threads", a.threads, "Threads (database builds, model-update states)")->capture_default_str();
     cmd->add_option("--update-iterations", a.update_iterations, "Model update: Ceres iterations")->capture_default_str();
+    cmd->add_option("--extra-state", a.extra_states,
+                    "Model update: another site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' (repeatable)");
     cmd->callback([&] { RunStudy(a); });
   }
 }

@@ -29,6 +29,11 @@ printf '[twin]\nformat_version = 1\n' > "$work/bad.toml"
 "$fastcal" -q twin --twin "$work/bad.toml" --out-dir "$work/bad" 2>"$work/err"
 check "a twin file without its values is refused, naming the key" "[ $? -ne 0 ] && grep -q 'main_cable.length_error_half_width: missing' '$work/err'"
 
+"$fastcal" -q twin-study --seed 4 --extra-state 10,20 --out-dir "$work/bad" 2>"$work/err"
+check "a malformed --extra-state is refused before any work" "[ $? -ne 0 ] && grep -q \"extra-state '10,20': need azimuth_deg\" '$work/err' && [ ! -e '$work/bad/study.json' ]"
+"$fastcal" -q twin-study --seed 4 --temperatures-c 0,x --out-dir "$work/bad" 2>"$work/err"
+check "a bad temperature list is refused" "[ $? -ne 0 ] && grep -q \"temperatures-c: 'x' is not a finite number\" '$work/err'"
+
 for r in 1 2; do
   "$fastcal" -q twin-study --seed 4 --skip-update --out-dir "$work/s$r"
   check "twin-study (section 4) run $r exits 0" "[ $? -eq 0 ]"
