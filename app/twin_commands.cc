@@ -66,8 +66,8 @@ json RecordJson(const interp::ShapeRecord& r) {
 }
 
 int RunTwin(const TwinArgs& a, const std::string& out_dir) {
+  const calib::TwinConfig c = LoadTwin(a);  // (before the model: a bad file fails at once)
   const models::ReflectorModel m = LoadModel(a.model);
-  const calib::TwinConfig c = LoadTwin(a);
   calib::Twin twin(m, c, a.seed);
   fs::create_directories(out_dir);
   const Eigen::VectorXd eff = calib::EffectiveDownLengthTruth(&twin);
@@ -205,18 +205,21 @@ std::vector<double> Numbers(const std::string& option, const std::string& text) 
 }
 
 int RunStudy(const StudyArgs& a) {
-  const models::ReflectorModel m = LoadModel(a.twin.model);
   // Check the extra states and the temperatures before any work.
   std::vector<std::vector<double>> extra;
+  const std::string need = "need azimuth_deg,zenith_deg,temperature_c with zenith in [0, 40] deg and the temperature in the model's range";
   for (const std::string& e : a.extra_states) {
     extra.push_back(Numbers("--extra-state", e));
     const std::vector<double>& v = extra.back();
-    if (v.size() != 3 || v[1] < 0 || v[1] > 40 || v[2] < m.config().min_temperature_c || v[2] > m.config().max_temperature_c)
-      throw std::runtime_error(fmt::format("--extra-state '{}': need azimuth_deg,zenith_deg,temperature_c with zenith in [0, 40] "
-                                           "deg and the temperature in the model's range", e));
+    if (v.size() != 3 || v[1] < 0 || v[1] > 40) throw std::runtime_error(fmt::format("--extra-state '{}': {}", e, need));
   }
   const std::vector<double> e2e_temperatures = Numbers("--temperatures-c", a.temperatures);
-  calib::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
+  const calib::TwinConfig tc = LoadTwin(a.twin);
+  const models::ReflectorModel m = LoadModel(a.twin.model);
+  for (size_t k = 0; k < extra.size(); ++k)
+    if (extra[k][2] < m.config().min_temperature_c || extra[k][2] > m.config().max_temperature_c)
+      throw std::runtime_error(fmt::format("--extra-state '{}': {}", a.extra_states[k], need));
+  calib::Twin twin(m, tc, a.twin.seed);
   fs::create_directories(a.out_dir);
   auto out = [&](const std::string& f) { return (fs::path(a.out_dir) / f).string(); };
   const auto log = [](const std::string& s) { spdlog::info("{}", s); };

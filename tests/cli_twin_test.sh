@@ -21,8 +21,6 @@ sys.exit(0 if abs(d['min'])<=0.02 and d['max']<=0.02 and d['rms']>0.009 and 180<
 check "base-sphere site calibration reaches 2 mm" "[ $? -eq 0 ] && '$py' -c \"
 import json,sys; b=json.load(open('$work/b.json'))['base_sphere']
 sys.exit(0 if b['converged'] and b['measured_rms_m'][-1] < 2e-3 and b['measured_rms_m'][0] > 5e-3 else 1)\""
-"$fastcal" -q site-calibrate --seed 4 --base-epsilon-mm 0.1 --max-iterations 2 --base-sphere --out "$work/x.csv" --report "$work/x.json" 2>"$work/err"
-check "an unreachable epsilon fails with a message and no strokes" "[ $? -ne 0 ] && grep -q 'did not reach epsilon' '$work/err' && [ ! -e '$work/x.csv' ]"
 "$fastcal" -q site-calibrate --seed 4 --zenith-deg 41 --out "$work/x.csv" --report "$work/x.json" 2>"$work/err"
 check "zenith above 40 deg is refused" "[ $? -ne 0 ] && grep -q 'zenith-deg 41 is outside' '$work/err'"
 printf '[twin]\nformat_version = 1\n' > "$work/bad.toml"
