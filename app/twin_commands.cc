@@ -249,7 +249,6 @@ int RunStudy(const StudyArgs& a) {
     }
     WriteFileAtomically(out("section4_nodes.csv"), csv);
     std::string pc = "label,azimuth_deg,zenith_deg,temperature_c,measured_rms_m,true_rms_m,iterations,converged\n";
-    for (const auto* r : {&s4.base}) (void)r;
     for (const auto& p : s4.paraboloids)
       pc += fmt::format("{},{:.4f},{:.4f},{},{:.17g},{:.17g},{},{}\n", p.label, p.azimuth_deg, p.zenith_deg, p.temperature_c,
                         p.measured_rms_m, p.true_rms_m, p.iterations, p.converged ? 1 : 0);
@@ -293,6 +292,7 @@ int RunStudy(const StudyArgs& a) {
   spdlog::info("model update from {} calibrated states ({} down-cable corrections, modulus, reference offset)", obs.size(), m.num_nodes());
   const calib::ModelUpdateResult up = calib::UpdateModel(m, obs, uo);
   spdlog::info("{}", up.summary.BriefReport());
+  if (!up.summary.usable) throw std::runtime_error("the model update failed: " + up.summary.BriefReport());
   const Eigen::VectorXd truth = calib::EffectiveDownLengthTruth(&twin);
   const Eigen::VectorXd err = up.down_length_m - truth;
   const double e_twin = twin.truth().ea_scale.mean();

@@ -25,7 +25,7 @@ bool ModelUpdateOptions::Check(std::string* why) const {
 
 std::string ModelUpdateSummary::BriefReport() const {
   return fmt::format("model update: {} ({}), {} iterations, {} Jacobians, cost {:.6g} -> {:.6g}, {:.1f} s",
-                     converged ? "converged" : "FAILED", message, iterations, jacobian_evaluations, initial_cost, final_cost, time_s);
+                     converged ? "converged" : usable ? "not converged (estimate usable)" : "FAILED", message, iterations, jacobian_evaluations, initial_cost, final_cost, time_s);
 }
 
 NetDeviations ModelUpdateResult::AsDeviations(const models::ReflectorModel& nominal) const {
@@ -290,9 +290,9 @@ ModelUpdateResult UpdateModel(const models::ReflectorModel& nominal, const std::
   sum.residual_evaluations = cs.num_residual_evaluations;
   sum.initial_cost = cs.initial_cost;
   sum.final_cost = cs.final_cost;
-  sum.converged = cs.termination_type == ceres::CONVERGENCE ||
-                  (cs.termination_type == ceres::NO_CONVERGENCE && cs.IsSolutionUsable());
-  sum.message = cs.termination_type == ceres::NO_CONVERGENCE ? "iteration limit (solution usable)" : cs.message;
+  sum.converged = cs.termination_type == ceres::CONVERGENCE;
+  sum.usable = cs.IsSolutionUsable();
+  sum.message = cs.termination_type == ceres::NO_CONVERGENCE ? "iteration limit reached" : cs.message;
   {
     std::vector<double> r(n);
     std::vector<const double*> pb(blocks.begin(), blocks.end());

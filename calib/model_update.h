@@ -72,7 +72,8 @@ struct ModelUpdateOptions {
 };
 
 struct ModelUpdateSummary {
-  bool converged = false;
+  bool converged = false;                 // Ceres reached a tolerance
+  bool usable = false;                    // the estimate may be used (also at the iteration limit)
   std::string message;
   std::string ceres_report;               // Ceres' BriefReport
   int iterations = 0;
