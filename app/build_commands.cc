@@ -141,6 +141,7 @@ struct BuildArgs {
   int threads = 0;
   bool resume = false, overwrite = false;
   double snapshot_s = 600;
+  int strokes_deflate = 0;
 };
 
 void RunBuildCommand(const BuildArgs& a) {
@@ -150,6 +151,7 @@ void RunBuildCommand(const BuildArgs& a) {
   o.overwrite = a.overwrite;
   o.threads = a.threads;
   o.snapshot_interval_s = a.snapshot_s;
+  o.write.strokes_deflate_level = a.strokes_deflate;
   o.software_version = SoftwareVersion();
   {
     int k = 0, n = 0;
@@ -249,6 +251,10 @@ void RegisterBuildCommands(CLI::App* app) {
     cmd->add_flag("--overwrite", a.overwrite, "Replace an existing database");
     cmd->add_option("--shard", a.shard, "Build shard k of N (k/N), for cluster array jobs; join with fastcal merge")->capture_default_str();
     cmd->add_option("--snapshot-interval-s", a.snapshot_s, "Rewrite the partial database this often [s]")->capture_default_str();
+    cmd->add_option("--strokes-deflate", a.strokes_deflate,
+                    "Stroke table compression: 0 none (fastest open), 1-9 shuffle + deflate at that zlib level (smaller file)")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 9));
     cmd->callback([&] { RunBuildCommand(a); });
   }
   {
@@ -256,11 +262,16 @@ void RegisterBuildCommands(CLI::App* app) {
     static std::vector<std::string> inputs;
     static std::string out;
     static bool overwrite = false;
+    static calib::WriteOptions write;
     cmd->add_option("inputs", inputs, "Shard databases (HDF5)")->required()->check(CLI::ExistingFile);
     cmd->add_option("--out", out, "Merged database (HDF5)")->required();
     cmd->add_flag("--overwrite", overwrite, "Replace an existing output");
+    cmd->add_option("--strokes-deflate", write.strokes_deflate_level,
+                    "Stroke table compression: 0 none (fastest open), 1-9 shuffle + deflate at that zlib level (smaller file)")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 9));
     cmd->callback([&] {
-      calib::MergeDatabases(inputs, out, overwrite);
+      calib::MergeDatabases(inputs, out, overwrite, write);
       spdlog::info("merged {} databases into {}", inputs.size(), out);
     });
   }

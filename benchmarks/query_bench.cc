@@ -4,7 +4,9 @@
 // function + noise; building the real database takes hours) but the file, its size,
 // compression and the code path are the real ones.
 //
-// Usage: query_bench [--db PATH] [--queries N] [--keep]
+// Usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N]
+//   --open-only: measure the open (time, its breakdown, memory) and stop;
+//   --open-threads N: worker threads of the open (default 0: all cores).
 #include "calib/database.h"
 #include "benchmarks/bench_util.h"
 #include "interp/interpolator.h"
@@ -42,13 +44,16 @@ double RssMb() {
 int main(int argc, char** argv) {
   std::string path = (std::filesystem::temp_directory_path() / "fastcal_query_bench.h5").string();
   int queries = 20000;
-  bool keep = false;
+  bool keep = false, open_only = false;
+  int open_threads = 0;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--db") && i + 1 < argc) path = argv[++i];
     else if (!std::strcmp(argv[i], "--queries") && i + 1 < argc) queries = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--keep")) keep = true;
+    else if (!std::strcmp(argv[i], "--open-only")) open_only = true;
+    else if (!std::strcmp(argv[i], "--open-threads") && i + 1 < argc) open_threads = std::atoi(argv[++i]);
     else {
-      std::fprintf(stderr, "usage: query_bench [--db PATH] [--queries N] [--keep]\n");
+      std::fprintf(stderr, "usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N]\n");
       return 2;
     }
   }
@@ -89,8 +94,10 @@ int main(int argc, char** argv) {
                 std::filesystem::file_size(path) / 1048576.0, std::chrono::duration<double>(Clock::now() - t0).count());
     std::fflush(stdout);
     // Open and measure in a fresh process, so that the memory figure is the reader's alone.
-    std::vector<std::string> args = {argv[0], "--db", path, "--queries", std::to_string(queries)};
+    std::vector<std::string> args = {argv[0], "--db", path, "--queries", std::to_string(queries), "--open-threads",
+                                     std::to_string(open_threads)};
     if (keep) args.push_back("--keep");
+    if (open_only) args.push_back("--open-only");
     std::vector<char*> cargs;
     for (auto& a : args) cargs.push_back(a.data());
     cargs.push_back(nullptr);
@@ -100,11 +107,16 @@ int main(int argc, char** argv) {
   }
   const double rss0 = RssMb();
   const auto t_open = Clock::now();
-  const auto ip = interp::Interpolator::Open(path);
+  interp::OpenSummary open_summary;
+  interp::OpenOptions open_options;
+  open_options.threads = open_threads;
+  const auto ip = interp::Interpolator::Open(path, open_options, &open_summary);
   const double open_s = std::chrono::duration<double>(Clock::now() - t_open).count();
   const double rss1 = RssMb();
-  std::printf("open: %.2f s, resident memory %.0f MB (tables %.0f MB; %.0f MB before opening)\n", open_s, rss1,
-              ip->table_bytes() / 1048576.0, rss0);
+  std::printf("open: %.2f s, resident memory %.0f MB (tables %.0f MB; %.0f MB before opening); load average %.2f\n", open_s, rss1,
+              ip->table_bytes() / 1048576.0, rss0, fastcal::bench::LoadAverage());
+  std::printf("  %s\n", open_summary.BriefReport().c_str());
+  if (open_only) return 0;
 
   // Random apexes over the cap and random temperatures inside the range.
   std::mt19937 rng(7);

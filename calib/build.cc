@@ -38,6 +38,7 @@ bool BuildOptions::Check(std::string* why) const {
   if (!(snapshot_interval_s > 0)) return fail("snapshot_interval_s must be > 0");
   std::string w;
   if (!calibration.Check(&w) || !retry.Check(&w)) return fail("calibration options: " + w);
+  if (!write.Check(&w)) return fail(w);
   return true;
 }
 
@@ -410,7 +411,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     std::vector<EntryRecord> list;
     for (size_t k = 0; k < have.size(); ++k)
       if (have[k]) list.push_back(entries[k]);
-    WriteDatabase(o.out_path, h, list);
+    WriteDatabase(o.out_path, h, list, o.write);
   };
   report(true);
   if (o.threads > 0) omp_set_num_threads(o.threads);
@@ -537,7 +538,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   return sum;
 }
 
-void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite) {
+void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite, const WriteOptions& write) {
   if (inputs.empty()) throw std::invalid_argument("merge: no input databases");
   if (fs::exists(out_path) && !overwrite)
     throw std::runtime_error(fmt::format("{}: exists; use --overwrite to replace it", out_path));
@@ -580,7 +581,7 @@ void MergeDatabases(const std::vector<std::string>& inputs, const std::string& o
   h.shard = "1/1";
   h.build_options_json = shard_free(h.build_options_json) + "\"shard\": \"1/1\", \"merged_from\": " + std::to_string(inputs.size()) + "}";
   h.finished_utc.clear();
-  WriteDatabase(out_path, h, list);
+  WriteDatabase(out_path, h, list, write);
 }
 
 }  // namespace fastcal::calib

@@ -4,13 +4,19 @@
 
 #include <hdf5.h>
 #include <unistd.h>
+#include <zlib.h>
 
 #include <cmath>
+#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <functional>
+#include <atomic>
+#include <exception>
 #include <limits>
+#include <mutex>
 #include <stdexcept>
+#include <thread>
 
 #include <fmt/format.h>
 
@@ -68,16 +74,19 @@ void SetIntAttr(const Ctx& c, hid_t obj, const char* name, int value) {
   c.Check(attr.ok() && H5Awrite(attr, H5T_NATIVE_INT, &value) >= 0, fmt::format("attribute {}", name));
 }
 
-// Creates and writes a dataset; `chunk` (optional) enables chunking + shuffle + deflate.
+// Creates and writes a dataset; `chunk` (optional) enables chunking, and
+// deflate_level > 0 shuffle + deflate at that level.
 void WriteDataset(const Ctx& c, hid_t loc, const char* name, hid_t mem_type, hid_t file_type, const std::vector<hsize_t>& dims,
                   const void* data, const char* units, const char* description, const std::vector<hsize_t>& chunk = {},
-                  const void* fill = nullptr) {
+                  const void* fill = nullptr, int deflate_level = 4) {
   H5 space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
   H5 dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
   if (!chunk.empty()) {
     H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data());
-    H5Pset_shuffle(dcpl);
-    H5Pset_deflate(dcpl, 4);
+    if (deflate_level > 0) {
+      H5Pset_shuffle(dcpl);
+      H5Pset_deflate(dcpl, static_cast<unsigned>(deflate_level));
+    }
   }
   if (fill) H5Pset_fill_value(dcpl, mem_type, fill);
   H5 ds(H5Dcreate2(loc, name, file_type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose);
@@ -105,8 +114,17 @@ std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& te
   return models::Sha256Hex(bytes);
 }
 
-void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::vector<EntryRecord>& entries) {
+bool WriteOptions::Check(std::string* why) const {
+  if (strokes_deflate_level < 0 || strokes_deflate_level > 9) {
+    if (why) *why = fmt::format("strokes_deflate_level = {} is not in 0..9 (0: uncompressed, 1..9: zlib level)", strokes_deflate_level);
+    return false;
+  }
+  return true;
+}
+
+void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::vector<EntryRecord>& entries, const WriteOptions& options) {
   namespace fs = std::filesystem;
+  if (std::string why; !options.Check(&why)) throw std::invalid_argument("WriteDatabase: " + why);
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   const int nt = static_cast<int>(h.temperatures_c.size());
   const int np = static_cast<int>(h.layout.points.size());
@@ -190,7 +208,7 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
         const std::vector<hsize_t> chunk3 = {1, hsize_t(std::min(np, 16)), hsize_t(na)};
         WriteDataset(c, file, "strokes_m", H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, dims3, nullptr, "m",
                      "calibrated strokes [temperature][paraboloid][actuator], positive toward the sphere centre; NaN: not done",
-                     chunk3, &nan);
+                     chunk3, &nan, options.strokes_deflate_level);
         H5 dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
         H5Pset_chunk_cache(dapl, 12421, size_t(64) << 20, 1.0);
         H5 ds(H5Dopen2(file, "strokes_m", dapl), H5Dclose);
@@ -444,17 +462,255 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
       for (size_t k = 0; k < st.size(); ++k) db.reports[k].*(f.field) = v[k];
     }
   }
+  if (r.Dims("strokes_m") != std::vector<hsize_t>{nt, np, na}) r.Fail("dataset 'strokes_m' does not have the shape [T][P][A]");
+  if (r.Dims("entries/actuator_status") != std::vector<hsize_t>{nt, np, na})
+    r.Fail("dataset 'entries/actuator_status' does not have the shape [T][P][A]");
   if (load_tables) {
-    db.strokes_m = r.Read<double>("strokes_m", H5T_NATIVE_DOUBLE, {nt, np, na});
-    db.actuator_status = r.Read<std::int8_t>("entries/actuator_status", H5T_NATIVE_INT8, {nt, np, na});
-    for (size_t k = 0; k < db.status.size(); ++k)
-      if (db.status[k] == EntryStatus::kConverged)
-        for (hsize_t a = 0; a < na; ++a)
-          if (!std::isfinite(db.strokes_m[k * na + a])) r.Fail(fmt::format("entry {} is marked converged but holds a non-finite stroke", k));
-  } else {
-    (void)r.Dims("strokes_m");
+    db.strokes_m.resize(static_cast<size_t>(nt) * np * na);
+    db.actuator_status.resize(db.strokes_m.size());
+    ReadTables(path, db, db.strokes_m.data(), db.actuator_status.data(), nullptr);
   }
   return db;
+}
+
+bool TableReadOptions::Check() const { return threads >= 0; }
+
+namespace {
+
+// One of the two [T][P][A] tables, read block by block (a block: points [p0, p1) at
+// every temperature). Fast path: the chunks are [1][c][A] rows, the file type is the
+// native one and the filters are shuffle and/or deflate: the chunk's bytes are read raw
+// (H5Dread_chunk, under the HDF5 lock) and decoded by the calling worker. Otherwise
+// H5Dread of the block's hyperslab (HDF5 decodes, serialised).
+class TableReader {
+ public:
+  TableReader(const std::string& path, hid_t file, const char* name, hid_t native, int nt, int np, int na)
+      : path_(path), name_(name), native_(native), nt_(nt), np_(np), na_(na), ds_(H5Dopen2(file, name, H5P_DEFAULT), H5Dclose) {
+    if (!ds_.ok()) Fail("cannot open the dataset");
+    esize_ = H5Tget_size(native);
+    H5 ftype(H5Dget_type(ds_), H5Tclose);
+    H5 dcpl(H5Dget_create_plist(ds_), H5Pclose);
+    fill_.assign(esize_, 0);
+    H5D_fill_value_t fstat;
+    if (H5Pfill_value_defined(dcpl, &fstat) >= 0 && fstat != H5D_FILL_VALUE_UNDEFINED) H5Pget_fill_value(dcpl, native, fill_.data());
+    bool raw = H5Tequal(ftype, native) > 0 && H5Pget_layout(dcpl) == H5D_CHUNKED;
+    if (raw) {
+      hsize_t cdims[3] = {0, 0, 0};
+      raw = H5Pget_chunk(dcpl, 3, cdims) == 3 && cdims[0] == 1 && cdims[2] == static_cast<hsize_t>(na) && cdims[1] >= 1;
+      chunk_points_ = raw ? static_cast<int>(cdims[1]) : 0;
+    }
+    const int nf = H5Pget_nfilters(dcpl);
+    for (int i = 0; i < nf; ++i) {
+      unsigned flags = 0, cd[8] = {0};
+      size_t ncd = 8;
+      char fname[64] = {0};
+      const H5Z_filter_t id = H5Pget_filter2(dcpl, static_cast<unsigned>(i), &flags, &ncd, cd, sizeof fname, fname, nullptr);
+      filters_.push_back(id);
+      if (!filter_names_.empty()) filter_names_ += "+";
+      if (id == H5Z_FILTER_DEFLATE) filter_names_ += fmt::format("deflate({})", ncd > 0 ? cd[0] : 0);
+      else if (id == H5Z_FILTER_SHUFFLE) filter_names_ += "shuffle";
+      else {
+        filter_names_ += fname[0] ? fname : fmt::format("filter {}", id);
+        raw = false;
+      }
+    }
+    if (filter_names_.empty()) filter_names_ = "none";
+    raw_ = raw;
+  }
+  bool raw() const { return raw_; }
+  int chunk_points() const { return chunk_points_; }
+  const std::string& filters() const { return filter_names_; }
+  // The block's rows for every temperature into dst[t * t_stride + i * A] (i < p1 - p0).
+  // use_raw (only if raw()) needs p0 on a chunk boundary and p1 - p0 <= chunk_points.
+  void ReadBlock(int p0, int p1, void* dst, size_t t_stride, std::mutex& h5_lock, std::vector<unsigned char>* raw_buf,
+                 std::vector<unsigned char>* tmp_buf, bool use_raw) const {
+    char* out = static_cast<char*>(dst);
+    const size_t row_bytes = static_cast<size_t>(p1 - p0) * na_ * esize_;
+    if (!use_raw) {
+      std::lock_guard<std::mutex> lock(h5_lock);
+      const hsize_t mdims[3] = {hsize_t(nt_), t_stride / na_, hsize_t(na_)};
+      const hsize_t mstart[3] = {0, 0, 0}, fstart[3] = {0, hsize_t(p0), 0}, count[3] = {hsize_t(nt_), hsize_t(p1 - p0), hsize_t(na_)};
+      H5 mspace(H5Screate_simple(3, mdims, nullptr), H5Sclose);
+      H5 fspace(H5Dget_space(ds_), H5Sclose);
+      if (H5Sselect_hyperslab(mspace, H5S_SELECT_SET, mstart, nullptr, count, nullptr) < 0 ||
+          H5Sselect_hyperslab(fspace, H5S_SELECT_SET, fstart, nullptr, count, nullptr) < 0 ||
+          H5Dread(ds_, native_, mspace, fspace, H5P_DEFAULT, out) < 0)
+        Fail(fmt::format("points {}..{} unreadable", p0, p1 - 1));
+      return;
+    }
+    const size_t chunk_bytes = static_cast<size_t>(chunk_points_) * na_ * esize_;
+    for (int t = 0; t < nt_; ++t) {
+      char* row = out + t * t_stride * esize_;
+      const hsize_t offset[3] = {hsize_t(t), hsize_t(p0), 0};
+      hsize_t nbytes = 0;
+      uint32_t mask = 0;
+      {
+        std::lock_guard<std::mutex> lock(h5_lock);
+        if (H5Dget_chunk_storage_size(ds_, offset, &nbytes) < 0) nbytes = 0;
+        if (nbytes > 0 && filters_.empty() && nbytes == chunk_bytes && row_bytes == chunk_bytes) {
+          // Unfiltered and whole: straight into the destination.
+          if (H5Dread_chunk(ds_, H5P_DEFAULT, offset, &mask, row) < 0) Fail(ChunkWhat(t, p0, "unreadable (truncated file?)"));
+          continue;
+        }
+        if (nbytes > 0) {
+          raw_buf->resize(nbytes);
+          if (H5Dread_chunk(ds_, H5P_DEFAULT, offset, &mask, raw_buf->data()) < 0) Fail(ChunkWhat(t, p0, "unreadable (truncated file?)"));
+        }
+      }
+      if (nbytes == 0) {  // never written: the fill value
+        for (size_t k = 0; k < row_bytes; k += esize_) std::memcpy(row + k, fill_.data(), esize_);
+        continue;
+      }
+      // Undo the filters in reverse order (a set mask bit: the filter was skipped).
+      const unsigned char* cur = raw_buf->data();
+      size_t cur_size = nbytes;
+      bool in_tmp = false;
+      for (int i = static_cast<int>(filters_.size()) - 1; i >= 0; --i) {
+        if (mask & (1u << i)) continue;
+        if (filters_[i] == H5Z_FILTER_DEFLATE) {
+          std::vector<unsigned char>& dest = in_tmp ? *raw_buf : *tmp_buf;
+          dest.resize(chunk_bytes);
+          uLongf len = chunk_bytes;
+          const int zr = uncompress(dest.data(), &len, cur, cur_size);
+          if (zr != Z_OK || len != chunk_bytes) Fail(ChunkWhat(t, p0, fmt::format("does not inflate ({})", zr == Z_OK ? "wrong size" : zError(zr))));
+          cur = dest.data();
+          cur_size = len;
+          in_tmp = !in_tmp;
+        } else {  // shuffle: byte k of element e at k * n + e
+          if (cur_size != chunk_bytes) Fail(ChunkWhat(t, p0, "has the wrong size"));
+          if (esize_ == 1) continue;
+          const size_t n = chunk_bytes / esize_;
+          if (i == 0) {  // the last step: straight into the destination
+            Unshuffle(cur, n, reinterpret_cast<unsigned char*>(row), row_bytes / esize_);
+            cur = nullptr;
+            break;
+          }
+          std::vector<unsigned char>& dest = in_tmp ? *raw_buf : *tmp_buf;
+          dest.resize(chunk_bytes);
+          Unshuffle(cur, n, dest.data(), n);
+          cur = dest.data();
+          in_tmp = !in_tmp;
+        }
+      }
+      if (cur) {
+        if (cur_size != chunk_bytes) Fail(ChunkWhat(t, p0, "has the wrong size"));
+        std::memcpy(row, cur, row_bytes);
+      }
+    }
+  }
+  [[noreturn]] void Fail(const std::string& what) const {
+    throw std::runtime_error(fmt::format("{}: not a valid fastcal database: dataset '{}' is corrupt: {}", path_, name_, what));
+  }
+
+ private:
+  std::string ChunkWhat(int t, int p0, const std::string& what) const {
+    return fmt::format("the chunk of temperature {}, points {}..{} {}", t, p0, std::min(p0 + chunk_points_, np_) - 1, what);
+  }
+  void Unshuffle(const unsigned char* src, size_t n, unsigned char* dst, size_t n_out) const {
+    const size_t es = esize_;
+    if (es == 8) {
+      const unsigned char* s[8];
+      for (int k = 0; k < 8; ++k) s[k] = src + k * n;
+      for (size_t e = 0; e < n_out; ++e) {
+        unsigned char* d = dst + 8 * e;
+        d[0] = s[0][e], d[1] = s[1][e], d[2] = s[2][e], d[3] = s[3][e], d[4] = s[4][e], d[5] = s[5][e], d[6] = s[6][e], d[7] = s[7][e];
+      }
+      return;
+    }
+    for (size_t e = 0; e < n_out; ++e)
+      for (size_t k = 0; k < es; ++k) dst[es * e + k] = src[k * n + e];
+  }
+  std::string path_, name_;
+  hid_t native_;
+  int nt_, np_, na_;
+  H5 ds_;
+  size_t esize_ = 0;
+  std::vector<char> fill_;
+  bool raw_ = false;
+  int chunk_points_ = 0;
+  std::vector<H5Z_filter_t> filters_;
+  std::string filter_names_;
+};
+
+}  // namespace
+
+TableReadSummary ReadTables(const std::string& path, const Database& db, double* strokes_m, std::int8_t* actuator_status,
+                            const std::function<void(const TableBlock&)>& on_block, const TableReadOptions& options) {
+  if (!options.Check()) throw std::invalid_argument("TableReadOptions: threads must be >= 0");
+  const auto t_start = std::chrono::steady_clock::now();
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  H5 file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  if (!file.ok()) throw std::runtime_error(fmt::format("{}: cannot open the HDF5 file (corrupt?)", path));
+  const int nt = db.num_temperatures, np = db.num_points, na = db.num_actuators;
+  if (db.status.size() != static_cast<size_t>(nt) * np) throw std::runtime_error(fmt::format("{}: ReadTables needs the entry statuses", path));
+  const TableReader strokes(path, file, "strokes_m", H5T_NATIVE_DOUBLE, nt, np, na);
+  const TableReader status(path, file, "entries/actuator_status", H5T_NATIVE_INT8, nt, np, na);
+  TableReadSummary sum;
+  sum.raw_chunks = strokes.raw();
+  sum.filters = strokes.filters();
+  sum.block_points = strokes.raw() ? strokes.chunk_points() : 16;
+  const int bp = sum.block_points;
+  // The status table is read raw only if its chunks line up with the blocks.
+  const bool status_raw = status.raw() && status.chunk_points() == bp;
+  sum.blocks = (np + bp - 1) / bp;
+  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  sum.threads = std::max(1, std::min(options.threads > 0 ? options.threads : hw, sum.blocks));
+  const size_t slab = static_cast<size_t>(np) * na;
+  std::mutex h5_lock;
+  std::atomic<int> next{0};
+  std::atomic<bool> abort{false};
+  std::exception_ptr error;
+  std::mutex error_lock;
+  auto work = [&](int worker) {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // the error stack is per thread
+    std::vector<unsigned char> raw, tmp, raw8, tmp8;
+    std::vector<std::int8_t> own_status;
+    try {
+      for (int b; !abort && (b = next++) < sum.blocks;) {
+        const int p0 = b * bp, p1 = std::min(np, p0 + bp);
+        strokes.ReadBlock(p0, p1, strokes_m + static_cast<size_t>(p0) * na, slab, h5_lock, &raw, &tmp, strokes.raw());
+        TableBlock blk;
+        blk.p_begin = p0;
+        blk.p_end = p1;
+        blk.worker = worker;
+        if (actuator_status) {
+          blk.actuator_status = actuator_status + static_cast<size_t>(p0) * na;
+          blk.status_t_stride = slab;
+        } else {
+          own_status.resize(static_cast<size_t>(nt) * (p1 - p0) * na);
+          blk.actuator_status = own_status.data();
+          blk.status_t_stride = static_cast<size_t>(p1 - p0) * na;
+        }
+        status.ReadBlock(p0, p1, const_cast<std::int8_t*>(blk.actuator_status), blk.status_t_stride, h5_lock, &raw8, &tmp8, status_raw);
+        for (int t = 0; t < nt; ++t)
+          for (int p = p0; p < p1; ++p) {
+            const size_t e = static_cast<size_t>(t) * np + p;
+            if (db.status[e] != EntryStatus::kConverged) continue;
+            const double* s = strokes_m + e * na;
+            bool finite = true;
+            for (int a = 0; a < na; ++a) finite &= std::isfinite(s[a]);
+            if (!finite)
+              throw std::runtime_error(fmt::format("{}: not a valid fastcal database: entry {} (temperature {}, point {}) is marked converged "
+                                                   "but holds a non-finite stroke", path, e, t, p));
+          }
+        if (on_block) on_block(blk);
+      }
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(error_lock);
+      if (!error) error = std::current_exception();
+      abort = true;
+    }
+  };
+  if (sum.threads == 1) {
+    work(0);
+  } else {
+    std::vector<std::thread> pool;
+    for (int w = 0; w < sum.threads; ++w) pool.emplace_back(work, w);
+    for (auto& th : pool) th.join();
+  }
+  if (error) std::rethrow_exception(error);
+  sum.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  return sum;
 }
 
 }  // namespace fastcal::calib

@@ -14,7 +14,8 @@
 //   /layout/azimuth_deg       [P], /layout/zenith_deg [P], /layout/direction [P][3]
 //   /strokes_m                [T][P][A] float64, C order (the paper's (actuator,
 //                             paraboloid, temperature) in MATLAB's column order);
-//                             NaN where an entry is not done; chunk [1][1][A], deflate
+//                             NaN where an entry is not done; chunks [1][16][A],
+//                             uncompressed or shuffle + deflate (WriteOptions)
 //   /entries/status           [T][P] int8: 0 pending, 1 converged, 2 failed
 //   /entries/<report field>   [T][P]: iterations, attempts, released_count (int32);
 //                             shape_rms_m, shape_rms_tracking_m, max_shape_error_m,
@@ -29,6 +30,7 @@
 #include "mesh/layout.h"
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -70,7 +72,18 @@ std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& te
 // rename): on any failure (unwritable path, full disk) the target is untouched and
 // std::runtime_error names the path and the HDF5 operation. `entries` may be any
 // subset of the table (the rest is pending); complete = every entry present.
-void WriteDatabase(const std::string& path, const DatabaseHeader& header, const std::vector<EntryRecord>& entries);
+struct WriteOptions {
+  // The stroke table's filter: 0 (default) none (chunked, uncompressed: the full
+  // default database is ~811 MB and opens ~2x faster, docs/benchmarks.md "Query"),
+  // 1..9 shuffle + deflate at that zlib level (~662 MB at 4; any level reads back the
+  // same, filters are transparent to HDF5 readers). The actuator status is always
+  // shuffled + deflated (it is mostly zeros: 100 MB -> 0.4 MB).
+  int strokes_deflate_level = 0;
+  bool Check(std::string* why) const;
+};
+
+void WriteDatabase(const std::string& path, const DatabaseHeader& header, const std::vector<EntryRecord>& entries,
+                   const WriteOptions& options = {});
 
 struct Database {
   DatabaseHeader header;
@@ -86,9 +99,47 @@ struct Database {
 };
 
 // Reads and checks a database: the format name and version, the shapes of every
-// dataset against each other, the layout tables. Throws std::runtime_error naming the
-// file and what is wrong (not HDF5, another format or version, missing or
-// inconsistent dataset).
+// dataset against each other, the layout tables; with load_tables, the stroke and
+// actuator-status tables too (by ReadTables on all cores). Throws std::runtime_error
+// naming the file and what is wrong (not HDF5, another format or version, missing or
+// inconsistent dataset, corrupt chunk, a converged entry with a non-finite stroke).
 Database ReadDatabase(const std::string& path, bool load_tables = true);
+
+struct TableReadOptions {
+  int threads = 0;  // worker threads (std::thread, all joined before ReadTables returns); 0: all cores
+  bool Check() const;
+};
+
+// One block of points [p_begin, p_end) of the tables, all temperatures: handed to the
+// caller's callback once every row of it is in the destination.
+struct TableBlock {
+  int p_begin = 0, p_end = 0;
+  // Actuator status of (t, p_begin + i, a) at actuator_status[t * status_t_stride + i * A + a];
+  // valid during the callback only (a worker's buffer unless the caller asked for the table).
+  const std::int8_t* actuator_status = nullptr;
+  size_t status_t_stride = 0;
+  int worker = 0;
+};
+
+struct TableReadSummary {
+  bool raw_chunks = false;  // chunks read raw and decoded (inflate, unshuffle) by the workers;
+                            // false: HDF5 reads block by block (another layout or type)
+  std::string filters;      // the stroke table's filter pipeline, e.g. "shuffle+deflate(4)" or "none"
+  int threads = 0, block_points = 0, blocks = 0;
+  double wall_s = 0;
+};
+
+// Reads /strokes_m into strokes_m[T*P*A] (caller-allocated; every element written) and
+// /entries/actuator_status into actuator_status[T*P*A] if non-null, on worker threads,
+// block by block (a block = one chunk row of points, all temperatures; the file's
+// chunks are read raw and decoded in the workers when the layout allows, so inflating
+// runs on all cores). `on_block` (may be empty) runs on the worker that read the block,
+// while the block is hot in cache; blocks are disjoint, so it may write its block's
+// part of shared arrays without locks. `db` is the file's header as read by
+// ReadDatabase(path, false) (dimensions and entry statuses: a converged entry with a
+// non-finite stroke is an error). Throws std::runtime_error naming the file, the
+// dataset and the chunk on corrupt data, or rethrows the first exception of on_block.
+TableReadSummary ReadTables(const std::string& path, const Database& db, double* strokes_m, std::int8_t* actuator_status,
+                            const std::function<void(const TableBlock&)>& on_block, const TableReadOptions& options = {});
 
 }  // namespace fastcal::calib

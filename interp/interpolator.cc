@@ -2,7 +2,11 @@
 
 #include "interp/spatial_weights.h"
 
+#include <algorithm>
+#include <cstdlib>
+#include <chrono>
 #include <cmath>
+#include <thread>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -21,17 +25,85 @@ const char* QueryStatusName(QueryStatus s) {
   return "?";
 }
 
-std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path) {
-  return std::make_unique<Interpolator>(calib::ReadDatabase(path, /*load_tables=*/true));
+namespace {
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+std::string OpenSummary::BriefReport() const {
+  return fmt::format("open {:.2f} s: header {:.2f} s, allocate {:.2f} s, tables {:.2f} s on {} thread{} ({} blocks of {} points, {}, {}; "
+                     "summed over the workers: read+decode {:.2f} s, S_G+S_C+moments {:.2f} s), locator+spline {:.3f} s",
+                     total_s, header_s, allocate_s, tables_s, tables.threads, tables.threads == 1 ? "" : "s", tables.blocks,
+                     tables.block_points, tables.filters, tables.raw_chunks ? "raw chunks decoded in the workers" : "HDF5 reads",
+                     read_s, convert_s, finish_s);
+}
+
+std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const OpenOptions& options, OpenSummary* summary) {
+  if (!options.Check()) throw std::invalid_argument("OpenOptions: threads must be >= 0");
+  using Clock = std::chrono::steady_clock;
+  const auto t_start = Clock::now();
+  OpenSummary sum;
+  std::unique_ptr<Interpolator> ip(new Interpolator());
+  ip->db_ = calib::ReadDatabase(path, /*load_tables=*/false);
+  sum.header_s = SecondsSince(t_start);
+  auto t0 = Clock::now();
+  ip->Init();
+  sum.allocate_s = SecondsSince(t0);
+  t0 = Clock::now();
+  const int max_threads = options.threads > 0 ? options.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  std::vector<double> read_s(max_threads, 0.0), convert_s(max_threads, 0.0);
+  std::vector<Clock::time_point> last(max_threads, t0);
+  calib::TableReadOptions topt;
+  topt.threads = options.threads;
+  // The reader calls back after reading each block; the time since the worker's last
+  // callback ended is its reading time.
+  sum.tables = calib::ReadTables(
+      path, ip->db_, ip->sc_.get(), nullptr,
+      [&](const calib::TableBlock& b) {
+        const auto tc = Clock::now();
+        read_s[b.worker] += std::chrono::duration<double>(tc - last[b.worker]).count();
+        ip->ConvertBlock(b.p_begin, b.p_end, b.actuator_status, b.status_t_stride);
+        last[b.worker] = Clock::now();
+        convert_s[b.worker] += std::chrono::duration<double>(last[b.worker] - tc).count();
+      },
+      topt);
+  sum.tables_s = SecondsSince(t0);
+  for (int w = 0; w < max_threads; ++w) sum.read_s += read_s[w], sum.convert_s += convert_s[w];
+  t0 = Clock::now();
+  ip->locator_ = std::make_unique<TriangleLocator>(ip->db_.header.layout);
+  const auto& tk = ip->db_.header.temperatures_c;
+  ip->spline_ = std::make_unique<NaturalCubicSpline>(tk.size() >= 2 ? tk : std::vector<double>{tk[0], tk[0] + 1});
+  sum.finish_s = SecondsSince(t0);
+  sum.total_s = SecondsSince(t_start);
+  if (summary) *summary = sum;
+  return ip;
 }
 
 Interpolator::Interpolator(calib::Database db) : db_(std::move(db)) {
+  const size_t n = static_cast<size_t>(db_.num_temperatures) * db_.num_points * db_.num_actuators;
+  if (db_.strokes_m.size() != n || db_.actuator_status.size() != n)
+    throw std::runtime_error("interpolator: the database was read without its stroke table");
+  Init();
+  std::copy(db_.strokes_m.begin(), db_.strokes_m.end(), sc_.get());
+  db_.strokes_m = {};
+  const size_t slab = static_cast<size_t>(np_) * na_;
+  for (int p0 = 0; p0 < np_; p0 += 16)
+    ConvertBlock(p0, std::min(np_, p0 + 16), db_.actuator_status.data() + static_cast<size_t>(p0) * na_, slab);
+  db_.actuator_status = {};
+  locator_ = std::make_unique<TriangleLocator>(db_.header.layout);
+  const auto& tk = db_.header.temperatures_c;
+  spline_ = std::make_unique<NaturalCubicSpline>(tk.size() >= 2 ? tk : std::vector<double>{tk[0], tk[0] + 1});
+}
+
+void Interpolator::Init() {
   const calib::DatabaseHeader& h = db_.header;
   nt_ = db_.num_temperatures;
   np_ = db_.num_points;
   na_ = db_.num_actuators;
-  if (db_.strokes_m.size() != static_cast<size_t>(nt_) * np_ * na_)
-    throw std::runtime_error("interpolator: the database was read without its stroke table");
+  if (nt_ < 1 || np_ < 1 || na_ < 1) throw std::runtime_error("interpolator: the database has an empty table");
   if (h.node_positions_m.size() != static_cast<size_t>(3 * na_)) throw std::runtime_error("interpolator: node positions missing");
   para_config_.sphere_radius_m = h.sphere_radius_m;
   para_config_.paraboloid = h.paraboloid_convention == "cumcm" ? models::ParaboloidConvention::kCumcm : models::ParaboloidConvention::kFast;
@@ -43,66 +115,90 @@ Interpolator::Interpolator(calib::Database db) : db_(std::move(db)) {
     const Eigen::Vector3d x(h.node_positions_m[3 * a], h.node_positions_m[3 * a + 1], h.node_positions_m[3 * a + 2]);
     node_dirs_.row(a) = x.normalized().transpose();
   }
-  // S_G of every standard paraboloid, and S_C = S - S0 - S_G in place of S.
-  sg_.resize(static_cast<size_t>(np_) * na_);
-  for (int p = 0; p < np_; ++p) GeometricStrokes(h.layout.points[p].direction, sg_.data() + static_cast<size_t>(p) * na_);
-  sc_ = std::move(db_.strokes_m);
-  db_.strokes_m.clear();
-  entry_released_.assign(static_cast<size_t>(nt_) * np_, 0);
-  for (int t = 0; t < nt_; ++t)
-    for (int p = 0; p < np_; ++p) {
-      const size_t e = static_cast<size_t>(t) * np_ + p;
-      double* s = sc_.data() + e * na_;
-      const double* g = sg_.data() + static_cast<size_t>(p) * na_;
-      for (int a = 0; a < na_; ++a) {
-        s[a] -= h.s0_m[a] + g[a];
-        if (db_.actuator_status[e * na_ + a] != 0) entry_released_[e] = 1;
-      }
-    }
-  db_.actuator_status.clear();
-  db_.actuator_status.shrink_to_fit();
   // Natural-spline moments along T for every (point, actuator), by the Thomas
-  // algorithm on whole [P x A] slabs: for interior knots
+  // algorithm: for interior knots
   //   h_{j-1} M_{j-1} + 2 (h_{j-1} + h_j) M_j + h_j M_{j+1} = 6 (d_j - d_{j-1}),
-  // d_j = (y_{j+1} - y_j) / h_j, and M_0 = M_{N-1} = 0.
-  const size_t slab = static_cast<size_t>(np_) * na_;
-  moments_.assign(static_cast<size_t>(nt_) * slab, 0.0f);
+  // d_j = (y_{j+1} - y_j) / h_j, and M_0 = M_{N-1} = 0. The factors depend on the
+  // temperatures only.
   if (nt_ >= 3) {
     const auto& tk = h.temperatures_c;
     const int n = nt_ - 2;  // unknowns M_1 .. M_{N-2}
-    std::vector<double> cprime(n), m(static_cast<size_t>(n) * slab);
-    std::vector<double> denom(n);
+    thomas_cprime_.assign(n, 0.0);
+    thomas_denom_.assign(n, 0.0);
     for (int k = 0; k < n; ++k) {
       const int j = k + 1;
       const double hl = tk[j] - tk[j - 1], hr = tk[j + 1] - tk[j];
-      const double diag = 2 * (hl + hr), lower = hl, upper = hr;
-      denom[k] = diag - (k > 0 ? lower * cprime[k - 1] : 0.0);
-      cprime[k] = upper / denom[k];
-      double* mk = m.data() + static_cast<size_t>(k) * slab;
-      const double* yl = sc_.data() + static_cast<size_t>(j - 1) * slab;
-      const double* yc = sc_.data() + static_cast<size_t>(j) * slab;
-      const double* yr = sc_.data() + static_cast<size_t>(j + 1) * slab;
-      const double* prev = k > 0 ? m.data() + static_cast<size_t>(k - 1) * slab : nullptr;
-      for (size_t i = 0; i < slab; ++i) {
+      thomas_denom_[k] = 2 * (hl + hr) - (k > 0 ? hl * thomas_cprime_[k - 1] : 0.0);
+      thomas_cprime_[k] = hr / thomas_denom_[k];
+    }
+  }
+  // The tables, uninitialised: every element is written by ConvertBlock (the pages are
+  // first touched by the workers, in parallel).
+  table_size_ = static_cast<size_t>(nt_) * np_ * na_;
+  // (Transparent huge pages were measured slower here: compaction on first touch.)
+  sc_.reset(new double[table_size_]);
+  moments_.reset(new float[table_size_]);
+  sg_.reset(new double[static_cast<size_t>(np_) * na_]);
+  entry_released_.assign(static_cast<size_t>(nt_) * np_, 0);
+}
+
+void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride) {
+  const calib::DatabaseHeader& h = db_.header;
+  const size_t slab = static_cast<size_t>(np_) * na_;
+  // S_G of the block's standard paraboloids, and S_C = S - S0 - S_G in place of S.
+  for (int p = p0; p < p1; ++p) GeometricStrokes(h.layout.points[p].direction, sg_.get() + static_cast<size_t>(p) * na_);
+  for (int t = 0; t < nt_; ++t)
+    for (int p = p0; p < p1; ++p) {
+      const size_t e = static_cast<size_t>(t) * np_ + p;
+      double* s = sc_.get() + e * na_;
+      const double* g = sg_.get() + static_cast<size_t>(p) * na_;
+      const std::int8_t* st = status + t * status_t_stride + static_cast<size_t>(p - p0) * na_;
+      std::int8_t released = 0;
+      for (int a = 0; a < na_; ++a) {
+        s[a] -= h.s0_m[a] + g[a];
+        released |= st[a];
+      }
+      entry_released_[e] = released != 0;
+    }
+  // Spline moments, point by point (its 11 rows of S_C are in cache).
+  const int n = nt_ - 2;
+  thread_local std::vector<double> m;
+  for (int p = p0; p < p1; ++p) {
+    const size_t off = static_cast<size_t>(p) * na_;
+    std::fill_n(moments_.get() + off, na_, 0.0f);
+    std::fill_n(moments_.get() + static_cast<size_t>(nt_ - 1) * slab + off, na_, 0.0f);
+    if (n < 1) continue;
+    const auto& tk = h.temperatures_c;
+    m.resize(static_cast<size_t>(n) * na_);
+    for (int k = 0; k < n; ++k) {
+      const int j = k + 1;
+      const double hl = tk[j] - tk[j - 1], hr = tk[j + 1] - tk[j];
+      const double lower = hl, denom = thomas_denom_[k];
+      double* mk = m.data() + static_cast<size_t>(k) * na_;
+      const double* yl = sc_.get() + static_cast<size_t>(j - 1) * slab + off;
+      const double* yc = sc_.get() + static_cast<size_t>(j) * slab + off;
+      const double* yr = sc_.get() + static_cast<size_t>(j + 1) * slab + off;
+      const double* prev = k > 0 ? m.data() + static_cast<size_t>(k - 1) * na_ : nullptr;
+      for (int i = 0; i < na_; ++i) {
         const double rhs = 6 * ((yr[i] - yc[i]) / hr - (yc[i] - yl[i]) / hl);
-        mk[i] = (rhs - (prev ? lower * prev[i] : 0.0)) / denom[k];
+        mk[i] = (rhs - (prev ? lower * prev[i] : 0.0)) / denom;
       }
     }
     for (int k = n - 2; k >= 0; --k) {
-      double* mk = m.data() + static_cast<size_t>(k) * slab;
-      const double* next = m.data() + static_cast<size_t>(k + 1) * slab;
-      for (size_t i = 0; i < slab; ++i) mk[i] -= cprime[k] * next[i];
+      double* mk = m.data() + static_cast<size_t>(k) * na_;
+      const double* next = m.data() + static_cast<size_t>(k + 1) * na_;
+      for (int i = 0; i < na_; ++i) mk[i] -= thomas_cprime_[k] * next[i];
     }
-    for (int k = 0; k < n; ++k)
-      for (size_t i = 0; i < slab; ++i) moments_[static_cast<size_t>(k + 1) * slab + i] = static_cast<float>(m[static_cast<size_t>(k) * slab + i]);
+    for (int k = 0; k < n; ++k) {
+      float* out = moments_.get() + static_cast<size_t>(k + 1) * slab + off;
+      const double* mk = m.data() + static_cast<size_t>(k) * na_;
+      for (int i = 0; i < na_; ++i) out[i] = static_cast<float>(mk[i]);
+    }
   }
-  locator_ = std::make_unique<TriangleLocator>(h.layout);
-  spline_ = std::make_unique<NaturalCubicSpline>(h.temperatures_c.size() >= 2 ? h.temperatures_c
-                                                                              : std::vector<double>{h.temperatures_c[0], h.temperatures_c[0] + 1});
 }
 
 size_t Interpolator::table_bytes() const {
-  return (sc_.size() + sg_.size()) * sizeof(double) + moments_.size() * sizeof(float) + entry_released_.size();
+  return (table_size_ + static_cast<size_t>(np_) * na_) * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size();
 }
 
 void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out) const {
@@ -189,7 +285,7 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
     for (int a = 0; a < na_; ++a) s[a] = s0[a];
     for (int k = 0; k < 6; ++k) {
       const double w = r->spatial_weights[k];
-      const double* g = sg_.data() + static_cast<size_t>(r->point_ids[k]) * na_;
+      const double* g = sg_.get() + static_cast<size_t>(r->point_ids[k]) * na_;
       for (int a = 0; a < na_; ++a) s[a] += w * g[a];
     }
   }
@@ -206,10 +302,10 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
     const double w = r->spatial_weights[k];
     if (w == 0.0) continue;
     const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
-    const double* y0 = sc_.data() + j * slab + off;
-    const double* y1 = sc_.data() + j1 * slab + off;
-    const float* m0 = moments_.data() + j * slab + off;
-    const float* m1 = moments_.data() + j1 * slab + off;
+    const double* y0 = sc_.get() + j * slab + off;
+    const double* y1 = sc_.get() + j1 * slab + off;
+    const float* m0 = moments_.get() + j * slab + off;
+    const float* m1 = moments_.get() + j1 * slab + off;
     const double wa = w * fa, wb = w * fb, wca = w * ca, wcb = w * cb;
     for (int a = 0; a < na_; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a];
   }

@@ -56,11 +56,33 @@ struct QueryResult {
   bool ok() const { return status == QueryStatus::kOk; }
 };
 
+struct OpenOptions {
+  int threads = 0;  // worker threads of the open (joined before Open returns; none stay behind); 0: all cores
+  bool Check() const { return threads >= 0; }
+};
+
+// What an open did and where its time went.
+struct OpenSummary {
+  calib::TableReadSummary tables;  // how the tables were read (raw chunks or HDF5 reads, filters, threads)
+  double header_s = 0;             // header, layout and entry reports (ReadDatabase without tables)
+  double allocate_s = 0;           // the table allocations (pages are first touched by the workers)
+  double tables_s = 0;             // wall time of the fused pass below, on all workers
+  // Summed over the workers (CPU-side; > tables_s when the workers overlap):
+  double read_s = 0;      // raw chunk reads + inflate + unshuffle (or HDF5 reads)
+  double convert_s = 0;   // S_G of the block's points, S_C = S - S0 - S_G, released flags, spline moments
+  double finish_s = 0;    // locator and spline
+  double total_s = 0;
+  std::string BriefReport() const;
+};
+
 class Interpolator {
  public:
   // Opens a database (reads it whole; the strokes are kept as S_C). Throws
   // std::runtime_error naming the file on a missing, corrupt or incompatible one.
-  static std::unique_ptr<Interpolator> Open(const std::string& path);
+  // One pass over the stroke table, block by block on options.threads workers: each
+  // block (16 points x all temperatures) is read, inflated, checked, converted to S_C
+  // and its spline moments computed while it is in cache.
+  static std::unique_ptr<Interpolator> Open(const std::string& path, const OpenOptions& options = {}, OpenSummary* summary = nullptr);
   // From an already read database (tests, the error study).
   explicit Interpolator(calib::Database db);
 
@@ -79,11 +101,22 @@ class Interpolator {
   size_t table_bytes() const;
 
  private:
+  Interpolator() = default;
+  // Header-derived state (no tables): node directions, locator, spline, Thomas factors;
+  // allocates the tables uninitialised.
+  void Init();
+  // S_G of points [p0, p1), then S_C in place of S, the released flags (from the
+  // actuator status of (t, p0 + i, a) at status[t * status_t_stride + i * A + a]) and
+  // the spline moments of those points. Blocks are independent.
+  void ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride);
+
   calib::Database db_;
   int nt_ = 0, np_ = 0, na_ = 0;
-  std::vector<double> sc_;        // S_C [T][P][A]
-  std::vector<float> moments_;    // natural-spline second derivatives of S_C in T [T][P][A] (1/K^2 * m)
-  std::vector<double> sg_;        // S_G(P_i) [P][A]
+  size_t table_size_ = 0;                 // T * P * A
+  std::unique_ptr<double[]> sc_;          // S_C [T][P][A]
+  std::unique_ptr<float[]> moments_;      // natural-spline second derivatives of S_C in T [T][P][A] (1/K^2 * m)
+  std::unique_ptr<double[]> sg_;          // S_G(P_i) [P][A]
+  std::vector<double> thomas_cprime_, thomas_denom_;  // the spline system's LU factors (interior knots)
   std::vector<std::uint8_t> entry_released_;  // [T][P]
   Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> node_dirs_;  // unit base-node directions
   std::unique_ptr<TriangleLocator> locator_;
