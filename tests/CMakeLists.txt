@@ -26,6 +26,8 @@ add_test(NAME app/cli_build COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_build_test.s
 set_tests_properties(app/cli_build PROPERTIES TIMEOUT 1200)
 fastcal_test(interp_query_test fastcal_interp)
 target_link_libraries(interp_query_test PRIVATE HDF5::HDF5)
+fastcal_test(interp_open_test fastcal_interp)
+target_link_libraries(interp_open_test PRIVATE HDF5::HDF5)
 fastcal_test(interp_fe_truth_test fastcal_interp)
 add_test(NAME app/cli_error_study COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_error_study_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 set_tests_properties(app/cli_error_study PROPERTIES TIMEOUT 900)

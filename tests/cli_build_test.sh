@@ -22,7 +22,8 @@ assert int(f.attrs['format_version']) == 1 and int(f.attrs['complete']) == 1
 s = f['strokes_m']; nt, npnt, na = s.shape
 assert na == 2226 and nt == 2 and npnt == f['layout/azimuth_deg'].shape[0] == f['layout/zenith_deg'].shape[0]
 assert f['layout/topology'].shape[1] == 6 and f['layout/temperatures_c'][:].tolist() == [10.0, 20.0]
-assert s.chunks[0] == 1 and s.chunks[2] == 2226 and s.compression == 'gzip' and s.attrs['units'] in (b'm', 'm')
+assert s.chunks[0] == 1 and s.chunks[2] == 2226 and s.compression is None and s.attrs['units'] in (b'm', 'm')
+assert f['entries/actuator_status'].compression == 'gzip'
 assert (f['entries/status'][:] == 1).all() and np.isfinite(s[:]).all()
 assert f['base/s0_m'].shape == (2226,) and f['base/actuator_ids'][0] in (b'A0', 'A0')
 assert abs(np.abs(s[:] - f['base/s0_m'][:]).max()) < 0.7
@@ -31,6 +32,30 @@ assert len(f['provenance'].attrs['model_text']) > 100
 print('h5py: strokes', s.shape, 'ok')
 PY"
 command -v h5dump >/dev/null && check "h5dump reads the header" "h5dump -H a.h5 | grep -q strokes_m"
+
+# The stroke table's compression: a merge (of one input) rewrites it deflated, h5repack
+# either way; every variant holds the same table and gives the same queries.
+"$fastcal" -q merge a.h5 --out z.h5 --strokes-deflate 4
+check "merge --strokes-deflate 4 writes a deflated table, the same bit for bit" \
+  "'$py' -c \"import h5py,sys; s=h5py.File('z.h5','r')['strokes_m']; sys.exit(not (s.compression == 'gzip' and s.compression_opts == 4 and s.shuffle))\" && '$py' '$src/scripts/compare_databases.py' a.h5 z.h5 >/dev/null"
+"$fastcal" -q merge a.h5 --out bad_level.h5 --strokes-deflate 12 2>err.txt; rc=$?
+check "a deflate level outside 0..9 is refused" "[ $rc -ne 0 ] && [ ! -e bad_level.h5 ]"
+# An apex inside triangle 0 (the mean of its vertices), between the temperatures.
+read az ze < <("$py" -c "
+import h5py, numpy as np
+f = h5py.File('a.h5', 'r'); s = -f['layout/direction'][:][f['layout/topology'][0][:3]].mean(axis=0); s /= np.linalg.norm(s)
+print(np.degrees(np.arctan2(s[1], s[0])) % 360, np.degrees(np.arccos(s[2])))")
+q=(--azimuth-deg "$az" --zenith-deg "$ze" --temperature-c 13.3)
+"$fastcal" -q query --db a.h5 "${q[@]}" > qa.csv
+"$fastcal" -q query --db z.h5 "${q[@]}" > qz.csv
+check "the deflated database gives the same query" "[ -s qa.csv ] && cmp -s qa.csv qz.csv"
+if command -v h5repack >/dev/null; then
+  h5repack -f /strokes_m:SHUF -f /strokes_m:GZIP=4 a.h5 r4.h5 && h5repack -f /strokes_m:NONE r4.h5 r0.h5
+  "$fastcal" -q query --db r4.h5 "${q[@]}" > q4.csv
+  "$fastcal" -q query --db r0.h5 "${q[@]}" > q0.csv
+  check "h5repack to deflate and back: the same table and the same query" \
+    "'$py' '$src/scripts/compare_databases.py' a.h5 r4.h5 >/dev/null && '$py' '$src/scripts/compare_databases.py' a.h5 r0.h5 >/dev/null && [ -s q4.csv ] && cmp -s qa.csv q4.csv && cmp -s qa.csv q0.csv"
+fi
 
 "$fastcal" -q build "${small[@]}" --threads 1 --out b.h5
 check "1 thread gives the same table bit for bit" "'$py' '$src/scripts/compare_databases.py' a.h5 b.h5"

@@ -1,0 +1,188 @@
+// Opening a database: the one-pass parallel reader gives the same interpolator for
+// every stroke-table layout (uncompressed, shuffle + deflate, other chunk shapes,
+// contiguous) and thread count; corrupt chunks, non-finite converged strokes and
+// partial files are handled as documented.
+#include "interp/interpolator.h"
+
+#include "calib/database.h"
+#include "tests/synthetic_database.h"
+
+#include <gtest/gtest.h>
+#include <hdf5.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+namespace fastcal::interp {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Rewrites /strokes_m with another storage layout (chunk {1, chunk_points, A} or
+// contiguous if chunk_points == 0; deflate_level > 0: shuffle + deflate).
+void RewriteStrokes(const std::string& path, int chunk_points, int deflate_level) {
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  hid_t ds = H5Dopen2(f, "strokes_m", H5P_DEFAULT);
+  const hid_t space = H5Dget_space(ds);
+  hsize_t dims[3];
+  H5Sget_simple_extent_dims(space, dims, nullptr);
+  std::vector<double> v(dims[0] * dims[1] * dims[2]);
+  ASSERT_GE(H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+  H5Dclose(ds);
+  H5Ldelete(f, "strokes_m", H5P_DEFAULT);
+  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
+  if (chunk_points > 0) {
+    const hsize_t chunk[3] = {1, hsize_t(chunk_points), dims[2]};
+    H5Pset_chunk(dcpl, 3, chunk);
+    if (deflate_level > 0) {
+      H5Pset_shuffle(dcpl);
+      H5Pset_deflate(dcpl, deflate_level);
+    }
+  }
+  ds = H5Dcreate2(f, "strokes_m", H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  ASSERT_GE(H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+  H5Dclose(ds);
+  H5Pclose(dcpl);
+  H5Sclose(space);
+  H5Fclose(f);
+}
+
+// File offset and size of the k-th stored chunk of a dataset.
+std::pair<haddr_t, hsize_t> ChunkLocation(const std::string& path, const char* name, hsize_t k) {
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  const hid_t ds = H5Dopen2(f, name, H5P_DEFAULT);
+  hsize_t offset[3];
+  unsigned mask = 0;
+  haddr_t addr = 0;
+  hsize_t size = 0;
+  const hid_t space = H5Dget_space(ds);
+  EXPECT_GE(H5Dget_chunk_info(ds, space, k, offset, &mask, &addr, &size), 0);
+  EXPECT_GT(addr, 0u);
+  H5Sclose(space);
+  H5Dclose(ds);
+  H5Fclose(f);
+  return {addr, size};
+}
+
+void Overwrite(const std::string& path, haddr_t at, const std::string& bytes) {
+  std::fstream io(path, std::ios::in | std::ios::out | std::ios::binary);
+  io.seekp(static_cast<std::streamoff>(at));
+  io.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+// Queries over the patch (between the knots and at them, both methods).
+std::vector<Eigen::VectorXd> Probe(const Interpolator& ip, const SyntheticDb& s) {
+  std::vector<Eigen::VectorXd> out;
+  const auto& pts = s.header.layout.points;
+  for (size_t p = 0; p + 1 < pts.size(); p += 3)
+    for (const double t : {0.0, 7.3, 20.0, 29.5})
+      for (const Method m : {Method::kImproved, Method::kInitial}) {
+        const QueryResult r = ip.QueryAxis((pts[p].direction + 0.3 * pts[p + 1].direction).normalized(), t, m);
+        EXPECT_TRUE(r.ok()) << r.message;
+        out.push_back(r.strokes_m);
+      }
+  return out;
+}
+
+std::string ErrorOf(const std::string& path) {
+  try {
+    Interpolator::Open(path);
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(InterpOpen, EveryLayoutAndThreadCountGivesTheSameInterpolator) {
+  const SyntheticDb plain = MakeSynthetic("o_plain");
+  calib::WriteOptions w4;
+  w4.strokes_deflate_level = 4;
+  const SyntheticDb packed = MakeSynthetic("o_packed", -1, -1, w4);
+  EXPECT_LT(fs::file_size(packed.path), fs::file_size(plain.path));
+  const Interpolator reference(calib::ReadDatabase(plain.path, /*load_tables=*/true));
+  const auto want = Probe(reference, plain);
+  ASSERT_FALSE(want.empty());
+  auto same = [&](const std::string& path, int threads, const char* filters, bool raw) {
+    OpenOptions o;
+    o.threads = threads;
+    OpenSummary sum;
+    const auto ip = Interpolator::Open(path, o, &sum);
+    EXPECT_EQ(sum.tables.filters, filters) << path;
+    EXPECT_EQ(sum.tables.raw_chunks, raw) << path;
+    EXPECT_EQ(sum.tables.threads, threads) << path;
+    const auto got = Probe(*ip, plain);
+    ASSERT_EQ(got.size(), want.size());
+    for (size_t k = 0; k < got.size(); ++k) ASSERT_EQ(got[k], want[k]) << path << " with " << threads << " threads, probe " << k;
+  };
+  for (const int threads : {1, 2, 3}) {
+    same(plain.path, threads, "none", true);
+    same(packed.path, threads, "shuffle+deflate(4)", true);
+  }
+  // Chunks of 5 points (the status table's 16-point chunks then go through H5Dread),
+  // unfiltered 7-point chunks, and a contiguous table (H5Dread block by block).
+  RewriteStrokes(packed.path, 5, 1);
+  same(packed.path, 2, "shuffle+deflate(1)", true);
+  RewriteStrokes(packed.path, 7, 0);
+  same(packed.path, 2, "none", true);
+  RewriteStrokes(packed.path, 0, 0);
+  same(packed.path, 2, "none", false);
+  fs::remove(plain.path);
+  fs::remove(packed.path);
+}
+
+TEST(InterpOpen, CorruptChunksAndNonFiniteConvergedStrokesAreClearErrors) {
+  calib::WriteOptions w4;
+  w4.strokes_deflate_level = 4;
+  const SyntheticDb packed = MakeSynthetic("o_corrupt", -1, -1, w4);
+  const auto [addr, size] = ChunkLocation(packed.path, "strokes_m", 1);
+  Overwrite(packed.path, addr + size / 2, std::string(64, '\x5a'));
+  const std::string e1 = ErrorOf(packed.path);
+  EXPECT_NE(e1.find("dataset 'strokes_m' is corrupt"), std::string::npos) << e1;
+  EXPECT_NE(e1.find("does not inflate"), std::string::npos) << e1;
+  fs::resize_file(packed.path, addr + size / 2);  // truncated inside the table
+  EXPECT_FALSE(ErrorOf(packed.path).empty());
+  fs::remove(packed.path);
+  // Uncompressed chunks carry no checksum, but a NaN in a converged entry is caught.
+  const SyntheticDb plain = MakeSynthetic("o_nan");
+  const double nan = std::nan("");
+  Overwrite(plain.path, ChunkLocation(plain.path, "strokes_m", 0).first + 5 * sizeof(double), std::string(reinterpret_cast<const char*>(&nan), 8));
+  const std::string e2 = ErrorOf(plain.path);
+  EXPECT_NE(e2.find("marked converged but holds a non-finite stroke"), std::string::npos) << e2;
+  fs::remove(plain.path);
+}
+
+TEST(InterpOpen, APartialFileReadsPendingEntriesAsNaNAndRefusesQueries) {
+  const SyntheticDb s = MakeSynthetic("o_full");
+  const std::string partial = s.path + ".partial.h5";
+  std::vector<calib::EntryRecord> first;  // temperatures 0..2 only: the chunks of 30 degC are never written
+  for (const auto& e : s.entries)
+    if (e.t_index < 3) first.push_back(e);
+  calib::WriteDatabase(partial, s.header, first);
+  const calib::Database db = calib::ReadDatabase(partial, /*load_tables=*/true);
+  EXPECT_FALSE(db.complete);
+  const int np = db.num_points, na = db.num_actuators;
+  for (const auto& e : s.entries) {
+    const size_t k = static_cast<size_t>(e.t_index) * np + e.p_index;
+    const double* row = db.strokes_m.data() + k * na;
+    if (e.t_index < 3) {
+      ASSERT_EQ(db.status[k], calib::EntryStatus::kConverged);
+      ASSERT_EQ(std::vector<double>(row, row + na), e.strokes_m);
+      ASSERT_EQ(db.actuator_status[k * na + 7], e.actuator_status[7]);
+    } else {
+      ASSERT_EQ(db.status[k], calib::EntryStatus::kPending);
+      for (int a = 0; a < na; ++a) ASSERT_TRUE(std::isnan(row[a]));
+    }
+  }
+  const auto ip = Interpolator::Open(partial);
+  const QueryResult r = ip->QueryAxis(s.header.layout.points[2].direction, 12.0);
+  EXPECT_EQ(r.status, QueryStatus::kFailedEntries);
+  fs::remove(partial);
+  fs::remove(s.path);
+}
+
+}  // namespace
+}  // namespace fastcal::interp
