@@ -662,7 +662,10 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
   std::exception_ptr error;
   std::mutex error_lock;
   auto work = [&](int worker) {
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // the error stack is per thread
+    {
+      std::lock_guard<std::mutex> lock(h5_lock);  // every HDF5 call of the workers under the lock
+      H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // the error stack is per thread
+    }
     std::vector<unsigned char> raw, tmp, raw8, tmp8;
     std::vector<std::int8_t> own_status;
     try {
