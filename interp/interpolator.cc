@@ -173,15 +173,18 @@ void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_
     for (int k = 0; k < n; ++k) {
       const int j = k + 1;
       const double hl = tk[j] - tk[j - 1], hr = tk[j + 1] - tk[j];
-      const double lower = hl, denom = thomas_denom_[k];
+      // Reciprocals instead of divisions in the inner loop (a few ulp of difference;
+      // the moments are stored in single precision).
+      const double lower = hl, inv_denom = 1.0 / thomas_denom_[k], six_hr = 6.0 / hr, six_hl = 6.0 / hl;
       double* mk = m.data() + static_cast<size_t>(k) * na_;
       const double* yl = sc_.get() + static_cast<size_t>(j - 1) * slab + off;
       const double* yc = sc_.get() + static_cast<size_t>(j) * slab + off;
       const double* yr = sc_.get() + static_cast<size_t>(j + 1) * slab + off;
-      const double* prev = k > 0 ? m.data() + static_cast<size_t>(k - 1) * na_ : nullptr;
-      for (int i = 0; i < na_; ++i) {
-        const double rhs = 6 * ((yr[i] - yc[i]) / hr - (yc[i] - yl[i]) / hl);
-        mk[i] = (rhs - (prev ? lower * prev[i] : 0.0)) / denom;
+      if (k == 0) {
+        for (int i = 0; i < na_; ++i) mk[i] = ((yr[i] - yc[i]) * six_hr - (yc[i] - yl[i]) * six_hl) * inv_denom;
+      } else {
+        const double* prev = m.data() + static_cast<size_t>(k - 1) * na_;
+        for (int i = 0; i < na_; ++i) mk[i] = ((yr[i] - yc[i]) * six_hr - (yc[i] - yl[i]) * six_hl - lower * prev[i]) * inv_denom;
       }
     }
     for (int k = n - 2; k >= 0; --k) {
