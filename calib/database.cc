@@ -3,6 +3,7 @@
 #include "models/reflector_model.h"
 
 #include <hdf5.h>
+#include <sys/mman.h>
 #include <unistd.h>
 #include <zlib.h>
 
@@ -475,6 +476,16 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
 
 bool TableReadOptions::Check() const { return threads >= 0; }
 
+void PrefaultForWrite(void* p, size_t bytes) {
+#ifdef MADV_POPULATE_WRITE
+  const uintptr_t page = 4096, a = reinterpret_cast<uintptr_t>(p) & ~(page - 1);
+  const uintptr_t b = (reinterpret_cast<uintptr_t>(p) + bytes + page - 1) & ~(page - 1);
+  ::madvise(reinterpret_cast<void*>(a), b - a, MADV_POPULATE_WRITE);
+#else
+  (void)p, (void)bytes;
+#endif
+}
+
 namespace {
 
 // One of the two [T][P][A] tables, read block by block (a block: points [p0, p1) at
@@ -541,6 +552,7 @@ class TableReader {
     const size_t chunk_bytes = static_cast<size_t>(chunk_points_) * na_ * esize_;
     for (int t = 0; t < nt_; ++t) {
       char* row = out + t * t_stride * esize_;
+      PrefaultForWrite(row, row_bytes);
       const hsize_t offset[3] = {hsize_t(t), hsize_t(p0), 0};
       hsize_t nbytes = 0;
       uint32_t mask = 0;

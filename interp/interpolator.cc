@@ -145,6 +145,10 @@ void Interpolator::Init() {
 void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride) {
   const calib::DatabaseHeader& h = db_.header;
   const size_t slab = static_cast<size_t>(np_) * na_;
+  // The block's rows of the moment and S_G tables are first written here.
+  calib::PrefaultForWrite(sg_.get() + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(double));
+  for (int t = 0; t < nt_; ++t)
+    calib::PrefaultForWrite(moments_.get() + t * slab + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(float));
   // S_G of the block's standard paraboloids, and S_C = S - S0 - S_G in place of S.
   for (int p = p0; p < p1; ++p) GeometricStrokes(h.layout.points[p].direction, sg_.get() + static_cast<size_t>(p) * na_);
   for (int t = 0; t < nt_; ++t)
