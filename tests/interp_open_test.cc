@@ -11,6 +11,7 @@
 #include <hdf5.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -130,6 +131,11 @@ TEST(InterpOpen, EveryLayoutAndThreadCountGivesTheSameInterpolator) {
   same(packed.path, 2, "none", true);
   RewriteStrokes(packed.path, 0, 0);
   same(packed.path, 2, "none", false);
+  // ReadDatabase (the whole tables, for info and merge) through the same reader.
+  const calib::Database a = calib::ReadDatabase(plain.path), b = calib::ReadDatabase(packed.path);
+  EXPECT_EQ(a.strokes_m, b.strokes_m);
+  EXPECT_EQ(a.actuator_status, b.actuator_status);
+  EXPECT_EQ(b.actuator_status[(static_cast<size_t>(2) * b.num_points + 1) * b.num_actuators + 7], 1);
   fs::remove(plain.path);
   fs::remove(packed.path);
 }
@@ -143,6 +149,7 @@ TEST(InterpOpen, CorruptChunksAndNonFiniteConvergedStrokesAreClearErrors) {
   const std::string e1 = ErrorOf(packed.path);
   EXPECT_NE(e1.find("dataset 'strokes_m' is corrupt"), std::string::npos) << e1;
   EXPECT_NE(e1.find("does not inflate"), std::string::npos) << e1;
+  std::printf("corrupt chunk: %s\n", e1.c_str());
   fs::resize_file(packed.path, addr + size / 2);  // truncated inside the table
   EXPECT_FALSE(ErrorOf(packed.path).empty());
   fs::remove(packed.path);
@@ -152,6 +159,7 @@ TEST(InterpOpen, CorruptChunksAndNonFiniteConvergedStrokesAreClearErrors) {
   Overwrite(plain.path, ChunkLocation(plain.path, "strokes_m", 0).first + 5 * sizeof(double), std::string(reinterpret_cast<const char*>(&nan), 8));
   const std::string e2 = ErrorOf(plain.path);
   EXPECT_NE(e2.find("marked converged but holds a non-finite stroke"), std::string::npos) << e2;
+  std::printf("NaN in a converged entry: %s\n", e2.c_str());
   fs::remove(plain.path);
 }
 
