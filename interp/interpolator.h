@@ -65,7 +65,7 @@ struct OpenOptions {
 struct OpenSummary {
   calib::TableReadSummary tables;  // how the tables were read (raw chunks or HDF5 reads, filters, threads)
   double header_s = 0;             // header, layout and entry reports (ReadDatabase without tables)
-  double allocate_s = 0;           // the table allocations (pages are first touched by the workers)
+  double allocate_s = 0;           // Init: node directions, spline factors, table allocations (pages first touched by the workers)
   double tables_s = 0;             // wall time of the fused pass below, on all workers
   // Summed over the workers (CPU-side; > tables_s when the workers overlap):
   double read_s = 0;      // raw chunk reads + inflate + unshuffle (or HDF5 reads)
@@ -102,8 +102,8 @@ class Interpolator {
 
  private:
   Interpolator() = default;
-  // Header-derived state (no tables): node directions, locator, spline, Thomas factors;
-  // allocates the tables uninitialised.
+  // Header-derived state: node directions, paraboloid convention, the spline's Thomas
+  // factors; allocates the tables uninitialised (the locator and spline come after).
   void Init();
   // S_G of points [p0, p1), then S_C in place of S, the released flags (from the
   // actuator status of (t, p0 + i, a) at status[t * status_t_stride + i * A + a]) and
