@@ -558,7 +558,12 @@ class TableReader {
       uint32_t mask = 0;
       {
         std::lock_guard<std::mutex> lock(h5_lock);
-        if (H5Dget_chunk_storage_size(ds_, offset, &nbytes) < 0) nbytes = 0;
+        // Success with an undefined address: a chunk never written (a partial file).
+        unsigned info_mask = 0;
+        haddr_t addr = HADDR_UNDEF;
+        if (H5Dget_chunk_info_by_coord(ds_, offset, &info_mask, &addr, &nbytes) < 0)
+          Fail(ChunkWhat(t, p0, "has an unreadable index entry (truncated file?)"));
+        if (addr == HADDR_UNDEF) nbytes = 0;
         if (nbytes > 0 && filters_.empty() && nbytes == chunk_bytes && row_bytes == chunk_bytes) {
           // Unfiltered and whole: straight into the destination.
           if (H5Dread_chunk(ds_, H5P_DEFAULT, offset, &mask, row) < 0) Fail(ChunkWhat(t, p0, "unreadable (truncated file?)"));

@@ -151,7 +151,9 @@ TEST(InterpOpen, CorruptChunksAndNonFiniteConvergedStrokesAreClearErrors) {
   EXPECT_NE(e1.find("does not inflate"), std::string::npos) << e1;
   std::printf("corrupt chunk: %s\n", e1.c_str());
   fs::resize_file(packed.path, addr + size / 2);  // truncated inside the table
-  EXPECT_FALSE(ErrorOf(packed.path).empty());
+  const std::string e3 = ErrorOf(packed.path);
+  EXPECT_FALSE(e3.empty());
+  std::printf("truncated: %s\n", e3.c_str());
   fs::remove(packed.path);
   // Uncompressed chunks carry no checksum, but a NaN in a converged entry is caught.
   const SyntheticDb plain = MakeSynthetic("o_nan");
