@@ -38,6 +38,15 @@ double RssMb() {
   return -1;
 }
 
+// Threads of this process (/proc/self/status), to show the open leaves none behind.
+int ThreadCount() {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("Threads:", 0) == 0) return std::stoi(line.substr(8));
+  return -1;
+}
+
 
 }  // namespace
 
@@ -106,6 +115,7 @@ int main(int argc, char** argv) {
     return 1;
   }
   const double rss0 = RssMb();
+  const int threads_before = ThreadCount();
   const auto t_open = Clock::now();
   interp::OpenSummary open_summary;
   interp::OpenOptions open_options;
@@ -116,6 +126,7 @@ int main(int argc, char** argv) {
   std::printf("open: %.2f s, resident memory %.0f MB (tables %.0f MB; %.0f MB before opening); load average %.2f\n", open_s, rss1,
               ip->table_bytes() / 1048576.0, rss0, fastcal::bench::LoadAverage());
   std::printf("  %s\n", open_summary.BriefReport().c_str());
+  std::printf("  threads of the process: %d before the open, %d after\n", threads_before, ThreadCount());
   if (open_only) return 0;
 
   // Random apexes over the cap and random temperatures inside the range.
