@@ -7,13 +7,13 @@
 #include <unistd.h>
 #include <zlib.h>
 
-#include <cmath>
+#include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstring>
+#include <exception>
 #include <filesystem>
 #include <functional>
-#include <atomic>
-#include <exception>
 #include <limits>
 #include <mutex>
 #include <stdexcept>
