@@ -1,11 +1,19 @@
 #include "interp/error_study.h"
 
 #include "calib/paraboloid.h"
+#include "mesh/spherical_geometry.h"
 
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <exception>
+#include <mutex>
+#include <numeric>
+#include <random>
 #include <stdexcept>
+#include <thread>
 
 namespace fastcal::interp {
 
@@ -146,6 +154,390 @@ ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interp
     }
   }
   return res;
+}
+
+// ---------------------------------------------------------------------------------
+
+const char* ActuatorClassName(ActuatorClass c) {
+  switch (c) {
+    case ActuatorClass::kInsideFar: return "inside_far";
+    case ActuatorClass::kInsideNear: return "inside_near";
+    case ActuatorClass::kCrossing: return "crossing";
+    case ActuatorClass::kOutsideNear: return "outside_near";
+    case ActuatorClass::kOutsideFar: return "outside_far";
+    case ActuatorClass::kReleased: return "released";
+  }
+  return "?";
+}
+
+void ClassErrors::Add(double d_initial_m, double d_improved_m) {
+  ++count;
+  sumsq_initial_m2 += d_initial_m * d_initial_m;
+  sumsq_improved_m2 += d_improved_m * d_improved_m;
+  max_initial_m = std::max(max_initial_m, std::abs(d_initial_m));
+  max_improved_m = std::max(max_improved_m, std::abs(d_improved_m));
+}
+
+void ClassErrors::Merge(const ClassErrors& o) {
+  count += o.count;
+  sumsq_initial_m2 += o.sumsq_initial_m2;
+  sumsq_improved_m2 += o.sumsq_improved_m2;
+  max_initial_m = std::max(max_initial_m, o.max_initial_m);
+  max_improved_m = std::max(max_improved_m, o.max_improved_m);
+}
+
+double ClassErrors::rms_initial_m() const { return count > 0 ? std::sqrt(sumsq_initial_m2 / count) : 0.0; }
+double ClassErrors::rms_improved_m() const { return count > 0 ? std::sqrt(sumsq_improved_m2 / count) : 0.0; }
+
+EdgeProfile::EdgeProfile() : bins(static_cast<size_t>(std::lround((max_deg - min_deg) / bin_deg))) {}
+
+void EdgeProfile::Add(double offset_deg, double d_initial_m, double d_improved_m) {
+  // Clamp before the cast (a huge offset must not overflow int).
+  const double x = std::clamp(std::floor((offset_deg - min_deg) / bin_deg), 0.0, static_cast<double>(num_bins() - 1));
+  const int k = std::isfinite(x) ? static_cast<int>(x) : 0;
+  bins[k].Add(d_initial_m, d_improved_m);
+}
+
+void EdgeProfile::Merge(const EdgeProfile& o) {
+  for (int k = 0; k < num_bins() && k < o.num_bins(); ++k) bins[k].Merge(o.bins[k]);
+}
+
+std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model, const Interpolator& ip,
+                                             const QueryResult& query, const Eigen::Vector3d& axis,
+                                             const std::vector<calib::NodeStatus>& truth_status, double near_edge_deg,
+                                             std::vector<double>* edge_offset_deg_out) {
+  const int na = model.num_nodes();
+  if (ip.num_actuators() != na)
+    throw std::runtime_error(fmt::format("the database has {} actuators, the model {} nodes", ip.num_actuators(), na));
+  if (query.triangle < 0) throw std::runtime_error("ClassifyActuators: the query located no triangle");
+  const auto& layout = ip.header().layout;
+  std::array<Eigen::Vector3d, 7> axes;
+  for (int k = 0; k < 6; ++k) axes[k] = layout.points[static_cast<size_t>(query.point_ids[k])].direction;
+  axes[6] = axis.normalized();
+  const double rim_deg = std::acos(calib::Paraboloid(model.config(), axes[6]).rim_cos()) * 180.0 / M_PI;
+  std::vector<bool> released(na, false);
+  for (int a = 0; a < na && a < static_cast<int>(truth_status.size()); ++a)
+    released[a] = truth_status[a] != calib::NodeStatus::kTracking;
+  for (size_t t = 0; t < query.temperature_weights.size(); ++t) {
+    if (std::abs(query.temperature_weights[t]) <= 1e-12) continue;
+    for (int k = 0; k < 6; ++k)
+      for (int a : ip.ReleasedActuators(static_cast<int>(t), query.point_ids[k])) released[a] = true;
+  }
+  std::vector<ActuatorClass> cls(na);
+  if (edge_offset_deg_out) edge_offset_deg_out->assign(na, 0.0);
+  const auto& nodes = model.geometry().nodes_m;
+  for (int a = 0; a < na; ++a) {
+    const Eigen::Vector3d n = nodes[a].normalized();
+    bool any_in = false, any_out = false;
+    double min_abs = 1e300;
+    for (int k = 0; k < 7; ++k) {
+      const double off = std::acos(std::clamp(n.dot(axes[k]), -1.0, 1.0)) * 180.0 / M_PI - rim_deg;
+      (off <= 0 ? any_in : any_out) = true;
+      min_abs = std::min(min_abs, std::abs(off));
+      if (k == 6 && edge_offset_deg_out) (*edge_offset_deg_out)[a] = off;
+    }
+    if (released[a]) cls[a] = ActuatorClass::kReleased;
+    else if (any_in && any_out) cls[a] = ActuatorClass::kCrossing;
+    else if (any_in) cls[a] = min_abs < near_edge_deg ? ActuatorClass::kInsideNear : ActuatorClass::kInsideFar;
+    else cls[a] = min_abs < near_edge_deg ? ActuatorClass::kOutsideNear : ActuatorClass::kOutsideFar;
+  }
+  return cls;
+}
+
+ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const Interpolator& ip,
+                                   const Eigen::Vector3d& axis, double temperature_c,
+                                   const calib::CalibrationResult& truth, double near_edge_deg, EdgeProfile* profile) {
+  ApexDetail d;
+  d.errors = CompareWithTruth(ip, axis, temperature_c, truth.strokes_m, ApertureMask(model, axis), &d.triangle);
+  const QueryResult ri = ip.QueryAxis(axis, temperature_c, Method::kInitial);
+  const QueryResult rm = ip.QueryAxis(axis, temperature_c, Method::kImproved);
+  d.rim_sliver = rm.rim_sliver;
+  d.entries_released = rm.any_released;
+  std::vector<double> off;
+  const std::vector<ActuatorClass> cls = ClassifyActuators(model, ip, rm, axis, truth.status, near_edge_deg, &off);
+  const auto& nodes = model.geometry().nodes_m;
+  double wi = -1, wm = -1;
+  for (int a = 0; a < ip.num_actuators(); ++a) {
+    const double di = ri.strokes_m[a] - truth.strokes_m[a], dm = rm.strokes_m[a] - truth.strokes_m[a];
+    d.by_class[static_cast<int>(cls[a])].Add(di, dm);
+    if (profile && cls[a] != ActuatorClass::kReleased) profile->Add(off[a], di, dm);
+    if (std::abs(di) > wi) {
+      wi = std::abs(di);
+      d.worst_initial = a;
+    }
+    if (std::abs(dm) > wm) {
+      wm = std::abs(dm);
+      d.worst_improved = a;
+    }
+  }
+  if (d.worst_initial >= 0) {
+    d.worst_initial_class = cls[d.worst_initial];
+    d.worst_initial_offset_deg = off[d.worst_initial];
+    d.worst_initial_node_zenith_deg = mesh::ZenithDeg(nodes[d.worst_initial].normalized());
+    d.worst_improved_class = cls[d.worst_improved];
+    d.worst_improved_offset_deg = off[d.worst_improved];
+    d.worst_improved_node_zenith_deg = mesh::ZenithDeg(nodes[d.worst_improved].normalized());
+  }
+  return d;
+}
+
+std::vector<StudyApex> TriangleCentroidApexes(const mesh::Layout& layout) {
+  std::vector<StudyApex> out;
+  out.reserve(layout.triangles.size());
+  for (size_t t = 0; t < layout.triangles.size(); ++t) {
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (int k = 0; k < 3; ++k) c += layout.NodeDirection(static_cast<int>(t), k);
+    out.push_back(MakeApex(fmt::format("t{}", t), c.normalized()));
+  }
+  return out;
+}
+
+std::vector<StudyApex> RandomLayoutApexes(const mesh::Layout& layout, int count, std::uint64_t seed) {
+  if (count < 0) throw std::invalid_argument(fmt::format("RandomLayoutApexes: count {} < 0", count));
+  if (layout.triangles.empty()) throw std::invalid_argument("RandomLayoutApexes: the layout has no triangles");
+  std::vector<double> cum(layout.triangles.size());
+  double total = 0;
+  for (size_t t = 0; t < layout.triangles.size(); ++t) {
+    const int ti = static_cast<int>(t);
+    total += mesh::SphericalTriangleArea(layout.NodeDirection(ti, 0), layout.NodeDirection(ti, 1), layout.NodeDirection(ti, 2));
+    cum[t] = total;
+  }
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  std::vector<StudyApex> out;
+  for (int k = 0; k < count; ++k) {
+    const double r = u01(rng) * total;
+    const int t = static_cast<int>(std::min<size_t>(std::lower_bound(cum.begin(), cum.end(), r) - cum.begin(), cum.size() - 1));
+    double l1 = u01(rng), l2 = u01(rng);
+    if (l1 + l2 > 1) {
+      l1 = 1 - l1;
+      l2 = 1 - l2;
+    }
+    const Eigen::Vector3d p = (1 - l1 - l2) * layout.NodeDirection(t, 0) + l1 * layout.NodeDirection(t, 1) + l2 * layout.NodeDirection(t, 2);
+    out.push_back(MakeApex(fmt::format("r{}", k), p.normalized()));
+  }
+  return out;
+}
+
+std::vector<int> WarmStartOrder(const std::vector<StudyApex>& apexes, double band_deg) {
+  if (!(band_deg > 0)) throw std::invalid_argument(fmt::format("WarmStartOrder: band_deg {} must be > 0", band_deg));
+  std::vector<int> order(apexes.size());
+  std::iota(order.begin(), order.end(), 0);
+  auto band = [&](int i) { return static_cast<int>(std::floor(apexes[i].zenith_deg / band_deg)); };
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    const int ba = band(a), bb = band(b);
+    if (ba != bb) return ba < bb;
+    return (ba % 2 == 0) ? apexes[a].azimuth_deg < apexes[b].azimuth_deg : apexes[a].azimuth_deg > apexes[b].azimuth_deg;
+  });
+  return order;
+}
+
+bool ErrorMapOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& w) {
+    if (why) *why = w;
+    return false;
+  };
+  if (!std::isfinite(temperature_c)) return fail("temperature_c must be finite");
+  if (threads < 1 || threads > 256) return fail(fmt::format("threads must be 1..256, got {}", threads));
+  if (!(near_edge_deg >= 0) || !std::isfinite(near_edge_deg)) return fail(fmt::format("near_edge_deg must be >= 0, got {}", near_edge_deg));
+  std::string w;
+  if (!calibration.Check(&w)) return fail("calibration options: " + w);
+  return true;
+}
+
+ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolator& ip,
+                           const std::vector<StudyApex>& apexes, const ErrorMapOptions& options,
+                           const std::function<void(const MapRow&, int, int)>& progress) {
+  std::string why;
+  if (!options.Check(&why)) throw std::invalid_argument("ErrorMapOptions: " + why);
+  if (ip.header().actuator_ids != model.geometry().ids)
+    throw std::runtime_error(fmt::format("the database's {} actuators are not the model's {} nodes (model {})",
+                                         ip.header().actuator_ids.size(), model.num_nodes(), model.config().name));
+  const auto t0 = std::chrono::steady_clock::now();
+  const int n = static_cast<int>(apexes.size());
+  ErrorMapResult res;
+  res.rows.resize(n);
+  res.chains = std::max(1, std::min(options.threads, n));
+  std::vector<EdgeProfile> profiles(res.chains);
+  std::vector<std::exception_ptr> errors(res.chains);
+  std::mutex mu;
+  int done = 0;
+  auto run_chain = [&](int c) {
+    try {
+      const int begin = static_cast<int>(static_cast<long>(n) * c / res.chains);
+      const int end = static_cast<int>(static_cast<long>(n) * (c + 1) / res.chains);
+      calib::VirtualCalibrator cal(model, options.calibration);
+      calib::CalibrationResult last;
+      bool have_last = false;
+      for (int i = begin; i < end; ++i) {
+        MapRow& row = res.rows[i];
+        row.index = i;
+        row.chain = c;
+        row.apex = apexes[i];
+        calib::CalibrationResult truth = cal.Calibrate(row.apex.axis, options.temperature_c, have_last ? &last : nullptr);
+        row.cold_start = !have_last;
+        double time_s = truth.report.time_s;
+        if (!truth.report.converged && have_last) {
+          truth = cal.Calibrate(row.apex.axis, options.temperature_c, nullptr);
+          row.cold_start = true;
+          time_s += truth.report.time_s;
+        }
+        row.truth_time_s = time_s;
+        row.converged = truth.report.converged;
+        if (row.converged) {
+          row.truth_released = static_cast<int>(truth.report.released.size());
+          row.truth_shape_rms_m = truth.report.shape_rms_m;
+          row.detail = CompareWithTruthByClass(model, ip, row.apex.axis, options.temperature_c, truth, options.near_edge_deg,
+                                               &profiles[c]);
+          last = std::move(truth);
+          have_last = true;
+        } else {
+          row.message = truth.report.BriefReport();
+        }
+        std::lock_guard<std::mutex> lock(mu);
+        ++done;
+        if (progress) progress(row, done, n);
+      }
+    } catch (...) {
+      errors[c] = std::current_exception();
+    }
+  };
+  if (res.chains == 1) {
+    run_chain(0);
+  } else {
+    std::vector<std::thread> pool;
+    for (int c = 0; c < res.chains; ++c) pool.emplace_back(run_chain, c);
+    for (auto& th : pool) th.join();
+  }
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
+  for (const auto& p : profiles) res.profile.Merge(p);
+  for (const auto& r : res.rows)
+    if (!r.converged) ++res.failed;
+  res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+double FitOrder(const std::vector<double>& h, const std::vector<double>& e) {
+  double sx = 0, sy = 0, sxx = 0, sxy = 0;
+  int m = 0;
+  for (size_t i = 0; i < h.size() && i < e.size(); ++i) {
+    if (!(h[i] > 0) || !(e[i] > 0)) continue;
+    const double x = std::log(h[i]), y = std::log(e[i]);
+    sx += x;
+    sy += y;
+    sxx += x * x;
+    sxy += x * y;
+    ++m;
+  }
+  if (m < 2) return NAN;
+  const double den = m * sxx - sx * sx;
+  if (den <= 0) return NAN;
+  return (m * sxy - sx * sy) / den;
+}
+
+bool EdgeProbeOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& w) {
+    if (why) *why = w;
+    return false;
+  };
+  if (!std::isfinite(temperature_c)) return fail("temperature_c must be finite");
+  if (probes < 1 || probes > 1000) return fail(fmt::format("probes must be 1..1000, got {}", probes));
+  if (epsilons_deg.empty()) return fail("no epsilons");
+  for (double e : epsilons_deg)
+    if (!(e > 0 && e < 1)) return fail(fmt::format("epsilon {} deg must be in (0, 1)", e));
+  if (!(max_offset_deg > 0 && max_offset_deg < 10)) return fail(fmt::format("max_offset_deg {} must be in (0, 10)", max_offset_deg));
+  std::string w;
+  if (!calibration.Check(&w)) return fail("calibration options: " + w);
+  return true;
+}
+
+std::vector<EdgeProbeRow> ProbeApertureEdge(const models::ReflectorModel& model, const Eigen::Vector3d& axis_in,
+                                            const EdgeProbeOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw std::invalid_argument("EdgeProbeOptions: " + why);
+  const Eigen::Vector3d axis = axis_in.normalized();
+  const calib::Paraboloid para(model.config(), axis);
+  const double rim = std::acos(para.rim_cos());
+  const auto& nodes = model.geometry().nodes_m;
+  const int na = model.num_nodes();
+  // Candidates near the edge, by azimuth about the axis.
+  Eigen::Vector3d e1 = Eigen::Vector3d::UnitZ().cross(axis);
+  if (e1.norm() < 1e-9) e1 = Eigen::Vector3d::UnitX();
+  e1.normalize();
+  const Eigen::Vector3d e2 = axis.cross(e1);
+  std::vector<std::pair<double, int>> cand;
+  for (int a = 0; a < na; ++a) {
+    const Eigen::Vector3d n = nodes[a].normalized();
+    const double off = std::acos(std::clamp(n.dot(axis), -1.0, 1.0)) - rim;
+    if (std::abs(off) * 180.0 / M_PI < options.max_offset_deg) {
+      double az = std::atan2(n.dot(e2), n.dot(e1)) * 180.0 / M_PI;
+      if (az < 0) az += 360;
+      cand.push_back({az, a});
+    }
+  }
+  if (cand.empty()) throw std::runtime_error("ProbeApertureEdge: no actuator within max_offset_deg of the aperture edge");
+  std::sort(cand.begin(), cand.end());
+  std::vector<std::pair<double, int>> picked;
+  for (int k = 0; k < options.probes && k < static_cast<int>(cand.size()); ++k) {
+    // The candidate nearest to azimuth 360 k / probes.
+    const double want = 360.0 * k / options.probes;
+    auto best = cand.front();
+    double bd = 1e300;
+    for (const auto& c : cand) {
+      const double d = std::abs(std::remainder(c.first - want, 360.0));
+      if (d < bd) {
+        bd = d;
+        best = c;
+      }
+    }
+    if (std::none_of(picked.begin(), picked.end(), [&](const auto& p) { return p.second == best.second; })) picked.push_back(best);
+  }
+  calib::VirtualCalibrator cal(model, options.calibration);
+  const calib::CalibrationResult base = cal.Calibrate(axis, options.temperature_c);
+  if (!base.report.converged)
+    throw std::runtime_error("ProbeApertureEdge: the FE truth at the axis did not converge: " + base.report.BriefReport());
+  std::vector<EdgeProbeRow> out;
+  for (const auto& [az, a] : picked) {
+    const Eigen::Vector3d n = nodes[a].normalized();
+    const double theta0 = std::acos(std::clamp(n.dot(axis), -1.0, 1.0));
+    const Eigen::Vector3d u = (n - n.dot(axis) * axis).normalized();  // toward the node
+    for (double eps_deg : options.epsilons_deg) {
+      const double eps = eps_deg * M_PI / 180.0;
+      // Angle(n, P(phi)) = theta0 - phi for P(phi) = cos(phi) axis + sin(phi) u.
+      auto turned = [&](double phi) { return (std::cos(phi) * axis + std::sin(phi) * u).normalized(); };
+      const Eigen::Vector3d p_in = turned(theta0 - (rim - eps)), p_out = turned(theta0 - (rim + eps));
+      EdgeProbeRow row;
+      row.actuator = a;
+      row.azimuth_about_axis_deg = az;
+      row.node_zenith_deg = mesh::ZenithDeg(n);
+      row.epsilon_deg = eps_deg;
+      const calib::CalibrationResult rin = cal.Calibrate(p_in, options.temperature_c, &base);
+      const calib::CalibrationResult rout = cal.Calibrate(p_out, options.temperature_c, &base);
+      row.converged = rin.report.converged && rout.report.converged;
+      if (row.converged) {
+        row.stroke_inside_m = rin.strokes_m[a];
+        row.stroke_outside_m = rout.strokes_m[a];
+        row.jump_m = row.stroke_inside_m - row.stroke_outside_m;
+        for (int b = 0; b < na; ++b) {
+          if (b == a) continue;
+          const double d = std::abs(rin.strokes_m[b] - rout.strokes_m[b]);
+          if (d > row.max_other_jump_m) {
+            row.max_other_jump_m = d;
+            row.max_other_actuator = b;
+          }
+        }
+        const Eigen::Vector3d x = rout.state.Position(model.structure(), a);
+        const calib::Paraboloid pin(model.config(), p_in);
+        row.target_jump_m = pin.Deviation(x.normalized().dot(p_in));
+        const double th_x = std::acos(std::clamp(x.normalized().dot(p_in), -1.0, 1.0));
+        const double th_n = std::acos(std::clamp(n.dot(p_in), -1.0, 1.0));
+        row.lateral_offset_m = (th_x - th_n) * x.norm();
+      }
+      out.push_back(row);
+    }
+  }
+  return out;
 }
 
 }  // namespace fastcal::interp

@@ -19,6 +19,8 @@
 
 #include <Eigen/Core>
 
+#include <array>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -81,5 +83,177 @@ struct ErrorStudyResult {
 ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interpolator& ip,
                                const ErrorStudyOptions& options,
                                const std::function<void(const StudyRow&)>& progress = nullptr);
+
+// ---------------------------------------------------------------------------------
+// Beyond the paper: where the error comes from, the whole-cap map, convergence.
+//
+// Actuator classes at one query (ClassifyActuators). With theta_a(P) the angle of
+// actuator a's base node to the axis P and theta_rim the aperture's rim angle, the
+// edge offset is theta_a(P) - theta_rim (< 0 inside the aperture). Over the seven axes
+// that enter the comparison (the six nodes of the triangle used and the query):
+//   kReleased   released (not tracking) in the FE truth or in an entry that the query
+//               uses (a node of the triangle at a temperature of non-zero weight);
+//   kCrossing   inside the aperture for some of the seven and outside for others: the
+//               aperture edge sweeps over the actuator within the triangle, where its
+//               target switches from the sphere to the paraboloid;
+//   kInsideNear / kOutsideNear: inside (outside) for all seven, but within
+//               near_edge_deg of the edge for at least one of them;
+//   kInsideFar / kOutsideFar: inside (outside) for all seven and farther than that.
+enum class ActuatorClass : int { kInsideFar = 0, kInsideNear, kCrossing, kOutsideNear, kOutsideFar, kReleased };
+constexpr int kNumActuatorClasses = 6;
+// "inside_far", "inside_near", "crossing", "outside_near", "outside_far", "released".
+const char* ActuatorClassName(ActuatorClass c);
+
+struct ClassErrors {
+  int count = 0;
+  double sumsq_initial_m2 = 0, sumsq_improved_m2 = 0;  // sums of squared differences
+  double max_initial_m = 0, max_improved_m = 0;
+  void Add(double d_initial_m, double d_improved_m);
+  void Merge(const ClassErrors& o);
+  // RMS over the class's own actuators (0 if empty).
+  double rms_initial_m() const;
+  double rms_improved_m() const;
+};
+
+// Stroke errors binned by the edge offset at the query axis (released actuators left
+// out): bins of bin_deg from min_deg to max_deg; offsets beyond go to the end bins.
+struct EdgeProfile {
+  double min_deg = -30, max_deg = 40, bin_deg = 0.1;
+  std::vector<ClassErrors> bins;
+  EdgeProfile();
+  int num_bins() const { return static_cast<int>(bins.size()); }
+  double BinCentreDeg(int k) const { return min_deg + (k + 0.5) * bin_deg; }
+  void Add(double offset_deg, double d_initial_m, double d_improved_m);
+  void Merge(const EdgeProfile& o);
+};
+
+struct ApexDetail {
+  StrokeErrors errors;                                   // as CompareWithTruth
+  std::array<ClassErrors, kNumActuatorClasses> by_class;
+  int triangle = -1;
+  bool rim_sliver = false;
+  bool entries_released = false;                         // a contributing entry has released nodes
+  // The actuator with the largest |difference| of each method: index, class, edge
+  // offset at the query [deg], and the zenith angle of its base node [deg] (the
+  // reflector's own rim is at about 56 deg).
+  int worst_initial = -1, worst_improved = -1;
+  ActuatorClass worst_initial_class = ActuatorClass::kInsideFar, worst_improved_class = ActuatorClass::kInsideFar;
+  double worst_initial_offset_deg = 0, worst_improved_offset_deg = 0;
+  double worst_initial_node_zenith_deg = 0, worst_improved_node_zenith_deg = 0;
+};
+
+// The classes of all actuators at a query (see above). `query` is the interpolator's
+// result at `axis` (either method: the triangle and weights are the same);
+// `truth_status` the FE truth's node statuses (may be empty: then only the database's
+// released nodes count). edge_offset_deg_out (may be null) receives every
+// actuator's edge offset at the query axis.
+std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model, const Interpolator& ip,
+                                             const QueryResult& query, const Eigen::Vector3d& axis,
+                                             const std::vector<calib::NodeStatus>& truth_status, double near_edge_deg,
+                                             std::vector<double>* edge_offset_deg_out = nullptr);
+
+// CompareWithTruth, split by class; adds the non-released actuators to `profile` if
+// given. Throws std::runtime_error as CompareWithTruth.
+ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const Interpolator& ip,
+                                   const Eigen::Vector3d& axis, double temperature_c,
+                                   const calib::CalibrationResult& truth, double near_edge_deg,
+                                   EdgeProfile* profile = nullptr);
+
+// Apexes for the map. One per triangle: its centroid (as TriangleInteriorApexes),
+// labelled "t<id>". Random: `count` apexes uniform in area over the layout's
+// triangles (a triangle drawn with probability proportional to its spherical area,
+// then a uniform point of its gnomonic triangle, then normalised), labelled
+// "r<k>"; deterministic for a seed.
+std::vector<StudyApex> TriangleCentroidApexes(const mesh::Layout& layout);
+std::vector<StudyApex> RandomLayoutApexes(const mesh::Layout& layout, int count, std::uint64_t seed);
+
+// An order of the apexes in which each is near its predecessor (for warm starts):
+// bands of zenith angle band_deg wide, outward from the pole, each swept in azimuth
+// in alternating directions (boustrophedon). Returns a permutation of 0..n-1.
+std::vector<int> WarmStartOrder(const std::vector<StudyApex>& apexes, double band_deg);
+
+struct ErrorMapOptions {
+  double temperature_c = 10;
+  int threads = 1;              // chains run in parallel; the ordered list is cut into this many
+  double near_edge_deg = 2.0;   // ClassifyActuators
+  calib::CalibrationOptions calibration;
+  bool Check(std::string* why) const;
+};
+
+struct MapRow {
+  int index = 0;               // position in the evaluation order
+  int chain = 0;               // which chain (thread) computed it
+  StudyApex apex;
+  bool converged = false;
+  bool cold_start = false;     // no warm start (first of a chain, or retried cold)
+  std::string message;         // why the FE truth failed (converged = false)
+  int truth_released = 0;
+  double truth_shape_rms_m = 0, truth_time_s = 0;
+  ApexDetail detail;           // valid if converged
+};
+
+struct ErrorMapResult {
+  std::vector<MapRow> rows;    // in evaluation order
+  EdgeProfile profile;         // over all converged rows
+  int chains = 0, failed = 0;
+  double time_s = 0;
+};
+
+// FE truth and both interpolations at every apex, in the given order: the list is
+// cut into options.threads contiguous chains, each on its own calibrator, each apex
+// warm-started from its predecessor in the chain (the first cold; a warm start that
+// fails is retried cold). An FE truth that fails is recorded (converged = false),
+// not thrown. progress(row, done, total) is called (serialised) after every apex.
+// Throws std::invalid_argument for bad options, std::runtime_error if the
+// database's actuators are not the model's or a query is refused (apex outside the
+// layout, temperature outside the database).
+ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolator& ip,
+                           const std::vector<StudyApex>& apexes, const ErrorMapOptions& options,
+                           const std::function<void(const MapRow&, int, int)>& progress = nullptr);
+
+// Least-squares slope of log(e) against log(h) (the observed order of e ~ h^p);
+// pairs with e <= 0 or h <= 0 are skipped; NaN with fewer than two pairs.
+double FitOrder(const std::vector<double>& h, const std::vector<double>& e);
+
+// ---------------------------------------------------------------------------------
+// The aperture edge itself (ProbeApertureEdge): is the FE stroke of an actuator a
+// continuous function of the axis where the aperture edge passes over its node?
+// For `probes` actuators near the edge of the aperture of `axis` (evenly spread in
+// azimuth about the axis), the axis is turned toward (away from) the node until the
+// node's base direction lies epsilon inside (outside) the rim angle, and the FE truth
+// is computed at both (warm-started from the truth at `axis`). A continuous stroke
+// changes by O(epsilon) between the two; a jump stays as epsilon shrinks.
+// The calibration fixes each node's aperture membership from its BASE direction but
+// evaluates the paraboloid along its CURRENT direction x, so at the switch the
+// target radius jumps by d(x) = rho(x . axis) - R, which is zero only if the node has
+// not moved sideways: target_jump_m reports that d, and lateral_offset_m the angle
+// between x and the base direction, toward the axis, times |x|.
+struct EdgeProbeRow {
+  int actuator = 0;
+  double azimuth_about_axis_deg = 0;  // of the node, about the axis
+  double node_zenith_deg = 0;         // of its base node (the reflector's rim is at about 56 deg)
+  double epsilon_deg = 0;
+  bool converged = false;
+  double stroke_inside_m = 0, stroke_outside_m = 0;
+  double jump_m = 0;                 // stroke inside - outside
+  double max_other_jump_m = 0;       // largest |change| of the other actuators' strokes
+  int max_other_actuator = -1;
+  double target_jump_m = 0;          // paraboloid radius - R along the node's current direction (outside solve)
+  double lateral_offset_m = 0;       // current vs base direction of the node, along the angle to the axis
+};
+
+struct EdgeProbeOptions {
+  double temperature_c = 10;
+  int probes = 8;
+  std::vector<double> epsilons_deg = {1e-3, 1e-4};
+  double max_offset_deg = 1.0;       // candidates: |edge offset| at the axis below this
+  calib::CalibrationOptions calibration;
+  bool Check(std::string* why) const;
+};
+
+// Throws std::invalid_argument for bad options, std::runtime_error if the FE truth at
+// `axis` does not converge.
+std::vector<EdgeProbeRow> ProbeApertureEdge(const models::ReflectorModel& model, const Eigen::Vector3d& axis,
+                                            const EdgeProbeOptions& options);
 
 }  // namespace fastcal::interp

@@ -49,6 +49,7 @@ Interpolator::Interpolator(calib::Database db) : db_(std::move(db)) {
   sc_ = std::move(db_.strokes_m);
   db_.strokes_m.clear();
   entry_released_.assign(static_cast<size_t>(nt_) * np_, 0);
+  released_actuators_.assign(static_cast<size_t>(nt_) * np_, {});
   for (int t = 0; t < nt_; ++t)
     for (int p = 0; p < np_; ++p) {
       const size_t e = static_cast<size_t>(t) * np_ + p;
@@ -56,7 +57,10 @@ Interpolator::Interpolator(calib::Database db) : db_(std::move(db)) {
       const double* g = sg_.data() + static_cast<size_t>(p) * na_;
       for (int a = 0; a < na_; ++a) {
         s[a] -= h.s0_m[a] + g[a];
-        if (db_.actuator_status[e * na_ + a] != 0) entry_released_[e] = 1;
+        if (db_.actuator_status[e * na_ + a] != 0) {
+          entry_released_[e] = 1;
+          released_actuators_[e].push_back(a);
+        }
       }
     }
   db_.actuator_status.clear();
@@ -99,6 +103,12 @@ Interpolator::Interpolator(calib::Database db) : db_(std::move(db)) {
   locator_ = std::make_unique<TriangleLocator>(h.layout);
   spline_ = std::make_unique<NaturalCubicSpline>(h.temperatures_c.size() >= 2 ? h.temperatures_c
                                                                               : std::vector<double>{h.temperatures_c[0], h.temperatures_c[0] + 1});
+}
+
+const std::vector<int>& Interpolator::ReleasedActuators(int t_index, int point) const {
+  if (t_index < 0 || t_index >= nt_ || point < 0 || point >= np_)
+    throw std::out_of_range(fmt::format("entry (temperature {}, point {}) is not in the database ({} x {})", t_index, point, nt_, np_));
+  return released_actuators_[static_cast<size_t>(t_index) * np_ + point];
 }
 
 size_t Interpolator::table_bytes() const {

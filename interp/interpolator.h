@@ -75,6 +75,9 @@ class Interpolator {
   int num_actuators() const { return na_; }
   // Geometric strokes S_G(P) of an axis (exposed for the error study).
   void GeometricStrokes(const Eigen::Vector3d& axis, double* out) const;
+  // The actuators released (status other than tracking) in entry (temperature index,
+  // point), ascending; empty for most entries. Throws std::out_of_range for a bad index.
+  const std::vector<int>& ReleasedActuators(int t_index, int point) const;
   // Memory held by the tables [bytes].
   size_t table_bytes() const;
 
@@ -85,6 +88,7 @@ class Interpolator {
   std::vector<float> moments_;    // natural-spline second derivatives of S_C in T [T][P][A] (1/K^2 * m)
   std::vector<double> sg_;        // S_G(P_i) [P][A]
   std::vector<std::uint8_t> entry_released_;  // [T][P]
+  std::vector<std::vector<int>> released_actuators_;  // [T][P]: released actuator indices
   Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> node_dirs_;  // unit base-node directions
   std::unique_ptr<TriangleLocator> locator_;
   std::unique_ptr<NaturalCubicSpline> spline_;

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <map>
+#include <set>
 #include <numeric>
 #include <stdexcept>
 #include <utility>
@@ -452,6 +453,33 @@ Layout SmallLayout(double center_azimuth_deg, double center_zenith_deg,
   }
   AddEdgeMidpoints(&layout);
   return layout;
+}
+
+Layout SubLayout(const Layout& layout, const std::vector<TriangleId>& triangles) {
+  if (triangles.empty()) throw std::invalid_argument("SubLayout: no triangles");
+  Layout out;
+  out.trajectory_radius_m = layout.trajectory_radius_m;
+  out.cap_zenith_deg = layout.cap_zenith_deg;
+  std::map<PointId, PointId> renumber;
+  std::set<TriangleId> seen;
+  for (const TriangleId t : triangles) {
+    if (t < 0 || t >= static_cast<TriangleId>(layout.triangles.size()))
+      throw std::out_of_range("SubLayout: triangle " + std::to_string(t) + " is not in the layout (0.." +
+                              std::to_string(static_cast<int>(layout.triangles.size()) - 1) + ")");
+    if (!seen.insert(t).second) throw std::invalid_argument("SubLayout: triangle " + std::to_string(t) + " is listed twice");
+    TriangleNodes row{};
+    for (int k = 0; k < 6; ++k) {
+      const PointId p = layout.triangles[t][k];
+      auto it = renumber.find(p);
+      if (it == renumber.end()) {
+        it = renumber.emplace(p, static_cast<PointId>(out.points.size())).first;
+        out.points.push_back(layout.points[static_cast<std::size_t>(p)]);
+      }
+      row[k] = it->second;
+    }
+    out.triangles.push_back(row);
+  }
+  return out;
 }
 
 }  // namespace fastcal::mesh

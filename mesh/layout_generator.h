@@ -94,6 +94,14 @@ Layout SmallLayout(double center_azimuth_deg, double center_zenith_deg,
                    double edge_length_m, int n_rings,
                    double trajectory_radius_m = 300.4);
 
+// The part of `layout` made of the given triangles (in that order; no repeats): the
+// points they use, renumbered in order of first use (the triangles' rows read
+// left to right), the same radius and cap. E.g. one triangle of SmallLayout as a
+// six-point layout for the error study's convergence patches. Throws
+// std::out_of_range naming a triangle id that is not in the layout, and
+// std::invalid_argument for an empty or repeating list.
+Layout SubLayout(const Layout& layout, const std::vector<TriangleId>& triangles);
+
 // Adds the arc-midpoint points and fills ids 3..5 of every triangle whose
 // vertex ids 0..2 are set (ids 3..5 are overwritten). Appends the midpoints
 // after the existing points; a shared edge gets one midpoint.

@@ -1,11 +1,17 @@
 #!/usr/bin/python3
-"""Plots of `fastcal error-study` (paper Fig. 7 (a)/(b) and the temperature domain).
+"""Plots of `fastcal error-study` (paper Fig. 7 (a)/(b) and the temperature domain,
+the whole-cap map, the convergence against edge length).
 
-Usage: plot_error_study.py --dir OUT_DIR
-Reads OUT_DIR/{triangle,fig7,temperature}.csv and writes OUT_DIR/fig7.png and
-OUT_DIR/temperature.png. Needs Debian's python3 with python3-matplotlib and
-python3-numpy (apt-get install python3-matplotlib python3-numpy).
+Usage: plot_error_study.py --dir OUT_DIR [--what fig7|map|convergence]
+  fig7 (default): reads OUT_DIR/{triangle,fig7,temperature}.csv, writes fig7.png and
+                  temperature.png;
+  map:            reads OUT_DIR/{map,map_profile}.csv, writes map.png and map_profile.png;
+  convergence:    reads OUT_DIR/{convergence_summary,convergence_orders}.csv and
+                  convergence.json, writes convergence.png.
+Needs Debian's python3 with python3-matplotlib and python3-numpy
+(apt-get install python3-matplotlib python3-numpy).
 """
+import json
 import argparse
 import csv
 import math
@@ -128,11 +134,163 @@ def temperature(d):
     return out
 
 
+CLASS_LABELS = {
+    "inside_far": "inside aperture, > near-edge angle from its edge",
+    "inside_near": "inside, near the edge",
+    "crossing": "crossing the aperture edge within the triangle",
+    "outside_near": "outside, near the edge",
+    "outside_far": "outside, far from the edge",
+    "released": "released (truth or a node entry)",
+    "all": "all actuators",
+}
+CLASS_STYLE = {"inside_far": ("tab:blue", "o"), "inside_near": ("tab:cyan", "v"), "crossing": ("tab:red", "s"),
+               "outside_near": ("tab:olive", "^"), "outside_far": ("tab:green", "D"), "released": ("tab:purple", "P"),
+               "all": ("k", "*")}
+
+
+def polar_panel(fig, pos, az, zen, val, title, label, vmin=None, vmax=None, cmap="viridis", extend="neither", size=14):
+    ax = fig.add_subplot(pos, projection="polar")
+    ax.set_theta_zero_location("E")
+    ax.set_theta_direction(1)
+    sc = ax.scatter(np.radians(az), zen, c=val, s=size, cmap=cmap, vmin=vmin, vmax=vmax, linewidths=0)
+    ax.set_rlim(0, 40.5)
+    ax.set_rticks([10, 20, 26.4, 30, 40])
+    ax.set_yticklabels(["10", "20", "26.4", "30", "40 deg"], fontsize=7)
+    ax.set_rlabel_position(100)
+    ax.set_title(title, fontsize=10, pad=14)
+    cb = fig.colorbar(sc, ax=ax, shrink=0.8, pad=0.1, extend=extend)
+    cb.set_label(label)
+    return ax
+
+
+def map_plot(d):
+    rows = [r for r in read_csv(os.path.join(d, "map.csv")) if r["converged"] == "1"]
+    if not rows:
+        sys.stderr.write("plot_error_study.py: map.csv has no converged rows\n")
+        sys.exit(2)
+    meta = {}
+    if os.path.isfile(os.path.join(d, "map.json")):
+        meta = json.load(open(os.path.join(d, "map.json")))
+    f = lambda k: np.array([float(r[k]) for r in rows])
+    az, zen = f("azimuth_deg"), f("zenith_deg")
+    ei, em, ratio = f("rms_initial_mm"), f("rms_improved_mm"), 100 * f("ratio")
+    rel = f("truth_released")
+    size = max(4.0, min(40.0, 30000.0 / len(rows)))
+    fig = plt.figure(figsize=(13, 11.5), constrained_layout=True)
+    polar_panel(fig, 221, az, zen, ei, "(a) initial method (interpolating S)\nmedian %.2f mm, max %.2f mm" % (np.median(ei), ei.max()),
+                "RMS stroke error over all actuators [mm]", 0, np.percentile(ei, 99), extend="max", size=size)
+    polar_panel(fig, 222, az, zen, em, "(b) improved method (interpolating S_C, eq. 13)\nmedian %.3f mm, max %.3f mm" % (np.median(em), em.max()),
+                "RMS stroke error over all actuators [mm]", 0, np.percentile(em, 99), extend="max", size=size)
+    polar_panel(fig, 223, az, zen, ratio, "(c) improved / initial\nmedian %.1f %%, 5-95 %% range %.1f-%.1f %% (paper: 10-15 %%)"
+                % (np.median(ratio), np.percentile(ratio, 5), np.percentile(ratio, 95)), "ratio of the RMS errors [%]",
+                0, min(100, np.percentile(ratio, 99)), cmap="magma", extend="max", size=size)
+    polar_panel(fig, 224, az, zen, rel, "(d) released nodes in the FE truth\n(tension or stroke limit; %d of %d apexes have some)"
+                % (int((rel > 0).sum()), len(rows)), "released nodes [count]", 0, max(1, rel.max()), cmap="cividis", size=size)
+    fig.suptitle("Interpolation error over the cap vs FE truth at %d apexes (%s), %s degC; polar angle = source azimuth, "
+                 "radius = zenith angle [deg]" % (len(rows), meta.get("apexes", "?"), meta.get("temperature_c", "?")), fontsize=11)
+    out = os.path.join(d, "map.png")
+    fig.savefig(out, dpi=85)
+    plt.close(fig)
+
+    prof = read_csv(os.path.join(d, "map_profile.csv"))
+    fig, axes = plt.subplots(1, 2, figsize=(14, 5.2), constrained_layout=True)
+    ax = axes[0]
+    off = np.array([float(r["offset_deg"]) for r in prof])
+    for key, lab, c in (("rms_initial_mm", "initial", "tab:orange"), ("rms_improved_mm", "improved", "tab:blue")):
+        v = np.array([float(r[key]) for r in prof])
+        ax.semilogy(off, np.maximum(v, 1e-6), "-", color=c, label="RMS, " + lab)
+    for key, lab, c in (("max_initial_mm", "initial", "tab:orange"), ("max_improved_mm", "improved", "tab:blue")):
+        v = np.array([float(r[key]) for r in prof])
+        ax.semilogy(off, np.maximum(v, 1e-6), ":", color=c, label="max |diff|, " + lab)
+    ax.axvline(0, color="k", lw=0.8)
+    ax.set_xlim(-10, 10)
+    ax.set_xlabel("angle of the actuator's base node to the query axis minus the aperture rim angle [deg]\n(< 0: inside the aperture)")
+    ax.set_ylabel("stroke error [mm] (bins of 0.1 deg, all apexes)")
+    ax.set_title("(a) error against the distance to the aperture edge\n(released actuators left out)", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    # (b) against zenith: RMS per band, and the improved method's error by class.
+    ax = axes[1]
+    edges = np.arange(0, 42, 2.0)
+    mid = 0.5 * (edges[1:] + edges[:-1])
+    classes = ["inside_far", "inside_near", "crossing", "outside_near", "outside_far", "released"]
+    band = np.digitize(zen, edges) - 1
+    def band_rms(v):
+        return np.array([np.sqrt(np.mean(v[band == k] ** 2)) if np.any(band == k) else np.nan for k in range(len(mid))])
+    ax.plot(mid, band_rms(ei), "o-", color="tab:orange", label="initial, all actuators")
+    ax.plot(mid, band_rms(em), "s-", color="tab:blue", label="improved, all actuators")
+    na = f("n_inside_far") + f("n_inside_near") + f("n_crossing") + f("n_outside_near") + f("n_outside_far") + f("n_released")
+    for c in classes:
+        contrib = np.sqrt(f("n_" + c) * f("rms_improved_%s_mm" % c) ** 2 / na)  # its part of the all-actuator RMS
+        col, mk = CLASS_STYLE[c]
+        ax.plot(mid, band_rms(contrib), mk + "--", color=col, ms=4, lw=0.9, label="improved, part from: " + CLASS_LABELS[c])
+    ax.axvline(26.4, color="0.6", ls=":", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xlabel("zenith angle of the apex [deg] (bands of 2 deg; dotted: 26.4 deg)")
+    ax.set_ylabel("RMS stroke error [mm]")
+    ax.set_title("(b) error against zenith angle, and the improved method's error by actuator class\n"
+                 "(part of a class = sqrt(class sum of squares / all actuators))", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    out2 = os.path.join(d, "map_profile.png")
+    fig.savefig(out2, dpi=110)
+    plt.close(fig)
+    return [out, out2]
+
+
+def convergence_plot(d):
+    rows = read_csv(os.path.join(d, "convergence_summary.csv"))
+    orders = read_csv(os.path.join(d, "convergence_orders.csv"))
+    meta = json.load(open(os.path.join(d, "convergence.json"))) if os.path.isfile(os.path.join(d, "convergence.json")) else {}
+    order = {(o["class"], o["quantity"], o["method"]): float(o["order_fit"]) for o in orders}
+    classes = [c for c in ["inside_far", "inside_near", "crossing", "outside_near", "outside_far", "released", "all"]
+               if any(r["class"] == c and float(r["actuators_per_apex"]) > 0 for r in rows)]
+    fig, axes = plt.subplots(1, 3, figsize=(17, 5.6), constrained_layout=True)
+    panels = [("rms_initial_mm", "rms", "initial", "(a) initial method: RMS within each class"),
+              ("rms_improved_mm", "rms", "improved", "(b) improved method: RMS within each class"),
+              ("contribution_improved_mm", "contribution", "improved",
+               "(c) improved method: each class's part of the all-actuator RMS")]
+    hmin, hmax = 1e9, 0
+    for ax, (key, q, method, title) in zip(axes, panels):
+        for c in classes:
+            rs = sorted((r for r in rows if r["class"] == c), key=lambda r: float(r["edge_mean_m"]))
+            h = np.array([float(r["edge_mean_m"]) for r in rs])
+            v = np.array([float(r[key]) for r in rs])
+            hmin, hmax = min(hmin, h.min()), max(hmax, h.max())
+            col, mk = CLASS_STYLE[c]
+            p = order.get((c, q, method), float("nan"))
+            ax.loglog(h, np.maximum(v, 1e-7), mk + "-", color=col, label="%s: p = %.2f" % (CLASS_LABELS[c], p))
+        for slope, ls in ((1, "--"), (1.5, "-."), (3, ":")):
+            hh = np.array([hmin, hmax])
+            ax.loglog(hh, 0.5 * (hh / hmax) ** slope, ls, color="0.5", lw=0.8)
+            ax.annotate("h^%g" % slope, (hmin, 0.5 * (hmin / hmax) ** slope), fontsize=8, color="0.4")
+        ax.set_xlabel("mean edge length h of the triangle [m]")
+        ax.set_ylabel("stroke error [mm] (7 interior apexes)")
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, loc="lower right")
+    fig.suptitle("Error against edge length, triangle %s of a SmallLayout patch at az %s, zen %s deg, %s degC "
+                 "(p: least-squares order, error ~ h^p; grey: reference slopes)"
+                 % (meta.get("triangle_of_small_layout", "?"), meta.get("azimuth_deg", "?"), meta.get("zenith_deg", "?"),
+                    meta.get("temperature_c", "?")), fontsize=11)
+    out = os.path.join(d, "convergence.png")
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return [out]
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--dir", required=True, help="output directory of fastcal error-study")
+    p.add_argument("--what", default="fig7", choices=["fig7", "map", "convergence"], help="which study's plots")
     a = p.parse_args()
-    for out in (fig7(a.dir), temperature(a.dir)):
+    if a.what == "fig7":
+        outs = [fig7(a.dir), temperature(a.dir)]
+    elif a.what == "map":
+        outs = map_plot(a.dir)
+    else:
+        outs = convergence_plot(a.dir)
+    for out in outs:
         if out:
             print("plot_error_study.py: wrote %s" % out)
 

@@ -146,5 +146,29 @@ TEST(SmallLayout, HexagonalPatchAroundApex) {
   EXPECT_THROW(SmallLayout(0, 10, -1.0, 1), std::invalid_argument);
 }
 
+TEST(SubLayout, OneTriangleOfASmallLayoutIsAValidSixPointLayout) {
+  const Layout l = SmallLayout(30.0, 15.0, 12.4, 1);
+  const Layout one = SubLayout(l, {4});
+  ASSERT_EQ(one.points.size(), 6u);
+  ASSERT_EQ(one.triangles.size(), 1u);
+  for (int k = 0; k < 6; ++k) {
+    EXPECT_EQ(one.triangles[0][k], k);  // renumbered in order of use
+    EXPECT_EQ((one.NodeDirection(0, k) - l.NodeDirection(4, k)).norm(), 0.0);
+  }
+  EXPECT_EQ(one.trajectory_radius_m, l.trajectory_radius_m);
+  LayoutValidationOptions vo;
+  vo.require_cap_coverage = false;
+  const LayoutValidationSummary v = ValidateLayout(one, vo);
+  EXPECT_TRUE(v.ok) << v.BriefReport();
+  // Two neighbours share an edge: its two vertices and midpoint appear once.
+  const Layout two = SubLayout(l, {0, 1});
+  EXPECT_EQ(ComputeLayoutStats(two).num_triangles, 2);
+  EXPECT_EQ(ComputeLayoutStats(two).num_points, ComputeLayoutStats(two).num_vertices + ComputeLayoutStats(two).num_edges);
+  EXPECT_TRUE(ValidateLayout(two, vo).ok);
+  EXPECT_THROW(SubLayout(l, {6}), std::out_of_range);
+  EXPECT_THROW(SubLayout(l, {}), std::invalid_argument);
+  EXPECT_THROW(SubLayout(l, {1, 1}), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace fastcal::mesh
