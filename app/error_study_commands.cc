@@ -47,6 +47,7 @@ struct ErrorStudyArgs {
   std::string map_apexes = "centroids";
   int map_count = 300, map_max_apexes = 0;
   std::uint64_t map_seed = 1;
+  std::string map_triangles;  // comma list: only these triangles' centroids
   double near_edge_deg = 2.0;
   // --convergence
   bool convergence = false;
@@ -57,6 +58,7 @@ struct ErrorStudyArgs {
   bool edge_probe = false;
   int edge_probes = 8;
   std::string edge_epsilons = "0.001,0.0001";
+  std::string edge_actuators;  // comma list of actuator indices (default: spread around the edge)
 };
 
 std::vector<double> ParseList(const std::string& option, const std::string& s) {
@@ -148,7 +150,15 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
     throw std::runtime_error(fmt::format("--temperature-c {} is outside the database's range [{}, {}] degC", a.temperature_c,
                                          knots.front(), knots.back()));
   std::vector<interp::StudyApex> apexes;
-  if (a.map_apexes == "centroids") {
+  if (!a.map_triangles.empty()) {
+    if (a.map_apexes != "centroids") throw std::runtime_error("--map-triangles takes the listed triangles' centroids; not with --map-apexes random");
+    const std::vector<interp::StudyApex> all = interp::TriangleCentroidApexes(h.layout);
+    for (double t : ParseList("--map-triangles", a.map_triangles)) {
+      if (t != std::floor(t) || t < 0 || t >= static_cast<double>(all.size()))
+        throw std::runtime_error(fmt::format("--map-triangles: {} is not a triangle of {} (0..{})", t, db_path, all.size() - 1));
+      apexes.push_back(all[static_cast<size_t>(t)]);
+    }
+  } else if (a.map_apexes == "centroids") {
     apexes = interp::TriangleCentroidApexes(h.layout);
   } else if (a.map_apexes == "random") {
     apexes = interp::RandomLayoutApexes(h.layout, a.map_count, a.map_seed);
@@ -193,8 +203,8 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   std::string csv = "order,chain,label,azimuth_deg,zenith_deg,triangle,converged,cold_start,rim_sliver,entries_released,truth_released,"
                     "rms_initial_mm,rms_improved_mm,rms_aperture_initial_mm,rms_aperture_improved_mm,ratio,max_initial_mm,max_improved_mm";
   for (const auto& c : ClassNames()) csv += fmt::format(",n_{0},rms_initial_{0}_mm,rms_improved_{0}_mm,max_initial_{0}_mm,max_improved_{0}_mm", c);
-  csv += ",worst_initial_class,worst_initial_offset_deg,worst_initial_node_zenith_deg,worst_improved_class,worst_improved_offset_deg,"
-         "worst_improved_node_zenith_deg,truth_time_s,x,y,z\n";
+  csv += ",worst_initial_actuator,worst_initial_class,worst_initial_offset_deg,worst_initial_node_zenith_deg,worst_improved_actuator,"
+         "worst_improved_class,worst_improved_offset_deg,worst_improved_node_zenith_deg,truth_time_s,x,y,z\n";
   std::array<interp::ClassErrors, interp::kNumActuatorClasses> totals;
   interp::ClassErrors all;
   std::vector<double> ratios;
@@ -205,7 +215,7 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
                        models::ExactDouble(r.apex.zenith_deg), d.triangle, r.converged ? 1 : 0, r.cold_start ? 1 : 0, d.rim_sliver ? 1 : 0,
                        d.entries_released ? 1 : 0, r.truth_released);
     if (!r.converged) {
-      csv += std::string(7 + 5 * interp::kNumActuatorClasses + 6, ',');
+      csv += std::string(7 + 5 * interp::kNumActuatorClasses + 8, ',');
       csv += fmt::format("{},{},{},{}\n", r.truth_time_s, models::ExactDouble(r.apex.axis.x()), models::ExactDouble(r.apex.axis.y()),
                          models::ExactDouble(r.apex.axis.z()));
       continue;
@@ -219,8 +229,9 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
       totals[c].Merge(ce);
       all.Merge(ce);
     }
-    csv += fmt::format(",{},{:.4f},{:.4f},{},{:.4f},{:.4f},{:.4f},{},{},{}\n", interp::ActuatorClassName(d.worst_initial_class),
-                       d.worst_initial_offset_deg, d.worst_initial_node_zenith_deg, interp::ActuatorClassName(d.worst_improved_class),
+    csv += fmt::format(",{},{},{:.4f},{:.4f},{},{},{:.4f},{:.4f},{:.4f},{},{},{}\n", d.worst_initial, interp::ActuatorClassName(d.worst_initial_class),
+                       d.worst_initial_offset_deg, d.worst_initial_node_zenith_deg, d.worst_improved,
+                       interp::ActuatorClassName(d.worst_improved_class),
                        d.worst_improved_offset_deg, d.worst_improved_node_zenith_deg, r.truth_time_s,
                        models::ExactDouble(r.apex.axis.x()), models::ExactDouble(r.apex.axis.y()), models::ExactDouble(r.apex.axis.z()));
     ratios.push_back(e.ratio());
@@ -285,25 +296,43 @@ void RunEdgeProbeCommand(const ErrorStudyArgs& a, const models::ReflectorModel& 
   po.temperature_c = a.temperature_c;
   po.probes = a.edge_probes;
   po.epsilons_deg = ParseList("--edge-epsilons-deg", a.edge_epsilons);
+  if (!a.edge_actuators.empty())
+    for (double x : ParseList("--edge-actuators", a.edge_actuators)) {
+      if (x != std::floor(x) || x < 0 || x >= model.num_nodes())
+        throw std::runtime_error(fmt::format("--edge-actuators: {} is not an actuator index (0..{})", x, model.num_nodes() - 1));
+      po.actuators.push_back(static_cast<int>(x));
+    }
   std::string why;
   if (!po.Check(&why)) throw std::runtime_error("--edge-probes/--edge-epsilons-deg: " + why);
   spdlog::info("edge probe: axis az {} zen {} deg, T = {} degC, {} actuators near the aperture edge, epsilon {} deg", az0, zen0,
                a.temperature_c, po.probes, a.edge_epsilons);
   const std::vector<interp::EdgeProbeRow> rows = interp::ProbeApertureEdge(model, calib::AxisFromPointing(az0, zen0), po);
   std::string csv = "actuator,actuator_id,azimuth_about_axis_deg,node_zenith_deg,epsilon_deg,converged,stroke_inside_mm,stroke_outside_mm,"
-                    "jump_mm,max_other_jump_mm,max_other_actuator,target_jump_mm,lateral_offset_mm\n";
+                    "jump_mm,max_other_jump_mm,max_other_actuator,geometric_inside_mm,target_jump_mm,lateral_offset_mm\n";
   fmt::print("{:>8s} {:>8s} {:>9s} {:>10s} {:>10s} {:>14s} {:>14s} {:>12s}\n", "actuator", "az [deg]", "eps [deg]", "jump [mm]",
              "others [mm]", "target d [mm]", "lateral [mm]", "jump/target");
   for (const auto& r : rows) {
-    csv += fmt::format("{},{},{:.4f},{:.4f},{:g},{},{},{},{},{},{},{},{}\n", r.actuator, model.geometry().ids[r.actuator], r.azimuth_about_axis_deg,
+    csv += fmt::format("{},{},{:.4f},{:.4f},{:g},{},{},{},{},{},{},{},{},{}\n", r.actuator, model.geometry().ids[r.actuator], r.azimuth_about_axis_deg,
                        r.node_zenith_deg, r.epsilon_deg, r.converged ? 1 : 0, Mm(r.stroke_inside_m), Mm(r.stroke_outside_m), Mm(r.jump_m),
-                       Mm(r.max_other_jump_m), r.max_other_actuator, Mm(r.target_jump_m), Mm(r.lateral_offset_m));
+                       Mm(r.max_other_jump_m), r.max_other_actuator, Mm(r.geometric_inside_m), Mm(r.target_jump_m), Mm(r.lateral_offset_m));
     fmt::print("{:8d} {:8.2f} {:9g} {:10.4f} {:10.4f} {:14.4f} {:14.2f} {:12.3f}\n", r.actuator, r.azimuth_about_axis_deg, r.epsilon_deg,
                1e3 * r.jump_m, 1e3 * r.max_other_jump_m, 1e3 * r.target_jump_m, 1e3 * r.lateral_offset_m,
                r.target_jump_m != 0 ? r.jump_m / r.target_jump_m : NAN);
   }
   WriteFileAtomically((fs::path(a.out_dir) / "edge_probe.csv").string(), csv);
-  fmt::print("wrote {}/edge_probe.csv\n", a.out_dir);
+  const std::vector<interp::EdgeProbeKink> kinks = interp::EdgeProbeKinks(rows);
+  std::string kcsv = "actuator,actuator_id,node_zenith_deg,lateral_offset_mm,jump0_mm,kink_mm_per_deg,geometric_kink_mm_per_deg,kink_ratio\n";
+  if (!kinks.empty())
+    fmt::print("\n{:>8s} {:>9s} {:>12s} {:>10s} {:>14s} {:>14s} {:>10s}\n", "actuator", "node zen", "lateral [mm]", "jump0 [mm]",
+               "kink [mm/deg]", "S_G kink", "ratio");
+  for (const auto& k : kinks) {
+    kcsv += fmt::format("{},{},{:.4f},{},{},{},{},{:.4f}\n", k.actuator, model.geometry().ids[k.actuator], k.node_zenith_deg,
+                        Mm(k.lateral_offset_m), Mm(k.jump0_m), Mm(k.kink_m_per_deg), Mm(k.geometric_kink_m_per_deg), k.ratio());
+    fmt::print("{:8d} {:9.3f} {:12.2f} {:10.4f} {:14.2f} {:14.2f} {:10.3f}\n", k.actuator, k.node_zenith_deg, 1e3 * k.lateral_offset_m,
+               1e3 * k.jump0_m, 1e3 * k.kink_m_per_deg, 1e3 * k.geometric_kink_m_per_deg, k.ratio());
+  }
+  WriteFileAtomically((fs::path(a.out_dir) / "edge_probe_kinks.csv").string(), kcsv);
+  fmt::print("wrote {}/edge_probe.csv and edge_probe_kinks.csv\n", a.out_dir);
 }
 
 // ---------------------------------------------------------------------------------
@@ -611,6 +640,7 @@ void RegisterErrorStudyCommands(CLI::App* app) {
   cmd->add_option("--map-apexes", a.map_apexes, "--map: 'centroids' (one per triangle) or 'random'")->capture_default_str();
   cmd->add_option("--map-count", a.map_count, "--map-apexes random: how many")->capture_default_str();
   cmd->add_option("--map-seed", a.map_seed, "--map-apexes random: seed")->capture_default_str();
+  cmd->add_option("--map-triangles", a.map_triangles, "--map: only the centroids of these triangles (comma list of ids)");
   cmd->add_option("--map-max-apexes", a.map_max_apexes, "--map: evenly thin the apexes to at most this many (0: all)")->capture_default_str();
   cmd->add_option("--near-edge-deg", a.near_edge_deg,
                   "--map/--convergence: actuators within this angle of the aperture edge (for any of the six nodes or the query) "
@@ -628,6 +658,8 @@ void RegisterErrorStudyCommands(CLI::App* app) {
                 "Continuity of the FE strokes at the aperture edge: for --edge-probes actuators near the edge of the aperture of "
                 "--azimuth-deg/--zenith-deg, FE truth with the node just inside and just outside (edge_probe.csv)");
   cmd->add_option("--edge-probes", a.edge_probes, "--edge-probe: how many actuators")->capture_default_str();
+  cmd->add_option("--edge-actuators", a.edge_actuators,
+                  "--edge-probe: probe these actuators (comma list of indices, as in map.csv) instead of --edge-probes spread around the edge");
   cmd->add_option("--edge-epsilons-deg", a.edge_epsilons, "--edge-probe: angles inside/outside the rim, comma list [deg]")
       ->capture_default_str();
   cmd->add_option("--convergence-triangle", a.convergence_triangle, "--convergence: triangle of the one-ring SmallLayout (0..5)")

@@ -165,7 +165,8 @@ const char* ActuatorClassName(ActuatorClass c) {
     case ActuatorClass::kCrossing: return "crossing";
     case ActuatorClass::kOutsideNear: return "outside_near";
     case ActuatorClass::kOutsideFar: return "outside_far";
-    case ActuatorClass::kReleased: return "released";
+    case ActuatorClass::kReleasedAll: return "released_all";
+    case ActuatorClass::kReleasedSome: return "released_some";
   }
   return "?";
 }
@@ -215,13 +216,17 @@ std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model
   for (int k = 0; k < 6; ++k) axes[k] = layout.points[static_cast<size_t>(query.point_ids[k])].direction;
   axes[6] = axis.normalized();
   const double rim_deg = std::acos(calib::Paraboloid(model.config(), axes[6]).rim_cos()) * 180.0 / M_PI;
-  std::vector<bool> released(na, false);
+  // How many of the truth and the contributing entries release each actuator.
+  std::vector<int> released(na, 0);
+  int sources = truth_status.empty() ? 0 : 1;
   for (int a = 0; a < na && a < static_cast<int>(truth_status.size()); ++a)
-    released[a] = truth_status[a] != calib::NodeStatus::kTracking;
+    released[a] = truth_status[a] != calib::NodeStatus::kTracking ? 1 : 0;
   for (size_t t = 0; t < query.temperature_weights.size(); ++t) {
     if (std::abs(query.temperature_weights[t]) <= 1e-12) continue;
-    for (int k = 0; k < 6; ++k)
-      for (int a : ip.ReleasedActuators(static_cast<int>(t), query.point_ids[k])) released[a] = true;
+    for (int k = 0; k < 6; ++k) {
+      ++sources;
+      for (int a : ip.ReleasedActuators(static_cast<int>(t), query.point_ids[k])) ++released[a];
+    }
   }
   std::vector<ActuatorClass> cls(na);
   if (edge_offset_deg_out) edge_offset_deg_out->assign(na, 0.0);
@@ -236,7 +241,7 @@ std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model
       min_abs = std::min(min_abs, std::abs(off));
       if (k == 6 && edge_offset_deg_out) (*edge_offset_deg_out)[a] = off;
     }
-    if (released[a]) cls[a] = ActuatorClass::kReleased;
+    if (released[a] > 0) cls[a] = released[a] == sources ? ActuatorClass::kReleasedAll : ActuatorClass::kReleasedSome;
     else if (any_in && any_out) cls[a] = ActuatorClass::kCrossing;
     else if (any_in) cls[a] = min_abs < near_edge_deg ? ActuatorClass::kInsideNear : ActuatorClass::kInsideFar;
     else cls[a] = min_abs < near_edge_deg ? ActuatorClass::kOutsideNear : ActuatorClass::kOutsideFar;
@@ -260,7 +265,7 @@ ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const In
   for (int a = 0; a < ip.num_actuators(); ++a) {
     const double di = ri.strokes_m[a] - truth.strokes_m[a], dm = rm.strokes_m[a] - truth.strokes_m[a];
     d.by_class[static_cast<int>(cls[a])].Add(di, dm);
-    if (profile && cls[a] != ActuatorClass::kReleased) profile->Add(off[a], di, dm);
+    if (profile && !IsReleased(cls[a])) profile->Add(off[a], di, dm);
     if (std::abs(di) > wi) {
       wi = std::abs(di);
       d.worst_initial = a;
@@ -466,20 +471,25 @@ std::vector<EdgeProbeRow> ProbeApertureEdge(const models::ReflectorModel& model,
   if (e1.norm() < 1e-9) e1 = Eigen::Vector3d::UnitX();
   e1.normalize();
   const Eigen::Vector3d e2 = axis.cross(e1);
+  auto azimuth_about_axis = [&](int a) {
+    const Eigen::Vector3d n = nodes[a].normalized();
+    double az = std::atan2(n.dot(e2), n.dot(e1)) * 180.0 / M_PI;
+    return az < 0 ? az + 360 : az;
+  };
   std::vector<std::pair<double, int>> cand;
   for (int a = 0; a < na; ++a) {
     const Eigen::Vector3d n = nodes[a].normalized();
     const double off = std::acos(std::clamp(n.dot(axis), -1.0, 1.0)) - rim;
-    if (std::abs(off) * 180.0 / M_PI < options.max_offset_deg) {
-      double az = std::atan2(n.dot(e2), n.dot(e1)) * 180.0 / M_PI;
-      if (az < 0) az += 360;
-      cand.push_back({az, a});
-    }
+    if (std::abs(off) * 180.0 / M_PI < options.max_offset_deg) cand.push_back({azimuth_about_axis(a), a});
   }
-  if (cand.empty()) throw std::runtime_error("ProbeApertureEdge: no actuator within max_offset_deg of the aperture edge");
-  std::sort(cand.begin(), cand.end());
   std::vector<std::pair<double, int>> picked;
-  for (int k = 0; k < options.probes && k < static_cast<int>(cand.size()); ++k) {
+  for (int a : options.actuators) {
+    if (a < 0 || a >= na) throw std::invalid_argument(fmt::format("EdgeProbeOptions: actuator {} is not in the model (0..{})", a, na - 1));
+    picked.push_back({azimuth_about_axis(a), a});
+  }
+  if (picked.empty() && cand.empty()) throw std::runtime_error("ProbeApertureEdge: no actuator within max_offset_deg of the aperture edge");
+  std::sort(cand.begin(), cand.end());
+  for (int k = 0; options.actuators.empty() && k < options.probes && k < static_cast<int>(cand.size()); ++k) {
     // The candidate nearest to azimuth 360 k / probes.
     const double want = 360.0 * k / options.probes;
     auto best = cand.front();
@@ -519,6 +529,7 @@ std::vector<EdgeProbeRow> ProbeApertureEdge(const models::ReflectorModel& model,
         row.stroke_inside_m = rin.strokes_m[a];
         row.stroke_outside_m = rout.strokes_m[a];
         row.jump_m = row.stroke_inside_m - row.stroke_outside_m;
+        row.geometric_inside_m = -calib::Paraboloid(model.config(), p_in).Deviation(n.dot(p_in));
         for (int b = 0; b < na; ++b) {
           if (b == a) continue;
           const double d = std::abs(rin.strokes_m[b] - rout.strokes_m[b]);
@@ -536,6 +547,35 @@ std::vector<EdgeProbeRow> ProbeApertureEdge(const models::ReflectorModel& model,
       }
       out.push_back(row);
     }
+  }
+  return out;
+}
+
+std::vector<EdgeProbeKink> EdgeProbeKinks(const std::vector<EdgeProbeRow>& rows) {
+  std::vector<EdgeProbeKink> out;
+  std::vector<int> seen;
+  for (const auto& r0 : rows) {
+    if (std::find(seen.begin(), seen.end(), r0.actuator) != seen.end()) continue;
+    seen.push_back(r0.actuator);
+    std::vector<const EdgeProbeRow*> rs;
+    for (const auto& r : rows)
+      if (r.actuator == r0.actuator && r.converged) rs.push_back(&r);
+    if (rs.size() < 2) continue;
+    std::sort(rs.begin(), rs.end(), [](const EdgeProbeRow* a, const EdgeProbeRow* b) { return a->epsilon_deg < b->epsilon_deg; });
+    const EdgeProbeRow& s = *rs[0];  // smallest epsilon
+    const EdgeProbeRow& l = *rs[1];
+    const double de = l.epsilon_deg - s.epsilon_deg;
+    EdgeProbeKink k;
+    k.actuator = r0.actuator;
+    k.node_zenith_deg = s.node_zenith_deg;
+    k.lateral_offset_m = s.lateral_offset_m;
+    k.jump0_m = s.jump_m - (l.jump_m - s.jump_m) * s.epsilon_deg / de;
+    // Inside the node is at theta_rim - epsilon, outside at theta_rim + epsilon.
+    const double slope_in = -(l.stroke_inside_m - s.stroke_inside_m) / de;
+    const double slope_out = (l.stroke_outside_m - s.stroke_outside_m) / de;
+    k.kink_m_per_deg = slope_in - slope_out;
+    k.geometric_kink_m_per_deg = -(l.geometric_inside_m - s.geometric_inside_m) / de;  // S_G = 0 outside
+    out.push_back(k);
   }
   return out;
 }

@@ -91,17 +91,21 @@ ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interp
 // actuator a's base node to the axis P and theta_rim the aperture's rim angle, the
 // edge offset is theta_a(P) - theta_rim (< 0 inside the aperture). Over the seven axes
 // that enter the comparison (the six nodes of the triangle used and the query):
-//   kReleased   released (not tracking) in the FE truth or in an entry that the query
-//               uses (a node of the triangle at a temperature of non-zero weight);
+//   kReleasedAll  released (not tracking) in the FE truth and in every entry that the
+//               query uses (the six nodes of the triangle at each temperature of
+//               non-zero weight): the same released set all over the triangle;
+//   kReleasedSome released in some of them only: the released set changes within the
+//               triangle (a node hits or leaves a tension or stroke limit);
 //   kCrossing   inside the aperture for some of the seven and outside for others: the
 //               aperture edge sweeps over the actuator within the triangle, where its
 //               target switches from the sphere to the paraboloid;
 //   kInsideNear / kOutsideNear: inside (outside) for all seven, but within
 //               near_edge_deg of the edge for at least one of them;
 //   kInsideFar / kOutsideFar: inside (outside) for all seven and farther than that.
-enum class ActuatorClass : int { kInsideFar = 0, kInsideNear, kCrossing, kOutsideNear, kOutsideFar, kReleased };
-constexpr int kNumActuatorClasses = 6;
-// "inside_far", "inside_near", "crossing", "outside_near", "outside_far", "released".
+enum class ActuatorClass : int { kInsideFar = 0, kInsideNear, kCrossing, kOutsideNear, kOutsideFar, kReleasedAll, kReleasedSome };
+constexpr int kNumActuatorClasses = 7;
+// "inside_far", "inside_near", "crossing", "outside_near", "outside_far", "released_all", "released_some".
+inline bool IsReleased(ActuatorClass c) { return c == ActuatorClass::kReleasedAll || c == ActuatorClass::kReleasedSome; }
 const char* ActuatorClassName(ActuatorClass c);
 
 struct ClassErrors {
@@ -238,15 +242,32 @@ struct EdgeProbeRow {
   double jump_m = 0;                 // stroke inside - outside
   double max_other_jump_m = 0;       // largest |change| of the other actuators' strokes
   int max_other_actuator = -1;
+  double geometric_inside_m = 0;     // S_G of the actuator at the inside axis: -d(base direction)
   double target_jump_m = 0;          // paraboloid radius - R along the node's current direction (outside solve)
   double lateral_offset_m = 0;       // current vs base direction of the node, along the angle to the axis
 };
+
+// From two epsilons e1 > e2 of one actuator: the stroke's jump extrapolated to
+// epsilon = 0, and its kink (change of slope across the edge, as a function of the
+// angle of the node's base direction to the axis) against the kink of S_G there. A
+// kink ratio of 1 means the improved method's S_G(P) removes the kink; the rest,
+// (ratio - 1) times the S_G kink, stays in S_C and is interpolated across the edge.
+struct EdgeProbeKink {
+  int actuator = 0;
+  double node_zenith_deg = 0, lateral_offset_m = 0;
+  double jump0_m = 0;                           // extrapolated to epsilon = 0
+  double kink_m_per_deg = 0, geometric_kink_m_per_deg = 0;
+  double ratio() const { return kink_m_per_deg / geometric_kink_m_per_deg; }
+};
+// One per actuator with at least two converged epsilons (the two smallest).
+std::vector<EdgeProbeKink> EdgeProbeKinks(const std::vector<EdgeProbeRow>& rows);
 
 struct EdgeProbeOptions {
   double temperature_c = 10;
   int probes = 8;
   std::vector<double> epsilons_deg = {1e-3, 1e-4};
   double max_offset_deg = 1.0;       // candidates: |edge offset| at the axis below this
+  std::vector<int> actuators;        // probe these instead (any offset; probes and max_offset_deg unused)
   calib::CalibrationOptions calibration;
   bool Check(std::string* why) const;
 };

@@ -140,11 +140,13 @@ CLASS_LABELS = {
     "crossing": "crossing the aperture edge within the triangle",
     "outside_near": "outside, near the edge",
     "outside_far": "outside, far from the edge",
-    "released": "released (truth or a node entry)",
+    "released_all": "released in the truth and all node entries",
+    "released_some": "released in some only (set changes in the triangle)",
     "all": "all actuators",
 }
 CLASS_STYLE = {"inside_far": ("tab:blue", "o"), "inside_near": ("tab:cyan", "v"), "crossing": ("tab:red", "s"),
-               "outside_near": ("tab:olive", "^"), "outside_far": ("tab:green", "D"), "released": ("tab:purple", "P"),
+               "outside_near": ("tab:olive", "^"), "outside_far": ("tab:green", "D"), "released_all": ("tab:purple", "P"),
+               "released_some": ("tab:pink", "X"),
                "all": ("k", "*")}
 
 
@@ -213,13 +215,13 @@ def map_plot(d):
     ax = axes[1]
     edges = np.arange(0, 42, 2.0)
     mid = 0.5 * (edges[1:] + edges[:-1])
-    classes = ["inside_far", "inside_near", "crossing", "outside_near", "outside_far", "released"]
+    classes = ["inside_far", "inside_near", "crossing", "outside_near", "outside_far", "released_all", "released_some"]
     band = np.digitize(zen, edges) - 1
     def band_rms(v):
         return np.array([np.sqrt(np.mean(v[band == k] ** 2)) if np.any(band == k) else np.nan for k in range(len(mid))])
     ax.plot(mid, band_rms(ei), "o-", color="tab:orange", label="initial, all actuators")
     ax.plot(mid, band_rms(em), "s-", color="tab:blue", label="improved, all actuators")
-    na = f("n_inside_far") + f("n_inside_near") + f("n_crossing") + f("n_outside_near") + f("n_outside_far") + f("n_released")
+    na = sum(f("n_" + c) for c in classes)
     for c in classes:
         contrib = np.sqrt(f("n_" + c) * f("rms_improved_%s_mm" % c) ** 2 / na)  # its part of the all-actuator RMS
         col, mk = CLASS_STYLE[c]
@@ -243,7 +245,7 @@ def convergence_plot(d):
     orders = read_csv(os.path.join(d, "convergence_orders.csv"))
     meta = json.load(open(os.path.join(d, "convergence.json"))) if os.path.isfile(os.path.join(d, "convergence.json")) else {}
     order = {(o["class"], o["quantity"], o["method"]): float(o["order_fit"]) for o in orders}
-    classes = [c for c in ["inside_far", "inside_near", "crossing", "outside_near", "outside_far", "released", "all"]
+    classes = [c for c in ["inside_far", "inside_near", "crossing", "outside_near", "outside_far", "released_all", "released_some", "all"]
                if any(r["class"] == c and float(r["actuators_per_apex"]) > 0 for r in rows)]
     fig, axes = plt.subplots(1, 3, figsize=(17, 5.6), constrained_layout=True)
     panels = [("rms_initial_mm", "rms", "initial", "(a) initial method: RMS within each class"),

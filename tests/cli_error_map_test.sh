@@ -42,7 +42,7 @@ s={(r['edge_nominal_m'],r['class']):r for r in csv.DictReader(open('$work/conv/c
 p=o[('inside_far','rms','initial')]
 c1,c2=float(s[('12.4','crossing')]['actuators_per_apex']),float(s[('6.2','crossing')]['actuators_per_apex'])
 e1,e2=float(s[('12.4','all')]['rms_improved_mm']),float(s[('6.2','all')]['rms_improved_mm'])
-n=sum(float(s[('6.2',c)]['actuators_per_apex']) for c in ['inside_far','inside_near','crossing','outside_near','outside_far','released'])
+n=sum(float(s[('6.2',c)]['actuators_per_apex']) for c in ['inside_far','inside_near','crossing','outside_near','outside_far','released_all','released_some'])
 print('order inside_far initial %.2f, crossing %.1f -> %.1f, improved RMS %.4f -> %.4f mm, actuators %g'%(p,c1,c2,e1,e2,n))
 sys.exit(0 if 2.5<p<3.5 and 0.35<c2/c1<0.65 and e2<e1 and n==2226 else 1)\""
 
@@ -57,7 +57,7 @@ check "map plots written" "[ -s '$work/map/map.png' ] && [ -s '$work/map/map_pro
 check "map: 4 converged apexes, classes add up to 2226, improved below initial" "'$py' -c \"
 import csv,sys
 rows=list(csv.DictReader(open('$work/map/map.csv')))
-cl=['inside_far','inside_near','crossing','outside_near','outside_far','released']
+cl=['inside_far','inside_near','crossing','outside_near','outside_far','released_all','released_some']
 ok=len(rows)==4 and all(r['converged']=='1' and sum(int(r['n_'+c]) for c in cl)==2226 and
    0<float(r['rms_improved_mm'])<float(r['rms_initial_mm']) for r in rows)
 sys.exit(0 if ok else 1)\""
