@@ -54,6 +54,7 @@ struct ErrorStudyArgs {
   std::string convergence_edges = "24.8,12.4,6.2,3.1";
   int convergence_triangle = 4;
   double shape_tolerance_m = 0;  // 0: the calibration's default
+  bool continuous_target = false;  // experiment: aperture membership from the current direction
   // --edge-probe
   bool edge_probe = false;
   int edge_probes = 8;
@@ -106,6 +107,7 @@ void BuildStudyDatabase(const models::ReflectorModel& model, const mesh::Layout&
   if (calibration) {
     o.calibration = *calibration;
     o.retry.shape_tolerance_m = calibration->shape_tolerance_m;
+    o.retry.aperture_from_current_direction = calibration->aperture_from_current_direction;
   }
   o.out_path = path;
   o.overwrite = true;
@@ -296,6 +298,7 @@ void RunEdgeProbeCommand(const ErrorStudyArgs& a, const models::ReflectorModel& 
   po.temperature_c = a.temperature_c;
   po.probes = a.edge_probes;
   po.epsilons_deg = ParseList("--edge-epsilons-deg", a.edge_epsilons);
+  po.calibration.aperture_from_current_direction = a.continuous_target;
   if (!a.edge_actuators.empty())
     for (double x : ParseList("--edge-actuators", a.edge_actuators)) {
       if (x != std::floor(x) || x < 0 || x >= model.num_nodes())
@@ -351,6 +354,7 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
   mo.threads = 1;  // seven apexes: one warm-started chain
   mo.near_edge_deg = a.near_edge_deg;
   if (a.shape_tolerance_m > 0) mo.calibration.shape_tolerance_m = a.shape_tolerance_m;
+  mo.calibration.aperture_from_current_direction = a.continuous_target;
   struct Level {
     double edge_nominal_m = 0, edge_mean_m = 0;
     interp::ErrorMapResult res;
@@ -443,6 +447,7 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
   nlohmann::json meta = {{"azimuth_deg", az0}, {"zenith_deg", zen0}, {"triangle_of_small_layout", a.convergence_triangle},
                          {"temperature_c", a.temperature_c}, {"edges_nominal_m", edges}, {"edges_mean_m", hs},
                          {"near_edge_deg", a.near_edge_deg}, {"shape_tolerance_m", mo.calibration.shape_tolerance_m},
+                         {"aperture_from_current_direction", a.continuous_target},
                          {"model", ModelJson(model)}, {"software_version", SoftwareVersion()}};
   const fs::path out(a.out_dir);
   WriteFileAtomically((out / "convergence.csv").string(), rows);
@@ -494,6 +499,8 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   if (!(a.shape_tolerance_m >= 0) || !std::isfinite(a.shape_tolerance_m))
     throw std::runtime_error(fmt::format("--shape-tolerance-m {} must be >= 0", a.shape_tolerance_m));
   if (a.shape_tolerance_m > 0 && !a.convergence) throw std::runtime_error("--shape-tolerance-m is for --convergence only");
+  if (a.continuous_target && !a.convergence && !a.edge_probe)
+    throw std::runtime_error("--continuous-target is an experiment for --convergence and --edge-probe only");
   if (a.edge_probe && !a.db.empty()) throw std::runtime_error("--edge-probe compares FE truths only; it takes no --db");
   if (a.threads < 0) throw std::runtime_error(fmt::format("--threads {} must be >= 0 (0: all cores)", a.threads));
   fs::create_directories(a.out_dir);
@@ -654,6 +661,9 @@ void RegisterErrorStudyCommands(CLI::App* app) {
   cmd->add_option("--shape-tolerance-m", a.shape_tolerance_m,
                   "--convergence: shape tolerance of the calibrations (patch databases and FE truths) [m] (0: the default, 1e-7)")
       ->capture_default_str();
+  cmd->add_flag("--continuous-target", a.continuous_target,
+                "--convergence/--edge-probe, experiment: the calibrations (patch databases and FE truths) decide aperture membership from "
+                "each node's current direction, so the target is continuous across the aperture edge (not the database's rule)");
   cmd->add_flag("--edge-probe", a.edge_probe,
                 "Continuity of the FE strokes at the aperture edge: for --edge-probes actuators near the edge of the aperture of "
                 "--azimuth-deg/--zenith-deg, FE truth with the node just inside and just outside (edge_probe.csv)");

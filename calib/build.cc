@@ -316,7 +316,8 @@ std::string OptionsText(const CalibrationOptions& o) {
                      "max_ds={:.17g} limit_tol={:.17g} cold_step={:.17g} halvings={} verify={}",
                      o.shape_tolerance_m, o.force_tolerance_n, o.step_tolerance_m, o.max_newton_iterations,
                      o.max_active_set_rounds, o.max_status_changes, o.shape_weight_n_per_m, o.max_stroke_step_m,
-                     o.limit_tolerance_n, o.cold_start_step, o.max_continuation_halvings, o.verify);
+                     o.limit_tolerance_n, o.cold_start_step, o.max_continuation_halvings, o.verify) +
+         (o.aperture_from_current_direction ? " aperture_from_current_direction=true" : "");
 }
 
 }  // namespace

@@ -475,7 +475,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
   CalibrationReport& rep = res.report;
   if (!options_.keep_factorization_between_calls) w.lu.Clear();
   const Paraboloid para(cfg, axis);
-  const TargetSurface target(para, mdl.geometry().nodes_m);
+  const TargetSurface target(para, mdl.geometry().nodes_m, options_.aperture_from_current_direction);
   rep.aperture_nodes = target.num_aperture_nodes();
 
   // The start of the continuation path.
@@ -489,7 +489,8 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
     u = warm->state.u;
     s = warm->strokes_m;
     status = warm->status;
-    from_target = std::make_unique<TargetSurface>(Paraboloid(cfg, warm->axis), mdl.geometry().nodes_m);
+    from_target = std::make_unique<TargetSurface>(Paraboloid(cfg, warm->axis), mdl.geometry().nodes_m,
+                                                  options_.aperture_from_current_direction);
     if (options_.geometric_predictor) {
       // The geometric part of the stroke change (eq. 12-13) and the radial node motion
       // that goes with it; the elastic part is left to Newton. Nodes held at a stroke

@@ -79,6 +79,10 @@ struct CalibrationOptions {
   // consecutive iterations whose line search only found a tiny step (< 1e-2) that
   // lowers the merit by less than 1 %.
   int max_stalled_iterations = 2;
+  // Experiment (error study, docs/error-study.md section 3): decide each node's aperture
+  // membership from its current direction instead of its base direction, which makes
+  // the target continuous across the aperture edge. Not used by the database build.
+  bool aperture_from_current_direction = false;
   // The verification solver's options (its inner CG may reuse its own factorisation
   // across calls: a long CG before refactorising suits its large first steps).
   fem::EquilibriumOptions verification;

@@ -52,7 +52,8 @@ double Paraboloid::RhoPrime(double c) const {
   return -2 * (r_ + h_) * (1 + c * (1 - q_) / s) / (den * den);
 }
 
-TargetSurface::TargetSurface(const Paraboloid& p, const std::vector<Vec3>& base) : p_(p), base_(base) {
+TargetSurface::TargetSurface(const Paraboloid& p, const std::vector<Vec3>& base, bool membership_from_current_direction)
+    : p_(p), base_(base), from_current_(membership_from_current_direction) {
   in_aperture_.resize(base.size());
   for (size_t i = 0; i < base.size(); ++i) {
     in_aperture_[i] = p_.InAperture(base[i]);
@@ -63,11 +64,11 @@ TargetSurface::TargetSurface(const Paraboloid& p, const std::vector<Vec3>& base)
 double TargetSurface::ShapeError(int i, const Vec3& x, Vec3* grad) const {
   const double len = x.norm();
   const Vec3 xh = x / len;
-  if (!in_aperture_[i]) {
+  const double c = xh.dot(p_.axis());
+  if (from_current_ ? c < p_.rim_cos() : !in_aperture_[i]) {
     if (grad) *grad = xh;
     return len - p_.sphere_radius_m();
   }
-  const double c = xh.dot(p_.axis());
   if (grad) *grad = xh - p_.RhoPrime(c) * (p_.axis() - c * xh) / len;
   return len - p_.Rho(c);
 }

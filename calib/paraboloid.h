@@ -59,9 +59,17 @@ class Paraboloid {
 // The target surface of a calibration: the paraboloid inside the aperture, the
 // base sphere outside. Aperture membership is fixed per node from its base-state
 // direction. Shape error of a node at x: g = |x| - target radius along x's direction.
+// Because the paraboloid is evaluated along the CURRENT direction but membership is
+// decided by the BASE direction, the target radius of a node jumps by d(x) when the
+// aperture edge passes its base direction (docs/error-study.md, section 3).
+// membership_from_current_direction = true (an experiment of the error study, not
+// used by the database build) decides membership from x's direction instead: the
+// target radius is then continuous in x (d = 0 on the rim), with a kink;
+// in_aperture() and num_aperture_nodes() still report the base-state membership.
 class TargetSurface {
  public:
-  TargetSurface(const Paraboloid& p, const std::vector<Vec3>& base_positions_m);
+  TargetSurface(const Paraboloid& p, const std::vector<Vec3>& base_positions_m,
+                bool membership_from_current_direction = false);
   const Paraboloid& paraboloid() const { return p_; }
   bool in_aperture(int node) const { return in_aperture_[node]; }
   int num_aperture_nodes() const { return num_aperture_; }
@@ -76,6 +84,7 @@ class TargetSurface {
   std::vector<Vec3> base_;
   std::vector<bool> in_aperture_;
   int num_aperture_ = 0;
+  bool from_current_ = false;
 };
 
 // A target part way between two target surfaces, for continuation: the target radius
