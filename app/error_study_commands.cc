@@ -55,6 +55,7 @@ struct ErrorStudyArgs {
   int convergence_triangle = 4;
   double shape_tolerance_m = 0;  // 0: the calibration's default
   bool continuous_target = false;  // experiment: aperture membership from the current direction
+  bool displaced_sg = false;       // experiment: S_G at the nodes' displaced directions
   // --edge-probe
   bool edge_probe = false;
   int edge_probes = 8;
@@ -361,6 +362,7 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
   };
   std::vector<Level> levels;
   std::string rows = "edge_nominal_m,edge_mean_m,label,azimuth_deg,zenith_deg,class,count,rms_initial_mm,rms_improved_mm,max_initial_mm,max_improved_mm,truth_released\n";
+  std::string dsg = "edge_nominal_m,edge_mean_m,class,actuators_per_apex,rms_improved_standard_mm,rms_improved_sg_interpolated_dirs_mm,rms_improved_sg_truth_dirs_mm\n";
   for (double e : edges) {
     Level lv;
     lv.edge_nominal_m = e;
@@ -386,6 +388,31 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
         all.Merge(d.by_class[c]);
       }
       line("all", all);
+    }
+    if (a.displaced_sg) {
+      const auto dr = interp::RunDisplacedSgExperiment(model, layout, interp::TriangleInteriorApexes(layout, 0), a.temperature_c,
+                                                       a.near_edge_deg, mo.calibration);
+      std::array<interp::ClassErrors, interp::kNumActuatorClasses> gi, gt;
+      for (const auto& r : dr)
+        for (int c = 0; c < interp::kNumActuatorClasses; ++c) {
+          gi[c].Merge(r.interpolated[c]);
+          gt[c].Merge(r.truth[c]);
+        }
+      interp::ClassErrors ai, at;
+      for (int c = 0; c < interp::kNumActuatorClasses; ++c) {
+        ai.Merge(gi[c]);
+        at.Merge(gt[c]);
+        dsg += fmt::format("{:g},{:.6f},{},{:.3f},{},{},{}\n", e, lv.edge_mean_m, ClassNames()[c], double(gi[c].count) / dr.size(),
+                           Mm(gi[c].rms_initial_m()), Mm(gi[c].rms_improved_m()), Mm(gt[c].rms_improved_m()));
+      }
+      dsg += fmt::format("{:g},{:.6f},all,{:.3f},{},{},{}\n", e, lv.edge_mean_m, double(ai.count) / dr.size(), Mm(ai.rms_initial_m()),
+                         Mm(ai.rms_improved_m()), Mm(at.rms_improved_m()));
+      const auto& cr = gi[static_cast<int>(interp::ActuatorClass::kCrossing)];
+      const auto& ct = gt[static_cast<int>(interp::ActuatorClass::kCrossing)];
+      spdlog::info("displaced-S_G experiment, edge {} m: RMS improved all / crossing: standard {:.4f} / {:.4f} mm, S_G at interpolated "
+                   "node directions {:.4f} / {:.4f} mm, at the truth's directions {:.4f} / {:.4f} mm",
+                   e, 1e3 * ai.rms_initial_m(), 1e3 * cr.rms_initial_m(), 1e3 * ai.rms_improved_m(), 1e3 * cr.rms_improved_m(),
+                   1e3 * at.rms_improved_m(), 1e3 * ct.rms_improved_m());
     }
     spdlog::info("convergence: edge {} m: mean RMS initial {:.4f} mm, improved {:.4f} mm", e,
                  [&] { double s = 0; for (const auto& r : lv.res.rows) s += r.detail.errors.rms_initial_m; return 1e3 * s / lv.res.rows.size(); }(),
@@ -447,13 +474,14 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
   nlohmann::json meta = {{"azimuth_deg", az0}, {"zenith_deg", zen0}, {"triangle_of_small_layout", a.convergence_triangle},
                          {"temperature_c", a.temperature_c}, {"edges_nominal_m", edges}, {"edges_mean_m", hs},
                          {"near_edge_deg", a.near_edge_deg}, {"shape_tolerance_m", mo.calibration.shape_tolerance_m},
-                         {"aperture_from_current_direction", a.continuous_target},
+                         {"aperture_from_current_direction", a.continuous_target}, {"displaced_sg_experiment", a.displaced_sg},
                          {"model", ModelJson(model)}, {"software_version", SoftwareVersion()}};
   const fs::path out(a.out_dir);
   WriteFileAtomically((out / "convergence.csv").string(), rows);
   WriteFileAtomically((out / "convergence_summary.csv").string(), sum);
   WriteFileAtomically((out / "convergence_orders.csv").string(), ord);
   WriteFileAtomically((out / "convergence.json").string(), meta.dump(1) + "\n");
+  if (a.displaced_sg) WriteFileAtomically((out / "convergence_displaced_sg.csv").string(), dsg);
   fmt::print("wrote {}/{{convergence.csv, convergence_summary.csv, convergence_orders.csv, convergence.json}}\n", a.out_dir);
   std::fflush(stdout);
   RunPlot(a, "convergence");
@@ -499,6 +527,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   if (!(a.shape_tolerance_m >= 0) || !std::isfinite(a.shape_tolerance_m))
     throw std::runtime_error(fmt::format("--shape-tolerance-m {} must be >= 0", a.shape_tolerance_m));
   if (a.shape_tolerance_m > 0 && !a.convergence) throw std::runtime_error("--shape-tolerance-m is for --convergence only");
+  if (a.displaced_sg && !a.convergence) throw std::runtime_error("--displaced-sg-experiment is for --convergence only");
   if (a.continuous_target && !a.convergence && !a.edge_probe)
     throw std::runtime_error("--continuous-target is an experiment for --convergence and --edge-probe only");
   if (a.edge_probe && !a.db.empty()) throw std::runtime_error("--edge-probe compares FE truths only; it takes no --db");
@@ -664,6 +693,10 @@ void RegisterErrorStudyCommands(CLI::App* app) {
   cmd->add_flag("--continuous-target", a.continuous_target,
                 "--convergence/--edge-probe, experiment: the calibrations (patch databases and FE truths) decide aperture membership from "
                 "each node's current direction, so the target is continuous across the aperture edge (not the database's rule)");
+  cmd->add_flag("--displaced-sg-experiment", a.displaced_sg,
+                "--convergence, experiment: also the improved method with S_G switched at the nodes' displaced directions "
+                "(interpolated from the six nodes' calibrations, or the FE truth's), from in-memory calibrations "
+                "(convergence_displaced_sg.csv)");
   cmd->add_flag("--edge-probe", a.edge_probe,
                 "Continuity of the FE strokes at the aperture edge: for --edge-probes actuators near the edge of the aperture of "
                 "--azimuth-deg/--zenith-deg, FE truth with the node just inside and just outside (edge_probe.csv)");

@@ -2,6 +2,8 @@
 
 #include "calib/paraboloid.h"
 #include "mesh/spherical_geometry.h"
+#include "interp/spatial_weights.h"
+#include "interp/triangle_locator.h"
 
 #include <fmt/format.h>
 
@@ -203,31 +205,15 @@ void EdgeProfile::Merge(const EdgeProfile& o) {
   for (int k = 0; k < num_bins() && k < o.num_bins(); ++k) bins[k].Merge(o.bins[k]);
 }
 
-std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model, const Interpolator& ip,
-                                             const QueryResult& query, const Eigen::Vector3d& axis,
-                                             const std::vector<calib::NodeStatus>& truth_status, double near_edge_deg,
-                                             std::vector<double>* edge_offset_deg_out) {
+namespace {
+
+// The class rule of ClassifyActuators for given seven axes (six nodes, then the query)
+// and, per actuator, how many of `sources` solutions release it.
+std::vector<ActuatorClass> ClassifyCore(const models::ReflectorModel& model, const std::array<Eigen::Vector3d, 7>& axes,
+                                        const std::vector<int>& released, int sources, double near_edge_deg,
+                                        std::vector<double>* edge_offset_deg_out) {
   const int na = model.num_nodes();
-  if (ip.num_actuators() != na)
-    throw std::runtime_error(fmt::format("the database has {} actuators, the model {} nodes", ip.num_actuators(), na));
-  if (query.triangle < 0) throw std::runtime_error("ClassifyActuators: the query located no triangle");
-  const auto& layout = ip.header().layout;
-  std::array<Eigen::Vector3d, 7> axes;
-  for (int k = 0; k < 6; ++k) axes[k] = layout.points[static_cast<size_t>(query.point_ids[k])].direction;
-  axes[6] = axis.normalized();
   const double rim_deg = std::acos(calib::Paraboloid(model.config(), axes[6]).rim_cos()) * 180.0 / M_PI;
-  // How many of the truth and the contributing entries release each actuator.
-  std::vector<int> released(na, 0);
-  int sources = truth_status.empty() ? 0 : 1;
-  for (int a = 0; a < na && a < static_cast<int>(truth_status.size()); ++a)
-    released[a] = truth_status[a] != calib::NodeStatus::kTracking ? 1 : 0;
-  for (size_t t = 0; t < query.temperature_weights.size(); ++t) {
-    if (std::abs(query.temperature_weights[t]) <= 1e-12) continue;
-    for (int k = 0; k < 6; ++k) {
-      ++sources;
-      for (int a : ip.ReleasedActuators(static_cast<int>(t), query.point_ids[k])) ++released[a];
-    }
-  }
   std::vector<ActuatorClass> cls(na);
   if (edge_offset_deg_out) edge_offset_deg_out->assign(na, 0.0);
   const auto& nodes = model.geometry().nodes_m;
@@ -247,6 +233,35 @@ std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model
     else cls[a] = min_abs < near_edge_deg ? ActuatorClass::kOutsideNear : ActuatorClass::kOutsideFar;
   }
   return cls;
+}
+
+}  // namespace
+
+std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model, const Interpolator& ip,
+                                             const QueryResult& query, const Eigen::Vector3d& axis,
+                                             const std::vector<calib::NodeStatus>& truth_status, double near_edge_deg,
+                                             std::vector<double>* edge_offset_deg_out) {
+  const int na = model.num_nodes();
+  if (ip.num_actuators() != na)
+    throw std::runtime_error(fmt::format("the database has {} actuators, the model {} nodes", ip.num_actuators(), na));
+  if (query.triangle < 0) throw std::runtime_error("ClassifyActuators: the query located no triangle");
+  const auto& layout = ip.header().layout;
+  std::array<Eigen::Vector3d, 7> axes;
+  for (int k = 0; k < 6; ++k) axes[k] = layout.points[static_cast<size_t>(query.point_ids[k])].direction;
+  axes[6] = axis.normalized();
+  // How many of the truth and the contributing entries release each actuator.
+  std::vector<int> released(na, 0);
+  int sources = truth_status.empty() ? 0 : 1;
+  for (int a = 0; a < na && a < static_cast<int>(truth_status.size()); ++a)
+    released[a] = truth_status[a] != calib::NodeStatus::kTracking ? 1 : 0;
+  for (size_t t = 0; t < query.temperature_weights.size(); ++t) {
+    if (std::abs(query.temperature_weights[t]) <= 1e-12) continue;
+    for (int k = 0; k < 6; ++k) {
+      ++sources;
+      for (int a : ip.ReleasedActuators(static_cast<int>(t), query.point_ids[k])) ++released[a];
+    }
+  }
+  return ClassifyCore(model, axes, released, sources, near_edge_deg, edge_offset_deg_out);
 }
 
 ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const Interpolator& ip,
@@ -576,6 +591,89 @@ std::vector<EdgeProbeKink> EdgeProbeKinks(const std::vector<EdgeProbeRow>& rows)
     k.kink_m_per_deg = slope_in - slope_out;
     k.geometric_kink_m_per_deg = -(l.geometric_inside_m - s.geometric_inside_m) / de;  // S_G = 0 outside
     out.push_back(k);
+  }
+  return out;
+}
+
+std::vector<DisplacedSgRow> RunDisplacedSgExperiment(const models::ReflectorModel& model, const mesh::Layout& layout,
+                                                     const std::vector<StudyApex>& apexes, double temperature_c,
+                                                     double near_edge_deg, const calib::CalibrationOptions& calibration) {
+  if (layout.triangles.size() != 1 || layout.points.size() != 6)
+    throw std::invalid_argument("RunDisplacedSgExperiment: the layout must be one six-node triangle");
+  const int na = model.num_nodes();
+  const auto& st = model.structure();
+  const Eigen::VectorXd& s0 = model.base_strokes();
+  const auto& base = model.geometry().nodes_m;
+  const double cos_rim = calib::Paraboloid(model.config(), layout.points[0].direction).rim_cos();
+  auto sg = [&](const Eigen::Vector3d& axis, const std::vector<Eigen::Vector3d>& dirs) {
+    const calib::Paraboloid p(model.config(), axis);
+    Eigen::VectorXd g = Eigen::VectorXd::Zero(na);
+    for (int a = 0; a < na; ++a) {
+      const double c = dirs[a].dot(p.axis());
+      if (c >= cos_rim) g[a] = -p.Deviation(c);
+    }
+    return g;
+  };
+  std::vector<Eigen::Vector3d> base_dirs(na);
+  for (int a = 0; a < na; ++a) base_dirs[a] = base[a].normalized();
+  auto dirs_of = [&](const calib::CalibrationResult& r) {
+    std::vector<Eigen::Vector3d> d(na);
+    for (int a = 0; a < na; ++a) d[a] = r.state.Position(st, a).normalized();
+    return d;
+  };
+  calib::VirtualCalibrator cal(model, calibration);
+  std::vector<calib::CalibrationResult> nodes(6);
+  std::vector<std::vector<Eigen::Vector3d>> node_dirs(6);
+  std::vector<int> released_nodes(na, 0);
+  for (int k = 0; k < 6; ++k) {
+    nodes[k] = cal.Calibrate(layout.points[k].direction, temperature_c, k > 0 ? &nodes[k - 1] : nullptr);
+    if (!nodes[k].report.converged)
+      throw std::runtime_error("RunDisplacedSgExperiment: node " + std::to_string(k) + " did not converge: " + nodes[k].report.BriefReport());
+    node_dirs[k] = dirs_of(nodes[k]);
+    for (int a = 0; a < na; ++a) released_nodes[a] += nodes[k].status[a] != calib::NodeStatus::kTracking;
+  }
+  const TriangleLocator locator(layout);
+  std::vector<DisplacedSgRow> out;
+  const calib::CalibrationResult* warm = &nodes[5];
+  calib::CalibrationResult last;
+  for (const StudyApex& apex : apexes) {
+    calib::CalibrationResult truth = cal.Calibrate(apex.axis, temperature_c, warm);
+    if (!truth.report.converged)
+      throw std::runtime_error("RunDisplacedSgExperiment: FE truth at " + apex.label + " did not converge: " + truth.report.BriefReport());
+    const SpatialWeights sw = ComputeSpatialWeights(layout, locator, apex.axis);
+    if (!sw.location.ok()) throw std::runtime_error("RunDisplacedSgExperiment: apex " + apex.label + " is not in the triangle");
+    const std::vector<Eigen::Vector3d> truth_dirs = dirs_of(truth);
+    std::vector<Eigen::Vector3d> interp_dirs(na, Eigen::Vector3d::Zero());
+    for (int k = 0; k < 6; ++k)
+      for (int a = 0; a < na; ++a) interp_dirs[a] += sw.weights.weights[k] * node_dirs[sw.weights.ids[k]][a];
+    for (auto& d : interp_dirs) d.normalize();
+    auto estimate = [&](const std::vector<Eigen::Vector3d>& dirs_p, bool displaced) {
+      Eigen::VectorXd e = s0 + sg(apex.axis, dirs_p);
+      for (int k = 0; k < 6; ++k) {
+        const int id = sw.weights.ids[k];
+        e += sw.weights.weights[k] * (nodes[id].strokes_m - s0 - sg(layout.points[id].direction, displaced ? node_dirs[id] : base_dirs));
+      }
+      return e;
+    };
+    const Eigen::VectorXd e_std = estimate(base_dirs, false) - truth.strokes_m;
+    const Eigen::VectorXd e_int = estimate(interp_dirs, true) - truth.strokes_m;
+    const Eigen::VectorXd e_tru = estimate(truth_dirs, true) - truth.strokes_m;
+    std::array<Eigen::Vector3d, 7> axes;
+    for (int k = 0; k < 6; ++k) axes[k] = layout.points[static_cast<size_t>(sw.weights.ids[k])].direction;
+    axes[6] = apex.axis.normalized();
+    std::vector<int> released = released_nodes;
+    for (int a = 0; a < na; ++a) released[a] += truth.status[a] != calib::NodeStatus::kTracking;
+    const std::vector<ActuatorClass> cls = ClassifyCore(model, axes, released, 7, near_edge_deg, nullptr);
+    DisplacedSgRow row;
+    row.apex = apex;
+    row.truth_released = static_cast<int>(truth.report.released.size());
+    for (int a = 0; a < na; ++a) {
+      row.interpolated[static_cast<int>(cls[a])].Add(e_std[a], e_int[a]);
+      row.truth[static_cast<int>(cls[a])].Add(e_std[a], e_tru[a]);
+    }
+    out.push_back(row);
+    last = std::move(truth);
+    warm = &last;
   }
   return out;
 }

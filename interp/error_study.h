@@ -277,4 +277,30 @@ struct EdgeProbeOptions {
 std::vector<EdgeProbeRow> ProbeApertureEdge(const models::ReflectorModel& model, const Eigen::Vector3d& axis,
                                             const EdgeProbeOptions& options);
 
+// ---------------------------------------------------------------------------------
+// Experiment (docs/error-study.md section 3): the improved method with S_G switched at
+// the nodes' DISPLACED directions. For one triangle (`layout` must have exactly one,
+// its six points being the nodes) the six standard paraboloids and every apex are
+// calibrated (no database: strokes and node positions kept in memory), and the
+// strokes at each apex are estimated as
+//   S0 + S_G(P; dirs_P) + sum_k w_k (S_k - S0 - S_G(P_k; dirs_k)),
+// where S_G(P; dirs)_a = -d(dirs_a . P) if dirs_a . P >= cos(theta_rim), else 0, and
+// w_k the six-node weights of P. Three choices of dirs: the base directions (the
+// standard improved method, as the interpolator), the nodes' calibrated directions at
+// P_k with their weighted mean at P ("interpolated": what a database storing node
+// directions would allow), and the FE truth's directions at P ("truth": an oracle).
+struct DisplacedSgRow {
+  StudyApex apex;
+  int truth_released = 0;
+  // Per class (ClassifyActuators' rule, released from the truth and the six node
+  // calibrations): ClassErrors::Add(standard error, variant error), so rms_initial_m()
+  // is the standard improved method's RMS and rms_improved_m() the variant's.
+  std::array<ClassErrors, kNumActuatorClasses> interpolated, truth;
+};
+// Throws std::invalid_argument unless the layout has one triangle, std::runtime_error
+// if a calibration does not converge.
+std::vector<DisplacedSgRow> RunDisplacedSgExperiment(const models::ReflectorModel& model, const mesh::Layout& layout,
+                                                     const std::vector<StudyApex>& apexes, double temperature_c,
+                                                     double near_edge_deg, const calib::CalibrationOptions& calibration);
+
 }  // namespace fastcal::interp
