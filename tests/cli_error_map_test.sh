@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # End-to-end, on tiny inputs: the error study's modes beyond the paper.
-#  --convergence on two edge lengths (12.4 and 6.2 m; one-triangle patch databases of six
+#  --convergence (with --displaced-sg-experiment, whose standard column must equal the
+#    database's improved method) on two edge lengths (12.4 and 6.2 m; one-triangle patch databases of six
 #    paraboloids at 10 degC, built by the ordinary build machinery): the smooth part (the
 #    actuators far inside the aperture, initial method) converges like h^3, the number of
 #    actuators whose aperture membership changes within the triangle halves with h;
@@ -30,7 +31,7 @@ check "--convergence with one edge length is refused" "[ \$? -ne 0 ] && grep -q 
 "$fastcal" -q error-study --convergence --convergence-edges-m 12.4,-3 --no-plot --out-dir "$work/bad" 2>"$work/err"
 check "a negative edge length is refused" "[ \$? -ne 0 ] && grep -q 'not a positive edge length' '$work/err'"
 
-"$fastcal" -q error-study --convergence --convergence-edges-m 12.4,6.2 --threads 2 --out-dir "$work/conv" > "$work/stdout" 2>"$work/stderr"
+"$fastcal" -q error-study --convergence --displaced-sg-experiment --convergence-edges-m 12.4,6.2 --threads 2 --out-dir "$work/conv" > "$work/stdout" 2>"$work/stderr"
 rc=$?
 cat "$work/stdout"
 check "--convergence exits 0" "[ $rc -eq 0 ] || { cat '$work/stderr'; false; }"
@@ -45,6 +46,14 @@ e1,e2=float(s[('12.4','all')]['rms_improved_mm']),float(s[('6.2','all')]['rms_im
 n=sum(float(s[('6.2',c)]['actuators_per_apex']) for c in ['inside_far','inside_near','crossing','outside_near','outside_far','released_all','released_some'])
 print('order inside_far initial %.2f, crossing %.1f -> %.1f, improved RMS %.4f -> %.4f mm, actuators %g'%(p,c1,c2,e1,e2,n))
 sys.exit(0 if 2.5<p<3.5 and 0.35<c2/c1<0.65 and e2<e1 and n==2226 else 1)\""
+
+check "the displaced-S_G experiment's standard column reproduces the interpolator's improved RMS" "'$py' -c \"
+import csv,sys
+s={(r['edge_nominal_m'],r['class']):float(r['rms_improved_mm']) for r in csv.DictReader(open('$work/conv/convergence_summary.csv'))}
+d={(r['edge_nominal_m'],r['class']):float(r['rms_improved_standard_mm']) for r in csv.DictReader(open('$work/conv/convergence_displaced_sg.csv'))}
+ok=all(abs(d[(e,c)]-s[(e,c)])<=1e-5+1e-4*s[(e,c)] for e in ('12.4','6.2') for c in ('all','crossing','inside_far'))
+print('all-actuator improved RMS, database / in memory: %.6f / %.6f mm'%(s[('12.4','all')],d[('12.4','all')]))
+sys.exit(0 if ok else 1)\""
 
 db="$work/conv/work/convergence_e6.2.h5"
 "$fastcal" -q error-study --map --map-apexes foo --db "$db" --no-plot --out-dir "$work/bad" 2>"$work/err"
