@@ -140,6 +140,7 @@ void Interpolator::Init() {
   moments_.reset(new float[table_size_]);
   sg_.reset(new double[static_cast<size_t>(np_) * na_]);
   entry_released_.assign(static_cast<size_t>(nt_) * np_, 0);
+  released_actuators_.assign(static_cast<size_t>(nt_) * np_, {});
 }
 
 void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride) {
@@ -163,6 +164,10 @@ void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_
         released |= st[a];
       }
       entry_released_[e] = released != 0;
+      // (Each worker writes only its own block's entries.)
+      if (released)
+        for (int a = 0; a < na_; ++a)
+          if (st[a] != 0) released_actuators_[e].push_back(a);
     }
   // Spline moments, point by point (its 11 rows of S_C are in cache).
   const int n = nt_ - 2;
@@ -202,6 +207,12 @@ void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_
       for (int i = 0; i < na_; ++i) out[i] = static_cast<float>(mk[i]);
     }
   }
+}
+
+const std::vector<int>& Interpolator::ReleasedActuators(int t_index, int point) const {
+  if (t_index < 0 || t_index >= nt_ || point < 0 || point >= np_)
+    throw std::out_of_range(fmt::format("entry (temperature {}, point {}) is not in the database ({} x {})", t_index, point, nt_, np_));
+  return released_actuators_[static_cast<size_t>(t_index) * np_ + point];
 }
 
 size_t Interpolator::table_bytes() const {
