@@ -17,6 +17,21 @@ int FindEntry(const std::vector<int>& col_ptr, const std::vector<int>& row_idx, 
   return static_cast<int>(it - row_idx.begin());
 }
 
+// The 21 local pairs (p, q), p <= q, of a cable's 6x6 tangent [k -k; -k k]: the
+// entry of the 3x3 block k (xx xy xz yy yz zz) and the sign of each.
+struct CablePair {
+  int p, q, k, sign;
+};
+constexpr int kSym[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+constexpr std::array<CablePair, 21> MakeCablePairs() {
+  std::array<CablePair, 21> pairs{};
+  int at = 0;
+  for (int p = 0; p < 6; ++p)
+    for (int q = p; q < 6; ++q) pairs[at++] = {p, q, kSym[p % 3][q % 3], (p < 3) == (q < 3) ? 1 : -1};
+  return pairs;
+}
+constexpr std::array<CablePair, 21> kCablePairs = MakeCablePairs();
+
 }  // namespace
 
 Assembler::Assembler(const Structure& s) : structure_(s) {
@@ -78,14 +93,35 @@ Assembler::Assembler(const Structure& s) : structure_(s) {
       }
   };
   cable_pos_.resize(s.cables.size());
-  for (size_t e = 0; e < s.cables.size(); ++e) positions(cable_dofs_[e].data(), 6, cable_pos_[e].data());
-  beam_pos_.resize(s.beams.size());
-  for (size_t e = 0; e < s.beams.size(); ++e) {
-    beam_pos_[e].resize(144);
-    positions(beam_dofs_[e].data(), 12, beam_pos_[e].data());
+  cable_chord_ref_.resize(s.cables.size());
+  cable_anchor_.resize(s.cables.size());
+  for (size_t e = 0; e < s.cables.size(); ++e) {
+    const auto& d = cable_dofs_[e];
+    for (size_t k = 0; k < kCablePairs.size(); ++k) {
+      const int r = std::max(d[kCablePairs[k].p], d[kCablePairs[k].q]), c = std::min(d[kCablePairs[k].p], d[kCablePairs[k].q]);
+      cable_pos_[e][k] = c >= 0 ? FindEntry(col_ptr_, row_idx_, r, c) : -1;
+    }
+    const Cable& c = s.cables[e];
+    const Vec3& xa = s.nodes[c.end_a].position_m;
+    cable_anchor_[e] = IsAnchorEnd(c.end_b) ? AnchorOfEnd(c.end_b) : -1;
+    cable_chord_ref_[e] = IsAnchorEnd(c.end_b) ? Vec3(-xa) : Vec3(s.nodes[c.end_b].position_m - xa);
   }
-  spring_pos_.resize(s.springs.size());
-  for (size_t e = 0; e < s.springs.size(); ++e) positions(spring_dofs_[e].data(), 3, spring_pos_[e].data());
+  // Frames and springs are linear: their tangent is assembled once.
+  linear_tangent_.assign(row_idx_.size(), 0.0);
+  std::vector<int> pos(144);
+  for (size_t e = 0; e < s.beams.size(); ++e) {
+    positions(beam_dofs_[e].data(), 12, pos.data());
+    for (int p = 0; p < 12; ++p)
+      for (int q = 0; q < 12; ++q)
+        if (pos[p * 12 + q] >= 0) linear_tangent_[pos[p * 12 + q]] += beam_k_[e](p, q);
+  }
+  for (size_t e = 0; e < s.springs.size(); ++e) {
+    positions(spring_dofs_[e].data(), 3, pos.data());
+    const Mat3& k = s.springs[e].k_n_per_m;
+    for (int p = 0; p < 3; ++p)
+      for (int q = 0; q < 3; ++q)
+        if (pos[p * 3 + q] >= 0) linear_tangent_[pos[p * 3 + q]] += k(p, q);
+  }
 
   constant_force_ = Eigen::VectorXd::Zero(n);
   for (size_t i = 0; i < s.nodes.size(); ++i)
@@ -107,6 +143,17 @@ Vec3 Assembler::EndPosition(const LoadCase& lc, const Eigen::VectorXd& u, int en
   return x;
 }
 
+Vec3 Assembler::CableChord(const LoadCase& lc, const Eigen::VectorXd& u, int e) const {
+  const auto& d = cable_dofs_[e];
+  Vec3 chord = cable_chord_ref_[e];
+  if (cable_anchor_[e] >= 0) chord += lc.anchors_m[cable_anchor_[e]];
+  for (int k = 0; k < 3; ++k) {
+    if (d[k] >= 0) chord[k] -= u[d[k]];
+    if (d[3 + k] >= 0) chord[k] += u[d[3 + k]];
+  }
+  return chord;
+}
+
 double Assembler::Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual,
                            std::vector<double>* tangent, int* slack_cables,
                            std::vector<std::uint8_t>* cable_slack) const {
@@ -116,71 +163,62 @@ double Assembler::Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::
   Eigen::VectorXd& r = *residual;
   r = constant_force_;
   double energy = constant_force_.dot(u);
-  if (tangent) tangent->assign(row_idx_.size(), 0.0);
+  if (tangent) *tangent = linear_tangent_;
+  double* val = tangent ? tangent->data() : nullptr;
   const double dt = lc.temperature_c - s.reference_temperature_c;
   int slack = 0;
   if (cable_slack) cable_slack->assign(s.cables.size(), 0);
+  const double* uu = u.data();
+  double* rr = r.data();
 
   for (size_t e = 0; e < s.cables.size(); ++e) {
     const Cable& c = s.cables[e];
-    const Vec3 xa = EndPosition(lc, u, c.end_a);
-    const Vec3 xb = EndPosition(lc, u, c.end_b);
+    const auto& d = cable_dofs_[e];
+    Vec3 chord = cable_chord_ref_[e];
+    if (cable_anchor_[e] >= 0) chord += lc.anchors_m[cable_anchor_[e]];
+    for (int k = 0; k < 3; ++k) {
+      if (d[k] >= 0) chord[k] -= uu[d[k]];
+      if (d[3 + k] >= 0) chord[k] += uu[d[3 + k]];
+    }
     const double l0 = c.unstressed_length_m * (1.0 + c.alpha_per_k * dt);
-    const CableResponse cr = EvaluateCable(xa, xb, c.ea_n, l0);
+    const CableResponse cr = EvaluateCableChord(chord, c.ea_n, l0);
     if (cr.slack) {
       ++slack;
       if (cable_slack) (*cable_slack)[e] = 1;
       continue;
     }
     energy += cr.energy_j;
-    const auto& d = cable_dofs_[e];
     for (int k = 0; k < 3; ++k) {
-      if (d[k] >= 0) r[d[k]] -= cr.force_b[k];
-      if (d[3 + k] >= 0) r[d[3 + k]] += cr.force_b[k];
+      if (d[k] >= 0) rr[d[k]] -= cr.force_b[k];
+      if (d[3 + k] >= 0) rr[d[3 + k]] += cr.force_b[k];
     }
-    if (tangent) {
-      double* val = tangent->data();
+    if (val) {
+      const Mat3& kb = cr.k_bb;
+      const double k6[6] = {kb(0, 0), kb(0, 1), kb(0, 2), kb(1, 1), kb(1, 2), kb(2, 2)};
       const auto& pos = cable_pos_[e];
-      for (int p = 0; p < 6; ++p)
-        for (int q = 0; q < 6; ++q) {
-          const int at = pos[p * 6 + q];
-          if (at < 0) continue;
-          const double kv = cr.k_bb(p % 3, q % 3);
-          val[at] += ((p < 3) == (q < 3)) ? kv : -kv;
-        }
+      for (size_t k = 0; k < kCablePairs.size(); ++k)
+        if (pos[k] >= 0) val[pos[k]] += kCablePairs[k].sign * k6[kCablePairs[k].k];
     }
   }
   for (size_t e = 0; e < s.beams.size(); ++e) {
     const auto& d = beam_dofs_[e];
     Vec12 ue;
-    for (int k = 0; k < 12; ++k) ue[k] = d[k] >= 0 ? u[d[k]] : 0.0;
-    const Vec12 f = beam_k_[e] * ue - dt * beam_thermal_unit_[e];
-    energy += 0.5 * ue.dot(beam_k_[e] * ue) - dt * beam_thermal_unit_[e].dot(ue);
+    for (int k = 0; k < 12; ++k) ue[k] = d[k] >= 0 ? uu[d[k]] : 0.0;
+    const Vec12 ku = beam_k_[e] * ue;
+    const Vec12 f = ku - dt * beam_thermal_unit_[e];
+    energy += 0.5 * ue.dot(ku) - dt * beam_thermal_unit_[e].dot(ue);
     for (int k = 0; k < 12; ++k)
-      if (d[k] >= 0) r[d[k]] += f[k];
-    if (tangent) {
-      double* val = tangent->data();
-      const auto& pos = beam_pos_[e];
-      for (int p = 0; p < 12; ++p)
-        for (int q = 0; q < 12; ++q)
-          if (pos[p * 12 + q] >= 0) val[pos[p * 12 + q]] += beam_k_[e](p, q);
-    }
+      if (d[k] >= 0) rr[d[k]] += f[k];
   }
   for (size_t e = 0; e < s.springs.size(); ++e) {
     const auto& d = spring_dofs_[e];
     const Mat3& k = s.springs[e].k_n_per_m;
     Vec3 ue;
-    for (int c = 0; c < 3; ++c) ue[c] = d[c] >= 0 ? u[d[c]] : 0.0;
+    for (int c = 0; c < 3; ++c) ue[c] = d[c] >= 0 ? uu[d[c]] : 0.0;
     const Vec3 f = k * ue;
     energy += 0.5 * ue.dot(f);
     for (int c = 0; c < 3; ++c)
-      if (d[c] >= 0) r[d[c]] += f[c];
-    if (tangent) {
-      double* val = tangent->data();
-      for (int p = 0; p < 3; ++p)
-        for (int q = 0; q < 3; ++q)
-          if (spring_pos_[e][p * 3 + q] >= 0) val[spring_pos_[e][p * 3 + q]] += k(p, q);
-    }
+      if (d[c] >= 0) rr[d[c]] += f[c];
   }
   if (slack_cables) *slack_cables = slack;
   return energy;

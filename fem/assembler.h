@@ -41,19 +41,27 @@ class Assembler {
 
   // Cable ends' current positions.
   Vec3 EndPosition(const LoadCase& lc, const Eigen::VectorXd& u, int end) const;
+  // A cable's current chord x_b - x_a [m], formed as (X_b - X_a) + (u_b - u_a) with the
+  // reference difference X_b - X_a (an anchor's position for X_b) taken first, so that
+  // its round-off is eps |chord| rather than eps |x| (|x| ~ 300 m for FAST): the
+  // residual's round-off floor is then far below the force tolerance.
+  Vec3 CableChord(const LoadCase& lc, const Eigen::VectorXd& u, int cable) const;
 
  private:
   const Structure& structure_;
   std::vector<int> col_ptr_, row_idx_;
   // Per cable: 6 global DOFs (-1 fixed or anchor), per beam: 12, per spring: 3.
   std::vector<std::array<int, 6>> cable_dofs_;
-  std::vector<std::array<int, 36>> cable_pos_;  // value index of local (p,q), -1 if not stored
+  // Per cable: value index of each of the 21 local pairs p <= q of kCablePairs (the
+  // stored one of (p,q), (q,p)), -1 if not stored (a fixed DOF or an anchor).
+  std::vector<std::array<int, 21>> cable_pos_;
+  std::vector<Vec3> cable_chord_ref_;            // X_b - X_a (node b), or -X_a (anchor b)
+  std::vector<int> cable_anchor_;                // anchor of end b, or -1
+  std::vector<double> linear_tangent_;           // frames and springs, on the pattern
   std::vector<std::array<int, 12>> beam_dofs_;
-  std::vector<std::vector<int>> beam_pos_;       // 144 each
   std::vector<Mat12> beam_k_;
   std::vector<Vec12> beam_thermal_unit_;         // thermal force per kelvin
   std::vector<std::array<int, 3>> spring_dofs_;
-  std::vector<std::array<int, 9>> spring_pos_;
   Eigen::VectorXd constant_force_;               // f_initial - f_ext on the free DOFs
 };
 

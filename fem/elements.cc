@@ -5,24 +5,7 @@
 namespace fastcal::fem {
 
 CableResponse EvaluateCable(const Vec3& xa, const Vec3& xb, double ea_n, double l0) {
-  CableResponse r;
-  const Vec3 d = xb - xa;
-  const double length = d.norm();
-  r.length_m = length;
-  if (!(length > l0) || length == 0.0) {
-    r.slack = true;
-    return r;
-  }
-  const Vec3 e = d / length;
-  const double stiff = ea_n / l0;
-  const double n = stiff * (length - l0);
-  r.tension_n = n;
-  r.energy_j = 0.5 * stiff * (length - l0) * (length - l0);
-  r.force_b = n * e;
-  const double g = n / length;
-  r.k_bb = (stiff - g) * (e * e.transpose());
-  r.k_bb.diagonal().array() += g;
-  return r;
+  return EvaluateCableChord(xb - xa, ea_n, l0);
 }
 
 namespace {

@@ -28,6 +28,29 @@ struct CableResponse {
 // stiffness rather than dividing by zero.
 CableResponse EvaluateCable(const Vec3& xa, const Vec3& xb, double ea_n, double unstressed_length_m);
 
+// The same law given the chord d = xb - xa [m] directly (the assembler forms d from
+// reference chords and displacement differences, which keeps its round-off at
+// eps |d| instead of eps |x|).
+inline CableResponse EvaluateCableChord(const Vec3& d, double ea_n, double l0) {
+  CableResponse r;
+  const double length = d.norm();
+  r.length_m = length;
+  if (!(length > l0) || length == 0.0) {
+    r.slack = true;
+    return r;
+  }
+  const Vec3 e = d / length;
+  const double stiff = ea_n / l0;
+  const double n = stiff * (length - l0);
+  r.tension_n = n;
+  r.energy_j = 0.5 * stiff * (length - l0) * (length - l0);
+  r.force_b = n * e;
+  const double g = n / length;
+  r.k_bb = (stiff - g) * (e * e.transpose());
+  r.k_bb.diagonal().array() += g;
+  return r;
+}
+
 // Linear 3-D frame element: global 12x12 stiffness (DOF order ux uy uz rx ry rz at
 // node i, then node j) and the global equivalent nodal force of a free thermal
 // elongation alpha*dT (the force that the element exerts when its ends are held).

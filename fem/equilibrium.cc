@@ -149,7 +149,7 @@ bool EquilibriumSolver::SolveTangent(const LoadCase& lc, const Eigen::VectorXd& 
 Vec3 EquilibriumSolver::CableMaterialVector(const LoadCase& lc, const Eigen::VectorXd& u, int e) const {
   const Cable& c = structure_.cables[e];
   const double l0 = c.unstressed_length_m * (1.0 + c.alpha_per_k * (lc.temperature_c - structure_.reference_temperature_c));
-  const Vec3 d = assembler_.EndPosition(lc, u, c.end_b) - assembler_.EndPosition(lc, u, c.end_a);
+  const Vec3 d = assembler_.CableChord(lc, u, e);
   const double len = d.norm();
   if (!(len > 0)) return Vec3::Zero();
   return std::sqrt(c.ea_n / l0) / len * d;

@@ -83,5 +83,30 @@ TEST(FemAssembler, ResidualIsEnergyGradientAndTangentIsItsDerivative) {
   EXPECT_LE(((rp - rm) / (2 * h) - kv).norm(), 1e-6 * kv.norm());
 }
 
+// Far from the origin (FAST's nodes are ~300 m out) the residual must still vary
+// smoothly at the scale of a Newton step near convergence: chords are formed from
+// reference differences, so the round-off is eps |chord|, not eps |x| (which would
+// be ~1e-6 N here, the size of the force tolerance).
+TEST(FemAssembler, ResidualRoundOffIsAtTheScaleOfTheChordsNotOfThePositions) {
+  Structure s = SmallStructure();
+  const Vec3 offset(180.3, -211.7, -290.1);
+  for (Node& nd : s.nodes) nd.position_m += offset;
+  LoadCase lc = Case();
+  for (Vec3& a : lc.anchors_m) a += offset;
+  const Assembler a(s);
+  const int n = a.num_dofs();
+  std::mt19937 rng(7);
+  std::normal_distribution<double> g(0, 1);
+  Eigen::VectorXd u(n), v(n);
+  for (int i = 0; i < n; ++i) u[i] = 1e-3 * g(rng), v[i] = g(rng);
+  Eigen::VectorXd r, rp;
+  std::vector<double> k;
+  a.Evaluate(lc, u, &r, &k);
+  const double h = 1e-11;  // [m]
+  a.Evaluate(lc, u + h * v, &rp, nullptr);
+  const Eigen::VectorXd kv = h * Apply(a, k, v);
+  EXPECT_LE((rp - r - kv).lpNorm<Eigen::Infinity>(), 3e-4 * kv.lpNorm<Eigen::Infinity>()) << kv.lpNorm<Eigen::Infinity>();
+}
+
 }  // namespace
 }  // namespace fastcal::fem
