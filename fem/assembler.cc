@@ -204,6 +204,14 @@ double Assembler::Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::
     const auto& d = beam_dofs_[e];
     Vec12 ue;
     for (int k = 0; k < 12; ++k) ue[k] = d[k] >= 0 ? uu[d[k]] : 0.0;
+    // Less node i's translation (a rigid motion: K and the thermal force are blind to
+    // it), so that K ue sums terms of the size of the element's deformation, not of
+    // the ring's whole thermal movement (round-off ~1e-6 N otherwise).
+    for (int k = 0; k < 3; ++k) {
+      const double t = ue[k];
+      ue[k] -= t;
+      ue[6 + k] -= t;
+    }
     const Vec12 ku = beam_k_[e] * ue;
     const Vec12 f = ku - dt * beam_thermal_unit_[e];
     energy += 0.5 * ue.dot(ku) - dt * beam_thermal_unit_[e].dot(ue);

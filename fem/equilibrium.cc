@@ -272,7 +272,11 @@ bool EquilibriumSolver::Prepare(const LoadCase& lc, const State& state) {
   Eigen::VectorXd r;
   Eigen::VectorXd u = state.u.size() == assembler_.num_dofs() ? state.u : Eigen::VectorXd::Zero(assembler_.num_dofs());
   assembler_.Evaluate(lc, u, &r, &tangent_, nullptr, &cable_slack_);
-  return FactorizeTangent(lc, u, nullptr);
+  if (!FactorizeTangent(lc, u, nullptr)) return false;
+  // A prepared solver's factor is kept in step with slack cables by low-rank
+  // modifications: put it in the form they need now rather than in the first solve.
+  if (options_.reuse_factorization && options_.modify_factor) cholesky_.MakeModifiable();
+  return true;
 }
 
 bool EquilibriumSolver::Predict(const LoadCase& from, const LoadCase& target, Eigen::VectorXd* u_io,

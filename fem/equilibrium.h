@@ -92,8 +92,9 @@ class EquilibriumSolver {
   EquilibriumSummary Solve(const LoadCase& from, const LoadCase& target, State* state);
 
   // Factorises the tangent at (lc, state) now, so that later solves near it need no
-  // factorisation (used to warm a solver at the base state). Returns false if the
-  // tangent is not positive definite.
+  // factorisation (used to warm a solver at the base state), and (with reuse and
+  // modify_factor) converts the factor to the simplicial LDL' form that the low-rank
+  // modifications work on. Returns false if the tangent is not positive definite.
   bool Prepare(const LoadCase& lc, const State& state);
 
   const Assembler& assembler() const { return assembler_; }

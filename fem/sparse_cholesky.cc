@@ -161,12 +161,8 @@ bool SparseCholesky::Modify(bool update, const std::vector<SparseColumn>& column
   Impl& m = *impl_;
   if (!m.factor || m.factor->xtype == CHOLMOD_PATTERN) throw std::logic_error("SparseCholesky::Modify without a factor");
   if (columns.empty()) return true;
+  MakeModifiable();
   const SerialOpenMp serial(m.serial);
-  if (m.factor->is_super || m.factor->is_ll) {
-    if (!cholmod_change_factor(CHOLMOD_REAL, /*to_ll=*/0, /*to_super=*/0, /*to_packed=*/1, /*to_monotonic=*/1, m.factor,
-                               &m.common))
-      throw std::runtime_error("CHOLMOD: conversion to a simplicial LDL' factor failed");
-  }
   // C in the factor's row order (rows of P A P'), sorted within each column.
   size_t nnz = 0;
   for (const SparseColumn& col : columns) nnz += col.rows.size();
@@ -201,6 +197,16 @@ bool SparseCholesky::Modify(bool update, const std::vector<SparseColumn>& column
   for (int j = 0; j < m.n; ++j)
     if (!(lx[lp[j]] > 0) || !std::isfinite(lx[lp[j]])) return false;
   return true;
+}
+
+void SparseCholesky::MakeModifiable() {
+  Impl& m = *impl_;
+  if (!m.factor || m.factor->xtype == CHOLMOD_PATTERN) throw std::logic_error("SparseCholesky::MakeModifiable without a factor");
+  if (!m.factor->is_super && !m.factor->is_ll) return;
+  const SerialOpenMp serial(m.serial);
+  if (!cholmod_change_factor(CHOLMOD_REAL, /*to_ll=*/0, /*to_super=*/0, /*to_packed=*/1, /*to_monotonic=*/1, m.factor,
+                             &m.common))
+    throw std::runtime_error("CHOLMOD: conversion to a simplicial LDL' factor failed");
 }
 
 long SparseCholesky::factor_nonzeros() const {

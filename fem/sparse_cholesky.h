@@ -59,6 +59,9 @@ class SparseCholesky {
   // factor's pattern does not grow. Returns false if the result is not positive
   // definite; the factor is then unusable until the next Factorize.
   bool Modify(bool update, const std::vector<SparseColumn>& columns);
+  // Converts the current factor to the simplicial LDL' form that Modify works on (a
+  // no-op if it is already), so that a later first Modify does not pay for it.
+  void MakeModifiable();
   int num_factorizations() const { return num_factorizations_; }
   int num_modified_columns() const { return num_modified_columns_; }
   // Nonzeros of the factor L (fill), for reports.

@@ -136,6 +136,13 @@ TEST(FemSparseCholesky, ModifiedFactorSolvesTheModifiedMatrix) {
     ASSERT_TRUE(ch.Factorize(p.values));
     ch.Solve(b.data(), x.data());
     EXPECT_LT(RelativeResidual(p.full, x, b), 1e-12);
+    // Converted ahead of the modifications: the same factor, still modifiable.
+    ch.MakeModifiable();
+    ch.Solve(b.data(), x.data());
+    EXPECT_LT(RelativeResidual(p.full, x, b), 1e-12);
+    ASSERT_TRUE(ch.Modify(false, cols));
+    ch.Solve(b.data(), x.data());
+    EXPECT_LT(RelativeResidual(down, x, b), 1e-10);
   }
 }
 
