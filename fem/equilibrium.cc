@@ -38,6 +38,13 @@ std::string EquilibriumSummary::BriefReport() const {
                      initial_residual_n, final_residual_n, slack_cables, 1e3 * time_s);
 }
 
+bool SameLoadCase(const LoadCase& a, const LoadCase& b) {
+  if (a.temperature_c != b.temperature_c || a.anchors_m.size() != b.anchors_m.size()) return false;
+  for (size_t k = 0; k < a.anchors_m.size(); ++k)
+    if (a.anchors_m[k] != b.anchors_m[k]) return false;
+  return true;
+}
+
 LoadCase Blend(const LoadCase& from, const LoadCase& to, double t) {
   LoadCase lc;
   lc.temperature_c = from.temperature_c + t * (to.temperature_c - from.temperature_c);
@@ -94,7 +101,8 @@ bool EquilibriumSolver::Newton(const LoadCase& lc, Eigen::VectorXd* u_io, Equili
     // the force tolerance (|.|max <= |.|2 <= eta |r|2).
     eta = std::min(eta_max, std::max(eta, 0.1 * options_.force_tolerance_n / r.norm()));
     eta = std::max(eta, options_.cg_relative_tolerance);
-    if (!SolveTangent(lc, u, r, &du, eta, sum)) {
+    // The linear solve may stop once it leaves a quarter of the force tolerance.
+    if (!SolveTangent(lc, u, r, &du, eta, 0.25 * options_.force_tolerance_n, sum)) {
       sum->message = "tangent could not be factorised";
       return false;
     }
@@ -137,9 +145,10 @@ bool EquilibriumSolver::Newton(const LoadCase& lc, Eigen::VectorXd* u_io, Equili
 }
 
 bool EquilibriumSolver::SolveTangent(const LoadCase& lc, const Eigen::VectorXd& u, const Eigen::VectorXd& b,
-                                     Eigen::VectorXd* x, double tolerance, EquilibriumSummary* sum) {
+                                     Eigen::VectorXd* x, double tolerance, double max_norm_tolerance,
+                                     EquilibriumSummary* sum) {
   if (options_.reuse_factorization && have_factor_ && (!options_.modify_factor || SyncFactor(lc, u, sum)) &&
-      PreconditionedCg(b, x, tolerance, sum))
+      PreconditionedCg(b, x, tolerance, max_norm_tolerance, sum))
     return true;
   if (!FactorizeTangent(lc, u, sum)) return false;
   cholesky_.Solve(b.data(), x->data());
@@ -241,7 +250,7 @@ void EquilibriumSolver::TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* 
 }
 
 bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x_out, double tolerance,
-                                         EquilibriumSummary* sum) {
+                                         double max_norm_tolerance, EquilibriumSummary* sum) {
   const int n = static_cast<int>(b.size());
   Eigen::VectorXd& x = *x_out;
   Eigen::VectorXd r = b, z(n), p(n), q(n);
@@ -259,7 +268,7 @@ bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::Vector
     x += alpha * p;
     r -= alpha * q;
     sum->cg_iterations++;
-    if (r.norm() <= tolerance * bnorm) return true;
+    if (r.norm() <= tolerance * bnorm || r.lpNorm<Eigen::Infinity>() <= max_norm_tolerance) return true;
     cholesky_.Solve(r.data(), z.data());
     const double rz_new = r.dot(z);
     p = z + (rz_new / rz) * p;
@@ -271,8 +280,13 @@ bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::Vector
 bool EquilibriumSolver::Prepare(const LoadCase& lc, const State& state) {
   Eigen::VectorXd r;
   Eigen::VectorXd u = state.u.size() == assembler_.num_dofs() ? state.u : Eigen::VectorXd::Zero(assembler_.num_dofs());
+  tangent_is_prepared_ = false;
   assembler_.Evaluate(lc, u, &r, &tangent_, nullptr, &cable_slack_);
   if (!FactorizeTangent(lc, u, nullptr)) return false;
+  tangent_is_prepared_ = true;
+  prepared_case_ = lc;
+  prepared_u_ = u;
+  prepared_residual_ = r;
   // A prepared solver's factor is kept in step with slack cables by low-rank
   // modifications: put it in the form they need now rather than in the first solve.
   if (options_.reuse_factorization && options_.modify_factor) cholesky_.MakeModifiable();
@@ -280,15 +294,18 @@ bool EquilibriumSolver::Prepare(const LoadCase& lc, const State& state) {
 }
 
 bool EquilibriumSolver::Predict(const LoadCase& from, const LoadCase& target, Eigen::VectorXd* u_io,
-                                EquilibriumSummary* sum, Evaluation* at_prediction) {
+                                EquilibriumSummary* sum, Evaluation* at_prediction, bool prepared) {
   const Eigen::VectorXd& u = *u_io;
   Eigen::VectorXd r0, r1, du(u.size());
-  assembler_.Evaluate(from, u, &r0, &tangent_, nullptr, &cable_slack_);
+  if (prepared && SameLoadCase(from, prepared_case_) && (u.array() == prepared_u_.array()).all())
+    r0 = prepared_residual_;  // tangent_ and cable_slack_ are those of this state
+  else
+    assembler_.Evaluate(from, u, &r0, &tangent_, nullptr, &cable_slack_);
   const double h = options_.predictor_step;
   assembler_.Evaluate(Blend(from, target, h), u, &r1, nullptr);
   // R(target, u + du) ~ R(from, u) + dR/dt + K du = 0.
   const Eigen::VectorXd rhs = r0 + (r1 - r0) / h;
-  if (!std::isfinite(rhs.squaredNorm()) || !SolveTangent(from, u, rhs, &du, 1e-4, sum)) return false;
+  if (!std::isfinite(rhs.squaredNorm()) || !SolveTangent(from, u, rhs, &du, 1e-4, 0.0, sum)) return false;
   const Eigen::VectorXd u_pred = u - du;
   const double e_start = assembler_.Evaluate(target, u, &r0, nullptr);
   sum->initial_residual_n = r0.lpNorm<Eigen::Infinity>();
@@ -309,10 +326,12 @@ EquilibriumSummary EquilibriumSolver::Solve(const LoadCase& from, const LoadCase
   if (from.anchors_m.size() != target.anchors_m.size()) throw std::invalid_argument("Solve: load cases differ in anchor count");
   Eigen::VectorXd u = state->u;
   const int factor_before = cholesky_.num_factorizations();
-  bool same = from.temperature_c == target.temperature_c;
-  for (size_t k = 0; same && k < from.anchors_m.size(); ++k) same = from.anchors_m[k] == target.anchors_m[k];
+  const bool same = SameLoadCase(from, target);
+  // Whatever follows overwrites the tangent of the last Prepare.
+  const bool prepared = tangent_is_prepared_;
+  tangent_is_prepared_ = false;
   Evaluation at_prediction;
-  const bool predicted = options_.linear_predictor && !same && Predict(from, target, &u, &sum, &at_prediction);
+  const bool predicted = options_.linear_predictor && !same && Predict(from, target, &u, &sum, &at_prediction, prepared);
   // Direct attempt.
   bool ok = Newton(target, &u, &sum, predicted ? &at_prediction : nullptr);
   sum.load_steps = 1;

@@ -112,13 +112,18 @@ class EquilibriumSolver {
   bool Newton(const LoadCase& lc, Eigen::VectorXd* u, EquilibriumSummary* summary, const Evaluation* start = nullptr);
   // Replaces *u by the linear prediction toward `target` if that lowers the energy;
   // then returns true and fills *at_prediction.
+  // `prepared`: tangent_, cable_slack_ and prepared_residual_ are still those of the
+  // last Prepare (at prepared_case_, prepared_u_), reused if that is (from, *u).
   bool Predict(const LoadCase& from, const LoadCase& target, Eigen::VectorXd* u, EquilibriumSummary* summary,
-               Evaluation* at_prediction);
+               Evaluation* at_prediction, bool prepared);
   // x = tangent_^-1 b, tangent_ evaluated at (lc, u): CG preconditioned by the kept
   // factor (brought in step with the slack cables) or a new factorisation. False if
   // the tangent could not be factorised.
+  // CG stops at a relative residual |b - K x|_2 <= tolerance |b|_2 or an absolute
+  // |b - K x|_max <= max_norm_tolerance [N] (the part of the next Newton residual that
+  // the linear solve leaves, against the force tolerance).
   bool SolveTangent(const LoadCase& lc, const Eigen::VectorXd& u, const Eigen::VectorXd& b, Eigen::VectorXd* x,
-                    double tolerance, EquilibriumSummary* summary);
+                    double tolerance, double max_norm_tolerance, EquilibriumSummary* summary);
   // Factorises tangent_ (with a diagonal shift if needed), evaluated at (lc, u); false if impossible.
   bool FactorizeTangent(const LoadCase& lc, const Eigen::VectorXd& u, EquilibriumSummary* summary);
   // Updates/downdates the factor for the cables whose slack state (cable_slack_) differs
@@ -128,7 +133,8 @@ class EquilibriumSolver {
   Vec3 CableMaterialVector(const LoadCase& lc, const Eigen::VectorXd& u, int cable) const;
   SparseColumn CableColumn(int cable, const Vec3& w) const;
   // Preconditioned CG on tangent_ x = b with the current factor; false if it did not converge.
-  bool PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x, double tolerance, EquilibriumSummary* summary);
+  bool PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x, double tolerance, double max_norm_tolerance,
+                        EquilibriumSummary* summary);
   void TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* y) const;
   bool have_factor_ = false;
   const Structure& structure_;
@@ -140,7 +146,14 @@ class EquilibriumSolver {
   // Per cable: whether the factor holds its material stiffness, and with which vector.
   std::vector<std::uint8_t> factor_has_cable_;
   std::vector<Vec3> factor_cable_w_;
+  // The evaluation of the last Prepare; valid while tangent_is_prepared_.
+  bool tangent_is_prepared_ = false;
+  LoadCase prepared_case_;
+  Eigen::VectorXd prepared_u_, prepared_residual_;
 };
+
+// Same temperature and the same anchor positions, exactly.
+bool SameLoadCase(const LoadCase& a, const LoadCase& b);
 
 // Interpolated load case: from + t (to - from), t in [0, 1].
 LoadCase Blend(const LoadCase& from, const LoadCase& to, double t);
