@@ -6,7 +6,9 @@
 //              (seeded random choice; change uniform in [-0.3, 0.3] m), T = T0.
 // Ours: the solver is constructed once; each repeat times Solve() only, from a fresh
 // State (u = 0, the base state). ccx: the exported deck is solved --ccx-repeat times;
-// the time is the wall time of the whole ccx process (input, solve, output).
+// the time is the wall time of the whole ccx process (input, solve, output). Both
+// sides also report CPU time (ours: the process's; ccx: the child's), whose ratio
+// depends less on what else the shared machine runs than the wall-time ratio.
 //
 // Usage: forward_solve_bench [--repeat N] [--ccx-repeat M] [--seed S] [--ccx PATH]
 //                            [--workdir DIR] [--model TOML]
@@ -25,7 +27,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
+#include <sys/resource.h>
 #include <filesystem>
+#include <unistd.h>
 #include <fstream>
 #include <random>
 #include <string>
@@ -106,6 +110,13 @@ double ProcessCpuSeconds() {
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
+// CPU time (user + system) of the waited-for child processes so far (ccx, through /bin/sh).
+double ChildrenCpuSeconds() {
+  rusage ru;
+  getrusage(RUSAGE_CHILDREN, &ru);
+  return ru.ru_utime.tv_sec + 1e-6 * ru.ru_utime.tv_usec + ru.ru_stime.tv_sec + 1e-6 * ru.ru_stime.tv_usec;
+}
+
 struct OursResult {
   std::vector<double> times_s;
   std::vector<double> cpu_times_s;  // CPU time of the whole process (all threads) per solve
@@ -143,6 +154,7 @@ OursResult TimeOurs(const ReflectorModel& m, const LoadCase& target, int repeat,
 
 struct CcxResult {
   std::vector<double> times_s;
+  std::vector<double> cpu_times_s;  // CPU time of the ccx process (all its threads)
   double max_diff_m = 0, median_diff_m = 0;
   int slack = 0;
 };
@@ -160,7 +172,9 @@ CcxResult TimeCcx(const ReflectorModel& m, const LoadCase& target, const State& 
   o.job = job;
   o.threads = 2;
   for (int k = 0; k < a.ccx_repeat; ++k) {
+    const double c0 = ChildrenCpuSeconds();
     const CcxRunSummary sum = fastcal::fem::RunCcx(o);
+    r.cpu_times_s.push_back(ChildrenCpuSeconds() - c0);
     if (!sum.ok) {
       std::fprintf(stderr, "%s\n", sum.BriefReport().c_str());
       std::exit(1);
@@ -183,8 +197,22 @@ CcxResult TimeCcx(const ReflectorModel& m, const LoadCase& target, const State& 
 }  // namespace
 
 int main(int argc, char** argv) {
-  setenv("OMP_NUM_THREADS", "2", 0);  // at most 2 cores, for our OpenMP/BLAS as for ccx
-  setenv("OPENBLAS_NUM_THREADS", "2", 0);
+  // Our solves run OpenBLAS on one thread: CHOLMOD's supernodes here are small, and a
+  // second OpenBLAS thread spins (sched_yield) between calls, which on this shared
+  // 2-core machine costs the solve more than it gains (2-4x in CPU and wall time of
+  // the cold solves when ccx runs in between). OpenBLAS reads OPENBLAS_NUM_THREADS
+  // when it is loaded, before main: so the program re-executes itself once with it
+  // set (FASTCAL_BENCH_OURS_BLAS_THREADS overrides the 1).
+  if (!std::getenv("FASTCAL_BENCH_REEXEC")) {
+    const char* ours = std::getenv("FASTCAL_BENCH_OURS_BLAS_THREADS");
+    setenv("OPENBLAS_NUM_THREADS", ours ? ours : "1", 1);
+    setenv("FASTCAL_BENCH_REEXEC", "1", 1);
+    execv("/proc/self/exe", argv);
+    std::fprintf(stderr, "forward_solve_bench: could not re-execute itself; OpenBLAS threads as inherited\n");
+  }
+  // ccx: at most 2 cores, OpenMP and OpenBLAS alike.
+  setenv("OMP_NUM_THREADS", "2", 0);
+  setenv("OPENBLAS_NUM_THREADS", "2", 1);
   Args a = Parse(argc, argv);
   if (a.model.empty()) a.model = fastcal::models::DefaultModelPath();
   if (a.workdir.empty()) {
@@ -222,10 +250,10 @@ int main(int argc, char** argv) {
        frame.MakeLoadCase(frame.base_strokes() + delta, t0)},
   };
 
-  std::printf("\n%-12s %-20s %10s %10s %10s %10s %9s %11s %11s %5s %5s %5s %5s %5s %5s %8s\n", "model", "problem", "ours med",
-              "ours min", "ccx med", "ccx min", "ccx/ours", "max|dx| m", "med|dx| m", "iter", "slack", "ccx", "fact", "mods", "cg", "cpu med");
-  std::printf("%-12s %-20s %10s %10s %10s %10s %9s %11s %11s %5s %5s %5s %5s %5s %5s %8s\n", "", "", "[ms]", "[ms]", "[ms]", "[ms]", "",
-              "", "", "", "ours", "slack", "", "", "", "[ms]");
+  std::printf("\n%-12s %-20s %10s %10s %10s %10s %9s %11s %11s %5s %5s %5s %5s %5s %5s %8s %8s %9s\n", "model", "problem", "ours med",
+              "ours min", "ccx med", "ccx min", "ccx/ours", "max|dx| m", "med|dx| m", "iter", "slack", "ccx", "fact", "mods", "cg", "cpu med", "ccx cpu", "cpu ratio");
+  std::printf("%-12s %-20s %10s %10s %10s %10s %9s %11s %11s %5s %5s %5s %5s %5s %5s %8s %8s %9s\n", "", "", "[ms]", "[ms]", "[ms]", "[ms]", "",
+              "", "", "", "ours", "slack", "", "", "", "[ms]", "[ms]", "");
   int job = 0;
   const double load_before = fastcal::bench::LoadAverage();
   for (const Problem& p : problems) {
@@ -237,10 +265,11 @@ int main(int argc, char** argv) {
     if (a.ccx_repeat > 0) {
       const CcxResult c = TimeCcx(fixed, p.fixed_case, ours.state, a, "problem" + std::to_string(++job));
       const double cm = Median(c.times_s) * 1e3, cmin = *std::min_element(c.times_s.begin(), c.times_s.end()) * 1e3;
-      std::printf("%-12s %-20s %10.1f %10.1f %10.1f %10.1f %9.1f %11.2e %11.2e %5d %5d %5d %5d %5d %5d %8.1f\n", fixed_name,
-                  p.name, om, omin, cm, cmin, cm / om, c.max_diff_m, c.median_diff_m, ours.summary.iterations,
+      const double ocpu = Median(ours.cpu_times_s) * 1e3, ccpu = Median(c.cpu_times_s) * 1e3;
+      std::printf("%-12s %-20s %10.1f %10.1f %10.1f %10.1f %9.1f %11.2e %11.2e %5d %5d %5d %5d %5d %5d %8.1f %8.1f %9.1f\n",
+                  fixed_name, p.name, om, omin, cm, cmin, cm / om, c.max_diff_m, c.median_diff_m, ours.summary.iterations,
                   ours.summary.slack_cables, c.slack, ours.summary.factorizations, ours.summary.factor_modifications,
-                  ours.summary.cg_iterations, Median(ours.cpu_times_s) * 1e3);
+                  ours.summary.cg_iterations, ocpu, ccpu, ccpu / ocpu);
     } else {
       std::printf("%-12s %-20s %10.1f %10.1f %10s %10s %9s %11s %11s %5d %5d %5s %5d %5d %5d %8.1f\n", fixed_name, p.name,
                   om, omin, "-", "-", "-", "-", "-", ours.summary.iterations, ours.summary.slack_cables, "-",
@@ -254,11 +283,14 @@ int main(int argc, char** argv) {
                 fr.summary.factor_modifications, fr.summary.cg_iterations, Median(fr.cpu_times_s) * 1e3);
    }
   }
+  const char* ob = std::getenv("FASTCAL_BENCH_OURS_BLAS_THREADS");
+  const std::string ours_blas = ob ? ob : "1";
   std::printf("\nload average (1 min) before timing %.2f, after %.2f\n", load_before, fastcal::bench::LoadAverage());
   std::printf("ours: EquilibriumSolver::Solve only, fresh State (u = 0, the base state) each repeat; warm = solver "
               "factorised at the base state beforehand (untimed), cold = new solver, factorisation timed; cpu = process CPU "
-              "time of the solve (all threads); ccx: wall time of "
-              "`ccx -i DECK` (OMP_NUM_THREADS=2), decks in %s\n",
-              a.workdir.c_str());
+              "time of the solve (all threads; OpenBLAS on %s thread(s)); ccx: wall time of "
+              "`ccx -i DECK` (OMP_NUM_THREADS=2), ccx cpu = its CPU time (all threads; getrusage of the children), "
+              "cpu ratio = ccx cpu / ours cpu; decks in %s\n",
+              ours_blas.c_str(), a.workdir.c_str());
   return 0;
 }
