@@ -102,10 +102,54 @@ TEST(FemAssembler, ResidualRoundOffIsAtTheScaleOfTheChordsNotOfThePositions) {
   Eigen::VectorXd r, rp;
   std::vector<double> k;
   a.Evaluate(lc, u, &r, &k);
-  const double h = 1e-11;  // [m]
-  a.Evaluate(lc, u + h * v, &rp, nullptr);
-  const Eigen::VectorXd kv = h * Apply(a, k, v);
+  // The step as represented: (u + h v) - u is exact, h v is not.
+  const Eigen::VectorXd up = u + 1e-11 * v, du = up - u;  // [m]
+  a.Evaluate(lc, up, &rp, nullptr);
+  const Eigen::VectorXd kv = Apply(a, k, du);
   EXPECT_LE((rp - r - kv).lpNorm<Eigen::Infinity>(), 3e-4 * kv.lpNorm<Eigen::Infinity>()) << kv.lpNorm<Eigen::Infinity>();
+}
+
+// The same for frames: a ring that moves as a whole by centimetres (FAST's ring girder
+// under a temperature change) while it deforms by far less. Its forces are formed from
+// the deformation, not from K times the whole displacement.
+TEST(FemAssembler, FrameRoundOffIsAtTheScaleOfTheDeformationNotOfTheTranslation) {
+  Structure s;
+  s.nodes.resize(3);
+  s.nodes[0].position_m = Vec3(-5, -5, 3);
+  s.nodes[1].position_m = Vec3(15, -5, 3);
+  s.nodes[2].position_m = Vec3(5, 14, 3);
+  for (Node& nd : s.nodes) nd.has_rotations = true;
+  for (int k = 0; k < 3; ++k) {
+    Beam b;
+    b.node_i = k;
+    b.node_j = (k + 1) % 3;
+    b.e_pa = 2e11, b.g_pa = 8e10, b.area_m2 = 0.3, b.i_z_m4 = 1e-2, b.i_y_m4 = 5e-3, b.j_m4 = 2e-3, b.alpha_per_k = 1.2e-5;
+    s.beams.push_back(b);
+    Spring sp;
+    sp.node = k;
+    sp.k_n_per_m = Mat3::Identity() * 5e6;
+    s.springs.push_back(sp);
+  }
+  s.loads_n.assign(3, Vec3(0, 0, -1e3));
+  s.Finalize();
+  const Assembler a(s);
+  LoadCase lc;
+  lc.temperature_c = -10;
+  const int n = a.num_dofs();
+  std::mt19937 rng(9);
+  std::normal_distribution<double> g(0, 1);
+  Eigen::VectorXd u(n), v(n);
+  for (int i = 0; i < n; ++i) u[i] = 1e-5 * g(rng), v[i] = g(rng);
+  for (int i = 0; i < 3; ++i)
+    for (int k = 0; k < 3; ++k) u[s.Dof(i, k)] += 0.9 * (k + 1);  // the whole ring moves (metres: plainly)
+  Eigen::VectorXd r, rp;
+  std::vector<double> k;
+  a.Evaluate(lc, u, &r, &k);
+  // The step as represented: (u + h v) - u is exact, h v is not.
+  const Eigen::VectorXd up = u + 1e-11 * v, du = up - u;  // [m]
+  a.Evaluate(lc, up, &rp, nullptr);
+  const Eigen::VectorXd kv = Apply(a, k, du);
+  EXPECT_LE((rp - r - kv).lpNorm<Eigen::Infinity>(), 1e-6 * kv.lpNorm<Eigen::Infinity>()) << kv.lpNorm<Eigen::Infinity>();
 }
 
 }  // namespace
