@@ -94,7 +94,9 @@ class EquilibriumSolver {
   // Factorises the tangent at (lc, state) now, so that later solves near it need no
   // factorisation (used to warm a solver at the base state), and (with reuse and
   // modify_factor) converts the factor to the simplicial LDL' form that the low-rank
-  // modifications work on. Returns false if the tangent is not positive definite.
+  // modifications work on. The next Solve, if it starts from this very state and load
+  // case, reuses this evaluation (residual and tangent). Returns false if the tangent
+  // is not positive definite.
   bool Prepare(const LoadCase& lc, const State& state);
 
   const Assembler& assembler() const { return assembler_; }
