@@ -92,8 +92,11 @@ class EquilibriumSolver {
   EquilibriumSummary Solve(const LoadCase& from, const LoadCase& target, State* state);
 
   // Factorises the tangent at (lc, state) now, so that later solves near it need no
-  // factorisation (used to warm a solver at the base state). Returns false if the
-  // tangent is not positive definite.
+  // factorisation (used to warm a solver at the base state), and (with reuse and
+  // modify_factor) converts the factor to the simplicial LDL' form that the low-rank
+  // modifications work on. The next Solve, if it starts from this very state and load
+  // case, reuses this evaluation (residual and tangent). Returns false if the tangent
+  // is not positive definite.
   bool Prepare(const LoadCase& lc, const State& state);
 
   const Assembler& assembler() const { return assembler_; }
@@ -111,13 +114,18 @@ class EquilibriumSolver {
   bool Newton(const LoadCase& lc, Eigen::VectorXd* u, EquilibriumSummary* summary, const Evaluation* start = nullptr);
   // Replaces *u by the linear prediction toward `target` if that lowers the energy;
   // then returns true and fills *at_prediction.
+  // `prepared`: tangent_, cable_slack_ and prepared_residual_ are still those of the
+  // last Prepare (at prepared_case_, prepared_u_), reused if that is (from, *u).
   bool Predict(const LoadCase& from, const LoadCase& target, Eigen::VectorXd* u, EquilibriumSummary* summary,
-               Evaluation* at_prediction);
+               Evaluation* at_prediction, bool prepared);
   // x = tangent_^-1 b, tangent_ evaluated at (lc, u): CG preconditioned by the kept
   // factor (brought in step with the slack cables) or a new factorisation. False if
   // the tangent could not be factorised.
+  // CG stops at a relative residual |b - K x|_2 <= tolerance |b|_2 or an absolute
+  // |b - K x|_max <= max_norm_tolerance [N] (the part of the next Newton residual that
+  // the linear solve leaves, against the force tolerance).
   bool SolveTangent(const LoadCase& lc, const Eigen::VectorXd& u, const Eigen::VectorXd& b, Eigen::VectorXd* x,
-                    double tolerance, EquilibriumSummary* summary);
+                    double tolerance, double max_norm_tolerance, EquilibriumSummary* summary);
   // Factorises tangent_ (with a diagonal shift if needed), evaluated at (lc, u); false if impossible.
   bool FactorizeTangent(const LoadCase& lc, const Eigen::VectorXd& u, EquilibriumSummary* summary);
   // Updates/downdates the factor for the cables whose slack state (cable_slack_) differs
@@ -127,7 +135,8 @@ class EquilibriumSolver {
   Vec3 CableMaterialVector(const LoadCase& lc, const Eigen::VectorXd& u, int cable) const;
   SparseColumn CableColumn(int cable, const Vec3& w) const;
   // Preconditioned CG on tangent_ x = b with the current factor; false if it did not converge.
-  bool PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x, double tolerance, EquilibriumSummary* summary);
+  bool PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x, double tolerance, double max_norm_tolerance,
+                        EquilibriumSummary* summary);
   void TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* y) const;
   bool have_factor_ = false;
   const Structure& structure_;
@@ -139,7 +148,14 @@ class EquilibriumSolver {
   // Per cable: whether the factor holds its material stiffness, and with which vector.
   std::vector<std::uint8_t> factor_has_cable_;
   std::vector<Vec3> factor_cable_w_;
+  // The evaluation of the last Prepare; valid while tangent_is_prepared_.
+  bool tangent_is_prepared_ = false;
+  LoadCase prepared_case_;
+  Eigen::VectorXd prepared_u_, prepared_residual_;
 };
+
+// Same temperature and the same anchor positions, exactly.
+bool SameLoadCase(const LoadCase& a, const LoadCase& b);
 
 // Interpolated load case: from + t (to - from), t in [0, 1].
 LoadCase Blend(const LoadCase& from, const LoadCase& to, double t);
