@@ -10,7 +10,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cmath>
-#include <limits>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -78,10 +77,6 @@ struct VirtualCalibrator::Workspace {
   };
   std::vector<std::vector<MainNeighbour>> main_neighbours;
   std::vector<double> values;
-  // The equilibrium residual that one ulp of error in the node coordinates causes:
-  // eps * max |x| * max over nodes of the sum of the cable stiffnesses EA / L0 at the
-  // node [N]. A residual below it is as good as exact (its backward error is round-off).
-  double round_off_floor_n = 0;
   fem::SparseLU lu;
   Gmres gmres;
   const models::ReflectorModel& model;
@@ -176,15 +171,6 @@ struct VirtualCalibrator::Workspace {
         for (int k = 0; k < 3; ++k) nb.pos[k] = find(n + i, node_dofs[nb.other][k]);
     }
     values.assign(row_idx.size(), 0.0);
-    std::vector<double> k_sum(s.nodes.size(), 0.0);
-    for (const fem::Cable& c : s.cables) {
-      const double k = c.ea_n / c.unstressed_length_m;
-      k_sum[c.end_a] += k;
-      if (c.end_b >= 0 && c.end_b < static_cast<int>(k_sum.size())) k_sum[c.end_b] += k;
-    }
-    double r_max = 0;
-    for (const auto& nd : s.nodes) r_max = std::max(r_max, nd.position_m.norm());
-    round_off_floor_n = std::numeric_limits<double>::epsilon() * r_max * *std::max_element(k_sum.begin(), k_sum.end());
     ResetVerifier();
   }
 };
@@ -378,7 +364,7 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
   Eigen::VectorXd rhs(n + m);
   for (int it = 0; it < options_.max_newton_iterations; ++it) {
     const bool shape_ok = nm.shape <= options_.shape_tolerance_m && nm.lim <= options_.limit_tolerance_n;
-    const bool eq_ok = nm.eq <= std::max(options_.force_tolerance_n, w.round_off_floor_n) ||
+    const bool eq_ok = nm.eq <= options_.force_tolerance_n ||
                        (last_step <= options_.step_tolerance_m && nm.eq >= 0.5 * prev_eq && nm.eq < 1e-3);
     rep->equilibrium_residual_n = nm.eq;
     if (shape_ok && eq_ok) return true;

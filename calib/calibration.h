@@ -48,9 +48,7 @@ const char* NodeStatusName(NodeStatus s);
 
 struct CalibrationOptions {
   double shape_tolerance_m = 1e-7;     // every tracking node within this of its target
-  // Largest equilibrium residual, or the round-off floor of the node coordinates
-  // (eps max|x| max_node sum EA/L0, ~5e-6 N for FAST) if larger, or ...
-  double force_tolerance_n = 1e-6;
+  double force_tolerance_n = 1e-6;     // largest equilibrium residual, or ...
   double step_tolerance_m = 1e-11;     // ... a stalled residual after a step this small
   int max_newton_iterations = 40;      // per active-set round
   int max_active_set_rounds = 30;
