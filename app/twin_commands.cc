@@ -8,6 +8,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <functional>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -204,21 +205,92 @@ std::vector<double> Numbers(const std::string& option, const std::string& text) 
   return v;
 }
 
+// Parses "azimuth_deg,zenith_deg,temperature_c" states of `option`; throws naming the
+// option and the state unless zenith is in [0, 40] deg and the temperature in the
+// model's range.
+std::vector<std::vector<double>> ParseStates(const std::string& option, const std::vector<std::string>& states,
+                                             const models::ModelConfig& cfg) {
+  const std::string need = "need azimuth_deg,zenith_deg,temperature_c with zenith in [0, 40] deg and the temperature in the model's range";
+  std::vector<std::vector<double>> out;
+  for (const std::string& e : states) {
+    out.push_back(Numbers(option, e));
+    const std::vector<double>& v = out.back();
+    if (v.size() != 3 || v[1] < 0 || v[1] > 40 || v[2] < cfg.min_temperature_c || v[2] > cfg.max_temperature_c)
+      throw std::runtime_error(fmt::format("{} '{}': {}", option, e, need));
+  }
+  return out;
+}
+
+// One more paraboloid site-calibrated on the twin for the model update: the nominal
+// virtual calibration plus the site base-sphere correction, then the loop of
+// `options`. Appends its summary to `log_json`.
+calib::ObservedState SiteCalibratedState(const models::ReflectorModel& m, calib::Twin* twin, const std::string& label,
+                                         const std::vector<double>& v, const Eigen::VectorXd& base_correction_m,
+                                         const calib::SiteCalibrationOptions& options, json* log_json) {
+  calib::VirtualCalibrator cal(m);
+  const calib::Paraboloid para(m.config(), v[0], v[1]);
+  const calib::CalibrationResult vc = cal.Calibrate(para.axis(), v[2]);
+  if (!vc.report.converged) throw std::runtime_error(label + ": virtual calibration failed: " + vc.report.BriefReport());
+  const calib::TargetSurface target(para, m.geometry().nodes_m);
+  std::vector<bool> adjust(m.num_nodes()), scored(m.num_nodes());
+  for (int i = 0; i < m.num_nodes(); ++i) {
+    adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
+    scored[i] = adjust[i] && target.in_aperture(i);
+  }
+  const calib::SiteCalibrationResult sc = calib::SiteCalibrate(twin, &target, v[2], vc.strokes_m + base_correction_m, adjust, scored, options);
+  spdlog::info("{} ({}, {}) at {} degC: {}", label, v[0], v[1], v[2], sc.BriefReport());
+  log_json->push_back({{"azimuth_deg", v[0]}, {"zenith_deg", v[1]}, {"temperature_c", v[2]},
+                       {"measured_rms_m", sc.measured_rms_m.back()}, {"true_rms_m", sc.true_rms_m.back()},
+                       {"iterations", sc.iterations}, {"converged", sc.converged}});
+  calib::ObservedState st;
+  st.label = label;
+  st.strokes_m = sc.strokes_m;
+  st.temperature_c = v[2];
+  st.measured_m = sc.measured_m;
+  st.sigma_m = std::max(twin->config().noise_sigma_m / std::sqrt(static_cast<double>(options.repeats)), 1e-4);
+  return st;
+}
+
+// Runs the model update on `obs`, logs and writes update_down_cables.csv (via `out`),
+// and returns the "update" JSON block. Throws if the update is not usable.
+json UpdateAndReport(const models::ReflectorModel& m, calib::Twin* twin, const std::vector<calib::ObservedState>& obs,
+                     const calib::ModelUpdateOptions& uo, const std::function<std::string(const std::string&)>& out,
+                     calib::ModelUpdateResult* result) {
+  spdlog::info("model update from {} calibrated states ({} down-cable corrections, modulus, reference offset)", obs.size(), m.num_nodes());
+  calib::ModelUpdateResult up = calib::UpdateModel(m, obs, uo);
+  spdlog::info("{}", up.summary.BriefReport());
+  if (!up.summary.usable) throw std::runtime_error("the model update failed: " + up.summary.BriefReport());
+  const Eigen::VectorXd truth = calib::EffectiveDownLengthTruth(twin);
+  const Eigen::VectorXd err = up.down_length_m - truth;
+  const double e_twin = twin->truth().ea_scale.mean();
+  spdlog::info("down-cable corrections: truth RMS {:.2f} mm, estimate error RMS {:.3f} mm (largest {:.2f} mm); EA scale {:.4f} "
+               "(twin mean {:.4f}); reference offset ({:.2f}, {:.2f}, {:.2f}) mm (truth ({:.2f}, {:.2f}, {:.2f}) mm)",
+               std::sqrt(truth.squaredNorm() / truth.size()) * 1e3, std::sqrt(err.squaredNorm() / err.size()) * 1e3,
+               err.cwiseAbs().maxCoeff() * 1e3, up.ea_scale, e_twin, up.reference_offset_m.x() * 1e3,
+               up.reference_offset_m.y() * 1e3, up.reference_offset_m.z() * 1e3, twin->reference_error().offset_m.x() * 1e3,
+               twin->reference_error().offset_m.y() * 1e3, twin->reference_error().offset_m.z() * 1e3);
+  {
+    std::string csv = "id,truth_effective_down_length_m,estimated_down_length_m\n";
+    for (int i = 0; i < m.num_nodes(); ++i) csv += fmt::format("{},{:.9e},{:.9e}\n", m.geometry().ids[i], truth[i], up.down_length_m[i]);
+    WriteFileAtomically(out("update_down_cables.csv"), csv);
+  }
+  json j = {{"states", obs.size()}, {"summary", up.summary.BriefReport()}, {"ceres", up.summary.ceres_report},
+            {"initial_rms_m", up.summary.initial_rms_m}, {"final_rms_m", up.summary.final_rms_m},
+            {"down_truth_rms_m", std::sqrt(truth.squaredNorm() / truth.size())},
+            {"down_error_rms_m", std::sqrt(err.squaredNorm() / err.size())}, {"down_error_max_m", err.cwiseAbs().maxCoeff()},
+            {"ea_scale", up.ea_scale}, {"ea_scale_twin_mean", e_twin},
+            {"reference_offset_m", {up.reference_offset_m.x(), up.reference_offset_m.y(), up.reference_offset_m.z()}},
+            {"time_s", up.summary.time_s}};
+  *result = std::move(up);
+  return j;
+}
+
 int RunStudy(const StudyArgs& a) {
   // Check the extra states and the temperatures before any work.
-  std::vector<std::vector<double>> extra;
-  const std::string need = "need azimuth_deg,zenith_deg,temperature_c with zenith in [0, 40] deg and the temperature in the model's range";
-  for (const std::string& e : a.extra_states) {
-    extra.push_back(Numbers("--extra-state", e));
-    const std::vector<double>& v = extra.back();
-    if (v.size() != 3 || v[1] < 0 || v[1] > 40) throw std::runtime_error(fmt::format("--extra-state '{}': {}", e, need));
-  }
   const std::vector<double> e2e_temperatures = Numbers("--temperatures-c", a.temperatures);
   const calib::TwinConfig tc = LoadTwin(a.twin);
   const models::ReflectorModel m = LoadModel(a.twin.model);
-  for (size_t k = 0; k < extra.size(); ++k)
-    if (extra[k][2] < m.config().min_temperature_c || extra[k][2] > m.config().max_temperature_c)
-      throw std::runtime_error(fmt::format("--extra-state '{}': {}", a.extra_states[k], need));
+  const std::vector<std::vector<double>> extra = ParseStates("--extra-state", a.extra_states, m.config());
   calib::Twin twin(m, tc, a.twin.seed);
   fs::create_directories(a.out_dir);
   auto out = [&](const std::string& f) { return (fs::path(a.out_dir) / f).string(); };
@@ -262,58 +334,11 @@ int RunStudy(const StudyArgs& a) {
   uo.max_iterations = a.update_iterations;
   std::vector<calib::ObservedState> obs = interp::Section4Observations(s4, twin, so);
   // Extra site-calibrated paraboloids (other apexes and temperatures) for the update.
-  for (size_t k = 0; k < extra.size(); ++k) {
-    const std::string& e = a.extra_states[k];
-    const std::vector<double>& v = extra[k];
-    calib::VirtualCalibrator cal(m);
-    const calib::Paraboloid para(m.config(), v[0], v[1]);
-    const calib::CalibrationResult vc = cal.Calibrate(para.axis(), v[2]);
-    if (!vc.report.converged) throw std::runtime_error("--extra-state " + e + ": virtual calibration failed: " + vc.report.BriefReport());
-    const calib::TargetSurface target(para, m.geometry().nodes_m);
-    std::vector<bool> adjust(m.num_nodes()), scored(m.num_nodes());
-    for (int i = 0; i < m.num_nodes(); ++i) {
-      adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
-      scored[i] = adjust[i] && target.in_aperture(i);
-    }
-    const calib::SiteCalibrationResult sc = calib::SiteCalibrate(&twin, &target, v[2], vc.strokes_m + (s4.base.strokes_m - m.base_strokes()),
-                                                                 adjust, scored, so.paraboloid);
-    spdlog::info("extra state ({}, {}) at {} degC: {}", v[0], v[1], v[2], sc.BriefReport());
-    j["extra_states"].push_back({{"azimuth_deg", v[0]}, {"zenith_deg", v[1]}, {"temperature_c", v[2]},
-                                 {"measured_rms_m", sc.measured_rms_m.back()}, {"true_rms_m", sc.true_rms_m.back()},
-                                 {"iterations", sc.iterations}, {"converged", sc.converged}});
-    calib::ObservedState st;
-    st.label = "extra " + e;
-    st.strokes_m = sc.strokes_m;
-    st.temperature_c = v[2];
-    st.measured_m = sc.measured_m;
-    st.sigma_m = std::max(twin.config().noise_sigma_m / std::sqrt(static_cast<double>(so.paraboloid.repeats)), 1e-4);
-    obs.push_back(st);
-  }
-  spdlog::info("model update from {} calibrated states ({} down-cable corrections, modulus, reference offset)", obs.size(), m.num_nodes());
-  const calib::ModelUpdateResult up = calib::UpdateModel(m, obs, uo);
-  spdlog::info("{}", up.summary.BriefReport());
-  if (!up.summary.usable) throw std::runtime_error("the model update failed: " + up.summary.BriefReport());
-  const Eigen::VectorXd truth = calib::EffectiveDownLengthTruth(&twin);
-  const Eigen::VectorXd err = up.down_length_m - truth;
-  const double e_twin = twin.truth().ea_scale.mean();
-  spdlog::info("down-cable corrections: truth RMS {:.2f} mm, estimate error RMS {:.3f} mm (largest {:.2f} mm); EA scale {:.4f} "
-               "(twin mean {:.4f}); reference offset ({:.2f}, {:.2f}, {:.2f}) mm (truth ({:.2f}, {:.2f}, {:.2f}) mm)",
-               std::sqrt(truth.squaredNorm() / truth.size()) * 1e3, std::sqrt(err.squaredNorm() / err.size()) * 1e3,
-               err.cwiseAbs().maxCoeff() * 1e3, up.ea_scale, e_twin, up.reference_offset_m.x() * 1e3,
-               up.reference_offset_m.y() * 1e3, up.reference_offset_m.z() * 1e3, twin.reference_error().offset_m.x() * 1e3,
-               twin.reference_error().offset_m.y() * 1e3, twin.reference_error().offset_m.z() * 1e3);
-  {
-    std::string csv = "id,truth_effective_down_length_m,estimated_down_length_m\n";
-    for (int i = 0; i < m.num_nodes(); ++i) csv += fmt::format("{},{:.9e},{:.9e}\n", m.geometry().ids[i], truth[i], up.down_length_m[i]);
-    WriteFileAtomically(out("update_down_cables.csv"), csv);
-  }
-  j["update"] = {{"states", obs.size()}, {"summary", up.summary.BriefReport()}, {"ceres", up.summary.ceres_report},
-                 {"initial_rms_m", up.summary.initial_rms_m}, {"final_rms_m", up.summary.final_rms_m},
-                 {"down_truth_rms_m", std::sqrt(truth.squaredNorm() / truth.size())},
-                 {"down_error_rms_m", std::sqrt(err.squaredNorm() / err.size())}, {"down_error_max_m", err.cwiseAbs().maxCoeff()},
-                 {"ea_scale", up.ea_scale}, {"ea_scale_twin_mean", e_twin},
-                 {"reference_offset_m", {up.reference_offset_m.x(), up.reference_offset_m.y(), up.reference_offset_m.z()}},
-                 {"time_s", up.summary.time_s}};
+  for (size_t k = 0; k < extra.size(); ++k)
+    obs.push_back(SiteCalibratedState(m, &twin, "extra " + a.extra_states[k], extra[k], s4.base.strokes_m - m.base_strokes(),
+                                      so.paraboloid, &j["extra_states"]));
+  calib::ModelUpdateResult up;
+  j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("study.json"), j.dump(1));
   if (a.skip_end_to_end) return 0;
   // End to end.
@@ -340,6 +365,61 @@ int RunStudy(const StudyArgs& a) {
                "nominal without the base-sphere correction {:.1f} mm", e2e.samples.size(), e2e.mean_rms_nominal_m * 1e3,
                e2e.max_rms_nominal_m * 1e3, e2e.mean_rms_updated_m * 1e3, e2e.max_rms_updated_m * 1e3,
                e2e.mean_rms_nominal_uncorrected_m * 1e3);
+  return 0;
+}
+
+struct UpdateArgs {
+  TwinArgs twin;
+  std::vector<std::string> states;  // "azimuth_deg,zenith_deg,temperature_c"
+  double base_temperature_c = 20;
+  int threads = 2, update_iterations = 10;
+  std::string out_dir = "model-update";
+};
+
+// The model update on its own: the base sphere site-calibrated on the twin, then each
+// --state, then Ceres; writes update.json and update_down_cables.csv (estimate vs the
+// twin's truth).
+int RunUpdateModel(const UpdateArgs& a) {
+  RequireFinite("--base-temperature-c", a.base_temperature_c);
+  if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
+  const models::ReflectorModel m = LoadModel(a.twin.model);
+  const auto& cfg = m.config();
+  if (a.base_temperature_c < cfg.min_temperature_c || a.base_temperature_c > cfg.max_temperature_c)
+    throw std::runtime_error(fmt::format("--base-temperature-c {} is outside the model's range [{}, {}] degC", a.base_temperature_c,
+                                         cfg.min_temperature_c, cfg.max_temperature_c));
+  const std::vector<std::vector<double>> states = ParseStates("--state", a.states, cfg);
+  calib::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
+  fs::create_directories(a.out_dir);
+  auto out = [&](const std::string& f) { return (fs::path(a.out_dir) / f).string(); };
+  const interp::Section4Options so;  // the site-calibration settings of the study
+  const std::vector<bool> all(m.num_nodes(), true);
+  const calib::SiteCalibrationResult base = calib::SiteCalibrate(&twin, nullptr, a.base_temperature_c, m.base_strokes(), all, all, so.base);
+  spdlog::info("base sphere at {} degC: {}", a.base_temperature_c, base.BriefReport());
+  if (!base.converged) throw std::runtime_error("the base-sphere site calibration did not reach epsilon: " + base.message);
+  json j;
+  j["format"] = "fastcal-model-update";
+  j["software"] = SoftwareVersion();
+  j["model"] = ModelJson(m);
+  j["twin"] = TwinJson(twin, m);
+  j["base_sphere"] = {{"temperature_c", a.base_temperature_c}, {"measured_rms_m", base.measured_rms_m.back()},
+                      {"true_rms_m", base.true_rms_m.back()}, {"iterations", base.iterations}};
+  std::vector<calib::ObservedState> obs(1);
+  obs[0].label = "base sphere";
+  obs[0].strokes_m = base.strokes_m;
+  obs[0].temperature_c = a.base_temperature_c;
+  obs[0].measured_m = base.measured_m;
+  obs[0].sigma_m = std::max(twin.config().noise_sigma_m / std::sqrt(static_cast<double>(so.base.repeats)), 1e-4);
+  j["states"] = json::array();
+  for (size_t k = 0; k < states.size(); ++k)
+    obs.push_back(SiteCalibratedState(m, &twin, "state " + a.states[k], states[k], base.strokes_m - m.base_strokes(), so.paraboloid,
+                                      &j["states"]));
+  calib::ModelUpdateOptions uo;
+  uo.num_threads = a.threads;
+  uo.max_iterations = a.update_iterations;
+  calib::ModelUpdateResult up;
+  j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
+  WriteFileAtomically(out("update.json"), j.dump(1));
+  spdlog::info("wrote {} and {}", out("update.json"), out("update_down_cables.csv"));
   return 0;
 }
 
@@ -389,6 +469,20 @@ void RegisterTwinCommands(CLI::App* app) {
     cmd->add_option("--extra-state", a.extra_states,
                     "Model update: another site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' (repeatable)");
     cmd->callback([&] { RunStudy(a); });
+  }
+  {
+    auto* cmd = app->add_subcommand("update-model",
+                                    "Model updating on its own: site-calibrate the base sphere and the given paraboloids on the twin, "
+                                    "estimate the model parameters with Ceres, compare with the twin's truth");
+    static UpdateArgs a;
+    AddTwinOptions(cmd, &a.twin);
+    cmd->add_option("--state", a.states,
+                    "A site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' [deg, deg, degC] (repeatable)");
+    cmd->add_option("--base-temperature-c", a.base_temperature_c, "Temperature of the base-sphere calibration [degC]")->capture_default_str();
+    cmd->add_option("--threads", a.threads, "Threads (model-update states)")->capture_default_str();
+    cmd->add_option("--update-iterations", a.update_iterations, "Ceres iterations")->capture_default_str();
+    cmd->add_option("--out-dir", a.out_dir, "Output folder: update.json, update_down_cables.csv")->capture_default_str();
+    cmd->callback([&] { RunUpdateModel(a); });
   }
 }
 

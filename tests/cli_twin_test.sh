@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# End-to-end: `fastcal twin`, `fastcal site-calibrate` and `fastcal twin-study
-# --skip-update` on the bundled model; the seeded pipeline is reproducible bit for bit;
+# End-to-end: `fastcal twin`, `fastcal site-calibrate`, `fastcal update-model` and
+# `fastcal twin-study --skip-update` on the bundled model; the seeded pipeline is reproducible bit for bit;
 # bad input gives a clear error. Usage: cli_twin_test.sh FASTCAL PYTHON
 set -u
 fastcal=$1 py=$2
@@ -31,6 +31,16 @@ check "a twin file without its values is refused, naming the key" "[ $? -ne 0 ] 
 check "a malformed --extra-state is refused before any work" "[ $? -ne 0 ] && grep -q \"extra-state '10,20': need azimuth_deg\" '$work/err' && [ ! -e '$work/bad/study.json' ]"
 "$fastcal" -q twin-study --seed 4 --temperatures-c 0,x --out-dir "$work/bad" 2>"$work/err"
 check "a bad temperature list is refused" "[ $? -ne 0 ] && grep -q \"temperatures-c: 'x' is not a finite number\" '$work/err'"
+
+# The model update on its own (one Ceres iteration from the base sphere alone: ~15 s).
+"$fastcal" -q update-model --seed 4 --update-iterations 1 --threads 1 --out-dir "$work/u"
+check "update-model exits 0 and writes its report and 2226 corrections" \
+  "[ $? -eq 0 ] && [ \$(wc -l < '$work/u/update_down_cables.csv') -eq 2227 ] && [ -s '$work/u/update.json' ]"
+check "update-model: one iteration cuts the down-cable length error below a quarter of the twin's" "'$py' -c \"
+import json,sys; u=json.load(open('$work/u/update.json'))['update']
+sys.exit(0 if u['states'] == 1 and u['down_error_rms_m'] < 0.25 * u['down_truth_rms_m'] and u['final_rms_m'] < u['initial_rms_m'] else 1)\""
+"$fastcal" -q update-model --seed 4 --state 10,45,20 --out-dir "$work/ubad" 2>"$work/err"
+check "update-model refuses a zenith above 40 deg before any work" "[ $? -ne 0 ] && grep -q \"state '10,45,20': need azimuth_deg\" '$work/err' && [ ! -e '$work/ubad' ]"
 
 for r in 1 2; do
   "$fastcal" -q twin-study --seed 4 --skip-update --out-dir "$work/s$r"
