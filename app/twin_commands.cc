@@ -178,7 +178,7 @@ struct StudyArgs {
   TwinArgs twin;
   std::string out_dir = "twin-study";
   bool skip_update = false, skip_end_to_end = false;
-  int samples = 20, threads = 2, update_iterations = 10;
+  int samples = 20, threads = 2, update_iterations = 10, patch_rings = 1;
   std::uint64_t sample_seed = 1;
   std::string temperatures = "0,10,20,30";
   std::vector<std::string> extra_states;  // "azimuth_deg,zenith_deg,temperature_c"
@@ -288,6 +288,7 @@ json UpdateAndReport(const models::ReflectorModel& m, calib::Twin* twin, const s
 int RunStudy(const StudyArgs& a) {
   // Check the extra states and the temperatures before any work.
   const std::vector<double> e2e_temperatures = Numbers("--temperatures-c", a.temperatures);
+  if (a.patch_rings < 1 || a.patch_rings > 4) throw std::runtime_error(fmt::format("--patch-rings {} is outside 1..4", a.patch_rings));
   const calib::TwinConfig tc = LoadTwin(a.twin);
   const models::ReflectorModel m = LoadModel(a.twin.model);
   const std::vector<std::vector<double>> extra = ParseStates("--extra-state", a.extra_states, m.config());
@@ -345,6 +346,7 @@ int RunStudy(const StudyArgs& a) {
   const models::ReflectorModel updated = calib::ApplyDeviations(m, up.AsDeviations(m), "model update");
   interp::EndToEndOptions eo;
   eo.samples = a.samples;
+  eo.rings = a.patch_rings;
   eo.seed = a.sample_seed;
   eo.threads = a.threads;
   eo.work_dir = a.out_dir;
@@ -462,6 +464,8 @@ void RegisterTwinCommands(CLI::App* app) {
     cmd->add_flag("--skip-update", a.skip_update, "Stop after section 4");
     cmd->add_flag("--skip-end-to-end", a.skip_end_to_end, "Stop after the model update");
     cmd->add_option("--samples", a.samples, "End to end: random (apex, temperature) samples")->capture_default_str();
+    cmd->add_option("--patch-rings", a.patch_rings, "End to end: rings of triangles of the patch around (269.29, 26.41), 1..4")
+        ->capture_default_str();
     cmd->add_option("--sample-seed", a.sample_seed, "End to end: seed of the samples")->capture_default_str();
     cmd->add_option("--temperatures-c", a.temperatures, "End to end: database temperatures, comma list [degC]")->capture_default_str();
     cmd->add_option("--threads", a.threads, "Threads (database builds, model-update states)")->capture_default_str();
