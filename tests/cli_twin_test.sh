@@ -31,6 +31,8 @@ check "a twin file without its values is refused, naming the key" "[ $? -ne 0 ] 
 check "a malformed --extra-state is refused before any work" "[ $? -ne 0 ] && grep -q \"extra-state '10,20': need azimuth_deg\" '$work/err' && [ ! -e '$work/bad/study.json' ]"
 "$fastcal" -q twin-study --seed 4 --temperatures-c 0,x --out-dir "$work/bad" 2>"$work/err"
 check "a bad temperature list is refused" "[ $? -ne 0 ] && grep -q \"temperatures-c: 'x' is not a finite number\" '$work/err'"
+"$fastcal" -q twin-study --seed 4 --patch-rings 5 --out-dir "$work/bad5" 2>"$work/err"
+check "a patch of 5 rings is refused before any work" "[ $? -ne 0 ] && grep -q 'patch-rings 5 is outside 1..4' '$work/err' && [ ! -e '$work/bad5' ]"
 
 # The model update on its own (one Ceres iteration from the base sphere alone: ~15 s).
 "$fastcal" -q update-model --seed 4 --update-iterations 1 --threads 1 --out-dir "$work/u"
