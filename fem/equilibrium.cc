@@ -257,7 +257,7 @@ bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::Vector
   x.setZero(n);
   const double bnorm = b.norm();
   if (bnorm == 0) return true;
-  cholesky_.Solve(r.data(), z.data());
+  cholesky_.SolveRounded(r.data(), z.data());
   p = z;
   double rz = r.dot(z);
   for (int it = 0; it < options_.max_cg_iterations; ++it) {
@@ -269,7 +269,7 @@ bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::Vector
     r -= alpha * q;
     sum->cg_iterations++;
     if (r.norm() <= tolerance * bnorm || r.lpNorm<Eigen::Infinity>() <= max_norm_tolerance) return true;
-    cholesky_.Solve(r.data(), z.data());
+    cholesky_.SolveRounded(r.data(), z.data());
     const double rz_new = r.dot(z);
     p = z + (rz_new / rz) * p;
     rz = rz_new;

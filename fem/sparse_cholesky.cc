@@ -1,7 +1,9 @@
 #include "fem/sparse_cholesky.h"
 
+#include "fem/rounded_solve.h"
+#include "fem/serial_openmp.h"
+
 #include <cholmod.h>
-#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
@@ -22,42 +24,37 @@ bool SparseCholeskyOptions::Check(std::string* why) const {
   return true;
 }
 
-namespace {
-
-// While alive, parallel regions opened by the calling thread run with one thread.
-// max-active-levels is a per-task ICV: other threads are not affected.
-class SerialOpenMp {
- public:
-  explicit SerialOpenMp(bool on) : on_(on) {
-    if (on_) saved_ = omp_get_max_active_levels(), omp_set_max_active_levels(0);
-  }
-  ~SerialOpenMp() {
-    if (on_) omp_set_max_active_levels(saved_);
-  }
-  SerialOpenMp(const SerialOpenMp&) = delete;
-  SerialOpenMp& operator=(const SerialOpenMp&) = delete;
-
- private:
-  bool on_;
-  int saved_ = 0;
-};
-
-}  // namespace
 
 struct SparseCholesky::Impl {
   cholmod_common common;
-  cholmod_sparse a;  // wraps the caller's arrays; never freed by CHOLMOD
+  // The matrix handed to CHOLMOD: the lower triangle of P A P' (P the fill-reducing
+  // ordering, found by a first analysis of A), analysed with the natural ordering, so
+  // that CHOLMOD factorises it as it is instead of permuting and transposing A (two
+  // transposes) at every factorisation.
+  cholmod_sparse a;  // wraps p_col_ptr, p_row_idx, values; never freed by CHOLMOD
+  std::vector<int> p_col_ptr, p_row_idx;
+  std::vector<int> from_original;  // entry k of P A P' is entry from_original[k] of the caller's A
   cholmod_factor* factor = nullptr;
   cholmod_factor* symbolic = nullptr;  // the analysis, to return to after a conversion to LDL'
   // Reused by cholmod_solve2: solution and workspace.
   cholmod_dense* x = nullptr;
   cholmod_dense* y = nullptr;
   cholmod_dense* e = nullptr;
-  std::vector<double> values;
-  std::vector<int> inverse_perm;  // original row -> row of the permuted matrix
+  std::vector<double> values;     // of P A P', lower triangle
+  std::vector<int> perm;          // row k of P A P' is row perm[k] of A
+  std::vector<int> inverse_perm;  // original row -> row of P A P'
+  mutable std::vector<double> work;  // a permuted right-hand side
   double flops = 0;
   int n = 0;
   bool serial = true;
+  // The single-precision copy of the factor (SolveRounded): LL' in the supernodal
+  // layout of `symbolic`, valid while rounded_valid.
+  mutable std::vector<float> rounded;
+  mutable std::vector<double> inv_diag;  // 1 / L(j, j), in double
+  mutable std::vector<int> row_position;  // scratch: row -> position within a supernode
+  mutable std::vector<double> solve_scratch;
+  int max_supernode_rows = 0;
+  mutable bool rounded_valid = false;
   Impl() {
     cholmod_start(&common);
     common.print = 0;
@@ -74,7 +71,9 @@ struct SparseCholesky::Impl {
     if (x) cholmod_free_dense(&x, &common);
     if (y) cholmod_free_dense(&y, &common);
     if (e) cholmod_free_dense(&e, &common);
+    rounded_valid = false;
   }
+  bool RoundFactor() const;
 };
 
 SparseCholesky::SparseCholesky(const SparseCholeskyOptions& options) : impl_(std::make_unique<Impl>()) {
@@ -97,28 +96,74 @@ void SparseCholesky::Analyze(int n, const std::vector<int>& col_ptr, const std::
   Impl& m = *impl_;
   m.FreeFactors();
   m.n = n;
+  if (static_cast<int>(col_ptr.size()) != n + 1 || col_ptr[n] != static_cast<int>(row_idx.size()))
+    throw std::invalid_argument("SparseCholesky::Analyze: col_ptr does not match n and row_idx");
+  const SerialOpenMp serial(m.serial);
+  // 1. The fill-reducing ordering (postordered) of A.
+  cholmod_sparse a0;
+  std::memset(&a0, 0, sizeof(a0));
+  a0.nrow = a0.ncol = static_cast<size_t>(n);
+  a0.nzmax = row_idx.size();
+  a0.p = const_cast<int*>(col_ptr.data());
+  a0.i = const_cast<int*>(row_idx.data());
+  a0.stype = -1;  // lower triangle stored
+  a0.itype = CHOLMOD_INT;
+  a0.xtype = CHOLMOD_PATTERN;
+  a0.dtype = CHOLMOD_DOUBLE;
+  a0.sorted = 1;
+  a0.packed = 1;
+  cholmod_factor* ordering = cholmod_analyze(&a0, &m.common);
+  if (!ordering || m.common.status < CHOLMOD_OK) throw std::runtime_error("CHOLMOD analysis failed");
+  m.perm.assign(static_cast<const int*>(ordering->Perm), static_cast<const int*>(ordering->Perm) + n);
+  cholmod_free_factor(&ordering, &m.common);
+  m.inverse_perm.assign(n, 0);
+  for (int k = 0; k < n; ++k) m.inverse_perm[m.perm[k]] = k;
+  // 2. The lower triangle of P A P' (rows sorted) and where each entry comes from.
+  std::vector<int> count(n + 1, 0);
+  for (int j = 0; j < n; ++j)
+    for (int q = col_ptr[j]; q < col_ptr[j + 1]; ++q)
+      ++count[std::min(m.inverse_perm[row_idx[q]], m.inverse_perm[j])];
+  m.p_col_ptr.assign(n + 1, 0);
+  for (int j = 0; j < n; ++j) m.p_col_ptr[j + 1] = m.p_col_ptr[j] + count[j];
+  std::vector<std::pair<int, int>> entries(row_idx.size());  // (row, original entry), by permuted column
+  std::vector<int> fill(m.p_col_ptr.begin(), m.p_col_ptr.end() - 1);
+  for (int j = 0; j < n; ++j)
+    for (int q = col_ptr[j]; q < col_ptr[j + 1]; ++q) {
+      const int pi = m.inverse_perm[row_idx[q]], pj = m.inverse_perm[j];
+      entries[fill[std::min(pi, pj)]++] = {std::max(pi, pj), q};
+    }
+  m.p_row_idx.resize(row_idx.size());
+  m.from_original.resize(row_idx.size());
+  for (int j = 0; j < n; ++j) {
+    std::sort(entries.begin() + m.p_col_ptr[j], entries.begin() + m.p_col_ptr[j + 1]);
+    for (int q = m.p_col_ptr[j]; q < m.p_col_ptr[j + 1]; ++q) m.p_row_idx[q] = entries[q].first, m.from_original[q] = entries[q].second;
+  }
   m.values.assign(row_idx.size(), 0.0);
   cholmod_sparse& a = m.a;
-  a.nrow = a.ncol = static_cast<size_t>(n);
-  a.nzmax = row_idx.size();
-  a.p = const_cast<int*>(col_ptr.data());
-  a.i = const_cast<int*>(row_idx.data());
+  a = a0;
+  a.p = m.p_col_ptr.data();
+  a.i = m.p_row_idx.data();
   a.x = m.values.data();
-  a.stype = -1;  // lower triangle stored
-  a.itype = CHOLMOD_INT;
   a.xtype = CHOLMOD_REAL;
-  a.dtype = CHOLMOD_DOUBLE;
-  a.sorted = 1;
-  a.packed = 1;
-  const SerialOpenMp serial(m.serial);
+  // 3. Its analysis with the natural ordering (it is already ordered and postordered).
+  const int saved_nmethods = m.common.nmethods, saved_ordering = m.common.method[0].ordering, saved_post = m.common.postorder;
+  m.common.nmethods = 1;
+  m.common.method[0].ordering = CHOLMOD_NATURAL;
+  m.common.postorder = 0;
   m.factor = cholmod_analyze(&a, &m.common);
-  if (!m.factor || m.common.status < CHOLMOD_OK) throw std::runtime_error("CHOLMOD analysis failed");
+  m.common.nmethods = saved_nmethods, m.common.method[0].ordering = saved_ordering, m.common.postorder = saved_post;
+  if (!m.factor || m.common.status < CHOLMOD_OK) throw std::runtime_error("CHOLMOD analysis of the ordered matrix failed");
+  if (m.factor->ordering != CHOLMOD_NATURAL) throw std::logic_error("CHOLMOD: the ordered matrix was reordered");
   m.flops = m.common.fl;
   m.symbolic = cholmod_copy_factor(m.factor, &m.common);
   if (!m.symbolic) throw std::runtime_error("CHOLMOD: out of memory copying the analysis");
-  m.inverse_perm.assign(n, 0);
-  const int* perm = static_cast<const int*>(m.factor->Perm);
-  for (int k = 0; k < n; ++k) m.inverse_perm[perm[k]] = k;
+  m.work.assign(n, 0.0);
+  m.max_supernode_rows = 0;
+  if (m.symbolic->is_super)
+    for (size_t sn = 0; sn < m.symbolic->nsuper; ++sn) {
+      const int* pi = static_cast<const int*>(m.symbolic->pi);
+      m.max_supernode_rows = std::max(m.max_supernode_rows, pi[sn + 1] - pi[sn]);
+    }
 }
 
 bool SparseCholesky::Factorize(const std::vector<double>& values, double shift) {
@@ -131,7 +176,9 @@ bool SparseCholesky::Factorize(const std::vector<double>& values, double shift) 
     m.factor = cholmod_copy_factor(m.symbolic, &m.common);
     if (!m.factor) throw std::runtime_error("CHOLMOD: out of memory copying the analysis");
   }
-  std::memcpy(m.values.data(), values.data(), values.size() * sizeof(double));
+  if (values.size() != m.values.size()) throw std::invalid_argument("SparseCholesky::Factorize: values do not match the pattern");
+  for (size_t q = 0; q < m.values.size(); ++q) m.values[q] = values[m.from_original[q]];
+  m.rounded_valid = false;
   ++num_factorizations_;
   const SerialOpenMp serial(m.serial);
   double beta[2] = {shift, 0.0};
@@ -142,19 +189,21 @@ bool SparseCholesky::Factorize(const std::vector<double>& values, double shift) 
 
 void SparseCholesky::Solve(const double* b, double* x) const {
   Impl& m = *impl_;
+  for (int k = 0; k < m.n; ++k) m.work[k] = b[m.perm[k]];
   cholmod_dense bd;
   std::memset(&bd, 0, sizeof(bd));
   bd.nrow = static_cast<size_t>(m.n);
   bd.ncol = 1;
   bd.nzmax = bd.nrow;
   bd.d = bd.nrow;
-  bd.x = const_cast<double*>(b);
+  bd.x = m.work.data();
   bd.xtype = CHOLMOD_REAL;
   bd.dtype = CHOLMOD_DOUBLE;
   const SerialOpenMp serial(m.serial);
   if (!cholmod_solve2(CHOLMOD_A, m.factor, &bd, nullptr, &m.x, nullptr, &m.y, &m.e, &m.common))
     throw std::runtime_error("CHOLMOD solve failed");
-  std::memcpy(x, m.x->x, sizeof(double) * m.n);
+  const double* xp = static_cast<const double*>(m.x->x);
+  for (int k = 0; k < m.n; ++k) x[m.perm[k]] = xp[k];
 }
 
 bool SparseCholesky::Modify(bool update, const std::vector<SparseColumn>& columns) {
@@ -187,6 +236,7 @@ bool SparseCholesky::Modify(bool update, const std::vector<SparseColumn>& column
     for (const auto& [row, value] : entries) ci[at] = row, cx[at] = value, ++at;
   }
   cp[columns.size()] = at;
+  m.rounded_valid = false;
   const int ok = cholmod_updown(update ? 1 : 0, c, m.factor, &m.common);
   cholmod_free_sparse(&c, &m.common);
   num_modified_columns_ += static_cast<int>(columns.size());
@@ -207,6 +257,95 @@ void SparseCholesky::MakeModifiable() {
   if (!cholmod_change_factor(CHOLMOD_REAL, /*to_ll=*/0, /*to_super=*/0, /*to_packed=*/1, /*to_monotonic=*/1, m.factor,
                              &m.common))
     throw std::runtime_error("CHOLMOD: conversion to a simplicial LDL' factor failed");
+}
+
+// The supernodal layout of `symbolic`: supernode s holds columns super[s] ..
+// super[s+1]-1 as a dense column-major block of nsrow = pi[s+1]-pi[s] rows (row
+// indices ls[pi[s]..]) by nscol columns, at px[s]; its top nscol x nscol part is the
+// lower-triangular diagonal block.
+bool SparseCholesky::Impl::RoundFactor() const {
+  const cholmod_factor* sym = symbolic;
+  if (!factor || !sym || !sym->is_super || factor->xtype != CHOLMOD_REAL) return false;
+  const int nsuper = static_cast<int>(sym->nsuper);
+  const int* super = static_cast<const int*>(sym->super);
+  const int* pi = static_cast<const int*>(sym->pi);
+  const int* px = static_cast<const int*>(sym->px);
+  const int* ls = static_cast<const int*>(sym->s);
+  rounded.resize(sym->xsize);
+  inv_diag.resize(n);
+  if (factor->is_super) {  // LL' in this very layout
+    const double* lx = static_cast<const double*>(factor->x);
+    for (size_t q = 0; q < sym->xsize; ++q) rounded[q] = static_cast<float>(lx[q]);
+    for (int sn = 0; sn < nsuper; ++sn) {
+      const int nsrow = pi[sn + 1] - pi[sn];
+      for (int j = super[sn]; j < super[sn + 1]; ++j) inv_diag[j] = 1.0 / lx[px[sn] + static_cast<size_t>(j - super[sn]) * (nsrow + 1)];
+    }
+    rounded_valid = true;
+    return true;
+  }
+  if (factor->is_ll) return false;
+  // Simplicial LDL' (after Modify): column j holds d_j first, then L(i, j) for its
+  // rows; LL' has sqrt(d_j) and L(i, j) sqrt(d_j). Its rows lie within the supernode's.
+  const int* lp = static_cast<const int*>(factor->p);
+  const int* li = static_cast<const int*>(factor->i);
+  const int* lnz = static_cast<const int*>(factor->nz);
+  const double* lx = static_cast<const double*>(factor->x);
+  row_position.assign(n, -1);
+  for (int sn = 0; sn < nsuper; ++sn) {
+    const int k1 = super[sn], nscol = super[sn + 1] - k1, nsrow = pi[sn + 1] - pi[sn];
+    const int* rows = ls + pi[sn];
+    bool positions = false;  // row_position holds this supernode's rows
+    for (int c = 0; c < nscol; ++c) {
+      const int j = k1 + c;
+      const int p0 = lp[j], cnt = lnz[j];
+      if (cnt < 1 || li[p0] != j || !(lx[p0] > 0)) return false;
+      const double root = std::sqrt(lx[p0]);
+      inv_diag[j] = 1.0 / root;
+      float* col = rounded.data() + px[sn] + static_cast<size_t>(c) * nsrow;
+      // Usually the column holds exactly the supernode's rows, in order.
+      bool same = cnt == nsrow - c;
+      for (int q = 1; same && q < cnt; ++q) same = li[p0 + q] == rows[c + q];
+      if (same) {
+        for (int q = 1; q < cnt; ++q) col[c + q] = static_cast<float>(lx[p0 + q] * root);
+        continue;
+      }
+      if (!positions) {
+        for (int r = 0; r < nsrow; ++r) row_position[rows[r]] = r;
+        positions = true;
+      }
+      std::fill(col + c + 1, col + nsrow, 0.0f);
+      for (int q = p0 + 1; q < p0 + cnt; ++q) {
+        const int r = row_position[li[q]];
+        if (r <= c) return false;  // outside the supernodal pattern
+        col[r] = static_cast<float>(lx[q] * root);
+      }
+    }
+    if (positions)
+      for (int r = 0; r < nsrow; ++r) row_position[rows[r]] = -1;
+  }
+  rounded_valid = true;
+  return true;
+}
+
+void SparseCholesky::SolveRounded(const double* b, double* x) const {
+  Impl& m = *impl_;
+  if (!m.rounded_valid && !m.RoundFactor()) {
+    Solve(b, x);
+    return;
+  }
+  const cholmod_factor* sym = m.symbolic;
+  internal::SupernodalPattern pattern;
+  pattern.nsuper = static_cast<int>(sym->nsuper);
+  pattern.super = static_cast<const int*>(sym->super);
+  pattern.pi = static_cast<const int*>(sym->pi);
+  pattern.px = static_cast<const int*>(sym->px);
+  pattern.rows = static_cast<const int*>(sym->s);
+  double* y = m.work.data();
+  for (int k = 0; k < m.n; ++k) y[k] = b[m.perm[k]];
+  m.solve_scratch.resize(m.max_supernode_rows);
+  internal::RoundedForwardSolve(pattern, m.rounded.data(), m.inv_diag.data(), y, m.solve_scratch.data());
+  internal::RoundedBackwardSolve(pattern, m.rounded.data(), m.inv_diag.data(), y, m.solve_scratch.data());
+  for (int k = 0; k < m.n; ++k) x[m.perm[k]] = y[k];
 }
 
 long SparseCholesky::factor_nonzeros() const {

@@ -20,10 +20,11 @@ struct SparseCholeskyOptions {
   Ordering ordering = Ordering::kAuto;
   // Supernodal (BLAS-3) numeric factorisation; false: simplicial (left-looking) LL'.
   bool supernodal = true;
-  // Run CHOLMOD's OpenMP loops on the calling thread only (by a scoped
-  // omp_set_max_active_levels(0) around each call, restored after). This CHOLMOD
-  // opens teams of a compiled-in 4 threads per supernode, which for ~10^4 DOFs costs
-  // several times more than it saves, far more on a loaded machine.
+  // Run CHOLMOD's OpenMP loops on the calling thread only, without opening teams
+  // (fem/serial_openmp.h, scoped to each call). This CHOLMOD opens teams of a
+  // compiled-in 4 threads per supernode, which for ~10^4 DOFs costs several times more
+  // than it saves, far more on a loaded machine; even one-thread teams cost ~25 % of a
+  // factorisation.
   bool serial = true;
   bool Check(std::string* why) const;
 };
@@ -52,6 +53,11 @@ class SparseCholesky {
   // x = M^-1 b with the current factor M (the last factorisation, modified by any
   // later Modify calls). b and x may alias. Uses workspace kept by the object.
   void Solve(const double* b, double* x) const;
+  // x ~ M^-1 b with a copy of the factor rounded to single precision (each entry to
+  // a relative 6e-8; the arithmetic in double): half the memory traffic of Solve, for
+  // a preconditioner. The copy is made on the first call after a Factorize or Modify.
+  // Falls back to Solve for a simplicial analysis (supernodal = false). b and x may alias.
+  void SolveRounded(const double* b, double* x) const;
   // Replaces the factor of M by the factor of M + C C^T (update) or M - C C^T
   // (downdate), C = the given columns (any number; CHOLMOD takes 8 at a time). The
   // rows of every column must lie in the pattern of one column of the analysed

@@ -1,5 +1,6 @@
-// SparseCholesky: solves to round-off for every ordering / factor kind, and a factor
-// modified by low-rank updates and downdates solves the modified matrix.
+// SparseCholesky: solves to round-off for every ordering / factor kind, a factor
+// modified by low-rank updates and downdates solves the modified matrix, and the
+// single-precision solve follows the factor.
 #include "fem/sparse_cholesky.h"
 
 #include <gtest/gtest.h>
@@ -143,6 +144,55 @@ TEST(FemSparseCholesky, ModifiedFactorSolvesTheModifiedMatrix) {
     ASSERT_TRUE(ch.Modify(false, cols));
     ch.Solve(b.data(), x.data());
     EXPECT_LT(RelativeResidual(down, x, b), 1e-10);
+  }
+}
+
+// The single-precision copy (SolveRounded): within the rounding of the factor's
+// entries (relative 6e-8, amplified at most by the condition number here, ~1e3) of the
+// double solve, after a factorisation, after low-rank modifications (the copy is then
+// gathered from the simplicial LDL' factor) and after a refactorisation of new values.
+TEST(FemSparseCholesky, RoundedSolveFollowsTheFactorToSinglePrecision) {
+  const Problem p = GridProblem(14, 10, 4);
+  std::vector<SparseColumn> cols;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g(0, 1);
+  for (int k = 0; k < 13; ++k) {
+    const auto& dofs = p.edges[(29 * k + 3) % p.edges.size()];
+    SparseColumn c;
+    for (int i = 0; i < 6; ++i) c.rows.push_back(dofs[i]), c.values.push_back(3.0 * g(rng));
+    cols.push_back(c);
+  }
+  const Eigen::SparseMatrix<double> down = p.full - Outer(p.n, cols);
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(p.n, -2.0, 1.0);
+  std::vector<double> doubled(p.values);
+  for (double& v : doubled) v *= 2;
+  for (const SparseCholeskyOptions& opt : AllOptions()) {
+    SCOPED_TRACE(testing::Message() << "ordering " << static_cast<int>(opt.ordering) << " supernodal " << opt.supernodal);
+    SparseCholesky ch(opt);
+    ch.Analyze(p.n, p.col_ptr, p.row_idx);
+    ASSERT_TRUE(ch.Factorize(p.values));
+    Eigen::VectorXd exact(p.n), rounded(p.n);
+    auto compare = [&](const Eigen::SparseMatrix<double>& a) {
+      ch.Solve(b.data(), exact.data());
+      ch.SolveRounded(b.data(), rounded.data());
+      const double diff = (rounded - exact).norm() / exact.norm();
+      EXPECT_LT(diff, 1e-5);
+      EXPECT_LT(RelativeResidual(a, rounded, b), 1e-5);
+      // The supernodal analysis has the single-precision copy; the simplicial one
+      // falls back to the double solve.
+      if (opt.supernodal) EXPECT_GT(diff, 0.0); else EXPECT_EQ(diff, 0.0);
+    };
+    compare(p.full);
+    ASSERT_TRUE(ch.Modify(false, cols));
+    compare(down);
+    // In place (b and x alias).
+    Eigen::VectorXd inplace = b;
+    ch.SolveRounded(inplace.data(), inplace.data());
+    EXPECT_EQ((inplace - rounded).norm(), 0.0);
+    ASSERT_TRUE(ch.Factorize(doubled));
+    compare(2.0 * p.full);
+    ASSERT_TRUE(ch.Factorize(p.values));
+    compare(p.full);
   }
 }
 

@@ -1,0 +1,61 @@
+#include "fem/rounded_solve.h"
+
+namespace fastcal::fem::internal {
+
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define FASTCAL_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#else
+#define FASTCAL_CLONES
+#endif
+
+// Per supernode, the rectangular part below the diagonal block is one matrix-vector
+// product (independent axpys or dot products over its contiguous columns); only the
+// small diagonal block is solved column by column.
+
+FASTCAL_CLONES
+void RoundedForwardSolve(const SupernodalPattern& p, const float* l, const double* inv_diag, double* y, double* t) {
+  for (int sn = 0; sn < p.nsuper; ++sn) {
+    const int k1 = p.super[sn], nscol = p.super[sn + 1] - k1, nsrow = p.pi[sn + 1] - p.pi[sn], nbelow = nsrow - nscol;
+    const float* blk = l + p.px[sn];
+    const int* below_rows = p.rows + p.pi[sn] + nscol;
+    double* ys = y + k1;
+    for (int c = 0; c < nscol; ++c) {
+      const float* col = blk + static_cast<long>(c) * nsrow;
+      const double v = ys[c] * inv_diag[k1 + c];
+      ys[c] = v;
+      for (int r = c + 1; r < nscol; ++r) ys[r] -= static_cast<double>(col[r]) * v;
+    }
+    for (int r = 0; r < nbelow; ++r) t[r] = 0.0;
+    for (int c = 0; c < nscol; ++c) {
+      const float* below = blk + static_cast<long>(c) * nsrow + nscol;
+      const double v = ys[c];
+      for (int r = 0; r < nbelow; ++r) t[r] += static_cast<double>(below[r]) * v;
+    }
+    for (int r = 0; r < nbelow; ++r) y[below_rows[r]] -= t[r];
+  }
+}
+
+FASTCAL_CLONES
+void RoundedBackwardSolve(const SupernodalPattern& p, const float* l, const double* inv_diag, double* y, double* t) {
+  for (int sn = p.nsuper - 1; sn >= 0; --sn) {
+    const int k1 = p.super[sn], nscol = p.super[sn + 1] - k1, nsrow = p.pi[sn + 1] - p.pi[sn], nbelow = nsrow - nscol;
+    const float* blk = l + p.px[sn];
+    const int* below_rows = p.rows + p.pi[sn] + nscol;
+    double* ys = y + k1;
+    for (int r = 0; r < nbelow; ++r) t[r] = y[below_rows[r]];
+    for (int c = 0; c < nscol; ++c) {
+      const float* below = blk + static_cast<long>(c) * nsrow + nscol;
+      double acc = 0;
+      for (int r = 0; r < nbelow; ++r) acc += static_cast<double>(below[r]) * t[r];
+      ys[c] -= acc;
+    }
+    for (int c = nscol - 1; c >= 0; --c) {
+      const float* col = blk + static_cast<long>(c) * nsrow;
+      double acc = 0;
+      for (int r = c + 1; r < nscol; ++r) acc += static_cast<double>(col[r]) * ys[r];
+      ys[c] = (ys[c] - acc) * inv_diag[k1 + c];
+    }
+  }
+}
+
+}  // namespace fastcal::fem::internal
