@@ -1,5 +1,5 @@
 add_library(fastcal_fem
-  structure.cc elements.cc assembler.cc serial_openmp.cc rounded_solve.cc sparse_cholesky.cc sparse_lu.cc equilibrium.cc form_finding.cc ccx_deck.cc ccx_results.cc)
+  structure.cc elements.cc assembler.cc serial_openmp.cc rounded_solve.cc rounded_factor.cc sparse_cholesky.cc sparse_lu.cc equilibrium.cc form_finding.cc ccx_deck.cc ccx_results.cc)
 target_include_directories(fastcal_fem PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(fastcal_fem PUBLIC Eigen3::Eigen fmt::fmt Ceres::ceres PRIVATE fastcal_cholmod
   OpenMP::OpenMP_CXX ${CMAKE_DL_LIBS})  # serial_openmp.cc: runs CHOLMOD's OpenMP regions serially

@@ -191,13 +191,13 @@ bool EquilibriumSolver::SyncFactor(const LoadCase& lc, const Eigen::VectorXd& u,
     factor_has_cable_[e] = 1;
     cols.push_back(CableColumn(e, factor_cable_w_[e]));
   }
-  bool ok = cholesky_.Modify(true, cols);
+  bool ok = use_rounded_ ? rounded_.Modify(true, cols) : cholesky_.Modify(true, cols);
   cols.clear();
   for (const int e : down) {
     factor_has_cable_[e] = 0;
     cols.push_back(CableColumn(e, factor_cable_w_[e]));
   }
-  ok = ok && cholesky_.Modify(false, cols);
+  ok = ok && (use_rounded_ ? rounded_.Modify(false, cols) : cholesky_.Modify(false, cols));
   if (sum) sum->factor_modifications += static_cast<int>(up.size() + down.size());
   if (!ok) have_factor_ = false;
   return ok;
@@ -216,6 +216,8 @@ bool EquilibriumSolver::FactorizeTangent(const LoadCase& lc, const Eigen::Vector
     if (sum) sum->regularized_factorizations++;
   }
   have_factor_ = ok;
+  // The preconditioner: the single-precision copy, unless the analysis is simplicial.
+  use_rounded_ = ok && options_.reuse_factorization && rounded_.Assign(cholesky_);
   if (ok && options_.modify_factor) {
     const size_t m = structure_.cables.size();
     factor_has_cable_.assign(m, 0);
@@ -227,6 +229,13 @@ bool EquilibriumSolver::FactorizeTangent(const LoadCase& lc, const Eigen::Vector
     }
   }
   return ok;
+}
+
+void EquilibriumSolver::Precondition(const Eigen::VectorXd& r, Eigen::VectorXd* z) const {
+  if (use_rounded_)
+    rounded_.Solve(r.data(), z->data());
+  else
+    cholesky_.Solve(r.data(), z->data());
 }
 
 void EquilibriumSolver::TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* y_out) const {
@@ -257,7 +266,7 @@ bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::Vector
   x.setZero(n);
   const double bnorm = b.norm();
   if (bnorm == 0) return true;
-  cholesky_.SolveRounded(r.data(), z.data());
+  Precondition(r, &z);
   p = z;
   double rz = r.dot(z);
   for (int it = 0; it < options_.max_cg_iterations; ++it) {
@@ -269,7 +278,7 @@ bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::Vector
     r -= alpha * q;
     sum->cg_iterations++;
     if (r.norm() <= tolerance * bnorm || r.lpNorm<Eigen::Infinity>() <= max_norm_tolerance) return true;
-    cholesky_.SolveRounded(r.data(), z.data());
+    Precondition(r, &z);
     const double rz_new = r.dot(z);
     p = z + (rz_new / rz) * p;
     rz = rz_new;
@@ -289,7 +298,7 @@ bool EquilibriumSolver::Prepare(const LoadCase& lc, const State& state) {
   prepared_residual_ = r;
   // A prepared solver's factor is kept in step with slack cables by low-rank
   // modifications: put it in the form they need now rather than in the first solve.
-  if (options_.reuse_factorization && options_.modify_factor) cholesky_.MakeModifiable();
+  if (options_.reuse_factorization && options_.modify_factor && !use_rounded_) cholesky_.MakeModifiable();
   return true;
 }
 

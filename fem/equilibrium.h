@@ -6,15 +6,17 @@
 // A solver object keeps its factorisation between solves: use one per thread.
 //
 // Newton-Krylov: each Newton system is solved by CG preconditioned with the kept
-// factor. Cables that go slack (or taut again) change the tangent by a large local
-// rank-1 term (EA/L0') e e^T each; the factor is kept in step with them by CHOLMOD
-// downdates/updates (cost ~1/150 of a factorisation per cable here), so CG keeps
+// factor (a single-precision copy of it, fem/rounded_factor.h). Cables that go slack
+// (or taut again) change the tangent by a large local rank-1 term (EA/L0') e e^T each;
+// the kept factor is kept in step with them by rank-1 downdates/updates along the
+// elimination tree (~1/500 of a factorisation per cable here), so CG keeps
 // converging in a few iterations without refactorising. A solve starts from the
 // linear prediction at the state's own load case (one solve with the kept factor),
 // which for stroke changes already has (nearly) the final set of slack cables.
 #pragma once
 
 #include "fem/assembler.h"
+#include "fem/rounded_factor.h"
 #include "fem/sparse_cholesky.h"
 #include "fem/structure.h"
 
@@ -92,9 +94,9 @@ class EquilibriumSolver {
   EquilibriumSummary Solve(const LoadCase& from, const LoadCase& target, State* state);
 
   // Factorises the tangent at (lc, state) now, so that later solves near it need no
-  // factorisation (used to warm a solver at the base state), and (with reuse and
-  // modify_factor) converts the factor to the simplicial LDL' form that the low-rank
-  // modifications work on. The next Solve, if it starts from this very state and load
+  // factorisation (used to warm a solver at the base state); with a simplicial
+  // analysis (and reuse and modify_factor) it also converts the factor to the LDL'
+  // form that CHOLMOD's low-rank modifications work on. The next Solve, if it starts from this very state and load
   // case, reuses this evaluation (residual and tangent). Returns false if the tangent
   // is not positive definite.
   bool Prepare(const LoadCase& lc, const State& state);
@@ -138,11 +140,19 @@ class EquilibriumSolver {
   bool PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x, double tolerance, double max_norm_tolerance,
                         EquilibriumSummary* summary);
   void TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* y) const;
+  // z = M^-1 r with the kept factor M (its single-precision copy if there is one).
+  void Precondition(const Eigen::VectorXd& r, Eigen::VectorXd* z) const;
   bool have_factor_ = false;
   const Structure& structure_;
   EquilibriumOptions options_;
   Assembler assembler_;
   SparseCholesky cholesky_;
+  // The preconditioner of the CG solves: a single-precision copy of the factor, which
+  // also takes the low-rank modifications (the CHOLMOD factor then stays as factorised).
+  // Not used (use_rounded_ false) with a simplicial analysis: CHOLMOD's factor is then
+  // modified and solved with.
+  RoundedFactor rounded_;
+  bool use_rounded_ = false;
   std::vector<double> tangent_;
   std::vector<std::uint8_t> cable_slack_;     // per cable, at the state of tangent_
   // Per cable: whether the factor holds its material stiffness, and with which vector.

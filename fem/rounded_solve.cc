@@ -1,5 +1,7 @@
 #include "fem/rounded_solve.h"
 
+#include <cmath>
+
 namespace fastcal::fem::internal {
 
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
@@ -56,6 +58,29 @@ void RoundedBackwardSolve(const SupernodalPattern& p, const float* l, const doub
       ys[c] = (ys[c] - acc) * inv_diag[k1 + c];
     }
   }
+}
+
+FASTCAL_CLONES
+bool RoundedRank1Supernode(int nscol, int nsrow, int c0, int sign, float* block, double* diag, double* inv_diag, double* g) {
+  for (int c = c0; c < nscol; ++c) {
+    const double wj = g[c];
+    if (wj == 0.0) continue;
+    const double ljj = diag[c];
+    const double r2 = ljj * ljj + sign * wj * wj;
+    if (!(r2 > 0.0) || !std::isfinite(r2)) return false;
+    const double r = std::sqrt(r2);
+    const double cc = r / ljj, ss = wj / ljj, inv_cc = ljj / r, sss = sign * ss;
+    diag[c] = r;
+    inv_diag[c] = 1.0 / r;
+    g[c] = 0.0;
+    float* col = block + static_cast<long>(c) * nsrow;
+    for (int q = c + 1; q < nsrow; ++q) {
+      const double lnew = (static_cast<double>(col[q]) + sss * g[q]) * inv_cc;
+      g[q] = cc * g[q] - ss * lnew;
+      col[q] = static_cast<float>(lnew);
+    }
+  }
+  return true;
 }
 
 }  // namespace fastcal::fem::internal

@@ -1,5 +1,5 @@
-// Triangular solves with a supernodal Cholesky factor L (LL') stored in single
-// precision, arithmetic in double: the kernels of SparseCholesky::SolveRounded.
+// Triangular solves with, and rank-1 modifications of, a supernodal Cholesky factor L
+// (LL') stored in single precision, arithmetic in double: the kernels of RoundedFactor.
 // Layout (CHOLMOD's supernodal one): supernode s holds columns super[s] ..
 // super[s+1]-1 as a dense column-major block of nsrow = pi[s+1] - pi[s] rows (their
 // indices rows[pi[s] ..]) by nscol columns at l + px[s]; its top nscol x nscol part is
@@ -23,5 +23,13 @@ struct SupernodalPattern {
 void RoundedForwardSolve(const SupernodalPattern& p, const float* l, const double* inv_diag, double* y, double* scratch);
 // y <- L^-T y. As above.
 void RoundedBackwardSolve(const SupernodalPattern& p, const float* l, const double* inv_diag, double* y, double* scratch);
+
+// One supernode's part of a rank-1 update (sign +1) or downdate (-1) of L L^T by w w^T,
+// columns c0 .. nscol-1 of the block (LINPACK's dchud/dchdd, column by column): g holds
+// w on the supernode's rows (positions 0 .. nsrow-1; the own columns first) and leaves
+// with the part of w that passes on to the rows below (own columns zeroed). diag and
+// inv_diag: L(j, j) and 1 / L(j, j) of the supernode's columns, updated. Returns false
+// if a downdate leaves a pivot non-positive (the block is then partly modified).
+bool RoundedRank1Supernode(int nscol, int nsrow, int c0, int sign, float* block, double* diag, double* inv_diag, double* g);
 
 }  // namespace fastcal::fem::internal

@@ -1,6 +1,5 @@
 #include "fem/sparse_cholesky.h"
 
-#include "fem/rounded_solve.h"
 #include "fem/serial_openmp.h"
 
 #include <cholmod.h>
@@ -47,14 +46,6 @@ struct SparseCholesky::Impl {
   double flops = 0;
   int n = 0;
   bool serial = true;
-  // The single-precision copy of the factor (SolveRounded): LL' in the supernodal
-  // layout of `symbolic`, valid while rounded_valid.
-  mutable std::vector<float> rounded;
-  mutable std::vector<double> inv_diag;  // 1 / L(j, j), in double
-  mutable std::vector<int> row_position;  // scratch: row -> position within a supernode
-  mutable std::vector<double> solve_scratch;
-  int max_supernode_rows = 0;
-  mutable bool rounded_valid = false;
   Impl() {
     cholmod_start(&common);
     common.print = 0;
@@ -71,9 +62,7 @@ struct SparseCholesky::Impl {
     if (x) cholmod_free_dense(&x, &common);
     if (y) cholmod_free_dense(&y, &common);
     if (e) cholmod_free_dense(&e, &common);
-    rounded_valid = false;
   }
-  bool RoundFactor() const;
 };
 
 SparseCholesky::SparseCholesky(const SparseCholeskyOptions& options) : impl_(std::make_unique<Impl>()) {
@@ -158,12 +147,6 @@ void SparseCholesky::Analyze(int n, const std::vector<int>& col_ptr, const std::
   m.symbolic = cholmod_copy_factor(m.factor, &m.common);
   if (!m.symbolic) throw std::runtime_error("CHOLMOD: out of memory copying the analysis");
   m.work.assign(n, 0.0);
-  m.max_supernode_rows = 0;
-  if (m.symbolic->is_super)
-    for (size_t sn = 0; sn < m.symbolic->nsuper; ++sn) {
-      const int* pi = static_cast<const int*>(m.symbolic->pi);
-      m.max_supernode_rows = std::max(m.max_supernode_rows, pi[sn + 1] - pi[sn]);
-    }
 }
 
 bool SparseCholesky::Factorize(const std::vector<double>& values, double shift) {
@@ -178,7 +161,6 @@ bool SparseCholesky::Factorize(const std::vector<double>& values, double shift) 
   }
   if (values.size() != m.values.size()) throw std::invalid_argument("SparseCholesky::Factorize: values do not match the pattern");
   for (size_t q = 0; q < m.values.size(); ++q) m.values[q] = values[m.from_original[q]];
-  m.rounded_valid = false;
   ++num_factorizations_;
   const SerialOpenMp serial(m.serial);
   double beta[2] = {shift, 0.0};
@@ -236,7 +218,6 @@ bool SparseCholesky::Modify(bool update, const std::vector<SparseColumn>& column
     for (const auto& [row, value] : entries) ci[at] = row, cx[at] = value, ++at;
   }
   cp[columns.size()] = at;
-  m.rounded_valid = false;
   const int ok = cholmod_updown(update ? 1 : 0, c, m.factor, &m.common);
   cholmod_free_sparse(&c, &m.common);
   num_modified_columns_ += static_cast<int>(columns.size());
@@ -259,93 +240,21 @@ void SparseCholesky::MakeModifiable() {
     throw std::runtime_error("CHOLMOD: conversion to a simplicial LDL' factor failed");
 }
 
-// The supernodal layout of `symbolic`: supernode s holds columns super[s] ..
-// super[s+1]-1 as a dense column-major block of nsrow = pi[s+1]-pi[s] rows (row
-// indices ls[pi[s]..]) by nscol columns, at px[s]; its top nscol x nscol part is the
-// lower-triangular diagonal block.
-bool SparseCholesky::Impl::RoundFactor() const {
-  const cholmod_factor* sym = symbolic;
-  if (!factor || !sym || !sym->is_super || factor->xtype != CHOLMOD_REAL) return false;
-  const int nsuper = static_cast<int>(sym->nsuper);
-  const int* super = static_cast<const int*>(sym->super);
-  const int* pi = static_cast<const int*>(sym->pi);
-  const int* px = static_cast<const int*>(sym->px);
-  const int* ls = static_cast<const int*>(sym->s);
-  rounded.resize(sym->xsize);
-  inv_diag.resize(n);
-  if (factor->is_super) {  // LL' in this very layout
-    const double* lx = static_cast<const double*>(factor->x);
-    for (size_t q = 0; q < sym->xsize; ++q) rounded[q] = static_cast<float>(lx[q]);
-    for (int sn = 0; sn < nsuper; ++sn) {
-      const int nsrow = pi[sn + 1] - pi[sn];
-      for (int j = super[sn]; j < super[sn + 1]; ++j) inv_diag[j] = 1.0 / lx[px[sn] + static_cast<size_t>(j - super[sn]) * (nsrow + 1)];
-    }
-    rounded_valid = true;
-    return true;
-  }
-  if (factor->is_ll) return false;
-  // Simplicial LDL' (after Modify): column j holds d_j first, then L(i, j) for its
-  // rows; LL' has sqrt(d_j) and L(i, j) sqrt(d_j). Its rows lie within the supernode's.
-  const int* lp = static_cast<const int*>(factor->p);
-  const int* li = static_cast<const int*>(factor->i);
-  const int* lnz = static_cast<const int*>(factor->nz);
-  const double* lx = static_cast<const double*>(factor->x);
-  row_position.assign(n, -1);
-  for (int sn = 0; sn < nsuper; ++sn) {
-    const int k1 = super[sn], nscol = super[sn + 1] - k1, nsrow = pi[sn + 1] - pi[sn];
-    const int* rows = ls + pi[sn];
-    bool positions = false;  // row_position holds this supernode's rows
-    for (int c = 0; c < nscol; ++c) {
-      const int j = k1 + c;
-      const int p0 = lp[j], cnt = lnz[j];
-      if (cnt < 1 || li[p0] != j || !(lx[p0] > 0)) return false;
-      const double root = std::sqrt(lx[p0]);
-      inv_diag[j] = 1.0 / root;
-      float* col = rounded.data() + px[sn] + static_cast<size_t>(c) * nsrow;
-      // Usually the column holds exactly the supernode's rows, in order.
-      bool same = cnt == nsrow - c;
-      for (int q = 1; same && q < cnt; ++q) same = li[p0 + q] == rows[c + q];
-      if (same) {
-        for (int q = 1; q < cnt; ++q) col[c + q] = static_cast<float>(lx[p0 + q] * root);
-        continue;
-      }
-      if (!positions) {
-        for (int r = 0; r < nsrow; ++r) row_position[rows[r]] = r;
-        positions = true;
-      }
-      std::fill(col + c + 1, col + nsrow, 0.0f);
-      for (int q = p0 + 1; q < p0 + cnt; ++q) {
-        const int r = row_position[li[q]];
-        if (r <= c) return false;  // outside the supernodal pattern
-        col[r] = static_cast<float>(lx[q] * root);
-      }
-    }
-    if (positions)
-      for (int r = 0; r < nsrow; ++r) row_position[rows[r]] = -1;
-  }
-  rounded_valid = true;
-  return true;
-}
-
-void SparseCholesky::SolveRounded(const double* b, double* x) const {
-  Impl& m = *impl_;
-  if (!m.rounded_valid && !m.RoundFactor()) {
-    Solve(b, x);
-    return;
-  }
-  const cholmod_factor* sym = m.symbolic;
-  internal::SupernodalPattern pattern;
-  pattern.nsuper = static_cast<int>(sym->nsuper);
-  pattern.super = static_cast<const int*>(sym->super);
-  pattern.pi = static_cast<const int*>(sym->pi);
-  pattern.px = static_cast<const int*>(sym->px);
-  pattern.rows = static_cast<const int*>(sym->s);
-  double* y = m.work.data();
-  for (int k = 0; k < m.n; ++k) y[k] = b[m.perm[k]];
-  m.solve_scratch.resize(m.max_supernode_rows);
-  internal::RoundedForwardSolve(pattern, m.rounded.data(), m.inv_diag.data(), y, m.solve_scratch.data());
-  internal::RoundedBackwardSolve(pattern, m.rounded.data(), m.inv_diag.data(), y, m.solve_scratch.data());
-  for (int k = 0; k < m.n; ++k) x[m.perm[k]] = y[k];
+SupernodalFactorView SparseCholesky::supernodal_factor() const {
+  const Impl& m = *impl_;
+  SupernodalFactorView v;
+  const cholmod_factor* f = m.factor;
+  if (!f || !f->is_super || f->xtype != CHOLMOD_REAL || !f->is_ll) return v;
+  v.n = m.n;
+  v.nsuper = static_cast<int>(f->nsuper);
+  v.super = static_cast<const int*>(f->super);
+  v.pi = static_cast<const int*>(f->pi);
+  v.px = static_cast<const int*>(f->px);
+  v.rows = static_cast<const int*>(f->s);
+  v.x = static_cast<const double*>(f->x);
+  v.xsize = f->xsize;
+  v.perm = m.perm.data();
+  return v;
 }
 
 long SparseCholesky::factor_nonzeros() const {

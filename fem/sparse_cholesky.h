@@ -8,6 +8,7 @@
 // An object keeps workspace between calls (Solve included): use one per thread.
 #pragma once
 
+#include <cstddef>
 #include <memory>
 #include <string>
 #include <vector>
@@ -36,6 +37,23 @@ struct SparseColumn {
   std::vector<double> values;
 };
 
+// Read access to a numeric supernodal LL' factor of P A P' (valid == false otherwise):
+// supernode s holds columns super[s] .. super[s+1]-1 as a dense column-major block of
+// nsrow = pi[s+1] - pi[s] rows (their indices rows[pi[s] ..], sorted, the block's own
+// columns first) at x + px[s]; the top nscol x nscol part is the lower-triangular
+// diagonal block. Row k of P A P' is row perm[k] of A. Invalidated by any non-const call.
+struct SupernodalFactorView {
+  bool valid() const { return x != nullptr; }
+  int n = 0, nsuper = 0;
+  const int* super = nullptr;
+  const int* pi = nullptr;
+  const int* px = nullptr;
+  const int* rows = nullptr;
+  const double* x = nullptr;
+  size_t xsize = 0;
+  const int* perm = nullptr;
+};
+
 class SparseCholesky {
  public:
   explicit SparseCholesky(const SparseCholeskyOptions& options = {});
@@ -53,11 +71,6 @@ class SparseCholesky {
   // x = M^-1 b with the current factor M (the last factorisation, modified by any
   // later Modify calls). b and x may alias. Uses workspace kept by the object.
   void Solve(const double* b, double* x) const;
-  // x ~ M^-1 b with a copy of the factor rounded to single precision (each entry to
-  // a relative 6e-8; the arithmetic in double): half the memory traffic of Solve, for
-  // a preconditioner. The copy is made on the first call after a Factorize or Modify.
-  // Falls back to Solve for a simplicial analysis (supernodal = false). b and x may alias.
-  void SolveRounded(const double* b, double* x) const;
   // Replaces the factor of M by the factor of M + C C^T (update) or M - C C^T
   // (downdate), C = the given columns (any number; CHOLMOD takes 8 at a time). The
   // rows of every column must lie in the pattern of one column of the analysed
@@ -68,6 +81,9 @@ class SparseCholesky {
   // Converts the current factor to the simplicial LDL' form that Modify works on (a
   // no-op if it is already), so that a later first Modify does not pay for it.
   void MakeModifiable();
+  // The current factor, if it is a numeric supernodal LL' one (a supernodal analysis,
+  // factorised and not converted or modified since).
+  SupernodalFactorView supernodal_factor() const;
   int num_factorizations() const { return num_factorizations_; }
   int num_modified_columns() const { return num_modified_columns_; }
   // Nonzeros of the factor L (fill), for reports.

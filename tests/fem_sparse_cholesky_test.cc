@@ -1,7 +1,8 @@
 // SparseCholesky: solves to round-off for every ordering / factor kind, a factor
 // modified by low-rank updates and downdates solves the modified matrix, and the
-// single-precision solve follows the factor.
+// single-precision copy (RoundedFactor) follows the factor and its own modifications.
 #include "fem/sparse_cholesky.h"
+#include "fem/rounded_factor.h"
 
 #include <gtest/gtest.h>
 
@@ -147,11 +148,11 @@ TEST(FemSparseCholesky, ModifiedFactorSolvesTheModifiedMatrix) {
   }
 }
 
-// The single-precision copy (SolveRounded): within the rounding of the factor's
-// entries (relative 6e-8, amplified at most by the condition number here, ~1e3) of the
-// double solve, after a factorisation, after low-rank modifications (the copy is then
-// gathered from the simplicial LDL' factor) and after a refactorisation of new values.
-TEST(FemSparseCholesky, RoundedSolveFollowsTheFactorToSinglePrecision) {
+// RoundedFactor, the single-precision copy: within the rounding of the factor's
+// entries (relative 6e-8, amplified at most by the condition number here, ~1e3) of
+// CHOLMOD's double solve, after Assign, after its own low-rank downdates and updates
+// (against CHOLMOD's modified factor), and after a new factorisation of new values.
+TEST(FemRoundedFactor, FollowsTheFactorAndItsModificationsToSinglePrecision) {
   const Problem p = GridProblem(14, 10, 4);
   std::vector<SparseColumn> cols;
   std::mt19937 rng(11);
@@ -159,41 +160,91 @@ TEST(FemSparseCholesky, RoundedSolveFollowsTheFactorToSinglePrecision) {
   for (int k = 0; k < 13; ++k) {
     const auto& dofs = p.edges[(29 * k + 3) % p.edges.size()];
     SparseColumn c;
-    for (int i = 0; i < 6; ++i) c.rows.push_back(dofs[i]), c.values.push_back(3.0 * g(rng));
+    for (int i = 0; i < (k % 3 ? 6 : 3); ++i) c.rows.push_back(dofs[i]), c.values.push_back(3.0 * g(rng));
     cols.push_back(c);
   }
   const Eigen::SparseMatrix<double> down = p.full - Outer(p.n, cols);
+  const Eigen::SparseMatrix<double> up = p.full + Outer(p.n, cols);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(p.n, -2.0, 1.0);
   std::vector<double> doubled(p.values);
   for (double& v : doubled) v *= 2;
-  for (const SparseCholeskyOptions& opt : AllOptions()) {
-    SCOPED_TRACE(testing::Message() << "ordering " << static_cast<int>(opt.ordering) << " supernodal " << opt.supernodal);
-    SparseCholesky ch(opt);
+  using O = SparseCholeskyOptions::Ordering;
+  for (const O o : {O::kAuto, O::kAmd, O::kMetis, O::kNesdis}) {
+    SCOPED_TRACE(testing::Message() << "ordering " << static_cast<int>(o));
+    SparseCholeskyOptions opt;
+    opt.ordering = o;
+    SparseCholesky ch(opt), reference(opt);  // reference: modified by CHOLMOD
     ch.Analyze(p.n, p.col_ptr, p.row_idx);
+    reference.Analyze(p.n, p.col_ptr, p.row_idx);
     ASSERT_TRUE(ch.Factorize(p.values));
+    ASSERT_TRUE(reference.Factorize(p.values));
+    RoundedFactor rf;
+    ASSERT_TRUE(rf.Assign(ch));
     Eigen::VectorXd exact(p.n), rounded(p.n);
-    auto compare = [&](const Eigen::SparseMatrix<double>& a) {
-      ch.Solve(b.data(), exact.data());
-      ch.SolveRounded(b.data(), rounded.data());
+    auto compare = [&](const SparseCholesky& with, const Eigen::SparseMatrix<double>& a) {
+      with.Solve(b.data(), exact.data());
+      EXPECT_LT(RelativeResidual(a, exact, b), 1e-10);
+      rf.Solve(b.data(), rounded.data());
       const double diff = (rounded - exact).norm() / exact.norm();
       EXPECT_LT(diff, 1e-5);
+      EXPECT_GT(diff, 0.0);  // it is the rounded copy
       EXPECT_LT(RelativeResidual(a, rounded, b), 1e-5);
-      // The supernodal analysis has the single-precision copy; the simplicial one
-      // falls back to the double solve.
-      if (opt.supernodal) EXPECT_GT(diff, 0.0); else EXPECT_EQ(diff, 0.0);
     };
-    compare(p.full);
-    ASSERT_TRUE(ch.Modify(false, cols));
-    compare(down);
+    compare(ch, p.full);
+    ASSERT_TRUE(rf.Modify(false, cols));
+    ASSERT_TRUE(reference.Modify(false, cols));
+    compare(reference, down);
     // In place (b and x alias).
     Eigen::VectorXd inplace = b;
-    ch.SolveRounded(inplace.data(), inplace.data());
+    rf.Solve(inplace.data(), inplace.data());
     EXPECT_EQ((inplace - rounded).norm(), 0.0);
+    // Back up and beyond: A + C C^T.
+    ASSERT_TRUE(rf.Modify(true, cols));
+    ASSERT_TRUE(rf.Modify(true, cols));
+    ASSERT_TRUE(reference.Modify(true, cols));
+    ASSERT_TRUE(reference.Modify(true, cols));
+    compare(reference, up);
+    EXPECT_EQ(rf.num_modified_columns(), 39);
+    // The CHOLMOD factor it was copied from is untouched; a new factorisation of new
+    // values and a new copy follow them.
+    ch.Solve(b.data(), exact.data());
+    EXPECT_LT(RelativeResidual(p.full, exact, b), 1e-12);
     ASSERT_TRUE(ch.Factorize(doubled));
-    compare(2.0 * p.full);
-    ASSERT_TRUE(ch.Factorize(p.values));
-    compare(p.full);
+    ASSERT_TRUE(rf.Assign(ch));
+    compare(ch, 2.0 * p.full);
   }
+}
+
+TEST(FemRoundedFactor, NeedsASupernodalFactorAndReportsAnIndefiniteDowndate) {
+  const Problem p = GridProblem(6, 5, 3);
+  SparseCholeskyOptions simplicial;
+  simplicial.supernodal = false;
+  SparseCholesky s(simplicial);
+  s.Analyze(p.n, p.col_ptr, p.row_idx);
+  ASSERT_TRUE(s.Factorize(p.values));
+  RoundedFactor rf;
+  EXPECT_FALSE(rf.Assign(s));
+  EXPECT_FALSE(rf.valid());
+  SparseCholesky ch;
+  ch.Analyze(p.n, p.col_ptr, p.row_idx);
+  ASSERT_TRUE(ch.Factorize(p.values));
+  ASSERT_TRUE(rf.Assign(ch));
+  // Remove more than the whole diagonal entry of DOF 4: A - c c^T is indefinite.
+  SparseColumn c;
+  c.rows = {4};
+  c.values = {std::sqrt(2.0 * p.full.coeff(4, 4))};
+  EXPECT_FALSE(rf.Modify(false, {c}));
+  EXPECT_FALSE(rf.valid());
+  // A new copy is usable again.
+  ASSERT_TRUE(rf.Assign(ch));
+  const Eigen::VectorXd b = Eigen::VectorXd::Ones(p.n);
+  Eigen::VectorXd x(p.n);
+  rf.Solve(b.data(), x.data());
+  EXPECT_LT(RelativeResidual(p.full, x, b), 1e-5);
+  // A CHOLMOD-modified (simplicial LDL') factor is no longer supernodal.
+  ASSERT_TRUE(ch.Modify(true, {c}));
+  EXPECT_FALSE(ch.supernodal_factor().valid());
+  EXPECT_FALSE(rf.Assign(ch));
 }
 
 TEST(FemSparseCholesky, DowndateToAnIndefiniteMatrixIsReported) {
