@@ -92,6 +92,9 @@ Assembler::Assembler(const Structure& s) : structure_(s) {
         pos[p * m + q] = (r >= 0 && c >= 0 && r >= c) ? FindEntry(col_ptr_, row_idx_, r, c) : -1;
       }
   };
+  cable_dofs_padded_.resize(s.cables.size());
+  for (size_t e = 0; e < s.cables.size(); ++e)
+    for (int k = 0; k < 6; ++k) cable_dofs_padded_[e][k] = cable_dofs_[e][k] >= 0 ? cable_dofs_[e][k] : n;
   cable_pos_.resize(s.cables.size());
   cable_chord_ref_.resize(s.cables.size());
   cable_anchor_.resize(s.cables.size());
@@ -121,6 +124,13 @@ Assembler::Assembler(const Structure& s) : structure_(s) {
     for (int p = 0; p < 3; ++p)
       for (int q = 0; q < 3; ++q)
         if (pos[p * 3 + q] >= 0) linear_tangent_[pos[p * 3 + q]] += k(p, q);
+  }
+
+  linear_col_ptr_.assign(n + 1, 0);
+  for (int c = 0; c < n; ++c) {
+    for (int q = col_ptr_[c]; q < col_ptr_[c + 1]; ++q)
+      if (linear_tangent_[q] != 0.0) linear_row_idx_.push_back(row_idx_[q]), linear_values_.push_back(linear_tangent_[q]);
+    linear_col_ptr_[c + 1] = static_cast<int>(linear_row_idx_.size());
   }
 
   constant_force_ = Eigen::VectorXd::Zero(n);
@@ -157,6 +167,72 @@ Vec3 Assembler::CableChord(const LoadCase& lc, const Eigen::VectorXd& u, int e) 
 double Assembler::Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual,
                            std::vector<double>* tangent, int* slack_cables,
                            std::vector<std::uint8_t>* cable_slack) const {
+  return EvaluateImpl(lc, u, residual, tangent, nullptr, slack_cables, cable_slack);
+}
+
+double Assembler::Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, ElementTangent* tangent,
+                           int* slack_cables, std::vector<std::uint8_t>* cable_slack) const {
+  return EvaluateImpl(lc, u, residual, nullptr, tangent, slack_cables, cable_slack);
+}
+
+void Assembler::Assemble(const ElementTangent& t, std::vector<double>* values) const {
+  if (t.cable_k.size() != structure_.cables.size()) throw std::invalid_argument("Assembler::Assemble: tangent of another structure");
+  *values = linear_tangent_;
+  double* val = values->data();
+  for (size_t e = 0; e < t.cable_k.size(); ++e) {
+    const auto& k6 = t.cable_k[e];
+    const auto& pos = cable_pos_[e];
+    for (size_t k = 0; k < kCablePairs.size(); ++k)
+      if (pos[k] >= 0) val[pos[k]] += kCablePairs[k].sign * k6[kCablePairs[k].k];
+  }
+}
+
+void Assembler::TangentTimes(const ElementTangent& t, const Eigen::VectorXd& x_in, Eigen::VectorXd* y_out) const {
+  Eigen::VectorXd& y = *y_out;
+  const int n = num_dofs();
+  y.setZero(n);
+  const double* x = x_in.data();
+  double* yy = y.data();
+  for (int j = 0; j < n; ++j) {  // frames and springs: symmetric, lower triangle stored
+    const double xj = x[j];
+    double acc = 0;
+    for (int p = linear_col_ptr_[j]; p < linear_col_ptr_[j + 1]; ++p) {
+      const int i = linear_row_idx_[p];
+      const double v = linear_values_[p];
+      if (i == j) {
+        acc += v * xj;
+      } else {
+        yy[i] += v * xj;
+        acc += v * x[i];
+      }
+    }
+    yy[j] += acc;
+  }
+  // Cables: f_b = k (x_b - x_a) = -f_a. Fixed DOFs and anchors index a padding entry
+  // (x = 0 there, y discarded), so that the loop has no branches.
+  thread_local std::vector<double> xp, yp;
+  xp.assign(x, x + n);
+  xp.push_back(0.0);
+  yp.assign(n + 1, 0.0);
+  const double* xs = xp.data();
+  double* ys = yp.data();
+  const int m = static_cast<int>(t.cable_k.size());
+  for (int e = 0; e < m; ++e) {
+    const double* k = t.cable_k[e].data();
+    const int* d = cable_dofs_padded_[e].data();
+    const double dx0 = xs[d[3]] - xs[d[0]], dx1 = xs[d[4]] - xs[d[1]], dx2 = xs[d[5]] - xs[d[2]];
+    const double f0 = k[0] * dx0 + k[1] * dx1 + k[2] * dx2;
+    const double f1 = k[1] * dx0 + k[3] * dx1 + k[4] * dx2;
+    const double f2 = k[2] * dx0 + k[4] * dx1 + k[5] * dx2;
+    ys[d[0]] -= f0, ys[d[1]] -= f1, ys[d[2]] -= f2;
+    ys[d[3]] += f0, ys[d[4]] += f1, ys[d[5]] += f2;
+  }
+  for (int i = 0; i < n; ++i) yy[i] += ys[i];
+}
+
+double Assembler::EvaluateImpl(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual,
+                               std::vector<double>* tangent, ElementTangent* element_tangent, int* slack_cables,
+                               std::vector<std::uint8_t>* cable_slack) const {
   const Structure& s = structure_;
   if (static_cast<int>(lc.anchors_m.size()) != s.num_anchors)
     throw std::invalid_argument("assembler: load case has the wrong number of anchors");
@@ -168,6 +244,7 @@ double Assembler::Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::
   const double dt = lc.temperature_c - s.reference_temperature_c;
   int slack = 0;
   if (cable_slack) cable_slack->assign(s.cables.size(), 0);
+  if (element_tangent) element_tangent->cable_k.resize(s.cables.size());
   const double* uu = u.data();
   double* rr = r.data();
 
@@ -185,12 +262,17 @@ double Assembler::Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::
     if (cr.slack) {
       ++slack;
       if (cable_slack) (*cable_slack)[e] = 1;
+      if (element_tangent) element_tangent->cable_k[e].fill(0.0);
       continue;
     }
     energy += cr.energy_j;
     for (int k = 0; k < 3; ++k) {
       if (d[k] >= 0) rr[d[k]] -= cr.force_b[k];
       if (d[3 + k] >= 0) rr[d[3 + k]] += cr.force_b[k];
+    }
+    if (element_tangent) {
+      const Mat3& kb = cr.k_bb;
+      element_tangent->cable_k[e] = {kb(0, 0), kb(0, 1), kb(0, 2), kb(1, 1), kb(1, 2), kb(2, 2)};
     }
     if (val) {
       const Mat3& kb = cr.k_bb;

@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -36,6 +37,26 @@ class Assembler {
                   std::vector<double>* tangent, int* slack_cables = nullptr,
                   std::vector<std::uint8_t>* cable_slack = nullptr) const;
 
+  // The tangent in element form: each cable's 3x3 block k_bb (xx xy xz yy yz zz; the
+  // cable's 6x6 tangent is [k -k; -k k]; zero when slack). With the constant frame and
+  // spring part it is the tangent: it costs less to form than the assembled values and
+  // multiplies a vector as fast; Assemble forms the values where a factorisation needs them.
+  struct ElementTangent {
+    std::vector<std::array<double, 6>> cable_k;
+  };
+  // As above, with the tangent in element form.
+  double Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, ElementTangent* tangent,
+                  int* slack_cables = nullptr, std::vector<std::uint8_t>* cable_slack = nullptr) const;
+  // Energy and residual only.
+  double Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, std::nullptr_t,
+                  int* slack_cables = nullptr, std::vector<std::uint8_t>* cable_slack = nullptr) const {
+    return EvaluateImpl(lc, u, residual, nullptr, nullptr, slack_cables, cable_slack);
+  }
+  // The values of an element-form tangent on the pattern (as Evaluate's `tangent`).
+  void Assemble(const ElementTangent& tangent, std::vector<double>* values) const;
+  // y = K x with K an element-form tangent.
+  void TangentTimes(const ElementTangent& tangent, const Eigen::VectorXd& x, Eigen::VectorXd* y) const;
+
   // Global DOFs of a cable's ends (a then b, x y z each; -1 for a fixed DOF or an anchor).
   const std::array<int, 6>& CableDofs(int cable) const { return cable_dofs_[cable]; }
 
@@ -52,12 +73,18 @@ class Assembler {
   std::vector<int> col_ptr_, row_idx_;
   // Per cable: 6 global DOFs (-1 fixed or anchor), per beam: 12, per spring: 3.
   std::vector<std::array<int, 6>> cable_dofs_;
+  std::vector<std::array<int, 6>> cable_dofs_padded_;  // -1 replaced by num_dofs() (TangentTimes)
   // Per cable: value index of each of the 21 local pairs p <= q of kCablePairs (the
   // stored one of (p,q), (q,p)), -1 if not stored (a fixed DOF or an anchor).
   std::vector<std::array<int, 21>> cable_pos_;
   std::vector<Vec3> cable_chord_ref_;            // X_b - X_a (node b), or -X_a (anchor b)
   std::vector<int> cable_anchor_;                // anchor of end b, or -1
   std::vector<double> linear_tangent_;           // frames and springs, on the pattern
+  // Its nonzero entries, lower triangle by column (TangentTimes).
+  std::vector<int> linear_col_ptr_, linear_row_idx_;
+  std::vector<double> linear_values_;
+  double EvaluateImpl(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, std::vector<double>* tangent,
+                      ElementTangent* element_tangent, int* slack_cables, std::vector<std::uint8_t>* cable_slack) const;
   std::vector<std::array<int, 12>> beam_dofs_;
   std::vector<Mat12> beam_k_;
   std::vector<Vec12> beam_thermal_unit_;         // thermal force per kelvin

@@ -151,6 +151,9 @@ bool EquilibriumSolver::SolveTangent(const LoadCase& lc, const Eigen::VectorXd& 
       PreconditionedCg(b, x, tolerance, max_norm_tolerance, sum))
     return true;
   if (!FactorizeTangent(lc, u, sum)) return false;
+  // With the new factor CG converges in an iteration or two, which costs less than
+  // CHOLMOD's double solve (its first after a factorisation, ~1-3 ms here).
+  if (use_rounded_ && PreconditionedCg(b, x, tolerance, max_norm_tolerance, sum)) return true;
   cholesky_.Solve(b.data(), x->data());
   return true;
 }
@@ -205,14 +208,15 @@ bool EquilibriumSolver::SyncFactor(const LoadCase& lc, const Eigen::VectorXd& u,
 
 bool EquilibriumSolver::FactorizeTangent(const LoadCase& lc, const Eigen::VectorXd& u, EquilibriumSummary* sum) {
   const int n = assembler_.num_dofs();
-  bool ok = cholesky_.Factorize(tangent_);
+  assembler_.Assemble(tangent_, &tangent_values_);
+  bool ok = cholesky_.Factorize(tangent_values_);
   // Not positive definite (a node held only by slack cables): shift the diagonal,
   // growing the shift until it factorises.
   if (!ok) {
     double dmax = 0;
-    for (int c = 0; c < n; ++c) dmax = std::max(dmax, tangent_[assembler_.col_ptr()[c]]);
+    for (int c = 0; c < n; ++c) dmax = std::max(dmax, tangent_values_[assembler_.col_ptr()[c]]);
     double shift = 1e-10 * dmax;
-    for (int k = 0; k < 12 && !ok; ++k, shift *= 10) ok = cholesky_.Factorize(tangent_, shift);
+    for (int k = 0; k < 12 && !ok; ++k, shift *= 10) ok = cholesky_.Factorize(tangent_values_, shift);
     if (sum) sum->regularized_factorizations++;
   }
   have_factor_ = ok;
@@ -238,24 +242,8 @@ void EquilibriumSolver::Precondition(const Eigen::VectorXd& r, Eigen::VectorXd* 
     cholesky_.Solve(r.data(), z->data());
 }
 
-void EquilibriumSolver::TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* y_out) const {
-  Eigen::VectorXd& y = *y_out;
-  y.setZero(x.size());
-  const auto& cp = assembler_.col_ptr();
-  const auto& ri = assembler_.row_idx();
-  const double* v = tangent_.data();
-  for (int j = 0; j < static_cast<int>(x.size()); ++j) {
-    const double xj = x[j];
-    double acc = 0;
-    int p = cp[j];
-    if (p < cp[j + 1] && ri[p] == j) acc += v[p] * xj, ++p;  // diagonal first (sorted rows)
-    for (; p < cp[j + 1]; ++p) {
-      const int i = ri[p];
-      y[i] += v[p] * xj;
-      acc += v[p] * x[i];
-    }
-    y[j] += acc;
-  }
+void EquilibriumSolver::TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* y) const {
+  assembler_.TangentTimes(tangent_, x, y);
 }
 
 bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x_out, double tolerance,

@@ -59,8 +59,16 @@ struct EquilibriumOptions {
   // target.
   bool linear_predictor = true;
   double predictor_step = 1e-6;
-  // The sparse Cholesky factorisation (ordering, supernodal, threading).
-  SparseCholeskyOptions cholesky;
+  // The sparse Cholesky factorisation (ordering, supernodal, threading). Nested
+  // dissection (CHOLMOD's NESDIS) by default: on the FAST tangent it needs 14-19 %
+  // fewer flops and 6-8 % fewer factor entries than AMD (fixed ear plates: 49 vs 58
+  // MFlop, ring girder: 59 vs 72), for an analysis of ~15 ms instead of ~7, once per solver.
+  SparseCholeskyOptions cholesky = NestedDissection();
+  static SparseCholeskyOptions NestedDissection() {
+    SparseCholeskyOptions o;
+    o.ordering = SparseCholeskyOptions::Ordering::kNesdis;
+    return o;
+  }
   bool Check(std::string* why) const;
 };
 
@@ -153,7 +161,8 @@ class EquilibriumSolver {
   // modified and solved with.
   RoundedFactor rounded_;
   bool use_rounded_ = false;
-  std::vector<double> tangent_;
+  Assembler::ElementTangent tangent_;   // at the current iterate
+  std::vector<double> tangent_values_;  // its assembled values, for a factorisation
   std::vector<std::uint8_t> cable_slack_;     // per cable, at the state of tangent_
   // Per cable: whether the factor holds its material stiffness, and with which vector.
   std::vector<std::uint8_t> factor_has_cable_;

@@ -15,7 +15,6 @@ bool RoundedFactor::Assign(const SparseCholesky& chol) {
   nsuper_ = f.nsuper;
   super_.assign(f.super, f.super + nsuper_ + 1);
   pi_.assign(f.pi, f.pi + nsuper_ + 1);
-  px_.assign(f.px, f.px + nsuper_ + 1);
   rows_.assign(f.rows, f.rows + pi_[nsuper_]);
   perm_.assign(f.perm, f.perm + n_);
   inverse_perm_.assign(n_, 0);
@@ -26,15 +25,29 @@ bool RoundedFactor::Assign(const SparseCholesky& chol) {
     for (int j = super_[sn]; j < super_[sn + 1]; ++j) column_supernode_[j] = sn;
     max_rows = std::max(max_rows, pi_[sn + 1] - pi_[sn]);
   }
-  l_.resize(f.xsize);
-  for (size_t q = 0; q < f.xsize; ++q) l_[q] = static_cast<float>(f.x[q]);
+  // Packed: each column's entries below its diagonal, contiguously.
+  column_start_.resize(n_ + 1);
+  long at = 0;
+  for (int sn = 0; sn < nsuper_; ++sn) {
+    const int nsrow = pi_[sn + 1] - pi_[sn];
+    for (int j = super_[sn]; j < super_[sn + 1]; ++j) {
+      column_start_[j] = at;
+      at += nsrow - (j - super_[sn]) - 1;
+    }
+  }
+  column_start_[n_] = at;
+  l_.resize(at);
   diag_.resize(n_);
   inv_diag_.resize(n_);
   for (int sn = 0; sn < nsuper_; ++sn) {
     const int nsrow = pi_[sn + 1] - pi_[sn];
     for (int j = super_[sn]; j < super_[sn + 1]; ++j) {
-      diag_[j] = f.x[px_[sn] + static_cast<size_t>(j - super_[sn]) * (nsrow + 1)];
-      inv_diag_[j] = 1.0 / diag_[j];
+      const int c = j - super_[sn];
+      const double* col = f.x + f.px[sn] + static_cast<size_t>(c) * nsrow;
+      diag_[j] = col[c];
+      inv_diag_[j] = 1.0 / col[c];
+      float* out = l_.data() + column_start_[j];
+      for (int q = c + 1; q < nsrow; ++q) out[q - c - 1] = static_cast<float>(col[q]);
     }
   }
   w_.assign(n_, 0.0);
@@ -50,7 +63,7 @@ void RoundedFactor::Solve(const double* b, double* x) const {
   p.nsuper = nsuper_;
   p.super = super_.data();
   p.pi = pi_.data();
-  p.px = px_.data();
+  p.column_start = column_start_.data();
   p.rows = rows_.data();
   double* y = work_.data();
   for (int k = 0; k < n_; ++k) y[k] = b[perm_[k]];
@@ -79,8 +92,8 @@ bool RoundedFactor::Rank1(bool update, const SparseColumn& column) {
     const int k1 = super_[sn], nscol = super_[sn + 1] - k1, nsrow = pi_[sn + 1] - pi_[sn];
     const int* rows = rows_.data() + pi_[sn];
     for (int q = c0; q < nsrow; ++q) g[q] = w_[rows[q]];
-    ok = internal::RoundedRank1Supernode(nscol, nsrow, c0, update ? 1 : -1, l_.data() + px_[sn], diag_.data() + k1,
-                                         inv_diag_.data() + k1, g);
+    ok = internal::RoundedRank1Supernode(k1, nscol, nsrow, c0, update ? 1 : -1, column_start_.data(), l_.data(), diag_.data(),
+                                         inv_diag_.data(), g);
     for (int q = c0; q < nscol; ++q) w_[rows[q]] = 0.0;
     for (int q = nscol; q < nsrow; ++q) w_[rows[q]] = ok ? g[q] : 0.0;
     if (!ok || nsrow == nscol) break;

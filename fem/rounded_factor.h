@@ -39,8 +39,9 @@ class RoundedFactor {
  private:
   bool Rank1(bool update, const SparseColumn& column);
   int n_ = 0, nsuper_ = 0;
-  std::vector<int> super_, pi_, px_, rows_, perm_, inverse_perm_, column_supernode_;
-  std::vector<float> l_;                 // the blocks (diagonal entries unused: diag_)
+  std::vector<int> super_, pi_, rows_, perm_, inverse_perm_, column_supernode_;
+  std::vector<long> column_start_;       // per column: its entries below the diagonal in l_
+  std::vector<float> l_;                 // packed columns (rounded_solve.h)
   std::vector<double> diag_, inv_diag_;  // L(j, j) and its reciprocal, per column
   std::vector<double> w_;                // a column being applied (zero between calls)
   mutable std::vector<double> work_, scratch_;
