@@ -151,9 +151,12 @@ bool EquilibriumSolver::SolveTangent(const LoadCase& lc, const Eigen::VectorXd& 
       PreconditionedCg(b, x, tolerance, max_norm_tolerance, sum))
     return true;
   if (!FactorizeTangent(lc, u, sum)) return false;
-  // With the new factor CG converges in an iteration or two, which costs less than
-  // CHOLMOD's double solve (its first after a factorisation, ~1-3 ms here).
-  if (use_rounded_ && PreconditionedCg(b, x, tolerance, max_norm_tolerance, sum)) return true;
+  // With the new factor of this very tangent CG converges in an iteration or two,
+  // which costs less than CHOLMOD's double solve (its first after a factorisation,
+  // ~1-3 ms here). Not with a shifted factor (a singular tangent): the shift's solve is
+  // the step then.
+  if (use_rounded_ && !factor_shifted_ && PreconditionedCg(b, x, tolerance, max_norm_tolerance, sum, kFreshFactorCgIterations))
+    return true;
   cholesky_.Solve(b.data(), x->data());
   return true;
 }
@@ -210,6 +213,7 @@ bool EquilibriumSolver::FactorizeTangent(const LoadCase& lc, const Eigen::Vector
   const int n = assembler_.num_dofs();
   assembler_.Assemble(tangent_, &tangent_values_);
   bool ok = cholesky_.Factorize(tangent_values_);
+  factor_shifted_ = !ok;
   // Not positive definite (a node held only by slack cables): shift the diagonal,
   // growing the shift until it factorises.
   if (!ok) {
@@ -247,7 +251,7 @@ void EquilibriumSolver::TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* 
 }
 
 bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x_out, double tolerance,
-                                         double max_norm_tolerance, EquilibriumSummary* sum) {
+                                         double max_norm_tolerance, EquilibriumSummary* sum, int max_iterations) {
   const int n = static_cast<int>(b.size());
   Eigen::VectorXd& x = *x_out;
   Eigen::VectorXd r = b, z(n), p(n), q(n);
@@ -257,7 +261,8 @@ bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::Vector
   Precondition(r, &z);
   p = z;
   double rz = r.dot(z);
-  for (int it = 0; it < options_.max_cg_iterations; ++it) {
+  if (max_iterations <= 0) max_iterations = options_.max_cg_iterations;
+  for (int it = 0; it < max_iterations; ++it) {
     TangentTimes(p, &q);
     const double pq = p.dot(q);
     if (!(pq > 0)) return false;  // not positive definite along p

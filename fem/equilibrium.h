@@ -145,8 +145,11 @@ class EquilibriumSolver {
   Vec3 CableMaterialVector(const LoadCase& lc, const Eigen::VectorXd& u, int cable) const;
   SparseColumn CableColumn(int cable, const Vec3& w) const;
   // Preconditioned CG on tangent_ x = b with the current factor; false if it did not converge.
+  // At most max_iterations (<= 0: options_.max_cg_iterations).
   bool PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x, double tolerance, double max_norm_tolerance,
-                        EquilibriumSummary* summary);
+                        EquilibriumSummary* summary, int max_iterations = 0);
+  // CG iterations tried with a factor of the very tangent it solves before the exact solve.
+  static constexpr int kFreshFactorCgIterations = 3;
   void TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* y) const;
   // z = M^-1 r with the kept factor M (its single-precision copy if there is one).
   void Precondition(const Eigen::VectorXd& r, Eigen::VectorXd* z) const;
@@ -161,6 +164,7 @@ class EquilibriumSolver {
   // modified and solved with.
   RoundedFactor rounded_;
   bool use_rounded_ = false;
+  bool factor_shifted_ = false;  // the last factorisation needed a diagonal shift
   Assembler::ElementTangent tangent_;   // at the current iterate
   std::vector<double> tangent_values_;  // its assembled values, for a factorisation
   std::vector<std::uint8_t> cable_slack_;     // per cable, at the state of tangent_

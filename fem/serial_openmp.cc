@@ -51,7 +51,10 @@ long SerialOpenMp::DirectRegions() { return direct_regions; }
 // num_threads threads (0: the default). Inside a SerialOpenMp scope, the body runs
 // here on the calling thread; elsewhere libgomp's own runs it.
 extern "C" void GOMP_parallel(void (*fn)(void*), void* data, unsigned num_threads, unsigned flags) {
-  if (fastcal::fem::serial_depth > 0) {
+  // Only outside every parallel region: inside one, the body would see the enclosing
+  // team's thread number and size, and its work-sharing loops would run only this
+  // thread's share. libgomp's one-thread nested team is correct there.
+  if (fastcal::fem::serial_depth > 0 && omp_get_level() == 0) {
     ++fastcal::fem::direct_regions;
     fn(data);
     return;

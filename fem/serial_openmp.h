@@ -6,13 +6,17 @@
 // thread (the `if` false, or nesting disabled) libgomp still allocates, starts and
 // frees a one-thread team for each, which cost ~25 % of the factorisation here.
 //
-// While a SerialOpenMp is alive on a thread, every parallel region that thread opens
+// While a SerialOpenMp is alive on a thread outside any OpenMP parallel region (a
+// program's main thread, or a std::thread), every parallel region that thread opens
 // runs its body directly on it, as a one-thread team would, without the team: this
 // library defines GOMP_parallel (the entry point GCC's code calls for `#pragma omp
 // parallel`), which does so on such threads and otherwise forwards to libgomp's.
 // The bodies see omp_get_thread_num() == 0 and omp_get_num_threads() == 1, and their
 // work-sharing loops, barriers and reductions run orphaned, which OpenMP defines for
-// one thread. Other threads, and the thread outside the scope, are unaffected.
+// one thread. Other threads, and the thread outside the scope, are unaffected. Inside
+// an enclosing parallel region (a calibration build's worker) the regions go to
+// libgomp as before (a nested one-thread team): there the body would take the
+// enclosing team's thread number and size.
 // Parallel-region nesting is also disabled on the thread for the scope
 // (omp_set_max_active_levels(0)), so code compiled for the older GOMP_parallel_start
 // entry points runs on one thread too.

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <mutex>
 #include <numeric>
 #include <stdexcept>
 
@@ -101,7 +102,15 @@ void SparseCholesky::Analyze(int n, const std::vector<int>& col_ptr, const std::
   a0.dtype = CHOLMOD_DOUBLE;
   a0.sorted = 1;
   a0.packed = 1;
-  cholmod_factor* ordering = cholmod_analyze(&a0, &m.common);
+  cholmod_factor* ordering = nullptr;
+  {
+    // METIS, as this CHOLMOD calls it (METIS and NESDIS orderings, and kAuto when AMD
+    // fills much), is not safe to run from two threads at once: two calibration
+    // threads analysing at the same time got wrong orderings. One analysis at a time.
+    static std::mutex analysis_mutex;
+    const std::lock_guard<std::mutex> lock(analysis_mutex);
+    ordering = cholmod_analyze(&a0, &m.common);
+  }
   if (!ordering || m.common.status < CHOLMOD_OK) throw std::runtime_error("CHOLMOD analysis failed");
   m.perm.assign(static_cast<const int*>(ordering->Perm), static_cast<const int*>(ordering->Perm) + n);
   cholmod_free_factor(&ordering, &m.common);

@@ -92,5 +92,24 @@ TEST(FemSerialOpenMp, OtherThreadsAreNotAffected) {
   EXPECT_EQ(RunRegion(2).team_size, 1);
 }
 
+// Inside an enclosing team, regions opened in the scope must still run every
+// iteration once on the thread that opens them (not the enclosing team's share).
+TEST(FemSerialOpenMp, InsideAnEnclosingTeamEveryIterationRunsOnce) {
+  std::vector<RegionReport> reports(2);
+  std::vector<int> levels(2, -1);
+#pragma omp parallel num_threads(2)
+  {
+    const int t = omp_get_thread_num();
+    const SerialOpenMp serial;
+    levels[t] = omp_get_level();
+    reports[t] = RunRegion(4);
+  }
+  for (int t = 0; t < 2; ++t) {
+    if (levels[t] < 0) continue;  // the team had one thread
+    EXPECT_EQ(reports[t].sum, 1023L * 1024 / 2) << "thread " << t;
+    EXPECT_EQ(reports[t].team_size, 1) << "thread " << t;
+  }
+}
+
 }  // namespace
 }  // namespace fastcal::fem

@@ -9,7 +9,9 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 
+#include <algorithm>
 #include <random>
+#include <thread>
 #include <vector>
 
 namespace fastcal::fem {
@@ -263,6 +265,45 @@ TEST(FemSparseCholesky, DowndateToAnIndefiniteMatrixIsReported) {
   Eigen::VectorXd x(p.n);
   ch.Solve(b.data(), x.data());
   EXPECT_LT(RelativeResidual(p.full, x, b), 1e-12);
+}
+
+// Analyses in two threads at once (as two calibration threads construct their
+// solvers) give the same ordering and factor as one alone, for every ordering
+// (METIS, behind METIS and NESDIS, is not safe to run concurrently).
+TEST(FemSparseCholesky, ConcurrentAnalysesGiveTheSerialResult) {
+  const Problem p = GridProblem(16, 12, 5);
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(p.n, -1.0, 1.0);
+  using O = SparseCholeskyOptions::Ordering;
+  for (const O o : {O::kAuto, O::kMetis, O::kNesdis}) {
+    SparseCholeskyOptions opt;
+    opt.ordering = o;
+    SparseCholesky serial(opt);
+    serial.Analyze(p.n, p.col_ptr, p.row_idx);
+    ASSERT_TRUE(serial.Factorize(p.values));
+    const SupernodalFactorView ref = serial.supernodal_factor();
+    ASSERT_TRUE(ref.valid());
+    const std::vector<int> ref_perm(ref.perm, ref.perm + p.n);
+    Eigen::VectorXd ref_x(p.n);
+    serial.Solve(b.data(), ref_x.data());
+    std::vector<int> same(8, 0);
+    std::vector<std::thread> threads;
+    for (int t = 0; t < 8; ++t)
+      threads.emplace_back([&, t] {
+        for (int rep = 0; rep < 3; ++rep) {
+          SparseCholesky ch(opt);
+          ch.Analyze(p.n, p.col_ptr, p.row_idx);
+          if (!ch.Factorize(p.values)) return;
+          const SupernodalFactorView f = ch.supernodal_factor();
+          if (!f.valid() || !std::equal(ref_perm.begin(), ref_perm.end(), f.perm)) return;
+          Eigen::VectorXd x(p.n);
+          ch.Solve(b.data(), x.data());
+          if ((x - ref_x).norm() > 1e-12 * ref_x.norm()) return;
+        }
+        same[t] = 1;
+      });
+    for (auto& th : threads) th.join();
+    for (int t = 0; t < 8; ++t) EXPECT_EQ(same[t], 1) << "ordering " << static_cast<int>(o) << ", thread " << t;
+  }
 }
 
 TEST(FemSparseCholesky, OptionsCheckNamesTheViolation) {
