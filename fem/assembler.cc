@@ -179,12 +179,13 @@ void Assembler::Assemble(const ElementTangent& t, std::vector<double>* values) c
   if (t.cable_k.size() != structure_.cables.size()) throw std::invalid_argument("Assembler::Assemble: tangent of another structure");
   *values = linear_tangent_;
   double* val = values->data();
-  for (size_t e = 0; e < t.cable_k.size(); ++e) {
-    const auto& k6 = t.cable_k[e];
-    const auto& pos = cable_pos_[e];
-    for (size_t k = 0; k < kCablePairs.size(); ++k)
-      if (pos[k] >= 0) val[pos[k]] += kCablePairs[k].sign * k6[kCablePairs[k].k];
-  }
+  for (size_t e = 0; e < t.cable_k.size(); ++e) ScatterCable(static_cast<int>(e), t.cable_k[e], val);
+}
+
+void Assembler::ScatterCable(int e, const std::array<double, 6>& k6, double* values) const {
+  const auto& pos = cable_pos_[e];
+  for (size_t k = 0; k < kCablePairs.size(); ++k)
+    if (pos[k] >= 0) values[pos[k]] += kCablePairs[k].sign * k6[kCablePairs[k].k];
 }
 
 void Assembler::TangentTimes(const ElementTangent& t, const Eigen::VectorXd& x_in, Eigen::VectorXd* y_out) const {
@@ -251,12 +252,7 @@ double Assembler::EvaluateImpl(const LoadCase& lc, const Eigen::VectorXd& u, Eig
   for (size_t e = 0; e < s.cables.size(); ++e) {
     const Cable& c = s.cables[e];
     const auto& d = cable_dofs_[e];
-    Vec3 chord = cable_chord_ref_[e];
-    if (cable_anchor_[e] >= 0) chord += lc.anchors_m[cable_anchor_[e]];
-    for (int k = 0; k < 3; ++k) {
-      if (d[k] >= 0) chord[k] -= uu[d[k]];
-      if (d[3 + k] >= 0) chord[k] += uu[d[3 + k]];
-    }
+    const Vec3 chord = CableChord(lc, u, static_cast<int>(e));
     const double l0 = c.unstressed_length_m * (1.0 + c.alpha_per_k * dt);
     const CableResponse cr = EvaluateCableChord(chord, c.ea_n, l0);
     if (cr.slack) {
@@ -270,16 +266,11 @@ double Assembler::EvaluateImpl(const LoadCase& lc, const Eigen::VectorXd& u, Eig
       if (d[k] >= 0) rr[d[k]] -= cr.force_b[k];
       if (d[3 + k] >= 0) rr[d[3 + k]] += cr.force_b[k];
     }
-    if (element_tangent) {
+    if (element_tangent || val) {
       const Mat3& kb = cr.k_bb;
-      element_tangent->cable_k[e] = {kb(0, 0), kb(0, 1), kb(0, 2), kb(1, 1), kb(1, 2), kb(2, 2)};
-    }
-    if (val) {
-      const Mat3& kb = cr.k_bb;
-      const double k6[6] = {kb(0, 0), kb(0, 1), kb(0, 2), kb(1, 1), kb(1, 2), kb(2, 2)};
-      const auto& pos = cable_pos_[e];
-      for (size_t k = 0; k < kCablePairs.size(); ++k)
-        if (pos[k] >= 0) val[pos[k]] += kCablePairs[k].sign * k6[kCablePairs[k].k];
+      const std::array<double, 6> k6 = {kb(0, 0), kb(0, 1), kb(0, 2), kb(1, 1), kb(1, 2), kb(2, 2)};
+      if (element_tangent) element_tangent->cable_k[e] = k6;
+      if (val) ScatterCable(static_cast<int>(e), k6, val);
     }
   }
   for (size_t e = 0; e < s.beams.size(); ++e) {

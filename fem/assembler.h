@@ -83,6 +83,8 @@ class Assembler {
   // Its nonzero entries, lower triangle by column (TangentTimes).
   std::vector<int> linear_col_ptr_, linear_row_idx_;
   std::vector<double> linear_values_;
+  // Adds a cable's [k -k; -k k] (k6 as in ElementTangent) to tangent values on the pattern.
+  void ScatterCable(int cable, const std::array<double, 6>& k6, double* values) const;
   double EvaluateImpl(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, std::vector<double>* tangent,
                       ElementTangent* element_tangent, int* slack_cables, std::vector<std::uint8_t>* cable_slack) const;
   std::vector<std::array<int, 12>> beam_dofs_;

@@ -197,13 +197,17 @@ bool EquilibriumSolver::SyncFactor(const LoadCase& lc, const Eigen::VectorXd& u,
     factor_has_cable_[e] = 1;
     cols.push_back(CableColumn(e, factor_cable_w_[e]));
   }
-  bool ok = use_rounded_ ? rounded_.Modify(true, cols) : cholesky_.Modify(true, cols);
+  // The kept factor: the single-precision copy, or CHOLMOD's with a simplicial analysis.
+  auto modify = [this](bool update, const std::vector<SparseColumn>& c) {
+    return use_rounded_ ? rounded_.Modify(update, c) : cholesky_.Modify(update, c);
+  };
+  bool ok = modify(true, cols);
   cols.clear();
   for (const int e : down) {
     factor_has_cable_[e] = 0;
     cols.push_back(CableColumn(e, factor_cable_w_[e]));
   }
-  ok = ok && (use_rounded_ ? rounded_.Modify(false, cols) : cholesky_.Modify(false, cols));
+  ok = ok && modify(false, cols);
   if (sum) sum->factor_modifications += static_cast<int>(up.size() + down.size());
   if (!ok) have_factor_ = false;
   return ok;

@@ -24,7 +24,6 @@ bool SparseCholeskyOptions::Check(std::string* why) const {
   return true;
 }
 
-
 struct SparseCholesky::Impl {
   cholmod_common common;
   // The matrix handed to CHOLMOD: the lower triangle of P A P' (P the fill-reducing
