@@ -2,8 +2,8 @@ cmake_minimum_required(VERSION 3.18)
 project(fastcal VERSION 0.1.0 LANGUAGES C CXX)
 
 # Layering (dependencies run one way; see docs/architecture.md):
-#   fem -> models -> calib -> interp -> app (the fastcal program); mesh (layouts,
-#   spherical geometry) stands alone and is used by calib and interp.
+#   util, geometry, linalg -> fem (+ fem/ccx) -> models -> calib -> twin -> studies -> app
+#   geometry -> mesh -> database -> interp (the query: no FE stack) -> studies, app
 # fem knows nothing about files, HDF5 or the command line.
 
 set(CMAKE_CXX_STANDARD 17)
@@ -19,6 +19,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Ceres REQUIRED)
 find_package(OpenMP REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(ZLIB REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json REQUIRED)
@@ -45,11 +46,17 @@ set(FASTCAL_DEFAULT_MODEL_DIR "${CMAKE_CURRENT_SOURCE_DIR}/models/fast")
 enable_testing()
 include(GoogleTest)
 
+add_subdirectory(util)
+add_subdirectory(geometry)
+add_subdirectory(linalg)
 add_subdirectory(fem)
 add_subdirectory(models)
 add_subdirectory(mesh)
+add_subdirectory(database)
 add_subdirectory(calib)
 add_subdirectory(interp)
+add_subdirectory(twin)
+add_subdirectory(studies)
 add_subdirectory(app)
 add_subdirectory(tests)
 add_subdirectory(benchmarks)

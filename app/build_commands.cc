@@ -187,15 +187,15 @@ void RunBuildCommand(const BuildArgs& a) {
 }
 
 void RunInfo(const std::string& path) {
-  const calib::Database db = calib::ReadDatabase(path, /*load_tables=*/true);
+  const database::Database db = database::ReadDatabase(path, /*load_tables=*/true);
   const auto& h = db.header;
   int n_conv = 0, n_fail = 0, n_pend = 0;
-  for (auto s : db.status) (s == calib::EntryStatus::kConverged ? n_conv : s == calib::EntryStatus::kFailed ? n_fail : n_pend)++;
+  for (auto s : db.status) (s == database::EntryStatus::kConverged ? n_conv : s == database::EntryStatus::kFailed ? n_fail : n_pend)++;
   double rms_max = 0, rms_tr_max = 0, tmin = INFINITY, tmax = -INFINITY, smin = INFINITY, smax = -INFINITY;
   int released_entries = 0, released_total = 0, released_max = 0, unsafe = 0;
   std::map<int, int> by_limit;
   for (size_t k = 0; k < db.status.size(); ++k) {
-    if (db.status[k] != calib::EntryStatus::kConverged) continue;
+    if (db.status[k] != database::EntryStatus::kConverged) continue;
     const auto& r = db.reports[k];
     rms_max = std::max(rms_max, r.shape_rms_m);
     rms_tr_max = std::max(rms_tr_max, r.shape_rms_tracking_m);
@@ -235,7 +235,7 @@ void RunInfo(const std::string& path) {
     fmt::print("\n");
   }
   for (size_t k = 0; k < db.status.size(); ++k)
-    if (db.status[k] == calib::EntryStatus::kFailed)
+    if (db.status[k] == database::EntryStatus::kFailed)
       fmt::print("failed       T = {} degC, paraboloid {} (az {:.3f}, zen {:.3f} deg)\n", h.temperatures_c[k / db.num_points],
                  k % db.num_points, h.layout.points[k % db.num_points].azimuth_deg, h.layout.points[k % db.num_points].zenith_deg);
 }
@@ -265,7 +265,7 @@ void RegisterBuildCommands(CLI::App* app) {
     static std::vector<std::string> inputs;
     static std::string out;
     static bool overwrite = false;
-    static calib::WriteOptions write;
+    static database::WriteOptions write;
     cmd->add_option("inputs", inputs, "Shard databases (HDF5)")->required()->check(CLI::ExistingFile);
     cmd->add_option("--out", out, "Merged database (HDF5)")->required();
     cmd->add_flag("--overwrite", overwrite, "Replace an existing output");

@@ -77,7 +77,7 @@ int RunCalibrate(const CalibrateArgs& a) {
   const double az = std::fmod(std::fmod(a.azimuth_deg, 360.0) + 360.0, 360.0);
   spdlog::info("calibrating the paraboloid at azimuth {} deg, zenith {} deg, {} degC", az, a.zenith_deg, a.temperature_c);
   calib::VirtualCalibrator cal(m);
-  const calib::Paraboloid para(m.config(), az, a.zenith_deg);
+  const geometry::Paraboloid para(models::ParaboloidOf(m.config()), az, a.zenith_deg);
   const calib::CalibrationResult r = cal.Calibrate(para.axis(), a.temperature_c);
   spdlog::info("{}", r.report.BriefReport());
   json j;

@@ -29,39 +29,6 @@ models::ReflectorModel LoadModel(const std::string& path, bool fixed_ear_plates)
   return m;
 }
 
-void WriteFileAtomically(const std::string& path, const std::string& content) {
-  namespace fs = std::filesystem;
-  const fs::path target(path);
-  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  std::string tmpl = (dir / ("." + target.filename().string() + ".tmpXXXXXX")).string();
-  const int fd = mkstemp(tmpl.data());
-  if (fd < 0) throw std::runtime_error(fmt::format("{}: cannot write here: {}", path, std::strerror(errno)));
-  const char* p = content.data();
-  size_t left = content.size();
-  while (left > 0) {
-    const ssize_t w = ::write(fd, p, left);
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      const int err = errno;
-      ::close(fd);
-      ::unlink(tmpl.c_str());
-      throw std::runtime_error(fmt::format("{}: write failed ({}); the file was not changed", path, std::strerror(err)));
-    }
-    p += w;
-    left -= static_cast<size_t>(w);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    const int err = errno;
-    ::unlink(tmpl.c_str());
-    throw std::runtime_error(fmt::format("{}: write failed ({}); the file was not changed", path, std::strerror(err)));
-  }
-  ::chmod(tmpl.c_str(), 0644);
-  if (std::rename(tmpl.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    ::unlink(tmpl.c_str());
-    throw std::runtime_error(fmt::format("{}: cannot replace the file ({})", path, std::strerror(err)));
-  }
-}
 
 double RequireFinite(const std::string& option, double value) {
   if (!std::isfinite(value)) throw std::runtime_error(fmt::format("{} must be a finite number (got {})", option, value));

@@ -2,6 +2,7 @@
 #pragma once
 
 #include "models/reflector_model.h"
+#include "util/file.h"
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -10,16 +11,13 @@
 
 namespace fastcal::app {
 
+using util::WriteFileAtomically;
+
 // Adds --model to a subcommand (default: the bundled FAST model).
 void AddModelOption(CLI::App* cmd, std::string* model_path);
 
 // Loads the model with a log line and its form-finding summary.
 models::ReflectorModel LoadModel(const std::string& path, bool fixed_ear_plates = false);
-
-// Writes `content` to `path` atomically: a temporary file in the same directory,
-// flushed and fsync'ed, then renamed over the target. On any failure (unwritable
-// directory, full disk) the target is untouched and std::runtime_error names the path.
-void WriteFileAtomically(const std::string& path, const std::string& content);
 
 // Checks that a number from the command line is finite; throws naming the option.
 double RequireFinite(const std::string& option, double value);

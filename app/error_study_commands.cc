@@ -2,8 +2,8 @@
 
 #include "app/common.h"
 #include "calib/build.h"
-#include "calib/paraboloid.h"
-#include "interp/error_study.h"
+#include "geometry/paraboloid.h"
+#include "studies/error_study.h"
 #include "interp/interpolator.h"
 #include "mesh/layout.h"
 #include "mesh/layout_generator.h"
@@ -137,7 +137,7 @@ int StudyThreads(int threads) {
 const std::vector<std::string>& ClassNames() {
   static const std::vector<std::string> names = [] {
     std::vector<std::string> v;
-    for (int c = 0; c < interp::kNumActuatorClasses; ++c) v.push_back(interp::ActuatorClassName(static_cast<interp::ActuatorClass>(c)));
+    for (int c = 0; c < studies::kNumActuatorClasses; ++c) v.push_back(studies::ActuatorClassName(static_cast<studies::ActuatorClass>(c)));
     return v;
   }();
   return names;
@@ -152,19 +152,19 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   if (a.temperature_c < knots.front() || a.temperature_c > knots.back())
     throw std::runtime_error(fmt::format("--temperature-c {} is outside the database's range [{}, {}] degC", a.temperature_c,
                                          knots.front(), knots.back()));
-  std::vector<interp::StudyApex> apexes;
+  std::vector<studies::StudyApex> apexes;
   if (!a.map_triangles.empty()) {
     if (a.map_apexes != "centroids") throw std::runtime_error("--map-triangles takes the listed triangles' centroids; not with --map-apexes random");
-    const std::vector<interp::StudyApex> all = interp::TriangleCentroidApexes(h.layout);
+    const std::vector<studies::StudyApex> all = studies::TriangleCentroidApexes(h.layout);
     for (double t : ParseList("--map-triangles", a.map_triangles)) {
       if (t != std::floor(t) || t < 0 || t >= static_cast<double>(all.size()))
         throw std::runtime_error(fmt::format("--map-triangles: {} is not a triangle of {} (0..{})", t, db_path, all.size() - 1));
       apexes.push_back(all[static_cast<size_t>(t)]);
     }
   } else if (a.map_apexes == "centroids") {
-    apexes = interp::TriangleCentroidApexes(h.layout);
+    apexes = studies::TriangleCentroidApexes(h.layout);
   } else if (a.map_apexes == "random") {
-    apexes = interp::RandomLayoutApexes(h.layout, a.map_count, a.map_seed);
+    apexes = studies::RandomLayoutApexes(h.layout, a.map_count, a.map_seed);
   } else {
     throw std::runtime_error(fmt::format("--map-apexes '{}': give 'centroids' (one per triangle) or 'random' (--map-count of them)",
                                          a.map_apexes));
@@ -172,16 +172,16 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   // Warm-start order: zenith bands about one mean edge wide, swept in alternating azimuth.
   const mesh::LayoutStats stats = mesh::ComputeLayoutStats(h.layout);
   const double band_deg = std::max(0.05, stats.edge_mean_m / h.layout.trajectory_radius_m * 180.0 / M_PI);
-  std::vector<interp::StudyApex> ordered;
-  for (int i : interp::WarmStartOrder(apexes, band_deg)) ordered.push_back(apexes[i]);
+  std::vector<studies::StudyApex> ordered;
+  for (int i : studies::WarmStartOrder(apexes, band_deg)) ordered.push_back(apexes[i]);
   if (a.map_max_apexes > 0 && static_cast<int>(ordered.size()) > a.map_max_apexes) {
     // Every k-th of the ordered list: an even thinning of the cap, still in warm-start order.
-    std::vector<interp::StudyApex> thin;
+    std::vector<studies::StudyApex> thin;
     for (int k = 0; k < a.map_max_apexes; ++k)
       thin.push_back(ordered[static_cast<size_t>(static_cast<long>(k) * ordered.size() / a.map_max_apexes)]);
     ordered.swap(thin);
   }
-  interp::ErrorMapOptions mo;
+  studies::ErrorMapOptions mo;
   mo.temperature_c = a.temperature_c;
   mo.threads = StudyThreads(a.threads);
   mo.near_edge_deg = a.near_edge_deg;
@@ -189,7 +189,7 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
                a.map_apexes, db_path, h.layout.triangles.size(), a.temperature_c, mo.threads, band_deg);
   auto last_log = std::chrono::steady_clock::now();
   const auto t_start = last_log;
-  const interp::ErrorMapResult res = interp::RunErrorMap(model, *ip, ordered, mo, [&](const interp::MapRow& r, int done, int total) {
+  const studies::ErrorMapResult res = studies::RunErrorMap(model, *ip, ordered, mo, [&](const studies::MapRow& r, int done, int total) {
     const auto now = std::chrono::steady_clock::now();
     if (!r.converged)
       spdlog::warn("FE truth at {} (az {:.3f}, zen {:.3f} deg) failed: {}", r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, r.message);
@@ -208,8 +208,8 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   for (const auto& c : ClassNames()) csv += fmt::format(",n_{0},rms_initial_{0}_mm,rms_improved_{0}_mm,max_initial_{0}_mm,max_improved_{0}_mm", c);
   csv += ",worst_initial_actuator,worst_initial_class,worst_initial_offset_deg,worst_initial_node_zenith_deg,worst_improved_actuator,"
          "worst_improved_class,worst_improved_offset_deg,worst_improved_node_zenith_deg,truth_time_s,x,y,z\n";
-  std::array<interp::ClassErrors, interp::kNumActuatorClasses> totals;
-  interp::ClassErrors all;
+  std::array<studies::ClassErrors, studies::kNumActuatorClasses> totals;
+  studies::ClassErrors all;
   std::vector<double> ratios;
   for (const auto& r : res.rows) {
     const auto& d = r.detail;
@@ -218,23 +218,23 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
                        models::ExactDouble(r.apex.zenith_deg), d.triangle, r.converged ? 1 : 0, r.cold_start ? 1 : 0, d.rim_sliver ? 1 : 0,
                        d.entries_released ? 1 : 0, r.truth_released);
     if (!r.converged) {
-      csv += std::string(7 + 5 * interp::kNumActuatorClasses + 8, ',');
+      csv += std::string(7 + 5 * studies::kNumActuatorClasses + 8, ',');
       csv += fmt::format("{},{},{},{}\n", r.truth_time_s, models::ExactDouble(r.apex.axis.x()), models::ExactDouble(r.apex.axis.y()),
                          models::ExactDouble(r.apex.axis.z()));
       continue;
     }
     csv += fmt::format(",{},{},{},{},{:.6f},{},{}", Mm(e.rms_initial_m), Mm(e.rms_improved_m), Mm(e.rms_aperture_initial_m),
                        Mm(e.rms_aperture_improved_m), e.ratio(), Mm(e.max_initial_m), Mm(e.max_improved_m));
-    for (int c = 0; c < interp::kNumActuatorClasses; ++c) {
+    for (int c = 0; c < studies::kNumActuatorClasses; ++c) {
       const auto& ce = d.by_class[c];
       csv += fmt::format(",{},{},{},{},{}", ce.count, Mm(ce.rms_initial_m()), Mm(ce.rms_improved_m()), Mm(ce.max_initial_m),
                          Mm(ce.max_improved_m));
       totals[c].Merge(ce);
       all.Merge(ce);
     }
-    csv += fmt::format(",{},{},{:.4f},{:.4f},{},{},{:.4f},{:.4f},{:.4f},{},{},{}\n", d.worst_initial, interp::ActuatorClassName(d.worst_initial_class),
+    csv += fmt::format(",{},{},{:.4f},{:.4f},{},{},{:.4f},{:.4f},{:.4f},{},{},{}\n", d.worst_initial, studies::ActuatorClassName(d.worst_initial_class),
                        d.worst_initial_offset_deg, d.worst_initial_node_zenith_deg, d.worst_improved,
-                       interp::ActuatorClassName(d.worst_improved_class),
+                       studies::ActuatorClassName(d.worst_improved_class),
                        d.worst_improved_offset_deg, d.worst_improved_node_zenith_deg, r.truth_time_s,
                        models::ExactDouble(r.apex.axis.x()), models::ExactDouble(r.apex.axis.y()), models::ExactDouble(r.apex.axis.z()));
     ratios.push_back(e.ratio());
@@ -242,7 +242,7 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   const int ok_rows = static_cast<int>(ratios.size());
   // map_classes.csv: totals per class over all apexes.
   std::string cls = "class,actuators_per_apex,rms_initial_mm,rms_improved_mm,max_initial_mm,max_improved_mm,share_sumsq_initial,share_sumsq_improved\n";
-  for (int c = 0; c < interp::kNumActuatorClasses; ++c) {
+  for (int c = 0; c < studies::kNumActuatorClasses; ++c) {
     const auto& t = totals[c];
     cls += fmt::format("{},{:.3f},{},{},{},{},{:.6f},{:.6f}\n", ClassNames()[c], ok_rows > 0 ? double(t.count) / ok_rows : 0.0,
                        Mm(t.rms_initial_m()), Mm(t.rms_improved_m()), Mm(t.max_initial_m), Mm(t.max_improved_m),
@@ -295,7 +295,7 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
 // ---------------------------------------------------------------------------------
 // --edge-probe: is the FE stroke continuous where the aperture edge crosses a node?
 void RunEdgeProbeCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model, double az0, double zen0) {
-  interp::EdgeProbeOptions po;
+  studies::EdgeProbeOptions po;
   po.temperature_c = a.temperature_c;
   po.probes = a.edge_probes;
   po.epsilons_deg = ParseList("--edge-epsilons-deg", a.edge_epsilons);
@@ -310,7 +310,7 @@ void RunEdgeProbeCommand(const ErrorStudyArgs& a, const models::ReflectorModel& 
   if (!po.Check(&why)) throw std::runtime_error("--edge-probes/--edge-epsilons-deg: " + why);
   spdlog::info("edge probe: axis az {} zen {} deg, T = {} degC, {} actuators near the aperture edge, epsilon {} deg", az0, zen0,
                a.temperature_c, po.probes, a.edge_epsilons);
-  const std::vector<interp::EdgeProbeRow> rows = interp::ProbeApertureEdge(model, calib::AxisFromPointing(az0, zen0), po);
+  const std::vector<studies::EdgeProbeRow> rows = studies::ProbeApertureEdge(model, geometry::AxisFromPointing(az0, zen0), po);
   std::string csv = "actuator,actuator_id,azimuth_about_axis_deg,node_zenith_deg,epsilon_deg,converged,stroke_inside_mm,stroke_outside_mm,"
                     "jump_mm,max_other_jump_mm,max_other_actuator,geometric_inside_mm,target_jump_mm,lateral_offset_mm\n";
   fmt::print("{:>8s} {:>8s} {:>9s} {:>10s} {:>10s} {:>14s} {:>14s} {:>12s}\n", "actuator", "az [deg]", "eps [deg]", "jump [mm]",
@@ -324,7 +324,7 @@ void RunEdgeProbeCommand(const ErrorStudyArgs& a, const models::ReflectorModel& 
                r.target_jump_m != 0 ? r.jump_m / r.target_jump_m : NAN);
   }
   WriteFileAtomically((fs::path(a.out_dir) / "edge_probe.csv").string(), csv);
-  const std::vector<interp::EdgeProbeKink> kinks = interp::EdgeProbeKinks(rows);
+  const std::vector<studies::EdgeProbeKink> kinks = studies::EdgeProbeKinks(rows);
   std::string kcsv = "actuator,actuator_id,node_zenith_deg,lateral_offset_mm,jump0_mm,kink_mm_per_deg,geometric_kink_mm_per_deg,kink_ratio\n";
   if (!kinks.empty())
     fmt::print("\n{:>8s} {:>9s} {:>12s} {:>10s} {:>14s} {:>14s} {:>10s}\n", "actuator", "node zen", "lateral [mm]", "jump0 [mm]",
@@ -350,7 +350,7 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
     throw std::runtime_error(fmt::format("--convergence-triangle {}: a one-ring SmallLayout has triangles 0..5", a.convergence_triangle));
   const std::string work = a.work_dir.empty() ? (fs::path(a.out_dir) / "work").string() : a.work_dir;
   fs::create_directories(work);
-  interp::ErrorMapOptions mo;
+  studies::ErrorMapOptions mo;
   mo.temperature_c = a.temperature_c;
   mo.threads = 1;  // seven apexes: one warm-started chain
   mo.near_edge_deg = a.near_edge_deg;
@@ -358,7 +358,7 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
   mo.calibration.aperture_from_current_direction = a.continuous_target;
   struct Level {
     double edge_nominal_m = 0, edge_mean_m = 0;
-    interp::ErrorMapResult res;
+    studies::ErrorMapResult res;
   };
   std::vector<Level> levels;
   std::string rows = "edge_nominal_m,edge_mean_m,label,azimuth_deg,zenith_deg,class,count,rms_initial_mm,rms_improved_mm,max_initial_mm,max_improved_mm,truth_released\n";
@@ -373,33 +373,33 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
                  e, lv.edge_mean_m, path, a.convergence_triangle, az0, zen0, a.temperature_c);
     BuildStudyDatabase(model, layout, {a.temperature_c}, path, a.threads, &mo.calibration);
     const auto ip = interp::Interpolator::Open(path);
-    lv.res = interp::RunErrorMap(model, *ip, interp::TriangleInteriorApexes(layout, 0), mo);
+    lv.res = studies::RunErrorMap(model, *ip, studies::TriangleInteriorApexes(layout, 0), mo);
     if (lv.res.failed > 0) throw std::runtime_error(fmt::format("convergence: {} FE truths failed at edge {} m", lv.res.failed, e));
     for (const auto& r : lv.res.rows) {
       const auto& d = r.detail;
-      auto line = [&](const std::string& cname, const interp::ClassErrors& ce) {
+      auto line = [&](const std::string& cname, const studies::ClassErrors& ce) {
         rows += fmt::format("{:g},{:.6f},{},{},{},{},{},{},{},{},{},{}\n", e, lv.edge_mean_m, r.apex.label,
                             models::ExactDouble(r.apex.azimuth_deg), models::ExactDouble(r.apex.zenith_deg), cname, ce.count,
                             Mm(ce.rms_initial_m()), Mm(ce.rms_improved_m()), Mm(ce.max_initial_m), Mm(ce.max_improved_m), r.truth_released);
       };
-      interp::ClassErrors all;
-      for (int c = 0; c < interp::kNumActuatorClasses; ++c) {
+      studies::ClassErrors all;
+      for (int c = 0; c < studies::kNumActuatorClasses; ++c) {
         line(ClassNames()[c], d.by_class[c]);
         all.Merge(d.by_class[c]);
       }
       line("all", all);
     }
     if (a.displaced_sg) {
-      const auto dr = interp::RunDisplacedSgExperiment(model, layout, interp::TriangleInteriorApexes(layout, 0), a.temperature_c,
+      const auto dr = studies::RunDisplacedSgExperiment(model, layout, studies::TriangleInteriorApexes(layout, 0), a.temperature_c,
                                                        a.near_edge_deg, mo.calibration);
-      std::array<interp::ClassErrors, interp::kNumActuatorClasses> gi, gt;
+      std::array<studies::ClassErrors, studies::kNumActuatorClasses> gi, gt;
       for (const auto& r : dr)
-        for (int c = 0; c < interp::kNumActuatorClasses; ++c) {
+        for (int c = 0; c < studies::kNumActuatorClasses; ++c) {
           gi[c].Merge(r.interpolated[c]);
           gt[c].Merge(r.truth[c]);
         }
-      interp::ClassErrors ai, at;
-      for (int c = 0; c < interp::kNumActuatorClasses; ++c) {
+      studies::ClassErrors ai, at;
+      for (int c = 0; c < studies::kNumActuatorClasses; ++c) {
         ai.Merge(gi[c]);
         at.Merge(gt[c]);
         dsg += fmt::format("{:g},{:.6f},{},{:.3f},{},{},{}\n", e, lv.edge_mean_m, ClassNames()[c], double(gi[c].count) / dr.size(),
@@ -407,8 +407,8 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
       }
       dsg += fmt::format("{:g},{:.6f},all,{:.3f},{},{},{}\n", e, lv.edge_mean_m, double(ai.count) / dr.size(), Mm(ai.rms_initial_m()),
                          Mm(ai.rms_improved_m()), Mm(at.rms_improved_m()));
-      const auto& cr = gi[static_cast<int>(interp::ActuatorClass::kCrossing)];
-      const auto& ct = gt[static_cast<int>(interp::ActuatorClass::kCrossing)];
+      const auto& cr = gi[static_cast<int>(studies::ActuatorClass::kCrossing)];
+      const auto& ct = gt[static_cast<int>(studies::ActuatorClass::kCrossing)];
       spdlog::info("displaced-S_G experiment, edge {} m: RMS improved all / crossing: standard {:.4f} / {:.4f} mm, S_G at interpolated "
                    "node directions {:.4f} / {:.4f} mm, at the truth's directions {:.4f} / {:.4f} mm",
                    e, 1e3 * ai.rms_initial_m(), 1e3 * cr.rms_initial_m(), 1e3 * ai.rms_improved_m(), 1e3 * cr.rms_improved_m(),
@@ -421,13 +421,13 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
   }
   // Per level and class, over the seven apexes: RMS within the class, its contribution
   // to the all-actuator RMS (sqrt(class sum of squares / all actuators)), the maximum.
-  const int ncls = interp::kNumActuatorClasses + 1;  // + all
-  auto cname = [&](int c) { return c < interp::kNumActuatorClasses ? ClassNames()[c] : std::string("all"); };
-  std::vector<std::vector<interp::ClassErrors>> agg(levels.size(), std::vector<interp::ClassErrors>(ncls));
+  const int ncls = studies::kNumActuatorClasses + 1;  // + all
+  auto cname = [&](int c) { return c < studies::kNumActuatorClasses ? ClassNames()[c] : std::string("all"); };
+  std::vector<std::vector<studies::ClassErrors>> agg(levels.size(), std::vector<studies::ClassErrors>(ncls));
   std::vector<int> total_actuators(levels.size(), 0);
   for (size_t l = 0; l < levels.size(); ++l)
     for (const auto& r : levels[l].res.rows)
-      for (int c = 0; c < interp::kNumActuatorClasses; ++c) {
+      for (int c = 0; c < studies::kNumActuatorClasses; ++c) {
         agg[l][c].Merge(r.detail.by_class[c]);
         agg[l][ncls - 1].Merge(r.detail.by_class[c]);
         total_actuators[l] += r.detail.by_class[c].count;
@@ -463,8 +463,8 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
         }
         std::string pw;
         for (size_t l = 0; l + 1 < levels.size(); ++l)
-          pw += fmt::format("{}{:.2f}", l ? ";" : "", interp::FitOrder({hs[l], hs[l + 1]}, {ev[l], ev[l + 1]}));
-        const double p = interp::FitOrder(hs, ev);
+          pw += fmt::format("{}{:.2f}", l ? ";" : "", studies::FitOrder({hs[l], hs[l + 1]}, {ev[l], ev[l + 1]}));
+        const double p = studies::FitOrder(hs, ev);
         ord += fmt::format("{},{},{},{:.4f},{}\n", cname(c), q, method, p, pw);
         if (imp) line += fmt::format(" {:>9s} [{}]", fmt::format("{:.2f}", p), pw);
       }
@@ -565,7 +565,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   if (a.temperature_c < knots.front() || a.temperature_c > knots.back())
     throw std::runtime_error(fmt::format("--temperature-c {} is outside the database's range [{}, {}] degC", a.temperature_c,
                                          knots.front(), knots.back()));
-  interp::ErrorStudyOptions so;
+  studies::ErrorStudyOptions so;
   so.triangle = triangle;
   so.temperature_c = a.temperature_c;
   so.temperature_apexes = a.temperature_apexes;
@@ -588,7 +588,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   spdlog::info("error study: triangle {} of {}, T = {} degC, 7 interior apexes; temperature part at [{}] degC", triangle, db_path,
                a.temperature_c, tlist);
   const auto t0 = std::chrono::steady_clock::now();
-  const interp::ErrorStudyResult res = interp::RunErrorStudy(model, *ip, so, [](const interp::StudyRow& r) {
+  const studies::ErrorStudyResult res = studies::RunErrorStudy(model, *ip, so, [](const studies::StudyRow& r) {
     spdlog::info("  {:9s} az {:8.4f} zen {:7.4f} T {:5.2f}: RMS initial {:.4f} mm, improved {:.4f} mm ({:.1f} %); aperture {:.4f} / {:.4f} mm  [FE {:.1f} s]",
                  r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, r.temperature_c, 1e3 * r.errors.rms_initial_m,
                  1e3 * r.errors.rms_improved_m, 100 * r.errors.ratio(), 1e3 * r.errors.rms_aperture_initial_m,
@@ -604,7 +604,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
                        models::ExactDouble(n.axis.z()));
   }
   const std::string cols = "rms_initial_mm,rms_improved_mm,rms_aperture_initial_mm,rms_aperture_improved_mm,ratio,max_initial_mm,max_improved_mm,actuators,aperture_actuators,truth_released";
-  auto err_cols = [](const interp::StudyRow& r) {
+  auto err_cols = [](const studies::StudyRow& r) {
     const auto& e = r.errors;
     return fmt::format("{},{},{},{},{:.6f},{},{},{},{},{}", Mm(e.rms_initial_m), Mm(e.rms_improved_m), Mm(e.rms_aperture_initial_m),
                        Mm(e.rms_aperture_improved_m), e.ratio(), Mm(e.max_initial_m), Mm(e.max_improved_m), e.actuators,

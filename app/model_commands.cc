@@ -1,7 +1,7 @@
 #include "app/model_commands.h"
 
 #include "app/common.h"
-#include "fem/ccx_deck.h"
+#include "fem/ccx/ccx_deck.h"
 #include "fem/equilibrium.h"
 
 #include <algorithm>
@@ -207,10 +207,10 @@ void RunExportCcx(const std::string& model_path, const std::string& strokes_path
   RequireFinite("--temperature-c", temperature_c);
   const models::ReflectorModel m = LoadModel(model_path, /*fixed_ear_plates=*/true);
   const Eigen::VectorXd strokes = strokes_path.empty() ? m.base_strokes() : models::ReadStrokes(strokes_path, m);
-  fem::CcxDeckOptions o;
+  ccx::CcxDeckOptions o;
   o.residual_tolerance = tolerance;
   std::ostringstream deck;
-  fem::WriteCcxDeck(m.structure(), m.MakeLoadCase(strokes, temperature_c), o, deck);
+  ccx::WriteCcxDeck(m.structure(), m.MakeLoadCase(strokes, temperature_c), o, deck);
   WriteFileAtomically(out, deck.str());
   spdlog::info("wrote the CalculiX deck {} (ear plates fixed); run: ccx -i {}", out,
                out.size() > 4 && out.substr(out.size() - 4) == ".inp" ? out.substr(0, out.size() - 4) : out);

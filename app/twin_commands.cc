@@ -1,10 +1,10 @@
 #include "app/twin_commands.h"
 
 #include "app/common.h"
-#include "calib/model_update.h"
-#include "calib/site_calibration.h"
-#include "calib/twin.h"
-#include "interp/twin_study.h"
+#include "twin/model_update.h"
+#include "twin/site_calibration.h"
+#include "twin/twin.h"
+#include "studies/twin_study.h"
 
 #include <cmath>
 #include <filesystem>
@@ -31,17 +31,17 @@ void AddTwinOptions(CLI::App* cmd, TwinArgs* a) {
   cmd->add_option("--seed", a->seed, "Seed of the twin (deviations, reference error, measurement noise)")->capture_default_str();
 }
 
-calib::TwinConfig LoadTwin(const TwinArgs& a) {
-  const std::string path = a.twin_file.empty() ? calib::DefaultTwinPath() : a.twin_file;
+twin::TwinConfig LoadTwin(const TwinArgs& a) {
+  const std::string path = a.twin_file.empty() ? twin::DefaultTwinPath() : a.twin_file;
   spdlog::info("twin file {}, seed {}", path, a.seed);
-  return calib::LoadTwinConfig(path);
+  return twin::LoadTwinConfig(path);
 }
 
 json Stats(const Eigen::VectorXd& v) {
   return {{"mean", v.mean()}, {"rms", std::sqrt(v.squaredNorm() / v.size())}, {"min", v.minCoeff()}, {"max", v.maxCoeff()}};
 }
 
-json TwinJson(const calib::Twin& t, const models::ReflectorModel& m) {
+json TwinJson(const twin::Twin& t, const models::ReflectorModel& m) {
   json params = json::array();
   for (const auto& p : t.config().parameters)
     params.push_back({{"key", p.key}, {"value", p.value}, {"unit", p.unit}, {"source", p.source}, {"note", p.note}});
@@ -59,7 +59,7 @@ json TwinJson(const calib::Twin& t, const models::ReflectorModel& m) {
            {t.reference_error().rotation_rad.x(), t.reference_error().rotation_rad.y(), t.reference_error().rotation_rad.z()}}};
 }
 
-json RecordJson(const interp::ShapeRecord& r) {
+json RecordJson(const studies::ShapeRecord& r) {
   return {{"label", r.label}, {"azimuth_deg", r.azimuth_deg}, {"zenith_deg", r.zenith_deg}, {"temperature_c", r.temperature_c},
           {"measured_rms_m", r.measured_rms_m}, {"true_rms_m", r.true_rms_m}, {"iterations", r.iterations},
           {"measurements", r.measurements}, {"converged", r.converged}, {"message", r.message},
@@ -67,18 +67,18 @@ json RecordJson(const interp::ShapeRecord& r) {
 }
 
 int RunTwin(const TwinArgs& a, const std::string& out_dir) {
-  const calib::TwinConfig c = LoadTwin(a);  // (before the model: a bad file fails at once)
+  const twin::TwinConfig c = LoadTwin(a);  // (before the model: a bad file fails at once)
   const models::ReflectorModel m = LoadModel(a.model);
-  calib::Twin twin(m, c, a.seed);
+  twin::Twin twin(m, c, a.seed);
   fs::create_directories(out_dir);
-  const Eigen::VectorXd eff = calib::EffectiveDownLengthTruth(&twin);
+  const Eigen::VectorXd eff = twin::EffectiveDownLengthTruth(&twin);
   std::string csv = "id,down_length_error_m,actuator_offset_m,effective_down_length_m,down_ea_scale\n";
   for (int i = 0; i < m.num_nodes(); ++i)
     csv += fmt::format("{},{:.9e},{:.9e},{:.9e},{:.9e}\n", m.geometry().ids[i], twin.truth().down_length_m[i],
                        twin.truth().actuator_offset_m[i], eff[i], twin.truth().ea_scale[m.down_begin() + i]);
   WriteFileAtomically((fs::path(out_dir) / "twin_truth.csv").string(), csv);
-  const calib::TwinResponse rest = twin.Apply(m.base_strokes(), m.config().reference_temperature_c);
-  const Eigen::VectorXd g = calib::ShapeErrors(m, nullptr, rest.positions_m);
+  const twin::TwinResponse rest = twin.Apply(m.base_strokes(), m.config().reference_temperature_c);
+  const Eigen::VectorXd g = twin::ShapeErrors(m, nullptr, rest.positions_m);
   json j = TwinJson(twin, m);
   j["format"] = "fastcal-twin";
   j["software"] = SoftwareVersion();
@@ -113,8 +113,8 @@ int RunSiteCalibrate(const SiteArgs& a) {
   if (a.temperature_c < m.config().min_temperature_c || a.temperature_c > m.config().max_temperature_c)
     throw std::runtime_error(fmt::format("--temperature-c {} is outside the model's range [{}, {}] degC", a.temperature_c,
                                          m.config().min_temperature_c, m.config().max_temperature_c));
-  calib::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
-  calib::SiteCalibrationOptions base;
+  twin::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
+  twin::SiteCalibrationOptions base;
   base.tolerance_m = a.base_epsilon_mm * 1e-3;
   base.repeats = a.base_repeats;
   base.max_iterations = a.max_iterations;
@@ -125,14 +125,14 @@ int RunSiteCalibrate(const SiteArgs& a) {
   const std::vector<bool> all(n, true);
   // The base sphere first (at T0 when a paraboloid follows): the stroke baseline.
   const double tb = a.base_sphere ? a.temperature_c : m.config().reference_temperature_c;
-  calib::SiteCalibrationResult r = calib::SiteCalibrate(&twin, nullptr, tb, m.base_strokes(), all, all, base);
+  twin::SiteCalibrationResult r = twin::SiteCalibrate(&twin, nullptr, tb, m.base_strokes(), all, all, base);
   spdlog::info("base sphere at {} degC: {}", tb, r.BriefReport());
   json j;
   j["format"] = "fastcal-site-calibration";
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
-  auto rj = [](const calib::SiteCalibrationResult& s) {
+  auto rj = [](const twin::SiteCalibrationResult& s) {
     return json{{"converged", s.converged}, {"message", s.message}, {"iterations", s.iterations}, {"measurements", s.measurements},
                 {"measured_rms_m", s.measured_rms_m}, {"true_rms_m", s.true_rms_m}, {"min_down_tension_n", s.min_down_tension_n},
                 {"time_s", s.time_s}};
@@ -146,7 +146,7 @@ int RunSiteCalibrate(const SiteArgs& a) {
     }
     const Eigen::VectorXd s0_correction = r.strokes_m - m.base_strokes();
     calib::VirtualCalibrator cal(m);
-    const calib::Paraboloid para(m.config(), a.azimuth_deg, a.zenith_deg);
+    const geometry::Paraboloid para(models::ParaboloidOf(m.config()), a.azimuth_deg, a.zenith_deg);
     const calib::CalibrationResult vc = cal.Calibrate(para.axis(), a.temperature_c);
     if (!vc.report.converged) throw std::runtime_error("the nominal virtual calibration failed: " + vc.report.BriefReport());
     const calib::TargetSurface target(para, m.geometry().nodes_m);
@@ -155,11 +155,11 @@ int RunSiteCalibrate(const SiteArgs& a) {
       adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
       scored[i] = adjust[i] && target.in_aperture(i);
     }
-    calib::SiteCalibrationOptions po = base;
+    twin::SiteCalibrationOptions po = base;
     po.tolerance_m = a.epsilon_mm * 1e-3;
     po.repeats = a.repeats;
     if (!po.Check(&why)) throw std::runtime_error("paraboloid options: " + why);
-    r = calib::SiteCalibrate(&twin, &target, a.temperature_c, vc.strokes_m + s0_correction, adjust, scored, po);
+    r = twin::SiteCalibrate(&twin, &target, a.temperature_c, vc.strokes_m + s0_correction, adjust, scored, po);
     spdlog::info("paraboloid ({}, {}) at {} degC: {}", a.azimuth_deg, a.zenith_deg, a.temperature_c, r.BriefReport());
     j["paraboloid"] = rj(r);
     j["paraboloid"]["apex"] = {{"azimuth_deg", a.azimuth_deg}, {"zenith_deg", a.zenith_deg}};
@@ -224,11 +224,11 @@ std::vector<std::vector<double>> ParseStates(const std::string& option, const st
 // One more paraboloid site-calibrated on the twin for the model update: the nominal
 // virtual calibration plus the site base-sphere correction, then the loop of
 // `options`. Appends its summary to `log_json`.
-calib::ObservedState SiteCalibratedState(const models::ReflectorModel& m, calib::Twin* twin, const std::string& label,
+twin::ObservedState SiteCalibratedState(const models::ReflectorModel& m, twin::Twin* twin, const std::string& label,
                                          const std::vector<double>& v, const Eigen::VectorXd& base_correction_m,
-                                         const calib::SiteCalibrationOptions& options, json* log_json) {
+                                         const twin::SiteCalibrationOptions& options, json* log_json) {
   calib::VirtualCalibrator cal(m);
-  const calib::Paraboloid para(m.config(), v[0], v[1]);
+  const geometry::Paraboloid para(models::ParaboloidOf(m.config()), v[0], v[1]);
   const calib::CalibrationResult vc = cal.Calibrate(para.axis(), v[2]);
   if (!vc.report.converged) throw std::runtime_error(label + ": virtual calibration failed: " + vc.report.BriefReport());
   const calib::TargetSurface target(para, m.geometry().nodes_m);
@@ -237,12 +237,12 @@ calib::ObservedState SiteCalibratedState(const models::ReflectorModel& m, calib:
     adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
     scored[i] = adjust[i] && target.in_aperture(i);
   }
-  const calib::SiteCalibrationResult sc = calib::SiteCalibrate(twin, &target, v[2], vc.strokes_m + base_correction_m, adjust, scored, options);
+  const twin::SiteCalibrationResult sc = twin::SiteCalibrate(twin, &target, v[2], vc.strokes_m + base_correction_m, adjust, scored, options);
   spdlog::info("{} ({}, {}) at {} degC: {}", label, v[0], v[1], v[2], sc.BriefReport());
   log_json->push_back({{"azimuth_deg", v[0]}, {"zenith_deg", v[1]}, {"temperature_c", v[2]},
                        {"measured_rms_m", sc.measured_rms_m.back()}, {"true_rms_m", sc.true_rms_m.back()},
                        {"iterations", sc.iterations}, {"converged", sc.converged}});
-  calib::ObservedState st;
+  twin::ObservedState st;
   st.label = label;
   st.strokes_m = sc.strokes_m;
   st.temperature_c = v[2];
@@ -253,14 +253,14 @@ calib::ObservedState SiteCalibratedState(const models::ReflectorModel& m, calib:
 
 // Runs the model update on `obs`, logs and writes update_down_cables.csv (via `out`),
 // and returns the "update" JSON block. Throws if the update is not usable.
-json UpdateAndReport(const models::ReflectorModel& m, calib::Twin* twin, const std::vector<calib::ObservedState>& obs,
-                     const calib::ModelUpdateOptions& uo, const std::function<std::string(const std::string&)>& out,
-                     calib::ModelUpdateResult* result) {
+json UpdateAndReport(const models::ReflectorModel& m, twin::Twin* twin, const std::vector<twin::ObservedState>& obs,
+                     const twin::ModelUpdateOptions& uo, const std::function<std::string(const std::string&)>& out,
+                     twin::ModelUpdateResult* result) {
   spdlog::info("model update from {} calibrated states ({} down-cable corrections, modulus, reference offset)", obs.size(), m.num_nodes());
-  calib::ModelUpdateResult up = calib::UpdateModel(m, obs, uo);
+  twin::ModelUpdateResult up = twin::UpdateModel(m, obs, uo);
   spdlog::info("{}", up.summary.BriefReport());
   if (!up.summary.usable) throw std::runtime_error("the model update failed: " + up.summary.BriefReport());
-  const Eigen::VectorXd truth = calib::EffectiveDownLengthTruth(twin);
+  const Eigen::VectorXd truth = twin::EffectiveDownLengthTruth(twin);
   const Eigen::VectorXd err = up.down_length_m - truth;
   const double e_twin = twin->truth().ea_scale.mean();
   spdlog::info("down-cable corrections: truth RMS {:.2f} mm, estimate error RMS {:.3f} mm (largest {:.2f} mm); EA scale {:.4f} "
@@ -289,10 +289,10 @@ int RunStudy(const StudyArgs& a) {
   // Check the extra states and the temperatures before any work.
   const std::vector<double> e2e_temperatures = Numbers("--temperatures-c", a.temperatures);
   if (a.patch_rings < 1 || a.patch_rings > 4) throw std::runtime_error(fmt::format("--patch-rings {} is outside 1..4", a.patch_rings));
-  const calib::TwinConfig tc = LoadTwin(a.twin);
+  const twin::TwinConfig tc = LoadTwin(a.twin);
   const models::ReflectorModel m = LoadModel(a.twin.model);
   const std::vector<std::vector<double>> extra = ParseStates("--extra-state", a.extra_states, m.config());
-  calib::Twin twin(m, tc, a.twin.seed);
+  twin::Twin twin(m, tc, a.twin.seed);
   fs::create_directories(a.out_dir);
   auto out = [&](const std::string& f) { return (fs::path(a.out_dir) / f).string(); };
   const auto log = [](const std::string& s) { spdlog::info("{}", s); };
@@ -302,8 +302,8 @@ int RunStudy(const StudyArgs& a) {
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
   // Section 4.
-  interp::Section4Options so;
-  const interp::Section4Result s4 = interp::RunSection4(m, &twin, so, log);
+  studies::Section4Options so;
+  const studies::Section4Result s4 = studies::RunSection4(m, &twin, so, log);
   j["section4"] = {{"apex", {{"azimuth_deg", so.apex_azimuth_deg}, {"zenith_deg", so.apex_zenith_deg}}},
                    {"triangle_in_default_layout", s4.triangle},
                    {"base_sphere", RecordJson(s4.base)},
@@ -330,28 +330,28 @@ int RunStudy(const StudyArgs& a) {
   WriteFileAtomically(out("study.json"), j.dump(1));
   if (a.skip_update) return 0;
   // Model update.
-  calib::ModelUpdateOptions uo;
+  twin::ModelUpdateOptions uo;
   uo.num_threads = a.threads;
   uo.max_iterations = a.update_iterations;
-  std::vector<calib::ObservedState> obs = interp::Section4Observations(s4, twin, so);
+  std::vector<twin::ObservedState> obs = studies::Section4Observations(s4, twin, so);
   // Extra site-calibrated paraboloids (other apexes and temperatures) for the update.
   for (size_t k = 0; k < extra.size(); ++k)
     obs.push_back(SiteCalibratedState(m, &twin, "extra " + a.extra_states[k], extra[k], s4.base.strokes_m - m.base_strokes(),
                                       so.paraboloid, &j["extra_states"]));
-  calib::ModelUpdateResult up;
+  twin::ModelUpdateResult up;
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("study.json"), j.dump(1));
   if (a.skip_end_to_end) return 0;
   // End to end.
-  const models::ReflectorModel updated = calib::ApplyDeviations(m, up.AsDeviations(m), "model update");
-  interp::EndToEndOptions eo;
+  const models::ReflectorModel updated = twin::ApplyDeviations(m, up.AsDeviations(m), "model update");
+  studies::EndToEndOptions eo;
   eo.samples = a.samples;
   eo.rings = a.patch_rings;
   eo.seed = a.sample_seed;
   eo.threads = a.threads;
   eo.work_dir = a.out_dir;
   eo.temperatures_c = e2e_temperatures;
-  const interp::EndToEndResult e2e = interp::RunEndToEnd(m, updated, &twin, s4.base.strokes_m, eo, log);
+  const studies::EndToEndResult e2e = studies::RunEndToEnd(m, updated, &twin, s4.base.strokes_m, eo, log);
   std::string csv = "azimuth_deg,zenith_deg,temperature_c,rms_nominal_uncorrected_m,rms_nominal_m,rms_updated_m\n";
   for (const auto& s : e2e.samples)
     csv += fmt::format("{:.4f},{:.4f},{:.3f},{:.6e},{:.6e},{:.6e}\n", s.azimuth_deg, s.zenith_deg, s.temperature_c,
@@ -390,12 +390,12 @@ int RunUpdateModel(const UpdateArgs& a) {
     throw std::runtime_error(fmt::format("--base-temperature-c {} is outside the model's range [{}, {}] degC", a.base_temperature_c,
                                          cfg.min_temperature_c, cfg.max_temperature_c));
   const std::vector<std::vector<double>> states = ParseStates("--state", a.states, cfg);
-  calib::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
+  twin::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
   fs::create_directories(a.out_dir);
   auto out = [&](const std::string& f) { return (fs::path(a.out_dir) / f).string(); };
-  const interp::Section4Options so;  // the site-calibration settings of the study
+  const studies::Section4Options so;  // the site-calibration settings of the study
   const std::vector<bool> all(m.num_nodes(), true);
-  const calib::SiteCalibrationResult base = calib::SiteCalibrate(&twin, nullptr, a.base_temperature_c, m.base_strokes(), all, all, so.base);
+  const twin::SiteCalibrationResult base = twin::SiteCalibrate(&twin, nullptr, a.base_temperature_c, m.base_strokes(), all, all, so.base);
   spdlog::info("base sphere at {} degC: {}", a.base_temperature_c, base.BriefReport());
   if (!base.converged) throw std::runtime_error("the base-sphere site calibration did not reach epsilon: " + base.message);
   json j;
@@ -405,7 +405,7 @@ int RunUpdateModel(const UpdateArgs& a) {
   j["twin"] = TwinJson(twin, m);
   j["base_sphere"] = {{"temperature_c", a.base_temperature_c}, {"measured_rms_m", base.measured_rms_m.back()},
                       {"true_rms_m", base.true_rms_m.back()}, {"iterations", base.iterations}};
-  std::vector<calib::ObservedState> obs(1);
+  std::vector<twin::ObservedState> obs(1);
   obs[0].label = "base sphere";
   obs[0].strokes_m = base.strokes_m;
   obs[0].temperature_c = a.base_temperature_c;
@@ -415,10 +415,10 @@ int RunUpdateModel(const UpdateArgs& a) {
   for (size_t k = 0; k < states.size(); ++k)
     obs.push_back(SiteCalibratedState(m, &twin, "state " + a.states[k], states[k], base.strokes_m - m.base_strokes(), so.paraboloid,
                                       &j["states"]));
-  calib::ModelUpdateOptions uo;
+  twin::ModelUpdateOptions uo;
   uo.num_threads = a.threads;
   uo.max_iterations = a.update_iterations;
-  calib::ModelUpdateResult up;
+  twin::ModelUpdateResult up;
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("update.json"), j.dump(1));
   spdlog::info("wrote {} and {}", out("update.json"), out("update_down_cables.csv"));

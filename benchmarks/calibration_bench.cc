@@ -37,7 +37,7 @@
 namespace {
 
 using fastcal::calib::CalibrationResult;
-using fastcal::calib::Paraboloid;
+using fastcal::geometry::Paraboloid;
 using fastcal::calib::VirtualCalibrator;
 using fastcal::models::ReflectorModel;
 
@@ -154,11 +154,11 @@ void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, std::vector<Row>
       const double qzen = radial ? zen - kStepDeg : zen;
       for (const double t0 : {-10.0, 20.0}) {
         Row q{"cold", qaz, qzen, t0, {}};
-        q.r = Timed(cal, Paraboloid(m.config(), qaz, qzen).axis(), t0, nullptr, &q.cpu_s);
+        q.r = Timed(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), qaz, qzen).axis(), t0, nullptr, &q.cpu_s);
         Row p{"apex", az, zen, t0, {}};
-        p.r = Timed(cal, Paraboloid(m.config(), az, zen).axis(), t0, &q.r, &p.cpu_s);
+        p.r = Timed(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0, &q.r, &p.cpu_s);
         Row pt{"temp", az, zen, t0 + 5.0, {}};
-        pt.r = Timed(cal, Paraboloid(m.config(), az, zen).axis(), t0 + 5.0, &p.r, &pt.cpu_s);
+        pt.r = Timed(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0 + 5.0, &p.r, &pt.cpu_s);
         cold->push_back(std::move(q));
         apex->push_back(std::move(p));
         temp->push_back(std::move(pt));

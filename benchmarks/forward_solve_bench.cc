@@ -13,9 +13,9 @@
 // Usage: forward_solve_bench [--repeat N] [--ccx-repeat M] [--seed S] [--ccx PATH]
 //                            [--workdir DIR] [--model TOML]
 // The decks and ccx's outputs stay in DIR (default: a new directory under /tmp).
-#include "fem/ccx_deck.h"
+#include "fem/ccx/ccx_deck.h"
 #include "benchmarks/bench_util.h"
-#include "fem/ccx_results.h"
+#include "fem/ccx/ccx_results.h"
 #include "fem/equilibrium.h"
 #include "models/model_variant.h"
 #include "models/reflector_model.h"
@@ -39,9 +39,9 @@ namespace {
 
 namespace fs = std::filesystem;
 using fastcal::fem::CableResponse;
-using fastcal::fem::CcxDisplacements;
-using fastcal::fem::CcxRunOptions;
-using fastcal::fem::CcxRunSummary;
+using fastcal::ccx::CcxDisplacements;
+using fastcal::ccx::CcxRunOptions;
+using fastcal::ccx::CcxRunSummary;
 using fastcal::fem::EquilibriumSolver;
 using fastcal::fem::EquilibriumSummary;
 using fastcal::fem::LoadCase;
@@ -164,16 +164,16 @@ CcxResult TimeCcx(const ReflectorModel& m, const LoadCase& target, const State& 
   const Structure& s = m.structure();
   {
     std::ofstream deck(a.workdir + "/" + job + ".inp");
-    WriteCcxDeck(s, target, fastcal::fem::CcxDeckOptions{}, deck);
+    fastcal::ccx::WriteCcxDeck(s, target, fastcal::ccx::CcxDeckOptions{}, deck);
   }
-  CcxRunOptions o;
+  fastcal::ccx::CcxRunOptions o;
   o.ccx_path = a.ccx;
   o.directory = a.workdir;
   o.job = job;
   o.threads = 2;
   for (int k = 0; k < a.ccx_repeat; ++k) {
     const double c0 = ChildrenCpuSeconds();
-    const CcxRunSummary sum = fastcal::fem::RunCcx(o);
+    const fastcal::ccx::CcxRunSummary sum = fastcal::ccx::RunCcx(o);
     r.cpu_times_s.push_back(ChildrenCpuSeconds() - c0);
     if (!sum.ok) {
       std::fprintf(stderr, "%s\n", sum.BriefReport().c_str());
@@ -182,8 +182,8 @@ CcxResult TimeCcx(const ReflectorModel& m, const LoadCase& target, const State& 
     r.times_s.push_back(sum.wall_time_s);
   }
   const int nn = static_cast<int>(s.nodes.size());
-  const CcxDisplacements d = fastcal::fem::ReadCcxDisplacements(a.workdir + "/" + job + ".dat", nn + s.num_anchors);
-  const State theirs = fastcal::fem::StateFromCcx(s, d);
+  const fastcal::ccx::CcxDisplacements d = fastcal::ccx::ReadCcxDisplacements(a.workdir + "/" + job + ".dat", nn + s.num_anchors);
+  const State theirs = fastcal::ccx::StateFromCcx(s, d);
   std::vector<double> diffs;
   for (int i = 0; i < nn; ++i)
     if (!(s.nodes[i].fixed[0] && s.nodes[i].fixed[1] && s.nodes[i].fixed[2]))

@@ -7,7 +7,8 @@
 // Usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N]
 //   --open-only: measure the open (time, its breakdown, memory) and stop;
 //   --open-threads N: worker threads of the open (default 0: all cores).
-#include "calib/database.h"
+#include "calib/database_header.h"
+#include "database/database.h"
 #include "benchmarks/bench_util.h"
 #include "interp/interpolator.h"
 #include "mesh/layout_generator.h"
@@ -69,7 +70,7 @@ int main(int argc, char** argv) {
   std::printf("query_bench: load average %.2f\n", fastcal::bench::LoadAverage());
   if (!std::filesystem::exists(path)) {
     const auto t0 = Clock::now();
-    calib::DatabaseHeader h;
+    database::DatabaseHeader h;
     h.software_version = "bench";
     h.model_name = "synthetic full-size database";
     h.layout = mesh::GenerateCapLayout();
@@ -83,14 +84,14 @@ int main(int argc, char** argv) {
       h.actuator_ids.push_back("N" + std::to_string(a));
     }
     h.layout_sha256 = calib::LayoutHash(h.layout, h.temperatures_c);
-    std::vector<calib::EntryRecord> entries;
+    std::vector<database::EntryRecord> entries;
     entries.reserve(static_cast<size_t>(nt) * np);
     std::mt19937 rng(1);
     std::normal_distribution<double> g(0, 1e-3);
     for (int t = 0; t < nt; ++t)
       for (int p = 0; p < np; ++p) {
-        calib::EntryRecord e;
-        e.t_index = t, e.p_index = p, e.status = calib::EntryStatus::kConverged;
+        database::EntryRecord e;
+        e.t_index = t, e.p_index = p, e.status = database::EntryStatus::kConverged;
         e.actuator_status.assign(na, 0);
         e.strokes_m.resize(na);
         const Eigen::Vector3d& d = h.layout.points[p].direction;
@@ -98,7 +99,7 @@ int main(int argc, char** argv) {
           e.strokes_m[a] = h.s0_m[a] + 0.4 * std::sin(3 * d.x() + 0.01 * a) * d.y() + 1e-3 * h.temperatures_c[t] + g(rng);
         entries.push_back(std::move(e));
       }
-    calib::WriteDatabase(path, h, entries);
+    database::WriteDatabase(path, h, entries);
     std::printf("wrote the synthetic database %s (%.0f MB) in %.1f s; measuring in a fresh process\n", path.c_str(),
                 std::filesystem::file_size(path) / 1048576.0, std::chrono::duration<double>(Clock::now() - t0).count());
     std::fflush(stdout);
@@ -136,7 +137,7 @@ int main(int argc, char** argv) {
   std::vector<double> temps(queries);
   for (int k = 0; k < queries; ++k) {
     const double zen = std::acos(ucos(rng)) * 180 / M_PI;
-    axes[k] = calib::AxisFromPointing(uaz(rng), zen);
+    axes[k] = geometry::AxisFromPointing(uaz(rng), zen);
     temps[k] = ut(rng);
   }
   // Tracking: consecutive queries along a slow path across the cap (the controller's
@@ -149,7 +150,7 @@ int main(int argc, char** argv) {
     int refused = 0, changes = 0, last = -1;
     for (int k = 0; k < queries; ++k) {
       const double zen = 2.0 + 36.0 * k / queries, az = 20.0 + 0.005 * k;
-      const Eigen::Vector3d axis = calib::AxisFromPointing(az, zen);
+      const Eigen::Vector3d axis = geometry::AxisFromPointing(az, zen);
       const auto t0 = Clock::now();
       ip->QueryAxisInto(axis, 5.0 + 10.0 * k / queries, interp::Method::kImproved, &r);
       lat[k] = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();

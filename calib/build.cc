@@ -1,5 +1,8 @@
 #include "calib/build.h"
 
+#include "calib/database_header.h"
+#include "util/file.h"
+
 #include <omp.h>
 #include <unistd.h>
 #include <zlib.h>
@@ -155,7 +158,7 @@ struct ReaderBuf {
   }
 };
 
-std::string EncodeRecord(const EntryRecord& e) {
+std::string EncodeRecord(const database::EntryRecord& e) {
   Writer w;
   w.Put(static_cast<std::uint32_t>(e.t_index));
   w.Put(static_cast<std::uint32_t>(e.p_index));
@@ -180,7 +183,7 @@ std::string EncodeRecord(const EntryRecord& e) {
   return rec.bytes;
 }
 
-bool DecodeRecord(ReaderBuf* in, EntryRecord* e) {
+bool DecodeRecord(ReaderBuf* in, database::EntryRecord* e) {
   std::uint32_t magic, len;
   if (!in->Get(&magic) || magic != kRecordMagic || !in->Get(&len) || in->end - in->p < static_cast<std::ptrdiff_t>(len) + 4)
     return false;
@@ -201,7 +204,7 @@ bool DecodeRecord(ReaderBuf* in, EntryRecord* e) {
   if (!ok || r.end - r.p != static_cast<std::ptrdiff_t>(na) * 9) return false;
   e->t_index = static_cast<int>(t);
   e->p_index = static_cast<int>(p);
-  e->status = static_cast<EntryStatus>(st);
+  e->status = static_cast<database::EntryStatus>(st);
   e->strokes_m.resize(na);
   std::memcpy(e->strokes_m.data(), r.p, na * sizeof(double));
   e->actuator_status.assign(r.p + na * sizeof(double), r.p + na * 9);
@@ -212,7 +215,7 @@ bool DecodeRecord(ReaderBuf* in, EntryRecord* e) {
 class Journal {
  public:
   // Opens (resume) or creates the journal; `identity` must match an existing one.
-  Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered,
+  Journal(const std::string& path, const std::string& identity, bool resume, std::vector<database::EntryRecord>* recovered,
           int* dropped_bytes)
       : path_(path) {
     *dropped_bytes = 0;
@@ -233,7 +236,7 @@ class Journal {
         throw std::runtime_error(fmt::format(
             "{}: this journal belongs to a build of another model, layout, temperature list, options or shard; "
             "refusing to resume it.\n  journal: {}\n  this build: {}", path, id, identity));
-      EntryRecord e;
+      database::EntryRecord e;
       while (in.p < in.end && DecodeRecord(&in, &e)) recovered->push_back(e);
       const size_t good = static_cast<size_t>(in.p - bytes.data());
       *dropped_bytes = static_cast<int>(bytes.size() - good);
@@ -273,12 +276,12 @@ class Journal {
   FILE* file_ = nullptr;
 };
 
-EntryRecord ToRecord(int t, int p, const CalibrationResult& r, int attempts, int num_actuators) {
-  EntryRecord e;
+database::EntryRecord ToRecord(int t, int p, const CalibrationResult& r, int attempts, int num_actuators) {
+  database::EntryRecord e;
   e.t_index = t;
   e.p_index = p;
   const CalibrationReport& rep = r.report;
-  e.status = rep.converged ? EntryStatus::kConverged : EntryStatus::kFailed;
+  e.status = rep.converged ? database::EntryStatus::kConverged : database::EntryStatus::kFailed;
   e.strokes_m.assign(num_actuators, std::numeric_limits<double>::quiet_NaN());
   e.actuator_status.assign(num_actuators, 0);
   if (rep.converged)
@@ -334,24 +337,8 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   if (fs::exists(o.out_path) && !o.resume && !o.overwrite)
     throw std::runtime_error(fmt::format("{}: the database exists; use --overwrite to replace it (or --resume)", o.out_path));
 
-  DatabaseHeader h;
+  database::DatabaseHeader h = MakeDatabaseHeader(model, layout, temps, model.base_strokes());
   h.software_version = o.software_version;
-  h.model_name = model.config().name;
-  h.model_sha256 = model.hash();
-  h.model_text = model.config().text;
-  h.layout = layout;
-  h.temperatures_c = temps;
-  h.layout_sha256 = LayoutHash(layout, temps);
-  h.t0_c = model.config().reference_temperature_c;
-  h.s0_m.assign(model.base_strokes().data(), model.base_strokes().data() + na);
-  h.actuator_ids = model.geometry().ids;
-  for (const auto& x : model.geometry().nodes_m) h.node_positions_m.insert(h.node_positions_m.end(), {x.x(), x.y(), x.z()});
-  const auto& mc = model.config();
-  h.sphere_radius_m = mc.sphere_radius_m;
-  h.paraboloid_convention = mc.paraboloid == models::ParaboloidConvention::kFast ? "fast" : "cumcm";
-  h.focal_ratio = mc.focal_ratio;
-  h.cumcm_focal_fraction = mc.cumcm_focal_fraction;
-  h.aperture_diameter_m = mc.aperture_diameter_m;
   h.shard = fmt::format("{}/{}", o.shard_index + 1, o.shard_count);
   char host[256] = {0};
   ::gethostname(host, sizeof host - 1);
@@ -361,13 +348,13 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
       "increasing temperature\", \"shard\": \"{}\"}}",
       OptionsText(o.calibration), OptionsText(o.retry), h.shard);
   const std::string identity = fmt::format("model {} layout {} shard {} options {}", h.model_sha256, h.layout_sha256, h.shard,
-                                           models::Sha256Hex(h.build_options_json));
+                                           util::Sha256Hex(h.build_options_json));
 
   // The journal, and what it already holds (only complete chains count).
-  std::vector<EntryRecord> recovered;
+  std::vector<database::EntryRecord> recovered;
   int dropped = 0;
   Journal journal(o.out_path + ".journal", identity, o.resume, &recovered, &dropped);
-  std::vector<EntryRecord> entries(static_cast<size_t>(nt) * np);
+  std::vector<database::EntryRecord> entries(static_cast<size_t>(nt) * np);
   std::vector<bool> have(static_cast<size_t>(nt) * np, false);
   {
     std::map<int, int> per_point;
@@ -398,7 +385,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   for (int p : mine)
     if (have[p])
       for (int j = 0; j < nt; ++j)
-        if (entries[static_cast<size_t>(j) * np + p].status == EntryStatus::kFailed) failed++;
+        if (entries[static_cast<size_t>(j) * np + p].status == database::EntryStatus::kFailed) failed++;
   auto last_report = std::chrono::steady_clock::now() - std::chrono::hours(1);
   auto last_snapshot = std::chrono::steady_clock::now();
   const int to_do = sum.entries_total - sum.entries_resumed;
@@ -409,10 +396,10 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     progress({done.load(), to_do, failed.load(), sum.entries_resumed, std::chrono::duration<double>(now - t_start).count()});
   };
   auto snapshot = [&]() {
-    std::vector<EntryRecord> list;
+    std::vector<database::EntryRecord> list;
     for (size_t k = 0; k < have.size(); ++k)
       if (have[k]) list.push_back(entries[k]);
-    WriteDatabase(o.out_path, h, list, o.write);
+    database::WriteDatabase(o.out_path, h, list, o.write);
   };
   report(true);
   if (o.threads > 0) omp_set_num_threads(o.threads);
@@ -435,7 +422,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
       const int p = level[k];
       try {
         const Vec3 axis = layout.points[p].direction;
-        std::vector<EntryRecord> chain;
+        std::vector<database::EntryRecord> chain;
         auto& slot = calibrators[omp_get_thread_num()];
         if (!slot) slot = std::make_unique<VirtualCalibrator>(model, o.calibration);
         VirtualCalibrator& cal = *slot;
@@ -445,12 +432,12 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         CalibrationResult warm;
         bool have_warm = false;
         if (parent[p] >= 0) {
-          EntryRecord pe;
+          database::EntryRecord pe;
           {
             std::lock_guard<std::mutex> lock(mu);
             pe = entries[static_cast<size_t>(0) * np + parent[p]];
           }
-          if (pe.status == EntryStatus::kConverged) {
+          if (pe.status == database::EntryStatus::kConverged) {
             warm.axis = layout.points[parent[p]].direction;
             warm.temperature_c = temps[0];
             warm.strokes_m = Eigen::Map<const Eigen::VectorXd>(pe.strokes_m.data(), na);
@@ -471,7 +458,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
             r = robust.Calibrate(axis, temps[j], nullptr);
             attempts = 2;
           }
-          EntryRecord e = ToRecord(j, p, r, attempts, na);
+          database::EntryRecord e = ToRecord(j, p, r, attempts, na);
           const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           if (r.report.converged) {
             warm = std::move(r);
@@ -510,8 +497,8 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   sum.entries_failed = failed.load();
   for (int p : mine)
     for (int j = 0; j < nt; ++j) {
-      const EntryRecord& e = entries[static_cast<size_t>(j) * np + p];
-      if (have[static_cast<size_t>(j) * np + p] && e.status == EntryStatus::kFailed)
+      const database::EntryRecord& e = entries[static_cast<size_t>(j) * np + p];
+      if (have[static_cast<size_t>(j) * np + p] && e.status == database::EntryStatus::kFailed)
         sum.failures.push_back(fmt::format("T = {} degC, apex {} (az {:.3f}, zen {:.3f} deg): {}", temps[j], p,
                                            layout.points[p].azimuth_deg, layout.points[p].zenith_deg, e.message));
     }
@@ -539,32 +526,32 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   return sum;
 }
 
-void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite, const WriteOptions& write) {
+void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite, const database::WriteOptions& write) {
   if (inputs.empty()) throw std::invalid_argument("merge: no input databases");
   if (fs::exists(out_path) && !overwrite)
     throw std::runtime_error(fmt::format("{}: exists; use --overwrite to replace it", out_path));
-  Database first = ReadDatabase(inputs[0]);
+  database::Database first = database::ReadDatabase(inputs[0]);
   const int nt = first.num_temperatures, np = first.num_points, na = first.num_actuators;
-  std::vector<EntryRecord> entries(static_cast<size_t>(nt) * np);
+  std::vector<database::EntryRecord> entries(static_cast<size_t>(nt) * np);
   std::vector<bool> have(entries.size(), false);
   auto shard_free = [](const std::string& opts) {
     const auto at = opts.find("\"shard\"");
     return at == std::string::npos ? opts : opts.substr(0, at);
   };
   for (size_t k = 0; k < inputs.size(); ++k) {
-    Database db = k == 0 ? std::move(first) : ReadDatabase(inputs[k]);
+    database::Database db = k == 0 ? std::move(first) : database::ReadDatabase(inputs[k]);
     if (k == 0) first.header = db.header;
-    const DatabaseHeader& h = db.header;
+    const database::DatabaseHeader& h = db.header;
     if (h.model_sha256 != first.header.model_sha256 || h.layout_sha256 != first.header.layout_sha256 ||
         shard_free(h.build_options_json) != shard_free(first.header.build_options_json) || db.num_actuators != na)
       throw std::runtime_error(fmt::format("{}: comes from another model, layout or options than {}; not merged", inputs[k], inputs[0]));
     for (size_t idx = 0; idx < db.status.size(); ++idx) {
-      if (db.status[idx] == EntryStatus::kPending) continue;
-      EntryRecord e = db.reports[idx];
+      if (db.status[idx] == database::EntryStatus::kPending) continue;
+      database::EntryRecord e = db.reports[idx];
       e.strokes_m.assign(db.strokes_m.begin() + idx * na, db.strokes_m.begin() + (idx + 1) * na);
       e.actuator_status.assign(db.actuator_status.begin() + idx * na, db.actuator_status.begin() + (idx + 1) * na);
       if (have[idx]) {
-        const EntryRecord& o = entries[idx];
+        const database::EntryRecord& o = entries[idx];
         const bool same = o.status == e.status && std::memcmp(o.strokes_m.data(), e.strokes_m.data(), na * sizeof(double)) == 0;
         if (!same)
           throw std::runtime_error(fmt::format("{}: entry (temperature {}, apex {}) differs from another shard's copy; not merged",
@@ -575,14 +562,14 @@ void MergeDatabases(const std::vector<std::string>& inputs, const std::string& o
       have[idx] = true;
     }
   }
-  std::vector<EntryRecord> list;
+  std::vector<database::EntryRecord> list;
   for (size_t k = 0; k < entries.size(); ++k)
     if (have[k]) list.push_back(std::move(entries[k]));
-  DatabaseHeader h = first.header;
+  database::DatabaseHeader h = first.header;
   h.shard = "1/1";
   h.build_options_json = shard_free(h.build_options_json) + "\"shard\": \"1/1\", \"merged_from\": " + std::to_string(inputs.size()) + "}";
   h.finished_utc.clear();
-  WriteDatabase(out_path, h, list, write);
+  database::WriteDatabase(out_path, h, list, write);
 }
 
 }  // namespace fastcal::calib

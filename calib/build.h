@@ -26,7 +26,7 @@
 #pragma once
 
 #include "calib/calibration.h"
-#include "calib/database.h"
+#include "database/database.h"
 #include "mesh/layout.h"
 #include "models/reflector_model.h"
 
@@ -43,7 +43,7 @@ struct BuildOptions {
   int threads = 0;                  // 0: OpenMP default
   int shard_index = 0, shard_count = 1;  // build shard k (0-based) of N
   double snapshot_interval_s = 600; // partial database rewrite interval
-  WriteOptions write;               // the stroke table's compression
+  database::WriteOptions write;               // the stroke table's compression
   CalibrationOptions calibration;   // first attempt
   CalibrationOptions retry;         // retry of a failed entry (cold start, finer continuation)
   std::string software_version;
@@ -80,6 +80,6 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
 // Joins shard databases into one; throws unless they come from the same model,
 // layout, temperatures and options, and agree bit for bit where they overlap.
 void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite,
-                    const WriteOptions& write = {});
+                    const database::WriteOptions& write = {});
 
 }  // namespace fastcal::calib

@@ -1,9 +1,9 @@
 #include "calib/calibration.h"
 
-#include "calib/gmres.h"
+#include "linalg/gmres.h"
 #include "fem/assembler.h"
 #include "fem/elements.h"
-#include "fem/sparse_lu.h"
+#include "linalg/sparse_lu.h"
 
 #include <algorithm>
 #include <chrono>
@@ -77,8 +77,8 @@ struct VirtualCalibrator::Workspace {
   };
   std::vector<std::vector<MainNeighbour>> main_neighbours;
   std::vector<double> values;
-  fem::SparseLU lu;
-  Gmres gmres;
+  linalg::SparseLU lu;
+  linalg::Gmres gmres;
   const models::ReflectorModel& model;
   const fem::EquilibriumOptions verifier_options;
   std::unique_ptr<fem::EquilibriumSolver> verifier;
@@ -359,8 +359,8 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
   double last_step = INFINITY, prev_eq = INFINITY, prev_norm = INFINITY;
   int stalled = 0;
   bool refactor_next = false;
-  const LinearOperator apply_j = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) { w.Multiply(x, y); };
-  const LinearOperator apply_lu = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) { w.lu.Solve(x, y); };
+  const linalg::LinearOperator apply_j = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) { w.Multiply(x, y); };
+  const linalg::LinearOperator apply_lu = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) { w.lu.Solve(x, y); };
   Eigen::VectorXd rhs(n + m);
   for (int it = 0; it < options_.max_newton_iterations; ++it) {
     const bool shape_ok = nm.shape <= options_.shape_tolerance_m && nm.lim <= options_.limit_tolerance_n;
@@ -376,13 +376,13 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
     if (prev_norm < INFINITY) eta = std::min(eta, 0.9 * (fnorm / prev_norm) * (fnorm / prev_norm));
     eta = std::max({eta, 0.1 * options_.force_tolerance_n / fnorm, 1e-13});
     eta = std::min(eta, 0.5);
-    GmresOptions go;
+    linalg::GmresOptions go;
     go.max_iterations = options_.max_krylov_iterations;
     go.relative_tolerance = eta;
     rhs = -f;
     bool solved = false;
     if (options_.reuse_factorization && w.lu.has_factor() && !refactor_next) {
-      const GmresSummary gs = w.gmres.Solve(apply_j, apply_lu, rhs, go, &dz);
+      const linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_lu, rhs, go, &dz);
       rep->krylov_iterations += gs.iterations;
       solved = gs.converged;
       // A slow solve: the kept factor has gone stale (released nodes, a far start);
@@ -399,7 +399,7 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
       // With the fresh factor GMRES is the direct solve plus a residual check and
       // correction (the factor's solve has no iterative refinement). Its best iterate
       // is used even short of the tolerance (as a direct solve would be).
-      const GmresSummary gs = w.gmres.Solve(apply_j, apply_lu, rhs, go, &dz);
+      const linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_lu, rhs, go, &dz);
       rep->krylov_iterations += gs.iterations;
       if (!dz.allFinite()) {
         rep->message = "coupled linear solve failed (non-finite step)";
@@ -567,7 +567,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
   res.temperature_c = temperature_c;
   CalibrationReport& rep = res.report;
   if (!options_.keep_factorization_between_calls) w.lu.Clear();
-  const Paraboloid para(cfg, axis);
+  const Paraboloid para(models::ParaboloidOf(cfg), axis);
   const TargetSurface target(para, mdl.geometry().nodes_m, options_.aperture_from_current_direction);
   rep.aperture_nodes = target.num_aperture_nodes();
 
@@ -594,7 +594,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
       for (NodeStatus& st : status)
         if (st == NodeStatus::kMaxMainStress) st = NodeStatus::kTracking;
     }
-    from_target = std::make_unique<TargetSurface>(Paraboloid(cfg, warm->axis), mdl.geometry().nodes_m,
+    from_target = std::make_unique<TargetSurface>(Paraboloid(models::ParaboloidOf(cfg), warm->axis), mdl.geometry().nodes_m,
                                                   options_.aperture_from_current_direction);
     if (options_.geometric_predictor) {
       // The geometric part of the stroke change (eq. 12-13) and the radial node motion

@@ -30,7 +30,7 @@
 // more threads, ~1e-10 m in the strokes).
 #pragma once
 
-#include "calib/paraboloid.h"
+#include "calib/target_surface.h"
 #include "fem/equilibrium.h"
 #include "models/reflector_model.h"
 

@@ -170,8 +170,8 @@ Vec3 EquilibriumSolver::CableMaterialVector(const LoadCase& lc, const Eigen::Vec
   return std::sqrt(c.ea_n / l0) / len * d;
 }
 
-SparseColumn EquilibriumSolver::CableColumn(int e, const Vec3& w) const {
-  SparseColumn col;
+linalg::SparseColumn EquilibriumSolver::CableColumn(int e, const Vec3& w) const {
+  linalg::SparseColumn col;
   const auto& dofs = assembler_.CableDofs(e);
   for (int k = 0; k < 6; ++k) {
     if (dofs[k] < 0) continue;
@@ -191,14 +191,14 @@ bool EquilibriumSolver::SyncFactor(const LoadCase& lc, const Eigen::VectorXd& u,
   if (up.empty() && down.empty()) return true;
   if (static_cast<int>(up.size() + down.size()) > options_.max_factor_modifications) return false;
   // Updates first, so that the matrix stays positive definite between the two calls.
-  std::vector<SparseColumn> cols;
+  std::vector<linalg::SparseColumn> cols;
   for (const int e : up) {
     factor_cable_w_[e] = CableMaterialVector(lc, u, e);
     factor_has_cable_[e] = 1;
     cols.push_back(CableColumn(e, factor_cable_w_[e]));
   }
   // The kept factor: the single-precision copy, or CHOLMOD's with a simplicial analysis.
-  auto modify = [this](bool update, const std::vector<SparseColumn>& c) {
+  auto modify = [this](bool update, const std::vector<linalg::SparseColumn>& c) {
     return use_rounded_ ? rounded_.Modify(update, c) : cholesky_.Modify(update, c);
   };
   bool ok = modify(true, cols);

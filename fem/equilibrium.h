@@ -16,8 +16,8 @@
 #pragma once
 
 #include "fem/assembler.h"
-#include "fem/rounded_factor.h"
-#include "fem/sparse_cholesky.h"
+#include "linalg/rounded_factor.h"
+#include "linalg/sparse_cholesky.h"
 #include "fem/structure.h"
 
 #include <string>
@@ -63,10 +63,10 @@ struct EquilibriumOptions {
   // dissection (CHOLMOD's NESDIS) by default: on the FAST tangent it needs 14-19 %
   // fewer flops and 6-8 % fewer factor entries than AMD (fixed ear plates: 49 vs 58
   // MFlop, ring girder: 59 vs 72), for an analysis of ~15 ms instead of ~7, once per solver.
-  SparseCholeskyOptions cholesky = NestedDissection();
-  static SparseCholeskyOptions NestedDissection() {
-    SparseCholeskyOptions o;
-    o.ordering = SparseCholeskyOptions::Ordering::kNesdis;
+  linalg::SparseCholeskyOptions cholesky = NestedDissection();
+  static linalg::SparseCholeskyOptions NestedDissection() {
+    linalg::SparseCholeskyOptions o;
+    o.ordering = linalg::SparseCholeskyOptions::Ordering::kNesdis;
     return o;
   }
   bool Check(std::string* why) const;
@@ -143,7 +143,7 @@ class EquilibriumSolver {
   bool SyncFactor(const LoadCase& lc, const Eigen::VectorXd& u, EquilibriumSummary* summary);
   // sqrt(EA/L0') e of a cable at (lc, u), e the unit vector from end a to end b.
   Vec3 CableMaterialVector(const LoadCase& lc, const Eigen::VectorXd& u, int cable) const;
-  SparseColumn CableColumn(int cable, const Vec3& w) const;
+  linalg::SparseColumn CableColumn(int cable, const Vec3& w) const;
   // Preconditioned CG on tangent_ x = b with the current factor; false if it did not converge.
   // At most max_iterations (<= 0: options_.max_cg_iterations).
   bool PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x, double tolerance, double max_norm_tolerance,
@@ -157,12 +157,12 @@ class EquilibriumSolver {
   const Structure& structure_;
   EquilibriumOptions options_;
   Assembler assembler_;
-  SparseCholesky cholesky_;
+  linalg::SparseCholesky cholesky_;
   // The preconditioner of the CG solves: a single-precision copy of the factor, which
   // also takes the low-rank modifications (the CHOLMOD factor then stays as factorised).
   // Not used (use_rounded_ false) with a simplicial analysis: CHOLMOD's factor is then
   // modified and solved with.
-  RoundedFactor rounded_;
+  linalg::RoundedFactor rounded_;
   bool use_rounded_ = false;
   bool factor_shifted_ = false;  // the last factorisation needed a diagonal shift
   Assembler::ElementTangent tangent_;   // at the current iterate

@@ -1,6 +1,6 @@
 #include "fem/form_finding.h"
 
-#include "fem/sparse_cholesky.h"
+#include "linalg/sparse_cholesky.h"
 
 #include <algorithm>
 #include <chrono>
@@ -204,7 +204,7 @@ std::vector<double> FindForm(const Structure& s, const LoadCase& lc, const FormF
       }
       cp[c + 1] = static_cast<int>(ri.size());
     }
-    SparseCholesky chol;
+    linalg::SparseCholesky chol;
     chol.Analyze(n, cp, ri);
     if (!chol.Factorize(vals)) {
       sum->message = "projection: equilibrium equations are rank deficient on the free cables";

@@ -1,14 +1,13 @@
-# fastcal_interp: geometry and weights of the interpolation (DESIGN §8):
-# point location, area coordinates, six-node shape functions, temperature
-# spline weights, and the query engine on a database (interpolator.h).
-add_library(fastcal_interp
+# fastcal_query: the controller's query (docs/interpolation.md): point location, area
+# coordinates, six-node shape functions, the temperature spline and the Interpolator on
+# a database. Links only database, mesh and geometry: no FE stack (no Ceres, CHOLMOD,
+# UMFPACK or OpenMP), tested by tests/query_consumer.
+add_library(fastcal_query
   area_coordinates.cc
   shape_functions.cc
   spatial_weights.cc
   triangle_locator.cc
   temperature_spline.cc
-  interpolator.cc
-  error_study.cc
-  twin_study.cc)
-target_include_directories(fastcal_interp PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(fastcal_interp PUBLIC fastcal_mesh fastcal_calib Eigen3::Eigen fmt::fmt)
+  interpolator.cc)
+target_include_directories(fastcal_query PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(fastcal_query PUBLIC fastcal_database fastcal_mesh fastcal_geometry Eigen3::Eigen fmt::fmt)

@@ -4,7 +4,7 @@
 
 #include <Eigen/Geometry>
 
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 namespace fastcal::interp {
 
@@ -26,12 +26,12 @@ Eigen::Vector3d GnomonicCoordinates(const Eigen::Vector3d& v1,
 SphericalAreaCoordinatesResult SphericalAreaCoordinates(
     const Eigen::Vector3d& v1, const Eigen::Vector3d& v2,
     const Eigen::Vector3d& v3, const Eigen::Vector3d& p) {
-  using mesh::SignedSphericalTriangleArea;
+  using geometry::SignedSphericalTriangleArea;
   SphericalAreaCoordinatesResult r;
-  r.area_sr = SignedSphericalTriangleArea(v1, v2, v3);
-  r.sub_areas_sr = Eigen::Vector3d(SignedSphericalTriangleArea(p, v2, v3),
-                                   SignedSphericalTriangleArea(v1, p, v3),
-                                   SignedSphericalTriangleArea(v1, v2, p));
+  r.area_sr = geometry::SignedSphericalTriangleArea(v1, v2, v3);
+  r.sub_areas_sr = Eigen::Vector3d(geometry::SignedSphericalTriangleArea(p, v2, v3),
+                                   geometry::SignedSphericalTriangleArea(v1, p, v3),
+                                   geometry::SignedSphericalTriangleArea(v1, v2, p));
   if (r.area_sr == 0.0) {
     r.coordinates =
         Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());

@@ -47,7 +47,7 @@ std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const 
   const auto t_start = Clock::now();
   OpenSummary sum;
   std::unique_ptr<Interpolator> ip(new Interpolator());
-  ip->db_ = calib::ReadDatabase(path, /*load_tables=*/false);
+  ip->db_ = database::ReadDatabase(path, /*load_tables=*/false);
   sum.header_s = SecondsSince(t_start);
   auto t0 = Clock::now();
   ip->Init();
@@ -56,13 +56,13 @@ std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const 
   const int max_threads = options.threads > 0 ? options.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   std::vector<double> read_s(max_threads, 0.0), convert_s(max_threads, 0.0);
   std::vector<Clock::time_point> last(max_threads, t0);
-  calib::TableReadOptions topt;
+  database::TableReadOptions topt;
   topt.threads = options.threads;
   // The reader calls back after reading each block; the time since the worker's last
   // callback ended is its reading time.
-  sum.tables = calib::ReadTables(
+  sum.tables = database::ReadTables(
       path, ip->db_, ip->sc_.get(), nullptr,
-      [&](const calib::TableBlock& b) {
+      [&](const database::TableBlock& b) {
         const auto tc = Clock::now();
         read_s[b.worker] += std::chrono::duration<double>(tc - last[b.worker]).count();
         ip->ConvertBlock(b.p_begin, b.p_end, b.actuator_status, b.status_t_stride);
@@ -82,7 +82,7 @@ std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const 
   return ip;
 }
 
-Interpolator::Interpolator(calib::Database db) : db_(std::move(db)) {
+Interpolator::Interpolator(database::Database db) : db_(std::move(db)) {
   const size_t n = static_cast<size_t>(db_.num_temperatures) * db_.num_points * db_.num_actuators;
   if (db_.strokes_m.size() != n || db_.actuator_status.size() != n)
     throw std::runtime_error("interpolator: the database was read without its stroke table");
@@ -99,17 +99,17 @@ Interpolator::Interpolator(calib::Database db) : db_(std::move(db)) {
 }
 
 void Interpolator::Init() {
-  const calib::DatabaseHeader& h = db_.header;
+  const database::DatabaseHeader& h = db_.header;
   nt_ = db_.num_temperatures;
   np_ = db_.num_points;
   na_ = db_.num_actuators;
   if (nt_ < 1 || np_ < 1 || na_ < 1) throw std::runtime_error("interpolator: the database has an empty table");
   if (h.node_positions_m.size() != static_cast<size_t>(3 * na_)) throw std::runtime_error("interpolator: node positions missing");
-  para_config_.sphere_radius_m = h.sphere_radius_m;
-  para_config_.paraboloid = h.paraboloid_convention == "cumcm" ? models::ParaboloidConvention::kCumcm : models::ParaboloidConvention::kFast;
-  para_config_.focal_ratio = h.focal_ratio;
-  para_config_.cumcm_focal_fraction = h.cumcm_focal_fraction;
-  para_config_.aperture_diameter_m = h.aperture_diameter_m;
+  para_.sphere_radius_m = h.sphere_radius_m;
+  para_.convention = h.paraboloid_convention == "cumcm" ? geometry::ParaboloidConvention::kCumcm : geometry::ParaboloidConvention::kFast;
+  para_.focal_ratio = h.focal_ratio;
+  para_.cumcm_focal_fraction = h.cumcm_focal_fraction;
+  para_.aperture_diameter_m = h.aperture_diameter_m;
   node_dirs_.resize(na_, 3);
   for (int a = 0; a < na_; ++a) {
     const Eigen::Vector3d x(h.node_positions_m[3 * a], h.node_positions_m[3 * a + 1], h.node_positions_m[3 * a + 2]);
@@ -144,12 +144,12 @@ void Interpolator::Init() {
 }
 
 void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride) {
-  const calib::DatabaseHeader& h = db_.header;
+  const database::DatabaseHeader& h = db_.header;
   const size_t slab = static_cast<size_t>(np_) * na_;
   // The block's rows of the moment and S_G tables are first written here.
-  calib::PrefaultForWrite(sg_.get() + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(double));
+  database::PrefaultForWrite(sg_.get() + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(double));
   for (int t = 0; t < nt_; ++t)
-    calib::PrefaultForWrite(moments_.get() + t * slab + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(float));
+    database::PrefaultForWrite(moments_.get() + t * slab + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(float));
   // S_G of the block's standard paraboloids, and S_C = S - S0 - S_G in place of S.
   for (int p = p0; p < p1; ++p) GeometricStrokes(h.layout.points[p].direction, sg_.get() + static_cast<size_t>(p) * na_);
   for (int t = 0; t < nt_; ++t)
@@ -220,7 +220,7 @@ size_t Interpolator::table_bytes() const {
 }
 
 void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out) const {
-  const calib::Paraboloid para(para_config_, axis);
+  const geometry::Paraboloid para(para_, axis);
   const double cos_rim = para.rim_cos();
   const Eigen::VectorXd c = node_dirs_ * para.axis();
   for (int a = 0; a < na_; ++a) out[a] = c[a] >= cos_rim ? -para.Deviation(c[a]) : 0.0;
@@ -233,7 +233,7 @@ QueryResult Interpolator::Query(double azimuth_deg, double zenith_deg, double te
     r.message = fmt::format("apex ({}, {}) deg is not finite", azimuth_deg, zenith_deg);
     return r;
   }
-  return QueryAxis(calib::AxisFromPointing(azimuth_deg, zenith_deg), temperature_c, method);
+  return QueryAxis(geometry::AxisFromPointing(azimuth_deg, zenith_deg), temperature_c, method);
 }
 
 QueryResult Interpolator::QueryAxis(const Eigen::Vector3d& axis, double temperature_c, Method method) const {
@@ -284,7 +284,7 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
   for (int t = 0; t < nt_; ++t)
     for (int k = 0; k < 6; ++k) {
       const size_t e = static_cast<size_t>(t) * np_ + r->point_ids[k];
-      if (db_.status[e] != calib::EntryStatus::kConverged) r->any_failed = true;
+      if (db_.status[e] != database::EntryStatus::kConverged) r->any_failed = true;
       if (entry_released_[e]) r->any_released = true;
     }
   if (r->any_failed) {

@@ -23,8 +23,8 @@
 // with released nodes are flagged (any_released) for the caller to handle.
 #pragma once
 
-#include "calib/database.h"
-#include "calib/paraboloid.h"
+#include "database/database.h"
+#include "geometry/paraboloid.h"
 #include "interp/temperature_spline.h"
 #include "interp/triangle_locator.h"
 
@@ -63,7 +63,7 @@ struct OpenOptions {
 
 // What an open did and where its time went.
 struct OpenSummary {
-  calib::TableReadSummary tables;  // how the tables were read (raw chunks or HDF5 reads, filters, threads)
+  database::TableReadSummary tables;  // how the tables were read (raw chunks or HDF5 reads, filters, threads)
   double header_s = 0;             // header, layout and entry reports (ReadDatabase without tables)
   double allocate_s = 0;           // Init: node directions, spline factors, table allocations (pages first touched by the workers)
   double tables_s = 0;             // wall time of the fused pass below, on all workers
@@ -84,7 +84,7 @@ class Interpolator {
   // and its spline moments computed while it is in cache.
   static std::unique_ptr<Interpolator> Open(const std::string& path, const OpenOptions& options = {}, OpenSummary* summary = nullptr);
   // From an already read database (tests, the error study).
-  explicit Interpolator(calib::Database db);
+  explicit Interpolator(database::Database db);
 
   // Angles in degrees (source azimuth from +x toward +y, zenith angle), T in degC.
   QueryResult Query(double azimuth_deg, double zenith_deg, double temperature_c, Method method = Method::kImproved) const;
@@ -93,7 +93,7 @@ class Interpolator {
   // Reuses `result`'s storage (no allocation in steady state).
   void QueryAxisInto(const Eigen::Vector3d& axis, double temperature_c, Method method, QueryResult* result) const;
 
-  const calib::DatabaseHeader& header() const { return db_.header; }
+  const database::DatabaseHeader& header() const { return db_.header; }
   int num_actuators() const { return na_; }
   // Geometric strokes S_G(P) of an axis (exposed for the error study).
   void GeometricStrokes(const Eigen::Vector3d& axis, double* out) const;
@@ -113,7 +113,7 @@ class Interpolator {
   // the spline moments of those points. Blocks are independent.
   void ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride);
 
-  calib::Database db_;
+  database::Database db_;
   int nt_ = 0, np_ = 0, na_ = 0;
   size_t table_size_ = 0;                 // T * P * A
   std::unique_ptr<double[]> sc_;          // S_C [T][P][A]
@@ -125,7 +125,7 @@ class Interpolator {
   Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> node_dirs_;  // unit base-node directions
   std::unique_ptr<TriangleLocator> locator_;
   std::unique_ptr<NaturalCubicSpline> spline_;
-  models::ModelConfig para_config_;
+  geometry::ParaboloidParams para_;      // the database's paraboloid convention
 };
 
 }  // namespace fastcal::interp

@@ -9,7 +9,7 @@
 
 #include <Eigen/Geometry>
 
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 namespace fastcal::interp {
 namespace {
@@ -70,7 +70,7 @@ TriangleLocator::TriangleLocator(const mesh::Layout& layout,
         throw std::invalid_argument("TriangleLocator: triangle " + std::to_string(t) +
                                     " refers to point " + std::to_string(tri[k]) +
                                     " (layout has " + std::to_string(np) + " points)");
-      const double zen = mesh::ZenithDeg(layout.points[tri[k]].direction);
+      const double zen = geometry::ZenithDeg(layout.points[tri[k]].direction);
       if (!(zen < 80.0))
         throw std::invalid_argument("TriangleLocator: point " + std::to_string(tri[k]) +
                                     " at zenith " + std::to_string(zen) +
@@ -89,7 +89,7 @@ TriangleLocator::TriangleLocator(const mesh::Layout& layout,
   // Rim edges: boundary edges with both vertices on the rim circle.
   const double tan_cap = std::tan(cap_zenith_deg_ * kPi / 180.0);
   auto on_rim = [&](mesh::PointId id) {
-    return std::abs(mesh::ZenithDeg(layout.points[id].direction) - cap_zenith_deg_) <= 1e-9;
+    return std::abs(geometry::ZenithDeg(layout.points[id].direction) - cap_zenith_deg_) <= 1e-9;
   };
   for (int t = 0; t < nt; ++t) {
     const mesh::TriangleNodes& tri = layout.triangles[t];
@@ -167,7 +167,7 @@ LocateResult TriangleLocator::Prelude(const Eigen::Vector3d& direction,
     return r;
   }
   *p = direction / n;
-  r.zenith_deg = mesh::ZenithDeg(*p);
+  r.zenith_deg = geometry::ZenithDeg(*p);
   r.status = r.zenith_deg > cap_zenith_deg_ + options_.cap_tolerance_deg
                  ? LocateStatus::kOutsideCap
                  : LocateStatus::kOutsideLayout;
@@ -211,7 +211,7 @@ LocateResult TriangleLocator::Locate(const Eigen::Vector3d& direction) const {
 }
 
 LocateResult TriangleLocator::Locate(double azimuth_deg, double zenith_deg) const {
-  return Locate(mesh::DirectionFromAzZen(azimuth_deg, zenith_deg));
+  return Locate(geometry::DirectionFromAzZen(azimuth_deg, zenith_deg));
 }
 
 LocateResult TriangleLocator::LocateBruteForce(const Eigen::Vector3d& direction) const {

@@ -7,7 +7,7 @@
 #include <map>
 #include <utility>
 
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 namespace fastcal::mesh {
 namespace {
@@ -17,7 +17,7 @@ constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 ApexPoint Layout::PointFromDirection(const Eigen::Vector3d& direction) {
   ApexPoint p;
   p.direction = direction.normalized();
-  const AzZen a = AzZenFromDirection(p.direction);
+  const geometry::AzZen a = geometry::AzZenFromDirection(p.direction);
   p.azimuth_deg = a.azimuth_deg;
   p.zenith_deg = a.zenith_deg;
   return p;
@@ -27,7 +27,7 @@ ApexPoint Layout::PointFromAzZen(double azimuth_deg, double zenith_deg) {
   ApexPoint p;
   p.azimuth_deg = azimuth_deg;
   p.zenith_deg = zenith_deg;
-  p.direction = DirectionFromAzZen(azimuth_deg, zenith_deg);
+  p.direction = geometry::DirectionFromAzZen(azimuth_deg, zenith_deg);
   return p;
 }
 
@@ -51,10 +51,10 @@ LayoutStats ComputeLayoutStats(const Layout& layout) {
     for (int k = 3; k < 6; ++k) is_mid[t[k]] = 1;
     const Eigen::Vector3d* v[3];
     for (int k = 0; k < 3; ++k) v[k] = &layout.points[t[k]].direction;
-    s.total_area_sr += SphericalTriangleArea(*v[0], *v[1], *v[2]);
+    s.total_area_sr += geometry::SphericalTriangleArea(*v[0], *v[1], *v[2]);
     for (int k = 0; k < 3; ++k) {
       const double ang =
-          SphericalCornerAngle(*v[k], *v[(k + 1) % 3], *v[(k + 2) % 3]) *
+          geometry::SphericalCornerAngle(*v[k], *v[(k + 1) % 3], *v[(k + 2) % 3]) *
           kRadToDeg;
       s.min_corner_angle_deg = std::min(s.min_corner_angle_deg, ang);
       s.max_corner_angle_deg = std::max(s.max_corner_angle_deg, ang);
@@ -62,7 +62,7 @@ LayoutStats ComputeLayoutStats(const Layout& layout) {
       if (a > b) std::swap(a, b);
       if (edge_use[{a, b}]++ == 0) {
         const double len =
-            CentralAngle(layout.points[a].direction,
+            geometry::CentralAngle(layout.points[a].direction,
                          layout.points[b].direction) *
             layout.trajectory_radius_m;
         sum += len;

@@ -13,7 +13,7 @@
 #include <Eigen/Geometry>
 
 #include "mesh/layout_validation.h"
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 namespace fastcal::mesh {
 namespace {
@@ -47,7 +47,7 @@ void StitchRings(const std::vector<Eigen::Vector3d>& v,
   int j0 = 0;
   double best = 1e300;
   for (int j = 0; j < nb; ++j) {
-    const double d = CentralAngle(v[ring_a[0]], v[ring_b[j]]);
+    const double d = geometry::CentralAngle(v[ring_a[0]], v[ring_b[j]]);
     if (d < best) best = d, j0 = j;
   }
   int i = 0, j = 0;  // steps taken on A and on B
@@ -60,7 +60,7 @@ void StitchRings(const std::vector<Eigen::Vector3d>& v,
     } else if (j == nb) {
       advance_a = true;
     } else {
-      advance_a = CentralAngle(v[a1], v[b0]) <= CentralAngle(v[a0], v[b1]);
+      advance_a = geometry::CentralAngle(v[a1], v[b0]) <= geometry::CentralAngle(v[a0], v[b1]);
     }
     if (advance_a) {
       AddOriented(v, a0, a1, b0, tris);
@@ -127,7 +127,7 @@ void AddEdgeMidpoints(Layout* layout) {
       auto it = mid.find({a, b});
       if (it == mid.end()) {
         const PointId id = static_cast<PointId>(layout->points.size());
-        layout->points.push_back(Layout::PointFromDirection(ArcMidpoint(
+        layout->points.push_back(Layout::PointFromDirection(geometry::ArcMidpoint(
             layout->points[a].direction, layout->points[b].direction)));
         it = mid.emplace(std::make_pair(a, b), id).first;
       }
@@ -212,7 +212,7 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
   if (!options.Check(&why))
     throw std::invalid_argument("CapLayoutOptions: " + why);
   const double cap_rad = options.cap_zenith_deg * kDegToRad;
-  const double cap_area = CapArea(options.cap_zenith_deg);
+  const double cap_area = geometry::CapArea(options.cap_zenith_deg);
   const double h = options.edge_length_m / options.trajectory_radius_m;
   int nb = options.num_rim_vertices;
   if (nb == 0) nb = std::max(6, static_cast<int>(std::lround(2.0 * kPi * std::sin(cap_rad) / h)));
@@ -274,7 +274,7 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
       const double az_deg = (phase + 2.0 * kPi * i / nk) / kDegToRad;
       const double zen_deg = (k == n) ? options.cap_zenith_deg : k * delta / kDegToRad;
       ring.push_back(static_cast<PointId>(v.size()));
-      v.push_back(DirectionFromAzZen(az_deg, zen_deg));
+      v.push_back(geometry::DirectionFromAzZen(az_deg, zen_deg));
     }
     rings.push_back(ring);
   }
@@ -340,8 +340,8 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
       const double norm = std::sqrt(nx * nx + ny * ny + nz * nz);
       nx /= norm, ny /= norm, nz /= norm;
       if (-nz < max_interior_minus_z) {  // too close to the rim: clamp
-        const Eigen::Vector3d c = DirectionFromAzZen(
-            AzZenFromDirection(Eigen::Vector3d(nx, ny, nz)).azimuth_deg,
+        const Eigen::Vector3d c = geometry::DirectionFromAzZen(
+            geometry::AzZenFromDirection(Eigen::Vector3d(nx, ny, nz)).azimuth_deg,
             max_interior_zenith_deg);
         nx = c.x(), ny = c.y(), nz = c.z();
       }
@@ -416,7 +416,7 @@ Layout SmallLayout(double center_azimuth_deg, double center_zenith_deg,
         "SmallLayout: edge_length_m must be > 0 and the patch (n_rings * "
         "edge) at most 60 deg wide, got edge_length_m = " +
         std::to_string(edge_length_m));
-  const Eigen::Vector3d c = DirectionFromAzZen(center_azimuth_deg, center_zenith_deg);
+  const Eigen::Vector3d c = geometry::DirectionFromAzZen(center_azimuth_deg, center_zenith_deg);
   // Tangent basis at c.
   Eigen::Vector3d u = Eigen::Vector3d::UnitZ().cross(c);
   if (u.norm() < 1e-9) u = Eigen::Vector3d::UnitX();

@@ -10,7 +10,7 @@
 
 #include <Eigen/Geometry>
 
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 namespace fastcal::mesh {
 namespace {
@@ -125,7 +125,7 @@ LayoutValidationSummary ValidateLayout(const Layout& layout,
       continue;
     }
     const double off =
-        CentralAngle(p.direction, DirectionFromAzZen(p.azimuth_deg, p.zenith_deg));
+        geometry::CentralAngle(p.direction, geometry::DirectionFromAzZen(p.azimuth_deg, p.zenith_deg));
     if (off > opt.direction_tolerance_rad) {
       rep.Error() << "point " << i << ": direction disagrees with (azimuth "
                   << p.azimuth_deg << ", zenith " << p.zenith_deg
@@ -144,7 +144,7 @@ LayoutValidationSummary ValidateLayout(const Layout& layout,
       for (int b = a + 1; b < np; ++b) {
         const Eigen::Vector3d& db = layout.points[order[b]].direction;
         if (db.z() - da.z() > opt.duplicate_separation_rad) break;
-        const double ang = CentralAngle(da, db);
+        const double ang = geometry::CentralAngle(da, db);
         if (ang < opt.duplicate_separation_rad) {
           rep.Error() << "points " << std::min(order[a], order[b]) << " and "
                       << std::max(order[a], order[b])
@@ -192,7 +192,7 @@ LayoutValidationSummary ValidateLayout(const Layout& layout,
     const Eigen::Vector3d& a = P[tri[0]].direction;
     const Eigen::Vector3d& b = P[tri[1]].direction;
     const Eigen::Vector3d& c = P[tri[2]].direction;
-    const double area = SignedSphericalTriangleArea(a, b, c);
+    const double area = geometry::SignedSphericalTriangleArea(a, b, c);
     summary.area_sr += std::abs(area);
     if (area <= 0.0) {
       rep.Error() << "triangle " << t << " (" << tri[0] << ", " << tri[1]
@@ -203,7 +203,7 @@ LayoutValidationSummary ValidateLayout(const Layout& layout,
     const Eigen::Vector3d* v[3] = {&a, &b, &c};
     double min_angle = 180.0;
     for (int k = 0; k < 3; ++k)
-      min_angle = std::min(min_angle, SphericalCornerAngle(*v[k], *v[(k + 1) % 3],
+      min_angle = std::min(min_angle, geometry::SphericalCornerAngle(*v[k], *v[(k + 1) % 3],
                                                            *v[(k + 2) % 3]) *
                                           kRadToDeg);
     if (min_angle < opt.min_corner_angle_deg) {
@@ -211,8 +211,8 @@ LayoutValidationSummary ValidateLayout(const Layout& layout,
                   << min_angle << " deg < " << opt.min_corner_angle_deg;
     }
     for (int k = 0; k < 3; ++k) {
-      const Eigen::Vector3d expect = ArcMidpoint(*v[k], *v[(k + 1) % 3]);
-      const double off = CentralAngle(P[tri[3 + k]].direction, expect);
+      const Eigen::Vector3d expect = geometry::ArcMidpoint(*v[k], *v[(k + 1) % 3]);
+      const double off = geometry::CentralAngle(P[tri[3 + k]].direction, expect);
       if (off > opt.midpoint_tolerance_rad) {
         rep.Error() << "triangle " << t << ": node " << 4 + k << " (point "
                     << tri[3 + k] << ") is not the arc midpoint of edge "
@@ -333,7 +333,7 @@ LayoutValidationSummary ValidateLayout(const Layout& layout,
   }
 
   // --- coverage -----------------------------------------------------------
-  summary.cap_area_sr = CapArea(layout.cap_zenith_deg);
+  summary.cap_area_sr = geometry::CapArea(layout.cap_zenith_deg);
   if (opt.require_cap_coverage) {
     const double cap = layout.cap_zenith_deg;
     for (int i = 0; i < np; ++i) {
@@ -355,13 +355,13 @@ LayoutValidationSummary ValidateLayout(const Layout& layout,
       const Eigen::Vector3d& b = P[key.second].direction;
       const double span = std::atan2(
           std::abs(a.x() * b.y() - a.y() * b.x()), a.x() * b.x() + a.y() * b.y());
-      summary.rim_sliver_area_sr += RimSliverArea(cap, span);
+      summary.rim_sliver_area_sr += geometry::RimSliverArea(cap, span);
     }
     // Corner-angle sums around interior vertices.
     std::vector<double> angle_sum(np, 0.0);
     for (const TriangleNodes& tri : layout.triangles) {
       for (int k = 0; k < 3; ++k) {
-        angle_sum[tri[k]] += SphericalCornerAngle(P[tri[k]].direction,
+        angle_sum[tri[k]] += geometry::SphericalCornerAngle(P[tri[k]].direction,
                                                   P[tri[(k + 1) % 3]].direction,
                                                   P[tri[(k + 2) % 3]].direction);
       }

@@ -1,4 +1,4 @@
-#include "models/reflector_model.h"
+#include "models/model_config.h"
 
 #include <filesystem>
 #include <fstream>
@@ -87,13 +87,22 @@ ModelConfig LoadModelConfig(const std::string& path) {
   c.panel_areal_mass_kg_m2 = r.Get("loads.panel_areal_mass", D::kMassPerArea, 0.0, 1e3);
   c.node_disc_mass_kg = r.Get("loads.node_disc_mass", D::kMass, 0.0, 1e5);
   c.cable_self_weight = r.GetBool("loads.cable_self_weight");
-  c.paraboloid = r.GetString("paraboloid.convention", {"fast", "cumcm"}) == "fast" ? ParaboloidConvention::kFast
-                                                                                   : ParaboloidConvention::kCumcm;
+  c.paraboloid = geometry::ParseParaboloidConvention(r.GetString("paraboloid.convention", {"fast", "cumcm"}));
   c.focal_ratio = r.Get("paraboloid.focal_ratio", D::kDimensionless, 0.1, 2.0);
   c.cumcm_focal_fraction = r.Get("paraboloid.cumcm_focal_fraction", D::kDimensionless, 0.1, 0.9);
   c.aperture_diameter_m = r.Get("paraboloid.aperture_diameter", D::kLength, 1.0, 2 * c.sphere_radius_m);
   c.parameters = r.records();
   return c;
+}
+
+geometry::ParaboloidParams ParaboloidOf(const ModelConfig& c) {
+  geometry::ParaboloidParams p;
+  p.convention = c.paraboloid;
+  p.sphere_radius_m = c.sphere_radius_m;
+  p.focal_ratio = c.focal_ratio;
+  p.cumcm_focal_fraction = c.cumcm_focal_fraction;
+  p.aperture_diameter_m = c.aperture_diameter_m;
+  return p;
 }
 
 }  // namespace fastcal::models

@@ -2,8 +2,7 @@
 
 #include "fem/assembler.h"
 #include "models/csv.h"
-
-#include <openssl/evp.h>
+#include "util/file.h"
 
 #include <cmath>
 #include <cstdlib>
@@ -14,15 +13,6 @@
 #include <fmt/format.h>
 
 namespace fastcal::models {
-
-std::string Sha256Hex(const std::string& bytes) {
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int len = 0;
-  EVP_Digest(bytes.data(), bytes.size(), md, &len, EVP_sha256(), nullptr);
-  std::string hex;
-  for (unsigned int i = 0; i < len; ++i) hex += fmt::format("{:02x}", md[i]);
-  return hex;
-}
 
 std::string DefaultModelPath() {
   if (const char* env = std::getenv("FASTCAL_MODEL"); env && *env) return env;
@@ -48,7 +38,7 @@ ReflectorModel ReflectorModel::FromConfig(ModelConfig config, const fem::FormFin
   ReflectorModel m;
   m.config_ = std::move(config);
   m.geometry_ = LoadGeometry(m.config_);
-  m.hash_ = Sha256Hex(m.config_.text + "\n--nodes--\n" + ReadFile(m.config_.nodes_path) + "\n--actuators--\n" +
+  m.hash_ = util::Sha256Hex(m.config_.text + "\n--nodes--\n" + ReadFile(m.config_.nodes_path) + "\n--actuators--\n" +
                       ReadFile(m.config_.actuators_path) + "\n--panels--\n" + ReadFile(m.config_.panels_path));
   m.Build();
   m.FormFind(ff);
@@ -264,7 +254,7 @@ ReflectorModel ReflectorModel::WithCableProperties(const std::vector<double>& l0
     m.structure_.cables[k].ea_n = ea[k];
     bytes += ExactDouble(l0[k]) + "," + ExactDouble(ea[k]) + "\n";
   }
-  m.hash_ = Sha256Hex(bytes);
+  m.hash_ = util::Sha256Hex(bytes);
   return m;
 }
 

@@ -16,6 +16,8 @@
 #include "fem/equilibrium.h"
 #include "fem/form_finding.h"
 #include "fem/structure.h"
+#include "models/geometry.h"
+#include "models/model_config.h"
 #include "models/parameters.h"
 
 #include <Eigen/Core>
@@ -26,56 +28,6 @@
 #include <vector>
 
 namespace fastcal::models {
-
-using fem::Vec3;
-
-enum class RingModel { kFrame, kFixed };
-enum class DownLength { kData, kTension };
-enum class ParaboloidConvention { kFast, kCumcm };
-
-// Every parameter of the model file, in SI units.
-struct ModelConfig {
-  std::string path;       // the model file
-  std::string directory;  // its directory (table paths are relative to it)
-  std::string text;       // the model file's text
-  std::string name;
-  std::string nodes_path, actuators_path, panels_path;
-  double sphere_radius_m = 0;
-  bool project_nodes_to_sphere = true;
-  double reference_temperature_c = 20, min_temperature_c = -20, max_temperature_c = 50;
-  double e_pa = 0, alpha_per_k = 0, density_kg_m3 = 0, gravity_m_s2 = 0;
-  double main_area_m2 = 0, main_design_stress_pa = 0, main_min_stress_pa = 0, main_allowable_stress_pa = 0;
-  double boundary_area_m2 = 0, boundary_design_stress_pa = 0, boundary_min_stress_pa = 0, boundary_allowable_stress_pa = 0;
-  double down_area_m2 = 0, down_min_tension_n = 0, down_max_tension_n = 0, down_design_tension_n = 0;
-  DownLength down_length = DownLength::kData;
-  double stroke_min_m = 0, stroke_max_m = 0;
-  RingModel ring = RingModel::kFrame;
-  double ear_plate_radius_m = 0, ring_area_m2 = 0, ring_i_vertical_m4 = 0, ring_i_lateral_m4 = 0, ring_torsion_m4 = 0,
-         ring_e_pa = 0, ring_g_pa = 0;
-  int pillar_count = 50;
-  double pillar_radial_n_per_m = 0, pillar_tangential_n_per_m = 0;
-  double panel_areal_mass_kg_m2 = 0, node_disc_mass_kg = 0;
-  bool cable_self_weight = true;
-  ParaboloidConvention paraboloid = ParaboloidConvention::kFast;
-  double focal_ratio = 0.4611, cumcm_focal_fraction = 0.466, aperture_diameter_m = 300;
-  std::vector<ParameterRecord> parameters;  // as read, for reports
-};
-
-// Parses and checks the model file; throws std::runtime_error naming file and key.
-ModelConfig LoadModelConfig(const std::string& toml_path);
-
-struct Geometry {
-  std::vector<std::string> ids;                 // node ids, row order of nodes.csv
-  std::unordered_map<std::string, int> index;   // id -> row
-  std::vector<Vec3> nodes_m;                    // base-state node positions (projected if configured)
-  std::vector<Vec3> actuator_lower_m, actuator_upper_m;  // by node row
-  std::vector<std::array<int, 3>> panels;
-  std::vector<std::array<int, 2>> main_cables;  // unique panel edges (i < j), sorted
-  std::vector<int> boundary_nodes;              // nodes on boundary edges, by increasing azimuth
-};
-
-// Reads and validates the three tables; throws std::runtime_error naming file, line and value.
-Geometry LoadGeometry(const ModelConfig& config);
 
 class ReflectorModel {
  public:
@@ -152,8 +104,5 @@ std::string DefaultModelPath();
 Eigen::VectorXd ReadStrokes(const std::string& path, const ReflectorModel& model);
 // CSV text of a stroke table (17 significant digits: reads back bit for bit).
 std::string StrokesCsv(const Eigen::VectorXd& strokes_m, const ReflectorModel& model);
-
-// sha256 of a byte string, hex.
-std::string Sha256Hex(const std::string& bytes);
 
 }  // namespace fastcal::models

@@ -20,7 +20,7 @@ const models::ReflectorModel& Model() {
 TEST(CalibCalibration, ZenithParaboloidAtT0IsExactAndReproducedByAForwardSolve) {
   const models::ReflectorModel& m = Model();
   VirtualCalibrator cal(m);
-  const Paraboloid p(m.config(), 0.0, 0.0);
+  const Paraboloid p(models::ParaboloidOf(m.config()), 0.0, 0.0);
   const CalibrationResult r = cal.Calibrate(p.axis(), 20.0);
   ASSERT_TRUE(r.report.converged) << r.report.BriefReport();
   EXPECT_TRUE(r.report.safe);
@@ -63,7 +63,7 @@ TEST(CalibCalibration, SweepOfApexesAndTemperaturesIsConvergedAndSafe) {
     for (const double az : {0.0, 250.0}) {
       CalibrationResult prev;
       for (size_t k = 0; k < std::size(zeniths); ++k) {
-        const Paraboloid p(m.config(), az, zeniths[k]);
+        const Paraboloid p(models::ParaboloidOf(m.config()), az, zeniths[k]);
         const CalibrationResult r = cal.Calibrate(p.axis(), t, k ? &prev : nullptr);
         std::printf("T %5.1f az %5.1f zen %4.1f: %zu released, RMS %.4f m (tracking %.1e m), tension %.1f..%.1f kN, "
                     "main stress %.0f..%.0f MPa, strokes %.3f..%.3f m, %d Newton it, %.2f s\n",
@@ -101,7 +101,7 @@ TEST(CalibCalibration, MainCableAboveTheAllowableStressIsHeldAtItByReleasingItsE
   const models::ReflectorModel& m = Model();
   const auto& cfg = m.config();
   VirtualCalibrator cal(m);
-  const Paraboloid p(cfg, 222.0153481173698, 23.60993805892314);
+  const Paraboloid p(models::ParaboloidOf(cfg), 222.0153481173698, 23.60993805892314);
   const CalibrationResult r = cal.Calibrate(p.axis(), -10.0);
   ASSERT_TRUE(r.report.converged) << r.report.BriefReport();
   EXPECT_TRUE(r.report.safe) << fmt::format("{}", fmt::join(r.report.violations, "; "));
@@ -152,11 +152,12 @@ TEST(CalibCalibration, StrokesAreContinuousAlongAPathOfApexes) {
     for (const auto& rn : r.report.released) v.push_back(rn.node);
     return v;
   };
-  CalibrationResult at = cal.Calibrate(Paraboloid(m.config(), az, 22.0).axis(), t);
+  CalibrationResult at = cal.Calibrate(Paraboloid(models::ParaboloidOf(m.config()), az, 22.0).axis(), t);
   ASSERT_TRUE(at.report.converged);
   int checked = 0;
   for (double z = 22.0; z < 30.0 - 1e-9; z += h) {
-    const Paraboloid p0(m.config(), az, z), ph(m.config(), az, z + 0.5 * h), p1(m.config(), az, z + h);
+    const geometry::ParaboloidParams pp = models::ParaboloidOf(m.config());
+    const Paraboloid p0(pp, az, z), ph(pp, az, z + 0.5 * h), p1(pp, az, z + h);
     const CalibrationResult half = cal.Calibrate(ph.axis(), t, &at);
     const CalibrationResult full = cal.Calibrate(p1.axis(), t, &at);
     ASSERT_TRUE(half.report.converged && full.report.converged);
@@ -180,8 +181,8 @@ TEST(CalibCalibration, StrokesAreContinuousAlongAPathOfApexes) {
 }  // namespace
 }  // namespace fastcal::calib
 
-#include "fem/sparse_lu.h"
-#include "calib/gmres.h"
+#include "linalg/sparse_lu.h"
+#include "linalg/gmres.h"
 
 namespace fastcal::calib {
 namespace {
@@ -200,14 +201,14 @@ TEST(CalibKrylov, GmresSolvesAndAnExactPreconditionerTakesOneIteration) {
   Eigen::VectorXd b(n);
   for (int i = 0; i < n; ++i) b[i] = std::sin(1.0 + i);
   const Eigen::VectorXd exact = a.lu().solve(b);
-  const LinearOperator op = [&](const Eigen::VectorXd& x, Eigen::VectorXd* y) { *y = a * x; };
-  const LinearOperator id = [](const Eigen::VectorXd& x, Eigen::VectorXd* y) { *y = x; };
-  GmresOptions o;
+  const linalg::LinearOperator op = [&](const Eigen::VectorXd& x, Eigen::VectorXd* y) { *y = a * x; };
+  const linalg::LinearOperator id = [](const Eigen::VectorXd& x, Eigen::VectorXd* y) { *y = x; };
+  linalg::GmresOptions o;
   o.max_iterations = n;
   o.relative_tolerance = 1e-10;
-  Gmres g;
+  linalg::Gmres g;
   Eigen::VectorXd x, x2;
-  const GmresSummary s = g.Solve(op, id, b, o, &x);
+  const linalg::GmresSummary s = g.Solve(op, id, b, o, &x);
   EXPECT_TRUE(s.converged);
   EXPECT_LE((a * x - b).norm(), 1e-9 * b.norm());
   EXPECT_LE(s.relative_residual, 1e-10);
@@ -222,14 +223,14 @@ TEST(CalibKrylov, GmresSolvesAndAnExactPreconditionerTakesOneIteration) {
       if (a(r, c) != 0) ri.push_back(r), v.push_back(a(r, c));
     cp[c + 1] = static_cast<int>(ri.size());
   }
-  fem::SparseLU lu;
+  linalg::SparseLU lu;
   lu.Analyze(n, cp, ri, v);
   ASSERT_TRUE(lu.Factorize(v));
   Eigen::VectorXd y;
   lu.Solve(b, &y);
   EXPECT_LE((y - exact).lpNorm<Eigen::Infinity>(), 1e-12);
-  const LinearOperator m_inv = [&](const Eigen::VectorXd& r, Eigen::VectorXd* z) { lu.Solve(r, z); };
-  const GmresSummary p = g.Solve(op, m_inv, b, o, &x);
+  const linalg::LinearOperator m_inv = [&](const Eigen::VectorXd& r, Eigen::VectorXd* z) { lu.Solve(r, z); };
+  const linalg::GmresSummary p = g.Solve(op, m_inv, b, o, &x);
   EXPECT_TRUE(p.converged);
   EXPECT_LE(p.iterations, 2);
   EXPECT_LE((x - exact).lpNorm<Eigen::Infinity>(), 1e-12);
@@ -238,12 +239,12 @@ TEST(CalibKrylov, GmresSolvesAndAnExactPreconditionerTakesOneIteration) {
   for (double& e : v_stale) e *= 1.05;
   v_stale[0] += 0.5;
   ASSERT_TRUE(lu.Factorize(v_stale));
-  const GmresSummary q = g.Solve(op, m_inv, b, o, &x);
+  const linalg::GmresSummary q = g.Solve(op, m_inv, b, o, &x);
   EXPECT_TRUE(q.converged);
   EXPECT_LE((x - exact).lpNorm<Eigen::Infinity>(), 1e-8);
   EXPECT_LT(q.iterations, s.iterations);
   // The zero right-hand side.
-  const GmresSummary z = g.Solve(op, m_inv, Eigen::VectorXd::Zero(n), o, &x);
+  const linalg::GmresSummary z = g.Solve(op, m_inv, Eigen::VectorXd::Zero(n), o, &x);
   EXPECT_TRUE(z.converged);
   EXPECT_EQ(x.norm(), 0.0);
 }
@@ -259,7 +260,7 @@ TEST(CalibCalibration, NewtonKrylovMatchesFactorisingEveryIterationAndIsDetermin
   direct.keep_factorization_between_calls = false;
   direct.geometric_predictor = false;
   VirtualCalibrator fast(m), slow(m, direct);
-  const Vec3 a0 = Paraboloid(m.config(), 30.0, 20.0).axis(), a1 = Paraboloid(m.config(), 30.0, 22.0).axis();
+  const Vec3 a0 = Paraboloid(models::ParaboloidOf(m.config()), 30.0, 20.0).axis(), a1 = Paraboloid(models::ParaboloidOf(m.config()), 30.0, 22.0).axis();
   const CalibrationResult f0 = fast.Calibrate(a0, 20.0), s0 = slow.Calibrate(a0, 20.0);
   ASSERT_TRUE(f0.report.converged && s0.report.converged) << f0.report.BriefReport() << "\n" << s0.report.BriefReport();
   const CalibrationResult f1 = fast.Calibrate(a1, 20.0, &f0), s1 = slow.Calibrate(a1, 20.0, &s0);

@@ -2,9 +2,9 @@
 // FAST model: seeded reproducibility, the calibration loop's termination, the
 // analytic Jacobian against ceres::GradientChecker, and recovery of a small twin's
 // truth by the model update.
-#include "calib/model_update.h"
-#include "calib/site_calibration.h"
-#include "calib/twin.h"
+#include "twin/model_update.h"
+#include "twin/site_calibration.h"
+#include "twin/twin.h"
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -22,11 +22,11 @@ const models::ReflectorModel& Model() {
   return m;
 }
 
-TwinConfig Config() { return LoadTwinConfig(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/twin.toml"); }
+twin::TwinConfig Config() { return twin::LoadTwinConfig(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/twin.toml"); }
 
 // A quiet twin: no deviations, no measurement errors.
-TwinConfig QuietConfig() {
-  TwinConfig c = Config();
+twin::TwinConfig QuietConfig() {
+  twin::TwinConfig c = Config();
   c.main_length_half_width_m = c.down_length_half_width_m = c.actuator_offset_half_width_m = 0;
   c.modulus_half_width_pa = 0;
   c.noise_sigma_m = c.reference_offset_sigma_m = c.reference_rotation_sigma_rad = 0;
@@ -34,7 +34,7 @@ TwinConfig QuietConfig() {
 }
 
 TEST(CalibTwin, TheBundledFileHasEveryValueWithItsSource) {
-  const TwinConfig c = Config();
+  const twin::TwinConfig c = Config();
   EXPECT_EQ(c.parameters.size(), 8u);
   for (const auto& p : c.parameters) EXPECT_TRUE(p.source == "published" || p.source == "assumed") << p.key;
   EXPECT_DOUBLE_EQ(c.down_length_half_width_m, 0.020);
@@ -54,18 +54,18 @@ TEST(CalibTwin, ABadFileIsAClearError) {
   text.replace(pos, 25, "value = 20.0, unit = \"kg\"");
   { std::ofstream(path) << text; }
   try {
-    LoadTwinConfig(path);
+    twin::LoadTwinConfig(path);
     FAIL() << "accepted a length in kg";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("down_cable.length_error_half_width"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(LoadTwinConfig(::testing::TempDir() + "/missing_twin.toml"), std::runtime_error);
+  EXPECT_THROW(twin::LoadTwinConfig(::testing::TempDir() + "/missing_twin.toml"), std::runtime_error);
 }
 
 TEST(CalibTwin, TheSameSeedGivesTheSameTwinAndMeasurementsBitForBit) {
   const models::ReflectorModel& m = Model();
-  const TwinConfig c = Config();
-  Twin a(m, c, 7), b(m, c, 7), other(m, c, 8);
+  const twin::TwinConfig c = Config();
+  twin::Twin a(m, c, 7), b(m, c, 7), other(m, c, 8);
   EXPECT_TRUE(a.truth().down_length_m == b.truth().down_length_m);
   EXPECT_TRUE(a.truth().main_length_m == b.truth().main_length_m);
   EXPECT_TRUE(a.truth().ea_scale == b.truth().ea_scale);
@@ -82,7 +82,7 @@ TEST(CalibTwin, TheSameSeedGivesTheSameTwinAndMeasurementsBitForBit) {
   EXPECT_NEAR(e_mean, c.modulus_mean_pa, 0.5e9);
   // The same commands and measurements: the same numbers.
   const Eigen::VectorXd s = m.base_strokes();
-  const TwinResponse ra = a.Apply(s, 6.0), rb = b.Apply(s, 6.0);
+  const twin::TwinResponse ra = a.Apply(s, 6.0), rb = b.Apply(s, 6.0);
   const auto ya = a.MeasureAveraged(ra.positions_m, 3), yb = b.MeasureAveraged(rb.positions_m, 3);
   double worst_rest = 0;
   for (int i = 0; i < m.num_nodes(); ++i) {
@@ -98,11 +98,11 @@ TEST(CalibTwin, TheSameSeedGivesTheSameTwinAndMeasurementsBitForBit) {
 
 TEST(CalibTwin, MeasurementNoiseAndReferenceErrorHaveTheirConfiguredSize) {
   const models::ReflectorModel& m = Model();
-  TwinConfig c = QuietConfig();
+  twin::TwinConfig c = QuietConfig();
   c.noise_sigma_m = 1e-3;
-  ReferenceError ref;
+  twin::ReferenceError ref;
   ref.offset_m = Vec3(0, 0, 2e-3);
-  Twin twin(m, c, NetDeviations::Zero(m), ref, 3);
+  twin::Twin twin(m, c, twin::NetDeviations::Zero(m), ref, 3);
   const auto x = m.geometry().nodes_m;
   const auto y = twin.Measure(x);
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
@@ -120,12 +120,12 @@ TEST(CalibTwin, MeasurementNoiseAndReferenceErrorHaveTheirConfiguredSize) {
 
 TEST(CalibSiteCalibration, BaseSphereLoopTerminatesAndReachesEpsilon) {
   const models::ReflectorModel& m = Model();
-  Twin twin(m, Config(), 11);
+  twin::Twin twin(m, Config(), 11);
   const std::vector<bool> all(m.num_nodes(), true);
-  SiteCalibrationOptions o;
+  twin::SiteCalibrationOptions o;
   o.tolerance_m = 2e-3;
   o.repeats = 3;
-  const SiteCalibrationResult r = SiteCalibrate(&twin, nullptr, 20.0, m.base_strokes(), all, all, o);
+  const twin::SiteCalibrationResult r = twin::SiteCalibrate(&twin, nullptr, 20.0, m.base_strokes(), all, all, o);
   std::printf("%s\n  measured RMS per epoch (mm):", r.BriefReport().c_str());
   for (double v : r.measured_rms_m) std::printf(" %.3f", v * 1e3);
   std::printf("\n  true RMS per epoch (mm):");
@@ -141,12 +141,12 @@ TEST(CalibSiteCalibration, BaseSphereLoopTerminatesAndReachesEpsilon) {
 
 TEST(CalibSiteCalibration, AnUnreachableEpsilonFailsAfterTheIterationLimit) {
   const models::ReflectorModel& m = Model();
-  Twin twin(m, Config(), 11);
+  twin::Twin twin(m, Config(), 11);
   const std::vector<bool> all(m.num_nodes(), true);
-  SiteCalibrationOptions o;
+  twin::SiteCalibrationOptions o;
   o.tolerance_m = 0.2e-3;  // below the 1 mm measurement noise
   o.max_iterations = 3;
-  const SiteCalibrationResult r = SiteCalibrate(&twin, nullptr, 20.0, m.base_strokes(), all, all, o);
+  const twin::SiteCalibrationResult r = twin::SiteCalibrate(&twin, nullptr, 20.0, m.base_strokes(), all, all, o);
   EXPECT_FALSE(r.converged);
   EXPECT_EQ(r.iterations, 3);
   EXPECT_EQ(r.measured_rms_m.size(), 4u);
@@ -154,13 +154,13 @@ TEST(CalibSiteCalibration, AnUnreachableEpsilonFailsAfterTheIterationLimit) {
   o.gain = 0;
   std::string why;
   EXPECT_FALSE(o.Check(&why));
-  EXPECT_THROW(SiteCalibrate(&twin, nullptr, 20.0, m.base_strokes(), all, all, o), std::invalid_argument);
+  EXPECT_THROW(twin::SiteCalibrate(&twin, nullptr, 20.0, m.base_strokes(), all, all, o), std::invalid_argument);
 }
 
 TEST(CalibModelUpdate, StateShapeCostPassesGradientChecker) {
   const models::ReflectorModel& m = Model();
   // A state away from the base: strokes S0 + a smooth pattern, at 6 degC.
-  ObservedState base;
+  twin::ObservedState base;
   base.label = "test";
   base.temperature_c = 6.0;
   base.strokes_m = m.base_strokes();
@@ -181,11 +181,11 @@ TEST(CalibModelUpdate, StateShapeCostPassesGradientChecker) {
     // its length moves a node by less than 1e-5 of its own motion, and entry by entry
     // finite differences of the equilibrium meet the round-off of the positions
     // (~3e-14 m at 300 m).
-    ObservedState st = base;
+    twin::ObservedState st = base;
     for (int i = 0; i < m.num_nodes(); ++i)
       if ((m.geometry().nodes_m[i] - m.geometry().nodes_m[j]).norm() < 20.0) st.nodes.push_back(i);
     ASSERT_GE(st.nodes.size(), 5u);
-    StateShapeCost cost(m, st, {j}, true, true);
+    twin::StateShapeCost cost(m, st, {j}, true, true);
     double c = c_values[k++], theta = 0.97;
     double t[3] = {1e-3, -2e-3, 5e-4};
     std::vector<const double*> params = {&c, &theta, t};
@@ -202,21 +202,21 @@ TEST(CalibModelUpdate, StateShapeCostPassesGradientChecker) {
 // theta and the offset from the base sphere and two other states.
 TEST(CalibModelUpdate, ASmallTwinIsRecoveredWithinItsNoise) {
   const models::ReflectorModel& m = Model();
-  TwinConfig c = QuietConfig();
+  twin::TwinConfig c = QuietConfig();
   c.noise_sigma_m = 0.2e-3;
-  NetDeviations truth = NetDeviations::Zero(m);
+  twin::NetDeviations truth = twin::NetDeviations::Zero(m);
   std::vector<int> down;
   for (int j = 0; j < 30; ++j) down.push_back((j * 577 + 13) % m.num_nodes());
   const double dev[] = {0.015, -0.012, 0.008, -0.018, 0.010};
   for (int j = 0; j < 5; ++j) truth.down_length_m[down[3 * j]] = dev[j];
   truth.ea_scale.setConstant(0.97);
-  ReferenceError ref;
+  twin::ReferenceError ref;
   ref.offset_m = Vec3(0.4e-3, -0.3e-3, 0.8e-3);
-  Twin twin(m, c, truth, ref, 6);
-  std::vector<ObservedState> states;
+  twin::Twin twin(m, c, truth, ref, 6);
+  std::vector<twin::ObservedState> states;
   const double amplitude[] = {0.0, 0.15, -0.12};
   for (int k = 0; k < 3; ++k) {
-    ObservedState st;
+    twin::ObservedState st;
     st.label = fmt::format("state {}", k);
     st.temperature_c = k == 0 ? 20.0 : 6.0;
     st.strokes_m = m.base_strokes();
@@ -224,21 +224,21 @@ TEST(CalibModelUpdate, ASmallTwinIsRecoveredWithinItsNoise) {
       const Vec3& x = m.geometry().nodes_m[i];
       st.strokes_m[i] += amplitude[k] * std::cos(x.x() / 80.0 + k) * std::cos(x.y() / 90.0);
     }
-    const TwinResponse resp = twin.Apply(st.strokes_m, st.temperature_c);
+    const twin::TwinResponse resp = twin.Apply(st.strokes_m, st.temperature_c);
     st.measured_m = twin.MeasureAveraged(resp.positions_m, 1);
     st.sigma_m = c.noise_sigma_m;
     states.push_back(st);
   }
-  ModelUpdateOptions o;
+  twin::ModelUpdateOptions o;
   o.down_cables = down;
   o.compute_covariance = true;
-  const ModelUpdateResult r = UpdateModel(m, states, o);
+  const twin::ModelUpdateResult r = twin::UpdateModel(m, states, o);
   std::printf("%s\n  %s\n", r.summary.BriefReport().c_str(), r.summary.ceres_report.c_str());
   ASSERT_TRUE(r.summary.converged) << r.summary.BriefReport();
   for (size_t k = 0; k < states.size(); ++k)
     std::printf("  %s: residual RMS %.3f -> %.3f mm\n", states[k].label.c_str(), r.summary.initial_rms_m[k] * 1e3,
                 r.summary.final_rms_m[k] * 1e3);
-  const Eigen::VectorXd truth_c = EffectiveDownLengthTruth(&twin);
+  const Eigen::VectorXd truth_c = twin::EffectiveDownLengthTruth(&twin);
   for (int j : down) {
     const double err = r.down_length_m[j] - truth_c[j];
     EXPECT_LT(std::abs(err), 4 * r.down_length_sigma_m[j] + 1e-6)
@@ -264,22 +264,22 @@ namespace {
 
 TEST(CalibModelUpdate, BadInputsAreClearErrors) {
   const models::ReflectorModel& m = Model();
-  ModelUpdateOptions o;
-  EXPECT_THROW(UpdateModel(m, {}, o), std::invalid_argument);
-  ObservedState st;
+  twin::ModelUpdateOptions o;
+  EXPECT_THROW(twin::UpdateModel(m, {}, o), std::invalid_argument);
+  twin::ObservedState st;
   st.label = "s";
   st.strokes_m = m.base_strokes();
   st.measured_m = m.geometry().nodes_m;
   o.down_cables = {m.num_nodes()};
   try {
-    UpdateModel(m, {st}, o);
+    twin::UpdateModel(m, {st}, o);
     FAIL() << "accepted an actuator index out of range";
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("out of range"), std::string::npos) << e.what();
   }
   o.down_cables = {0};
   st.measured_m.pop_back();
-  EXPECT_THROW(UpdateModel(m, {st}, o), std::invalid_argument);
+  EXPECT_THROW(twin::UpdateModel(m, {st}, o), std::invalid_argument);
   o.down_prior_sigma_m = 0;
   std::string why;
   EXPECT_FALSE(o.Check(&why));

@@ -1,7 +1,7 @@
 // The CalculiX deck writer and results reader on small cases: number format, reader
 // errors, and the closed-form two-link cable (DESIGN.md section 4) solved by ccx.
-#include "fem/ccx_deck.h"
-#include "fem/ccx_results.h"
+#include "fem/ccx/ccx_deck.h"
+#include "fem/ccx/ccx_results.h"
 
 #include <gtest/gtest.h>
 
@@ -32,14 +32,14 @@ std::string MakeTempDir() {
 TEST(FemCcxDeck, RealsFitTwentyCharactersWithADecimalPoint) {
   for (double v : {0.0, 1.0, -300.4, 1e-5, -0.008052708999999325, 124181818.1859038, -1.2345678901234567e-123,
                    6.02214076e23, 2.0 / 3.0, -1.0 / 3.0 * 1e-7}) {
-    const std::string s = CcxReal(v);
+    const std::string s = ccx::CcxReal(v);
     EXPECT_LE(s.size(), 20u) << s;
     EXPECT_NE(s.find('.'), std::string::npos) << s;
     EXPECT_NEAR(std::stod(s), v, 5e-13 * std::abs(v)) << s;  // >= 13 significant digits
   }
-  EXPECT_EQ(CcxReal(-300.4), "-300.4");
-  EXPECT_EQ(CcxReal(0.0), "0.");
-  EXPECT_EQ(CcxReal(1e-5), "1.e-05");
+  EXPECT_EQ(ccx::CcxReal(-300.4), "-300.4");
+  EXPECT_EQ(ccx::CcxReal(0.0), "0.");
+  EXPECT_EQ(ccx::CcxReal(1e-5), "1.e-05");
 }
 
 TEST(FemCcxDeck, ReaderNamesTheProblem) {
@@ -50,7 +50,7 @@ TEST(FemCcxDeck, ReaderNamesTheProblem) {
   };
   auto message = [](const std::string& path, int nodes) {
     try {
-      ReadCcxDisplacements(path, nodes);
+      ccx::ReadCcxDisplacements(path, nodes);
     } catch (const std::runtime_error& e) {
       return std::string(e.what());
     }
@@ -65,7 +65,7 @@ TEST(FemCcxDeck, ReaderNamesTheProblem) {
             std::string::npos);
   // Two tables: the last one counts.
   const std::string two = head + "  1  1.0E+00  2.0E+00  3.0E+00\n" + head + "  1  4.0E+00  5.0E+00  6.5E-01\n";
-  const CcxDisplacements d = ReadCcxDisplacements(write("two.dat", two), 1);
+  const ccx::CcxDisplacements d = ccx::ReadCcxDisplacements(write("two.dat", two), 1);
   EXPECT_EQ(d.num_tables, 2);
   EXPECT_EQ(d.u_m[0], Vec3(4.0, 5.0, 0.65));
   EXPECT_DOUBLE_EQ(d.time, 1.0);
@@ -93,15 +93,15 @@ TEST(FemCcxDeck, CcxSolvesTheTwoLinkCableAtTwoTemperatures) {
     const std::string dir = MakeTempDir();
     {
       std::ofstream deck(dir + "/deck.inp");
-      WriteCcxDeck(s, lc, CcxDeckOptions{}, deck);
+      ccx::WriteCcxDeck(s, lc, ccx::CcxDeckOptions{}, deck);
     }
-    CcxRunOptions o;
+    ccx::CcxRunOptions o;
     o.ccx_path = CcxPath();
     o.directory = dir;
     o.threads = 1;
-    const CcxRunSummary run = RunCcx(o);
+    const ccx::CcxRunSummary run = ccx::RunCcx(o);
     ASSERT_TRUE(run.ok) << run.BriefReport();
-    const CcxDisplacements d = ReadCcxDisplacements(run.dat_path, 3);
+    const ccx::CcxDisplacements d = ccx::ReadCcxDisplacements(run.dat_path, 3);
     const double w = -d.u_m[1].z();
     // Exact: P = 2 EA (sqrt(L^2 + w^2) - L0') / L0' * w / sqrt(L^2 + w^2).
     const double l0t = UnstressedLengthAt(s.cables[0], temperature_c, s.reference_temperature_c);

@@ -2,8 +2,8 @@
 // our EquilibriumSolver and by CalculiX (ccx) on the exported SPRINGA deck; every free
 // node must agree within 1e-6 m. ccx is required (CI installs calculix-ccx): a missing
 // ccx is a failure, not a skip.
-#include "fem/ccx_deck.h"
-#include "fem/ccx_results.h"
+#include "fem/ccx/ccx_deck.h"
+#include "fem/ccx/ccx_results.h"
 #include "fem/equilibrium.h"
 #include "models/model_variant.h"
 #include "models/reflector_model.h"
@@ -53,7 +53,7 @@ const ReflectorModel& FixedModel() {
 
 struct Comparison {
   EquilibriumSummary ours;
-  CcxRunSummary ccx;
+  ccx::CcxRunSummary ccx;
   double max_diff_m = 0, median_diff_m = 0, max_anchor_u_m = 0;
   int compared_nodes = 0, ours_slack = 0, ccx_slack = 0;
 };
@@ -70,18 +70,18 @@ Comparison Compare(const ReflectorModel& m, const LoadCase& target, const std::s
   const std::string dir = MakeTempDir(tag);
   {
     std::ofstream deck(dir + "/deck.inp");
-    WriteCcxDeck(s, target, CcxDeckOptions{}, deck);
+    ccx::WriteCcxDeck(s, target, ccx::CcxDeckOptions{}, deck);
   }
-  CcxRunOptions run;
+  ccx::CcxRunOptions run;
   run.ccx_path = CcxPath();
   run.directory = dir;
   run.threads = 2;
-  c.ccx = RunCcx(run);
+  c.ccx = ccx::RunCcx(run);
   EXPECT_TRUE(c.ccx.ok) << c.ccx.BriefReport() << " (deck kept in " << dir << ")";
   if (!c.ccx.ok) return c;
   const int nn = static_cast<int>(s.nodes.size());
-  const CcxDisplacements d = ReadCcxDisplacements(c.ccx.dat_path, nn + s.num_anchors);
-  const State theirs = StateFromCcx(s, d);
+  const ccx::CcxDisplacements d = ccx::ReadCcxDisplacements(c.ccx.dat_path, nn + s.num_anchors);
+  const State theirs = ccx::StateFromCcx(s, d);
 
   std::vector<double> diffs;
   for (int i = 0; i < nn; ++i) {

@@ -161,7 +161,7 @@ TEST(FemEquilibriumSlack, OptionsCheckNamesTheViolation) {
   EXPECT_FALSE(o.Check(&why));
   EXPECT_NE(why.find("cg_loosest_relative_tolerance"), std::string::npos);
   o = EquilibriumOptions{};
-  o.cholesky.ordering = static_cast<SparseCholeskyOptions::Ordering>(-1);
+  o.cholesky.ordering = static_cast<linalg::SparseCholeskyOptions::Ordering>(-1);
   EXPECT_FALSE(o.Check(&why));
   EXPECT_NE(why.find("cholesky"), std::string::npos);
 }

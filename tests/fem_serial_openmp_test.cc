@@ -1,6 +1,6 @@
 // SerialOpenMp: inside the scope OpenMP regions run their body once, on the calling
 // thread, with the results of a one-thread team; outside it libgomp runs them as usual.
-#include "fem/serial_openmp.h"
+#include "linalg/serial_openmp.h"
 
 #include <gtest/gtest.h>
 #include <omp.h>
@@ -44,46 +44,46 @@ RegionReport RunRegion(int threads) {
 
 TEST(FemSerialOpenMp, RegionsInsideTheScopeRunOnTheCallingThreadAlone) {
   const int levels = omp_get_max_active_levels();
-  EXPECT_FALSE(SerialOpenMp::Active());
-  const long direct_before = SerialOpenMp::DirectRegions();
+  EXPECT_FALSE(linalg::SerialOpenMp::Active());
+  const long direct_before = linalg::SerialOpenMp::DirectRegions();
   {
-    const SerialOpenMp serial;
-    EXPECT_TRUE(SerialOpenMp::Active());
+    const linalg::SerialOpenMp serial;
+    EXPECT_TRUE(linalg::SerialOpenMp::Active());
     const RegionReport rep = RunRegion(4);
     EXPECT_EQ(rep.team_size, 1);
     EXPECT_EQ(rep.max_thread_num, 0);
     EXPECT_EQ(rep.thread, std::this_thread::get_id());
     EXPECT_EQ(rep.sum, 1023L * 1024 / 2);
-    EXPECT_EQ(SerialOpenMp::DirectRegions() - direct_before, 2);
+    EXPECT_EQ(linalg::SerialOpenMp::DirectRegions() - direct_before, 2);
     {
-      const SerialOpenMp nested;
+      const linalg::SerialOpenMp nested;
       EXPECT_EQ(RunRegion(3).team_size, 1);
     }
-    EXPECT_TRUE(SerialOpenMp::Active());
+    EXPECT_TRUE(linalg::SerialOpenMp::Active());
   }
-  EXPECT_FALSE(SerialOpenMp::Active());
+  EXPECT_FALSE(linalg::SerialOpenMp::Active());
   EXPECT_EQ(omp_get_max_active_levels(), levels);
   // Outside: a real team (libgomp's GOMP_parallel), no direct regions.
-  const long direct_after = SerialOpenMp::DirectRegions();
+  const long direct_after = linalg::SerialOpenMp::DirectRegions();
   const RegionReport rep = RunRegion(2);
   EXPECT_EQ(rep.team_size, 2);
   EXPECT_EQ(rep.max_thread_num, 1);
   EXPECT_EQ(rep.sum, 1023L * 1024 / 2);
-  EXPECT_EQ(SerialOpenMp::DirectRegions(), direct_after);
+  EXPECT_EQ(linalg::SerialOpenMp::DirectRegions(), direct_after);
   // A disabled scope changes nothing.
   {
-    const SerialOpenMp off(false);
-    EXPECT_FALSE(SerialOpenMp::Active());
+    const linalg::SerialOpenMp off(false);
+    EXPECT_FALSE(linalg::SerialOpenMp::Active());
     EXPECT_EQ(RunRegion(2).team_size, 2);
   }
 }
 
 TEST(FemSerialOpenMp, OtherThreadsAreNotAffected) {
-  const SerialOpenMp serial;
+  const linalg::SerialOpenMp serial;
   int other_team = 0;
   bool other_active = true;
   std::thread t([&] {
-    other_active = SerialOpenMp::Active();
+    other_active = linalg::SerialOpenMp::Active();
     other_team = RunRegion(2).team_size;
   });
   t.join();
@@ -100,7 +100,7 @@ TEST(FemSerialOpenMp, InsideAnEnclosingTeamEveryIterationRunsOnce) {
 #pragma omp parallel num_threads(2)
   {
     const int t = omp_get_thread_num();
-    const SerialOpenMp serial;
+    const linalg::SerialOpenMp serial;
     levels[t] = omp_get_level();
     reports[t] = RunRegion(4);
   }

@@ -1,8 +1,8 @@
 // SparseCholesky: solves to round-off for every ordering / factor kind, a factor
 // modified by low-rank updates and downdates solves the modified matrix, and the
 // single-precision copy (RoundedFactor) follows the factor and its own modifications.
-#include "fem/sparse_cholesky.h"
-#include "fem/rounded_factor.h"
+#include "linalg/sparse_cholesky.h"
+#include "linalg/rounded_factor.h"
 
 #include <gtest/gtest.h>
 
@@ -64,9 +64,9 @@ double RelativeResidual(const Eigen::SparseMatrix<double>& a, const Eigen::Vecto
 }
 
 // C C^T as a sparse matrix.
-Eigen::SparseMatrix<double> Outer(int n, const std::vector<SparseColumn>& cols) {
+Eigen::SparseMatrix<double> Outer(int n, const std::vector<linalg::SparseColumn>& cols) {
   std::vector<Eigen::Triplet<double>> t;
-  for (const SparseColumn& c : cols)
+  for (const linalg::SparseColumn& c : cols)
     for (size_t i = 0; i < c.rows.size(); ++i)
       for (size_t j = 0; j < c.rows.size(); ++j) t.emplace_back(c.rows[i], c.rows[j], c.values[i] * c.values[j]);
   Eigen::SparseMatrix<double> m(n, n);
@@ -74,13 +74,13 @@ Eigen::SparseMatrix<double> Outer(int n, const std::vector<SparseColumn>& cols) 
   return m;
 }
 
-std::vector<SparseCholeskyOptions> AllOptions() {
-  std::vector<SparseCholeskyOptions> out;
-  using O = SparseCholeskyOptions::Ordering;
+std::vector<linalg::SparseCholeskyOptions> AllOptions() {
+  std::vector<linalg::SparseCholeskyOptions> out;
+  using O = linalg::SparseCholeskyOptions::Ordering;
   for (const O o : {O::kAuto, O::kAmd, O::kMetis, O::kNesdis})
     for (const bool super : {true, false})
       for (const bool serial : {true, false}) {
-        SparseCholeskyOptions opt;
+        linalg::SparseCholeskyOptions opt;
         opt.ordering = o;
         opt.supernodal = super;
         opt.serial = serial;
@@ -92,8 +92,8 @@ std::vector<SparseCholeskyOptions> AllOptions() {
 TEST(FemSparseCholesky, SolvesToRoundOffForEveryOrderingAndFactorKind) {
   const Problem p = GridProblem(12, 9, 1);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(p.n, -1.0, 2.0);
-  for (const SparseCholeskyOptions& opt : AllOptions()) {
-    SparseCholesky ch(opt);
+  for (const linalg::SparseCholeskyOptions& opt : AllOptions()) {
+    linalg::SparseCholesky ch(opt);
     ch.Analyze(p.n, p.col_ptr, p.row_idx);
     ASSERT_TRUE(ch.Factorize(p.values));
     Eigen::VectorXd x(p.n);
@@ -110,17 +110,17 @@ TEST(FemSparseCholesky, ModifiedFactorSolvesTheModifiedMatrix) {
   std::normal_distribution<double> g(0, 1);
   // 21 rank-1 terms on the DOFs of random edges (more than CHOLMOD's 8 per pass),
   // scaled so that A - C C^T stays positive definite.
-  std::vector<SparseColumn> cols;
+  std::vector<linalg::SparseColumn> cols;
   for (int k = 0; k < 21; ++k) {
     const auto& dofs = p.edges[(37 * k + 5) % p.edges.size()];
-    SparseColumn c;
+    linalg::SparseColumn c;
     for (int i = 0; i < (k % 2 ? 6 : 3); ++i) c.rows.push_back(dofs[i]), c.values.push_back(3.0 * g(rng));
     cols.push_back(c);
   }
   const Eigen::SparseMatrix<double> cct = Outer(p.n, cols);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(p.n, 1.0, -3.0);
-  for (const SparseCholeskyOptions& opt : AllOptions()) {
-    SparseCholesky ch(opt);
+  for (const linalg::SparseCholeskyOptions& opt : AllOptions()) {
+    linalg::SparseCholesky ch(opt);
     ch.Analyze(p.n, p.col_ptr, p.row_idx);
     ASSERT_TRUE(ch.Factorize(p.values));
     Eigen::VectorXd x(p.n);
@@ -156,12 +156,12 @@ TEST(FemSparseCholesky, ModifiedFactorSolvesTheModifiedMatrix) {
 // (against CHOLMOD's modified factor), and after a new factorisation of new values.
 TEST(FemRoundedFactor, FollowsTheFactorAndItsModificationsToSinglePrecision) {
   const Problem p = GridProblem(14, 10, 4);
-  std::vector<SparseColumn> cols;
+  std::vector<linalg::SparseColumn> cols;
   std::mt19937 rng(11);
   std::normal_distribution<double> g(0, 1);
   for (int k = 0; k < 13; ++k) {
     const auto& dofs = p.edges[(29 * k + 3) % p.edges.size()];
-    SparseColumn c;
+    linalg::SparseColumn c;
     for (int i = 0; i < (k % 3 ? 6 : 3); ++i) c.rows.push_back(dofs[i]), c.values.push_back(3.0 * g(rng));
     cols.push_back(c);
   }
@@ -170,20 +170,20 @@ TEST(FemRoundedFactor, FollowsTheFactorAndItsModificationsToSinglePrecision) {
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(p.n, -2.0, 1.0);
   std::vector<double> doubled(p.values);
   for (double& v : doubled) v *= 2;
-  using O = SparseCholeskyOptions::Ordering;
+  using O = linalg::SparseCholeskyOptions::Ordering;
   for (const O o : {O::kAuto, O::kAmd, O::kMetis, O::kNesdis}) {
     SCOPED_TRACE(testing::Message() << "ordering " << static_cast<int>(o));
-    SparseCholeskyOptions opt;
+    linalg::SparseCholeskyOptions opt;
     opt.ordering = o;
-    SparseCholesky ch(opt), reference(opt);  // reference: modified by CHOLMOD
+    linalg::SparseCholesky ch(opt), reference(opt);  // reference: modified by CHOLMOD
     ch.Analyze(p.n, p.col_ptr, p.row_idx);
     reference.Analyze(p.n, p.col_ptr, p.row_idx);
     ASSERT_TRUE(ch.Factorize(p.values));
     ASSERT_TRUE(reference.Factorize(p.values));
-    RoundedFactor rf;
+    linalg::RoundedFactor rf;
     ASSERT_TRUE(rf.Assign(ch));
     Eigen::VectorXd exact(p.n), rounded(p.n);
-    auto compare = [&](const SparseCholesky& with, const Eigen::SparseMatrix<double>& a) {
+    auto compare = [&](const linalg::SparseCholesky& with, const Eigen::SparseMatrix<double>& a) {
       with.Solve(b.data(), exact.data());
       EXPECT_LT(RelativeResidual(a, exact, b), 1e-10);
       rf.Solve(b.data(), rounded.data());
@@ -219,20 +219,20 @@ TEST(FemRoundedFactor, FollowsTheFactorAndItsModificationsToSinglePrecision) {
 
 TEST(FemRoundedFactor, NeedsASupernodalFactorAndReportsAnIndefiniteDowndate) {
   const Problem p = GridProblem(6, 5, 3);
-  SparseCholeskyOptions simplicial;
+  linalg::SparseCholeskyOptions simplicial;
   simplicial.supernodal = false;
-  SparseCholesky s(simplicial);
+  linalg::SparseCholesky s(simplicial);
   s.Analyze(p.n, p.col_ptr, p.row_idx);
   ASSERT_TRUE(s.Factorize(p.values));
-  RoundedFactor rf;
+  linalg::RoundedFactor rf;
   EXPECT_FALSE(rf.Assign(s));
   EXPECT_FALSE(rf.valid());
-  SparseCholesky ch;
+  linalg::SparseCholesky ch;
   ch.Analyze(p.n, p.col_ptr, p.row_idx);
   ASSERT_TRUE(ch.Factorize(p.values));
   ASSERT_TRUE(rf.Assign(ch));
   // Remove more than the whole diagonal entry of DOF 4: A - c c^T is indefinite.
-  SparseColumn c;
+  linalg::SparseColumn c;
   c.rows = {4};
   c.values = {std::sqrt(2.0 * p.full.coeff(4, 4))};
   EXPECT_FALSE(rf.Modify(false, {c}));
@@ -251,11 +251,11 @@ TEST(FemRoundedFactor, NeedsASupernodalFactorAndReportsAnIndefiniteDowndate) {
 
 TEST(FemSparseCholesky, DowndateToAnIndefiniteMatrixIsReported) {
   const Problem p = GridProblem(6, 5, 3);
-  SparseCholesky ch;
+  linalg::SparseCholesky ch;
   ch.Analyze(p.n, p.col_ptr, p.row_idx);
   ASSERT_TRUE(ch.Factorize(p.values));
   // Remove more than the whole diagonal entry of DOF 4: A - c c^T is indefinite.
-  SparseColumn c;
+  linalg::SparseColumn c;
   c.rows = {4};
   c.values = {std::sqrt(2.0 * p.full.coeff(4, 4))};
   EXPECT_FALSE(ch.Modify(false, {c}));
@@ -273,14 +273,14 @@ TEST(FemSparseCholesky, DowndateToAnIndefiniteMatrixIsReported) {
 TEST(FemSparseCholesky, ConcurrentAnalysesGiveTheSerialResult) {
   const Problem p = GridProblem(16, 12, 5);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(p.n, -1.0, 1.0);
-  using O = SparseCholeskyOptions::Ordering;
+  using O = linalg::SparseCholeskyOptions::Ordering;
   for (const O o : {O::kAuto, O::kMetis, O::kNesdis}) {
-    SparseCholeskyOptions opt;
+    linalg::SparseCholeskyOptions opt;
     opt.ordering = o;
-    SparseCholesky serial(opt);
+    linalg::SparseCholesky serial(opt);
     serial.Analyze(p.n, p.col_ptr, p.row_idx);
     ASSERT_TRUE(serial.Factorize(p.values));
-    const SupernodalFactorView ref = serial.supernodal_factor();
+    const linalg::SupernodalFactorView ref = serial.supernodal_factor();
     ASSERT_TRUE(ref.valid());
     const std::vector<int> ref_perm(ref.perm, ref.perm + p.n);
     Eigen::VectorXd ref_x(p.n);
@@ -290,10 +290,10 @@ TEST(FemSparseCholesky, ConcurrentAnalysesGiveTheSerialResult) {
     for (int t = 0; t < 8; ++t)
       threads.emplace_back([&, t] {
         for (int rep = 0; rep < 3; ++rep) {
-          SparseCholesky ch(opt);
+          linalg::SparseCholesky ch(opt);
           ch.Analyze(p.n, p.col_ptr, p.row_idx);
           if (!ch.Factorize(p.values)) return;
-          const SupernodalFactorView f = ch.supernodal_factor();
+          const linalg::SupernodalFactorView f = ch.supernodal_factor();
           if (!f.valid() || !std::equal(ref_perm.begin(), ref_perm.end(), f.perm)) return;
           Eigen::VectorXd x(p.n);
           ch.Solve(b.data(), x.data());
@@ -307,10 +307,10 @@ TEST(FemSparseCholesky, ConcurrentAnalysesGiveTheSerialResult) {
 }
 
 TEST(FemSparseCholesky, OptionsCheckNamesTheViolation) {
-  SparseCholeskyOptions o;
+  linalg::SparseCholeskyOptions o;
   std::string why;
   EXPECT_TRUE(o.Check(&why));
-  o.ordering = static_cast<SparseCholeskyOptions::Ordering>(9);
+  o.ordering = static_cast<linalg::SparseCholeskyOptions::Ordering>(9);
   EXPECT_FALSE(o.Check(&why));
   EXPECT_NE(why.find("ordering"), std::string::npos);
 }

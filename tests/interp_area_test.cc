@@ -9,7 +9,7 @@
 
 #include "interp/area_coordinates.h"
 #include "mesh/layout_generator.h"
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 namespace fastcal::interp {
 namespace {
@@ -77,10 +77,10 @@ TEST(AreaCoordinates, GnomonicIsCentralProjectionBarycentric) {
 TEST(AreaCoordinates, ArcMidpointIsHalfHalfOnlyForGnomonic) {
   // A deliberately non-isoceles triangle of 6–13 m edges on R = 300.4 m.
   const double r = 300.4;
-  const Eigen::Vector3d a = mesh::DirectionFromAzZen(0.0, 20.0);
-  const Eigen::Vector3d b = mesh::DirectionFromAzZen(2.0, 21.0);
-  const Eigen::Vector3d c = mesh::DirectionFromAzZen(-1.5, 22.5);
-  const Eigen::Vector3d m = mesh::ArcMidpoint(a, b);
+  const Eigen::Vector3d a = geometry::DirectionFromAzZen(0.0, 20.0);
+  const Eigen::Vector3d b = geometry::DirectionFromAzZen(2.0, 21.0);
+  const Eigen::Vector3d c = geometry::DirectionFromAzZen(-1.5, 22.5);
+  const Eigen::Vector3d m = geometry::ArcMidpoint(a, b);
   const Eigen::Vector3d g = GnomonicCoordinates(a, b, c, m);
   EXPECT_LT((g - Eigen::Vector3d(0.5, 0.5, 0.0)).norm(), 1e-15);
   const Eigen::Vector3d s = SphericalAreaCoordinates(a, b, c, m).coordinates;
@@ -88,17 +88,17 @@ TEST(AreaCoordinates, ArcMidpointIsHalfHalfOnlyForGnomonic) {
   // ... but the two halves have different spherical areas: the paper's
   // scheme would not give Φ4(m) = 1 exactly (DESIGN §8 trap 3).
   std::printf("spherical coords of arc midpoint: (%.12f, %.12f), edge %.2f m\n",
-              s[0], s[1], mesh::CentralAngle(a, b) * r);
+              s[0], s[1], geometry::CentralAngle(a, b) * r);
   EXPECT_GT(std::abs(s[0] - 0.5), 1e-7);
   EXPECT_LT(std::abs(s[0] - 0.5), 1e-3);
 }
 
 TEST(AreaCoordinates, GnomonicOnEdgeIgnoresOppositeVertex) {
   // Continuity argument: on edge a–b the coordinates depend on a, b only.
-  const Eigen::Vector3d a = mesh::DirectionFromAzZen(30.0, 10.0);
-  const Eigen::Vector3d b = mesh::DirectionFromAzZen(33.0, 11.0);
-  const Eigen::Vector3d c1 = mesh::DirectionFromAzZen(28.0, 12.5);
-  const Eigen::Vector3d c2 = mesh::DirectionFromAzZen(36.0, 8.0);
+  const Eigen::Vector3d a = geometry::DirectionFromAzZen(30.0, 10.0);
+  const Eigen::Vector3d b = geometry::DirectionFromAzZen(33.0, 11.0);
+  const Eigen::Vector3d c1 = geometry::DirectionFromAzZen(28.0, 12.5);
+  const Eigen::Vector3d c2 = geometry::DirectionFromAzZen(36.0, 8.0);
   const Eigen::Vector3d p = (0.3 * a + 0.7 * b).normalized();
   const Eigen::Vector3d g1 = GnomonicCoordinates(a, b, c1, p);
   const Eigen::Vector3d g2 = GnomonicCoordinates(b, a, c2, p);  // neighbour's order
@@ -131,7 +131,7 @@ TEST(AreaCoordinates, SchemesAgreeToSecondOrderOnDefaultLayout) {
 }
 
 TEST(AreaCoordinates, DegenerateGivesNaN) {
-  const Eigen::Vector3d a = mesh::DirectionFromAzZen(0, 10);
+  const Eigen::Vector3d a = geometry::DirectionFromAzZen(0, 10);
   EXPECT_TRUE(std::isnan(GnomonicCoordinates(a, a, a, Eigen::Vector3d::Zero())[0]));
   EXPECT_TRUE(std::isnan(SphericalAreaCoordinates(a, a, a, a).coordinates[0]));
 }

@@ -1,9 +1,9 @@
 // The pure parts of the error study's map and convergence modes (no FE): the order
 // fit, the apex generators and the warm-start order on the default layout.
-#include "interp/error_study.h"
+#include "studies/error_study.h"
 #include "interp/triangle_locator.h"
 #include "mesh/layout_generator.h"
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 #include <gtest/gtest.h>
 
@@ -23,15 +23,15 @@ TEST(ErrorStudyOrder, FitOrderRecoversAPowerLaw) {
   const std::vector<double> h = {24.8, 12.4, 6.2, 3.1};
   std::vector<double> e;
   for (double x : h) e.push_back(0.7 * std::pow(x, 2.6));
-  EXPECT_NEAR(FitOrder(h, e), 2.6, 1e-12);
+  EXPECT_NEAR(studies::FitOrder(h, e), 2.6, 1e-12);
   // Zeros are skipped; one usable pair is still an order, none is NaN.
-  EXPECT_NEAR(FitOrder({2, 1, 0.5}, {0, 4, 1}), 2.0, 1e-12);
-  EXPECT_TRUE(std::isnan(FitOrder({2, 1}, {0, 1})));
+  EXPECT_NEAR(studies::FitOrder({2, 1, 0.5}, {0, 4, 1}), 2.0, 1e-12);
+  EXPECT_TRUE(std::isnan(studies::FitOrder({2, 1}, {0, 1})));
 }
 
 TEST(ErrorStudyMap, CentroidsOnePerTriangleInsideIt) {
   const auto& l = Default();
-  const std::vector<StudyApex> c = TriangleCentroidApexes(l);
+  const std::vector<studies::StudyApex> c = studies::TriangleCentroidApexes(l);
   ASSERT_EQ(c.size(), l.triangles.size());
   const TriangleLocator loc(l);
   for (size_t t = 0; t < c.size(); ++t) EXPECT_EQ(loc.Locate(c[t].axis).triangle, static_cast<int>(t)) << c[t].label;
@@ -39,7 +39,7 @@ TEST(ErrorStudyMap, CentroidsOnePerTriangleInsideIt) {
 
 TEST(ErrorStudyMap, RandomApexesAreDeterministicAndCoverTheCapEvenly) {
   const auto& l = Default();
-  const std::vector<StudyApex> a = RandomLayoutApexes(l, 4000, 7), b = RandomLayoutApexes(l, 4000, 7);
+  const std::vector<studies::StudyApex> a = studies::RandomLayoutApexes(l, 4000, 7), b = studies::RandomLayoutApexes(l, 4000, 7);
   ASSERT_EQ(a.size(), 4000u);
   int inner = 0;
   for (size_t k = 0; k < a.size(); ++k) {
@@ -49,14 +49,14 @@ TEST(ErrorStudyMap, RandomApexesAreDeterministicAndCoverTheCapEvenly) {
   }
   // Uniform in area: P(zenith <= 20) = (1 - cos 20) / (1 - cos 40) = 0.2577; 4000 samples: sd 0.007.
   EXPECT_NEAR(inner / 4000.0, (1 - std::cos(20 * M_PI / 180)) / (1 - std::cos(40 * M_PI / 180)), 0.03);
-  EXPECT_THROW(RandomLayoutApexes(l, -1, 1), std::invalid_argument);
+  EXPECT_THROW(studies::RandomLayoutApexes(l, -1, 1), std::invalid_argument);
 }
 
 TEST(ErrorStudyMap, WarmStartOrderVisitsEveryApexWithShortSteps) {
   const auto& l = Default();
-  const std::vector<StudyApex> c = TriangleCentroidApexes(l);
+  const std::vector<studies::StudyApex> c = studies::TriangleCentroidApexes(l);
   const double edge_deg = 12.44 / 300.4 * 180 / M_PI;
-  const std::vector<int> order = WarmStartOrder(c, edge_deg);
+  const std::vector<int> order = studies::WarmStartOrder(c, edge_deg);
   std::vector<int> sorted = order;
   std::sort(sorted.begin(), sorted.end());
   std::vector<int> iota(c.size());
@@ -64,18 +64,18 @@ TEST(ErrorStudyMap, WarmStartOrderVisitsEveryApexWithShortSteps) {
   EXPECT_EQ(sorted, iota);
   double sum = 0, worst = 0;
   for (size_t k = 1; k < order.size(); ++k) {
-    const double step = mesh::CentralAngle(c[order[k - 1]].axis, c[order[k]].axis) * 180 / M_PI;
+    const double step = geometry::CentralAngle(c[order[k - 1]].axis, c[order[k]].axis) * 180 / M_PI;
     sum += step;
     worst = std::max(worst, step);
   }
   // Neighbouring centroids are about 0.6 edges apart; the sweep steps to a near neighbour.
   EXPECT_LT(sum / (order.size() - 1), 1.0 * edge_deg);
   EXPECT_LT(worst, 3.0 * edge_deg);
-  EXPECT_THROW(WarmStartOrder(c, 0.0), std::invalid_argument);
+  EXPECT_THROW(studies::WarmStartOrder(c, 0.0), std::invalid_argument);
 }
 
 TEST(ErrorStudyClasses, ClassErrorsAccumulateAndMerge) {
-  ClassErrors a, b;
+  studies::ClassErrors a, b;
   a.Add(3e-3, -1e-3);
   a.Add(-4e-3, 1e-3);
   b.Add(0, 2e-3);
@@ -85,7 +85,7 @@ TEST(ErrorStudyClasses, ClassErrorsAccumulateAndMerge) {
   EXPECT_EQ(a.count, 3);
   EXPECT_NEAR(a.rms_improved_m(), std::sqrt(6e-6 / 3), 1e-15);
   EXPECT_EQ(a.max_improved_m, 2e-3);
-  EdgeProfile p;
+  studies::EdgeProfile p;
   p.Add(-1e9, 1, 1);  // beyond the ends: the end bins
   p.Add(1e9, 1, 1);
   p.Add(0.05, 1, 1);

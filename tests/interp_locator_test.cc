@@ -13,7 +13,7 @@
 #include "interp/spatial_weights.h"
 #include "interp/triangle_locator.h"
 #include "mesh/layout_generator.h"
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 namespace fastcal::interp {
 namespace {
@@ -42,7 +42,7 @@ TEST(Locator, AgreesWithBruteForceOnRandomApexes) {
   std::uniform_real_distribution<double> az(0.0, 360.0), cz(std::cos(40.0 * M_PI / 180), 1.0);
   int inside = 0, sliver = 0;
   for (int i = 0; i < 100000; ++i) {
-    const Eigen::Vector3d d = mesh::DirectionFromAzZen(az(rng), std::acos(cz(rng)) * 180 / M_PI);
+    const Eigen::Vector3d d = geometry::DirectionFromAzZen(az(rng), std::acos(cz(rng)) * 180 / M_PI);
     const LocateResult f = loc.Locate(d);
     ExpectSame(f, loc.LocateBruteForce(d), "random", i);
     inside += f.status == LocateStatus::kInside;
@@ -96,16 +96,16 @@ TEST(Locator, RimSliverGoesToItsRimTriangle) {
       const auto& b = l.points[l.triangles[t][(k + 1) % 3]];
       if (a.zenith_deg != 40.0 || b.zenith_deg != 40.0) continue;
       // Point on the rim circle halfway in azimuth: the widest part.
-      const Eigen::Vector3d mid = mesh::ArcMidpoint(a.direction, b.direction);
-      const double az = mesh::AzZenFromDirection(mid).azimuth_deg;
+      const Eigen::Vector3d mid = geometry::ArcMidpoint(a.direction, b.direction);
+      const double az = geometry::AzZenFromDirection(mid).azimuth_deg;
       const LocateResult f = loc.Locate(az, 40.0);
       ASSERT_EQ(f.status, LocateStatus::kRimSliver) << "triangle " << t;
       ASSERT_EQ(f.triangle, t);
       ASSERT_LT(f.margin, 0.0);
-      ExpectSame(f, loc.LocateBruteForce(mesh::DirectionFromAzZen(az, 40.0)), "sliver", t);
+      ExpectSame(f, loc.LocateBruteForce(geometry::DirectionFromAzZen(az, 40.0)), "sliver", t);
       const Eigen::Vector3d lambda =
           GnomonicCoordinates(l.NodeDirection(t, 0), l.NodeDirection(t, 1),
-                              l.NodeDirection(t, 2), mesh::DirectionFromAzZen(az, 40.0));
+                              l.NodeDirection(t, 2), geometry::DirectionFromAzZen(az, 40.0));
       most_negative = std::min(most_negative, lambda.minCoeff());
       ++checked;
     }
@@ -140,14 +140,14 @@ TEST(Locator, PaperFigure10Apex) {
   const mesh::Layout& l = Default();
   const LocateResult r = Locator().Locate(269.29, 26.41);
   ASSERT_EQ(r.status, LocateStatus::kInside);
-  const Weights6 w = ShapeWeights(l, r.triangle, mesh::DirectionFromAzZen(269.29, 26.41));
+  const Weights6 w = ShapeWeights(l, r.triangle, geometry::DirectionFromAzZen(269.29, 26.41));
   std::printf("apex (269.29, 26.41) is in triangle %d:\n", r.triangle);
   double sum = 0.0;
   for (int k = 0; k < 6; ++k) {
     const auto& p = l.points[w.ids[k]];
     std::printf("  node %d: point %4d (%7.3f, %6.3f) deg, weight %+.4f\n", k + 1, w.ids[k],
                 p.azimuth_deg, p.zenith_deg, w.weights[k]);
-    EXPECT_LT(mesh::CentralAngle(p.direction, mesh::DirectionFromAzZen(269.29, 26.41)) * 300.4,
+    EXPECT_LT(geometry::CentralAngle(p.direction, geometry::DirectionFromAzZen(269.29, 26.41)) * 300.4,
               16.0);  // all six within one edge length
     sum += w.weights[k];
   }
@@ -175,7 +175,7 @@ double MaxError(const mesh::Layout& l) {
   std::uniform_real_distribution<double> az(0.0, 360.0), zen(0.0, 40.0);
   double worst = 0.0;
   for (int i = 0; i < 5000; ++i) {
-    const Eigen::Vector3d d = mesh::DirectionFromAzZen(az(rng), zen(rng));
+    const Eigen::Vector3d d = geometry::DirectionFromAzZen(az(rng), zen(rng));
     const SpatialWeights s = ComputeSpatialWeights(l, loc, d);
     EXPECT_TRUE(s.location.ok());
     double v = 0.0;
@@ -200,7 +200,7 @@ TEST(Locator, SpatialWeightsConvergeLikeHCubed) {
   EXPECT_GT(coarse / fine, 5.0);
   EXPECT_LT(fine, 1e-4);
   EXPECT_FALSE(
-      ComputeSpatialWeights(Default(), Locator(), mesh::DirectionFromAzZen(0, 41)).location.ok());
+      ComputeSpatialWeights(Default(), Locator(), geometry::DirectionFromAzZen(0, 41)).location.ok());
 }
 
 TEST(Locator, IsFast) {
@@ -208,7 +208,7 @@ TEST(Locator, IsFast) {
   std::mt19937_64 rng(11);
   std::uniform_real_distribution<double> az(0.0, 360.0), zen(0.0, 40.0);
   std::vector<Eigen::Vector3d> q(200000);
-  for (auto& d : q) d = mesh::DirectionFromAzZen(az(rng), zen(rng));
+  for (auto& d : q) d = geometry::DirectionFromAzZen(az(rng), zen(rng));
   const auto t0 = std::chrono::steady_clock::now();
   long sum = 0;
   for (const auto& d : q) sum += loc.Locate(d).triangle;

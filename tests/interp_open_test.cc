@@ -4,7 +4,7 @@
 // partial files are handled as documented.
 #include "interp/interpolator.h"
 
-#include "calib/database.h"
+#include "database/database.h"
 #include "tests/synthetic_database.h"
 
 #include <gtest/gtest.h>
@@ -100,11 +100,11 @@ std::string ErrorOf(const std::string& path) {
 
 TEST(InterpOpen, EveryLayoutAndThreadCountGivesTheSameInterpolator) {
   const SyntheticDb plain = MakeSynthetic("o_plain");
-  calib::WriteOptions w4;
+  database::WriteOptions w4;
   w4.strokes_deflate_level = 4;
   const SyntheticDb packed = MakeSynthetic("o_packed", -1, -1, w4);
   EXPECT_LT(fs::file_size(packed.path), fs::file_size(plain.path));
-  const Interpolator reference(calib::ReadDatabase(plain.path, /*load_tables=*/true));
+  const Interpolator reference(database::ReadDatabase(plain.path, /*load_tables=*/true));
   const auto want = Probe(reference, plain);
   ASSERT_FALSE(want.empty());
   auto same = [&](const std::string& path, int threads, const char* filters, bool raw) {
@@ -132,7 +132,7 @@ TEST(InterpOpen, EveryLayoutAndThreadCountGivesTheSameInterpolator) {
   RewriteStrokes(packed.path, 0, 0);
   same(packed.path, 2, "none", false);
   // ReadDatabase (the whole tables, for info and merge) through the same reader.
-  const calib::Database a = calib::ReadDatabase(plain.path), b = calib::ReadDatabase(packed.path);
+  const database::Database a = database::ReadDatabase(plain.path), b = database::ReadDatabase(packed.path);
   EXPECT_EQ(a.strokes_m, b.strokes_m);
   EXPECT_EQ(a.actuator_status, b.actuator_status);
   EXPECT_EQ(b.actuator_status[(static_cast<size_t>(2) * b.num_points + 1) * b.num_actuators + 7], 1);
@@ -141,7 +141,7 @@ TEST(InterpOpen, EveryLayoutAndThreadCountGivesTheSameInterpolator) {
 }
 
 TEST(InterpOpen, CorruptChunksAndNonFiniteConvergedStrokesAreClearErrors) {
-  calib::WriteOptions w4;
+  database::WriteOptions w4;
   w4.strokes_deflate_level = 4;
   const SyntheticDb packed = MakeSynthetic("o_corrupt", -1, -1, w4);
   const auto [addr, size] = ChunkLocation(packed.path, "strokes_m", 1);
@@ -168,22 +168,22 @@ TEST(InterpOpen, CorruptChunksAndNonFiniteConvergedStrokesAreClearErrors) {
 TEST(InterpOpen, APartialFileReadsPendingEntriesAsNaNAndRefusesQueries) {
   const SyntheticDb s = MakeSynthetic("o_full");
   const std::string partial = s.path + ".partial.h5";
-  std::vector<calib::EntryRecord> first;  // temperatures 0..2 only: the chunks of 30 degC are never written
+  std::vector<database::EntryRecord> first;  // temperatures 0..2 only: the chunks of 30 degC are never written
   for (const auto& e : s.entries)
     if (e.t_index < 3) first.push_back(e);
-  calib::WriteDatabase(partial, s.header, first);
-  const calib::Database db = calib::ReadDatabase(partial, /*load_tables=*/true);
+  database::WriteDatabase(partial, s.header, first);
+  const database::Database db = database::ReadDatabase(partial, /*load_tables=*/true);
   EXPECT_FALSE(db.complete);
   const int np = db.num_points, na = db.num_actuators;
   for (const auto& e : s.entries) {
     const size_t k = static_cast<size_t>(e.t_index) * np + e.p_index;
     const double* row = db.strokes_m.data() + k * na;
     if (e.t_index < 3) {
-      ASSERT_EQ(db.status[k], calib::EntryStatus::kConverged);
+      ASSERT_EQ(db.status[k], database::EntryStatus::kConverged);
       ASSERT_EQ(std::vector<double>(row, row + na), e.strokes_m);
       ASSERT_EQ(db.actuator_status[k * na + 7], e.actuator_status[7]);
     } else {
-      ASSERT_EQ(db.status[k], calib::EntryStatus::kPending);
+      ASSERT_EQ(db.status[k], database::EntryStatus::kPending);
       for (int a = 0; a < na; ++a) ASSERT_TRUE(std::isnan(row[a]));
     }
   }

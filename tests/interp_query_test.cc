@@ -2,7 +2,7 @@
 // across triangle edges, refusals, failed entries, corrupt files, thread safety.
 #include "interp/interpolator.h"
 
-#include "calib/database.h"
+#include "database/database.h"
 #include "tests/synthetic_database.h"
 
 #include <gtest/gtest.h>

@@ -9,7 +9,7 @@
 
 #include "mesh/layout_generator.h"
 #include "mesh/layout_validation.h"
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 namespace fastcal::mesh {
 namespace {
@@ -55,7 +55,7 @@ TEST(CapLayout, DefaultIsValidAndCoversTheCap) {
   const Layout& layout = DefaultLayout();
   const LayoutValidationSummary v = ValidateLayout(layout);
   EXPECT_TRUE(v.ok) << v.BriefReport();
-  EXPECT_NEAR((v.area_sr + v.rim_sliver_area_sr) / CapArea(40.0), 1.0, 1e-9);
+  EXPECT_NEAR((v.area_sr + v.rim_sliver_area_sr) / geometry::CapArea(40.0), 1.0, 1e-9);
   // The slivers are small: ≈ 5e-4 of the cap.
   EXPECT_GT(v.rim_sliver_area_sr, 0.0);
   EXPECT_LT(v.rim_sliver_area_sr / v.cap_area_sr, 1e-3);
@@ -68,7 +68,7 @@ TEST(CapLayout, ApexAndRimArePlacedExactly) {
   int on_rim = 0;
   for (const ApexPoint& p : layout.points) {
     EXPECT_LE(p.zenith_deg, 40.0 + 1e-12);
-    if (std::abs(ZenithDeg(p.direction) - 40.0) < 1e-12) ++on_rim;
+    if (std::abs(geometry::ZenithDeg(p.direction) - 40.0) < 1e-12) ++on_rim;
   }
   EXPECT_EQ(on_rim, 92);  // rim vertices only (midpoints of rim chords are inside)
 }
@@ -82,9 +82,9 @@ TEST(CapLayout, TrianglesAreCounterclockwiseFromOutside) {
     const Eigen::Vector3d& c = layout.points[tr[2]].direction;
     ASSERT_GT(a.dot(b.cross(c)), 0.0) << "triangle " << t;
     // Midpoint k is the arc midpoint of edge k.
-    ASSERT_LT(CentralAngle(layout.points[tr[3]].direction, ArcMidpoint(a, b)), 1e-15);
-    ASSERT_LT(CentralAngle(layout.points[tr[4]].direction, ArcMidpoint(b, c)), 1e-15);
-    ASSERT_LT(CentralAngle(layout.points[tr[5]].direction, ArcMidpoint(c, a)), 1e-15);
+    ASSERT_LT(geometry::CentralAngle(layout.points[tr[3]].direction, geometry::ArcMidpoint(a, b)), 1e-15);
+    ASSERT_LT(geometry::CentralAngle(layout.points[tr[4]].direction, geometry::ArcMidpoint(b, c)), 1e-15);
+    ASSERT_LT(geometry::CentralAngle(layout.points[tr[5]].direction, geometry::ArcMidpoint(c, a)), 1e-15);
   }
 }
 

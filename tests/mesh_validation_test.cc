@@ -6,7 +6,7 @@
 
 #include "mesh/layout_generator.h"
 #include "mesh/layout_validation.h"
-#include "mesh/spherical_geometry.h"
+#include "geometry/spherical_geometry.h"
 
 namespace fastcal::mesh {
 namespace {
@@ -80,7 +80,7 @@ TEST(Validation, FoldedVertexIsCaught) {
   const int t = InteriorTriangle(l);
   const PointId p = l.triangles[t][0];
   // Push the vertex far across its neighbours: its triangles fold over.
-  const AzZen a = AzZenFromDirection(l.points[p].direction);
+  const geometry::AzZen a = geometry::AzZenFromDirection(l.points[p].direction);
   l.points[p] = Layout::PointFromAzZen(a.azimuth_deg, a.zenith_deg + 12.0);
   const LayoutValidationSummary v = ValidateLayout(l);
   EXPECT_FALSE(v.ok);

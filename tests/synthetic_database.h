@@ -1,7 +1,8 @@
 // A synthetic database on a small layout for the query and open tests.
 #pragma once
 
-#include "calib/database.h"
+#include "calib/database_header.h"
+#include "database/database.h"
 #include "mesh/layout_generator.h"
 
 #include <unistd.h>
@@ -17,14 +18,14 @@ namespace fastcal::interp {
 // A synthetic database on a small layout: strokes = S0 + S_G(P) + a smooth function
 // of the apex and temperature + per-entry noise (so that interpolation is non-trivial).
 struct SyntheticDb {
-  calib::DatabaseHeader header;
-  std::vector<calib::EntryRecord> entries;
+  database::DatabaseHeader header;
+  std::vector<database::EntryRecord> entries;
   std::string path;
 };
 
-inline SyntheticDb MakeSynthetic(const std::string& name, int fail_t = -1, int fail_p = -1, const calib::WriteOptions& write = {}) {
+inline SyntheticDb MakeSynthetic(const std::string& name, int fail_t = -1, int fail_p = -1, const database::WriteOptions& write = {}) {
   SyntheticDb s;
-  calib::DatabaseHeader& h = s.header;
+  database::DatabaseHeader& h = s.header;
   const int na = 2226;
   h.software_version = "test";
   h.model_name = "synthetic";
@@ -43,20 +44,20 @@ inline SyntheticDb MakeSynthetic(const std::string& name, int fail_t = -1, int f
   const int np = static_cast<int>(h.layout.points.size());
   for (int t = 0; t < 4; ++t)
     for (int p = 0; p < np; ++p) {
-      calib::EntryRecord e;
+      database::EntryRecord e;
       e.t_index = t;
       e.p_index = p;
-      e.status = (t == fail_t && p == fail_p) ? calib::EntryStatus::kFailed : calib::EntryStatus::kConverged;
+      e.status = (t == fail_t && p == fail_p) ? database::EntryStatus::kFailed : database::EntryStatus::kConverged;
       e.actuator_status.assign(na, 0);
       e.strokes_m.resize(na);
       const Eigen::Vector3d& d = h.layout.points[p].direction;
       for (int a = 0; a < na; ++a) e.strokes_m[a] = 0.3 * d.x() * std::sin(0.01 * a) + 0.2 * d.y() + 1e-3 * t * d.z() + 0.01 * g(rng);
-      if (e.status == calib::EntryStatus::kFailed) e.strokes_m.assign(na, NAN);
+      if (e.status == database::EntryStatus::kFailed) e.strokes_m.assign(na, NAN);
       if (p == 1 && t == 2) e.actuator_status[7] = 1;  // a released node
       s.entries.push_back(e);
     }
   s.path = (std::filesystem::temp_directory_path() / (name + std::to_string(::getpid()) + ".h5")).string();
-  calib::WriteDatabase(s.path, h, s.entries, write);
+  database::WriteDatabase(s.path, h, s.entries, write);
   return s;
 }
 

@@ -1,0 +1,42 @@
+#include "calib/database_header.h"
+
+#include "util/file.h"
+
+#include <stdexcept>
+
+namespace fastcal::calib {
+
+std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& temperatures_c) {
+  std::string bytes;
+  auto add = [&bytes](const void* p, size_t n) { bytes.append(static_cast<const char*>(p), n); };
+  for (const auto& pt : layout.points) add(pt.direction.data(), 3 * sizeof(double));
+  for (const auto& t : layout.triangles) add(t.data(), t.size() * sizeof(t[0]));
+  add(temperatures_c.data(), temperatures_c.size() * sizeof(double));
+  return util::Sha256Hex(bytes);
+}
+
+database::DatabaseHeader MakeDatabaseHeader(const models::ReflectorModel& model, const mesh::Layout& layout,
+                                            const std::vector<double>& temps, const Eigen::VectorXd& base_strokes_m) {
+  const int na = model.num_nodes();
+  if (base_strokes_m.size() != na) throw std::invalid_argument("MakeDatabaseHeader: base_strokes_m has the wrong size");
+  database::DatabaseHeader h;
+  h.model_name = model.config().name;
+  h.model_sha256 = model.hash();
+  h.model_text = model.config().text;
+  h.layout = layout;
+  h.temperatures_c = temps;
+  h.layout_sha256 = LayoutHash(layout, temps);
+  h.t0_c = model.config().reference_temperature_c;
+  h.s0_m.assign(base_strokes_m.data(), base_strokes_m.data() + na);
+  h.actuator_ids = model.geometry().ids;
+  for (const auto& x : model.geometry().nodes_m) h.node_positions_m.insert(h.node_positions_m.end(), {x.x(), x.y(), x.z()});
+  const auto& mc = model.config();
+  h.sphere_radius_m = mc.sphere_radius_m;
+  h.paraboloid_convention = geometry::ParaboloidConventionName(mc.paraboloid);
+  h.focal_ratio = mc.focal_ratio;
+  h.cumcm_focal_fraction = mc.cumcm_focal_fraction;
+  h.aperture_diameter_m = mc.aperture_diameter_m;
+  return h;
+}
+
+}  // namespace fastcal::calib

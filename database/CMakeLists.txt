@@ -1,0 +1,5 @@
+# fastcal_database: the HDF5 database format (docs/database.md). Reading needs no model
+# code: HDF5, zlib, the layout (mesh) and fmt.
+add_library(fastcal_database database.cc)
+target_include_directories(fastcal_database PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(fastcal_database PUBLIC fastcal_mesh fmt::fmt PRIVATE HDF5::HDF5 ZLIB::ZLIB)

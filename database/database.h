@@ -1,0 +1,147 @@
+// The open-loop control database (paper section 3.5, DESIGN.md section 7) as one
+// self-describing HDF5 file, readable with h5py, MATLAB and h5dump:
+//
+//   /                         attrs: format = "fastcal-database", format_version = 1,
+//                             software_version, model_name, model_sha256, layout_sha256,
+//                             created_utc, finished_utc, complete (0/1), shard
+//   /base/s0_m                [A] base-sphere strokes S0 (m); attr t0_c
+//   /base/actuator_ids        [A] fixed-length strings, the actuator (node) ids
+//   /base/node_positions_m    [A][3] base-sphere node positions (for S_G of eq. 12-13);
+//                             attrs sphere_radius_m, paraboloid_convention, focal_ratio,
+//                             cumcm_focal_fraction, aperture_diameter_m
+//   /layout/temperatures_c    [T] discrete temperatures (degC), uniform
+//   /layout/topology          [N_tri][6] int32: v1 v2 v3 m12 m23 m31 (point ids)
+//   /layout/azimuth_deg       [P], /layout/zenith_deg [P], /layout/direction [P][3]
+//   /strokes_m                [T][P][A] float64, C order (the paper's (actuator,
+//                             paraboloid, temperature) in MATLAB's column order);
+//                             NaN where an entry is not done; chunks [1][16][A],
+//                             uncompressed or shuffle + deflate (WriteOptions)
+//   /entries/status           [T][P] int8: 0 pending, 1 converged, 2 failed
+//   /entries/<report field>   [T][P]: iterations, attempts, released_count (int32);
+//                             shape_rms_m, shape_rms_tracking_m, max_shape_error_m,
+//                             equilibrium_residual_n, min/max_down_tension_n,
+//                             min/max_main_stress_pa, min/max_stroke_m,
+//                             verification_m, time_s (float64); safe (int8)
+//   /entries/actuator_status  [T][P][A] int8: calib::NodeStatus of every actuator
+//   /provenance               attrs: model_text, build_options (JSON), host, notes
+// Units and meanings are attributes of every dataset.
+#pragma once
+
+#include "mesh/layout.h"
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace fastcal::database {
+
+enum class EntryStatus : std::int8_t { kPending = 0, kConverged = 1, kFailed = 2 };
+
+// One calibrated (temperature, paraboloid) entry.
+struct EntryRecord {
+  int t_index = 0, p_index = 0;
+  EntryStatus status = EntryStatus::kPending;
+  std::vector<double> strokes_m;            // A values (NaN if failed)
+  std::vector<std::int8_t> actuator_status; // A values (NodeStatus)
+  std::int32_t iterations = 0, attempts = 0, released_count = 0;
+  double shape_rms_m = 0, shape_rms_tracking_m = 0, max_shape_error_m = 0, equilibrium_residual_n = 0;
+  double min_down_tension_n = 0, max_down_tension_n = 0, min_main_stress_pa = 0, max_main_stress_pa = 0;
+  double min_stroke_m = 0, max_stroke_m = 0, verification_m = 0, time_s = 0;
+  std::int8_t safe = 0;
+  std::string message;  // why it failed (journal and summary only)
+};
+
+struct DatabaseHeader {
+  std::string software_version, model_name, model_sha256, model_text, layout_sha256;
+  std::string created_utc, finished_utc, build_options_json, shard = "1/1", host;
+  double t0_c = 20;
+  std::vector<double> s0_m;
+  std::vector<std::string> actuator_ids;
+  std::vector<double> node_positions_m;  // [A*3]
+  double sphere_radius_m = 300.4, focal_ratio = 0.4611, cumcm_focal_fraction = 0.466, aperture_diameter_m = 300;
+  std::string paraboloid_convention = "fast";
+  std::vector<double> temperatures_c;
+  mesh::Layout layout;
+};
+
+// Writes the database atomically (a temporary file in the same directory, then
+// rename): on any failure (unwritable path, full disk) the target is untouched and
+// std::runtime_error names the path and the HDF5 operation. `entries` may be any
+// subset of the table (the rest is pending); complete = every entry present.
+struct WriteOptions {
+  // The stroke table's filter: 0 (default) none (chunked, uncompressed: the full
+  // default database is ~811 MB and opens ~2x faster, docs/benchmarks.md "Query"),
+  // 1..9 shuffle + deflate at that zlib level (~662 MB at 4; any level reads back the
+  // same, filters are transparent to HDF5 readers). The actuator status is always
+  // shuffled + deflated (it is mostly zeros: 100 MB -> 0.4 MB).
+  int strokes_deflate_level = 0;
+  bool Check(std::string* why) const;
+};
+
+void WriteDatabase(const std::string& path, const DatabaseHeader& header, const std::vector<EntryRecord>& entries,
+                   const WriteOptions& options = {});
+
+struct Database {
+  DatabaseHeader header;
+  int num_temperatures = 0, num_points = 0, num_actuators = 0;
+  bool complete = false;
+  std::vector<EntryStatus> status;           // [T*P]
+  std::vector<double> strokes_m;             // [T*P*A] (empty if not loaded)
+  std::vector<std::int8_t> actuator_status;  // [T*P*A] (empty if not loaded)
+  std::vector<EntryRecord> reports;          // [T*P] report fields (no strokes)
+  const double* Strokes(int t, int p) const {
+    return strokes_m.data() + (static_cast<size_t>(t) * num_points + p) * num_actuators;
+  }
+};
+
+// Reads and checks a database: the format name and version, the shapes of every
+// dataset against each other, the layout tables; with load_tables, the stroke and
+// actuator-status tables too (by ReadTables on all cores). Throws std::runtime_error
+// naming the file and what is wrong (not HDF5, another format or version, missing or
+// inconsistent dataset, corrupt chunk, a converged entry with a non-finite stroke).
+Database ReadDatabase(const std::string& path, bool load_tables = true);
+
+// Maps the pages of [p, p + bytes) writable in one call (MADV_POPULATE_WRITE, Linux
+// 5.14+) instead of one fault per 4 KB page on the first write (measured: ~0.1 s less
+// CPU per open of the full database); a no-op where unsupported. Contents unchanged.
+void PrefaultForWrite(void* p, size_t bytes);
+
+struct TableReadOptions {
+  int threads = 0;  // worker threads (std::thread, all joined before ReadTables returns); 0: all cores
+  bool Check() const;
+};
+
+// One block of points [p_begin, p_end) of the tables, all temperatures: handed to the
+// caller's callback once every row of it is in the destination.
+struct TableBlock {
+  int p_begin = 0, p_end = 0;
+  // Actuator status of (t, p_begin + i, a) at actuator_status[t * status_t_stride + i * A + a];
+  // valid during the callback only (a worker's buffer unless the caller asked for the table).
+  const std::int8_t* actuator_status = nullptr;
+  size_t status_t_stride = 0;
+  int worker = 0;
+};
+
+struct TableReadSummary {
+  bool raw_chunks = false;  // chunks read raw and decoded (inflate, unshuffle) by the workers;
+                            // false: HDF5 reads block by block (another layout or type)
+  std::string filters;      // the stroke table's filter pipeline, e.g. "shuffle+deflate(4)" or "none"
+  int threads = 0, block_points = 0, blocks = 0;
+  double wall_s = 0;
+};
+
+// Reads /strokes_m into strokes_m[T*P*A] (caller-allocated; every element written) and
+// /entries/actuator_status into actuator_status[T*P*A] if non-null, on worker threads,
+// block by block (a block = one chunk row of points, all temperatures; the file's
+// chunks are read raw and decoded in the workers when the layout allows, so inflating
+// runs on all cores). `on_block` (may be empty) runs on the worker that read the block,
+// while the block is hot in cache; blocks are disjoint, so it may write its block's
+// part of shared arrays without locks. `db` is the file's header as read by
+// ReadDatabase(path, false) (dimensions and entry statuses: a converged entry with a
+// non-finite stroke is an error). Throws std::runtime_error naming the file, the
+// dataset and the chunk on corrupt data, or rethrows the first exception of on_block.
+TableReadSummary ReadTables(const std::string& path, const Database& db, double* strokes_m, std::int8_t* actuator_status,
+                            const std::function<void(const TableBlock&)>& on_block, const TableReadOptions& options = {});
+
+}  // namespace fastcal::database

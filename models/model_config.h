@@ -1,0 +1,51 @@
+// The model file (TOML with units and sources): every parameter of the FAST model in SI
+// units, parsed and range-checked. Knows nothing of the FE structure.
+#pragma once
+
+#include "geometry/paraboloid.h"
+#include "models/parameters.h"
+
+#include <string>
+#include <vector>
+
+namespace fastcal::models {
+
+enum class RingModel { kFrame, kFixed };
+enum class DownLength { kData, kTension };
+using geometry::ParaboloidConvention;
+
+// Every parameter of the model file, in SI units.
+struct ModelConfig {
+  std::string path;       // the model file
+  std::string directory;  // its directory (table paths are relative to it)
+  std::string text;       // the model file's text
+  std::string name;
+  std::string nodes_path, actuators_path, panels_path;
+  double sphere_radius_m = 0;
+  bool project_nodes_to_sphere = true;
+  double reference_temperature_c = 20, min_temperature_c = -20, max_temperature_c = 50;
+  double e_pa = 0, alpha_per_k = 0, density_kg_m3 = 0, gravity_m_s2 = 0;
+  double main_area_m2 = 0, main_design_stress_pa = 0, main_min_stress_pa = 0, main_allowable_stress_pa = 0;
+  double boundary_area_m2 = 0, boundary_design_stress_pa = 0, boundary_min_stress_pa = 0, boundary_allowable_stress_pa = 0;
+  double down_area_m2 = 0, down_min_tension_n = 0, down_max_tension_n = 0, down_design_tension_n = 0;
+  DownLength down_length = DownLength::kData;
+  double stroke_min_m = 0, stroke_max_m = 0;
+  RingModel ring = RingModel::kFrame;
+  double ear_plate_radius_m = 0, ring_area_m2 = 0, ring_i_vertical_m4 = 0, ring_i_lateral_m4 = 0, ring_torsion_m4 = 0,
+         ring_e_pa = 0, ring_g_pa = 0;
+  int pillar_count = 50;
+  double pillar_radial_n_per_m = 0, pillar_tangential_n_per_m = 0;
+  double panel_areal_mass_kg_m2 = 0, node_disc_mass_kg = 0;
+  bool cable_self_weight = true;
+  ParaboloidConvention paraboloid = ParaboloidConvention::kFast;
+  double focal_ratio = 0.4611, cumcm_focal_fraction = 0.466, aperture_diameter_m = 300;
+  std::vector<ParameterRecord> parameters;  // as read, for reports
+};
+
+// Parses and checks the model file; throws std::runtime_error naming file and key.
+ModelConfig LoadModelConfig(const std::string& toml_path);
+
+// The paraboloid parameters of the model ([sphere] radius, [paraboloid] table).
+geometry::ParaboloidParams ParaboloidOf(const ModelConfig& config);
+
+}  // namespace fastcal::models

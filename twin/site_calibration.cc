@@ -1,0 +1,98 @@
+#include "twin/site_calibration.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+
+#include <fmt/format.h>
+
+namespace fastcal::twin {
+
+bool SiteCalibrationOptions::Check(std::string* why) const {
+  auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
+  if (!(tolerance_m > 0 && tolerance_m < 1)) return fail("tolerance_m must be in (0, 1) m");
+  if (max_iterations < 1 || max_iterations > 1000) return fail("max_iterations must be in [1, 1000]");
+  if (repeats < 1 || repeats > 100) return fail("repeats must be in [1, 100]");
+  if (!(gain > 0 && gain <= 1.5)) return fail("gain must be in (0, 1.5]");
+  return true;
+}
+
+std::string SiteCalibrationResult::BriefReport() const {
+  return fmt::format("site calibration: {} ({}), {} corrections, {} measurements, measured RMS {:.3f} mm, true RMS {:.3f} mm, "
+                     "{:.2f} s", converged ? "converged" : "FAILED", message, iterations, measurements,
+                     measured_rms_m.empty() ? NAN : measured_rms_m.back() * 1e3, true_rms_m.empty() ? NAN : true_rms_m.back() * 1e3,
+                     time_s);
+}
+
+Eigen::VectorXd ShapeErrors(const models::ReflectorModel& model, const TargetSurface* target, const std::vector<Vec3>& x) {
+  const int n = model.num_nodes();
+  if (static_cast<int>(x.size()) != n) throw std::invalid_argument("shape errors: one position per node needed");
+  Eigen::VectorXd g(n);
+  const double r = model.config().sphere_radius_m;
+  for (int i = 0; i < n; ++i) g[i] = target ? target->ShapeError(i, x[i]) : x[i].norm() - r;
+  return g;
+}
+
+double MaskedRms(const Eigen::VectorXd& e, const std::vector<bool>& mask) {
+  double s = 0;
+  int k = 0;
+  for (Eigen::Index i = 0; i < e.size(); ++i)
+    if (mask[static_cast<size_t>(i)]) s += e[i] * e[i], ++k;
+  return k ? std::sqrt(s / k) : 0.0;
+}
+
+SiteCalibrationResult SiteCalibrate(Twin* twin, const TargetSurface* target, double temperature_c,
+                                    const Eigen::VectorXd& initial_strokes_m, const std::vector<bool>& adjust,
+                                    const std::vector<bool>& scored, const SiteCalibrationOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string why;
+  if (!o.Check(&why)) throw std::invalid_argument("SiteCalibrationOptions: " + why);
+  const models::ReflectorModel& m = twin->nominal();
+  const int n = m.num_nodes();
+  if (initial_strokes_m.size() != n || static_cast<int>(adjust.size()) != n || static_cast<int>(scored.size()) != n)
+    throw std::invalid_argument("site calibration: strokes, adjust and scored need one entry per actuator");
+  const auto& cfg = m.config();
+  SiteCalibrationResult res;
+  Eigen::VectorXd s = initial_strokes_m;
+  std::vector<double> gain_per_node(n);
+  for (int i = 0; i < n; ++i) {
+    const double ar = m.actuator_axis(i).dot(m.geometry().nodes_m[i].normalized());
+    gain_per_node[i] = -o.gain / ar;
+  }
+  for (int it = 0;; ++it) {
+    TwinResponse resp;
+    try {
+      resp = twin->Apply(s, temperature_c);
+    } catch (const std::runtime_error& e) {
+      res.message = e.what();
+      break;
+    }
+    res.measured_m = twin->MeasureAveraged(resp.positions_m, o.repeats);
+    res.measurements += o.repeats;
+    res.true_positions_m = resp.positions_m;
+    res.measured_error_m = ShapeErrors(m, target, res.measured_m);
+    res.true_error_m = ShapeErrors(m, target, resp.positions_m);
+    res.measured_rms_m.push_back(MaskedRms(res.measured_error_m, scored));
+    res.true_rms_m.push_back(MaskedRms(res.true_error_m, scored));
+    res.strokes_m = s;
+    res.min_down_tension_n = resp.down_tension_n.minCoeff();
+    if (res.measured_rms_m.back() < o.tolerance_m) {
+      res.converged = true;
+      res.message = fmt::format("measured RMS below {:.3g} mm", o.tolerance_m * 1e3);
+      break;
+    }
+    if (it == o.max_iterations) {
+      res.message = fmt::format("measured RMS {:.3f} mm still above {:.3g} mm after {} corrections", res.measured_rms_m.back() * 1e3,
+                                o.tolerance_m * 1e3, o.max_iterations);
+      break;
+    }
+    for (int i = 0; i < n; ++i)
+      if (adjust[i]) s[i] = std::clamp(s[i] + gain_per_node[i] * res.measured_error_m[i], cfg.stroke_min_m, cfg.stroke_max_m);
+    ++res.iterations;
+  }
+  res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+}  // namespace fastcal::twin

@@ -1,0 +1,71 @@
+// Site calibration on the twin (paper section 3.5, docs/digital-twin.md): send strokes,
+// measure the node targets, turn the measured shape error into incremental strokes,
+// repeat until the measured shape error is below epsilon.
+//
+// Shape error of node i: g_i = |y_i| - rho(y_i), y_i the measured position and rho the
+// target radius along it (TargetSurface::ShapeError: radial, positive outward; for the
+// base sphere rho = R). Correction: the simple radial rule,
+//   ds_i = -gain g_i / (a_i . r_i),
+// a_i the actuator axis and r_i the node's radial unit vector: moving the actuator top
+// by ds_i a_i moves the node radially by about ds_i (a_i . r_i) when its down cable is
+// much stiffer than the net's transverse stiffness (the nominal model's sensitivity
+// d(radial)/ds is 0.8-1.0 on the diagonal; the rule ignores the coupling to the
+// neighbours, which the iteration absorbs). Only the nodes in `adjust` are corrected
+// (released nodes of the nominal calibration keep their strokes); strokes are clamped
+// to the actuator range. The RMS is over the `scored` nodes (all 2226 for the base
+// sphere, the aperture's tracking nodes for a paraboloid).
+//
+// Termination: after the measurement whose RMS is below tolerance (the strokes that
+// produced it are recorded), or after max_iterations corrections with converged =
+// false and a message; a twin solve that fails also ends it (converged = false).
+#pragma once
+
+#include "calib/target_surface.h"
+#include "twin/twin.h"
+
+#include <Eigen/Core>
+
+#include <string>
+#include <vector>
+
+namespace fastcal::twin {
+
+using calib::TargetSurface;
+
+struct SiteCalibrationOptions {
+  double tolerance_m = 2e-3;  // epsilon on the measured shape RMS
+  int max_iterations = 12;    // corrections before giving up
+  int repeats = 1;            // measurements averaged per iteration (paper: >= 3 for the base sphere)
+  double gain = 1.0;          // fraction of the radial correction applied, (0, 1.5]
+  bool Check(std::string* why) const;
+};
+
+struct SiteCalibrationResult {
+  bool converged = false;
+  std::string message;
+  int iterations = 0;                    // corrections applied
+  int measurements = 0;                  // single measurements taken
+  std::vector<double> measured_rms_m;    // per measurement epoch (the averaged one)
+  std::vector<double> true_rms_m;        // the same epochs against the twin's truth
+  Eigen::VectorXd strokes_m;             // the recorded (last measured) strokes
+  std::vector<Vec3> measured_m;          // the last (averaged) measurement
+  std::vector<Vec3> true_positions_m;    // the twin's true positions for it
+  Eigen::VectorXd measured_error_m;      // g_i of the last measurement, every node
+  Eigen::VectorXd true_error_m;          // g_i of the true positions, every node
+  double min_down_tension_n = 0;         // of the final state (the twin's truth)
+  double time_s = 0;
+  std::string BriefReport() const;
+};
+
+// Calibrates on the twin. `target` = nullptr: the base sphere. `adjust` and `scored`
+// have one flag per node. Throws std::invalid_argument on bad options or sizes.
+SiteCalibrationResult SiteCalibrate(Twin* twin, const TargetSurface* target, double temperature_c,
+                                    const Eigen::VectorXd& initial_strokes_m, const std::vector<bool>& adjust,
+                                    const std::vector<bool>& scored, const SiteCalibrationOptions& options);
+
+// The radial shape error of every node at positions x (target = nullptr: base sphere).
+Eigen::VectorXd ShapeErrors(const models::ReflectorModel& model, const TargetSurface* target, const std::vector<Vec3>& x);
+// RMS of e over the flagged entries.
+double MaskedRms(const Eigen::VectorXd& e, const std::vector<bool>& mask);
+
+}  // namespace fastcal::twin

@@ -1,0 +1,5 @@
+# fastcal_util: small helpers every library may use (atomic file output, SHA-256).
+find_package(OpenSSL REQUIRED)
+add_library(fastcal_util file.cc)
+target_include_directories(fastcal_util PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(fastcal_util PUBLIC fmt::fmt PRIVATE OpenSSL::Crypto)

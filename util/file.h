@@ -1,0 +1,16 @@
+// Small file helpers shared by every library: atomic output, whole-file reads, SHA-256.
+#pragma once
+
+#include <string>
+
+namespace fastcal::util {
+
+// Writes `content` to `path` atomically: a temporary file in the same directory,
+// flushed and fsync'ed, then renamed over the target. On any failure (unwritable
+// directory, full disk) the target is untouched and std::runtime_error names the path.
+void WriteFileAtomically(const std::string& path, const std::string& content);
+
+// sha256 of a byte string, lower-case hex (64 characters).
+std::string Sha256Hex(const std::string& bytes);
+
+}  // namespace fastcal::util
