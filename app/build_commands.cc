@@ -46,34 +46,17 @@ void AddLayoutOptions(CLI::App* cmd, LayoutArgs* a) {
 
 std::vector<double> ParseTemperatures(const std::string& s) {
   std::vector<double> t;
-  auto num = [&s](const std::string& x) {
-    size_t used = 0;
-    double v = 0;
-    try {
-      v = std::stod(x, &used);
-    } catch (...) {
-      used = 0;
-    }
-    if (used != x.size() || !std::isfinite(v)) throw std::runtime_error(fmt::format("--temperatures-c '{}': '{}' is not a number", s, x));
-    return v;
-  };
   if (std::count(s.begin(), s.end(), ':') == 2) {
     const auto a = s.find(':'), b = s.rfind(':');
     mesh::TemperatureGridOptions o;
-    o.first_c = num(s.substr(0, a));
-    o.step_c = num(s.substr(a + 1, b - a - 1));
-    o.last_c = num(s.substr(b + 1));
+    o.first_c = util::ParseDouble("--temperatures-c", s.substr(0, a), s);
+    o.step_c = util::ParseDouble("--temperatures-c", s.substr(a + 1, b - a - 1), s);
+    o.last_c = util::ParseDouble("--temperatures-c", s.substr(b + 1), s);
     std::string why;
     if (!o.Check(&why)) throw std::runtime_error(fmt::format("--temperatures-c '{}': {}", s, why));
     t = mesh::MakeTemperatureGrid(o);
   } else {
-    size_t start = 0;
-    while (start <= s.size()) {
-      const auto end = s.find(',', start);
-      t.push_back(num(s.substr(start, end == std::string::npos ? std::string::npos : end - start)));
-      if (end == std::string::npos) break;
-      start = end + 1;
-    }
+    t = util::ParseDoubleList("--temperatures-c", s);
     std::string why;
     if (t.size() > 1 && !mesh::ValidateTemperatureGrid(t, &why))
       throw std::runtime_error(fmt::format("--temperatures-c '{}': {} (the natural spline of eq. 7-11 needs a uniform, "

@@ -3,6 +3,8 @@
 
 #include "models/reflector_model.h"
 #include "util/file.h"
+#include "util/parse.h"
+#include "util/process.h"
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
@@ -11,6 +13,7 @@
 
 namespace fastcal::app {
 
+using util::ParseDoubleList;
 using util::WriteFileAtomically;
 
 // Adds --model to a subcommand (default: the bundled FAST model).

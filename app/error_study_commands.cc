@@ -9,7 +9,6 @@
 #include "mesh/layout_generator.h"
 #include "models/csv.h"
 
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -63,42 +62,6 @@ struct ErrorStudyArgs {
   std::string edge_actuators;  // comma list of actuator indices (default: spread around the edge)
 };
 
-std::vector<double> ParseList(const std::string& option, const std::string& s) {
-  std::vector<double> v;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    size_t used = 0;
-    double x = NAN;
-    try {
-      x = std::stod(item, &used);
-    } catch (...) {
-      used = 0;
-    }
-    if (used != item.size() || !std::isfinite(x)) throw std::runtime_error(fmt::format("{} '{}': '{}' is not a number", option, s, item));
-    v.push_back(x);
-  }
-  if (v.empty()) throw std::runtime_error(fmt::format("{} '{}': no values", option, s));
-  return v;
-}
-
-// Runs argv[0] with the arguments; returns its exit status (127 if it cannot start).
-int RunProgram(const std::vector<std::string>& argv) {
-  std::vector<char*> args;
-  for (const auto& s : argv) args.push_back(const_cast<char*>(s.c_str()));
-  args.push_back(nullptr);
-  const pid_t pid = fork();
-  if (pid < 0) return 127;
-  if (pid == 0) {
-    execv(args[0], args.data());
-    std::fprintf(stderr, "fastcal: cannot run %s: %s\n", args[0], std::strerror(errno));
-    _exit(127);
-  }
-  int st = 0;
-  if (waitpid(pid, &st, 0) < 0) return 127;
-  return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + (WIFSIGNALED(st) ? WTERMSIG(st) : 0);
-}
-
 std::string Mm(double m) { return fmt::format("{:.6f}", 1e3 * m); }
 
 // Builds a database of `layout` x `temps` into `path` (replacing it) and drops its journal.
@@ -123,9 +86,11 @@ void BuildStudyDatabase(const models::ReflectorModel& model, const mesh::Layout&
 
 void RunPlot(const ErrorStudyArgs& a, const std::string& what) {
   if (a.no_plot) return;
-  const int rc = RunProgram({a.python, a.plot_script, "--dir", a.out_dir, "--what", what});
-  if (rc != 0)
-    throw std::runtime_error(fmt::format("the plot script {} failed (exit {}; see above); the CSV files are written", a.plot_script, rc));
+  util::RunProgramOptions ro;
+  ro.output = util::RunProgramOptions::Output::kInherit;
+  const util::RunProgramResult run = util::RunProgram({a.python, a.plot_script, "--dir", a.out_dir, "--what", what}, ro);
+  if (!run.ok())
+    throw std::runtime_error(fmt::format("the plot script {} failed ({}; see above); the CSV files are written", a.plot_script, run.message));
 }
 
 int StudyThreads(int threads) {
@@ -156,7 +121,7 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   if (!a.map_triangles.empty()) {
     if (a.map_apexes != "centroids") throw std::runtime_error("--map-triangles takes the listed triangles' centroids; not with --map-apexes random");
     const std::vector<studies::StudyApex> all = studies::TriangleCentroidApexes(h.layout);
-    for (double t : ParseList("--map-triangles", a.map_triangles)) {
+    for (double t : ParseDoubleList("--map-triangles", a.map_triangles)) {
       if (t != std::floor(t) || t < 0 || t >= static_cast<double>(all.size()))
         throw std::runtime_error(fmt::format("--map-triangles: {} is not a triangle of {} (0..{})", t, db_path, all.size() - 1));
       apexes.push_back(all[static_cast<size_t>(t)]);
@@ -298,10 +263,10 @@ void RunEdgeProbeCommand(const ErrorStudyArgs& a, const models::ReflectorModel& 
   studies::EdgeProbeOptions po;
   po.temperature_c = a.temperature_c;
   po.probes = a.edge_probes;
-  po.epsilons_deg = ParseList("--edge-epsilons-deg", a.edge_epsilons);
+  po.epsilons_deg = ParseDoubleList("--edge-epsilons-deg", a.edge_epsilons);
   po.calibration.aperture_from_current_direction = a.continuous_target;
   if (!a.edge_actuators.empty())
-    for (double x : ParseList("--edge-actuators", a.edge_actuators)) {
+    for (double x : ParseDoubleList("--edge-actuators", a.edge_actuators)) {
       if (x != std::floor(x) || x < 0 || x >= model.num_nodes())
         throw std::runtime_error(fmt::format("--edge-actuators: {} is not an actuator index (0..{})", x, model.num_nodes() - 1));
       po.actuators.push_back(static_cast<int>(x));
@@ -342,7 +307,7 @@ void RunEdgeProbeCommand(const ErrorStudyArgs& a, const models::ReflectorModel& 
 // ---------------------------------------------------------------------------------
 // --convergence: one triangle of SmallLayout at several edge lengths.
 void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model, double az0, double zen0) {
-  const std::vector<double> edges = ParseList("--convergence-edges-m", a.convergence_edges);
+  const std::vector<double> edges = ParseDoubleList("--convergence-edges-m", a.convergence_edges);
   if (edges.size() < 2) throw std::runtime_error("--convergence-edges-m: give at least two edge lengths (an order needs two)");
   for (double e : edges)
     if (!(e > 0)) throw std::runtime_error(fmt::format("--convergence-edges-m: {} m is not a positive edge length", e));
@@ -543,7 +508,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
     const std::string work = a.work_dir.empty() ? (fs::path(a.out_dir) / "work").string() : a.work_dir;
     fs::create_directories(work);
     db_path = (fs::path(work) / "error_study_small.h5").string();
-    const std::vector<double> temps = ParseList("--small-temperatures-c", a.small_temperatures);
+    const std::vector<double> temps = ParseDoubleList("--small-temperatures-c", a.small_temperatures);
     const mesh::Layout layout = mesh::SmallLayout(az0, zen0, a.small_edge_m, a.small_rings);
     spdlog::info("building the study's small database {}: {} paraboloids (SmallLayout at az {} zen {} deg, edge {} m, {} ring(s)) x {} temperatures",
                  db_path, layout.points.size(), az0, zen0, a.small_edge_m, a.small_rings, temps.size());
@@ -577,7 +542,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
         if (std::find(so.between_knots_c.begin(), so.between_knots_c.end(), mid) == so.between_knots_c.end()) so.between_knots_c.push_back(mid);
     }
   } else if (a.between != "none") {
-    so.between_knots_c = ParseList("--between-knots-c", a.between);
+    so.between_knots_c = ParseDoubleList("--between-knots-c", a.between);
     for (double t : so.between_knots_c)
       if (t < knots.front() || t > knots.back())
         throw std::runtime_error(fmt::format("--between-knots-c: {} degC is outside the database's range [{}, {}] degC", t,

@@ -2,4 +2,4 @@
 # independent check of the FE solver).
 add_library(fastcal_ccx ccx_deck.cc ccx_results.cc)
 target_include_directories(fastcal_ccx PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(fastcal_ccx PUBLIC fastcal_fem fmt::fmt)
+target_link_libraries(fastcal_ccx PUBLIC fastcal_fem fastcal_util fmt::fmt)

@@ -1,5 +1,7 @@
 #include "fem/ccx/ccx_results.h"
 
+#include "util/process.h"
+
 #include <chrono>
 #include <cctype>
 #include <cstdio>
@@ -7,8 +9,6 @@
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
-
-#include <sys/wait.h>
 
 #include <fmt/format.h>
 
@@ -22,12 +22,6 @@ namespace {
 
 bool StartsWith(const std::string& s, size_t from, const char* prefix) { return s.compare(from, std::string(prefix).size(), prefix) == 0; }
 
-// The shell-quoted form of a path.
-std::string Quote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) q += (c == '\'') ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
 
 }  // namespace
 
@@ -138,22 +132,26 @@ CcxRunSummary RunCcx(const CcxRunOptions& o) {
     sum.message = "no deck " + base + ".inp";
     return sum;
   }
-  const std::string cmd = fmt::format("cd {} && OMP_NUM_THREADS={} {} -i {} > {} 2>&1", Quote(o.directory), o.threads,
-                                      Quote(o.ccx_path), Quote(o.job), Quote(o.job + ".log"));
-  const auto t0 = std::chrono::steady_clock::now();
-  const int status = std::system(cmd.c_str());
-  sum.wall_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (status == -1 || !WIFEXITED(status)) {
-    sum.message = "could not run: " + cmd;
+  util::RunProgramOptions ro;
+  ro.working_directory = o.directory;
+  ro.environment = {{"OMP_NUM_THREADS", std::to_string(o.threads)}};
+  ro.output = util::RunProgramOptions::Output::kFile;
+  ro.output_path = sum.log_path;
+  const util::RunProgramResult run = util::RunProgram({o.ccx_path, "-i", o.job}, ro);
+  sum.wall_time_s = run.wall_time_s;
+  if (!run.started) {
+    sum.message = fmt::format("'{}' could not be run: {}", o.ccx_path, run.message);
     return sum;
   }
-  sum.exit_status = WEXITSTATUS(status);
+  if (!run.exited) {
+    sum.message = run.message;
+    return sum;
+  }
+  sum.exit_status = run.exit_status;
   std::stringstream log;
   log << std::ifstream(sum.log_path).rdbuf();
   const std::string text = log.str();
-  if (sum.exit_status == 127) {
-    sum.message = fmt::format("'{}' not found (shell exit status 127)", o.ccx_path);
-  } else if (sum.exit_status != 0) {
+  if (sum.exit_status != 0) {
     sum.message = "see " + sum.log_path;
   } else if (text.find("*ERROR") != std::string::npos) {
     sum.message = "*ERROR in " + sum.log_path;

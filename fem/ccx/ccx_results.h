@@ -53,9 +53,10 @@ struct CcxRunSummary {
   std::string BriefReport() const;
 };
 
-// Runs `ccx -i JOB` in `directory` (through /bin/sh, with OMP_NUM_THREADS set),
-// writing its output to JOB.log there; removes an old JOB.dat first. Never throws for
-// a failing ccx: the summary says why.
+// Runs `ccx -i JOB` in `directory` (util::RunProgram, no shell; ccx_path is searched
+// in PATH when it has no '/'; OMP_NUM_THREADS set), writing its output to JOB.log
+// there; removes an old JOB.dat first. Never throws for a failing or missing ccx: the
+// summary says why (exit_status -1 when it could not be run or was killed).
 CcxRunSummary RunCcx(const CcxRunOptions& options);
 
 }  // namespace fastcal::ccx
