@@ -149,17 +149,11 @@ int RunSiteCalibrate(const SiteArgs& a) {
     const geometry::Paraboloid para(models::ParaboloidOf(m.config()), a.azimuth_deg, a.zenith_deg);
     const calib::CalibrationResult vc = cal.Calibrate(para.axis(), a.temperature_c);
     if (!vc.report.converged) throw std::runtime_error("the nominal virtual calibration failed: " + vc.report.BriefReport());
-    const calib::TargetSurface target(para, m.geometry().nodes_m);
-    std::vector<bool> adjust(n), scored(n);
-    for (int i = 0; i < n; ++i) {
-      adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
-      scored[i] = adjust[i] && target.in_aperture(i);
-    }
     twin::SiteCalibrationOptions po = base;
     po.tolerance_m = a.epsilon_mm * 1e-3;
     po.repeats = a.repeats;
     if (!po.Check(&why)) throw std::runtime_error("paraboloid options: " + why);
-    r = twin::SiteCalibrate(&twin, &target, a.temperature_c, vc.strokes_m + s0_correction, adjust, scored, po);
+    r = twin::SiteCalibrateParaboloid(&twin, para, vc, s0_correction, a.temperature_c, po).result;
     spdlog::info("paraboloid ({}, {}) at {} degC: {}", a.azimuth_deg, a.zenith_deg, a.temperature_c, r.BriefReport());
     j["paraboloid"] = rj(r);
     j["paraboloid"]["apex"] = {{"azimuth_deg", a.azimuth_deg}, {"zenith_deg", a.zenith_deg}};
@@ -184,27 +178,6 @@ struct StudyArgs {
   std::vector<std::string> extra_states;  // "azimuth_deg,zenith_deg,temperature_c"
 };
 
-// Splits "a,b,c" into numbers; throws naming the option.
-std::vector<double> Numbers(const std::string& option, const std::string& text) {
-  std::vector<double> v;
-  for (size_t p = 0, q; p <= text.size(); p = q + 1) {
-    q = text.find(',', p);
-    if (q == std::string::npos) q = text.size();
-    const std::string tok = text.substr(p, q - p);
-    size_t used = 0;
-    double x = NAN;
-    try {
-      x = std::stod(tok, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != tok.size() || tok.empty() || !std::isfinite(x))
-      throw std::runtime_error(fmt::format("{}: '{}' is not a finite number (in '{}')", option, tok, text));
-    v.push_back(x);
-  }
-  return v;
-}
-
 // Parses "azimuth_deg,zenith_deg,temperature_c" states of `option`; throws naming the
 // option and the state unless zenith is in [0, 40] deg and the temperature in the
 // model's range.
@@ -213,7 +186,7 @@ std::vector<std::vector<double>> ParseStates(const std::string& option, const st
   const std::string need = "need azimuth_deg,zenith_deg,temperature_c with zenith in [0, 40] deg and the temperature in the model's range";
   std::vector<std::vector<double>> out;
   for (const std::string& e : states) {
-    out.push_back(Numbers(option, e));
+    out.push_back(ParseDoubleList(option, e));
     const std::vector<double>& v = out.back();
     if (v.size() != 3 || v[1] < 0 || v[1] > 40 || v[2] < cfg.min_temperature_c || v[2] > cfg.max_temperature_c)
       throw std::runtime_error(fmt::format("{} '{}': {}", option, e, need));
@@ -231,24 +204,12 @@ twin::ObservedState SiteCalibratedState(const models::ReflectorModel& m, twin::T
   const geometry::Paraboloid para(models::ParaboloidOf(m.config()), v[0], v[1]);
   const calib::CalibrationResult vc = cal.Calibrate(para.axis(), v[2]);
   if (!vc.report.converged) throw std::runtime_error(label + ": virtual calibration failed: " + vc.report.BriefReport());
-  const calib::TargetSurface target(para, m.geometry().nodes_m);
-  std::vector<bool> adjust(m.num_nodes()), scored(m.num_nodes());
-  for (int i = 0; i < m.num_nodes(); ++i) {
-    adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
-    scored[i] = adjust[i] && target.in_aperture(i);
-  }
-  const twin::SiteCalibrationResult sc = twin::SiteCalibrate(twin, &target, v[2], vc.strokes_m + base_correction_m, adjust, scored, options);
+  const twin::SiteCalibrationResult sc = twin::SiteCalibrateParaboloid(twin, para, vc, base_correction_m, v[2], options).result;
   spdlog::info("{} ({}, {}) at {} degC: {}", label, v[0], v[1], v[2], sc.BriefReport());
   log_json->push_back({{"azimuth_deg", v[0]}, {"zenith_deg", v[1]}, {"temperature_c", v[2]},
                        {"measured_rms_m", sc.measured_rms_m.back()}, {"true_rms_m", sc.true_rms_m.back()},
                        {"iterations", sc.iterations}, {"converged", sc.converged}});
-  twin::ObservedState st;
-  st.label = label;
-  st.strokes_m = sc.strokes_m;
-  st.temperature_c = v[2];
-  st.measured_m = sc.measured_m;
-  st.sigma_m = std::max(twin->config().noise_sigma_m / std::sqrt(static_cast<double>(options.repeats)), 1e-4);
-  return st;
+  return twin::ObservationOf(label, sc, v[2], twin->config(), options.repeats);
 }
 
 // Runs the model update on `obs`, logs and writes update_down_cables.csv (via `out`),
@@ -287,7 +248,7 @@ json UpdateAndReport(const models::ReflectorModel& m, twin::Twin* twin, const st
 
 int RunStudy(const StudyArgs& a) {
   // Check the extra states and the temperatures before any work.
-  const std::vector<double> e2e_temperatures = Numbers("--temperatures-c", a.temperatures);
+  const std::vector<double> e2e_temperatures = ParseDoubleList("--temperatures-c", a.temperatures);
   if (a.patch_rings < 1 || a.patch_rings > 4) throw std::runtime_error(fmt::format("--patch-rings {} is outside 1..4", a.patch_rings));
   const twin::TwinConfig tc = LoadTwin(a.twin);
   const models::ReflectorModel m = LoadModel(a.twin.model);
@@ -405,12 +366,7 @@ int RunUpdateModel(const UpdateArgs& a) {
   j["twin"] = TwinJson(twin, m);
   j["base_sphere"] = {{"temperature_c", a.base_temperature_c}, {"measured_rms_m", base.measured_rms_m.back()},
                       {"true_rms_m", base.true_rms_m.back()}, {"iterations", base.iterations}};
-  std::vector<twin::ObservedState> obs(1);
-  obs[0].label = "base sphere";
-  obs[0].strokes_m = base.strokes_m;
-  obs[0].temperature_c = a.base_temperature_c;
-  obs[0].measured_m = base.measured_m;
-  obs[0].sigma_m = std::max(twin.config().noise_sigma_m / std::sqrt(static_cast<double>(so.base.repeats)), 1e-4);
+  std::vector<twin::ObservedState> obs = {twin::ObservationOf("base sphere", base, a.base_temperature_c, twin.config(), so.base.repeats)};
   j["states"] = json::array();
   for (size_t k = 0; k < states.size(); ++k)
     obs.push_back(SiteCalibratedState(m, &twin, "state " + a.states[k], states[k], base.strokes_m - m.base_strokes(), so.paraboloid,

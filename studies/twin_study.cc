@@ -90,13 +90,6 @@ ShapeRecord OpenLoop(twin::Twin* twin, const std::string& label, double az, doub
   return s;
 }
 
-std::vector<bool> ApertureTracking(const calib::TargetSurface& target, const std::vector<calib::NodeStatus>& status) {
-  std::vector<bool> v(status.size());
-  for (size_t i = 0; i < status.size(); ++i)
-    v[i] = target.in_aperture(static_cast<int>(i)) && status[i] == calib::NodeStatus::kTracking;
-  return v;
-}
-
 }  // namespace
 
 bool Section4Options::Check(std::string* why) const {
@@ -152,12 +145,9 @@ Section4Result RunSection4(const models::ReflectorModel& m, twin::Twin* twin, co
                                            p.zenith_deg, vc.report.BriefReport()));
     prev = vc;
     const geometry::Paraboloid para(models::ParaboloidOf(m.config()), p.direction);
-    const calib::TargetSurface target(para, m.geometry().nodes_m);
-    std::vector<bool> adjust(n);
-    for (int i = 0; i < n; ++i) adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
-    const std::vector<bool> scored = ApertureTracking(target, vc.status);
-    const twin::SiteCalibrationResult sc =
-        twin::SiteCalibrate(twin, &target, tp, vc.strokes_m + s0_correction, adjust, scored, o.paraboloid);
+    const twin::ParaboloidSiteCalibration psc = twin::SiteCalibrateParaboloid(twin, para, vc, s0_correction, tp, o.paraboloid);
+    const twin::SiteCalibrationResult& sc = psc.result;
+    const std::vector<bool>& scored = psc.scored;
     say(fmt::format("paraboloid {} ({:.2f}, {:.2f}) at {} degC: {} ({} released in the virtual calibration)", labels[k],
                     p.azimuth_deg, p.zenith_deg, tp, sc.BriefReport(), vc.report.released.size()));
     res.paraboloids.push_back(RecordOf(labels[k], p.azimuth_deg, p.zenith_deg, tp, sc, scored));
@@ -200,8 +190,7 @@ std::vector<twin::ObservedState> Section4Observations(const Section4Result& s4, 
     st.strokes_m = r.strokes_m;
     st.temperature_c = r.temperature_c;
     st.measured_m = r.measured_m;
-    st.sigma_m = twin.config().noise_sigma_m / std::sqrt(static_cast<double>(repeats));
-    if (!(st.sigma_m > 0)) st.sigma_m = 1e-4;  // a noise-free twin: any positive scale
+    st.sigma_m = twin::MeasurementSigma(twin.config(), repeats);
     v.push_back(st);
   };
   add(s4.base, o.base.repeats);

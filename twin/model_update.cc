@@ -349,4 +349,15 @@ Eigen::VectorXd EffectiveDownLengthTruth(Twin* twin) {
   return c;
 }
 
+ObservedState ObservationOf(const std::string& label, const SiteCalibrationResult& result, double temperature_c,
+                            const TwinConfig& twin, int repeats) {
+  ObservedState st;
+  st.label = label;
+  st.strokes_m = result.strokes_m;
+  st.temperature_c = temperature_c;
+  st.measured_m = result.measured_m;
+  st.sigma_m = MeasurementSigma(twin, repeats);
+  return st;
+}
+
 }  // namespace fastcal::twin

@@ -32,6 +32,7 @@
 //     radial distance (nor, to first order, a shape error).
 #pragma once
 
+#include "twin/site_calibration.h"
 #include "twin/twin.h"
 #include "linalg/sparse_cholesky.h"
 #include "models/reflector_model.h"
@@ -54,6 +55,11 @@ struct ObservedState {
   std::vector<int> nodes;           // the measured targets (empty: every node), e.g. the aperture
   double sigma_m = 1e-3;            // its noise per coordinate
 };
+
+// The observation of a site calibration's last (averaged) measurement: its strokes,
+// measurement and MeasurementSigma(twin, repeats) (repeats: the options' that ran it).
+ObservedState ObservationOf(const std::string& label, const SiteCalibrationResult& result, double temperature_c,
+                            const TwinConfig& twin, int repeats);
 
 struct ModelUpdateOptions {
   std::vector<int> down_cables;     // actuators whose correction c_j is estimated (empty: all)

@@ -95,4 +95,30 @@ SiteCalibrationResult SiteCalibrate(Twin* twin, const TargetSurface* target, dou
   return res;
 }
 
+ParaboloidSiteCalibration SiteCalibrateParaboloid(Twin* twin, const geometry::Paraboloid& paraboloid,
+                                                  const calib::CalibrationResult& nominal, const Eigen::VectorXd& base_correction_m,
+                                                  double temperature_c, const SiteCalibrationOptions& options) {
+  const models::ReflectorModel& m = twin->nominal();
+  const int n = m.num_nodes();
+  if (!nominal.report.converged) throw std::invalid_argument("site calibration of a paraboloid: its nominal virtual calibration did not converge");
+  if (static_cast<int>(nominal.status.size()) != n || nominal.strokes_m.size() != n || base_correction_m.size() != n)
+    throw std::invalid_argument("site calibration of a paraboloid: the nominal calibration and the base correction need one entry per actuator");
+  const calib::TargetSurface target(paraboloid, m.geometry().nodes_m);
+  ParaboloidSiteCalibration p;
+  p.adjust.resize(n);
+  p.scored.resize(n);
+  for (int i = 0; i < n; ++i) {
+    p.adjust[i] = nominal.status[i] == calib::NodeStatus::kTracking;
+    p.scored[i] = p.adjust[i] && target.in_aperture(i);
+  }
+  p.result = SiteCalibrate(twin, &target, temperature_c, nominal.strokes_m + base_correction_m, p.adjust, p.scored, options);
+  return p;
+}
+
+double MeasurementSigma(const TwinConfig& twin, int repeats) {
+  if (repeats < 1) throw std::invalid_argument(fmt::format("measurement sigma: repeats {} must be >= 1", repeats));
+  const double sigma_m = twin.noise_sigma_m / std::sqrt(static_cast<double>(repeats));
+  return sigma_m > 0 ? sigma_m : 1e-4;  // a noise-free twin: any positive scale
+}
+
 }  // namespace fastcal::twin

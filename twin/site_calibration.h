@@ -20,7 +20,9 @@
 // false and a message; a twin solve that fails also ends it (converged = false).
 #pragma once
 
+#include "calib/calibration.h"
 #include "calib/target_surface.h"
+#include "geometry/paraboloid.h"
 #include "twin/twin.h"
 
 #include <Eigen/Core>
@@ -62,6 +64,29 @@ struct SiteCalibrationResult {
 SiteCalibrationResult SiteCalibrate(Twin* twin, const TargetSurface* target, double temperature_c,
                                     const Eigen::VectorXd& initial_strokes_m, const std::vector<bool>& adjust,
                                     const std::vector<bool>& scored, const SiteCalibrationOptions& options);
+
+// One paraboloid site-calibrated from its nominal virtual calibration (paper 3.5,
+// docs/digital-twin.md section 2): the loop of SiteCalibrate on `paraboloid`'s target
+// surface at `temperature_c`, starting from nominal.strokes_m + base_correction_m (the
+// base sphere's site strokes minus the model's S0). Only the nodes that `nominal`
+// keeps tracking are adjusted; the RMS is over those of them in the aperture.
+struct ParaboloidSiteCalibration {
+  std::vector<bool> adjust;  // nominal.status[i] == kTracking
+  std::vector<bool> scored;  // adjust[i] && in the paraboloid's aperture
+  SiteCalibrationResult result;
+};
+// `nominal` must be a converged calibration of `paraboloid` with one entry per node, and
+// base_correction_m one entry per node; throws std::invalid_argument otherwise (and for
+// bad options).
+ParaboloidSiteCalibration SiteCalibrateParaboloid(Twin* twin, const geometry::Paraboloid& paraboloid,
+                                                  const calib::CalibrationResult& nominal, const Eigen::VectorXd& base_correction_m,
+                                                  double temperature_c, const SiteCalibrationOptions& options);
+
+// The measurement sigma per coordinate of a state measured as the average of `repeats`
+// measurements: the twin's noise_sigma_m / sqrt(repeats) [m] (docs/digital-twin.md,
+// section 3: sigma_k the noise of the averaged measurement). A noise-free twin gets
+// 1e-4 m (any positive scale). Throws std::invalid_argument for repeats < 1.
+double MeasurementSigma(const TwinConfig& twin, int repeats);
 
 // The radial shape error of every node at positions x (target = nullptr: base sphere).
 Eigen::VectorXd ShapeErrors(const models::ReflectorModel& model, const TargetSurface* target, const std::vector<Vec3>& x);
