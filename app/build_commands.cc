@@ -18,16 +18,6 @@ namespace fastcal::app {
 
 namespace {
 
-struct LayoutArgs {
-  std::string layout = "default";  // default | small | files
-  std::string coordinates, topology;
-  int num_vertices = 1049, num_rim_vertices = 92;
-  double edge_length_m = 0;
-  double small_azimuth_deg = 30, small_zenith_deg = 15, small_edge_m = 12.4;
-  int small_rings = 1;
-  std::string temperatures = "-10:5:40";
-};
-
 void AddLayoutOptions(CLI::App* cmd, LayoutArgs* a) {
   cmd->add_option("--layout", a->layout, "Layout: default (the paper's 4101 apexes), small (a built-in patch), or files")
       ->check(CLI::IsMember({"default", "small", "files"}))->capture_default_str();
@@ -118,14 +108,7 @@ mesh::Layout MakeLayout(const LayoutArgs& a) {
   return layout;
 }
 
-struct BuildArgs {
-  std::string model, out = "fastcal.h5", shard = "1/1";
-  LayoutArgs layout;
-  int threads = 0;
-  bool resume = false, overwrite = false;
-  double snapshot_s = 600;
-  int strokes_deflate = 0;
-};
+}  // namespace
 
 void RunBuildCommand(const BuildArgs& a) {
   calib::BuildOptions o;
@@ -169,7 +152,8 @@ void RunBuildCommand(const BuildArgs& a) {
   if (!s.ok) throw std::runtime_error(fmt::format("{} entries failed (listed above; stored as failed, never as converged)", s.entries_failed));
 }
 
-void RunInfo(const std::string& path) {
+void RunInfo(const InfoArgs& a) {
+  const std::string& path = a.db;
   const database::Database db = database::ReadDatabase(path, /*load_tables=*/true);
   const auto& h = db.header;
   int n_conv = 0, n_fail = 0, n_pend = 0;
@@ -223,50 +207,36 @@ void RunInfo(const std::string& path) {
                  k % db.num_points, h.layout.points[k % db.num_points].azimuth_deg, h.layout.points[k % db.num_points].zenith_deg);
 }
 
-}  // namespace
-
-void RegisterBuildCommands(CLI::App* app) {
-  {
-    auto* cmd = app->add_subcommand("build", "Calibrate every standard paraboloid at every temperature into an HDF5 database");
-    static BuildArgs a;
-    AddModelOption(cmd, &a.model);
-    AddLayoutOptions(cmd, &a.layout);
-    cmd->add_option("--out", a.out, "Database (HDF5); its journal is OUT.journal")->capture_default_str();
-    cmd->add_option("--threads", a.threads, "OpenMP threads (0: all cores) [1]")->capture_default_str();
-    cmd->add_flag("--resume", a.resume, "Continue an interrupted build from OUT.journal");
-    cmd->add_flag("--overwrite", a.overwrite, "Replace an existing database");
-    cmd->add_option("--shard", a.shard, "Build shard k of N (k/N), for cluster array jobs; join with fastcal merge")->capture_default_str();
-    cmd->add_option("--snapshot-interval-s", a.snapshot_s, "Rewrite the partial database this often [s]")->capture_default_str();
-    cmd->add_option("--strokes-deflate", a.strokes_deflate,
-                    "Stroke table compression: 0 none (fastest open), 1-9 shuffle + deflate at that zlib level (smaller file)")
-        ->capture_default_str()
-        ->check(CLI::Range(0, 9));
-    cmd->callback([&] { RunBuildCommand(a); });
-  }
-  {
-    auto* cmd = app->add_subcommand("merge", "Join shard databases into one");
-    static std::vector<std::string> inputs;
-    static std::string out;
-    static bool overwrite = false;
-    static database::WriteOptions write;
-    cmd->add_option("inputs", inputs, "Shard databases (HDF5)")->required()->check(CLI::ExistingFile);
-    cmd->add_option("--out", out, "Merged database (HDF5)")->required();
-    cmd->add_flag("--overwrite", overwrite, "Replace an existing output");
-    cmd->add_option("--strokes-deflate", write.strokes_deflate_level,
-                    "Stroke table compression: 0 none (fastest open), 1-9 shuffle + deflate at that zlib level (smaller file)")
-        ->capture_default_str()
-        ->check(CLI::Range(0, 9));
-    cmd->callback([&] {
-      calib::MergeDatabases(inputs, out, overwrite, write);
-      spdlog::info("merged {} databases into {}", inputs.size(), out);
-    });
-  }
-  {
-    auto* cmd = app->add_subcommand("info", "Print a database's summary");
-    static std::string db;
-    cmd->add_option("db", db, "Database (HDF5)")->required();
-    cmd->callback([&] { RunInfo(db); });
-  }
+void RunMerge(const MergeArgs& a) {
+  calib::MergeDatabases(a.inputs, a.out, a.overwrite, a.write);
+  spdlog::info("merged {} databases into {}", a.inputs.size(), a.out);
 }
+
+void AddBuildOptions(CLI::App* cmd, BuildArgs* a) {
+  AddModelOption(cmd, &a->model);
+  AddLayoutOptions(cmd, &a->layout);
+  cmd->add_option("--out", a->out, "Database (HDF5); its journal is OUT.journal")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "OpenMP threads (0: all cores) [1]")->capture_default_str();
+  cmd->add_flag("--resume", a->resume, "Continue an interrupted build from OUT.journal");
+  cmd->add_flag("--overwrite", a->overwrite, "Replace an existing database");
+  cmd->add_option("--shard", a->shard, "Build shard k of N (k/N), for cluster array jobs; join with fastcal merge")->capture_default_str();
+  cmd->add_option("--snapshot-interval-s", a->snapshot_s, "Rewrite the partial database this often [s]")->capture_default_str();
+  cmd->add_option("--strokes-deflate", a->strokes_deflate,
+                  "Stroke table compression: 0 none (fastest open), 1-9 shuffle + deflate at that zlib level (smaller file)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 9));
+}
+
+void AddMergeOptions(CLI::App* cmd, MergeArgs* a) {
+  cmd->add_option("inputs", a->inputs, "Shard databases (HDF5)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--out", a->out, "Merged database (HDF5)")->required();
+  cmd->add_flag("--overwrite", a->overwrite, "Replace an existing output");
+  cmd->add_option("--strokes-deflate", a->write.strokes_deflate_level,
+                  "Stroke table compression: 0 none (fastest open), 1-9 shuffle + deflate at that zlib level (smaller file)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 9));
+}
+
+void AddInfoOptions(CLI::App* cmd, InfoArgs* a) { cmd->add_option("db", a->db, "Database (HDF5)")->required(); }
 
 }  // namespace fastcal::app

@@ -52,12 +52,9 @@ json ReportJson(const models::ReflectorModel& m, const calib::CalibrationReport&
           {"time_s", r.time_s}};
 }
 
-struct CalibrateArgs {
-  std::string model, out = "strokes.csv", report = "report.json", convention;
-  double azimuth_deg = 0, zenith_deg = 0, temperature_c = 20;
-};
+}  // namespace
 
-int RunCalibrate(const CalibrateArgs& a) {
+void RunCalibrate(const CalibrateArgs& a) {
   RequireFinite("--azimuth-deg", a.azimuth_deg);
   RequireFinite("--zenith-deg", a.zenith_deg);
   RequireFinite("--temperature-c", a.temperature_c);
@@ -100,22 +97,16 @@ int RunCalibrate(const CalibrateArgs& a) {
   WriteFileAtomically(a.out, models::StrokesCsv(r.strokes_m, m));
   spdlog::info("wrote {} and {}", a.out, a.report);
   if (!r.report.safe) spdlog::warn("the calibrated state breaks a safety limit: {}", fmt::join(r.report.violations, "; "));
-  return 0;
 }
 
-}  // namespace
-
-void RegisterCalibCommands(CLI::App* app) {
-  auto* cmd = app->add_subcommand("calibrate", "Virtually calibrate one standard paraboloid (strokes for an apex and temperature)");
-  static CalibrateArgs a;
-  AddModelOption(cmd, &a.model);
-  cmd->add_option("--azimuth-deg", a.azimuth_deg, "Source azimuth, from +x toward +y [deg]")->capture_default_str();
-  cmd->add_option("--zenith-deg", a.zenith_deg, "Source zenith angle, 0..40 [deg]")->capture_default_str();
-  cmd->add_option("--temperature-c", a.temperature_c, "Uniform ambient temperature [degC]")->capture_default_str();
-  cmd->add_option("--convention", a.convention, "Paraboloid convention: fast or cumcm [default: the model file's]");
-  cmd->add_option("--out", a.out, "Strokes (CSV id,stroke_m [m], positive toward the centre)")->capture_default_str();
-  cmd->add_option("--report", a.report, "Calibration report (JSON)")->capture_default_str();
-  cmd->callback([&] { RunCalibrate(a); });
+void AddCalibrateOptions(CLI::App* cmd, CalibrateArgs* a) {
+  AddModelOption(cmd, &a->model);
+  cmd->add_option("--azimuth-deg", a->azimuth_deg, "Source azimuth, from +x toward +y [deg]")->capture_default_str();
+  cmd->add_option("--zenith-deg", a->zenith_deg, "Source zenith angle, 0..40 [deg]")->capture_default_str();
+  cmd->add_option("--temperature-c", a->temperature_c, "Uniform ambient temperature [degC]")->capture_default_str();
+  cmd->add_option("--convention", a->convention, "Paraboloid convention: fast or cumcm [default: the model file's]");
+  cmd->add_option("--out", a->out, "Strokes (CSV id,stroke_m [m], positive toward the centre)")->capture_default_str();
+  cmd->add_option("--report", a->report, "Calibration report (JSON)")->capture_default_str();
 }
 
 }  // namespace fastcal::app

@@ -1,10 +1,17 @@
-// Subcommands of the virtual calibration: calibrate.
+// Subcommand of the virtual calibration: calibrate.
 #pragma once
 
 #include <CLI/CLI.hpp>
 
+#include <string>
+
 namespace fastcal::app {
 
-void RegisterCalibCommands(CLI::App* app);
+struct CalibrateArgs {
+  std::string model, out = "strokes.csv", report = "report.json", convention;
+  double azimuth_deg = 0, zenith_deg = 0, temperature_c = 20;
+};
+void AddCalibrateOptions(CLI::App* cmd, CalibrateArgs* a);
+void RunCalibrate(const CalibrateArgs& a);
 
 }  // namespace fastcal::app

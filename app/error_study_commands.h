@@ -1,10 +1,43 @@
-// Subcommand of the interpolation error study (paper Fig. 7, DESIGN.md section 9): error-study.
+// Subcommand of the interpolation error study (paper Fig. 7, docs/error-study.md): error-study.
 #pragma once
 
 #include <CLI/CLI.hpp>
 
+#include <cmath>
+#include <cstdint>
+#include <string>
+
 namespace fastcal::app {
 
-void RegisterErrorStudyCommands(CLI::App* app);
+struct ErrorStudyArgs {
+  std::string db, work_dir, out_dir = "error-study", model, between = "auto";
+  std::string python = "/usr/bin/python3", plot_script;  // plot_script default: the installed scripts/plot_error_study.py
+  int triangle = -1, temperature_apexes = 3, threads = 0, small_rings = 1;
+  double azimuth_deg = NAN, zenith_deg = NAN, temperature_c = 10, small_edge_m = 12.4;
+  std::string small_temperatures = "5,10,15";
+  bool no_plot = false;
+  // --map
+  bool map = false;
+  std::string map_apexes = "centroids";
+  int map_count = 300, map_max_apexes = 0;
+  std::uint64_t map_seed = 1;
+  std::string map_triangles;  // comma list: only these triangles' centroids
+  double near_edge_deg = 2.0;
+  // --convergence
+  bool convergence = false;
+  std::string convergence_edges = "24.8,12.4,6.2,3.1";
+  int convergence_triangle = 4;
+  double shape_tolerance_m = 0;  // 0: the calibration's default
+  bool continuous_target = false;  // experiment: aperture membership from the current direction
+  bool displaced_sg = false;       // experiment: S_G at the nodes' displaced directions
+  // --edge-probe
+  bool edge_probe = false;
+  int edge_probes = 8;
+  std::string edge_epsilons = "0.001,0.0001";
+  std::string edge_actuators;  // comma list of actuator indices (default: spread around the edge)
+};
+
+void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a);
+void RunErrorStudyCommand(const ErrorStudyArgs& a);
 
 }  // namespace fastcal::app

@@ -1,6 +1,7 @@
 // fastcal: the open-loop control database of FAST's active reflector.
-// A table of subcommands; each parses and validates its options, calls a testable
-// library function and writes its outputs atomically.
+// A table of subcommands (name, RunX), as in COLMAP's colmap.cc. Each RunX parses and
+// validates its options (an Args struct owned here), calls a testable library
+// function and writes its outputs atomically.
 #include "app/build_commands.h"
 #include "app/calib_commands.h"
 #include "app/common.h"
@@ -16,24 +17,87 @@
 #include <cstdio>
 #include <exception>
 
+namespace {
+
+// Adds the subcommand `name` to `app`: AddOptions fills `args` while parsing, Run gets it.
+template <typename Args>
+void AddCommand(CLI::App* app, const char* name, const char* description, Args* args, void (*add_options)(CLI::App*, Args*),
+                void (*run)(const Args&)) {
+  CLI::App* cmd = app->add_subcommand(name, description);
+  add_options(cmd, args);
+  cmd->callback([args, run] { run(*args); });
+}
+
+// The options of every subcommand (only the one given is used).
+struct CommandArgs {
+  fastcal::app::FormFindArgs formfind;
+  fastcal::app::SolveArgs solve;
+  fastcal::app::ModelInfoArgs model_info;
+  fastcal::app::ExportCcxArgs export_ccx;
+  fastcal::app::CalibrateArgs calibrate;
+  fastcal::app::BuildArgs build;
+  fastcal::app::MergeArgs merge;
+  fastcal::app::InfoArgs info;
+  fastcal::app::QueryArgs query;
+  fastcal::app::ErrorStudyArgs error_study;
+  fastcal::app::TwinCommandArgs twin;
+  fastcal::app::SiteArgs site_calibrate;
+  fastcal::app::StudyArgs twin_study;
+  fastcal::app::UpdateArgs update_model;
+};
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  using namespace fastcal::app;
   auto logger = spdlog::stderr_color_mt("fastcal");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("[%H:%M:%S.%e] %v");
-  CLI::App app{"fastcal " + fastcal::app::SoftwareVersion() +
+  CLI::App app{"fastcal " + SoftwareVersion() +
                ": FE virtual calibration and open-loop control database of FAST's active reflector.\n"
                "Units: lengths and strokes in m, angles in degrees, temperatures in degC, forces in N."};
   app.require_subcommand(1);
-  app.set_version_flag("--version", fastcal::app::SoftwareVersion());
+  app.set_version_flag("--version", SoftwareVersion());
   bool quiet = false;
   app.add_flag("-q,--quiet", quiet, "Only warnings and errors on the terminal");
   app.parse_complete_callback([&] { if (quiet) spdlog::set_level(spdlog::level::warn); });
-  fastcal::app::RegisterModelCommands(&app);
-  fastcal::app::RegisterCalibCommands(&app);
-  fastcal::app::RegisterBuildCommands(&app);
-  fastcal::app::RegisterQueryCommands(&app);
-  fastcal::app::RegisterErrorStudyCommands(&app);
-  fastcal::app::RegisterTwinCommands(&app);
+
+  CommandArgs a;
+  // The model and the forward FE solve.
+  AddCommand(&app, "formfind", "Form-find the base state (tensions, unstressed lengths, S0) and write it", &a.formfind,
+             AddFormFindOptions, RunFormFind);
+  AddCommand(&app, "solve", "Solve the equilibrium for given strokes and temperature", &a.solve, AddSolveOptions, RunSolve);
+  AddCommand(&app, "model-info", "Print the model's counts, loads, tension and stress ranges", &a.model_info, AddModelInfoOptions,
+             RunModelInfo);
+  AddCommand(&app, "export-ccx", "Export the model (ear plates fixed) to a CalculiX deck", &a.export_ccx, AddExportCcxOptions,
+             RunExportCcx);
+  // The virtual calibration.
+  AddCommand(&app, "calibrate", "Virtually calibrate one standard paraboloid (strokes for an apex and temperature)", &a.calibrate,
+             AddCalibrateOptions, RunCalibrate);
+  // The database.
+  AddCommand(&app, "build", "Calibrate every standard paraboloid at every temperature into an HDF5 database", &a.build,
+             AddBuildOptions, RunBuildCommand);
+  AddCommand(&app, "merge", "Join shard databases into one", &a.merge, AddMergeOptions, RunMerge);
+  AddCommand(&app, "info", "Print a database's summary", &a.info, AddInfoOptions, RunInfo);
+  // The controller's query.
+  AddCommand(&app, "query", "Interpolate the strokes for an apex and temperature from a database", &a.query, AddQueryOptions,
+             RunQuery);
+  // The studies.
+  AddCommand(&app, "error-study",
+             "Interpolation error against FE truth inside one triangle (paper Fig. 7) and between temperature knots",
+             &a.error_study, AddErrorStudyOptions, RunErrorStudyCommand);
+  // The digital twin.
+  AddCommand(&app, "twin", "Draw a simulated as-built FAST (seeded deviations) and write its truth", &a.twin, AddTwinOptions,
+             RunTwin);
+  AddCommand(&app, "site-calibrate",
+             "Site calibration on the twin (paper 3.5): the base sphere, then (unless --base-sphere) one paraboloid",
+             &a.site_calibrate, AddSiteCalibrateOptions, RunSiteCalibrate);
+  AddCommand(&app, "twin-study", "Paper section 4 on the twin, the model update (Ceres) and the open-loop error end to end",
+             &a.twin_study, AddTwinStudyOptions, RunTwinStudy);
+  AddCommand(&app, "update-model",
+             "Model updating on its own: site-calibrate the base sphere and the given paraboloids on the twin, "
+             "estimate the model parameters with Ceres, compare with the twin's truth",
+             &a.update_model, AddUpdateModelOptions, RunUpdateModel);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -55,7 +55,12 @@ json EquilibriumJson(const fem::EquilibriumSummary& s) {
           {"slack_cables", s.slack_cables}, {"time_s", s.time_s}};
 }
 
-void RunFormFind(const std::string& model_path, const std::string& out, const std::string& strokes_out) {
+}  // namespace
+
+void RunFormFind(const FormFindArgs& a) {
+  const std::string& model_path = a.model;
+  const std::string& out = a.out;
+  const std::string& strokes_out = a.strokes_out;
   const models::ReflectorModel m = LoadModel(model_path);
   const auto& s = m.structure();
   const auto& ff = m.form_finding_summary();
@@ -94,8 +99,12 @@ void RunFormFind(const std::string& model_path, const std::string& out, const st
   }
 }
 
-void RunSolve(const std::string& model_path, const std::string& strokes_path, double temperature_c,
-              const std::string& out, bool fixed_ear_plates) {
+void RunSolve(const SolveArgs& a) {
+  const std::string& model_path = a.model;
+  const std::string& strokes_path = a.strokes;
+  const double temperature_c = a.temperature_c;
+  const std::string& out = a.out;
+  const bool fixed_ear_plates = a.fixed_ear_plates;
   RequireFinite("--temperature-c", temperature_c);
   const models::ReflectorModel m = LoadModel(model_path, fixed_ear_plates);
   const auto& c = m.config();
@@ -155,7 +164,9 @@ void RunSolve(const std::string& model_path, const std::string& strokes_path, do
   if (!sum.converged) throw std::runtime_error(fmt::format("the solve did not converge ({}); {} holds the last state and says so", sum.message, out));
 }
 
-void RunModelInfo(const std::string& model_path, bool as_json) {
+void RunModelInfo(const ModelInfoArgs& a) {
+  const std::string& model_path = a.model;
+  const bool as_json = a.as_json;
   const models::ReflectorModel m = LoadModel(model_path);
   const auto& s = m.structure();
   const auto& c = m.config();
@@ -202,8 +213,12 @@ void RunModelInfo(const std::string& model_path, bool as_json) {
   fmt::print("{}\n", m.form_finding_summary().BriefReport());
 }
 
-void RunExportCcx(const std::string& model_path, const std::string& strokes_path, double temperature_c,
-                  const std::string& out, double tolerance) {
+void RunExportCcx(const ExportCcxArgs& a) {
+  const std::string& model_path = a.model;
+  const std::string& strokes_path = a.strokes;
+  const double temperature_c = a.temperature_c;
+  const std::string& out = a.out;
+  const double tolerance = a.ccx_tolerance;
   RequireFinite("--temperature-c", temperature_c);
   const models::ReflectorModel m = LoadModel(model_path, /*fixed_ear_plates=*/true);
   const Eigen::VectorXd strokes = strokes_path.empty() ? m.base_strokes() : models::ReadStrokes(strokes_path, m);
@@ -216,49 +231,32 @@ void RunExportCcx(const std::string& model_path, const std::string& strokes_path
                out.size() > 4 && out.substr(out.size() - 4) == ".inp" ? out.substr(0, out.size() - 4) : out);
 }
 
-}  // namespace
+void AddFormFindOptions(CLI::App* cmd, FormFindArgs* a) {
+  AddModelOption(cmd, &a->model);
+  cmd->add_option("--out", a->out, "Base state (JSON: per cable tension [N], EA [N], lengths [m]; per actuator S0 [m])")
+      ->capture_default_str();
+  cmd->add_option("--strokes-out", a->strokes_out, "Also write S0 as a stroke table (CSV id,stroke_m [m])");
+}
 
-void RegisterModelCommands(CLI::App* app) {
-  {
-    auto* cmd = app->add_subcommand("formfind", "Form-find the base state (tensions, unstressed lengths, S0) and write it");
-    static std::string model, out = "base_state.json", strokes_out;
-    AddModelOption(cmd, &model);
-    cmd->add_option("--out", out, "Base state (JSON: per cable tension [N], EA [N], lengths [m]; per actuator S0 [m])")
-        ->capture_default_str();
-    cmd->add_option("--strokes-out", strokes_out, "Also write S0 as a stroke table (CSV id,stroke_m [m])");
-    cmd->callback([&] { RunFormFind(model, out, strokes_out); });
-  }
-  {
-    auto* cmd = app->add_subcommand("solve", "Solve the equilibrium for given strokes and temperature");
-    static std::string model, strokes, out = "solve.json";
-    static double temperature_c = 20.0;
-    static bool fixed = false;
-    AddModelOption(cmd, &model);
-    cmd->add_option("--strokes", strokes, "Stroke table (CSV id,stroke_m [m], positive toward the centre); default S0");
-    cmd->add_option("--temperature-c", temperature_c, "Uniform temperature [degC]")->capture_default_str();
-    cmd->add_option("--out", out, "Results (JSON; layout in docs/results-format.md)")->capture_default_str();
-    cmd->add_flag("--fixed-ear-plates", fixed, "Hold the ear plates fixed instead of the ring-girder frame");
-    cmd->callback([&] { RunSolve(model, strokes, temperature_c, out, fixed); });
-  }
-  {
-    auto* cmd = app->add_subcommand("model-info", "Print the model's counts, loads, tension and stress ranges");
-    static std::string model;
-    static bool as_json = false;
-    AddModelOption(cmd, &model);
-    cmd->add_flag("--json", as_json, "Print JSON instead of text");
-    cmd->callback([&] { RunModelInfo(model, as_json); });
-  }
-  {
-    auto* cmd = app->add_subcommand("export-ccx", "Export the model (ear plates fixed) to a CalculiX deck");
-    static std::string model, strokes, out = "fastcal.inp";
-    static double temperature_c = 20.0, tolerance = 1e-9;
-    AddModelOption(cmd, &model);
-    cmd->add_option("--strokes", strokes, "Stroke table (CSV id,stroke_m [m]); default S0");
-    cmd->add_option("--temperature-c", temperature_c, "Uniform temperature [degC]")->capture_default_str();
-    cmd->add_option("--ccx-tolerance", tolerance, "ccx residual criterion, relative to its mean nodal force [1]")->capture_default_str();
-    cmd->add_option("--out", out, "Deck file (.inp)")->capture_default_str();
-    cmd->callback([&] { RunExportCcx(model, strokes, temperature_c, out, tolerance); });
-  }
+void AddSolveOptions(CLI::App* cmd, SolveArgs* a) {
+  AddModelOption(cmd, &a->model);
+  cmd->add_option("--strokes", a->strokes, "Stroke table (CSV id,stroke_m [m], positive toward the centre); default S0");
+  cmd->add_option("--temperature-c", a->temperature_c, "Uniform temperature [degC]")->capture_default_str();
+  cmd->add_option("--out", a->out, "Results (JSON; layout in docs/results-format.md)")->capture_default_str();
+  cmd->add_flag("--fixed-ear-plates", a->fixed_ear_plates, "Hold the ear plates fixed instead of the ring-girder frame");
+}
+
+void AddModelInfoOptions(CLI::App* cmd, ModelInfoArgs* a) {
+  AddModelOption(cmd, &a->model);
+  cmd->add_flag("--json", a->as_json, "Print JSON instead of text");
+}
+
+void AddExportCcxOptions(CLI::App* cmd, ExportCcxArgs* a) {
+  AddModelOption(cmd, &a->model);
+  cmd->add_option("--strokes", a->strokes, "Stroke table (CSV id,stroke_m [m]); default S0");
+  cmd->add_option("--temperature-c", a->temperature_c, "Uniform temperature [degC]")->capture_default_str();
+  cmd->add_option("--ccx-tolerance", a->ccx_tolerance, "ccx residual criterion, relative to its mean nodal force [1]")->capture_default_str();
+  cmd->add_option("--out", a->out, "Deck file (.inp)")->capture_default_str();
 }
 
 }  // namespace fastcal::app

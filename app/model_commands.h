@@ -3,8 +3,36 @@
 
 #include <CLI/CLI.hpp>
 
+#include <string>
+
 namespace fastcal::app {
 
-void RegisterModelCommands(CLI::App* app);
+struct FormFindArgs {
+  std::string model, out = "base_state.json", strokes_out;
+};
+void AddFormFindOptions(CLI::App* cmd, FormFindArgs* a);
+void RunFormFind(const FormFindArgs& a);
+
+struct SolveArgs {
+  std::string model, strokes, out = "solve.json";
+  double temperature_c = 20.0;
+  bool fixed_ear_plates = false;
+};
+void AddSolveOptions(CLI::App* cmd, SolveArgs* a);
+void RunSolve(const SolveArgs& a);
+
+struct ModelInfoArgs {
+  std::string model;
+  bool as_json = false;
+};
+void AddModelInfoOptions(CLI::App* cmd, ModelInfoArgs* a);
+void RunModelInfo(const ModelInfoArgs& a);
+
+struct ExportCcxArgs {
+  std::string model, strokes, out = "fastcal.inp";
+  double temperature_c = 20.0, ccx_tolerance = 1e-9;
+};
+void AddExportCcxOptions(CLI::App* cmd, ExportCcxArgs* a);
+void RunExportCcx(const ExportCcxArgs& a);
 
 }  // namespace fastcal::app

@@ -15,11 +15,6 @@ using nlohmann::json;
 
 namespace {
 
-struct QueryArgs {
-  std::string db, batch, out, format = "csv", method = "improved";
-  double azimuth_deg = NAN, zenith_deg = NAN, temperature_c = NAN;
-  bool allow_released = true;
-};
 
 json ResultJson(const interp::QueryResult& r, const std::vector<std::string>& ids, double az, double zen, double t) {
   json j = {{"azimuth_deg", az}, {"zenith_deg", zen}, {"temperature_c", t}, {"status", interp::QueryStatusName(r.status)},
@@ -36,6 +31,8 @@ json ResultJson(const interp::QueryResult& r, const std::vector<std::string>& id
   }
   return j;
 }
+
+}  // namespace
 
 void RunQuery(const QueryArgs& a) {
   if (a.format != "csv" && a.format != "json") throw std::runtime_error(fmt::format("--format '{}' is unknown (csv or json)", a.format));
@@ -93,20 +90,15 @@ void RunQuery(const QueryArgs& a) {
   if (refused > 0) throw std::runtime_error(fmt::format("{} of {} queries were refused (marked 'refused')", refused, qs.size()));
 }
 
-}  // namespace
-
-void RegisterQueryCommands(CLI::App* app) {
-  auto* cmd = app->add_subcommand("query", "Interpolate the strokes for an apex and temperature from a database");
-  static QueryArgs a;
-  cmd->add_option("--db", a.db, "Database (HDF5)")->required();
-  cmd->add_option("--azimuth-deg", a.azimuth_deg, "Source azimuth, from +x toward +y [deg]");
-  cmd->add_option("--zenith-deg", a.zenith_deg, "Source zenith angle [deg]");
-  cmd->add_option("--temperature-c", a.temperature_c, "Ambient temperature [degC]");
-  cmd->add_option("--batch", a.batch, "CSV of queries: azimuth_deg,zenith_deg,temperature_c [deg, deg, degC]");
-  cmd->add_option("--method", a.method, "improved (interpolate S_C, eq. 13) or initial (interpolate S)")->capture_default_str();
-  cmd->add_option("--format", a.format, "Output: csv (id,stroke_m [m]; batch: one row per query) or json")->capture_default_str();
-  cmd->add_option("--out", a.out, "Output file (default: standard output)");
-  cmd->callback([&] { RunQuery(a); });
+void AddQueryOptions(CLI::App* cmd, QueryArgs* a) {
+  cmd->add_option("--db", a->db, "Database (HDF5)")->required();
+  cmd->add_option("--azimuth-deg", a->azimuth_deg, "Source azimuth, from +x toward +y [deg]");
+  cmd->add_option("--zenith-deg", a->zenith_deg, "Source zenith angle [deg]");
+  cmd->add_option("--temperature-c", a->temperature_c, "Ambient temperature [degC]");
+  cmd->add_option("--batch", a->batch, "CSV of queries: azimuth_deg,zenith_deg,temperature_c [deg, deg, degC]");
+  cmd->add_option("--method", a->method, "improved (interpolate S_C, eq. 13) or initial (interpolate S)")->capture_default_str();
+  cmd->add_option("--format", a->format, "Output: csv (id,stroke_m [m]; batch: one row per query) or json")->capture_default_str();
+  cmd->add_option("--out", a->out, "Output file (default: standard output)");
 }
 
 }  // namespace fastcal::app

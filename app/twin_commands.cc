@@ -20,12 +20,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct TwinArgs {
-  std::string model, twin_file;
-  std::uint64_t seed = 1;
-};
-
-void AddTwinOptions(CLI::App* cmd, TwinArgs* a) {
+void AddTwinArgs(CLI::App* cmd, TwinArgs* a) {
   AddModelOption(cmd, &a->model);
   cmd->add_option("--twin", a->twin_file, "Twin deviations file (TOML) [default: models/fast/twin.toml]");
   cmd->add_option("--seed", a->seed, "Seed of the twin (deviations, reference error, measurement noise)")->capture_default_str();
@@ -66,7 +61,11 @@ json RecordJson(const studies::ShapeRecord& r) {
           {"scored_nodes", std::count(r.scored.begin(), r.scored.end(), true)}};
 }
 
-int RunTwin(const TwinArgs& a, const std::string& out_dir) {
+}  // namespace
+
+void RunTwin(const TwinCommandArgs& args) {
+  const TwinArgs& a = args.twin;
+  const std::string& out_dir = args.out_dir;
   const twin::TwinConfig c = LoadTwin(a);  // (before the model: a bad file fails at once)
   const models::ReflectorModel m = LoadModel(a.model);
   twin::Twin twin(m, c, a.seed);
@@ -92,19 +91,9 @@ int RunTwin(const TwinArgs& a, const std::string& out_dir) {
                twin.truth().ea_scale.mean() * m.config().e_pa * 1e-9, std::sqrt(g.squaredNorm() / g.size()) * 1e3,
                g.cwiseAbs().maxCoeff() * 1e3);
   spdlog::info("wrote {}/twin_truth.csv and {}/twin.json", out_dir, out_dir);
-  return 0;
 }
 
-struct SiteArgs {
-  TwinArgs twin;
-  bool base_sphere = false;
-  double azimuth_deg = 0, zenith_deg = 0, temperature_c = 20, epsilon_mm = 3, base_epsilon_mm = 2;
-  int repeats = 1, base_repeats = 3, max_iterations = 12;
-  double gain = 1.0;
-  std::string out = "site_strokes.csv", report = "site_report.json";
-};
-
-int RunSiteCalibrate(const SiteArgs& a) {
+void RunSiteCalibrate(const SiteArgs& a) {
   RequireFinite("--azimuth-deg", a.azimuth_deg);
   RequireFinite("--zenith-deg", a.zenith_deg);
   RequireFinite("--temperature-c", a.temperature_c);
@@ -165,18 +154,9 @@ int RunSiteCalibrate(const SiteArgs& a) {
     throw std::runtime_error(fmt::format("the site calibration did not reach epsilon ({}); {} says so, no strokes written", r.message, a.report));
   WriteFileAtomically(a.out, models::StrokesCsv(r.strokes_m, m));
   spdlog::info("wrote {} and {}", a.out, a.report);
-  return 0;
 }
 
-struct StudyArgs {
-  TwinArgs twin;
-  std::string out_dir = "twin-study";
-  bool skip_update = false, skip_end_to_end = false;
-  int samples = 20, threads = 2, update_iterations = 10, patch_rings = 1;
-  std::uint64_t sample_seed = 1;
-  std::string temperatures = "0,10,20,30";
-  std::vector<std::string> extra_states;  // "azimuth_deg,zenith_deg,temperature_c"
-};
+namespace {
 
 // Parses "azimuth_deg,zenith_deg,temperature_c" states of `option`; throws naming the
 // option and the state unless zenith is in [0, 40] deg and the temperature in the
@@ -246,7 +226,9 @@ json UpdateAndReport(const models::ReflectorModel& m, twin::Twin* twin, const st
   return j;
 }
 
-int RunStudy(const StudyArgs& a) {
+}  // namespace
+
+void RunTwinStudy(const StudyArgs& a) {
   // Check the extra states and the temperatures before any work.
   const std::vector<double> e2e_temperatures = ParseDoubleList("--temperatures-c", a.temperatures);
   if (a.patch_rings < 1 || a.patch_rings > 4) throw std::runtime_error(fmt::format("--patch-rings {} is outside 1..4", a.patch_rings));
@@ -289,7 +271,7 @@ int RunStudy(const StudyArgs& a) {
     WriteFileAtomically(out("section4_paraboloids.csv"), pc);
   }
   WriteFileAtomically(out("study.json"), j.dump(1));
-  if (a.skip_update) return 0;
+  if (a.skip_update) return;
   // Model update.
   twin::ModelUpdateOptions uo;
   uo.num_threads = a.threads;
@@ -302,7 +284,7 @@ int RunStudy(const StudyArgs& a) {
   twin::ModelUpdateResult up;
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("study.json"), j.dump(1));
-  if (a.skip_end_to_end) return 0;
+  if (a.skip_end_to_end) return;
   // End to end.
   const models::ReflectorModel updated = twin::ApplyDeviations(m, up.AsDeviations(m), "model update");
   studies::EndToEndOptions eo;
@@ -328,21 +310,12 @@ int RunStudy(const StudyArgs& a) {
                "nominal without the base-sphere correction {:.1f} mm", e2e.samples.size(), e2e.mean_rms_nominal_m * 1e3,
                e2e.max_rms_nominal_m * 1e3, e2e.mean_rms_updated_m * 1e3, e2e.max_rms_updated_m * 1e3,
                e2e.mean_rms_nominal_uncorrected_m * 1e3);
-  return 0;
 }
-
-struct UpdateArgs {
-  TwinArgs twin;
-  std::vector<std::string> states;  // "azimuth_deg,zenith_deg,temperature_c"
-  double base_temperature_c = 20;
-  int threads = 2, update_iterations = 10;
-  std::string out_dir = "model-update";
-};
 
 // The model update on its own: the base sphere site-calibrated on the twin, then each
 // --state, then Ceres; writes update.json and update_down_cables.csv (estimate vs the
 // twin's truth).
-int RunUpdateModel(const UpdateArgs& a) {
+void RunUpdateModel(const UpdateArgs& a) {
   RequireFinite("--base-temperature-c", a.base_temperature_c);
   if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
   const models::ReflectorModel m = LoadModel(a.twin.model);
@@ -378,72 +351,53 @@ int RunUpdateModel(const UpdateArgs& a) {
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("update.json"), j.dump(1));
   spdlog::info("wrote {} and {}", out("update.json"), out("update_down_cables.csv"));
-  return 0;
 }
 
-}  // namespace
+void AddTwinOptions(CLI::App* cmd, TwinCommandArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_option("--out-dir", a->out_dir, "Output folder: twin_truth.csv, twin.json")->capture_default_str();
+}
 
-void RegisterTwinCommands(CLI::App* app) {
-  {
-    auto* cmd = app->add_subcommand("twin", "Draw a simulated as-built FAST (seeded deviations) and write its truth");
-    static TwinArgs a;
-    static std::string out_dir = "twin";
-    AddTwinOptions(cmd, &a);
-    cmd->add_option("--out-dir", out_dir, "Output folder: twin_truth.csv, twin.json")->capture_default_str();
-    cmd->callback([&] { RunTwin(a, out_dir); });
-  }
-  {
-    auto* cmd = app->add_subcommand("site-calibrate",
-                                    "Site calibration on the twin (paper 3.5): the base sphere, then (unless --base-sphere) one paraboloid");
-    static SiteArgs a;
-    AddTwinOptions(cmd, &a.twin);
-    cmd->add_flag("--base-sphere", a.base_sphere, "Calibrate only the base sphere (at --temperature-c)");
-    cmd->add_option("--azimuth-deg", a.azimuth_deg, "Paraboloid apex: source azimuth, from +x toward +y [deg]")->capture_default_str();
-    cmd->add_option("--zenith-deg", a.zenith_deg, "Paraboloid apex: zenith angle, 0..40 [deg]")->capture_default_str();
-    cmd->add_option("--temperature-c", a.temperature_c, "Temperature of the paraboloid (or of the base sphere) [degC]")->capture_default_str();
-    cmd->add_option("--epsilon-mm", a.epsilon_mm, "Paraboloid: measured aperture RMS to reach [mm]")->capture_default_str();
-    cmd->add_option("--base-epsilon-mm", a.base_epsilon_mm, "Base sphere: measured RMS to reach [mm]")->capture_default_str();
-    cmd->add_option("--repeats", a.repeats, "Paraboloid: measurements averaged per iteration")->capture_default_str();
-    cmd->add_option("--base-repeats", a.base_repeats, "Base sphere: measurements averaged per iteration")->capture_default_str();
-    cmd->add_option("--max-iterations", a.max_iterations, "Corrections before giving up")->capture_default_str();
-    cmd->add_option("--gain", a.gain, "Fraction of the radial correction applied, (0, 1.5]")->capture_default_str();
-    cmd->add_option("--out", a.out, "Recorded strokes (CSV id,stroke_m [m])")->capture_default_str();
-    cmd->add_option("--report", a.report, "Report (JSON)")->capture_default_str();
-    cmd->callback([&] { RunSiteCalibrate(a); });
-  }
-  {
-    auto* cmd = app->add_subcommand("twin-study",
-                                    "Paper section 4 on the twin, the model update (Ceres) and the open-loop error end to end");
-    static StudyArgs a;
-    AddTwinOptions(cmd, &a.twin);
-    cmd->add_option("--out-dir", a.out_dir, "Output folder (CSV, JSON, the two patch databases)")->capture_default_str();
-    cmd->add_flag("--skip-update", a.skip_update, "Stop after section 4");
-    cmd->add_flag("--skip-end-to-end", a.skip_end_to_end, "Stop after the model update");
-    cmd->add_option("--samples", a.samples, "End to end: random (apex, temperature) samples")->capture_default_str();
-    cmd->add_option("--patch-rings", a.patch_rings, "End to end: rings of triangles of the patch around (269.29, 26.41), 1..4")
-        ->capture_default_str();
-    cmd->add_option("--sample-seed", a.sample_seed, "End to end: seed of the samples")->capture_default_str();
-    cmd->add_option("--temperatures-c", a.temperatures, "End to end: database temperatures, comma list [degC]")->capture_default_str();
-    cmd->add_option("--threads", a.threads, "Threads (database builds, model-update states)")->capture_default_str();
-    cmd->add_option("--update-iterations", a.update_iterations, "Model update: Ceres iterations")->capture_default_str();
-    cmd->add_option("--extra-state", a.extra_states,
-                    "Model update: another site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' (repeatable)");
-    cmd->callback([&] { RunStudy(a); });
-  }
-  {
-    auto* cmd = app->add_subcommand("update-model",
-                                    "Model updating on its own: site-calibrate the base sphere and the given paraboloids on the twin, "
-                                    "estimate the model parameters with Ceres, compare with the twin's truth");
-    static UpdateArgs a;
-    AddTwinOptions(cmd, &a.twin);
-    cmd->add_option("--state", a.states,
-                    "A site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' [deg, deg, degC] (repeatable)");
-    cmd->add_option("--base-temperature-c", a.base_temperature_c, "Temperature of the base-sphere calibration [degC]")->capture_default_str();
-    cmd->add_option("--threads", a.threads, "Threads (model-update states)")->capture_default_str();
-    cmd->add_option("--update-iterations", a.update_iterations, "Ceres iterations")->capture_default_str();
-    cmd->add_option("--out-dir", a.out_dir, "Output folder: update.json, update_down_cables.csv")->capture_default_str();
-    cmd->callback([&] { RunUpdateModel(a); });
-  }
+void AddSiteCalibrateOptions(CLI::App* cmd, SiteArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_flag("--base-sphere", a->base_sphere, "Calibrate only the base sphere (at --temperature-c)");
+  cmd->add_option("--azimuth-deg", a->azimuth_deg, "Paraboloid apex: source azimuth, from +x toward +y [deg]")->capture_default_str();
+  cmd->add_option("--zenith-deg", a->zenith_deg, "Paraboloid apex: zenith angle, 0..40 [deg]")->capture_default_str();
+  cmd->add_option("--temperature-c", a->temperature_c, "Temperature of the paraboloid (or of the base sphere) [degC]")->capture_default_str();
+  cmd->add_option("--epsilon-mm", a->epsilon_mm, "Paraboloid: measured aperture RMS to reach [mm]")->capture_default_str();
+  cmd->add_option("--base-epsilon-mm", a->base_epsilon_mm, "Base sphere: measured RMS to reach [mm]")->capture_default_str();
+  cmd->add_option("--repeats", a->repeats, "Paraboloid: measurements averaged per iteration")->capture_default_str();
+  cmd->add_option("--base-repeats", a->base_repeats, "Base sphere: measurements averaged per iteration")->capture_default_str();
+  cmd->add_option("--max-iterations", a->max_iterations, "Corrections before giving up")->capture_default_str();
+  cmd->add_option("--gain", a->gain, "Fraction of the radial correction applied, (0, 1.5]")->capture_default_str();
+  cmd->add_option("--out", a->out, "Recorded strokes (CSV id,stroke_m [m])")->capture_default_str();
+  cmd->add_option("--report", a->report, "Report (JSON)")->capture_default_str();
+}
+
+void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_option("--out-dir", a->out_dir, "Output folder (CSV, JSON, the two patch databases)")->capture_default_str();
+  cmd->add_flag("--skip-update", a->skip_update, "Stop after section 4");
+  cmd->add_flag("--skip-end-to-end", a->skip_end_to_end, "Stop after the model update");
+  cmd->add_option("--samples", a->samples, "End to end: random (apex, temperature) samples")->capture_default_str();
+  cmd->add_option("--patch-rings", a->patch_rings, "End to end: rings of triangles of the patch around (269.29, 26.41), 1..4")
+      ->capture_default_str();
+  cmd->add_option("--sample-seed", a->sample_seed, "End to end: seed of the samples")->capture_default_str();
+  cmd->add_option("--temperatures-c", a->temperatures, "End to end: database temperatures, comma list [degC]")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "Threads (database builds, model-update states)")->capture_default_str();
+  cmd->add_option("--update-iterations", a->update_iterations, "Model update: Ceres iterations")->capture_default_str();
+  cmd->add_option("--extra-state", a->extra_states,
+                  "Model update: another site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' (repeatable)");
+}
+
+void AddUpdateModelOptions(CLI::App* cmd, UpdateArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_option("--state", a->states,
+                  "A site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' [deg, deg, degC] (repeatable)");
+  cmd->add_option("--base-temperature-c", a->base_temperature_c, "Temperature of the base-sphere calibration [degC]")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "Threads (model-update states)")->capture_default_str();
+  cmd->add_option("--update-iterations", a->update_iterations, "Ceres iterations")->capture_default_str();
+  cmd->add_option("--out-dir", a->out_dir, "Output folder: update.json, update_down_cables.csv")->capture_default_str();
 }
 
 }  // namespace fastcal::app

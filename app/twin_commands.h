@@ -1,11 +1,62 @@
 // Subcommands of the simulated as-built telescope (issue 7, docs/digital-twin.md):
-// twin, site-calibrate, twin-study.
+// twin, site-calibrate, twin-study, update-model.
 #pragma once
 
 #include <CLI/CLI.hpp>
 
+#include <cstdint>
+#include <string>
+#include <vector>
+
 namespace fastcal::app {
 
-void RegisterTwinCommands(CLI::App* app);
+// The twin every twin subcommand draws: the model, the deviations file and the seed.
+struct TwinArgs {
+  std::string model, twin_file;
+  std::uint64_t seed = 1;
+};
+
+struct TwinCommandArgs {
+  TwinArgs twin;
+  std::string out_dir = "twin";
+};
+void AddTwinOptions(CLI::App* cmd, TwinCommandArgs* a);
+void RunTwin(const TwinCommandArgs& a);
+
+struct SiteArgs {
+  TwinArgs twin;
+  bool base_sphere = false;
+  double azimuth_deg = 0, zenith_deg = 0, temperature_c = 20, epsilon_mm = 3, base_epsilon_mm = 2;
+  int repeats = 1, base_repeats = 3, max_iterations = 12;
+  double gain = 1.0;
+  std::string out = "site_strokes.csv", report = "site_report.json";
+};
+
+void AddSiteCalibrateOptions(CLI::App* cmd, SiteArgs* a);
+void RunSiteCalibrate(const SiteArgs& a);
+
+struct StudyArgs {
+  TwinArgs twin;
+  std::string out_dir = "twin-study";
+  bool skip_update = false, skip_end_to_end = false;
+  int samples = 20, threads = 2, update_iterations = 10, patch_rings = 1;
+  std::uint64_t sample_seed = 1;
+  std::string temperatures = "0,10,20,30";
+  std::vector<std::string> extra_states;  // "azimuth_deg,zenith_deg,temperature_c"
+};
+
+void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a);
+void RunTwinStudy(const StudyArgs& a);
+
+struct UpdateArgs {
+  TwinArgs twin;
+  std::vector<std::string> states;  // "azimuth_deg,zenith_deg,temperature_c"
+  double base_temperature_c = 20;
+  int threads = 2, update_iterations = 10;
+  std::string out_dir = "model-update";
+};
+
+void AddUpdateModelOptions(CLI::App* cmd, UpdateArgs* a);
+void RunUpdateModel(const UpdateArgs& a);
 
 }  // namespace fastcal::app

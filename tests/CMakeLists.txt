@@ -40,3 +40,5 @@ add_test(NAME app/cli_error_map COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_error_ma
 set_tests_properties(app/cli_error_map PROPERTIES TIMEOUT 300)
 fastcal_test(util_parse_test fastcal_util)
 fastcal_test(util_process_test fastcal_util)
+fastcal_test(util_csv_table_test fastcal_util)
+fastcal_test(studies_error_study_tables_test fastcal_studies)
