@@ -35,24 +35,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Builds a database of `layout` x `temps` into `path` (replacing it) and drops its journal.
+// The study's database, logged.
 void BuildStudyDatabase(const models::ReflectorModel& model, const mesh::Layout& layout, const std::vector<double>& temps,
                         const std::string& path, int threads, const calib::CalibrationOptions* calibration = nullptr) {
-  calib::BuildOptions o;
-  if (calibration) {
-    o.calibration = *calibration;
-    o.retry.shape_tolerance_m = calibration->shape_tolerance_m;
-    o.retry.aperture_from_current_direction = calibration->aperture_from_current_direction;
-  }
-  o.out_path = path;
-  o.overwrite = true;
-  o.threads = threads;
-  o.software_version = SoftwareVersion();
-  const calib::BuildSummary bs = calib::RunBuild(model, layout, temps, o);
-  if (!bs.ok) throw std::runtime_error(fmt::format("building the study's database {} failed: {}", path, bs.BriefReport()));
-  spdlog::info("{}", bs.BriefReport());
-  std::error_code ec;
-  fs::remove(path + ".journal", ec);
+  spdlog::info("{}", studies::BuildStudyDatabase(model, layout, temps, path, threads, SoftwareVersion(), calibration).BriefReport());
 }
 
 void RunPlot(const ErrorStudyArgs& a, const std::string& what) {
@@ -101,13 +87,7 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   const double band_deg = std::max(0.05, stats.edge_mean_m / h.layout.trajectory_radius_m * 180.0 / M_PI);
   std::vector<studies::StudyApex> ordered;
   for (int i : studies::WarmStartOrder(apexes, band_deg)) ordered.push_back(apexes[i]);
-  if (a.map_max_apexes > 0 && static_cast<int>(ordered.size()) > a.map_max_apexes) {
-    // Every k-th of the ordered list: an even thinning of the cap, still in warm-start order.
-    std::vector<studies::StudyApex> thin;
-    for (int k = 0; k < a.map_max_apexes; ++k)
-      thin.push_back(ordered[static_cast<size_t>(static_cast<long>(k) * ordered.size() / a.map_max_apexes)]);
-    ordered.swap(thin);
-  }
+  ordered = studies::EvenlyThinned(ordered, a.map_max_apexes);  // still in warm-start order
   studies::ErrorMapOptions mo;
   mo.temperature_c = a.temperature_c;
   mo.threads = StudyThreads(a.threads);
@@ -368,12 +348,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   so.temperature_c = a.temperature_c;
   so.temperature_apexes = a.temperature_apexes;
   if (a.between == "auto") {
-    // The midpoints of the knot intervals next to temperature_c.
-    for (size_t j = 0; j + 1 < knots.size(); ++j) {
-      const double mid = 0.5 * (knots[j] + knots[j + 1]);
-      if (knots[j + 1] >= a.temperature_c - 1e-9 && knots[j] <= a.temperature_c + 1e-9 && (knots[j] < a.temperature_c || knots[j + 1] > a.temperature_c))
-        if (std::find(so.between_knots_c.begin(), so.between_knots_c.end(), mid) == so.between_knots_c.end()) so.between_knots_c.push_back(mid);
-    }
+    so.between_knots_c = studies::KnotMidpointsAround(knots, a.temperature_c);
   } else if (a.between != "none") {
     so.between_knots_c = ParseDoubleList("--between-knots-c", a.between);
     for (double t : so.between_knots_c)

@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cmath>
 #include <exception>
+#include <filesystem>
 #include <mutex>
 #include <numeric>
 #include <random>
@@ -681,6 +682,43 @@ std::vector<DisplacedSgRow> RunDisplacedSgExperiment(const models::ReflectorMode
     warm = &last;
   }
   return out;
+}
+
+std::vector<double> KnotMidpointsAround(const std::vector<double>& knots, double t) {
+  std::vector<double> mids;
+  for (size_t j = 0; j + 1 < knots.size(); ++j) {
+    const double mid = 0.5 * (knots[j] + knots[j + 1]);
+    if (knots[j + 1] >= t - 1e-9 && knots[j] <= t + 1e-9 && (knots[j] < t || knots[j + 1] > t))
+      if (std::find(mids.begin(), mids.end(), mid) == mids.end()) mids.push_back(mid);
+  }
+  return mids;
+}
+
+std::vector<StudyApex> EvenlyThinned(const std::vector<StudyApex>& ordered, int max_count) {
+  if (max_count <= 0 || static_cast<int>(ordered.size()) <= max_count) return ordered;
+  std::vector<StudyApex> thin;
+  for (int k = 0; k < max_count; ++k) thin.push_back(ordered[static_cast<size_t>(static_cast<long>(k) * ordered.size() / max_count)]);
+  return thin;
+}
+
+calib::BuildSummary BuildStudyDatabase(const models::ReflectorModel& model, const mesh::Layout& layout,
+                                       const std::vector<double>& temperatures_c, const std::string& path, int threads,
+                                       const std::string& software_version, const calib::CalibrationOptions* calibration) {
+  calib::BuildOptions o;
+  if (calibration) {
+    o.calibration = *calibration;
+    o.retry.shape_tolerance_m = calibration->shape_tolerance_m;
+    o.retry.aperture_from_current_direction = calibration->aperture_from_current_direction;
+  }
+  o.out_path = path;
+  o.overwrite = true;
+  o.threads = threads;
+  o.software_version = software_version;
+  const calib::BuildSummary bs = calib::RunBuild(model, layout, temperatures_c, o);
+  if (!bs.ok) throw std::runtime_error(fmt::format("building the study's database {} failed: {}", path, bs.BriefReport()));
+  std::error_code ec;
+  std::filesystem::remove(path + ".journal", ec);
+  return bs;
 }
 
 }  // namespace fastcal::studies

@@ -1,4 +1,4 @@
-// The interpolation error study (paper section 3.6 and Fig. 7, DESIGN.md section 9):
+// The interpolation error study (paper section 3.6 and Fig. 7, docs/error-study.md):
 // a triangle of the layout, apexes inside it, FE truth at each by the virtual
 // calibration, and the strokes interpolated from the database by the initial method
 // (interpolating S) and by the improved one (interpolating S_C, eq. 13). The error of
@@ -12,6 +12,7 @@
 // database's knots, where the spline in T contributes as well.
 #pragma once
 
+#include "calib/build.h"
 #include "calib/calibration.h"
 #include "interp/interpolator.h"
 #include "mesh/layout.h"
@@ -306,5 +307,24 @@ struct DisplacedSgRow {
 std::vector<DisplacedSgRow> RunDisplacedSgExperiment(const models::ReflectorModel& model, const mesh::Layout& layout,
                                                      const std::vector<StudyApex>& apexes, double temperature_c,
                                                      double near_edge_deg, const calib::CalibrationOptions& calibration);
+
+// ---------------------------------------------------------------------------------
+// Pieces of the study's set-up.
+
+// The midpoints of the knot intervals next to temperature_c (one interval if it lies
+// inside one, the two around it if it is a knot), without repeats, ascending.
+std::vector<double> KnotMidpointsAround(const std::vector<double>& knots_c, double temperature_c);
+
+// Every k-th apex of `ordered` so that at most max_count remain (k = n / max_count in
+// exact integer steps, first kept); `ordered` itself if max_count <= 0 or n <= max_count.
+std::vector<StudyApex> EvenlyThinned(const std::vector<StudyApex>& ordered, int max_count);
+
+// Builds a database of `layout` x `temperatures_c` into `path` (replacing it) with
+// `calibration` (nullptr: the defaults; its shape tolerance and aperture rule also
+// for the retries), then removes its journal. Throws std::runtime_error naming the
+// path if the build fails.
+calib::BuildSummary BuildStudyDatabase(const models::ReflectorModel& model, const mesh::Layout& layout,
+                                       const std::vector<double>& temperatures_c, const std::string& path, int threads,
+                                       const std::string& software_version, const calib::CalibrationOptions* calibration = nullptr);
 
 }  // namespace fastcal::studies

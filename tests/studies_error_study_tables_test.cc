@@ -156,5 +156,28 @@ TEST(StudiesErrorStudyTables, LevelTotalsAndSummary) {
   EXPECT_EQ(Fields(rows[0]), 12);
 }
 
+TEST(StudiesErrorStudySetUp, KnotMidpointsAroundATemperature) {
+  const std::vector<double> knots = {5, 10, 15};
+  EXPECT_EQ(KnotMidpointsAround(knots, 10), (std::vector<double>{7.5, 12.5}));  // a knot: both neighbours
+  EXPECT_EQ(KnotMidpointsAround(knots, 11), (std::vector<double>{12.5}));       // inside one interval
+  EXPECT_EQ(KnotMidpointsAround(knots, 5), (std::vector<double>{7.5}));         // the first knot
+  EXPECT_TRUE(KnotMidpointsAround({10}, 10).empty());                          // one knot: no interval
+  EXPECT_TRUE(KnotMidpointsAround(knots, 30).empty());
+}
+
+TEST(StudiesErrorStudySetUp, EvenlyThinnedKeepsEveryKthInOrder) {
+  std::vector<StudyApex> v(10);
+  for (int k = 0; k < 10; ++k) v[static_cast<size_t>(k)].label = std::to_string(k);
+  auto labels = [](const std::vector<StudyApex>& a) {
+    std::string s;
+    for (const auto& x : a) s += x.label;
+    return s;
+  };
+  EXPECT_EQ(labels(EvenlyThinned(v, 3)), "036");  // k * 10 / 3 = 0, 3, 6
+  EXPECT_EQ(labels(EvenlyThinned(v, 5)), "02468");
+  EXPECT_EQ(labels(EvenlyThinned(v, 0)), "0123456789");
+  EXPECT_EQ(labels(EvenlyThinned(v, 20)), "0123456789");
+}
+
 }  // namespace
 }  // namespace fastcal::studies
