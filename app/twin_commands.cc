@@ -20,12 +20,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct TwinArgs {
-  std::string model, twin_file;
-  std::uint64_t seed = 1;
-};
-
-void AddTwinOptions(CLI::App* cmd, TwinArgs* a) {
+void AddTwinArgs(CLI::App* cmd, TwinArgs* a) {
   AddModelOption(cmd, &a->model);
   cmd->add_option("--twin", a->twin_file, "Twin deviations file (TOML) [default: models/fast/twin.toml]");
   cmd->add_option("--seed", a->seed, "Seed of the twin (deviations, reference error, measurement noise)")->capture_default_str();
@@ -66,7 +61,11 @@ json RecordJson(const studies::ShapeRecord& r) {
           {"scored_nodes", std::count(r.scored.begin(), r.scored.end(), true)}};
 }
 
-int RunTwin(const TwinArgs& a, const std::string& out_dir) {
+}  // namespace
+
+void RunTwin(const TwinCommandArgs& args) {
+  const TwinArgs& a = args.twin;
+  const std::string& out_dir = args.out_dir;
   const twin::TwinConfig c = LoadTwin(a);  // (before the model: a bad file fails at once)
   const models::ReflectorModel m = LoadModel(a.model);
   twin::Twin twin(m, c, a.seed);
@@ -92,19 +91,9 @@ int RunTwin(const TwinArgs& a, const std::string& out_dir) {
                twin.truth().ea_scale.mean() * m.config().e_pa * 1e-9, std::sqrt(g.squaredNorm() / g.size()) * 1e3,
                g.cwiseAbs().maxCoeff() * 1e3);
   spdlog::info("wrote {}/twin_truth.csv and {}/twin.json", out_dir, out_dir);
-  return 0;
 }
 
-struct SiteArgs {
-  TwinArgs twin;
-  bool base_sphere = false;
-  double azimuth_deg = 0, zenith_deg = 0, temperature_c = 20, epsilon_mm = 3, base_epsilon_mm = 2;
-  int repeats = 1, base_repeats = 3, max_iterations = 12;
-  double gain = 1.0;
-  std::string out = "site_strokes.csv", report = "site_report.json";
-};
-
-int RunSiteCalibrate(const SiteArgs& a) {
+void RunSiteCalibrate(const SiteArgs& a) {
   RequireFinite("--azimuth-deg", a.azimuth_deg);
   RequireFinite("--zenith-deg", a.zenith_deg);
   RequireFinite("--temperature-c", a.temperature_c);
@@ -149,17 +138,11 @@ int RunSiteCalibrate(const SiteArgs& a) {
     const geometry::Paraboloid para(models::ParaboloidOf(m.config()), a.azimuth_deg, a.zenith_deg);
     const calib::CalibrationResult vc = cal.Calibrate(para.axis(), a.temperature_c);
     if (!vc.report.converged) throw std::runtime_error("the nominal virtual calibration failed: " + vc.report.BriefReport());
-    const calib::TargetSurface target(para, m.geometry().nodes_m);
-    std::vector<bool> adjust(n), scored(n);
-    for (int i = 0; i < n; ++i) {
-      adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
-      scored[i] = adjust[i] && target.in_aperture(i);
-    }
     twin::SiteCalibrationOptions po = base;
     po.tolerance_m = a.epsilon_mm * 1e-3;
     po.repeats = a.repeats;
     if (!po.Check(&why)) throw std::runtime_error("paraboloid options: " + why);
-    r = twin::SiteCalibrate(&twin, &target, a.temperature_c, vc.strokes_m + s0_correction, adjust, scored, po);
+    r = twin::SiteCalibrateParaboloid(&twin, para, vc, s0_correction, a.temperature_c, po).result;
     spdlog::info("paraboloid ({}, {}) at {} degC: {}", a.azimuth_deg, a.zenith_deg, a.temperature_c, r.BriefReport());
     j["paraboloid"] = rj(r);
     j["paraboloid"]["apex"] = {{"azimuth_deg", a.azimuth_deg}, {"zenith_deg", a.zenith_deg}};
@@ -171,39 +154,9 @@ int RunSiteCalibrate(const SiteArgs& a) {
     throw std::runtime_error(fmt::format("the site calibration did not reach epsilon ({}); {} says so, no strokes written", r.message, a.report));
   WriteFileAtomically(a.out, models::StrokesCsv(r.strokes_m, m));
   spdlog::info("wrote {} and {}", a.out, a.report);
-  return 0;
 }
 
-struct StudyArgs {
-  TwinArgs twin;
-  std::string out_dir = "twin-study";
-  bool skip_update = false, skip_end_to_end = false;
-  int samples = 20, threads = 2, update_iterations = 10, patch_rings = 1;
-  std::uint64_t sample_seed = 1;
-  std::string temperatures = "0,10,20,30";
-  std::vector<std::string> extra_states;  // "azimuth_deg,zenith_deg,temperature_c"
-};
-
-// Splits "a,b,c" into numbers; throws naming the option.
-std::vector<double> Numbers(const std::string& option, const std::string& text) {
-  std::vector<double> v;
-  for (size_t p = 0, q; p <= text.size(); p = q + 1) {
-    q = text.find(',', p);
-    if (q == std::string::npos) q = text.size();
-    const std::string tok = text.substr(p, q - p);
-    size_t used = 0;
-    double x = NAN;
-    try {
-      x = std::stod(tok, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != tok.size() || tok.empty() || !std::isfinite(x))
-      throw std::runtime_error(fmt::format("{}: '{}' is not a finite number (in '{}')", option, tok, text));
-    v.push_back(x);
-  }
-  return v;
-}
+namespace {
 
 // Parses "azimuth_deg,zenith_deg,temperature_c" states of `option`; throws naming the
 // option and the state unless zenith is in [0, 40] deg and the temperature in the
@@ -213,7 +166,7 @@ std::vector<std::vector<double>> ParseStates(const std::string& option, const st
   const std::string need = "need azimuth_deg,zenith_deg,temperature_c with zenith in [0, 40] deg and the temperature in the model's range";
   std::vector<std::vector<double>> out;
   for (const std::string& e : states) {
-    out.push_back(Numbers(option, e));
+    out.push_back(ParseDoubleList(option, e));
     const std::vector<double>& v = out.back();
     if (v.size() != 3 || v[1] < 0 || v[1] > 40 || v[2] < cfg.min_temperature_c || v[2] > cfg.max_temperature_c)
       throw std::runtime_error(fmt::format("{} '{}': {}", option, e, need));
@@ -231,24 +184,12 @@ twin::ObservedState SiteCalibratedState(const models::ReflectorModel& m, twin::T
   const geometry::Paraboloid para(models::ParaboloidOf(m.config()), v[0], v[1]);
   const calib::CalibrationResult vc = cal.Calibrate(para.axis(), v[2]);
   if (!vc.report.converged) throw std::runtime_error(label + ": virtual calibration failed: " + vc.report.BriefReport());
-  const calib::TargetSurface target(para, m.geometry().nodes_m);
-  std::vector<bool> adjust(m.num_nodes()), scored(m.num_nodes());
-  for (int i = 0; i < m.num_nodes(); ++i) {
-    adjust[i] = vc.status[i] == calib::NodeStatus::kTracking;
-    scored[i] = adjust[i] && target.in_aperture(i);
-  }
-  const twin::SiteCalibrationResult sc = twin::SiteCalibrate(twin, &target, v[2], vc.strokes_m + base_correction_m, adjust, scored, options);
+  const twin::SiteCalibrationResult sc = twin::SiteCalibrateParaboloid(twin, para, vc, base_correction_m, v[2], options).result;
   spdlog::info("{} ({}, {}) at {} degC: {}", label, v[0], v[1], v[2], sc.BriefReport());
   log_json->push_back({{"azimuth_deg", v[0]}, {"zenith_deg", v[1]}, {"temperature_c", v[2]},
                        {"measured_rms_m", sc.measured_rms_m.back()}, {"true_rms_m", sc.true_rms_m.back()},
                        {"iterations", sc.iterations}, {"converged", sc.converged}});
-  twin::ObservedState st;
-  st.label = label;
-  st.strokes_m = sc.strokes_m;
-  st.temperature_c = v[2];
-  st.measured_m = sc.measured_m;
-  st.sigma_m = std::max(twin->config().noise_sigma_m / std::sqrt(static_cast<double>(options.repeats)), 1e-4);
-  return st;
+  return twin::ObservationOf(label, sc, v[2], twin->config(), options.repeats);
 }
 
 // Runs the model update on `obs`, logs and writes update_down_cables.csv (via `out`),
@@ -285,9 +226,11 @@ json UpdateAndReport(const models::ReflectorModel& m, twin::Twin* twin, const st
   return j;
 }
 
-int RunStudy(const StudyArgs& a) {
+}  // namespace
+
+void RunTwinStudy(const StudyArgs& a) {
   // Check the extra states and the temperatures before any work.
-  const std::vector<double> e2e_temperatures = Numbers("--temperatures-c", a.temperatures);
+  const std::vector<double> e2e_temperatures = ParseDoubleList("--temperatures-c", a.temperatures);
   if (a.patch_rings < 1 || a.patch_rings > 4) throw std::runtime_error(fmt::format("--patch-rings {} is outside 1..4", a.patch_rings));
   const twin::TwinConfig tc = LoadTwin(a.twin);
   const models::ReflectorModel m = LoadModel(a.twin.model);
@@ -328,7 +271,7 @@ int RunStudy(const StudyArgs& a) {
     WriteFileAtomically(out("section4_paraboloids.csv"), pc);
   }
   WriteFileAtomically(out("study.json"), j.dump(1));
-  if (a.skip_update) return 0;
+  if (a.skip_update) return;
   // Model update.
   twin::ModelUpdateOptions uo;
   uo.num_threads = a.threads;
@@ -341,7 +284,7 @@ int RunStudy(const StudyArgs& a) {
   twin::ModelUpdateResult up;
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("study.json"), j.dump(1));
-  if (a.skip_end_to_end) return 0;
+  if (a.skip_end_to_end) return;
   // End to end.
   const models::ReflectorModel updated = twin::ApplyDeviations(m, up.AsDeviations(m), "model update");
   studies::EndToEndOptions eo;
@@ -367,21 +310,12 @@ int RunStudy(const StudyArgs& a) {
                "nominal without the base-sphere correction {:.1f} mm", e2e.samples.size(), e2e.mean_rms_nominal_m * 1e3,
                e2e.max_rms_nominal_m * 1e3, e2e.mean_rms_updated_m * 1e3, e2e.max_rms_updated_m * 1e3,
                e2e.mean_rms_nominal_uncorrected_m * 1e3);
-  return 0;
 }
-
-struct UpdateArgs {
-  TwinArgs twin;
-  std::vector<std::string> states;  // "azimuth_deg,zenith_deg,temperature_c"
-  double base_temperature_c = 20;
-  int threads = 2, update_iterations = 10;
-  std::string out_dir = "model-update";
-};
 
 // The model update on its own: the base sphere site-calibrated on the twin, then each
 // --state, then Ceres; writes update.json and update_down_cables.csv (estimate vs the
 // twin's truth).
-int RunUpdateModel(const UpdateArgs& a) {
+void RunUpdateModel(const UpdateArgs& a) {
   RequireFinite("--base-temperature-c", a.base_temperature_c);
   if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
   const models::ReflectorModel m = LoadModel(a.twin.model);
@@ -405,12 +339,7 @@ int RunUpdateModel(const UpdateArgs& a) {
   j["twin"] = TwinJson(twin, m);
   j["base_sphere"] = {{"temperature_c", a.base_temperature_c}, {"measured_rms_m", base.measured_rms_m.back()},
                       {"true_rms_m", base.true_rms_m.back()}, {"iterations", base.iterations}};
-  std::vector<twin::ObservedState> obs(1);
-  obs[0].label = "base sphere";
-  obs[0].strokes_m = base.strokes_m;
-  obs[0].temperature_c = a.base_temperature_c;
-  obs[0].measured_m = base.measured_m;
-  obs[0].sigma_m = std::max(twin.config().noise_sigma_m / std::sqrt(static_cast<double>(so.base.repeats)), 1e-4);
+  std::vector<twin::ObservedState> obs = {twin::ObservationOf("base sphere", base, a.base_temperature_c, twin.config(), so.base.repeats)};
   j["states"] = json::array();
   for (size_t k = 0; k < states.size(); ++k)
     obs.push_back(SiteCalibratedState(m, &twin, "state " + a.states[k], states[k], base.strokes_m - m.base_strokes(), so.paraboloid,
@@ -422,72 +351,53 @@ int RunUpdateModel(const UpdateArgs& a) {
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("update.json"), j.dump(1));
   spdlog::info("wrote {} and {}", out("update.json"), out("update_down_cables.csv"));
-  return 0;
 }
 
-}  // namespace
+void AddTwinOptions(CLI::App* cmd, TwinCommandArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_option("--out-dir", a->out_dir, "Output folder: twin_truth.csv, twin.json")->capture_default_str();
+}
 
-void RegisterTwinCommands(CLI::App* app) {
-  {
-    auto* cmd = app->add_subcommand("twin", "Draw a simulated as-built FAST (seeded deviations) and write its truth");
-    static TwinArgs a;
-    static std::string out_dir = "twin";
-    AddTwinOptions(cmd, &a);
-    cmd->add_option("--out-dir", out_dir, "Output folder: twin_truth.csv, twin.json")->capture_default_str();
-    cmd->callback([&] { RunTwin(a, out_dir); });
-  }
-  {
-    auto* cmd = app->add_subcommand("site-calibrate",
-                                    "Site calibration on the twin (paper 3.5): the base sphere, then (unless --base-sphere) one paraboloid");
-    static SiteArgs a;
-    AddTwinOptions(cmd, &a.twin);
-    cmd->add_flag("--base-sphere", a.base_sphere, "Calibrate only the base sphere (at --temperature-c)");
-    cmd->add_option("--azimuth-deg", a.azimuth_deg, "Paraboloid apex: source azimuth, from +x toward +y [deg]")->capture_default_str();
-    cmd->add_option("--zenith-deg", a.zenith_deg, "Paraboloid apex: zenith angle, 0..40 [deg]")->capture_default_str();
-    cmd->add_option("--temperature-c", a.temperature_c, "Temperature of the paraboloid (or of the base sphere) [degC]")->capture_default_str();
-    cmd->add_option("--epsilon-mm", a.epsilon_mm, "Paraboloid: measured aperture RMS to reach [mm]")->capture_default_str();
-    cmd->add_option("--base-epsilon-mm", a.base_epsilon_mm, "Base sphere: measured RMS to reach [mm]")->capture_default_str();
-    cmd->add_option("--repeats", a.repeats, "Paraboloid: measurements averaged per iteration")->capture_default_str();
-    cmd->add_option("--base-repeats", a.base_repeats, "Base sphere: measurements averaged per iteration")->capture_default_str();
-    cmd->add_option("--max-iterations", a.max_iterations, "Corrections before giving up")->capture_default_str();
-    cmd->add_option("--gain", a.gain, "Fraction of the radial correction applied, (0, 1.5]")->capture_default_str();
-    cmd->add_option("--out", a.out, "Recorded strokes (CSV id,stroke_m [m])")->capture_default_str();
-    cmd->add_option("--report", a.report, "Report (JSON)")->capture_default_str();
-    cmd->callback([&] { RunSiteCalibrate(a); });
-  }
-  {
-    auto* cmd = app->add_subcommand("twin-study",
-                                    "Paper section 4 on the twin, the model update (Ceres) and the open-loop error end to end");
-    static StudyArgs a;
-    AddTwinOptions(cmd, &a.twin);
-    cmd->add_option("--out-dir", a.out_dir, "Output folder (CSV, JSON, the two patch databases)")->capture_default_str();
-    cmd->add_flag("--skip-update", a.skip_update, "Stop after section 4");
-    cmd->add_flag("--skip-end-to-end", a.skip_end_to_end, "Stop after the model update");
-    cmd->add_option("--samples", a.samples, "End to end: random (apex, temperature) samples")->capture_default_str();
-    cmd->add_option("--patch-rings", a.patch_rings, "End to end: rings of triangles of the patch around (269.29, 26.41), 1..4")
-        ->capture_default_str();
-    cmd->add_option("--sample-seed", a.sample_seed, "End to end: seed of the samples")->capture_default_str();
-    cmd->add_option("--temperatures-c", a.temperatures, "End to end: database temperatures, comma list [degC]")->capture_default_str();
-    cmd->add_option("--threads", a.threads, "Threads (database builds, model-update states)")->capture_default_str();
-    cmd->add_option("--update-iterations", a.update_iterations, "Model update: Ceres iterations")->capture_default_str();
-    cmd->add_option("--extra-state", a.extra_states,
-                    "Model update: another site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' (repeatable)");
-    cmd->callback([&] { RunStudy(a); });
-  }
-  {
-    auto* cmd = app->add_subcommand("update-model",
-                                    "Model updating on its own: site-calibrate the base sphere and the given paraboloids on the twin, "
-                                    "estimate the model parameters with Ceres, compare with the twin's truth");
-    static UpdateArgs a;
-    AddTwinOptions(cmd, &a.twin);
-    cmd->add_option("--state", a.states,
-                    "A site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' [deg, deg, degC] (repeatable)");
-    cmd->add_option("--base-temperature-c", a.base_temperature_c, "Temperature of the base-sphere calibration [degC]")->capture_default_str();
-    cmd->add_option("--threads", a.threads, "Threads (model-update states)")->capture_default_str();
-    cmd->add_option("--update-iterations", a.update_iterations, "Ceres iterations")->capture_default_str();
-    cmd->add_option("--out-dir", a.out_dir, "Output folder: update.json, update_down_cables.csv")->capture_default_str();
-    cmd->callback([&] { RunUpdateModel(a); });
-  }
+void AddSiteCalibrateOptions(CLI::App* cmd, SiteArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_flag("--base-sphere", a->base_sphere, "Calibrate only the base sphere (at --temperature-c)");
+  cmd->add_option("--azimuth-deg", a->azimuth_deg, "Paraboloid apex: source azimuth, from +x toward +y [deg]")->capture_default_str();
+  cmd->add_option("--zenith-deg", a->zenith_deg, "Paraboloid apex: zenith angle, 0..40 [deg]")->capture_default_str();
+  cmd->add_option("--temperature-c", a->temperature_c, "Temperature of the paraboloid (or of the base sphere) [degC]")->capture_default_str();
+  cmd->add_option("--epsilon-mm", a->epsilon_mm, "Paraboloid: measured aperture RMS to reach [mm]")->capture_default_str();
+  cmd->add_option("--base-epsilon-mm", a->base_epsilon_mm, "Base sphere: measured RMS to reach [mm]")->capture_default_str();
+  cmd->add_option("--repeats", a->repeats, "Paraboloid: measurements averaged per iteration")->capture_default_str();
+  cmd->add_option("--base-repeats", a->base_repeats, "Base sphere: measurements averaged per iteration")->capture_default_str();
+  cmd->add_option("--max-iterations", a->max_iterations, "Corrections before giving up")->capture_default_str();
+  cmd->add_option("--gain", a->gain, "Fraction of the radial correction applied, (0, 1.5]")->capture_default_str();
+  cmd->add_option("--out", a->out, "Recorded strokes (CSV id,stroke_m [m])")->capture_default_str();
+  cmd->add_option("--report", a->report, "Report (JSON)")->capture_default_str();
+}
+
+void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_option("--out-dir", a->out_dir, "Output folder (CSV, JSON, the two patch databases)")->capture_default_str();
+  cmd->add_flag("--skip-update", a->skip_update, "Stop after section 4");
+  cmd->add_flag("--skip-end-to-end", a->skip_end_to_end, "Stop after the model update");
+  cmd->add_option("--samples", a->samples, "End to end: random (apex, temperature) samples")->capture_default_str();
+  cmd->add_option("--patch-rings", a->patch_rings, "End to end: rings of triangles of the patch around (269.29, 26.41), 1..4")
+      ->capture_default_str();
+  cmd->add_option("--sample-seed", a->sample_seed, "End to end: seed of the samples")->capture_default_str();
+  cmd->add_option("--temperatures-c", a->temperatures, "End to end: database temperatures, comma list [degC]")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "Threads (database builds, model-update states)")->capture_default_str();
+  cmd->add_option("--update-iterations", a->update_iterations, "Model update: Ceres iterations")->capture_default_str();
+  cmd->add_option("--extra-state", a->extra_states,
+                  "Model update: another site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' (repeatable)");
+}
+
+void AddUpdateModelOptions(CLI::App* cmd, UpdateArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_option("--state", a->states,
+                  "A site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' [deg, deg, degC] (repeatable)");
+  cmd->add_option("--base-temperature-c", a->base_temperature_c, "Temperature of the base-sphere calibration [degC]")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "Threads (model-update states)")->capture_default_str();
+  cmd->add_option("--update-iterations", a->update_iterations, "Ceres iterations")->capture_default_str();
+  cmd->add_option("--out-dir", a->out_dir, "Output folder: update.json, update_down_cables.csv")->capture_default_str();
 }
 
 }  // namespace fastcal::app

@@ -39,3 +39,8 @@ add_test(NAME app/cli_twin COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_twin_test.sh 
 add_test(NAME app/cli_error_map COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_error_map_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 set_tests_properties(app/cli_error_map PROPERTIES TIMEOUT 300)
 add_subdirectory(query_consumer)
+fastcal_test(util_parse_test fastcal_util)
+fastcal_test(util_process_test fastcal_util)
+fastcal_test(util_csv_table_test fastcal_util)
+fastcal_test(studies_error_study_tables_test fastcal_studies)
+fastcal_test(twin_measurement_sigma_test fastcal_twin)
