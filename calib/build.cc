@@ -1,11 +1,11 @@
 #include "calib/build.h"
 
 #include "calib/database_header.h"
-#include "util/file.h"
+#include "database/journal.h"
+#include "database/temperature_list.h"
 
 #include <omp.h>
 #include <unistd.h>
-#include <zlib.h>
 
 #include <algorithm>
 #include <atomic>
@@ -34,15 +34,121 @@ namespace fs = std::filesystem;
 
 bool BuildOptions::Check(std::string* why) const {
   auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
-  if (out_path.empty()) return fail("the output path is empty");
-  if (threads < 0) return fail("threads must be >= 0");
+  if (out_path.empty()) return fail("out_path is empty");
+  if (threads < 0) return fail(fmt::format("threads must be >= 0 (0: the OpenMP default), got {}", threads));
   if (shard_count < 1 || shard_index < 0 || shard_index >= shard_count)
-    return fail(fmt::format("shard {}/{} is not k/N with 1 <= k <= N", shard_index + 1, shard_count));
-  if (!(snapshot_interval_s > 0)) return fail("snapshot_interval_s must be > 0");
+    return fail(fmt::format("shard {}/{} (shard_index {}, shard_count {}) is not k/N with 1 <= k <= N", shard_index + 1,
+                            shard_count, shard_index, shard_count));
+  if (!(std::isfinite(snapshot_interval_s) && snapshot_interval_s > 0))
+    return fail(fmt::format("snapshot_interval_s must be finite and > 0, got {}", snapshot_interval_s));
   std::string w;
-  if (!calibration.Check(&w) || !retry.Check(&w)) return fail("calibration options: " + w);
-  if (!write.Check(&w)) return fail(w);
+  if (!calibration.Check(&w)) return fail("calibration: " + w);
+  if (!retry.Check(&w)) return fail("retry: " + w);
+  if (!write.Check(&w)) return fail("write: " + w);
   return true;
+}
+
+namespace {
+
+std::string Exact(double v) { return fmt::format("{:.17g}", v); }
+std::string Flag(bool b) { return b ? "true" : "false"; }
+
+const char* OrderingName(linalg::SparseCholeskyOptions::Ordering o) {
+  switch (o) {
+    case linalg::SparseCholeskyOptions::Ordering::kAuto: return "auto";
+    case linalg::SparseCholeskyOptions::Ordering::kAmd: return "amd";
+    case linalg::SparseCholeskyOptions::Ordering::kMetis: return "metis";
+    case linalg::SparseCholeskyOptions::Ordering::kNesdis: return "nesdis";
+  }
+  return "?";
+}
+
+// Every field of CalibrationOptions: each changes the strokes, a status or a stored
+// report field (the verification solver's options change verification_m). A field added
+// to CalibrationOptions must be added here (tests/calib_build_identity_test.cc checks
+// the struct's size to catch one that is not).
+void CalibrationFields(const std::string& prefix, const CalibrationOptions& o,
+                       std::vector<std::pair<std::string, std::string>>* f) {
+  auto add = [&](const std::string& k, const std::string& v) { f->emplace_back(prefix + k, v); };
+  add("shape_tolerance_m", Exact(o.shape_tolerance_m));
+  add("force_tolerance_n", Exact(o.force_tolerance_n));
+  add("step_tolerance_m", Exact(o.step_tolerance_m));
+  add("max_newton_iterations", std::to_string(o.max_newton_iterations));
+  add("max_active_set_rounds", std::to_string(o.max_active_set_rounds));
+  add("max_status_changes", std::to_string(o.max_status_changes));
+  add("shape_weight_n_per_m", Exact(o.shape_weight_n_per_m));
+  add("max_stroke_step_m", Exact(o.max_stroke_step_m));
+  add("cold_start_step", Exact(o.cold_start_step));
+  add("max_continuation_halvings", std::to_string(o.max_continuation_halvings));
+  add("limit_tolerance_n", Exact(o.limit_tolerance_n));
+  add("verify", Flag(o.verify));
+  add("reuse_factorization", Flag(o.reuse_factorization));
+  add("keep_factorization_between_calls", Flag(o.keep_factorization_between_calls));
+  add("max_krylov_iterations", std::to_string(o.max_krylov_iterations));
+  add("krylov_refactor_iterations", std::to_string(o.krylov_refactor_iterations));
+  add("max_krylov_forcing", Exact(o.max_krylov_forcing));
+  add("geometric_predictor", Flag(o.geometric_predictor));
+  add("max_stalled_iterations", std::to_string(o.max_stalled_iterations));
+  add("aperture_from_current_direction", Flag(o.aperture_from_current_direction));
+  const fem::EquilibriumOptions& v = o.verification;
+  add("verification.force_tolerance_n", Exact(v.force_tolerance_n));
+  add("verification.step_tolerance_m", Exact(v.step_tolerance_m));
+  add("verification.max_iterations", std::to_string(v.max_iterations));
+  add("verification.max_step_halvings", std::to_string(v.max_step_halvings));
+  add("verification.max_line_search_steps", std::to_string(v.max_line_search_steps));
+  add("verification.reuse_factorization", Flag(v.reuse_factorization));
+  add("verification.max_cg_iterations", std::to_string(v.max_cg_iterations));
+  add("verification.cg_relative_tolerance", Exact(v.cg_relative_tolerance));
+  add("verification.cg_loosest_relative_tolerance", Exact(v.cg_loosest_relative_tolerance));
+  add("verification.modify_factor", Flag(v.modify_factor));
+  add("verification.max_factor_modifications", std::to_string(v.max_factor_modifications));
+  add("verification.linear_predictor", Flag(v.linear_predictor));
+  add("verification.predictor_step", Exact(v.predictor_step));
+  add("verification.cholesky.ordering", OrderingName(v.cholesky.ordering));
+  add("verification.cholesky.supernodal", Flag(v.cholesky.supernodal));
+  // serial changes CHOLMOD's threading, which may change its round-off: kept, to be safe.
+  add("verification.cholesky.serial", Flag(v.cholesky.serial));
+}
+
+constexpr const char* kBuildOrder = "breadth-first tree from the zenith point; chains over increasing temperature";
+
+}  // namespace
+
+std::string CalibrationOptionsText(const CalibrationOptions& o) {
+  std::vector<std::pair<std::string, std::string>> f;
+  CalibrationFields("", o, &f);
+  std::string out;
+  for (const auto& [k, v] : f) out += (out.empty() ? "" : " ") + k + "=" + v;
+  return out;
+}
+
+std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::string& model_sha256,
+                                                                     const std::string& layout_sha256, const BuildOptions& o) {
+  std::vector<std::pair<std::string, std::string>> f;
+  f.emplace_back("model", model_sha256);
+  f.emplace_back("layout", layout_sha256);
+  f.emplace_back("shard", fmt::format("{}/{}", o.shard_index + 1, o.shard_count));
+  f.emplace_back("order", kBuildOrder);
+  f.emplace_back("software_version", o.software_version);
+  // Not in the identity: threads (the table is the same for any count), out_path,
+  // resume, overwrite, snapshot_interval_s (where, how and when, not what), and `write`:
+  // the database is written whole from the journal's records with this run's write
+  // options, so a resumed build with another stroke-table filter gives exactly the file an
+  // uninterrupted build with that filter gives (docs/database.md, "Stroke table").
+  CalibrationFields("calibration.", o.calibration, &f);
+  CalibrationFields("retry.", o.retry, &f);
+  return f;
+}
+
+std::string BuildIdentity(const std::string& model_sha256, const std::string& layout_sha256, const BuildOptions& o) {
+  std::string out;
+  for (const auto& [k, v] : BuildIdentityFields(model_sha256, layout_sha256, o)) {
+    // A newline in a value (a software version) would split the line: escaped.
+    std::string value;
+    for (char c : v) value += c == '\n' ? std::string("\\n") : std::string(1, c);
+    out += k + "=" + value + "\n";
+  }
+  return out;
 }
 
 std::string BuildSummary::BriefReport() const {
@@ -125,157 +231,6 @@ std::vector<int> ShardPoints(const mesh::Layout& layout, int shard_index, int sh
 
 namespace {
 
-// ---- The journal: a header, then one record per entry, CRC-32 protected. ----
-constexpr std::uint32_t kJournalMagic = 0x314a4346;  // "FCJ1"
-constexpr std::uint32_t kRecordMagic = 0x31434552;   // "REC1"
-
-struct Writer {
-  std::string bytes;
-  template <class T>
-  void Put(const T& v) { bytes.append(reinterpret_cast<const char*>(&v), sizeof v); }
-  void PutString(const std::string& s) {
-    Put(static_cast<std::uint32_t>(s.size()));
-    bytes += s;
-  }
-};
-
-struct ReaderBuf {
-  const char* p;
-  const char* end;
-  template <class T>
-  bool Get(T* v) {
-    if (end - p < static_cast<std::ptrdiff_t>(sizeof(T))) return false;
-    std::memcpy(v, p, sizeof(T));
-    p += sizeof(T);
-    return true;
-  }
-  bool GetString(std::string* s) {
-    std::uint32_t n;
-    if (!Get(&n) || end - p < static_cast<std::ptrdiff_t>(n)) return false;
-    s->assign(p, n);
-    p += n;
-    return true;
-  }
-};
-
-std::string EncodeRecord(const database::EntryRecord& e) {
-  Writer w;
-  w.Put(static_cast<std::uint32_t>(e.t_index));
-  w.Put(static_cast<std::uint32_t>(e.p_index));
-  w.Put(static_cast<std::int8_t>(e.status));
-  w.Put(e.iterations);
-  w.Put(e.attempts);
-  w.Put(e.released_count);
-  w.Put(e.safe);
-  for (double v : {e.shape_rms_m, e.shape_rms_tracking_m, e.max_shape_error_m, e.equilibrium_residual_n, e.min_down_tension_n,
-                   e.max_down_tension_n, e.min_main_stress_pa, e.max_main_stress_pa, e.min_stroke_m, e.max_stroke_m,
-                   e.verification_m, e.time_s})
-    w.Put(v);
-  w.PutString(e.message);
-  w.Put(static_cast<std::uint32_t>(e.strokes_m.size()));
-  w.bytes.append(reinterpret_cast<const char*>(e.strokes_m.data()), e.strokes_m.size() * sizeof(double));
-  w.bytes.append(reinterpret_cast<const char*>(e.actuator_status.data()), e.actuator_status.size());
-  Writer rec;
-  rec.Put(kRecordMagic);
-  rec.Put(static_cast<std::uint32_t>(w.bytes.size()));
-  rec.bytes += w.bytes;
-  rec.Put(static_cast<std::uint32_t>(crc32(0L, reinterpret_cast<const Bytef*>(w.bytes.data()), w.bytes.size())));
-  return rec.bytes;
-}
-
-bool DecodeRecord(ReaderBuf* in, database::EntryRecord* e) {
-  std::uint32_t magic, len;
-  if (!in->Get(&magic) || magic != kRecordMagic || !in->Get(&len) || in->end - in->p < static_cast<std::ptrdiff_t>(len) + 4)
-    return false;
-  const char* payload = in->p;
-  std::uint32_t crc;
-  std::memcpy(&crc, payload + len, 4);
-  if (crc != crc32(0L, reinterpret_cast<const Bytef*>(payload), len)) return false;
-  ReaderBuf r{payload, payload + len};
-  std::uint32_t t, p, na;
-  std::int8_t st;
-  double* fields[] = {&e->shape_rms_m, &e->shape_rms_tracking_m, &e->max_shape_error_m, &e->equilibrium_residual_n,
-                      &e->min_down_tension_n, &e->max_down_tension_n, &e->min_main_stress_pa, &e->max_main_stress_pa,
-                      &e->min_stroke_m, &e->max_stroke_m, &e->verification_m, &e->time_s};
-  bool ok = r.Get(&t) && r.Get(&p) && r.Get(&st) && r.Get(&e->iterations) && r.Get(&e->attempts) && r.Get(&e->released_count) &&
-            r.Get(&e->safe);
-  for (double* f : fields) ok = ok && r.Get(f);
-  ok = ok && r.GetString(&e->message) && r.Get(&na);
-  if (!ok || r.end - r.p != static_cast<std::ptrdiff_t>(na) * 9) return false;
-  e->t_index = static_cast<int>(t);
-  e->p_index = static_cast<int>(p);
-  e->status = static_cast<database::EntryStatus>(st);
-  e->strokes_m.resize(na);
-  std::memcpy(e->strokes_m.data(), r.p, na * sizeof(double));
-  e->actuator_status.assign(r.p + na * sizeof(double), r.p + na * 9);
-  in->p = payload + len + 4;
-  return true;
-}
-
-class Journal {
- public:
-  // Opens (resume) or creates the journal; `identity` must match an existing one.
-  Journal(const std::string& path, const std::string& identity, bool resume, std::vector<database::EntryRecord>* recovered,
-          int* dropped_bytes)
-      : path_(path) {
-    *dropped_bytes = 0;
-    if (resume) {
-      FILE* f = std::fopen(path.c_str(), "rb");
-      if (!f) throw std::runtime_error(fmt::format("{}: no journal to resume from (start the build without --resume)", path));
-      std::string bytes;
-      char buf[1 << 16];
-      size_t n;
-      while ((n = std::fread(buf, 1, sizeof buf, f)) > 0) bytes.append(buf, n);
-      std::fclose(f);
-      ReaderBuf in{bytes.data(), bytes.data() + bytes.size()};
-      std::uint32_t magic;
-      std::string id;
-      if (!in.Get(&magic) || magic != kJournalMagic || !in.GetString(&id))
-        throw std::runtime_error(fmt::format("{}: not a fastcal build journal (or its header is corrupt)", path));
-      if (id != identity)
-        throw std::runtime_error(fmt::format(
-            "{}: this journal belongs to a build of another model, layout, temperature list, options or shard; "
-            "refusing to resume it.\n  journal: {}\n  this build: {}", path, id, identity));
-      database::EntryRecord e;
-      while (in.p < in.end && DecodeRecord(&in, &e)) recovered->push_back(e);
-      const size_t good = static_cast<size_t>(in.p - bytes.data());
-      *dropped_bytes = static_cast<int>(bytes.size() - good);
-      if (::truncate(path.c_str(), static_cast<off_t>(good)) != 0)
-        throw std::runtime_error(fmt::format("{}: cannot truncate the torn tail of the journal", path));
-      file_ = std::fopen(path.c_str(), "ab");
-    } else {
-      if (fs::exists(path))
-        throw std::runtime_error(fmt::format("{}: a build journal exists (an interrupted build): continue it with --resume, "
-                                             "or remove it to start over", path));
-      file_ = std::fopen(path.c_str(), "wb");
-      if (file_) {
-        Writer w;
-        w.Put(kJournalMagic);
-        w.PutString(identity);
-        Append(w.bytes);
-      }
-    }
-    if (!file_) throw std::runtime_error(fmt::format("{}: cannot write the build journal here", path));
-  }
-  ~Journal() {
-    if (file_) std::fclose(file_);
-  }
-  void Append(const std::string& bytes) {
-    if (std::fwrite(bytes.data(), 1, bytes.size(), file_) != bytes.size() || std::fflush(file_) != 0 || ::fsync(fileno(file_)) != 0)
-      throw std::runtime_error(fmt::format("{}: writing the build journal failed ({}; disk full?); the entries written so "
-                                           "far are safe: fix the cause and run again with --resume", path_, std::strerror(errno)));
-  }
-  void Remove() {
-    std::fclose(file_);
-    file_ = nullptr;
-    std::remove(path_.c_str());
-  }
-
- private:
-  std::string path_;
-  FILE* file_ = nullptr;
-};
-
 database::EntryRecord ToRecord(int t, int p, const CalibrationResult& r, int attempts, int num_actuators) {
   database::EntryRecord e;
   e.t_index = t;
@@ -315,15 +270,6 @@ std::string NowUtc() {
   return buf;
 }
 
-std::string OptionsText(const CalibrationOptions& o) {
-  return fmt::format("shape_tol={:.17g} force_tol={:.17g} step_tol={:.17g} newton={} rounds={} changes={} wg={:.17g} "
-                     "max_ds={:.17g} limit_tol={:.17g} cold_step={:.17g} halvings={} verify={}",
-                     o.shape_tolerance_m, o.force_tolerance_n, o.step_tolerance_m, o.max_newton_iterations,
-                     o.max_active_set_rounds, o.max_status_changes, o.shape_weight_n_per_m, o.max_stroke_step_m,
-                     o.limit_tolerance_n, o.cold_start_step, o.max_continuation_halvings, o.verify) +
-         (o.aperture_from_current_direction ? " aperture_from_current_direction=true" : "");
-}
-
 }  // namespace
 
 BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& layout, const std::vector<double>& temps,
@@ -333,7 +279,17 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   if (!o.Check(&why)) throw std::invalid_argument("BuildOptions: " + why);
   BuildSummary sum;
   const int np = static_cast<int>(layout.points.size()), nt = static_cast<int>(temps.size()), na = model.num_nodes();
-  if (np == 0 || nt == 0) throw std::invalid_argument("build: empty layout or temperature list");
+  if (np == 0) throw std::invalid_argument("build: the layout has no points");
+  const models::ModelConfig& mc = model.config();
+  if (!database::CheckTemperatureList(temps, mc.min_temperature_c, mc.max_temperature_c, &why))
+    throw std::invalid_argument(fmt::format("build: temperatures: {} (model {})", why, mc.path));
+  for (int p = 0; p < np; ++p) {
+    const double zen = layout.points[p].zenith_deg;
+    if (!(std::isfinite(zen) && zen >= 0 && zen <= mc.max_zenith_deg + 1e-9))
+      throw std::invalid_argument(fmt::format("build: layout point {} (azimuth {} deg, zenith {} deg) is outside the model's "
+                                              "apex domain: zenith_deg must be in [0, {}] (ModelConfig::max_zenith_deg)",
+                                              p, layout.points[p].azimuth_deg, zen, mc.max_zenith_deg));
+  }
   if (fs::exists(o.out_path) && !o.resume && !o.overwrite)
     throw std::runtime_error(fmt::format("{}: the database exists; use --overwrite to replace it (or --resume)", o.out_path));
 
@@ -343,17 +299,15 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   char host[256] = {0};
   ::gethostname(host, sizeof host - 1);
   h.host = host;
-  h.build_options_json = fmt::format(
-      "{{\"calibration\": \"{}\", \"retry\": \"{}\", \"order\": \"breadth-first tree from the zenith point; chains over "
-      "increasing temperature\", \"shard\": \"{}\"}}",
-      OptionsText(o.calibration), OptionsText(o.retry), h.shard);
-  const std::string identity = fmt::format("model {} layout {} shard {} options {}", h.model_sha256, h.layout_sha256, h.shard,
-                                           util::Sha256Hex(h.build_options_json));
+  // Merge compares this text up to its "shard" field, which must stay last.
+  h.build_options_json = fmt::format("{{\"calibration\": \"{}\", \"retry\": \"{}\", \"order\": \"{}\", \"shard\": \"{}\"}}",
+                                     CalibrationOptionsText(o.calibration), CalibrationOptionsText(o.retry), kBuildOrder, h.shard);
+  const std::string identity = BuildIdentity(h.model_sha256, h.layout_sha256, o);
 
   // The journal, and what it already holds (only complete chains count).
   std::vector<database::EntryRecord> recovered;
   int dropped = 0;
-  Journal journal(o.out_path + ".journal", identity, o.resume, &recovered, &dropped);
+  database::Journal journal(o.out_path + ".journal", identity, o.resume, &recovered, &dropped);
   std::vector<database::EntryRecord> entries(static_cast<size_t>(nt) * np);
   std::vector<bool> have(static_cast<size_t>(nt) * np, false);
   {
@@ -524,52 +478,6 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   if (dropped > 0) sum.message += fmt::format("; dropped a torn journal tail of {} bytes", dropped);
   sum.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return sum;
-}
-
-void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite, const database::WriteOptions& write) {
-  if (inputs.empty()) throw std::invalid_argument("merge: no input databases");
-  if (fs::exists(out_path) && !overwrite)
-    throw std::runtime_error(fmt::format("{}: exists; use --overwrite to replace it", out_path));
-  database::Database first = database::ReadDatabase(inputs[0]);
-  const int nt = first.num_temperatures, np = first.num_points, na = first.num_actuators;
-  std::vector<database::EntryRecord> entries(static_cast<size_t>(nt) * np);
-  std::vector<bool> have(entries.size(), false);
-  auto shard_free = [](const std::string& opts) {
-    const auto at = opts.find("\"shard\"");
-    return at == std::string::npos ? opts : opts.substr(0, at);
-  };
-  for (size_t k = 0; k < inputs.size(); ++k) {
-    database::Database db = k == 0 ? std::move(first) : database::ReadDatabase(inputs[k]);
-    if (k == 0) first.header = db.header;
-    const database::DatabaseHeader& h = db.header;
-    if (h.model_sha256 != first.header.model_sha256 || h.layout_sha256 != first.header.layout_sha256 ||
-        shard_free(h.build_options_json) != shard_free(first.header.build_options_json) || db.num_actuators != na)
-      throw std::runtime_error(fmt::format("{}: comes from another model, layout or options than {}; not merged", inputs[k], inputs[0]));
-    for (size_t idx = 0; idx < db.status.size(); ++idx) {
-      if (db.status[idx] == database::EntryStatus::kPending) continue;
-      database::EntryRecord e = db.reports[idx];
-      e.strokes_m.assign(db.strokes_m.begin() + idx * na, db.strokes_m.begin() + (idx + 1) * na);
-      e.actuator_status.assign(db.actuator_status.begin() + idx * na, db.actuator_status.begin() + (idx + 1) * na);
-      if (have[idx]) {
-        const database::EntryRecord& o = entries[idx];
-        const bool same = o.status == e.status && std::memcmp(o.strokes_m.data(), e.strokes_m.data(), na * sizeof(double)) == 0;
-        if (!same)
-          throw std::runtime_error(fmt::format("{}: entry (temperature {}, apex {}) differs from another shard's copy; not merged",
-                                               inputs[k], e.t_index, e.p_index));
-        continue;
-      }
-      entries[idx] = std::move(e);
-      have[idx] = true;
-    }
-  }
-  std::vector<database::EntryRecord> list;
-  for (size_t k = 0; k < entries.size(); ++k)
-    if (have[k]) list.push_back(std::move(entries[k]));
-  database::DatabaseHeader h = first.header;
-  h.shard = "1/1";
-  h.build_options_json = shard_free(h.build_options_json) + "\"shard\": \"1/1\", \"merged_from\": " + std::to_string(inputs.size()) + "}";
-  h.finished_utc.clear();
-  database::WriteDatabase(out_path, h, list, write);
 }
 
 }  // namespace fastcal::calib

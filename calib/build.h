@@ -27,28 +27,54 @@
 
 #include "calib/calibration.h"
 #include "database/database.h"
+#include "database/merge.h"
 #include "mesh/layout.h"
 #include "models/reflector_model.h"
 
 #include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace fastcal::calib {
 
+// Every field that changes a stored number or byte is part of the build identity
+// (BuildIdentityFields); the others are marked "not in the identity" with the reason.
 struct BuildOptions {
-  std::string out_path;             // the database (HDF5)
-  bool resume = false;              // continue from OUT.journal
-  bool overwrite = false;           // replace an existing database (never a journal)
-  int threads = 0;                  // 0: OpenMP default
+  std::string out_path;             // the database (HDF5); not in the identity: where, not what
+  bool resume = false;              // continue from OUT.journal; not in the identity: how to start
+  bool overwrite = false;           // replace an existing database (never a journal); not in the identity
+  int threads = 0;                  // 0: OpenMP default; not in the identity: the table is the same
+                                    // bit for bit for any thread count (see the file comment)
   int shard_index = 0, shard_count = 1;  // build shard k (0-based) of N
-  double snapshot_interval_s = 600; // partial database rewrite interval
-  database::WriteOptions write;               // the stroke table's compression
+  double snapshot_interval_s = 600; // partial database rewrite interval [s], > 0; not in the
+                                    // identity: when partial files are written, not what the final holds
+  database::WriteOptions write;     // the stroke table's filter; not in the identity (see BuildIdentityFields)
   CalibrationOptions calibration;   // first attempt
   CalibrationOptions retry;         // retry of a failed entry (cold start, finer continuation)
-  std::string software_version;
+  std::string software_version;     // stored in the database; a journal of another version is refused
+  // False (and why, naming the field) for an empty out_path, threads < 0, a shard not
+  // k/N, snapshot_interval_s <= 0 or not finite, or bad write/calibration/retry options.
   bool Check(std::string* why) const;
 };
+
+// The build's identity: one (key, value) per input that changes a stored number or byte
+// -- "model" and "layout" (sha256 of the model, and of the layout with the temperature
+// list), "shard", "order" (the build order), "software_version" and every field of
+// `calibration` and `retry` ("calibration.max_newton_iterations",
+// "retry.verification.cholesky.ordering", ...) -- with doubles written exactly (17
+// significant digits). The journal stores it as "key=value" lines and a resume with any
+// differing value is refused, naming the keys (database/journal.h). Not in it: threads,
+// out_path, resume, overwrite, snapshot_interval_s, and `write` (the final file is
+// written whole from the journal's records with the resuming run's write options, so
+// it equals an uninterrupted build's with those options).
+std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::string& model_sha256,
+                                                                     const std::string& layout_sha256, const BuildOptions& options);
+// The fields as the journal stores them: "key=value\n" each.
+std::string BuildIdentity(const std::string& model_sha256, const std::string& layout_sha256, const BuildOptions& options);
+// Every result-changing field of a CalibrationOptions as "name=value" separated by
+// spaces (the text recorded in the database's /provenance build_options).
+std::string CalibrationOptionsText(const CalibrationOptions& options);
 
 // Progress: entries done, total to do in this run, failures so far, elapsed seconds.
 struct BuildProgress {
@@ -73,13 +99,20 @@ void LayoutTree(const mesh::Layout& layout, std::vector<int>* parent, std::vecto
 // The points whose chains shard k of N builds.
 std::vector<int> ShardPoints(const mesh::Layout& layout, int shard_index, int shard_count);
 
+// Builds the database of `model` on `layout` x `temperatures_c` (options.out_path, with
+// its journal beside it). Throws std::invalid_argument, naming what is wrong, for bad
+// options, an empty layout, a temperature list that breaks the rule of
+// database/temperature_list.h (1 to 2000 finite, strictly increasing values within the
+// model's [min_temperature_c, max_temperature_c]; uniform spacing not required), or an
+// apex outside the model's cap (zenith_deg in [0, config().max_zenith_deg]); and
+// std::runtime_error for an existing database without overwrite/resume, a journal that
+// cannot be resumed (missing, or from a build of another identity: the message names the
+// differing keys) or an I/O failure (the journal keeps the entries done).
 BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& layout,
                       const std::vector<double>& temperatures_c, const BuildOptions& options,
                       const std::function<void(const BuildProgress&)>& progress = nullptr);
 
-// Joins shard databases into one; throws unless they come from the same model,
-// layout, temperatures and options, and agree bit for bit where they overlap.
-void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite,
-                    const database::WriteOptions& write = {});
+// The merge lives in database/merge.h; this name is kept for existing callers.
+using database::MergeDatabases;
 
 }  // namespace fastcal::calib

@@ -4,6 +4,8 @@
 
 #include <stdexcept>
 
+#include <fmt/format.h>
+
 namespace fastcal::calib {
 
 std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& temperatures_c) {
@@ -18,7 +20,9 @@ std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& te
 database::DatabaseHeader MakeDatabaseHeader(const models::ReflectorModel& model, const mesh::Layout& layout,
                                             const std::vector<double>& temps, const Eigen::VectorXd& base_strokes_m) {
   const int na = model.num_nodes();
-  if (base_strokes_m.size() != na) throw std::invalid_argument("MakeDatabaseHeader: base_strokes_m has the wrong size");
+  if (base_strokes_m.size() != na)
+    throw std::invalid_argument(fmt::format("MakeDatabaseHeader: base_strokes_m has {} values for the model's {} actuators",
+                                            base_strokes_m.size(), na));
   database::DatabaseHeader h;
   h.model_name = model.config().name;
   h.model_sha256 = model.hash();

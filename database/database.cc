@@ -465,7 +465,11 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
   return db;
 }
 
-bool TableReadOptions::Check() const { return threads >= 0; }
+bool TableReadOptions::Check(std::string* why) const {
+  if (threads >= 0) return true;
+  if (why) *why = fmt::format("threads must be >= 0 (0: all cores), got {}", threads);
+  return false;
+}
 
 void PrefaultForWrite(void* p, size_t bytes) {
 #ifdef MADV_POPULATE_WRITE
@@ -644,7 +648,7 @@ class TableReader {
 
 TableReadSummary ReadTables(const std::string& path, const Database& db, double* strokes_m, std::int8_t* actuator_status,
                             const std::function<void(const TableBlock&)>& on_block, const TableReadOptions& options) {
-  if (!options.Check()) throw std::invalid_argument("TableReadOptions: threads must be >= 0");
+  if (std::string why; !options.Check(&why)) throw std::invalid_argument("ReadTables: TableReadOptions: " + why);
   const auto t_start = std::chrono::steady_clock::now();
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   H5 file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);

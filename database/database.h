@@ -9,7 +9,8 @@
 //   /base/node_positions_m    [A][3] base-sphere node positions (for S_G of eq. 12-13);
 //                             attrs sphere_radius_m, paraboloid_convention, focal_ratio,
 //                             cumcm_focal_fraction, aperture_diameter_m
-//   /layout/temperatures_c    [T] discrete temperatures (degC), uniform
+//   /layout/temperatures_c    [T] discrete temperatures (degC), strictly increasing
+//                             (database/temperature_list.h; uniform not required)
 //   /layout/topology          [N_tri][6] int32: v1 v2 v3 m12 m23 m31 (point ids)
 //   /layout/azimuth_deg       [P], /layout/zenith_deg [P], /layout/direction [P][3]
 //   /strokes_m                [T][P][A] float64, C order (the paper's (actuator,
@@ -76,6 +77,7 @@ struct WriteOptions {
   // same, filters are transparent to HDF5 readers). The actuator status is always
   // shuffled + deflated (it is mostly zeros: 100 MB -> 0.4 MB).
   int strokes_deflate_level = 0;
+  // False (and why, naming the field) unless strokes_deflate_level is in 0..9.
   bool Check(std::string* why) const;
 };
 
@@ -109,7 +111,8 @@ void PrefaultForWrite(void* p, size_t bytes);
 
 struct TableReadOptions {
   int threads = 0;  // worker threads (std::thread, all joined before ReadTables returns); 0: all cores
-  bool Check() const;
+  // False (and why, naming the field) unless threads >= 0.
+  bool Check(std::string* why = nullptr) const;
 };
 
 // One block of points [p_begin, p_end) of the tables, all temperatures: handed to the

@@ -14,10 +14,16 @@ namespace fastcal::fem {
 
 bool FormFindingOptions::Check(std::string* why) const {
   auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
-  if (!(equilibrium_scale_n > 0)) return fail("equilibrium_scale_n must be > 0");
-  if (max_iterations < 1) return fail("max_iterations must be >= 1");
-  if (projection_rounds < 1) return fail("projection_rounds must be >= 1");
-  if (num_threads < 1) return fail("num_threads must be >= 1");
+  if (!(std::isfinite(equilibrium_scale_n) && equilibrium_scale_n > 0))
+    return fail(fmt::format("equilibrium_scale_n must be finite and > 0, got {}", equilibrium_scale_n));
+  if (max_iterations < 1) return fail(fmt::format("max_iterations must be >= 1, got {}", max_iterations));
+  for (const auto& [name, v] : {std::pair{"function_tolerance", function_tolerance}, std::pair{"gradient_tolerance", gradient_tolerance},
+                                std::pair{"parameter_tolerance", parameter_tolerance}})
+    if (!(std::isfinite(v) && v >= 0)) return fail(fmt::format("{} must be finite and >= 0, got {}", name, v));
+  if (projection_rounds < 1) return fail(fmt::format("projection_rounds must be >= 1, got {}", projection_rounds));
+  if (!(std::isfinite(imbalance_tolerance_n) && imbalance_tolerance_n >= 0))
+    return fail(fmt::format("imbalance_tolerance_n must be finite and >= 0, got {}", imbalance_tolerance_n));
+  if (num_threads < 1) return fail(fmt::format("num_threads must be >= 1, got {}", num_threads));
   return true;
 }
 

@@ -33,6 +33,8 @@ struct FormFindingOptions {
   int projection_rounds = 20;            // exact projection / active-set / refinement rounds
   double imbalance_tolerance_n = 1e-8;   // stop refining once the largest nodal imbalance is below this [N]
   int num_threads = 1;
+  // False (and why, naming the field and its value) unless the scale is > 0, the
+  // iteration and round counts and num_threads are >= 1 and the tolerances are >= 0.
   bool Check(std::string* why) const;
 };
 

@@ -39,6 +39,10 @@ struct ModelConfig {
   bool cable_self_weight = true;
   ParaboloidConvention paraboloid = ParaboloidConvention::kFast;
   double focal_ratio = 0.4611, cumcm_focal_fraction = 0.466, aperture_diameter_m = 300;
+  // The apex domain: the largest zenith angle of a paraboloid apex [deg] (FAST's
+  // calibrated cap, paper section 2: zenith <= 40 deg). Not a key of the model file (so
+  // the model's hash is unchanged); a library caller may set it on a parsed config.
+  double max_zenith_deg = 40;
   std::vector<ParameterRecord> parameters;  // as read, for reports
 };
 

@@ -30,19 +30,50 @@ std::string ReadFile(const std::string& path) {
 
 }  // namespace
 
+bool LoadOptions::Check(std::string* why) const {
+  std::string w;
+  if (form_find && !form_finding.Check(&w)) {
+    if (why) *why = "form_finding: " + w;
+    return false;
+  }
+  return true;
+}
+
 ReflectorModel ReflectorModel::Load(const std::string& path, const fem::FormFindingOptions& ff) {
-  return FromConfig(LoadModelConfig(path), ff);
+  LoadOptions o;
+  o.form_finding = ff;
+  return Load(path, o);
+}
+
+ReflectorModel ReflectorModel::Load(const std::string& path, const LoadOptions& options) {
+  if (std::string why; !options.Check(&why)) throw std::invalid_argument(fmt::format("{}: LoadOptions: {}", path, why));
+  return FromConfig(LoadModelConfig(path), options);
 }
 
 ReflectorModel ReflectorModel::FromConfig(ModelConfig config, const fem::FormFindingOptions& ff) {
+  LoadOptions o;
+  o.form_finding = ff;
+  return FromConfig(std::move(config), o);
+}
+
+ReflectorModel ReflectorModel::FromConfig(ModelConfig config, const LoadOptions& options) {
+  if (std::string why; !options.Check(&why)) throw std::invalid_argument(fmt::format("{}: LoadOptions: {}", config.path, why));
   ReflectorModel m;
   m.config_ = std::move(config);
   m.geometry_ = LoadGeometry(m.config_);
   m.hash_ = util::Sha256Hex(m.config_.text + "\n--nodes--\n" + ReadFile(m.config_.nodes_path) + "\n--actuators--\n" +
                       ReadFile(m.config_.actuators_path) + "\n--panels--\n" + ReadFile(m.config_.panels_path));
   m.Build();
-  m.FormFind(ff);
+  if (options.form_find) {
+    m.FormFind(options.form_finding);
+    m.has_base_state_ = true;
+  }
   return m;
+}
+
+void ReflectorModel::ThrowNoBaseState(const char* what) const {
+  throw std::logic_error(fmt::format("{}: {}() needs the form-found base state, but the model was loaded with "
+                                     "LoadOptions::form_find = false", config_.path, what));
 }
 
 void ReflectorModel::Build() {
@@ -233,7 +264,7 @@ void ReflectorModel::FormFind(const fem::FormFindingOptions& ff) {
     const fem::Assembler assembler(s);
     Eigen::VectorXd r;
     const Eigen::VectorXd u0 = Eigen::VectorXd::Zero(s.num_free_dofs());
-    assembler.Evaluate(BaseLoadCase(), u0, &r, nullptr);
+    assembler.Evaluate(MakeLoadCase(s0_, c.reference_temperature_c), u0, &r, nullptr);
     for (size_t node = n; node < s.nodes.size(); ++node)
       for (int k = 0; k < 6; ++k)
         if (const int d = s.Dof(static_cast<int>(node), k); d >= 0) s.initial_forces[node][k] = -r[d];

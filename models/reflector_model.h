@@ -29,14 +29,34 @@
 
 namespace fastcal::models {
 
+struct LoadOptions {
+  // Form-find the base state (S0, the base tensions, the cables' unstressed lengths and
+  // the ring girder's self-stress; ~10 s for FAST). false: only the model file, its
+  // tables and the structure's topology -- enough for counts, parsing, the geometry and
+  // stroke tables -- and has_base_state() is false (see the accessors).
+  bool form_find = true;
+  fem::FormFindingOptions form_finding;
+  // False (and why, naming the field) if form_find and form_finding.Check fails.
+  bool Check(std::string* why) const;
+};
+
 class ReflectorModel {
  public:
   // Loads the model file and its tables, builds the structure and form-finds the base
   // state. Throws std::runtime_error with a clear message on bad input or a failed
-  // form-finding.
+  // form-finding, std::invalid_argument for bad options.
   static ReflectorModel Load(const std::string& model_toml, const fem::FormFindingOptions& ff = {});
+  // The same, or without the base state (options.form_find = false: no form-finding).
+  static ReflectorModel Load(const std::string& model_toml, const LoadOptions& options);
   // The same from an already parsed (and possibly edited) configuration.
   static ReflectorModel FromConfig(ModelConfig config, const fem::FormFindingOptions& ff = {});
+  static ReflectorModel FromConfig(ModelConfig config, const LoadOptions& options);
+
+  // True if the base state was form-found (LoadOptions::form_find). Without it
+  // base_strokes(), base_tensions(), form_finding_summary() and BaseLoadCase() throw
+  // std::logic_error, and structure() has the cables' chord lengths as unstressed
+  // lengths and no ring self-stress (its topology, counts and loads are final).
+  bool has_base_state() const { return has_base_state_; }
 
   const ModelConfig& config() const { return config_; }
   const Geometry& geometry() const { return geometry_; }
@@ -58,11 +78,11 @@ class ReflectorModel {
   std::vector<Vec3> Anchors(const Eigen::VectorXd& strokes_m) const;
   fem::LoadCase MakeLoadCase(const Eigen::VectorXd& strokes_m, double temperature_c) const;
   // The base state: strokes S0 at T0, in which every node is on the base sphere.
-  const Eigen::VectorXd& base_strokes() const { return s0_; }
-  fem::LoadCase BaseLoadCase() const { return MakeLoadCase(s0_, config_.reference_temperature_c); }
+  const Eigen::VectorXd& base_strokes() const { RequireBaseState("base_strokes"); return s0_; }
+  fem::LoadCase BaseLoadCase() const { return MakeLoadCase(base_strokes(), config_.reference_temperature_c); }
   // Form-found tensions at the base state, one per cable [N].
-  const std::vector<double>& base_tensions() const { return base_tensions_; }
-  const fem::FormFindingSummary& form_finding_summary() const { return ff_summary_; }
+  const std::vector<double>& base_tensions() const { RequireBaseState("base_tensions"); return base_tensions_; }
+  const fem::FormFindingSummary& form_finding_summary() const { RequireBaseState("form_finding_summary"); return ff_summary_; }
   // sha256 of the model file's text and the three tables (hex); for a model from
   // WithCableProperties, of the parent's hash, the tag and the new properties.
   const std::string& hash() const { return hash_; }
@@ -83,6 +103,12 @@ class ReflectorModel {
  private:
   void Build();
   void FormFind(const fem::FormFindingOptions& ff);
+  // Throws std::logic_error naming `what` and the model file unless has_base_state().
+  void RequireBaseState(const char* what) const {
+    if (!has_base_state_) ThrowNoBaseState(what);
+  }
+  [[noreturn]] void ThrowNoBaseState(const char* what) const;
+  bool has_base_state_ = false;
   ModelConfig config_;
   Geometry geometry_;
   fem::Structure structure_;

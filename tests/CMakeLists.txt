@@ -21,6 +21,8 @@ fastcal_test(fem_ccx_peer_test fastcal_models fastcal_ccx)
 fastcal_test(geometry_paraboloid_test fastcal_geometry)
 fastcal_test(calib_target_surface_test fastcal_calib)
 fastcal_test(calib_calibration_test fastcal_calib)
+fastcal_test(calib_build_identity_test fastcal_calib)
+fastcal_test(database_temperature_list_test fastcal_query)
 fastcal_test(calib_twin_test fastcal_twin)
 add_test(NAME app/cli_calibrate COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_calibrate_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 # Unit tests, one executable per file, names "<module>/<Suite>.<Test>".

@@ -8,6 +8,7 @@
 #include <functional>
 #include <regex>
 #include <sstream>
+#include <stdexcept>
 
 namespace fastcal::models {
 namespace {
@@ -139,9 +140,43 @@ TEST_F(ModelsInput, TomlSyntaxError) {
   ExpectError({"model.toml", "line"});
 }
 
+// Loading without the base state (no form-finding): the counts and tables are there,
+// the base state is refused with a clear message.
+TEST_F(ModelsInput, LoadWithoutFormFinding) {
+  LoadOptions o;
+  o.form_find = false;
+  const ReflectorModel m = ReflectorModel::Load((dir_ / "model.toml").string(), o);
+  EXPECT_FALSE(m.has_base_state());
+  EXPECT_EQ(m.num_nodes(), 2226);
+  EXPECT_EQ(m.down_end(), static_cast<int>(m.structure().cables.size()));
+  EXPECT_EQ(static_cast<int>(m.structure().nodes.size()), m.num_nodes() + m.num_ear_plates());
+  try {
+    m.base_strokes();
+    FAIL() << "no error";
+  } catch (const std::logic_error& e) {
+    EXPECT_NE(std::string(e.what()).find("base_strokes() needs the form-found base state"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("model.toml"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(m.base_tensions(), std::logic_error);
+  EXPECT_THROW(m.BaseLoadCase(), std::logic_error);
+  o.form_find = true;
+  o.form_finding.max_iterations = 0;
+  try {
+    ReflectorModel::Load((dir_ / "model.toml").string(), o);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("form_finding: max_iterations must be >= 1, got 0"), std::string::npos) << e.what();
+  }
+}
+
 TEST_F(ModelsInput, StrokeTableErrors) {
-  const ReflectorModel m = ReflectorModel::Load((dir_ / "model.toml").string());
-  Eigen::VectorXd s = m.base_strokes();
+  LoadOptions o;
+  o.form_find = false;  // the stroke table needs the ids and the actuator range only
+  const ReflectorModel m = ReflectorModel::Load((dir_ / "model.toml").string(), o);
+  // Strokes spread over the actuator range, with full 17-digit mantissas.
+  const auto& c = m.config();
+  Eigen::VectorXd s(m.num_nodes());
+  for (int i = 0; i < s.size(); ++i) s[i] = c.stroke_min_m + (c.stroke_max_m - c.stroke_min_m) * (i + 0.5) / s.size() / 3.0;
   Spit(dir_ / "ok.csv", StrokesCsv(s, m));
   EXPECT_EQ(ReadStrokes((dir_ / "ok.csv").string(), m), s);  // bit for bit
   auto expect = [&](const std::string& text, const std::string& fragment) {

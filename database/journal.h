@@ -1,0 +1,60 @@
+// The build journal (docs/database.md, "Checkpoint"): a header holding the build's
+// identity, then one record per finished entry, each with its length and CRC-32, appended
+// and fsync'ed. A kill -9 at any moment leaves a readable prefix: a torn or corrupt last
+// record is dropped on resume.
+//
+//   file   := u32 magic "FCJ1", u32 n, n bytes identity, record*
+//   record := u32 magic "REC1", u32 len, len bytes payload, u32 crc32(payload)
+//
+// Integers are little-endian (the host's order: the journal is a local checkpoint, not
+// an exchange format). The identity is text, one "key=value" per line (BuildIdentity in
+// calib/build.h): a journal whose identity differs from the build's is refused with the
+// keys that differ.
+#pragma once
+
+#include "database/database.h"
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+namespace fastcal::database {
+
+// One entry as a journal record (magic, length, payload, CRC-32).
+std::string EncodeRecord(const EntryRecord& entry);
+// Decodes the record at *cursor (< end) into *entry and advances *cursor past it; false
+// (cursor unchanged) if the bytes from *cursor are not a whole record with a good CRC.
+bool DecodeRecord(const char** cursor, const char* end, EntryRecord* entry);
+
+// The keys whose values differ between two identities ("key=value" lines), as
+// "key (journal: a, this build: b)" joined by "; "; keys present in one only count as
+// differing. Empty if the identities are equal.
+std::string IdentityDifference(const std::string& journal_identity, const std::string& build_identity);
+
+class Journal {
+ public:
+  // resume = false: creates `path` with the identity header; throws std::runtime_error
+  // if `path` exists (an interrupted build) or cannot be written.
+  // resume = true: reads `path`, throws std::runtime_error if it is missing, is not a
+  // journal, or its identity differs from `identity` (the message names the differing
+  // keys); appends every whole record to *recovered, truncates a torn tail (its size in
+  // *dropped_bytes) and opens the file for appending.
+  Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered,
+          int* dropped_bytes);
+  ~Journal();
+  Journal(const Journal&) = delete;
+  Journal& operator=(const Journal&) = delete;
+
+  // Appends bytes (whole records) and fsyncs; throws std::runtime_error naming the path
+  // and the cause on failure (the records written before are kept).
+  void Append(const std::string& bytes);
+  // Closes and deletes the journal (the build is complete).
+  void Remove();
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+  std::FILE* file_ = nullptr;
+};
+
+}  // namespace fastcal::database

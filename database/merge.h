@@ -1,0 +1,19 @@
+// Joining the databases of the shards of one build (docs/database.md, "Shards").
+#pragma once
+
+#include "database/database.h"
+
+#include <string>
+#include <vector>
+
+namespace fastcal::database {
+
+// Joins shard databases into one at out_path (written with `write`); throws
+// std::invalid_argument for no inputs, std::runtime_error unless they come from the same
+// model, layout, temperatures and options (build_options_json up to its "shard" field)
+// and agree bit for bit where they overlap, or if out_path exists and !overwrite. The
+// result's shard is "1/1" and its build_options_json records how many inputs were merged.
+void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite,
+                    const WriteOptions& write = {});
+
+}  // namespace fastcal::database
