@@ -2,6 +2,7 @@
 
 #include "app/common.h"
 #include "calib/build.h"
+#include "database/temperature_list.h"
 #include "mesh/layout_generator.h"
 #include "mesh/layout_validation.h"
 #include "mesh/temperature_grid.h"
@@ -30,7 +31,7 @@ void AddLayoutOptions(CLI::App* cmd, LayoutArgs* a) {
   cmd->add_option("--small-rings", a->small_rings, "small layout: rings of triangles around the centre [1]")->capture_default_str();
   cmd->add_option("--coordinates", a->coordinates, "files layout: CSV id,azimuth_deg,zenith_deg (ids 0..P-1) [deg]");
   cmd->add_option("--topology", a->topology, "files layout: CSV v1,v2,v3,m12,m23,m31 (point ids)");
-  cmd->add_option("--temperatures-c", a->temperatures, "Temperatures: FIRST:STEP:LAST or a comma list, uniform [degC]")
+  cmd->add_option("--temperatures-c", a->temperatures, "Temperatures: FIRST:STEP:LAST or a comma list, strictly increasing, within the model's range [degC]")
       ->capture_default_str();
 }
 
@@ -47,10 +48,6 @@ std::vector<double> ParseTemperatures(const std::string& s) {
     t = mesh::MakeTemperatureGrid(o);
   } else {
     t = util::ParseDoubleList("--temperatures-c", s);
-    std::string why;
-    if (t.size() > 1 && !mesh::ValidateTemperatureGrid(t, &why))
-      throw std::runtime_error(fmt::format("--temperatures-c '{}': {} (the natural spline of eq. 7-11 needs a uniform, "
-                                           "increasing list)", s, why));
   }
   return t;
 }
@@ -133,10 +130,8 @@ void RunBuildCommand(const BuildArgs& a) {
   const std::vector<double> temps = ParseTemperatures(a.layout.temperatures);
   const mesh::Layout layout = MakeLayout(a.layout);
   models::ModelConfig cfg = models::LoadModelConfig(a.model);
-  for (double t : temps)
-    if (t < cfg.min_temperature_c || t > cfg.max_temperature_c)
-      throw std::runtime_error(fmt::format("--temperatures-c: {} degC is outside the model's range [{}, {}] degC", t,
-                                           cfg.min_temperature_c, cfg.max_temperature_c));
+  if (std::string why; !database::CheckTemperatureList(temps, cfg.min_temperature_c, cfg.max_temperature_c, &why))
+    throw std::runtime_error(fmt::format("--temperatures-c '{}': {} (model {})", a.layout.temperatures, why, cfg.path));
   const models::ReflectorModel m = LoadModel(a.model);
   spdlog::info("building {} ({} temperatures x {} paraboloids, shard {}){}", a.out, temps.size(), layout.points.size(), a.shard,
                a.resume ? ", resuming" : "");

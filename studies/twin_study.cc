@@ -1,6 +1,9 @@
 #include "studies/twin_study.h"
 
 #include "calib/database_header.h"
+#include "database/temperature_list.h"
+
+#include <limits>
 
 #include "calib/build.h"
 #include "database/database.h"
@@ -201,9 +204,9 @@ std::vector<twin::ObservedState> Section4Observations(const Section4Result& s4, 
 bool EndToEndOptions::Check(std::string* why) const {
   auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
   if (!(edge_m > 1 && edge_m < 100) || rings < 1 || rings > 4) return fail("edge_m in (1, 100) m and rings in [1, 4]");
-  if (temperatures_c.empty()) return fail("no temperatures");
-  for (size_t k = 1; k < temperatures_c.size(); ++k)
-    if (!(temperatures_c[k] > temperatures_c[k - 1])) return fail("temperatures must increase");
+  // The database's one rule (the model's range is checked by the build).
+  const double inf = std::numeric_limits<double>::infinity();
+  if (std::string e; !database::CheckTemperatureList(temperatures_c, -inf, inf, &e)) return fail(e);
   if (samples < 1) return fail("samples must be >= 1");
   if (threads < 1) return fail("threads must be >= 1");
   return true;
