@@ -1,7 +1,6 @@
 #include "calib/calibration.h"
 
 #include "linalg/gmres.h"
-#include "fem/assembler.h"
 #include "fem/elements.h"
 #include "linalg/sparse_lu.h"
 
@@ -15,18 +14,6 @@
 #include <fmt/format.h>
 
 namespace fastcal::calib {
-
-const char* NodeStatusName(NodeStatus s) {
-  switch (s) {
-    case NodeStatus::kTracking: return "tracking";
-    case NodeStatus::kMinTension: return "min_down_tension";
-    case NodeStatus::kMaxTension: return "max_down_tension";
-    case NodeStatus::kMinStroke: return "min_stroke";
-    case NodeStatus::kMaxStroke: return "max_stroke";
-    case NodeStatus::kMaxMainStress: return "max_main_stress";
-  }
-  return "?";
-}
 
 bool CalibrationOptions::Check(std::string* why) const {
   auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
@@ -56,43 +43,17 @@ std::string CalibrationReport::BriefReport() const {
                      max_stroke_m, safe ? "safe" : "UNSAFE", verification_max_diff_m, time_s);
 }
 
-// The coupled Jacobian's pattern and the scatter maps from the assembler's lower
-// triangle and the border (stroke columns, condition rows).
+// The coupled system (its Jacobian's pattern and values), its LU preconditioner and
+// GMRES, and the verification solver.
 struct VirtualCalibrator::Workspace {
   const fem::Structure& s;
-  fem::Assembler assembler;
+  CoupledSystem system;
   int n = 0, m = 0;
-  std::vector<int> col_ptr, row_idx;
-  std::vector<std::array<int, 2>> lower_to_full;  // position of (r,c) and (c,r); second -1 on the diagonal
-  std::vector<std::array<int, 3>> ku_pos;         // (dof(i,k), n+i)
-  std::vector<std::array<int, 3>> gu_pos;         // (n+i, dof(i,k))
-  std::vector<int> gs_pos;                        // (n+i, n+i)
-  std::vector<std::array<int, 9>> diag_pos;       // (dof(i,k), dof(i,l))
-  std::vector<std::array<int, 3>> node_dofs;
-  // The main cables at each net node: cable index, the other end, and the positions of
-  // (n+i, dof(other,k)) -- where a kMaxMainStress row of node i depends on the other end.
-  struct MainNeighbour {
-    int cable = 0, other = 0;
-    std::array<int, 3> pos{};
-  };
-  std::vector<std::vector<MainNeighbour>> main_neighbours;
-  std::vector<double> values;
   linalg::SparseLU lu;
   linalg::Gmres gmres;
   const models::ReflectorModel& model;
   const fem::EquilibriumOptions verifier_options;
   std::unique_ptr<fem::EquilibriumSolver> verifier;
-
-  // y = J x with the current Jacobian values.
-  void Multiply(const Eigen::VectorXd& x, Eigen::VectorXd* y_out) const {
-    Eigen::VectorXd& y = *y_out;
-    y.setZero(x.size());
-    for (int c = 0; c < static_cast<int>(x.size()); ++c) {
-      const double xc = x[c];
-      if (xc == 0) continue;
-      for (int p = col_ptr[c]; p < col_ptr[c + 1]; ++p) y[row_idx[p]] += values[p] * xc;
-    }
-  }
 
   // A verification solver prepared at the base state, as on construction.
   void ResetVerifier() {
@@ -100,95 +61,11 @@ struct VirtualCalibrator::Workspace {
     verifier->Prepare(model.BaseLoadCase(), fem::State{});
   }
 
-  Workspace(const models::ReflectorModel& mdl, const fem::EquilibriumOptions& vo)
-      : s(mdl.structure()), assembler(mdl.structure()), model(mdl), verifier_options(vo) {
-    const models::ReflectorModel& model = mdl;
-    n = assembler.num_dofs();
-    m = model.num_nodes();
-    const int big_n = n + m;
-    node_dofs.resize(m);
-    std::vector<int> owner(n, -1);
-    for (int i = 0; i < m; ++i)
-      for (int k = 0; k < 3; ++k) {
-        node_dofs[i][k] = s.Dof(i, k);
-        if (node_dofs[i][k] < 0) throw std::logic_error("calibration: a net node has a fixed DOF");
-        owner[node_dofs[i][k]] = i;
-      }
-    std::vector<std::vector<int>> cols(big_n);
-    const auto& cp = assembler.col_ptr();
-    const auto& ri = assembler.row_idx();
-    for (int c = 0; c < n; ++c)
-      for (int p = cp[c]; p < cp[c + 1]; ++p) {
-        cols[c].push_back(ri[p]);
-        if (ri[p] != c) cols[ri[p]].push_back(c);
-      }
-    for (int j = 0; j < n; ++j)
-      if (owner[j] >= 0) cols[j].push_back(n + owner[j]);
-    for (int i = 0; i < m; ++i) {
-      for (int k = 0; k < 3; ++k) cols[n + i].push_back(node_dofs[i][k]);
-      cols[n + i].push_back(n + i);
-    }
-    main_neighbours.resize(m);
-    for (int c = model.main_begin(); c < model.main_end(); ++c) {
-      const int a = s.cables[c].end_a, b = s.cables[c].end_b;
-      if (a < 0 || a >= m || b < 0 || b >= m) throw std::logic_error("calibration: a main cable does not join two net nodes");
-      main_neighbours[a].push_back({c, b, {}});
-      main_neighbours[b].push_back({c, a, {}});
-      for (int k = 0; k < 3; ++k) {
-        cols[node_dofs[b][k]].push_back(n + a);
-        cols[node_dofs[a][k]].push_back(n + b);
-      }
-    }
-    col_ptr.assign(big_n + 1, 0);
-    for (int c = 0; c < big_n; ++c) {
-      std::sort(cols[c].begin(), cols[c].end());
-      cols[c].erase(std::unique(cols[c].begin(), cols[c].end()), cols[c].end());
-      row_idx.insert(row_idx.end(), cols[c].begin(), cols[c].end());
-      col_ptr[c + 1] = static_cast<int>(row_idx.size());
-    }
-    auto find = [&](int r, int c) {
-      const auto first = row_idx.begin() + col_ptr[c], last = row_idx.begin() + col_ptr[c + 1];
-      const auto it = std::lower_bound(first, last, r);
-      if (it == last || *it != r) throw std::logic_error("calibration: entry missing from the pattern");
-      return static_cast<int>(it - row_idx.begin());
-    };
-    lower_to_full.resize(ri.size());
-    for (int c = 0; c < n; ++c)
-      for (int p = cp[c]; p < cp[c + 1]; ++p) lower_to_full[p] = {find(ri[p], c), ri[p] != c ? find(c, ri[p]) : -1};
-    ku_pos.resize(m);
-    gu_pos.resize(m);
-    gs_pos.resize(m);
-    diag_pos.resize(m);
-    for (int i = 0; i < m; ++i) {
-      for (int k = 0; k < 3; ++k)
-        for (int l = 0; l < 3; ++l) diag_pos[i][3 * k + l] = find(node_dofs[i][k], node_dofs[i][l]);
-      for (int k = 0; k < 3; ++k) {
-        ku_pos[i][k] = find(node_dofs[i][k], n + i);
-        gu_pos[i][k] = find(n + i, node_dofs[i][k]);
-      }
-      gs_pos[i] = find(n + i, n + i);
-      for (MainNeighbour& nb : main_neighbours[i])
-        for (int k = 0; k < 3; ++k) nb.pos[k] = find(n + i, node_dofs[nb.other][k]);
-    }
-    values.assign(row_idx.size(), 0.0);
+  Workspace(const models::ReflectorModel& mdl, double shape_weight_n_per_m, const fem::EquilibriumOptions& vo)
+      : s(mdl.structure()), system(mdl, shape_weight_n_per_m), model(mdl), verifier_options(vo) {
+    n = system.num_dofs();
+    m = system.num_actuators();
     ResetVerifier();
-  }
-};
-
-// The active set: each actuator's condition, its limit value [N, m or Pa], how often
-// its status changed, and the main cable that a kMaxMainStress node holds (else -1).
-struct VirtualCalibrator::ActiveSet {
-  std::vector<NodeStatus> status;
-  std::vector<double> limit;
-  std::vector<int> changes;
-  std::vector<int> cable;
-  std::vector<char> partner;  // kMaxMainStress: 1 if the node follows the cable's other end (g_i = g_other)
-  void Change(const models::ModelConfig& cfg, int i, NodeStatus next, int main_cable = -1, bool follows = false) {
-    status[i] = next;
-    limit[i] = LimitOf(cfg, next);
-    cable[i] = next == NodeStatus::kMaxMainStress ? main_cable : -1;
-    partner[i] = next == NodeStatus::kMaxMainStress && follows;
-    changes[i]++;
   }
 };
 
@@ -196,7 +73,7 @@ VirtualCalibrator::VirtualCalibrator(const models::ReflectorModel& model, const 
     : model_(model), options_(options) {
   std::string why;
   if (!options_.Check(&why)) throw std::invalid_argument("CalibrationOptions: " + why);
-  ws_ = std::make_unique<Workspace>(model, options_.verification);
+  ws_ = std::make_unique<Workspace>(model, options_.shape_weight_n_per_m, options_.verification);
 }
 
 void VirtualCalibrator::Reset() {
@@ -206,160 +83,30 @@ void VirtualCalibrator::Reset() {
 
 VirtualCalibrator::~VirtualCalibrator() = default;
 
-double LimitOf(const models::ModelConfig& cfg, NodeStatus st) {
-  switch (st) {
-    case NodeStatus::kMinTension: return cfg.down_min_tension_n;
-    case NodeStatus::kMaxTension: return cfg.down_max_tension_n;
-    case NodeStatus::kMinStroke: return cfg.stroke_min_m;
-    case NodeStatus::kMaxStroke: return cfg.stroke_max_m;
-    case NodeStatus::kMaxMainStress: return cfg.main_allowable_stress_pa;
-    default: return 0.0;
-  }
-}
-
-namespace {
-
-// Residual of the condition row of node i (scaled to newtons) and its derivatives.
-struct ConditionRow {
-  double value = 0;
-  Vec3 d_x = Vec3::Zero();
-  double d_s = 0;
-};
-
-}  // namespace
-
 bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set,
                                Eigen::VectorXd* u_io, Eigen::VectorXd* s_io, CalibrationReport* rep) {
   ActiveSet& as = *set;
   const std::vector<NodeStatus>& status = as.status;
-  const std::vector<double>& limit = as.limit;
   const auto& cfg = model_.config();
   Workspace& w = *ws_;
-  const models::ReflectorModel& mdl = model_;
   const int n = w.n, m = w.m;
-  const double wg = options_.shape_weight_n_per_m;
-  const double dt = temperature_c - w.s.reference_temperature_c;
   Eigen::VectorXd& u = *u_io;
   Eigen::VectorXd& s = *s_io;
-  Eigen::VectorXd r(n), f(n + m), dz(n + m);
-  std::vector<double> k_lower, tension(m, 0.0);
-
-  // Evaluates F (and, if jac, the Jacobian values); returns the merit |F|^2 and the
-  // block maxima.
-  struct Norms {
-    double merit = 0, eq = 0, shape = 0, lim = 0;
-  };
+  Eigen::VectorXd f(n + m), dz(n + m);
+  std::vector<double> tension(m, 0.0);
+  CoupledSystem& sys = w.system;
+  using Norms = CoupledSystem::Norms;
+  // F at (uu, ss) (and, if jac, the Jacobian values); the merit |F|^2 and the block
+  // maxima. tension: each down cable's tension at that point.
   auto evaluate = [&](const Eigen::VectorXd& uu, const Eigen::VectorXd& ss, bool jac) {
-    const fem::LoadCase lc = mdl.MakeLoadCase(ss, temperature_c);
-    w.assembler.Evaluate(lc, uu, &r, jac ? &k_lower : nullptr, nullptr);
-    Norms nm;
-    f.head(n) = r;
-    nm.eq = r.lpNorm<Eigen::Infinity>();
-    if (jac) {
-      std::fill(w.values.begin(), w.values.end(), 0.0);
-      for (size_t p = 0; p < k_lower.size(); ++p) {
-        w.values[w.lower_to_full[p][0]] += k_lower[p];
-        if (w.lower_to_full[p][1] >= 0) w.values[w.lower_to_full[p][1]] += k_lower[p];
-      }
-    }
-    fem::State st;
-    st.u = uu;
-    for (int i = 0; i < m; ++i) {
-      const fem::Cable& dc = w.s.cables[mdl.down_begin() + i];
-      const Vec3 x = st.Position(w.s, i);
-      const Vec3& axis = mdl.actuator_axis(i);
-      const double l0 = dc.unstressed_length_m * (1 + dc.alpha_per_k * dt);
-      const fem::CableResponse cr = fem::EvaluateCable(x, lc.anchors_m[i], dc.ea_n, l0);
-      tension[i] = cr.tension_n;
-      ConditionRow row;
-      switch (status[i]) {
-        case NodeStatus::kTracking: {
-          Vec3 g;
-          const double e = target.ShapeError(i, x, &g);
-          row.value = wg * e;
-          row.d_x = wg * g;
-          nm.shape = std::max(nm.shape, std::abs(e));
-          break;
-        }
-        case NodeStatus::kMinTension:
-        case NodeStatus::kMaxTension: {
-          const Vec3 e = (lc.anchors_m[i] - x).normalized();
-          const double k = dc.ea_n / l0;
-          // A slack cable gets the value of its taut branch, k (L - l0) < 0, to go with
-          // the taut-branch Jacobian below: Newton then pulls it taut in one step
-          // instead of creeping (the tension is flat, zero, while it is slack). At a
-          // solution the cable is taut, so the solutions are unchanged.
-          row.value = (cr.slack ? k * ((lc.anchors_m[i] - x).norm() - l0) : cr.tension_n) - limit[i];
-          row.d_x = -k * e;
-          row.d_s = k * e.dot(axis);
-          nm.lim = std::max(nm.lim, std::abs(row.value));
-          break;
-        }
-        case NodeStatus::kMinStroke:
-        case NodeStatus::kMaxStroke:
-          row.value = wg * (ss[i] - limit[i]);
-          row.d_s = wg;
-          nm.lim = std::max(nm.lim, std::abs(ss[i] - limit[i]) * wg);
-          break;
-        case NodeStatus::kMaxMainStress: {
-          const fem::Cable& mc = w.s.cables[as.cable[i]];
-          const int o = mc.end_a == i ? mc.end_b : mc.end_a;
-          const auto nb = std::find_if(w.main_neighbours[i].begin(), w.main_neighbours[i].end(),
-                                       [&](const Workspace::MainNeighbour& q) { return q.cable == as.cable[i]; });
-          if (as.partner[i]) {
-            // Follows the other end: equal shape errors, g_i - g_o = 0 (scaled).
-            Vec3 gi, go;
-            const double e = target.ShapeError(i, x, &gi) - target.ShapeError(o, st.Position(w.s, o), &go);
-            row.value = wg * e;
-            row.d_x = wg * gi;
-            nm.lim = std::max(nm.lim, std::abs(row.value));
-            if (jac)
-              for (int c = 0; c < 3; ++c) w.values[nb->pos[c]] = -wg * go[c];
-            break;
-          }
-          // The main cable's tension held at A sigma_allow (A = EA / E); the taut
-          // branch k (L - l0) throughout, as for the down cables above.
-          const Vec3 d = x - st.Position(w.s, o);
-          const double len = d.norm();
-          const double l0m = mc.unstressed_length_m * (1 + mc.alpha_per_k * dt);
-          const double k = mc.ea_n / l0m;
-          row.value = k * (len - l0m) - mc.ea_n / cfg.e_pa * limit[i];
-          row.d_x = k / len * d;
-          nm.lim = std::max(nm.lim, std::abs(row.value));
-          if (jac)
-            for (int c = 0; c < 3; ++c) w.values[nb->pos[c]] = -row.d_x[c];
-          break;
-        }
-      }
-      f[n + i] = row.value;
-      if (jac) {
-        // d R_node / d s_i = -k_bb a_i. A slack down cable gets the tangent of its taut
-        // branch (in the node block too), a one-sided Jacobian that lets Newton pull
-        // it taut instead of losing the stroke's influence.
-        fem::Mat3 kbb = cr.k_bb;
-        if (cr.slack) {
-          const Vec3 e = (lc.anchors_m[i] - x).normalized();
-          kbb = dc.ea_n / l0 * e * e.transpose();
-          for (int k = 0; k < 3; ++k)
-            for (int l = 0; l < 3; ++l) w.values[w.diag_pos[i][3 * k + l]] += kbb(k, l);
-        }
-        const Vec3 col = -kbb * axis;
-        for (int c = 0; c < 3; ++c) {
-          w.values[w.ku_pos[i][c]] = col[c];
-          w.values[w.gu_pos[i][c]] = row.d_x[c];
-        }
-        w.values[w.gs_pos[i]] = row.d_s;
-      }
-    }
-    nm.merit = f.squaredNorm();
-    return nm;
+    return sys.Evaluate(target, temperature_c, as, uu, ss, jac, &f, &tension);
   };
 
   Norms nm = evaluate(u, s, true);
   double last_step = INFINITY, prev_eq = INFINITY, prev_norm = INFINITY;
   int stalled = 0;
   bool refactor_next = false;
-  const linalg::LinearOperator apply_j = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) { w.Multiply(x, y); };
+  const linalg::LinearOperator apply_j = [&sys](const Eigen::VectorXd& x, Eigen::VectorXd* y) { sys.Multiply(x, y); };
   const linalg::LinearOperator apply_lu = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) { w.lu.Solve(x, y); };
   Eigen::VectorXd rhs(n + m);
   for (int it = 0; it < options_.max_newton_iterations; ++it) {
@@ -368,7 +115,7 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
                        (last_step <= options_.step_tolerance_m && nm.eq >= 0.5 * prev_eq && nm.eq < 1e-3);
     rep->equilibrium_residual_n = nm.eq;
     if (shape_ok && eq_ok) return true;
-    if (!w.lu.analysed()) w.lu.Analyze(n + m, w.col_ptr, w.row_idx, w.values);
+    if (!w.lu.analysed()) w.lu.Analyze(n + m, sys.col_ptr(), sys.row_idx(), sys.values());
     // Inexact Newton: GMRES to a relative tolerance eta (Eisenstat-Walker choice 2,
     // capped), no tighter than a linearised residual of 0.1 force_tolerance_n.
     const double fnorm = std::sqrt(nm.merit);
@@ -392,7 +139,7 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
     if (!solved) {
       refactor_next = false;
       rep->factorizations++;
-      if (!w.lu.Factorize(w.values)) {
+      if (!w.lu.Factorize(sys.values())) {
         rep->message = "coupled Jacobian is singular";
         return false;
       }
@@ -607,7 +354,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
         if (status[i] == NodeStatus::kMinStroke || status[i] == NodeStatus::kMaxStroke || dsg[i] == 0) continue;
         s[i] += dsg[i];
         const Vec3 radial = st.Position(w.s, i).normalized();
-        for (int k = 0; k < 3; ++k) u[w.node_dofs[i][k]] -= dsg[i] * radial[k];
+        for (int k = 0; k < 3; ++k) u[w.system.node_dofs(i)[k]] -= dsg[i] * radial[k];
       }
     }
     from_t = warm->temperature_c;

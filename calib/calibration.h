@@ -3,8 +3,8 @@
 // the illuminated aperture, the base sphere elsewhere) under the fixed unstressed
 // lengths, at a uniform temperature, with the deformation-safety limits.
 //
-// Method: Newton on the coupled sparse system in (u, s) -- nodal equilibrium R(u, s) = 0
-// and one condition per actuator: the node's shape error g_i = 0 (tracking), or, for a
+// Method: Newton on the coupled sparse system in (u, s) (calib/coupled_system.h) -- nodal
+// equilibrium R(u, s) = 0 and one condition per actuator: the node's shape error g_i = 0 (tracking), or, for a
 // released node, its down-cable tension, its stroke, or the stress of one of its main
 // cables held at the violated limit --
 // solved by inexact Newton-Krylov: GMRES on the coupled system, preconditioned by the
@@ -30,6 +30,7 @@
 // more threads, ~1e-10 m in the strokes).
 #pragma once
 
+#include "calib/coupled_system.h"
 #include "calib/target_surface.h"
 #include "fem/equilibrium.h"
 #include "models/reflector_model.h"
@@ -41,10 +42,6 @@
 #include <vector>
 
 namespace fastcal::calib {
-
-// Stored in databases as int8 (docs/database.md): values are part of the file format.
-enum class NodeStatus { kTracking = 0, kMinTension, kMaxTension, kMinStroke, kMaxStroke, kMaxMainStress };
-const char* NodeStatusName(NodeStatus s);
 
 struct CalibrationOptions {
   double shape_tolerance_m = 1e-7;     // every tracking node within this of its target
@@ -131,9 +128,6 @@ struct CalibrationReport {
   std::string BriefReport() const;
 };
 
-// The limit value of a released status [N, m or Pa].
-double LimitOf(const models::ModelConfig& config, NodeStatus status);
-
 struct CalibrationResult {
   Vec3 axis = Vec3::Zero();     // the calibrated paraboloid's axis
   double temperature_c = 0;
@@ -173,7 +167,6 @@ class VirtualCalibrator {
 
  private:
   struct Workspace;
-  struct ActiveSet;
   bool Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u,
               Eigen::VectorXd* s, CalibrationReport* report);
   // Active-set rounds at one continuation point; false if Newton fails.

@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <random>
 
 namespace fastcal::fem {
@@ -81,6 +84,55 @@ TEST(FemAssembler, ResidualIsEnergyGradientAndTangentIsItsDerivative) {
   EXPECT_NEAR((ep - em) / (2 * h), r.dot(v), 1e-6 * r.norm() * v.norm());
   const Eigen::VectorXd kv = Apply(a, k, v);
   EXPECT_LE(((rp - rm) / (2 * h) - kv).norm(), 1e-6 * kv.norm());
+}
+
+// The element-form tangent (Evaluate into an ElementTangent, then TangentTimes without
+// assembling) is the assembled tangent: the same product to round-off, the same values
+// through Assemble, and the derivative of the residual by central differences. One
+// down cable is slack (its block must be zero) and every other cable taut.
+TEST(FemAssembler, ElementFormTangentProductIsTheAssembledTangentAndTheResidualsDerivative) {
+  Structure s = SmallStructure();
+  s.cables.back().unstressed_length_m = 2.5;  // node 2's down cable, about 2.1 m long: slack
+  const Assembler a(s);
+  const LoadCase lc = Case();
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g(0, 1);
+  const int n = a.num_dofs();
+  Eigen::VectorXd u(n);
+  for (int i = 0; i < n; ++i) u[i] = 1e-3 * g(rng);
+  Eigen::VectorXd r_assembled, r_element;
+  std::vector<double> k;
+  std::vector<std::uint8_t> slack;
+  a.Evaluate(lc, u, &r_assembled, &k, nullptr, &slack);
+  Assembler::ElementTangent et;
+  a.Evaluate(lc, u, &r_element, &et);
+  ASSERT_EQ(slack.back(), 1);
+  for (size_t c = 0; c + 1 < slack.size(); ++c) ASSERT_EQ(slack[c], 0) << "cable " << c;
+  for (double v : et.cable_k.back()) EXPECT_EQ(v, 0.0);
+  EXPECT_EQ((r_element - r_assembled).lpNorm<Eigen::Infinity>(), 0.0);
+  // Assemble gives the assembled values (the same sums, possibly in another order).
+  std::vector<double> k_element;
+  a.Assemble(et, &k_element);
+  ASSERT_EQ(k_element.size(), k.size());
+  double kmax = 0, kdiff = 0;
+  for (size_t p = 0; p < k.size(); ++p) kmax = std::max(kmax, std::abs(k[p])), kdiff = std::max(kdiff, std::abs(k[p] - k_element[p]));
+  EXPECT_LE(kdiff, 1e-14 * kmax);
+  const double h = 1e-6;
+  for (int trial = 0; trial < 5; ++trial) {
+    Eigen::VectorXd v(n);
+    for (int i = 0; i < n; ++i) v[i] = g(rng);
+    Eigen::VectorXd kv_element, rp, rm;
+    a.TangentTimes(et, v, &kv_element);
+    ASSERT_EQ(kv_element.size(), n);
+    const Eigen::VectorXd kv = Apply(a, k, v);
+    EXPECT_LE((kv_element - kv).lpNorm<Eigen::Infinity>(), 1e-13 * kv.lpNorm<Eigen::Infinity>()) << "trial " << trial;
+    a.Evaluate(lc, u + h * v, &rp, nullptr);
+    a.Evaluate(lc, u - h * v, &rm, nullptr);
+    // Central differences: truncation (h^2 times the third derivative) and round-off
+    // (eps |R| / h) are both far below 1e-6 of |K v| here.
+    EXPECT_LE(((rp - rm) / (2 * h) - kv_element).lpNorm<Eigen::Infinity>(), 1e-6 * kv_element.lpNorm<Eigen::Infinity>())
+        << "trial " << trial;
+  }
 }
 
 // Far from the origin (FAST's nodes are ~300 m out) the residual must still vary
