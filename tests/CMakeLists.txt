@@ -1,40 +1,66 @@
-function(fastcal_test name)
+# The test suite. One executable per file tests/<module>_<what>_test.cc; its gtest
+# suites begin with the module and its ctest names are "<module>/<Suite>.<Test>".
+# Labels (ctest -L):
+#   unit          fast checks of one piece (the whole label runs in well under a minute)
+#   verification  closed-form cases on the real model, CalculiX cross-checks, convergence
+#                 and FE-truth studies, calibrations over sweeps (minutes)
+#   cli           end-to-end runs of the `fastcal` program
+# scripts/test.sh runs all of them.
+
+# fastcal_test(<file stem> <label> <libraries>...)
+function(fastcal_test name label)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     FASTCAL_CCX="${CCX_EXECUTABLE}" FASTCAL_PYTHON="${SYSTEM_PYTHON3}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  string(REGEX MATCH "^[a-z]+" module ${name})
+  gtest_discover_tests(${name} TEST_PREFIX "${module}/" PROPERTIES LABELS ${label} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-fastcal_test(fem_elements_test fastcal_fem)
-fastcal_test(fem_equilibrium_test fastcal_fem)
-fastcal_test(models_base_state_test fastcal_models)
-fastcal_test(fem_form_finding_test fastcal_fem)
-fastcal_test(fem_assembler_test fastcal_fem)
-fastcal_test(fem_sparse_cholesky_test fastcal_linalg fastcal_fem)
-fastcal_test(fem_serial_openmp_test fastcal_linalg OpenMP::OpenMP_CXX)
-fastcal_test(fem_equilibrium_slack_test fastcal_fem)
-fastcal_test(models_input_test fastcal_models)
-add_test(NAME app/cli_solve COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_solve_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
-fastcal_test(fem_ccx_deck_test fastcal_ccx)
-fastcal_test(fem_ccx_peer_test fastcal_models fastcal_ccx)
-fastcal_test(geometry_paraboloid_test fastcal_geometry)
-fastcal_test(calib_target_surface_test fastcal_calib)
-fastcal_test(calib_calibration_test fastcal_calib)
-fastcal_test(calib_twin_test fastcal_twin)
-add_test(NAME app/cli_calibrate COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_calibrate_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
-# Unit tests, one executable per file, names "<module>/<Suite>.<Test>".
-include(${CMAKE_CURRENT_SOURCE_DIR}/mesh_interp_tests.cmake)
-add_test(NAME app/cli_build COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_build_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
-set_tests_properties(app/cli_build PROPERTIES TIMEOUT 1200)
-fastcal_test(interp_query_test fastcal_query fastcal_calib)
-target_link_libraries(interp_query_test PRIVATE HDF5::HDF5)
-fastcal_test(interp_open_test fastcal_query fastcal_calib)
-target_link_libraries(interp_open_test PRIVATE HDF5::HDF5)
-fastcal_test(interp_fe_truth_test fastcal_studies)
-fastcal_test(interp_error_study_test fastcal_studies)
-add_test(NAME app/cli_error_study COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_error_study_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
-set_tests_properties(app/cli_error_study PROPERTIES TIMEOUT 900)
-add_test(NAME app/cli_twin COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_twin_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
-add_test(NAME app/cli_error_map COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_error_map_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
-set_tests_properties(app/cli_error_map PROPERTIES TIMEOUT 300)
+# fastcal_cli_test(<script stem> <timeout s> <arguments>...): tests/<stem>_test.sh
+function(fastcal_cli_test name timeout)
+  add_test(NAME app/${name} COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/${name}_test.sh ${ARGN})
+  set_tests_properties(app/${name} PROPERTIES LABELS cli TIMEOUT ${timeout})
+endfunction()
+
+# geometry/, linalg/
+fastcal_test(geometry_paraboloid_test unit fastcal_geometry)
+fastcal_test(geometry_sphere_test unit fastcal_geometry)
+fastcal_test(linalg_sparse_cholesky_test unit fastcal_linalg fastcal_fem)
+fastcal_test(linalg_serial_openmp_test unit fastcal_linalg OpenMP::OpenMP_CXX)
+# fem/, fem/ccx/
+fastcal_test(fem_elements_test unit fastcal_fem)
+fastcal_test(fem_assembler_test unit fastcal_fem)
+fastcal_test(fem_equilibrium_test unit fastcal_fem)
+fastcal_test(fem_equilibrium_slack_test unit fastcal_fem)
+fastcal_test(fem_form_finding_test verification fastcal_fem)
+fastcal_test(fem_ccx_deck_test verification fastcal_ccx)
+fastcal_test(fem_ccx_peer_test verification fastcal_models fastcal_ccx)
+# models/
+fastcal_test(models_input_test verification fastcal_models)
+fastcal_test(models_base_state_test verification fastcal_models)
+# mesh/
+foreach(name mesh_layout_test mesh_validation_test mesh_temperature_test)
+  fastcal_test(${name} unit fastcal_mesh)
+endforeach()
+# interp/ (the query)
+foreach(name interp_area_test interp_shape_test interp_locator_test interp_spline_test)
+  fastcal_test(${name} unit fastcal_query fastcal_mesh)
+endforeach()
+fastcal_test(interp_query_test unit fastcal_query fastcal_calib HDF5::HDF5)
+fastcal_test(interp_open_test unit fastcal_query fastcal_calib HDF5::HDF5)
+fastcal_test(interp_fe_truth_test verification fastcal_studies)
+# calib/
+fastcal_test(calib_target_surface_test unit fastcal_calib)
+fastcal_test(calib_coupled_system_test verification fastcal_calib)
+fastcal_test(calib_calibration_test verification fastcal_calib)
+# twin/, studies/
+fastcal_test(twin_twin_test verification fastcal_twin)
+fastcal_test(studies_error_study_test verification fastcal_studies)
+# app/: the program end to end
+fastcal_cli_test(cli_solve 1500 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
+fastcal_cli_test(cli_calibrate 1500 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
+fastcal_cli_test(cli_build 1200 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
+fastcal_cli_test(cli_error_study 900 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
+fastcal_cli_test(cli_twin 1500 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
+fastcal_cli_test(cli_error_map 300 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})

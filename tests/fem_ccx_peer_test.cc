@@ -104,10 +104,87 @@ Comparison Compare(const ReflectorModel& m, const LoadCase& target, const std::s
   return c;
 }
 
-TEST(FemCcxPeer, CcxIsInstalled) {
+// A real CalculiX run on a small tension net (a 3 x 3 grid held by boundary cables to
+// anchors in its plane and by down cables, one of them slack, at -10 C, under vertical
+// and lateral loads): ccx's node positions agree with our solver's within 1e-8 m
+// (a small well-conditioned net: both solvers converge far below that). A missing or
+// broken ccx fails here with the reason.
+TEST(FemCcxPeer, SmallTensionNetAgreesWithCalculiX) {
   ASSERT_FALSE(CcxPath().empty()) << "CalculiX ccx was not found when configuring (CCX_EXECUTABLE); install "
                                      "calculix-ccx (Debian) and re-run cmake: the FE cross-check needs it";
-  ASSERT_TRUE(fs::exists(CcxPath())) << "ccx configured as " << CcxPath() << " does not exist";
+  Structure s;
+  s.reference_temperature_c = 20;
+  const double alpha = 1.2e-5;
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) {
+      Node nd;
+      nd.position_m = Vec3(10.0 * i, 10.0 * j, 0.3 * i * j);
+      s.nodes.push_back(nd);
+    }
+  auto id = [](int i, int j) { return 3 * j + i; };
+  auto add = [&](int a, int b, const Vec3& xb, double ea, double ratio, CableKind kind) {
+    s.cables.push_back({a, b, ea, ratio * (xb - s.nodes[a].position_m).norm(), alpha, kind});
+  };
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) {
+      if (i < 2) add(id(i, j), id(i + 1, j), s.nodes[id(i + 1, j)].position_m, 1.4e8, 0.995, CableKind::kMain);
+      if (j < 2) add(id(i, j), id(i, j + 1), s.nodes[id(i, j + 1)].position_m, 1.4e8, 0.995, CableKind::kMain);
+    }
+  LoadCase lc;
+  lc.temperature_c = -10;
+  int anchor = 0;
+  for (int j = 0; j < 3; ++j)
+    for (int i = 0; i < 3; ++i) {
+      const Vec3 x = s.nodes[id(i, j)].position_m;
+      // Boundary cables outward from the perimeter nodes, in the net's plane.
+      const Vec3 out((i == 0 ? -5.0 : i == 2 ? 5.0 : 0.0), (j == 0 ? -5.0 : j == 2 ? 5.0 : 0.0), 0.0);
+      if (out.norm() > 0) {
+        lc.anchors_m.push_back(x + out);
+        add(id(i, j), AnchorEnd(anchor++), x + out, 2.5e8, 0.99, CableKind::kBoundary);
+      }
+      // Down cables 3 m below; the centre's is slack (L0 longer than its chord).
+      lc.anchors_m.push_back(x + Vec3(0.1 * i, -0.1 * j, -3.0));
+      add(id(i, j), AnchorEnd(anchor++), x + Vec3(0.1 * i, -0.1 * j, -3.0), 2e7, (i == 1 && j == 1) ? 1.2 : 0.98,
+          CableKind::kDown);
+    }
+  s.num_anchors = anchor;
+  s.loads_n.assign(s.nodes.size(), Vec3(30.0, -20.0, -500.0));
+  s.Finalize();
+
+  EquilibriumSolver solver(s);
+  State ours;
+  ours.u = Eigen::VectorXd::Zero(s.num_free_dofs());
+  const EquilibriumSummary sum = solver.Solve(lc, lc, &ours);
+  ASSERT_TRUE(sum.converged) << sum.BriefReport();
+  const std::vector<CableResponse> cr = CableResponses(s, lc, ours);
+  int slack = 0;
+  for (const CableResponse& r : cr) slack += r.slack;
+  EXPECT_EQ(slack, 1) << "the test wants exactly the centre's down cable slack";
+
+  const std::string dir = MakeTempDir("small_net");
+  {
+    std::ofstream deck(dir + "/deck.inp");
+    ccx::WriteCcxDeck(s, lc, ccx::CcxDeckOptions{}, deck);
+  }
+  ccx::CcxRunOptions run;
+  run.ccx_path = CcxPath();
+  run.directory = dir;
+  run.threads = 1;
+  const ccx::CcxRunSummary cs = ccx::RunCcx(run);
+  ASSERT_TRUE(cs.ok) << cs.BriefReport() << " (deck kept in " << dir << ")";
+  const int nn = static_cast<int>(s.nodes.size());
+  const ccx::CcxDisplacements d = ccx::ReadCcxDisplacements(cs.dat_path, nn + s.num_anchors);
+  const State theirs = ccx::StateFromCcx(s, d);
+  double worst = 0, moved = 0;
+  for (int i = 0; i < nn; ++i) {
+    worst = std::max(worst, (ours.Position(s, i) - theirs.Position(s, i)).norm());
+    moved = std::max(moved, (ours.Position(s, i) - s.nodes[i].position_m).norm());
+  }
+  std::printf("small net: %s; %s; largest displacement %.4f m, max |x_ours - x_ccx| = %.3g m\n", sum.BriefReport().c_str(),
+              cs.BriefReport().c_str(), moved, worst);
+  EXPECT_GT(moved, 1e-3);  // the loads and the temperature do move the net
+  EXPECT_LE(worst, 1e-8);
+  fs::remove_all(dir);
 }
 
 TEST(FemCcxPeer, BaseStateAtMinus10CAgrees) {

@@ -12,7 +12,7 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-TEST(SphereCoords, BottomPointIsZenithZero) {
+TEST(GeometrySphereCoords, BottomPointIsZenithZero) {
   const Eigen::Vector3d d = geometry::DirectionFromAzZen(123.0, 0.0);
   EXPECT_NEAR((d - Eigen::Vector3d(0, 0, -1)).norm(), 0.0, 1e-16);
   const geometry::AzZen a = geometry::AzZenFromDirection(Eigen::Vector3d(0, 0, -2));
@@ -20,14 +20,14 @@ TEST(SphereCoords, BottomPointIsZenithZero) {
   EXPECT_EQ(a.azimuth_deg, 0.0);
 }
 
-TEST(SphereCoords, AxisPointsAwayFromSource) {
+TEST(GeometrySphereCoords, AxisPointsAwayFromSource) {
   // Source at azimuth 90°, elevation 60° (zenith 30°): source vector
   // (0, cos60, sin60); the axis is its negative.
   const Eigen::Vector3d d = geometry::DirectionFromAzZen(90.0, 30.0);
   EXPECT_NEAR((d - Eigen::Vector3d(0, -0.5, -std::sqrt(3.0) / 2)).norm(), 0.0, 1e-15);
 }
 
-TEST(SphereCoords, RoundTrip) {
+TEST(GeometrySphereCoords, RoundTrip) {
   std::mt19937_64 rng(1);
   std::uniform_real_distribution<double> az(0.0, 360.0), zen(1e-6, 179.9);
   for (int i = 0; i < 1000; ++i) {
@@ -45,7 +45,7 @@ TEST(SphereCoords, RoundTrip) {
   EXPECT_NEAR(wrapped.azimuth_deg, 330.0, 1e-11);
 }
 
-TEST(SphereCoords, InvalidGivesNaN) {
+TEST(GeometrySphereCoords, InvalidGivesNaN) {
   EXPECT_TRUE(std::isnan(geometry::AzZenFromDirection(Eigen::Vector3d::Zero()).zenith_deg));
   EXPECT_TRUE(std::isnan(
       geometry::AzZenFromDirection(Eigen::Vector3d(NAN, 0, -1)).azimuth_deg));
@@ -63,7 +63,7 @@ double GirardByAngles(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
   return angle(A, B, C) + angle(B, C, A) + angle(C, A, B) - kPi;
 }
 
-TEST(SphericalArea, OctantIsHalfPi) {
+TEST(GeometrySphericalArea, OctantIsHalfPi) {
   const Eigen::Vector3d x = Eigen::Vector3d::UnitX(), y = Eigen::Vector3d::UnitY(),
                         z = Eigen::Vector3d::UnitZ();
   EXPECT_NEAR(geometry::SignedSphericalTriangleArea(x, y, z), kPi / 2, 1e-15);
@@ -71,7 +71,7 @@ TEST(SphericalArea, OctantIsHalfPi) {
   EXPECT_NEAR(geometry::SphericalCornerAngle(x, y, z), kPi / 2, 1e-15);
 }
 
-TEST(SphericalArea, MatchesAngleSumForMediumTriangles) {
+TEST(GeometrySphericalArea, MatchesAngleSumForMediumTriangles) {
   std::mt19937_64 rng(2);
   std::normal_distribution<double> g;
   for (int i = 0; i < 200; ++i) {
@@ -88,7 +88,7 @@ TEST(SphericalArea, MatchesAngleSumForMediumTriangles) {
   }
 }
 
-TEST(SphericalArea, TinyTriangleMatchesPlanarArea) {
+TEST(GeometrySphericalArea, TinyTriangleMatchesPlanarArea) {
   // An 11 m right triangle on a 300 m sphere, scaled down to 1 mm: the VOS
   // form must still give the planar area to 1e-9 relative.
   for (double leg : {11.0 / 300.0, 1e-3 / 300.0}) {
@@ -100,7 +100,7 @@ TEST(SphericalArea, TinyTriangleMatchesPlanarArea) {
   }
 }
 
-TEST(SphericalArea, CapAndSliver) {
+TEST(GeometrySphericalArea, CapAndSliver) {
   EXPECT_NEAR(geometry::CapArea(40.0), 2 * kPi * (1 - std::cos(40.0 * kPi / 180)), 1e-15);
   EXPECT_NEAR(geometry::CapArea(90.0), 2 * kPi, 1e-14);
   // Sliver of a 92-edge rim: positive, and ≈ (2/3) chord × sagitta with
@@ -113,7 +113,7 @@ TEST(SphericalArea, CapAndSliver) {
   EXPECT_NEAR(s / (2.0 / 3.0 * chord * sagitta), 1.0, 0.01);
 }
 
-TEST(SphericalArea, ArcMidpointIsEquidistant) {
+TEST(GeometrySphericalArea, ArcMidpointIsEquidistant) {
   const Eigen::Vector3d a = geometry::DirectionFromAzZen(10, 20), b = geometry::DirectionFromAzZen(14, 23);
   const Eigen::Vector3d m = geometry::ArcMidpoint(a, b);
   EXPECT_NEAR(geometry::CentralAngle(a, m), geometry::CentralAngle(m, b), 1e-15);

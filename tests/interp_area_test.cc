@@ -27,7 +27,7 @@ Eigen::Vector3d RandomInside(const mesh::Layout& l, int t, std::mt19937_64& rng)
           u(rng) * l.NodeDirection(t, 2)).normalized();
 }
 
-TEST(AreaCoordinates, SubAreasSumToTriangleArea) {
+TEST(InterpAreaCoordinates, SubAreasSumToTriangleArea) {
   const mesh::Layout& l = Default();
   std::mt19937_64 rng(3);
   std::uniform_int_distribution<int> pick(0, static_cast<int>(l.triangles.size()) - 1);
@@ -43,7 +43,7 @@ TEST(AreaCoordinates, SubAreasSumToTriangleArea) {
   }
 }
 
-TEST(AreaCoordinates, BothSchemesAreOneAtTheirVertex) {
+TEST(InterpAreaCoordinates, BothSchemesAreOneAtTheirVertex) {
   const mesh::Layout& l = Default();
   for (int t = 0; t < static_cast<int>(l.triangles.size()); t += 7) {
     const Eigen::Vector3d a = l.NodeDirection(t, 0), b = l.NodeDirection(t, 1),
@@ -57,7 +57,7 @@ TEST(AreaCoordinates, BothSchemesAreOneAtTheirVertex) {
   }
 }
 
-TEST(AreaCoordinates, GnomonicIsCentralProjectionBarycentric) {
+TEST(InterpAreaCoordinates, GnomonicIsCentralProjectionBarycentric) {
   // Independent formulation: solve [v1 v2 v3] μ = p, λ = μ / Σμ.
   const mesh::Layout& l = Default();
   std::mt19937_64 rng(4);
@@ -74,7 +74,7 @@ TEST(AreaCoordinates, GnomonicIsCentralProjectionBarycentric) {
   }
 }
 
-TEST(AreaCoordinates, ArcMidpointIsHalfHalfOnlyForGnomonic) {
+TEST(InterpAreaCoordinates, ArcMidpointIsHalfHalfOnlyForGnomonic) {
   // A deliberately non-isoceles triangle of 6–13 m edges on R = 300.4 m.
   const double r = 300.4;
   const Eigen::Vector3d a = geometry::DirectionFromAzZen(0.0, 20.0);
@@ -93,7 +93,7 @@ TEST(AreaCoordinates, ArcMidpointIsHalfHalfOnlyForGnomonic) {
   EXPECT_LT(std::abs(s[0] - 0.5), 1e-3);
 }
 
-TEST(AreaCoordinates, GnomonicOnEdgeIgnoresOppositeVertex) {
+TEST(InterpAreaCoordinates, GnomonicOnEdgeIgnoresOppositeVertex) {
   // Continuity argument: on edge a–b the coordinates depend on a, b only.
   const Eigen::Vector3d a = geometry::DirectionFromAzZen(30.0, 10.0);
   const Eigen::Vector3d b = geometry::DirectionFromAzZen(33.0, 11.0);
@@ -111,7 +111,7 @@ TEST(AreaCoordinates, GnomonicOnEdgeIgnoresOppositeVertex) {
   EXPECT_GT(std::abs(s1[0] - s2[1]), 1e-8);
 }
 
-TEST(AreaCoordinates, SchemesAgreeToSecondOrderOnDefaultLayout) {
+TEST(InterpAreaCoordinates, SchemesAgreeToSecondOrderOnDefaultLayout) {
   // max |L_spherical − λ_gnomonic| over the layout is O(h²), h ≈ 0.04 rad.
   const mesh::Layout& l = Default();
   std::mt19937_64 rng(5);
@@ -130,7 +130,7 @@ TEST(AreaCoordinates, SchemesAgreeToSecondOrderOnDefaultLayout) {
   EXPECT_GT(worst, 1e-7);
 }
 
-TEST(AreaCoordinates, DegenerateGivesNaN) {
+TEST(InterpAreaCoordinates, DegenerateGivesNaN) {
   const Eigen::Vector3d a = geometry::DirectionFromAzZen(0, 10);
   EXPECT_TRUE(std::isnan(GnomonicCoordinates(a, a, a, Eigen::Vector3d::Zero())[0]));
   EXPECT_TRUE(std::isnan(SphericalAreaCoordinates(a, a, a, a).coordinates[0]));

@@ -1,6 +1,5 @@
 // Triangle location: agreement with a brute-force scan, edges and vertices,
 // rim slivers, outside the cap, invalid input.
-#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -32,7 +31,7 @@ void ExpectSame(const LocateResult& fast, const LocateResult& brute, const char*
   ASSERT_EQ(fast.triangle, brute.triangle) << what << " " << i;
 }
 
-TEST(Locator, AgreesWithBruteForceOnRandomApexes) {
+TEST(InterpLocator, AgreesWithBruteForceOnRandomApexes) {
   const TriangleLocator& loc = Locator();
   std::printf("grid %d cells, at most %d candidates per cell\n", loc.num_cells(),
               loc.max_candidates());
@@ -56,7 +55,7 @@ TEST(Locator, AgreesWithBruteForceOnRandomApexes) {
   EXPECT_LT(sliver, 200);  // sliver area ≈ 5e-4 of the cap
 }
 
-TEST(Locator, VerticesMidpointsAndEdgePointsGetAContainingTriangle) {
+TEST(InterpLocator, VerticesMidpointsAndEdgePointsGetAContainingTriangle) {
   const mesh::Layout& l = Default();
   const TriangleLocator& loc = Locator();
   std::mt19937_64 rng(10);
@@ -85,7 +84,7 @@ TEST(Locator, VerticesMidpointsAndEdgePointsGetAContainingTriangle) {
   EXPECT_EQ(n, 2004 * 9);
 }
 
-TEST(Locator, RimSliverGoesToItsRimTriangle) {
+TEST(InterpLocator, RimSliverGoesToItsRimTriangle) {
   const mesh::Layout& l = Default();
   const TriangleLocator& loc = Locator();
   int checked = 0;
@@ -117,7 +116,7 @@ TEST(Locator, RimSliverGoesToItsRimTriangle) {
   EXPECT_GT(most_negative, -0.015);
 }
 
-TEST(Locator, OutsideCapAndInvalidInput) {
+TEST(InterpLocator, OutsideCapAndInvalidInput) {
   const TriangleLocator& loc = Locator();
   EXPECT_EQ(loc.Locate(10.0, 40.0 + 1e-9).status, LocateStatus::kOutsideCap);
   EXPECT_EQ(loc.Locate(10.0, 60.0).status, LocateStatus::kOutsideCap);
@@ -134,7 +133,7 @@ TEST(Locator, OutsideCapAndInvalidInput) {
   EXPECT_STREQ(LocateStatusName(LocateStatus::kOutsideCap), "outside the calibrated cap");
 }
 
-TEST(Locator, PaperFigure10Apex) {
+TEST(InterpLocator, PaperFigure10Apex) {
   // The paper's site test interpolated apex (269.29°, 26.41°): print its
   // triangle and the six standard paraboloids around it in our layout.
   const mesh::Layout& l = Default();
@@ -154,7 +153,7 @@ TEST(Locator, PaperFigure10Apex) {
   EXPECT_NEAR(sum, 1.0, 1e-14);
 }
 
-TEST(Locator, PartialLayoutReportsOutsideLayout) {
+TEST(InterpLocator, PartialLayoutReportsOutsideLayout) {
   const mesh::Layout small = mesh::SmallLayout(269.29, 26.41, 11.0, 2);
   const TriangleLocator loc(small);
   EXPECT_EQ(loc.Locate(269.29, 26.41).status, LocateStatus::kInside);
@@ -185,7 +184,7 @@ double MaxError(const mesh::Layout& l) {
   return worst;
 }
 
-TEST(Locator, SpatialWeightsConvergeLikeHCubed) {
+TEST(InterpLocator, SpatialWeightsConvergeLikeHCubed) {
   // Quadratic element: error ∝ h³, so halving the edge divides it by ≈ 8.
   // Accept a ratio ≥ 5 (max-norm over random points is noisy).
   mesh::CapLayoutOptions o;
@@ -203,19 +202,45 @@ TEST(Locator, SpatialWeightsConvergeLikeHCubed) {
       ComputeSpatialWeights(Default(), Locator(), geometry::DirectionFromAzZen(0, 41)).location.ok());
 }
 
-TEST(Locator, IsFast) {
+// The grid's answers are the brute-force scan's where the grid is hardest: points a
+// hair away from every layout vertex (where up to six triangles and several grid cells
+// meet) and directions uniform in zenith out to 45 deg (past the 40 deg cap, where
+// the status must turn to outside the cap).
+TEST(InterpLocator, AgreesWithBruteForceNearVerticesAndBeyondTheCap) {
+  const mesh::Layout& layout = Default();
   const TriangleLocator& loc = Locator();
   std::mt19937_64 rng(11);
-  std::uniform_real_distribution<double> az(0.0, 360.0), zen(0.0, 40.0);
-  std::vector<Eigen::Vector3d> q(200000);
-  for (auto& d : q) d = geometry::DirectionFromAzZen(az(rng), zen(rng));
-  const auto t0 = std::chrono::steady_clock::now();
-  long sum = 0;
-  for (const auto& d : q) sum += loc.Locate(d).triangle;
-  const double us = std::chrono::duration<double, std::micro>(
-                        std::chrono::steady_clock::now() - t0).count() / q.size();
-  std::printf("%.3f us per query (checksum %ld)\n", us, sum);
-  EXPECT_LT(us, 20.0);  // generous: Debug builds and slow machines
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  int checked = 0, outside = 0;
+  for (size_t t = 0; t < layout.triangles.size(); ++t)
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d v = layout.NodeDirection(static_cast<mesh::TriangleId>(t), k);
+      // A random tangent offset of 1e-7 to 1e-4 rad.
+      const Eigen::Vector3d a = v.unitOrthogonal(), b = v.cross(a);
+      const double phi = 2 * M_PI * u01(rng), r = std::pow(10.0, -7 + 3 * u01(rng));
+      const Eigen::Vector3d d = (v + r * (std::cos(phi) * a + std::sin(phi) * b)).normalized();
+      const LocateResult f = loc.Locate(d), g = loc.LocateBruteForce(d);
+      ASSERT_EQ(f.status, g.status) << "near vertex " << k << " of triangle " << t;
+      if (f.status == LocateStatus::kInside) {
+        // Ties between neighbours are possible only within round-off of an edge.
+        if (f.triangle != g.triangle) ASSERT_LT(std::abs(f.margin), 1e-12) << "near vertex " << k << " of triangle " << t;
+        ASSERT_GE(f.margin, -1e-12);
+      } else if (f.status == LocateStatus::kRimSliver) {
+        ASSERT_EQ(f.triangle, g.triangle) << "near vertex " << k << " of triangle " << t;
+      }
+      ++checked;
+    }
+  for (int i = 0; i < 50000; ++i) {
+    const double zen = 45.0 * u01(rng), az = 360.0 * u01(rng);
+    const Eigen::Vector3d d = geometry::DirectionFromAzZen(az, zen);
+    const LocateResult f = loc.Locate(d);
+    ExpectSame(f, loc.LocateBruteForce(d), "uniform in zenith", i);
+    if (zen > 40.0 + 1e-9) ASSERT_EQ(f.status, LocateStatus::kOutsideCap) << "zenith " << zen;
+    outside += f.status == LocateStatus::kOutsideCap;
+    ++checked;
+  }
+  std::printf("%d directions agree with the brute-force scan (%d outside the cap)\n", checked, outside);
+  EXPECT_GT(outside, 50000 / 9 - 500);  // 5 of 45 deg: about 5556
 }
 
 }  // namespace

@@ -27,7 +27,7 @@ double Interpolate(const Weights6& w, const std::vector<double>& y) {
   return s;
 }
 
-TEST(ShapeFunctions, KroneckerAtSixNodesOfEveryTriangle) {
+TEST(InterpShapeFunctions, KroneckerAtSixNodesOfEveryTriangle) {
   const mesh::Layout& l = Default();
   double worst = 0.0;
   for (int t = 0; t < static_cast<int>(l.triangles.size()); ++t) {
@@ -43,7 +43,7 @@ TEST(ShapeFunctions, KroneckerAtSixNodesOfEveryTriangle) {
   EXPECT_LT(worst, 1e-12);
 }
 
-TEST(ShapeFunctions, PaperSphericalSchemeIsNotExactAtMidpoints) {
+TEST(InterpShapeFunctions, PaperSphericalSchemeIsNotExactAtMidpoints) {
   // Documented trade-off: with L = A_i/A_0 the midpoint weight is < 1.
   const mesh::Layout& l = Default();
   double worst = 0.0;
@@ -59,7 +59,7 @@ TEST(ShapeFunctions, PaperSphericalSchemeIsNotExactAtMidpoints) {
   EXPECT_LT(worst, 1e-3);
 }
 
-TEST(ShapeFunctions, PartitionOfUnity) {
+TEST(InterpShapeFunctions, PartitionOfUnity) {
   const mesh::Layout& l = Default();
   std::mt19937_64 rng(6);
   std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -73,7 +73,7 @@ TEST(ShapeFunctions, PartitionOfUnity) {
   }
 }
 
-TEST(ShapeFunctions, ReproducesQuadraticsOfTheAreaCoordinates) {
+TEST(InterpShapeFunctions, ReproducesQuadraticsOfTheAreaCoordinates) {
   // f = quadratic polynomial in (λ1, λ2) with λ computed independently (3×3
   // solve of the central projection). Nodal data f(node) interpolated at
   // random interior points must equal f there.
@@ -99,7 +99,7 @@ TEST(ShapeFunctions, ReproducesQuadraticsOfTheAreaCoordinates) {
   }
 }
 
-TEST(ShapeFunctions, ContinuousAcrossSharedEdges) {
+TEST(InterpShapeFunctions, ContinuousAcrossSharedEdges) {
   const mesh::Layout& l = Default();
   std::mt19937_64 rng(8);
   std::uniform_real_distribution<double> u(0.0, 1.0), val(-1.0, 1.0);
@@ -137,7 +137,7 @@ TEST(ShapeFunctions, ContinuousAcrossSharedEdges) {
   EXPECT_LT(worst, 1e-12);
 }
 
-TEST(ShapeFunctions, BadTriangleIdThrows) {
+TEST(InterpShapeFunctions, BadTriangleIdThrows) {
   EXPECT_THROW(ShapeWeights(Default(), -1, Eigen::Vector3d(0, 0, -1)), std::invalid_argument);
   EXPECT_THROW(ShapeWeights(Default(), 2004, Eigen::Vector3d(0, 0, -1)), std::invalid_argument);
 }

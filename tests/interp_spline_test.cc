@@ -44,7 +44,7 @@ const std::vector<double> kUniform = mesh::MakeTemperatureGrid();  // −10 … 
 const std::vector<double> kNonUniform = {-12.0, -7.5, -1.0, 0.0, 6.0, 13.5,
                                          20.0, 21.0, 29.0, 41.0};
 
-TEST(Spline, MatchesReferenceOnRandomData) {
+TEST(InterpSpline, MatchesReferenceOnRandomData) {
   std::mt19937_64 rng(12);
   std::uniform_real_distribution<double> val(-1.0, 1.0);
   for (const auto* knots : {&kUniform, &kNonUniform}) {
@@ -63,7 +63,7 @@ TEST(Spline, MatchesReferenceOnRandomData) {
   }
 }
 
-TEST(Spline, WeightsSumToOneAndAreKroneckerAtKnots) {
+TEST(InterpSpline, WeightsSumToOneAndAreKroneckerAtKnots) {
   for (const auto* knots : {&kUniform, &kNonUniform}) {
     const NaturalCubicSpline spline(*knots);
     std::vector<double> w;
@@ -80,7 +80,7 @@ TEST(Spline, WeightsSumToOneAndAreKroneckerAtKnots) {
   }
 }
 
-TEST(Spline, ReproducesLinearDataExactly) {
+TEST(InterpSpline, ReproducesLinearDataExactly) {
   // A line has zero second derivative: compatible with the natural ends.
   const NaturalCubicSpline spline(kNonUniform);
   std::vector<double> y;
@@ -92,7 +92,7 @@ TEST(Spline, ReproducesLinearDataExactly) {
   }
 }
 
-TEST(Spline, ReproducesCubicAwayFromNaturalEnds) {
+TEST(InterpSpline, ReproducesCubicAwayFromNaturalEnds) {
   // f = ((T − 15)/25)³ on the default grid. The natural ends force
   // s'' = 0 where f'' = ±0.24; that error decays by 2 − √3 ≈ 0.268 per knot
   // toward the middle. Tolerance: in the four middle intervals (5 … 25 °C,
@@ -116,7 +116,7 @@ TEST(Spline, ReproducesCubicAwayFromNaturalEnds) {
   EXPECT_GT(end, 10.0 * mid);
 }
 
-TEST(Spline, RefusesTemperaturesOutsideTheGrid) {
+TEST(InterpSpline, RefusesTemperaturesOutsideTheGrid) {
   const NaturalCubicSpline spline(kUniform);
   std::vector<double> w = {1.0};
   for (double t : {-10.000001, 40.000001, -100.0, std::numeric_limits<double>::quiet_NaN(),
@@ -136,7 +136,7 @@ TEST(Spline, RefusesTemperaturesOutsideTheGrid) {
   EXPECT_EQ(spline.Evaluate(std::vector<double>(10, 1.0), 0.0, &s), SplineStatus::kSizeMismatch);
 }
 
-TEST(Spline, BadKnotsThrowWithTheValue) {
+TEST(InterpSpline, BadKnotsThrowWithTheValue) {
   EXPECT_THROW(NaturalCubicSpline({5.0}), std::invalid_argument);
   try {
     NaturalCubicSpline({0.0, 5.0, 5.0});
@@ -147,7 +147,7 @@ TEST(Spline, BadKnotsThrowWithTheValue) {
   EXPECT_THROW(NaturalCubicSpline({0.0, std::nan(""), 10.0}), std::invalid_argument);
 }
 
-TEST(Spline, TwoKnotsIsLinear) {
+TEST(InterpSpline, TwoKnotsIsLinear) {
   const NaturalCubicSpline spline({0.0, 10.0});
   std::vector<double> w;
   ASSERT_EQ(spline.Weights(2.5, &w), SplineStatus::kOk);

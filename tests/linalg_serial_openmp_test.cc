@@ -42,7 +42,7 @@ RegionReport RunRegion(int threads) {
   return rep;
 }
 
-TEST(FemSerialOpenMp, RegionsInsideTheScopeRunOnTheCallingThreadAlone) {
+TEST(LinalgSerialOpenMp, RegionsInsideTheScopeRunOnTheCallingThreadAlone) {
   const int levels = omp_get_max_active_levels();
   EXPECT_FALSE(linalg::SerialOpenMp::Active());
   const long direct_before = linalg::SerialOpenMp::DirectRegions();
@@ -78,7 +78,7 @@ TEST(FemSerialOpenMp, RegionsInsideTheScopeRunOnTheCallingThreadAlone) {
   }
 }
 
-TEST(FemSerialOpenMp, OtherThreadsAreNotAffected) {
+TEST(LinalgSerialOpenMp, OtherThreadsAreNotAffected) {
   const linalg::SerialOpenMp serial;
   int other_team = 0;
   bool other_active = true;
@@ -94,7 +94,7 @@ TEST(FemSerialOpenMp, OtherThreadsAreNotAffected) {
 
 // Inside an enclosing team, regions opened in the scope must still run every
 // iteration once on the thread that opens them (not the enclosing team's share).
-TEST(FemSerialOpenMp, InsideAnEnclosingTeamEveryIterationRunsOnce) {
+TEST(LinalgSerialOpenMp, InsideAnEnclosingTeamEveryIterationRunsOnce) {
   std::vector<RegionReport> reports(2);
   std::vector<int> levels(2, -1);
 #pragma omp parallel num_threads(2)

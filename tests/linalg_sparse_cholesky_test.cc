@@ -89,7 +89,7 @@ std::vector<linalg::SparseCholeskyOptions> AllOptions() {
   return out;
 }
 
-TEST(FemSparseCholesky, SolvesToRoundOffForEveryOrderingAndFactorKind) {
+TEST(LinalgSparseCholesky, SolvesToRoundOffForEveryOrderingAndFactorKind) {
   const Problem p = GridProblem(12, 9, 1);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(p.n, -1.0, 2.0);
   for (const linalg::SparseCholeskyOptions& opt : AllOptions()) {
@@ -104,7 +104,7 @@ TEST(FemSparseCholesky, SolvesToRoundOffForEveryOrderingAndFactorKind) {
   }
 }
 
-TEST(FemSparseCholesky, ModifiedFactorSolvesTheModifiedMatrix) {
+TEST(LinalgSparseCholesky, ModifiedFactorSolvesTheModifiedMatrix) {
   const Problem p = GridProblem(14, 10, 2);
   std::mt19937 rng(7);
   std::normal_distribution<double> g(0, 1);
@@ -154,7 +154,7 @@ TEST(FemSparseCholesky, ModifiedFactorSolvesTheModifiedMatrix) {
 // entries (relative 6e-8, amplified at most by the condition number here, ~1e3) of
 // CHOLMOD's double solve, after Assign, after its own low-rank downdates and updates
 // (against CHOLMOD's modified factor), and after a new factorisation of new values.
-TEST(FemRoundedFactor, FollowsTheFactorAndItsModificationsToSinglePrecision) {
+TEST(LinalgRoundedFactor, FollowsTheFactorAndItsModificationsToSinglePrecision) {
   const Problem p = GridProblem(14, 10, 4);
   std::vector<linalg::SparseColumn> cols;
   std::mt19937 rng(11);
@@ -217,7 +217,7 @@ TEST(FemRoundedFactor, FollowsTheFactorAndItsModificationsToSinglePrecision) {
   }
 }
 
-TEST(FemRoundedFactor, NeedsASupernodalFactorAndReportsAnIndefiniteDowndate) {
+TEST(LinalgRoundedFactor, NeedsASupernodalFactorAndReportsAnIndefiniteDowndate) {
   const Problem p = GridProblem(6, 5, 3);
   linalg::SparseCholeskyOptions simplicial;
   simplicial.supernodal = false;
@@ -249,7 +249,7 @@ TEST(FemRoundedFactor, NeedsASupernodalFactorAndReportsAnIndefiniteDowndate) {
   EXPECT_FALSE(rf.Assign(ch));
 }
 
-TEST(FemSparseCholesky, DowndateToAnIndefiniteMatrixIsReported) {
+TEST(LinalgSparseCholesky, DowndateToAnIndefiniteMatrixIsReported) {
   const Problem p = GridProblem(6, 5, 3);
   linalg::SparseCholesky ch;
   ch.Analyze(p.n, p.col_ptr, p.row_idx);
@@ -270,7 +270,7 @@ TEST(FemSparseCholesky, DowndateToAnIndefiniteMatrixIsReported) {
 // Analyses in two threads at once (as two calibration threads construct their
 // solvers) give the same ordering and factor as one alone, for every ordering
 // (METIS, behind METIS and NESDIS, is not safe to run concurrently).
-TEST(FemSparseCholesky, ConcurrentAnalysesGiveTheSerialResult) {
+TEST(LinalgSparseCholesky, ConcurrentAnalysesGiveTheSerialResult) {
   const Problem p = GridProblem(16, 12, 5);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(p.n, -1.0, 1.0);
   using O = linalg::SparseCholeskyOptions::Ordering;
@@ -306,7 +306,7 @@ TEST(FemSparseCholesky, ConcurrentAnalysesGiveTheSerialResult) {
   }
 }
 
-TEST(FemSparseCholesky, OptionsCheckNamesTheViolation) {
+TEST(LinalgSparseCholesky, OptionsCheckNamesTheViolation) {
   linalg::SparseCholeskyOptions o;
   std::string why;
   EXPECT_TRUE(o.Check(&why));

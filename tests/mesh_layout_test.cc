@@ -21,7 +21,7 @@ const Layout& DefaultLayout(CapLayoutSummary* summary = nullptr) {
   return layout;
 }
 
-TEST(CapLayout, DefaultReproducesPaperCounts) {
+TEST(MeshCapLayout, DefaultReproducesPaperCounts) {
   CapLayoutSummary s;
   const Layout& layout = DefaultLayout(&s);
   std::printf("%s", s.BriefReport().c_str());
@@ -51,7 +51,7 @@ TEST(CapLayout, DefaultReproducesPaperCounts) {
   EXPECT_LT(st.max_corner_angle_deg, 100.0);
 }
 
-TEST(CapLayout, DefaultIsValidAndCoversTheCap) {
+TEST(MeshCapLayout, DefaultIsValidAndCoversTheCap) {
   const Layout& layout = DefaultLayout();
   const LayoutValidationSummary v = ValidateLayout(layout);
   EXPECT_TRUE(v.ok) << v.BriefReport();
@@ -61,7 +61,7 @@ TEST(CapLayout, DefaultIsValidAndCoversTheCap) {
   EXPECT_LT(v.rim_sliver_area_sr / v.cap_area_sr, 1e-3);
 }
 
-TEST(CapLayout, ApexAndRimArePlacedExactly) {
+TEST(MeshCapLayout, ApexAndRimArePlacedExactly) {
   const Layout& layout = DefaultLayout();
   EXPECT_EQ(layout.points[0].zenith_deg, 0.0);
   EXPECT_NEAR((layout.points[0].direction - Eigen::Vector3d(0, 0, -1)).norm(), 0, 0);
@@ -73,7 +73,7 @@ TEST(CapLayout, ApexAndRimArePlacedExactly) {
   EXPECT_EQ(on_rim, 92);  // rim vertices only (midpoints of rim chords are inside)
 }
 
-TEST(CapLayout, TrianglesAreCounterclockwiseFromOutside) {
+TEST(MeshCapLayout, TrianglesAreCounterclockwiseFromOutside) {
   const Layout& layout = DefaultLayout();
   for (std::size_t t = 0; t < layout.triangles.size(); ++t) {
     const auto& tr = layout.triangles[t];
@@ -88,7 +88,7 @@ TEST(CapLayout, TrianglesAreCounterclockwiseFromOutside) {
   }
 }
 
-TEST(CapLayout, EdgeLengthModeScales) {
+TEST(MeshCapLayout, EdgeLengthModeScales) {
   CapLayoutOptions o;
   o.num_vertices = 0;
   o.num_rim_vertices = 0;
@@ -103,7 +103,7 @@ TEST(CapLayout, EdgeLengthModeScales) {
   }
 }
 
-TEST(CapLayout, BadOptionsAreRefusedWithTheValue) {
+TEST(MeshCapLayout, BadOptionsAreRefusedWithTheValue) {
   CapLayoutOptions o;
   o.cap_zenith_deg = 95;
   std::string why;
@@ -127,7 +127,7 @@ TEST(CapLayout, BadOptionsAreRefusedWithTheValue) {
   EXPECT_NE(why.find("edge_length_m"), std::string::npos);
 }
 
-TEST(SmallLayout, HexagonalPatchAroundApex) {
+TEST(MeshSmallLayout, HexagonalPatchAroundApex) {
   for (int rings : {1, 2, 3}) {
     const Layout l = SmallLayout(269.29, 26.41, 11.0, rings);
     const LayoutStats st = ComputeLayoutStats(l);
@@ -146,7 +146,7 @@ TEST(SmallLayout, HexagonalPatchAroundApex) {
   EXPECT_THROW(SmallLayout(0, 10, -1.0, 1), std::invalid_argument);
 }
 
-TEST(SubLayout, OneTriangleOfASmallLayoutIsAValidSixPointLayout) {
+TEST(MeshSubLayout, OneTriangleOfASmallLayoutIsAValidSixPointLayout) {
   const Layout l = SmallLayout(30.0, 15.0, 12.4, 1);
   const Layout one = SubLayout(l, {4});
   ASSERT_EQ(one.points.size(), 6u);

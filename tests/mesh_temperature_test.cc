@@ -10,7 +10,7 @@
 namespace fastcal::mesh {
 namespace {
 
-TEST(TemperatureGrid, DefaultIsMinus10To40Step5) {
+TEST(MeshTemperatureGrid, DefaultIsMinus10To40Step5) {
   const std::vector<double> t = MakeTemperatureGrid();
   ASSERT_EQ(t.size(), 11u);
   for (int i = 0; i < 11; ++i) EXPECT_EQ(t[i], -10.0 + 5.0 * i);
@@ -18,7 +18,7 @@ TEST(TemperatureGrid, DefaultIsMinus10To40Step5) {
   EXPECT_TRUE(ValidateTemperatureGrid(t, &why)) << why;
 }
 
-TEST(TemperatureGrid, FractionalStepEndsExactly) {
+TEST(MeshTemperatureGrid, FractionalStepEndsExactly) {
   TemperatureGridOptions o;
   o.first_c = 0.0;
   o.last_c = 1.0;
@@ -30,7 +30,7 @@ TEST(TemperatureGrid, FractionalStepEndsExactly) {
   EXPECT_TRUE(ValidateTemperatureGrid(t, &why)) << why;
 }
 
-TEST(TemperatureGrid, BadOptionsRefused) {
+TEST(MeshTemperatureGrid, BadOptionsRefused) {
   TemperatureGridOptions o;
   o.step_c = 0.0;
   std::string why;
@@ -44,7 +44,7 @@ TEST(TemperatureGrid, BadOptionsRefused) {
   EXPECT_FALSE(o.Check(&why));
 }
 
-TEST(TemperatureGrid, ValidationNamesTheProblem) {
+TEST(MeshTemperatureGrid, ValidationNamesTheProblem) {
   std::string why;
   EXPECT_FALSE(ValidateTemperatureGrid({5.0}, &why));
   EXPECT_NE(why.find("at least 2"), std::string::npos);

@@ -37,13 +37,13 @@ bool Mentions(const LayoutValidationSummary& v, const std::string& what) {
   });
 }
 
-TEST(Validation, CoarseLayoutIsValid) {
+TEST(MeshValidation, CoarseLayoutIsValid) {
   const LayoutValidationSummary v = ValidateLayout(Coarse());
   EXPECT_TRUE(v.ok) << v.BriefReport();
   EXPECT_EQ(v.BriefReport(), "valid layout");
 }
 
-TEST(Validation, MissingIdIsNamed) {
+TEST(MeshValidation, MissingIdIsNamed) {
   Layout l = Coarse();
   const int bad = static_cast<int>(l.points.size());
   l.triangles[7][4] = bad;
@@ -57,7 +57,7 @@ TEST(Validation, MissingIdIsNamed) {
   EXPECT_TRUE(Mentions(ValidateLayout(l2), "refers to point id"));
 }
 
-TEST(Validation, SwappedMidpointIsNamed) {
+TEST(MeshValidation, SwappedMidpointIsNamed) {
   Layout l = Coarse();
   std::swap(l.triangles[3][3], l.triangles[3][4]);
   const LayoutValidationSummary v = ValidateLayout(l);
@@ -66,7 +66,7 @@ TEST(Validation, SwappedMidpointIsNamed) {
   EXPECT_TRUE(Mentions(v, "is not the arc midpoint of edge 1-2")) << v.BriefReport();
 }
 
-TEST(Validation, OverlappingTriangleIsCaught) {
+TEST(MeshValidation, OverlappingTriangleIsCaught) {
   Layout l = Coarse();
   l.triangles.push_back(l.triangles[InteriorTriangle(l)]);  // stacked twice
   const LayoutValidationSummary v = ValidateLayout(l);
@@ -75,7 +75,7 @@ TEST(Validation, OverlappingTriangleIsCaught) {
   EXPECT_TRUE(Mentions(v, "overlaps")) << v.BriefReport();
 }
 
-TEST(Validation, FoldedVertexIsCaught) {
+TEST(MeshValidation, FoldedVertexIsCaught) {
   Layout l = Coarse();
   const int t = InteriorTriangle(l);
   const PointId p = l.triangles[t][0];
@@ -87,7 +87,7 @@ TEST(Validation, FoldedVertexIsCaught) {
   EXPECT_TRUE(Mentions(v, "clockwise seen from outside")) << v.BriefReport();
 }
 
-TEST(Validation, HoleIsCaught) {
+TEST(MeshValidation, HoleIsCaught) {
   Layout l = Coarse();
   const int t = InteriorTriangle(l);
   l.triangles.erase(l.triangles.begin() + t);
@@ -98,7 +98,7 @@ TEST(Validation, HoleIsCaught) {
   EXPECT_TRUE(Mentions(v, "holes")) << v.BriefReport();
 }
 
-TEST(Validation, MismatchedSharedMidpointIsNamed) {
+TEST(MeshValidation, MismatchedSharedMidpointIsNamed) {
   Layout l = Coarse();
   // Give edge 1-2 of an interior triangle its own (duplicate) midpoint.
   const int t = InteriorTriangle(l);
@@ -110,7 +110,7 @@ TEST(Validation, MismatchedSharedMidpointIsNamed) {
   EXPECT_TRUE(Mentions(v, "in triangle " + std::to_string(t))) << v.BriefReport();
 }
 
-TEST(Validation, RimVertexOffTheRimIsNamed) {
+TEST(MeshValidation, RimVertexOffTheRimIsNamed) {
   Layout l = Coarse();
   // The last vertex before the midpoints is a rim vertex.
   PointId rim = -1;
@@ -124,7 +124,7 @@ TEST(Validation, RimVertexOffTheRimIsNamed) {
       << v.BriefReport();
 }
 
-TEST(Validation, PartialLayoutFailsCoverageOnlyWhenRequired) {
+TEST(MeshValidation, PartialLayoutFailsCoverageOnlyWhenRequired) {
   const Layout small = SmallLayout(0.0, 20.0, 12.0, 2);
   EXPECT_FALSE(ValidateLayout(small).ok);
   EXPECT_TRUE(Mentions(ValidateLayout(small), "is not on the rim"));

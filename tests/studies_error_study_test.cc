@@ -19,7 +19,7 @@ const mesh::Layout& Default() {
   return l;
 }
 
-TEST(ErrorStudyOrder, FitOrderRecoversAPowerLaw) {
+TEST(StudiesErrorStudyOrder, FitOrderRecoversAPowerLaw) {
   const std::vector<double> h = {24.8, 12.4, 6.2, 3.1};
   std::vector<double> e;
   for (double x : h) e.push_back(0.7 * std::pow(x, 2.6));
@@ -29,7 +29,7 @@ TEST(ErrorStudyOrder, FitOrderRecoversAPowerLaw) {
   EXPECT_TRUE(std::isnan(studies::FitOrder({2, 1}, {0, 1})));
 }
 
-TEST(ErrorStudyMap, CentroidsOnePerTriangleInsideIt) {
+TEST(StudiesErrorStudyMap, CentroidsOnePerTriangleInsideIt) {
   const auto& l = Default();
   const std::vector<studies::StudyApex> c = studies::TriangleCentroidApexes(l);
   ASSERT_EQ(c.size(), l.triangles.size());
@@ -37,7 +37,7 @@ TEST(ErrorStudyMap, CentroidsOnePerTriangleInsideIt) {
   for (size_t t = 0; t < c.size(); ++t) EXPECT_EQ(loc.Locate(c[t].axis).triangle, static_cast<int>(t)) << c[t].label;
 }
 
-TEST(ErrorStudyMap, RandomApexesAreDeterministicAndCoverTheCapEvenly) {
+TEST(StudiesErrorStudyMap, RandomApexesAreDeterministicAndCoverTheCapEvenly) {
   const auto& l = Default();
   const std::vector<studies::StudyApex> a = studies::RandomLayoutApexes(l, 4000, 7), b = studies::RandomLayoutApexes(l, 4000, 7);
   ASSERT_EQ(a.size(), 4000u);
@@ -52,7 +52,7 @@ TEST(ErrorStudyMap, RandomApexesAreDeterministicAndCoverTheCapEvenly) {
   EXPECT_THROW(studies::RandomLayoutApexes(l, -1, 1), std::invalid_argument);
 }
 
-TEST(ErrorStudyMap, WarmStartOrderVisitsEveryApexWithShortSteps) {
+TEST(StudiesErrorStudyMap, WarmStartOrderVisitsEveryApexWithShortSteps) {
   const auto& l = Default();
   const std::vector<studies::StudyApex> c = studies::TriangleCentroidApexes(l);
   const double edge_deg = 12.44 / 300.4 * 180 / M_PI;
@@ -74,7 +74,7 @@ TEST(ErrorStudyMap, WarmStartOrderVisitsEveryApexWithShortSteps) {
   EXPECT_THROW(studies::WarmStartOrder(c, 0.0), std::invalid_argument);
 }
 
-TEST(ErrorStudyClasses, ClassErrorsAccumulateAndMerge) {
+TEST(StudiesErrorStudyClasses, ClassErrorsAccumulateAndMerge) {
   studies::ClassErrors a, b;
   a.Add(3e-3, -1e-3);
   a.Add(-4e-3, 1e-3);

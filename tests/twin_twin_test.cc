@@ -33,7 +33,7 @@ twin::TwinConfig QuietConfig() {
   return c;
 }
 
-TEST(CalibTwin, TheBundledFileHasEveryValueWithItsSource) {
+TEST(Twin, TheBundledFileHasEveryValueWithItsSource) {
   const twin::TwinConfig c = Config();
   EXPECT_EQ(c.parameters.size(), 8u);
   for (const auto& p : c.parameters) EXPECT_TRUE(p.source == "published" || p.source == "assumed") << p.key;
@@ -41,7 +41,7 @@ TEST(CalibTwin, TheBundledFileHasEveryValueWithItsSource) {
   EXPECT_DOUBLE_EQ(c.modulus_mean_pa, 190e9);
 }
 
-TEST(CalibTwin, ABadFileIsAClearError) {
+TEST(Twin, ABadFileIsAClearError) {
   const std::string path = ::testing::TempDir() + "/bad_twin.toml";
   {
     std::ofstream f(path);
@@ -62,7 +62,7 @@ TEST(CalibTwin, ABadFileIsAClearError) {
   EXPECT_THROW(twin::LoadTwinConfig(::testing::TempDir() + "/missing_twin.toml"), std::runtime_error);
 }
 
-TEST(CalibTwin, TheSameSeedGivesTheSameTwinAndMeasurementsBitForBit) {
+TEST(Twin, TheSameSeedGivesTheSameTwinAndMeasurementsBitForBit) {
   const models::ReflectorModel& m = Model();
   const twin::TwinConfig c = Config();
   twin::Twin a(m, c, 7), b(m, c, 7), other(m, c, 8);
@@ -96,7 +96,7 @@ TEST(CalibTwin, TheSameSeedGivesTheSameTwinAndMeasurementsBitForBit) {
   EXPECT_LT(worst_rest, 0.100);
 }
 
-TEST(CalibTwin, MeasurementNoiseAndReferenceErrorHaveTheirConfiguredSize) {
+TEST(Twin, MeasurementNoiseAndReferenceErrorHaveTheirConfiguredSize) {
   const models::ReflectorModel& m = Model();
   twin::TwinConfig c = QuietConfig();
   c.noise_sigma_m = 1e-3;
@@ -118,7 +118,7 @@ TEST(CalibTwin, MeasurementNoiseAndReferenceErrorHaveTheirConfiguredSize) {
   EXPECT_NEAR(std::sqrt(ss / (3.0 * x.size())), 0.5e-3, 0.03e-3);
 }
 
-TEST(CalibSiteCalibration, BaseSphereLoopTerminatesAndReachesEpsilon) {
+TEST(TwinSiteCalibration, BaseSphereLoopTerminatesAndReachesEpsilon) {
   const models::ReflectorModel& m = Model();
   twin::Twin twin(m, Config(), 11);
   const std::vector<bool> all(m.num_nodes(), true);
@@ -139,7 +139,7 @@ TEST(CalibSiteCalibration, BaseSphereLoopTerminatesAndReachesEpsilon) {
   EXPECT_EQ(r.measurements, 3 * (r.iterations + 1));
 }
 
-TEST(CalibSiteCalibration, AnUnreachableEpsilonFailsAfterTheIterationLimit) {
+TEST(TwinSiteCalibration, AnUnreachableEpsilonFailsAfterTheIterationLimit) {
   const models::ReflectorModel& m = Model();
   twin::Twin twin(m, Config(), 11);
   const std::vector<bool> all(m.num_nodes(), true);
@@ -157,7 +157,7 @@ TEST(CalibSiteCalibration, AnUnreachableEpsilonFailsAfterTheIterationLimit) {
   EXPECT_THROW(twin::SiteCalibrate(&twin, nullptr, 20.0, m.base_strokes(), all, all, o), std::invalid_argument);
 }
 
-TEST(CalibModelUpdate, StateShapeCostPassesGradientChecker) {
+TEST(TwinModelUpdate, StateShapeCostPassesGradientChecker) {
   const models::ReflectorModel& m = Model();
   // A state away from the base: strokes S0 + a smooth pattern, at 6 degC.
   twin::ObservedState base;
@@ -200,7 +200,7 @@ TEST(CalibModelUpdate, StateShapeCostPassesGradientChecker) {
 // A small twin: a handful of down-cable errors, a modulus 3 % low, a reference offset,
 // 0.2 mm noise; the update estimates 30 corrections (the deviated ones among them),
 // theta and the offset from the base sphere and two other states.
-TEST(CalibModelUpdate, ASmallTwinIsRecoveredWithinItsNoise) {
+TEST(TwinModelUpdate, ASmallTwinIsRecoveredWithinItsNoise) {
   const models::ReflectorModel& m = Model();
   twin::TwinConfig c = QuietConfig();
   c.noise_sigma_m = 0.2e-3;
@@ -262,7 +262,7 @@ TEST(CalibModelUpdate, ASmallTwinIsRecoveredWithinItsNoise) {
 namespace fastcal::calib {
 namespace {
 
-TEST(CalibModelUpdate, BadInputsAreClearErrors) {
+TEST(TwinModelUpdate, BadInputsAreClearErrors) {
   const models::ReflectorModel& m = Model();
   twin::ModelUpdateOptions o;
   EXPECT_THROW(twin::UpdateModel(m, {}, o), std::invalid_argument);
