@@ -228,7 +228,6 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
   const auto& cfg = model_.config();
   const Workspace& w = *ws_;
   const int m = w.m;
-  const double dt = temperature_c - cfg.reference_temperature_c;
   const double tol = options_.limit_tolerance_n;
   const Vec3& axis = target.to->paraboloid().axis();
   for (int round = 0; round < options_.max_active_set_rounds; ++round) {
@@ -242,7 +241,7 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
       const fem::Cable& dc = w.s.cables[model_.down_begin() + i];
       const Vec3 x = st.Position(w.s, i);
       const double tension =
-          fem::EvaluateCable(x, lc.anchors_m[i], dc.ea_n, dc.unstressed_length_m * (1 + dc.alpha_per_k * dt)).tension_n;
+          fem::EvaluateCable(x, lc.anchors_m[i], dc.ea_n, fem::UnstressedLengthAt(dc, temperature_c, cfg.reference_temperature_c)).tension_n;
       const double si = (*s)[i];
       NodeStatus next = status[i];
       if (status[i] == NodeStatus::kTracking) {
@@ -287,7 +286,7 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
     for (int c = model_.main_begin(); c < model_.main_end(); ++c) {
       const fem::Cable& mc = w.s.cables[c];
       const Vec3 xa = st.Position(w.s, mc.end_a), xb = st.Position(w.s, mc.end_b);
-      const double t = fem::EvaluateCable(xa, xb, mc.ea_n, mc.unstressed_length_m * (1 + mc.alpha_per_k * dt)).tension_n;
+      const double t = fem::EvaluateCable(xa, xb, mc.ea_n, fem::UnstressedLengthAt(mc, temperature_c, cfg.reference_temperature_c)).tension_n;
       if (t <= mc.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa + tol) continue;
       const bool ta = status[mc.end_a] == NodeStatus::kTracking, tb = status[mc.end_b] == NodeStatus::kTracking;
       if (!ta && !tb) continue;

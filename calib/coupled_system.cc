@@ -153,7 +153,6 @@ CoupledSystem::Norms CoupledSystem::Evaluate(const BlendedTarget& target, double
   const auto& cfg = mdl.config();
   const int n = n_, m = m_;
   const double wg = wg_;
-  const double dt = temperature_c - s_.reference_temperature_c;
   Eigen::VectorXd& r = r_;
   Eigen::VectorXd& f = *f_out;
   f.resize(n + m);
@@ -177,7 +176,7 @@ CoupledSystem::Norms CoupledSystem::Evaluate(const BlendedTarget& target, double
     const fem::Cable& dc = s_.cables[mdl.down_begin() + i];
     const Vec3 x = st.Position(s_, i);
     const Vec3& axis = mdl.actuator_axis(i);
-    const double l0 = dc.unstressed_length_m * (1 + dc.alpha_per_k * dt);
+    const double l0 = fem::UnstressedLengthAt(dc, temperature_c, s_.reference_temperature_c);
     const fem::CableResponse cr = fem::EvaluateCable(x, lc.anchors_m[i], dc.ea_n, l0);
     if (tension) (*tension)[i] = cr.tension_n;
     ConditionRow row;
@@ -230,7 +229,7 @@ CoupledSystem::Norms CoupledSystem::Evaluate(const BlendedTarget& target, double
         // branch k (L - l0) throughout, as for the down cables above.
         const Vec3 d = x - st.Position(s_, o);
         const double len = d.norm();
-        const double l0m = mc.unstressed_length_m * (1 + mc.alpha_per_k * dt);
+        const double l0m = fem::UnstressedLengthAt(mc, temperature_c, s_.reference_temperature_c);
         const double k = mc.ea_n / l0m;
         row.value = k * (len - l0m) - mc.ea_n / cfg.e_pa * limit[i];
         row.d_x = k / len * d;

@@ -253,7 +253,7 @@ double Assembler::EvaluateImpl(const LoadCase& lc, const Eigen::VectorXd& u, Eig
     const Cable& c = s.cables[e];
     const auto& d = cable_dofs_[e];
     const Vec3 chord = CableChord(lc, u, static_cast<int>(e));
-    const double l0 = c.unstressed_length_m * (1.0 + c.alpha_per_k * dt);
+    const double l0 = UnstressedLengthAt(c, lc.temperature_c, s.reference_temperature_c);
     const CableResponse cr = EvaluateCableChord(chord, c.ea_n, l0);
     if (cr.slack) {
       ++slack;

@@ -163,7 +163,7 @@ bool EquilibriumSolver::SolveTangent(const LoadCase& lc, const Eigen::VectorXd& 
 
 Vec3 EquilibriumSolver::CableMaterialVector(const LoadCase& lc, const Eigen::VectorXd& u, int e) const {
   const Cable& c = structure_.cables[e];
-  const double l0 = c.unstressed_length_m * (1.0 + c.alpha_per_k * (lc.temperature_c - structure_.reference_temperature_c));
+  const double l0 = UnstressedLengthAt(c, lc.temperature_c, structure_.reference_temperature_c);
   const Vec3 d = assembler_.CableChord(lc, u, e);
   const double len = d.norm();
   if (!(len > 0)) return Vec3::Zero();
@@ -385,14 +385,13 @@ EquilibriumSummary EquilibriumSolver::Solve(const LoadCase& from, const LoadCase
 
 std::vector<CableResponse> CableResponses(const Structure& s, const LoadCase& lc, const State& state) {
   std::vector<CableResponse> out(s.cables.size());
-  const double dt = lc.temperature_c - s.reference_temperature_c;
   auto pos = [&](int end) -> Vec3 {
     if (IsAnchorEnd(end)) return lc.anchors_m[AnchorOfEnd(end)];
     return state.Position(s, end);
   };
   for (size_t e = 0; e < s.cables.size(); ++e) {
     const Cable& c = s.cables[e];
-    out[e] = EvaluateCable(pos(c.end_a), pos(c.end_b), c.ea_n, c.unstressed_length_m * (1.0 + c.alpha_per_k * dt));
+    out[e] = EvaluateCable(pos(c.end_a), pos(c.end_b), c.ea_n, UnstressedLengthAt(c, lc.temperature_c, s.reference_temperature_c));
   }
   return out;
 }

@@ -121,7 +121,7 @@ TEST(CalibCalibration, MainCableAboveTheAllowableStressIsHeldAtItByReleasingItsE
     EXPECT_FALSE(target.in_aperture(rn.node)) << m.geometry().ids[rn.node] << " inside the aperture";
     EXPECT_EQ(r.stress_cable[rn.node], rn.cable);
     // The held cable is at the allowable stress (to the limit tolerance, 1e-3 N).
-    const double l0 = c.unstressed_length_m * (1 + c.alpha_per_k * (-10.0 - cfg.reference_temperature_c));
+    const double l0 = fem::UnstressedLengthAt(c, -10.0, cfg.reference_temperature_c);
     const double tension =
         fem::EvaluateCable(r.state.Position(s, c.end_a), r.state.Position(s, c.end_b), c.ea_n, l0).tension_n;
     EXPECT_NEAR(tension, c.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa, 2e-3) << m.geometry().ids[rn.node];
