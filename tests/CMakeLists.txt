@@ -48,7 +48,7 @@ foreach(name mesh_layout_test mesh_validation_test mesh_temperature_test)
   fastcal_test(${name} unit fastcal_mesh)
 endforeach()
 # database/
-fastcal_test(database_temperature_list_test unit fastcal_database)
+fastcal_test(database_temperature_list_test unit fastcal_query)
 # interp/ (the query)
 foreach(name interp_area_test interp_shape_test interp_locator_test interp_spline_test)
   fastcal_test(${name} unit fastcal_query fastcal_mesh)
