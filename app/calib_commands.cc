@@ -66,9 +66,7 @@ void RunCalibrate(const CalibrateArgs& a) {
     else if (a.convention == "cumcm") config.paraboloid = models::ParaboloidConvention::kCumcm;
     else throw std::runtime_error(fmt::format("--convention '{}' is unknown (fast or cumcm)", a.convention));
   }
-  if (a.temperature_c < config.min_temperature_c || a.temperature_c > config.max_temperature_c)
-    throw std::runtime_error(fmt::format("--temperature-c {} is outside the model's range [{}, {}] degC (model file {})",
-                                         a.temperature_c, config.min_temperature_c, config.max_temperature_c, config.path));
+  if (std::string why; !models::CheckTemperature(config, a.temperature_c, &why)) throw std::runtime_error("--temperature-c " + why);
   spdlog::info("loading model {} (form-finding the base state)", a.model);
   const models::ReflectorModel m = models::ReflectorModel::FromConfig(std::move(config));
   const double az = std::fmod(std::fmod(a.azimuth_deg, 360.0) + 360.0, 360.0);

@@ -108,9 +108,7 @@ void RunSolve(const SolveArgs& a) {
   RequireFinite("--temperature-c", temperature_c);
   const models::ReflectorModel m = LoadModel(model_path, fixed_ear_plates);
   const auto& c = m.config();
-  if (temperature_c < c.min_temperature_c || temperature_c > c.max_temperature_c)
-    throw std::runtime_error(fmt::format("--temperature-c {} is outside the model's range [{}, {}] degC (model file {})",
-                                         temperature_c, c.min_temperature_c, c.max_temperature_c, c.path));
+  if (std::string why; !models::CheckTemperature(c, temperature_c, &why)) throw std::runtime_error("--temperature-c " + why);
   const Eigen::VectorXd strokes = strokes_path.empty() ? m.base_strokes() : models::ReadStrokes(strokes_path, m);
   const auto& s = m.structure();
   fem::EquilibriumSolver solver(s);

@@ -99,9 +99,7 @@ void RunSiteCalibrate(const SiteArgs& a) {
   RequireFinite("--temperature-c", a.temperature_c);
   if (a.zenith_deg < 0 || a.zenith_deg > 40) throw std::runtime_error(fmt::format("--zenith-deg {} is outside [0, 40] deg", a.zenith_deg));
   const models::ReflectorModel m = LoadModel(a.twin.model);
-  if (a.temperature_c < m.config().min_temperature_c || a.temperature_c > m.config().max_temperature_c)
-    throw std::runtime_error(fmt::format("--temperature-c {} is outside the model's range [{}, {}] degC", a.temperature_c,
-                                         m.config().min_temperature_c, m.config().max_temperature_c));
+  if (std::string why; !models::CheckTemperature(m.config(), a.temperature_c, &why)) throw std::runtime_error("--temperature-c " + why);
   twin::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
   twin::SiteCalibrationOptions base;
   base.tolerance_m = a.base_epsilon_mm * 1e-3;
@@ -168,7 +166,7 @@ std::vector<std::vector<double>> ParseStates(const std::string& option, const st
   for (const std::string& e : states) {
     out.push_back(ParseDoubleList(option, e));
     const std::vector<double>& v = out.back();
-    if (v.size() != 3 || v[1] < 0 || v[1] > 40 || v[2] < cfg.min_temperature_c || v[2] > cfg.max_temperature_c)
+    if (v.size() != 3 || v[1] < 0 || v[1] > cfg.max_zenith_deg || !models::CheckTemperature(cfg, v[2]))
       throw std::runtime_error(fmt::format("{} '{}': {}", option, e, need));
   }
   return out;
@@ -320,9 +318,8 @@ void RunUpdateModel(const UpdateArgs& a) {
   if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
   const models::ReflectorModel m = LoadModel(a.twin.model);
   const auto& cfg = m.config();
-  if (a.base_temperature_c < cfg.min_temperature_c || a.base_temperature_c > cfg.max_temperature_c)
-    throw std::runtime_error(fmt::format("--base-temperature-c {} is outside the model's range [{}, {}] degC", a.base_temperature_c,
-                                         cfg.min_temperature_c, cfg.max_temperature_c));
+  if (std::string why; !models::CheckTemperature(cfg, a.base_temperature_c, &why))
+    throw std::runtime_error("--base-temperature-c " + why);
   const std::vector<std::vector<double>> states = ParseStates("--state", a.states, cfg);
   twin::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
   fs::create_directories(a.out_dir);

@@ -308,6 +308,8 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
   const auto& cfg = mdl.config();
   Workspace& w = *ws_;
   const int m = w.m;
+  if (std::string why; !models::CheckTemperature(cfg, temperature_c, &why))
+    throw std::invalid_argument("VirtualCalibrator::Calibrate: temperature " + why);
   CalibrationResult res;
   res.axis = axis.normalized();
   res.temperature_c = temperature_c;

@@ -1,5 +1,6 @@
 #include "models/model_config.h"
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -93,6 +94,14 @@ ModelConfig LoadModelConfig(const std::string& path) {
   c.aperture_diameter_m = r.Get("paraboloid.aperture_diameter", D::kLength, 1.0, 2 * c.sphere_radius_m);
   c.parameters = r.records();
   return c;
+}
+
+bool CheckTemperature(const ModelConfig& c, double t, std::string* why) {
+  if (std::isfinite(t) && t >= c.min_temperature_c && t <= c.max_temperature_c) return true;
+  if (why)
+    *why = fmt::format("{} degC is outside the model's range [{}, {}] degC (model file {})", t, c.min_temperature_c,
+                       c.max_temperature_c, c.path.empty() ? "in memory" : c.path);
+  return false;
 }
 
 geometry::ParaboloidParams ParaboloidOf(const ModelConfig& c) {

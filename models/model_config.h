@@ -49,6 +49,13 @@ struct ModelConfig {
 // Parses and checks the model file; throws std::runtime_error naming file and key.
 ModelConfig LoadModelConfig(const std::string& toml_path);
 
+// The model's temperature contract: true if `temperature_c` is finite and inside
+// [min_temperature_c, max_temperature_c]; otherwise false and *why (if not null) reads
+// "<temperature_c> degC is outside the model's range [min, max] degC (model file <path>)".
+// Enforced by every library entry that takes a temperature (the calibration, the build,
+// the twin); the CLI prefixes its flag's name.
+bool CheckTemperature(const ModelConfig& config, double temperature_c, std::string* why = nullptr);
+
 // The paraboloid parameters of the model ([sphere] radius, [paraboloid] table).
 geometry::ParaboloidParams ParaboloidOf(const ModelConfig& config);
 

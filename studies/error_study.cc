@@ -1,5 +1,7 @@
 #include "studies/error_study.h"
 
+#include "util/random.h"
+
 #include "geometry/paraboloid.h"
 #include "geometry/spherical_geometry.h"
 #include "interp/spatial_weights.h"
@@ -329,7 +331,7 @@ std::vector<StudyApex> RandomLayoutApexes(const mesh::Layout& layout, int count,
     cum[t] = total;
   }
   std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  auto u01 = [](std::mt19937_64& engine) { return util::CanonicalUniform(engine); };  // portable draws
   std::vector<StudyApex> out;
   for (int k = 0; k < count; ++k) {
     const double r = u01(rng) * total;

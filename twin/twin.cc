@@ -13,44 +13,7 @@
 
 namespace fastcal::twin {
 
-namespace {
 
-std::uint64_t SplitMix64(std::uint64_t* x) {
-  std::uint64_t z = (*x += 0x9E3779B97F4A7C15ull);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-
-}  // namespace
-
-std::mt19937_64 StreamEngine(std::uint64_t seed, std::uint64_t stream) {
-  std::uint64_t x = seed;
-  const std::uint64_t a = SplitMix64(&x);
-  x ^= stream * 0xD1B54A32D192ED03ull;
-  const std::uint64_t b = SplitMix64(&x);
-  return std::mt19937_64(a ^ (b << 1));
-}
-
-SeededRandom::SeededRandom(std::uint64_t seed, std::uint64_t stream) : own_(StreamEngine(seed, stream)) {}
-
-double SeededRandom::Uniform() { return static_cast<double>(engine()() >> 11) * 0x1.0p-53; }
-
-double SeededRandom::Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
-
-double SeededRandom::Normal() {
-  if (have_spare_) {
-    have_spare_ = false;
-    return spare_;
-  }
-  double u1 = Uniform();
-  while (u1 <= 0) u1 = Uniform();
-  const double u2 = Uniform();
-  const double r = std::sqrt(-2.0 * std::log(u1));
-  spare_ = r * std::sin(2 * M_PI * u2);
-  have_spare_ = true;
-  return r * std::cos(2 * M_PI * u2);
-}
 
 TwinConfig LoadTwinConfig(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -176,6 +139,8 @@ TwinResponse Twin::Apply(const Eigen::VectorXd& strokes_m, double temperature_c)
   if (strokes_m.size() != nominal_.num_nodes())
     throw std::invalid_argument(fmt::format("twin: {} strokes for {} actuators", strokes_m.size(), nominal_.num_nodes()));
   if (!strokes_m.allFinite() || !std::isfinite(temperature_c)) throw std::invalid_argument("twin: non-finite strokes or temperature");
+  if (std::string why; !models::CheckTemperature(nominal_.config(), temperature_c, &why))
+    throw std::invalid_argument("twin: temperature " + why);
   const fem::LoadCase target = as_built_->MakeLoadCase(strokes_m + truth_.actuator_offset_m, temperature_c);
   fem::State st = state_;
   TwinResponse r;

@@ -24,6 +24,7 @@
 #include "fem/equilibrium.h"
 #include "models/parameters.h"
 #include "models/reflector_model.h"
+#include "util/random.h"
 
 #include <Eigen/Core>
 
@@ -133,24 +134,8 @@ class Twin {
   int measurements_ = 0, commands_ = 0;
 };
 
-// Seeded random numbers with transforms of our own (bit-reproducible on any standard
-// library): a stream per (seed, stream id).
-class SeededRandom {
- public:
-  SeededRandom(std::uint64_t seed, std::uint64_t stream);
-  explicit SeededRandom(std::mt19937_64* engine) : ext_(engine) {}
-  double Uniform();                 // [0, 1)
-  double Uniform(double lo, double hi);
-  double Normal();                  // N(0, 1), Box-Muller
- private:
-  std::mt19937_64& engine() { return ext_ ? *ext_ : own_; }
-  std::mt19937_64 own_;
-  std::mt19937_64* ext_ = nullptr;
-  bool have_spare_ = false;
-  double spare_ = 0;
-};
-
-// The engine of stream `stream` of `seed` (SplitMix64 of both).
-std::mt19937_64 StreamEngine(std::uint64_t seed, std::uint64_t stream);
+// Portable seeded draws (util/random.h).
+using util::SeededRandom;
+using util::StreamEngine;
 
 }  // namespace fastcal::twin
