@@ -3,7 +3,7 @@ project(fastcal VERSION 0.1.0 LANGUAGES C CXX)
 
 # Layering (dependencies run one way; see docs/architecture.md):
 #   util, geometry, linalg -> fem (+ fem/ccx) -> models -> calib -> twin -> studies -> app
-#   geometry -> mesh -> database -> interp (the query: no FE stack) -> studies, app
+#   geometry -> mesh -> database -> interp (the query: no FE stack) -> service, studies, app
 # fem knows nothing about files, HDF5 or the command line.
 
 set(CMAKE_CXX_STANDARD 17)
@@ -55,6 +55,7 @@ add_subdirectory(mesh)
 add_subdirectory(database)
 add_subdirectory(calib)
 add_subdirectory(interp)
+add_subdirectory(service)
 add_subdirectory(twin)
 add_subdirectory(studies)
 add_subdirectory(app)

@@ -1,0 +1,58 @@
+#include "app/serve_command.h"
+
+#include "service/server.h"
+
+#include <spdlog/spdlog.h>
+
+#include <memory>
+#include <stdexcept>
+
+namespace fastcal::app {
+
+namespace {
+
+struct ServeArgs {
+  service::ServerOptions options;
+  std::string log_level = "info";
+};
+
+void RunServe(const ServeArgs& a) {
+  const auto level = spdlog::level::from_str(a.log_level);
+  if (level == spdlog::level::off && a.log_level != "off")
+    throw std::runtime_error("--log-level '" + a.log_level + "' is unknown (trace, debug, info, warn, error, off)");
+  spdlog::set_level(level);
+  std::string why;
+  if (!a.options.Check(&why)) throw std::runtime_error(why);
+  service::Serve(a.options);
+}
+
+}  // namespace
+
+void RegisterServeCommand(CLI::App* app) {
+  auto* cmd = app->add_subcommand("serve", "Serve the strokes of a database over HTTP (/v1, docs/service.md) until SIGTERM; SIGHUP reloads");
+  auto a = std::make_shared<ServeArgs>();
+  service::ServerOptions& o = a->options;
+  cmd->add_option("--db", o.db_path, "Database to serve (HDF5)")->required();
+  cmd->add_option("--db-dir", o.db_dir, "Directory whose files POST /v1/reload and SIGHUP may load (default: reload disabled)");
+  cmd->add_option("--listen", o.listen_address, "Address to listen on (other than loopback only with --token-file)")->capture_default_str();
+  cmd->add_option("--port", o.port, "TCP port (0: any free port, logged)")->capture_default_str();
+  cmd->add_option("--token-file", o.token_file, "File holding the bearer token every request must carry");
+  cmd->add_option("--threads", o.threads, "HTTP worker threads (one connection each at a time)")->capture_default_str();
+  cmd->add_option("--max-body-bytes", o.max_body_bytes, "Request body limit [bytes]")->capture_default_str();
+  cmd->add_option("--max-header-bytes", o.max_header_bytes, "Request header limit [bytes]")->capture_default_str();
+  cmd->add_option("--max-batch", o.max_batch, "Queries per batch")->capture_default_str();
+  cmd->add_option("--read-timeout-s", o.read_timeout_s, "Longest wait for a client's next bytes [s]")->capture_default_str();
+  cmd->add_option("--max-request-s", o.max_request_s, "Handler time limit of a batch [s]")->capture_default_str();
+  cmd->add_option("--reload-threads", o.reload_threads, "Workers of a reload's open (0: all cores)")->capture_default_str();
+  cmd->add_flag("--allow-failed", o.allow_failed_entries, "Serve a database with failed entries (their triangles are refused)");
+  cmd->add_option("--stroke-min-m", o.limits.stroke_min_m, "Lowest stroke [m] if the database's model has none")->capture_default_str();
+  cmd->add_option("--stroke-max-m", o.limits.stroke_max_m, "Highest stroke [m] if the database's model has none")->capture_default_str();
+  cmd->add_option("--speed-tracking-max", o.limits.speed_tracking_max_m_per_s, "Tracking speed limit [m/s] if the model has none")
+      ->capture_default_str();
+  cmd->add_option("--speed-slewing-max", o.limits.speed_slewing_max_m_per_s, "Slewing speed limit [m/s] if the model has none")
+      ->capture_default_str();
+  cmd->add_option("--log-level", a->log_level, "trace, debug (every request), info, warn (4xx), error, off")->capture_default_str();
+  cmd->callback([a] { RunServe(*a); });
+}
+
+}  // namespace fastcal::app
