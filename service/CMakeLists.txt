@@ -4,7 +4,7 @@
 # zlib and brotli: its pkg-config flags must be used for a matching ABI; the service
 # itself speaks plain HTTP, no TLS), JSON by nlohmann-json, TOML by toml++.
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 find_package(Threads REQUIRED)
 add_library(fastcal_service safety_limits.cc metrics.cc request.cc server.cc)
 target_include_directories(fastcal_service PUBLIC ${PROJECT_SOURCE_DIR})

@@ -935,9 +935,8 @@ ReloadSummary Server::DoReload(const ReloadRequest& request) {
   // Free the old tables here, not on the query thread that drops the last reference
   // (unmapping ~1 GB takes tens of ms): wait briefly for the queries in flight.
   if (s.ok) {
-    std::shared_ptr<const Loaded> held = old;
     const auto deadline = Clock::now() + std::chrono::seconds(10);
-    while (held.use_count() > 1 && Clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    while (old.use_count() > 1 && Clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   return s;
 }

@@ -38,3 +38,10 @@ set_tests_properties(app/cli_error_study PROPERTIES TIMEOUT 900)
 add_test(NAME app/cli_twin COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_twin_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 add_test(NAME app/cli_error_map COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_error_map_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 set_tests_properties(app/cli_error_map PROPERTIES TIMEOUT 300)
+# The stroke service (issue 14): servers on loopback ports chosen by the kernel, started
+# and stopped by the tests themselves, bounded in time.
+foreach(name service_limits_test service_endpoints_test service_malformed_test service_reload_test)
+  add_executable(${name} ${name}.cc)
+  target_link_libraries(${name} PRIVATE fastcal_service fastcal_calib PkgConfig::HTTPLIB GTest::gtest_main)
+  gtest_discover_tests(${name} TEST_PREFIX "service/" PROPERTIES LABELS unit TIMEOUT 180 DISCOVERY_TIMEOUT 60)
+endforeach()
