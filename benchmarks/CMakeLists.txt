@@ -9,3 +9,5 @@ target_link_libraries(query_bench PRIVATE fastcal_query fastcal_calib OpenMP::Op
 add_executable(build_bench build_bench.cc)
 target_link_libraries(build_bench PRIVATE fastcal_calib)
 target_compile_definitions(build_bench PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(service_bench service_bench.cc)
+target_link_libraries(service_bench PRIVATE fastcal_service fastcal_calib PkgConfig::HTTPLIB spdlog::spdlog)

@@ -45,3 +45,8 @@ foreach(name service_limits_test service_endpoints_test service_malformed_test s
   target_link_libraries(${name} PRIVATE fastcal_service fastcal_calib PkgConfig::HTTPLIB GTest::gtest_main)
   gtest_discover_tests(${name} TEST_PREFIX "service/" PROPERTIES LABELS unit TIMEOUT 180 DISCOVERY_TIMEOUT 60)
 endforeach()
+add_executable(service_make_test_db service_make_test_db.cc)
+target_link_libraries(service_make_test_db PRIVATE fastcal_service fastcal_calib PkgConfig::HTTPLIB)
+add_test(NAME app/cli_serve COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_serve_test.sh $<TARGET_FILE:fastcal>
+  $<TARGET_FILE:service_make_test_db> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
+set_tests_properties(app/cli_serve PROPERTIES LABELS cli TIMEOUT 180)
