@@ -683,7 +683,10 @@ struct Server::Impl {
     res.set_header("X-Request-Id", tl_request.id);
     size_t header_bytes = 0;
     for (const auto& [k, v] : req.headers) header_bytes += k.size() + v.size() + 4;
+    // A refusal here comes before the body is read: close the connection after it, so
+    // that an unread body is never taken for the next request.
     if (header_bytes > server->options_.max_header_bytes) {
+      res.set_header("Connection", "close");
       Error(res, 431, fmt::format("the request's headers have {} bytes; the limit is {}", header_bytes, server->options_.max_header_bytes));
       return httplib::Server::HandlerResponse::Handled;
     }
@@ -692,6 +695,7 @@ struct Server::Impl {
       const std::string prefix = "Bearer ";
       if (auth.rfind(prefix, 0) != 0 || !ConstantTimeEqual(auth.substr(prefix.size()), server->token_)) {
         res.set_header("WWW-Authenticate", "Bearer realm=\"fastcal\"");
+        res.set_header("Connection", "close");
         Error(res, 401, auth.empty() ? "this server requires 'Authorization: Bearer <token>'" : "the bearer token is wrong");
         return httplib::Server::HandlerResponse::Handled;
       }

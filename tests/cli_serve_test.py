@@ -91,10 +91,10 @@ def main():
     ids = info["actuator_ids"]
 
     # The strokes equal the command line's query exactly.
-    q = subprocess.run([FASTCAL, "query", "--db", db, "--azimuth-deg", "33.3", "--zenith-deg", "7.5", "--temperature-c", "12.25",
+    q = subprocess.run([FASTCAL, "query", "--db", db, "--azimuth-deg", "30.5", "--zenith-deg", "15.5", "--temperature-c", "12.25",
                         "--format", "json"], capture_output=True, text=True, timeout=60, check=True)
     cli = json.loads(q.stdout)["strokes_m"]
-    st, body, _ = request(port, "/v1/query", {"azimuth_deg": 33.3, "zenith_deg": 7.5, "temperature_c": 12.25})
+    st, body, _ = request(port, "/v1/query", {"azimuth_deg": 30.5, "zenith_deg": 15.5, "temperature_c": 12.25})
     served = json.loads(body)["strokes_m"]
     check(st == 200 and len(served) == len(ids) and all(served[i] == cli[ids[i]] for i in range(len(ids))),
           "served strokes == fastcal query's, all %d exactly" % len(ids))
@@ -107,14 +107,14 @@ def main():
     while time.time() < deadline and gen != 1:
         time.sleep(0.1)
         gen = json.loads(request(port, "/v1/info")[1])["database"]["generation"]
-    st, body, _ = request(port, "/v1/query", {"azimuth_deg": 33.3, "zenith_deg": 7.5, "temperature_c": 12.25})
+    st, body, _ = request(port, "/v1/query", {"azimuth_deg": 30.5, "zenith_deg": 15.5, "temperature_c": 12.25})
     a = json.loads(body)
     check(gen == 1 and a["database"]["created_utc"] == "2024-01-02T00:00:00Z" and
           max(abs(x - y - 0.002) for x, y in zip(a["strokes_m"], first)) < 1e-12,
           "SIGHUP reloaded the renamed database (generation %d, strokes +2 mm)" % gen)
 
     # SIGTERM with requests in flight: every one is answered, the process exits 0.
-    batch = {"queries": [{"azimuth_deg": 3.0 * k, "zenith_deg": 5.0, "temperature_c": 10.0} for k in range(256)]}
+    batch = {"queries": [{"azimuth_deg": 28.0 + 0.01 * k, "zenith_deg": 15.0, "temperature_c": 10.0} for k in range(256)]}
     results = []
 
     def client():
@@ -143,7 +143,7 @@ def main():
     p, port3 = start(["--db", db, "--db-dir", tmp, "--port", str(port), "--token-file", token_file], tmp)
     st, body, _ = request(port3, "/readyz")
     check(st == 200 and json.loads(body)["status"] == "ready", "after kill -9, restarted on the same port and ready")
-    st, body, hdr = request(port3, "/v1/query", {"azimuth_deg": 33.3, "zenith_deg": 7.5, "temperature_c": 12.25},
+    st, body, hdr = request(port3, "/v1/query", {"azimuth_deg": 30.5, "zenith_deg": 15.5, "temperature_c": 12.25},
                             accept="application/octet-stream")
     check(st == 200 and len(body) == 8 * len(ids) and hdr.get("X-Fastcal-Status") == "ok", "binary answer after the restart")
     p.send_signal(signal.SIGTERM)

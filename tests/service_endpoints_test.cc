@@ -3,6 +3,7 @@
 // body), statuses, flags, weights, the identity, safety refusals, metrics, tokens.
 #include "tests/service_test_util.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -18,6 +19,7 @@ struct Fixture {
   TempDir dir{"svc_endpoints"};
   std::string path = WriteDb(dir.path, "a.h5");
   std::unique_ptr<interp::Interpolator> direct = interp::Interpolator::Open(path);
+  std::vector<Probe> probes = ValidProbes(*direct, 32);
 };
 
 TEST(ServiceEndpoints, HealthReadyInfoAndMetrics) {
@@ -51,7 +53,7 @@ TEST(ServiceEndpoints, HealthReadyInfoAndMetrics) {
   EXPECT_DOUBLE_EQ(info["limits"]["speed_tracking_max_m_per_s"].get<double>(), 0.0008);
   EXPECT_DOUBLE_EQ(info["limits"]["speed_slewing_max_m_per_s"].get<double>(), 0.0016);
   EXPECT_TRUE(info["service"]["reload_enabled"].get<bool>());
-  ASSERT_TRUE(c->Post("/v1/query", QueryBody(10, 5, 15).dump(), "application/json"));
+  ASSERT_EQ(c->Post("/v1/query", QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")->status, 200);
   auto m = c->Get("/metrics");
   ASSERT_TRUE(m);
   EXPECT_EQ(m->status, 200);
@@ -73,10 +75,11 @@ TEST(ServiceEndpoints, SingleQueryJsonBinaryAndGetEqualTheDirectQuery) {
   server.Start();
   auto c = Client(server.port());
   int checked = 0;
-  for (const double az : {0.0, 33.3, 181.0}) {
-    for (const double zen : {1.0, 7.5, 14.0}) {
+  for (int pi = 0; pi < 3; ++pi) {
+    for (int pj = 0; pj < 3; ++pj) {
       for (const std::string method : {"improved", "initial"}) {
-        const double t = 3.7 + zen;
+        const Probe& p = f.probes[3 * pi + pj];
+        const double az = p.az, zen = p.zen, t = p.t;
         const interp::QueryResult d = f.direct->Query(az, zen, t, method == "improved" ? interp::Method::kImproved : interp::Method::kInitial);
         ASSERT_TRUE(d.ok()) << d.message;
         json body = QueryBody(az, zen, t, method);
@@ -120,14 +123,14 @@ TEST(ServiceEndpoints, SingleQueryJsonBinaryAndGetEqualTheDirectQuery) {
   const json o = json::parse(out->body);
   EXPECT_EQ(o["status"], "outside_cap");
   EXPECT_FALSE(o.contains("strokes_m"));
-  auto hot = c->Post("/v1/query", QueryBody(0, 5, 45).dump(), "application/json");
+  auto hot = c->Post("/v1/query", QueryBody(f.probes[0].az, f.probes[0].zen, 45).dump(), "application/json");
   ASSERT_TRUE(hot);
   EXPECT_EQ(json::parse(hot->body)["status"], "temperature_out_of_range");
   // Content negotiation and media types.
-  auto na = c->Post("/v1/query", {{"Accept", "text/html"}}, QueryBody(0, 5, 10).dump(), "application/json");
+  auto na = c->Post("/v1/query", {{"Accept", "text/html"}}, QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json");
   ASSERT_TRUE(na);
   EXPECT_EQ(na->status, 406);
-  auto ct = c->Post("/v1/query", QueryBody(0, 5, 10).dump(), "text/plain");
+  auto ct = c->Post("/v1/query", QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "text/plain");
   ASSERT_TRUE(ct);
   EXPECT_EQ(ct->status, 415);
   server.Stop();
@@ -141,7 +144,7 @@ TEST(ServiceEndpoints, BatchJsonAndBinaryInOrderWithRefusedRows) {
   json items = json::array();
   std::vector<interp::QueryResult> want;
   for (int k = 0; k < 20; ++k) {
-    const double az = 17.0 * k, zen = k == 7 ? 80.0 : 0.6 * k, t = 1.5 * k;
+    const double az = f.probes[k].az, zen = k == 7 ? 80.0 : f.probes[k].zen, t = f.probes[k].t;
     items.push_back(QueryBody(az, zen, t));
     want.push_back(f.direct->Query(az, zen, t));
   }
@@ -203,8 +206,9 @@ TEST(ServiceEndpoints, StrokesOutsideTheModelsRangeAreNeverOk) {
   EXPECT_DOUBLE_EQ(info["limits"]["stroke_min_m"].get<double>(), -0.05);
   EXPECT_DOUBLE_EQ(info["limits"]["speed_tracking_max_m_per_s"].get<double>(), 0.0008);
   int refused = 0, ok = 0;
+  const std::vector<Probe> probes = ValidProbes(*direct, 30);
   for (int k = 0; k < 30; ++k) {
-    const double az = 12.0 * k, zen = 0.45 * k, t = k;
+    const double az = probes[k].az, zen = probes[k].zen, t = probes[k].t;
     const interp::QueryResult d = direct->Query(az, zen, t);
     ASSERT_TRUE(d.ok());
     const bool inside = d.strokes_m.minCoeff() >= -0.05 && d.strokes_m.maxCoeff() <= 0.05;
@@ -237,12 +241,13 @@ TEST(ServiceEndpoints, SpeedCheckWithAPreviousCommandAndWithAStream) {
   Server server(TestOptions(f.path));
   server.Start();
   auto c = Client(server.port());
-  const interp::QueryResult d = f.direct->Query(10, 5, 12);
+  const Probe p0 = f.probes[0], p1 = f.probes[1];
+  const interp::QueryResult d = f.direct->Query(p0.az, p0.zen, p0.t);
   ASSERT_TRUE(d.ok());
   // previous = strokes - 1 mm on actuator 3: over dt = 2 s that is 0.5 mm/s (< 0.8 tracking).
   std::vector<double> prev(d.strokes_m.data(), d.strokes_m.data() + 2226);
   prev[3] -= 0.001;
-  json body = QueryBody(10, 5, 12);
+  json body = QueryBody(p0.az, p0.zen, p0.t);
   body["time_s"] = 102.0;
   body["previous"] = {{"strokes_m", prev}, {"time_s", 100.0}};
   auto r = c->Post("/v1/query", body.dump(), "application/json");
@@ -269,20 +274,22 @@ TEST(ServiceEndpoints, SpeedCheckWithAPreviousCommandAndWithAStream) {
   body["time_s"] = 99.0;  // not after the previous command
   EXPECT_EQ(c->Post("/v1/query", body.dump(), "application/json")->status, 400);
   // A stream: the server keeps the last OK command. Step the apex slowly, then jump.
-  json s = QueryBody(10, 5, 12);
+  json s = QueryBody(p0.az, p0.zen, p0.t);
   s["stream"] = "ctl-1";
   s["time_s"] = 0.0;
   EXPECT_EQ(c->Post("/v1/query", s.dump(), "application/json")->status, 200);  // first: no previous, no speed
-  s["azimuth_deg"] = 10.0001;
+  s["azimuth_deg"] = p0.az + 1e-4;
   s["time_s"] = 0.5;
   r = c->Post("/v1/query", s.dump(), "application/json");
   ASSERT_EQ(r->status, 200) << r->body;
   a = json::parse(r->body);
-  const interp::QueryResult d2 = f.direct->Query(10.0001, 5, 12);
+  const interp::QueryResult d2 = f.direct->Query(p0.az + 1e-4, p0.zen, p0.t);
+  ASSERT_TRUE(d2.ok());
   double vmax = 0;
   for (int k = 0; k < 2226; ++k) vmax = std::max(vmax, std::abs(d2.strokes_m[k] - d.strokes_m[k]) / 0.5);
   EXPECT_DOUBLE_EQ(a["speed"]["max_m_per_s"].get<double>(), vmax);
-  s["azimuth_deg"] = 40.0;  // a jump of degrees in 0.5 s: far above both limits
+  s["azimuth_deg"] = p1.az;  // a jump to another apex in 0.5 s: far above both limits
+  s["zenith_deg"] = p1.zen;
   s["time_s"] = 1.0;
   r = c->Post("/v1/query", s.dump(), "application/json");
   EXPECT_EQ(r->status, 422);
@@ -321,12 +328,12 @@ TEST(ServiceEndpoints, TokenAndAddressRules) {
     EXPECT_EQ(r->status, 401) << path;
     EXPECT_EQ(r->get_header_value("WWW-Authenticate").substr(0, 6), "Bearer");
   }
-  EXPECT_EQ(c->Post("/v1/query", QueryBody(0, 5, 10).dump(), "application/json")->status, 401);
-  EXPECT_EQ(c->Post("/v1/query", {{"Authorization", "Bearer s3cret-token-0123456788"}}, QueryBody(0, 5, 10).dump(), "application/json")->status, 401);
-  EXPECT_EQ(c->Post("/v1/query", {{"Authorization", "Basic s3cret-token-0123456789"}}, QueryBody(0, 5, 10).dump(), "application/json")->status, 401);
+  EXPECT_EQ(c->Post("/v1/query", QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")->status, 401);
+  EXPECT_EQ(c->Post("/v1/query", {{"Authorization", "Bearer s3cret-token-0123456788"}}, QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")->status, 401);
+  EXPECT_EQ(c->Post("/v1/query", {{"Authorization", "Basic s3cret-token-0123456789"}}, QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")->status, 401);
   c->set_bearer_token_auth("s3cret-token-0123456789");
   EXPECT_EQ(c->Get("/v1/info")->status, 200);
-  EXPECT_EQ(c->Post("/v1/query", QueryBody(0, 5, 10).dump(), "application/json")->status, 200);
+  EXPECT_EQ(c->Post("/v1/query", QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")->status, 200);
   server.Stop();
 }
 

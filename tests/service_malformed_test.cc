@@ -32,9 +32,10 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
   Server server(o);
   server.Start();
   auto c = Client(server.port());
-  const interp::QueryResult want = direct->Query(21, 6, 11);
+  const Probe p0 = ValidProbes(*direct, 1)[0];
+  const interp::QueryResult want = direct->Query(p0.az, p0.zen, p0.t);
   ASSERT_TRUE(want.ok());
-  const std::string valid = QueryBody(21, 6, 11).dump();
+  const std::string valid = QueryBody(p0.az, p0.zen, p0.t).dump();
   int valid_ok = 0, valid_sent = 0;
   auto check_valid = [&] {
     ++valid_sent;
@@ -143,8 +144,11 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
     const int st = RawStatus(got);
     ++raw_sent;
     ++tally.total;
-    if (st >= 400 && st < 500) ++raw_4xx;
-    else if (st == 0) ++raw_closed;
+    if (st >= 400 && st < 500) {
+      ++raw_4xx;
+    } else if (st == 0) {
+      ++raw_closed;
+    }
     EXPECT_TRUE(st == 0 || (st >= 400 && st < 500)) << "raw: HTTP " << st << " for " << bytes.substr(0, 80);
     if (answer_expected) EXPECT_TRUE(st >= 400 && st < 500) << "raw: no 4xx for " << bytes.substr(0, 80);
     if (raw_sent % 5 == 0) check_valid();

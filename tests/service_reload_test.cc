@@ -19,18 +19,6 @@ using namespace fastcal::service::testing;
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
-struct Probe {
-  double az, zen, t;
-};
-
-std::vector<Probe> Probes(int n) {
-  std::mt19937 rng(5);
-  std::uniform_real_distribution<double> uaz(0, 360), uzen(0, 14), ut(0, 30);
-  std::vector<Probe> p(n);
-  for (auto& x : p) x = {uaz(rng), uzen(rng), ut(rng)};
-  return p;
-}
-
 TEST(ServiceReload, UnderLoadEveryAnswerComesFromExactlyOneDatabase) {
   TempDir dir("svc_reload_load");
   const std::string pa = WriteDb(dir.path, "a.h5");
@@ -39,7 +27,7 @@ TEST(ServiceReload, UnderLoadEveryAnswerComesFromExactlyOneDatabase) {
   vb.created_utc = "2024-01-02T00:00:00Z";
   const std::string pb = WriteDb(dir.path, "b.h5", vb);
   const auto da = interp::Interpolator::Open(pa), db = interp::Interpolator::Open(pb);
-  const std::vector<Probe> probes = Probes(64);
+  const std::vector<Probe> probes = ValidProbes(*da, 64);
   std::vector<std::vector<double>> want_a, want_b;
   for (const Probe& p : probes) {
     const interp::QueryResult ra = da->Query(p.az, p.zen, p.t), rb = db->Query(p.az, p.zen, p.t);
@@ -140,7 +128,8 @@ TEST(ServiceReload, RefusedReloadsKeepTheOldDatabaseServing) {
   TempDir outside("svc_reload_outside");
   const std::string pa = WriteDb(dir.path, "a.h5");
   const auto da = interp::Interpolator::Open(pa);
-  const interp::QueryResult want = da->Query(30, 4, 9);
+  const Probe p0 = ValidProbes(*da, 1)[0];
+  const interp::QueryResult want = da->Query(p0.az, p0.zen, p0.t);
   ASSERT_TRUE(want.ok());
   // The bad candidates.
   {
@@ -166,7 +155,7 @@ TEST(ServiceReload, RefusedReloadsKeepTheOldDatabaseServing) {
   server.Start();
   auto c = Client(server.port(), 30);
   auto still_serving = [&](int generation) {
-    auto r = c->Post("/v1/query", {{"Accept", "application/octet-stream"}}, QueryBody(30, 4, 9).dump(), "application/json");
+    auto r = c->Post("/v1/query", {{"Accept", "application/octet-stream"}}, QueryBody(p0.az, p0.zen, p0.t).dump(), "application/json");
     return r && r->status == 200 && r->get_header_value("X-Fastcal-Generation") == std::to_string(generation) &&
            std::memcmp(r->body.data(), want.strokes_m.data(), 2226 * sizeof(double)) == 0;
   };
@@ -237,7 +226,7 @@ TEST(ServiceReload, ResidentMemoryIsStableOverAHundredThousandQueries) {
   o.max_streams = 256;
   Server server(o);
   server.Start();
-  const std::vector<Probe> probes = Probes(256);
+  const std::vector<Probe> probes = ValidProbes(*interp::Interpolator::Open(pa), 256);
   std::atomic<int> failures{0};
   auto run = [&](int n, int seed) {
     std::vector<std::thread> ts;

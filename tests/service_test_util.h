@@ -20,6 +20,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <string>
 #include <thread>
 #include <vector>
@@ -134,6 +135,22 @@ inline std::string RawExchange(int port, const std::string& raw, double timeout_
 inline int RawStatus(const std::string& answer) {
   if (answer.rfind("HTTP/1.", 0) != 0 || answer.size() < 12) return 0;
   return std::atoi(answer.substr(9, 3).c_str());
+}
+
+// n apexes and temperatures that `ip` answers ok (the synthetic layout is a small patch
+// around azimuth 30 deg, zenith 15 deg).
+struct Probe {
+  double az, zen, t;
+};
+inline std::vector<Probe> ValidProbes(const interp::Interpolator& ip, int n, unsigned seed = 5) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> uaz(15, 45), uzen(8, 22), ut(0, 30);
+  std::vector<Probe> out;
+  while (static_cast<int>(out.size()) < n) {
+    const Probe p{uaz(rng), uzen(rng), ut(rng)};
+    if (ip.Query(p.az, p.zen, p.t).ok()) out.push_back(p);
+  }
+  return out;
 }
 
 inline double RssMb() {
