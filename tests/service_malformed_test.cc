@@ -64,7 +64,7 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
   // 1. Truncated JSON bodies (every proper prefix of a valid query).
   for (size_t n = 0; n < valid.size(); ++n) expect("truncated json", c->Post("/v1/query", valid.substr(0, n), "application/json"), {400});
   // 2. A stray character inserted anywhere (a broken token, key, value or trailing data).
-  for (int k = 0; k < 300; ++k) {
+  for (int k = 0; k < 400; ++k) {
     std::string b = valid;
     b.insert(std::uniform_int_distribution<size_t>(0, b.size())(rng), 1, "x\"{}[],:"[k % 8]);
     expect("mutated json", c->Post("/v1/query", b, "application/json"), {400});
@@ -139,8 +139,8 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
   c = Client(server.port());  // fresh connection after the closed ones
   // 8. Broken HTTP on raw sockets: answered 4xx, or closed when nothing can be answered.
   int raw_sent = 0, raw_4xx = 0, raw_closed = 0;
-  auto raw = [&](const std::string& bytes, bool answer_expected, double pause_s = 0) {
-    const std::string got = RawExchange(server.port(), bytes, 3, pause_s);
+  auto raw = [&](const std::string& bytes, bool answer_expected, bool half_close = false) {
+    const std::string got = RawExchange(server.port(), bytes, 3, 0, half_close);
     const int st = RawStatus(got);
     ++raw_sent;
     ++tally.total;
@@ -150,7 +150,9 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
       ++raw_closed;
     }
     EXPECT_TRUE(st == 0 || (st >= 400 && st < 500)) << "raw: HTTP " << st << " for " << bytes.substr(0, 80);
-    if (answer_expected) EXPECT_TRUE(st >= 400 && st < 500) << "raw: no 4xx for " << bytes.substr(0, 80);
+    if (answer_expected) {
+      EXPECT_TRUE(st >= 400 && st < 500) << "raw: no 4xx for " << bytes.substr(0, 80);
+    }
     if (raw_sent % 5 == 0) check_valid();
   };
   const std::string head = "POST /v1/query HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n";
@@ -161,8 +163,9 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
     raw("FOO /v1/info HTTP/1.1\r\nHost: x\r\n\r\n", true);
     raw(head + "Content-Length: abc\r\n\r\n" + valid, false);
     raw(head + "Content-Length: 99999999999999999999\r\n\r\n" + valid, false);
-    raw(head + "Content-Length: " + std::to_string(valid.size() + 50) + "\r\n\r\n" + valid, false);  // truncated, then EOF
-    raw(head + "Content-Length: " + std::to_string(valid.size()) + "\r\n\r\n" + valid.substr(0, 10), false);
+    // Truncated bodies of a client that then vanishes (its side shut): nobody to answer.
+    raw(head + "Content-Length: " + std::to_string(valid.size() + 50) + "\r\n\r\n" + valid, false, true);
+    raw(head + "Content-Length: " + std::to_string(valid.size()) + "\r\n\r\n" + valid.substr(0, 10), false, true);
     raw("GET /v1/query?" + std::string(9000, 'a') + " HTTP/1.1\r\nHost: x\r\n\r\n", true);  // URI too long
     raw(head + "Content-Length: 5\r\nNo-Colon-Header\r\n\r\n{...}", false);
     raw(std::string(2000, '\0'), false);
@@ -181,7 +184,7 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
     for (int k = 0; k < 3; ++k)
       stalled.emplace_back([&] {
         const auto t0 = std::chrono::steady_clock::now();
-        const std::string got = RawExchange(server.port(), head + "Content-Length: 100\r\n\r\n{\"az", 4, 0, /*half_close=*/false);
+        const std::string got = RawExchange(server.port(), head + "Content-Length: 100\r\n\r\n{\"az", 4);
         const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         stalled_cut += (RawStatus(got) == 0 || RawStatus(got) >= 400) && s < 3.5;
       });

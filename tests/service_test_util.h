@@ -16,7 +16,9 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <chrono>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -100,15 +102,18 @@ inline nlohmann::json QueryBody(double az, double zen, double t, const std::stri
 }
 
 // Sends `raw` bytes on a new loopback connection (optionally `pause_s` between two
-// halves), then reads until the server closes or `timeout_s`; returns what came back.
-inline std::string RawExchange(int port, const std::string& raw, double timeout_s = 3, double pause_s = 0, bool half_close = true) {
+// halves), then reads until one complete answer (status line, headers, Content-Length
+// bytes) has come, the server closes, or `timeout_s`; returns what came back.
+// `half_close` shuts the sending side after the request (cpp-httplib then drops the
+// connection unanswered, as for a vanished client).
+inline std::string RawExchange(int port, const std::string& raw, double timeout_s = 3, double pause_s = 0, bool half_close = false) {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   if (fd < 0) return "";
   sockaddr_in addr{};
   addr.sin_family = AF_INET;
   addr.sin_port = htons(static_cast<uint16_t>(port));
   addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  timeval tv{static_cast<time_t>(timeout_s), static_cast<suseconds_t>((timeout_s - static_cast<int>(timeout_s)) * 1e6)};
+  timeval tv{0, 100000};
   ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
   std::string got;
   if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0) {
@@ -123,8 +128,18 @@ inline std::string RawExchange(int port, const std::string& raw, double timeout_
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
     while (std::chrono::steady_clock::now() < deadline) {
       const ssize_t k = ::recv(fd, buf, sizeof buf, 0);
-      if (k <= 0) break;
+      if (k == 0) break;
+      if (k < 0) {
+        if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) continue;
+        break;
+      }
       got.append(buf, static_cast<size_t>(k));
+      const size_t end = got.find("\r\n\r\n");
+      if (end == std::string::npos) continue;
+      size_t length = 0;
+      const size_t cl = got.find("Content-Length: ");
+      if (cl != std::string::npos && cl < end) length = std::strtoul(got.c_str() + cl + 16, nullptr, 10);
+      if (got.size() >= end + 4 + length) break;
     }
   }
   ::close(fd);
