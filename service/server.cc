@@ -410,11 +410,16 @@ struct Server::Impl {
       auto it = streams.find(q.stream);
       if (it == streams.end()) {
         if (static_cast<int>(streams.size()) >= server->options_.max_streams) {
+          // Reuse the least recently used entry (its node and stroke storage): no
+          // allocation churn, so the table's memory stays put once it is full.
           auto oldest = std::min_element(streams.begin(), streams.end(),
                                          [](const auto& x, const auto& y) { return x.second.last_use < y.second.last_use; });
-          streams.erase(oldest);
+          auto node = streams.extract(oldest);
+          node.key() = q.stream;
+          it = streams.insert(std::move(node)).position;
+        } else {
+          it = streams.emplace(q.stream, StreamState{}).first;
         }
-        it = streams.emplace(q.stream, StreamState{}).first;
       }
       it->second.strokes_m.assign(r.strokes_m.data(), r.strokes_m.data() + na);
       it->second.time_s = t;

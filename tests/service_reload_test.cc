@@ -5,12 +5,18 @@
 // database serving; the resident memory stays flat over 10^5 queries.
 #include "tests/service_test_util.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <spdlog/spdlog.h>
 
 #include <atomic>
 #include <cstring>
 #include <mutex>
 #include <random>
+
+#include <malloc.h>
+#include <signal.h>
+#include <sys/wait.h>
 
 namespace fastcal::service {
 namespace {
@@ -199,7 +205,9 @@ TEST(ServiceReload, RefusedReloadsKeepTheOldDatabaseServing) {
   auto f = c->Post("/v1/reload", json{{"file", "failed.h5"}, {"allow_failed", true}, {"force", false}}.dump(), "application/json");
   EXPECT_EQ(f->status, 200) << f->body;
   ++generation;
-  auto same = c->Post("/v1/reload", "", "application/json");
+  auto refused_same = c->Post("/v1/reload", "", "application/json");  // no body: the current name, without allow_failed
+  EXPECT_EQ(refused_same->status, 422);
+  auto same = c->Post("/v1/reload", json{{"allow_failed", true}}.dump(), "application/json");
   EXPECT_EQ(same->status, 200) << same->body;
   EXPECT_EQ(json::parse(same->body)["database"]["file"], "failed.h5");
   auto back = c->Post("/v1/reload", json{{"file", "a.h5"}}.dump(), "application/json");
@@ -207,7 +215,7 @@ TEST(ServiceReload, RefusedReloadsKeepTheOldDatabaseServing) {
   EXPECT_TRUE(still_serving(generation + 2));
   const json info = json::parse(c->Get("/v1/info")->body);
   EXPECT_NE(info["last_reload"].get<std::string>().find("done"), std::string::npos);
-  EXPECT_NE(c->Get("/metrics")->body.find("fastcal_reloads_total{result=\"failed\"} 9"), std::string::npos);
+  EXPECT_NE(c->Get("/metrics")->body.find("fastcal_reloads_total{result=\"failed\"} 10"), std::string::npos);
   server.Stop();
   // A server without a database directory refuses every reload.
   Server locked(TestOptions(pa));
@@ -219,26 +227,65 @@ TEST(ServiceReload, RefusedReloadsKeepTheOldDatabaseServing) {
   locked.Stop();
 }
 
+// The server runs in a child process (forked before any thread exists), so that its
+// resident memory is measured alone, without the clients'.
 TEST(ServiceReload, ResidentMemoryIsStableOverAHundredThousandQueries) {
   TempDir dir("svc_memory");
   const std::string pa = WriteDb(dir.path, "a.h5");
-  ServerOptions o = TestOptions(pa);
-  o.max_streams = 256;
-  Server server(o);
-  server.Start();
-  const std::vector<Probe> probes = ValidProbes(*interp::Interpolator::Open(pa), 256);
+  const std::vector<Probe> probes = ValidProbes(*interp::Interpolator::Open(pa), 256);  // the open's workers are joined
+  int port_pipe[2], trim_pipe[2];
+  ASSERT_EQ(::pipe(port_pipe), 0);
+  ASSERT_EQ(::pipe(trim_pipe), 0);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    sigset_t set;
+    sigemptyset(&set);
+    sigaddset(&set, SIGTERM);
+    sigaddset(&set, SIGUSR1);
+    pthread_sigmask(SIG_BLOCK, &set, nullptr);
+    ServerOptions o = TestOptions(pa);
+    o.max_streams = 256;
+    spdlog::set_level(spdlog::level::err);  // the stream's speed refusals would log a line each
+    int port = -1;
+    {
+      Server server(o);
+      server.Start();
+      port = server.port();
+      if (::write(port_pipe[1], &port, sizeof port) != sizeof port) ::_exit(3);
+      // SIGUSR1: return the allocator's free pages to the system (malloc_trim), then
+      // answer on the pipe; what stays resident is memory in use.
+      for (int sig = 0; sigwait(&set, &sig) == 0 && sig == SIGUSR1;) {
+        malloc_trim(0);
+        const char done = 1;
+        if (::write(trim_pipe[1], &done, 1) != 1) ::_exit(4);
+      }
+      server.Stop();
+    }
+    ::_exit(0);
+  }
+  int port = -1;
+  ASSERT_EQ(::read(port_pipe[0], &port, sizeof port), static_cast<ssize_t>(sizeof port));
+  auto child_rss_mb = [child] {
+    std::ifstream in("/proc/" + std::to_string(child) + "/status");
+    std::string line;
+    while (std::getline(in, line))
+      if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
+    return -1.0;
+  };
   std::atomic<int> failures{0};
-  auto run = [&](int n, int seed) {
+  auto run = [&](int n, int seed, int clients) {
     std::vector<std::thread> ts;
-    for (int w = 0; w < 2; ++w)
+    for (int w = 0; w < clients; ++w)
       ts.emplace_back([&, w] {
-        auto c = Client(server.port());
+        auto c = Client(port);
         std::mt19937 rng(seed + w);
-        for (int k = 0; k < n / 2; ++k) {
+        for (int k = 0; k < n / clients; ++k) {
           const Probe& p = probes[rng() % probes.size()];
           json b = QueryBody(p.az, p.zen, p.t);
-          if (k % 4 == 0) b["stream"] = "s" + std::to_string(rng() % 1000);  // more ids than max_streams: the oldest are dropped
-          auto r = (k % 2) ? c->Post("/v1/query", {{"Accept", "application/octet-stream"}}, b.dump(), "application/json")
+          if (k % 4 == 0) b["stream"] = fmt::format("s{}-{}", w, rng() % 500);  // more ids than max_streams: the oldest are dropped
+          const bool bin = (k % 2) != 0;
+          auto r = bin ? c->Post("/v1/query", {{"Accept", "application/octet-stream"}}, b.dump(), "application/json")
                            : c->Post("/v1/query", b.dump(), "application/json");
           if (!r || (r->status != 200 && r->status != 422)) ++failures;
         }
@@ -246,16 +293,38 @@ TEST(ServiceReload, ResidentMemoryIsStableOverAHundredThousandQueries) {
     for (auto& t : ts) t.join();
   };
   const auto t0 = Clock::now();
-  run(10000, 1);  // warm-up: thread pools, allocator arenas, the stream table
-  const double rss_warm = RssMb();
-  run(100000, 7);
-  const double rss_end = RssMb();
+  // Warm-up on as many connections as the server has workers (8), so that every worker
+  // thread has its allocator arena and buffers (~3 MB each with glibc), and the stream table fills.
+  run(20000, 1, 8);
+  std::vector<double> rss, trimmed;
+  auto measure = [&] {
+    rss.push_back(child_rss_mb());
+    ::kill(child, SIGUSR1);
+    char done = 0;
+    if (::read(trim_pipe[0], &done, 1) != 1) ++failures;
+    trimmed.push_back(child_rss_mb());
+  };
+  measure();
+  for (int round = 0; round < 5; ++round) {
+    run(20000, 7 + round, 2);
+    measure();
+  }
   const double s = std::chrono::duration<double>(Clock::now() - t0).count();
-  std::printf("resident memory: %.1f MB after 10^4 queries, %.1f MB after 1.1 x 10^5 (%.1f s, %d failed)\n", rss_warm, rss_end, s,
-              failures.load());
+  ::kill(child, SIGTERM);
+  int status = -1;
+  ::waitpid(child, &status, 0);
+  std::printf("server's resident memory [MB] after the warm-up (2 x 10^4 queries) and after each further 2 x 10^4 (10^5 in all): ");
+  for (double r : rss) std::printf("%.1f ", r);
+  std::printf("; after malloc_trim: ");
+  for (double r : trimmed) std::printf("%.1f ", r);
+  std::printf("(%.1f s, %d failed)\n", s, failures.load());
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0);
   EXPECT_EQ(failures.load(), 0);
-  EXPECT_LT(rss_end - rss_warm, 8.0);
-  server.Stop();
+  EXPECT_GT(rss.front(), 0);
+  // Stable: the memory in use (resident after malloc_trim) does not grow over the 10^5
+  // queries after the warm-up; the raw figure includes the allocator's free pages.
+  EXPECT_LT(trimmed.back() - trimmed.front(), 4.0);
+  EXPECT_LT(*std::max_element(trimmed.begin(), trimmed.end()) - trimmed.front(), 4.0);
 }
 
 }  // namespace
