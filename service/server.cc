@@ -5,6 +5,7 @@
 #include "interp/interpolator.h"
 
 #include <httplib.h>
+#include <fmt/compile.h>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
@@ -270,7 +271,7 @@ void AppendNumbers(fmt::memory_buffer* b, It begin, It end) {
   b->push_back('[');
   for (It it = begin; it != end; ++it) {
     if (it != begin) b->push_back(',');
-    fmt::format_to(std::back_inserter(*b), "{}", *it);
+    fmt::format_to(std::back_inserter(*b), FMT_COMPILE("{}"), *it);  // shortest round-trip decimal
   }
   b->push_back(']');
 }
