@@ -8,6 +8,7 @@
 #include "app/error_study_commands.h"
 #include "app/model_commands.h"
 #include "app/query_commands.h"
+#include "app/serve_command.h"
 #include "app/twin_commands.h"
 
 #include <CLI/CLI.hpp>
@@ -39,6 +40,7 @@ struct CommandArgs {
   fastcal::app::MergeArgs merge;
   fastcal::app::InfoArgs info;
   fastcal::app::QueryArgs query;
+  fastcal::app::ServeArgs serve;
   fastcal::app::ErrorStudyArgs error_study;
   fastcal::app::TwinCommandArgs twin;
   fastcal::app::SiteArgs site_calibrate;
@@ -82,6 +84,9 @@ int main(int argc, char** argv) {
   // The controller's query.
   AddCommand(&app, "query", "Interpolate the strokes for an apex and temperature from a database", &a.query, AddQueryOptions,
              RunQuery);
+  // The stroke service.
+  AddCommand(&app, "serve", "Serve the strokes of a database over HTTP (/v1, docs/service.md) until SIGTERM; SIGHUP reloads",
+             &a.serve, AddServeOptions, RunServe);
   // The studies.
   AddCommand(&app, "error-study",
              "Interpolation error against FE truth inside one triangle (paper Fig. 7) and between temperature knots",
