@@ -71,6 +71,8 @@ ModelConfig LoadModelConfig(const std::string& path) {
                                                                                               : DownLength::kTension;
   c.stroke_min_m = r.Get("actuator.stroke_min", D::kLength, -10.0, 0.0);
   c.stroke_max_m = r.Get("actuator.stroke_max", D::kLength, 0.0, 10.0);
+  c.site.speed_tracking_max_m_s = r.Get("actuator.speed_tracking_max", D::kSpeed, 1e-6, 1.0);
+  c.site.speed_slewing_max_m_s = r.Get("actuator.speed_slewing_max", D::kSpeed, 1e-6, 1.0);
   c.ring = r.GetString("ring_girder.model", {"frame", "fixed"}) == "frame" ? RingModel::kFrame : RingModel::kFixed;
   c.ear_plate_radius_m = r.Get("ring_girder.ear_plate_radius", D::kLength, 1.0, 1e4);
   if (!(c.ear_plate_radius_m < c.sphere_radius_m))
@@ -91,6 +93,12 @@ ModelConfig LoadModelConfig(const std::string& path) {
   c.focal_ratio = r.Get("paraboloid.focal_ratio", D::kDimensionless, 0.1, 2.0);
   c.cumcm_focal_fraction = r.Get("paraboloid.cumcm_focal_fraction", D::kDimensionless, 0.1, 0.9);
   c.aperture_diameter_m = r.Get("paraboloid.aperture_diameter", D::kLength, 1.0, 2 * c.sphere_radius_m);
+  c.site.longitude_deg = r.Get("site.longitude", D::kAngle, -180.0, 180.0);
+  c.site.latitude_deg = r.Get("site.latitude", D::kAngle, -90.0, 90.0);
+  c.site.height_m = r.Get("site.height", D::kLength, -1000.0, 10000.0);
+  c.site.x_axis_azimuth_deg = r.Get("site.x_axis_azimuth", D::kAngle, -360.0, 360.0);
+  c.site.right_handed = r.GetString("site.handedness", {"right", "left"}) == "right";
+  c.site.control_cycle_s = r.Get("site.control_cycle", D::kTime, 0.01, 60.0);
   c.parameters = r.records();
   return c;
 }

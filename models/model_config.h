@@ -14,6 +14,18 @@ enum class RingModel { kFrame, kFixed };
 enum class DownLength { kData, kTension };
 using geometry::ParaboloidConvention;
 
+// The site and frame ([site]) and the actuators' speed limits ([actuator]) for tracking
+// (docs/tracking.md). The tracking library reads the same keys from a database's stored
+// model text itself (tracking/site.h: it links no model code); this copy checks them
+// when the model is loaded.
+struct SiteConfig {
+  double longitude_deg = 106.856667, latitude_deg = 25.652944, height_m = 1110.0288;  // WGS84, east and north positive
+  double x_axis_azimuth_deg = 90;  // compass azimuth (north through east) of the model's +x axis
+  bool right_handed = true;        // +y = +z cross +x with +z up
+  double control_cycle_s = 0.5;
+  double speed_tracking_max_m_s = 0.0008, speed_slewing_max_m_s = 0.0016;
+};
+
 // Every parameter of the model file, in SI units.
 struct ModelConfig {
   std::string path;       // the model file
@@ -39,6 +51,7 @@ struct ModelConfig {
   bool cable_self_weight = true;
   ParaboloidConvention paraboloid = ParaboloidConvention::kFast;
   double focal_ratio = 0.4611, cumcm_focal_fraction = 0.466, aperture_diameter_m = 300;
+  SiteConfig site;
   std::vector<ParameterRecord> parameters;  // as read, for reports
 };
 

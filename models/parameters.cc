@@ -27,6 +27,8 @@ const std::map<Dimension, std::map<std::string, double>>& Units() {
       {Dimension::kSecondMoment, {{"m^4", 1.0}}},
       {Dimension::kDimensionless, {{"1", 1.0}}},
       {Dimension::kAngle, {{"deg", 1.0}}},
+      {Dimension::kSpeed, {{"m/s", 1.0}, {"mm/s", 1e-3}}},
+      {Dimension::kTime, {{"s", 1.0}}},
   };
   return u;
 }

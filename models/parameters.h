@@ -12,7 +12,7 @@
 namespace fastcal::models {
 
 enum class Dimension { kLength, kArea, kStress, kForce, kStiffness, kMassPerArea, kMass, kDensity, kPerKelvin,
-                       kTemperature, kAcceleration, kSecondMoment, kDimensionless, kAngle };
+                       kTemperature, kAcceleration, kSecondMoment, kDimensionless, kAngle, kSpeed, kTime };
 
 struct ParameterRecord {
   std::string key;     // dotted key

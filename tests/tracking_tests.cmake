@@ -1,0 +1,9 @@
+# Tests of tracking/ (issue 15), included from tests/CMakeLists.txt. ctest names
+# "tracking/<Suite>.<Test>", labels unit / verification / cli.
+function(fastcal_tracking_test name label)
+  add_executable(${name} ${CMAKE_CURRENT_LIST_DIR}/${name}.cc)
+  target_link_libraries(${name} PRIVATE fastcal_tracking ${ARGN} GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" FASTCAL_PYTHON="${SYSTEM_PYTHON3}")
+  gtest_discover_tests(${name} TEST_PREFIX "tracking/" PROPERTIES LABELS ${label} DISCOVERY_TIMEOUT 60)
+endfunction()
+fastcal_tracking_test(tracking_astrometry_test verification)
