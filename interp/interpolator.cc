@@ -2,6 +2,8 @@
 
 #include "interp/spatial_weights.h"
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <cstdlib>
 #include <chrono>
@@ -328,6 +330,69 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
     for (int a = 0; a < na_; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a];
   }
   r->status = QueryStatus::kOk;
+}
+
+void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vector3d& axis_rate, double temperature_c,
+                                 double temperature_rate_c_per_s, Method method, QueryResult* r, Eigen::VectorXd* rate) const {
+  QueryAxisInto(axis, temperature_c, method, r);
+  if (!r->ok()) return;
+  rate->setZero(na_);
+  double* v = rate->data();
+  // The unit apex and its rate: n = p / |p|, dn = (I - n n^T) dp / |p|.
+  const double len = axis.norm();
+  const Eigen::Vector3d n = axis / len;
+  const Eigen::Vector3d dn = (axis_rate - n * n.dot(axis_rate)) / len;
+  // Gnomonic coordinates lambda_i = V_i / sum V, V_i = p . c_i (c_1 = v2 x v3, ...):
+  // d lambda_i = (c_i . dp - lambda_i sum_j c_j . dp) / sum V (homogeneous of degree 0,
+  // so p = n, dp = dn).
+  const auto& L = db_.header.layout;
+  const Eigen::Vector3d& v1 = L.NodeDirection(r->triangle, 0);
+  const Eigen::Vector3d& v2 = L.NodeDirection(r->triangle, 1);
+  const Eigen::Vector3d& v3 = L.NodeDirection(r->triangle, 2);
+  const Eigen::Vector3d c[3] = {v2.cross(v3), v3.cross(v1), v1.cross(v2)};
+  const Eigen::Vector3d vol(n.dot(c[0]), n.dot(c[1]), n.dot(c[2]));
+  const Eigen::Vector3d dvol(dn.dot(c[0]), dn.dot(c[1]), dn.dot(c[2]));
+  const double sum = vol.sum(), dsum = dvol.sum();
+  const Eigen::Vector3d lam = vol / sum;
+  const Eigen::Vector3d dlam = (dvol - lam * dsum) / sum;
+  // Shape functions: Phi_i = L_i (2 L_i - 1), Phi_4 = 4 L1 L2, Phi_5 = 4 L2 L3, Phi_6 = 4 L3 L1.
+  const std::array<double, 6> dw = {(4 * lam[0] - 1) * dlam[0], (4 * lam[1] - 1) * dlam[1], (4 * lam[2] - 1) * dlam[2],
+                                    4 * (lam[0] * dlam[1] + lam[1] * dlam[0]), 4 * (lam[1] * dlam[2] + lam[2] * dlam[1]),
+                                    4 * (lam[2] * dlam[0] + lam[0] * dlam[2])};
+  // The spline interval and its factors and their T-derivatives.
+  const auto& tk = db_.header.temperatures_c;
+  int j = 0;
+  while (j + 2 < nt_ && temperature_c > tk[j + 1]) ++j;
+  const int j1 = std::min(j + 1, nt_ - 1);
+  const double h = nt_ >= 2 ? tk[j1] - tk[j] : 1.0;
+  const double fa = nt_ >= 2 ? (tk[j1] - temperature_c) / h : 1.0, fb = 1.0 - fa;
+  const double ca = (fa * fa * fa - fa) * h * h / 6, cb = (fb * fb * fb - fb) * h * h / 6;
+  const double tr = nt_ >= 2 ? temperature_rate_c_per_s : 0.0;
+  const double dfa = -tr / h, dfb = tr / h, dca = -(3 * fa * fa - 1) * h / 6 * tr, dcb = (3 * fb * fb - 1) * h / 6 * tr;
+  const size_t slab = static_cast<size_t>(np_) * na_;
+  for (int k = 0; k < 6; ++k) {
+    const double w = r->spatial_weights[k];
+    const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
+    const double* y0 = sc_.get() + j * slab + off;
+    const double* y1 = sc_.get() + j1 * slab + off;
+    const float* m0 = moments_.get() + j * slab + off;
+    const float* m1 = moments_.get() + j1 * slab + off;
+    const double a0 = dw[k] * fa + w * dfa, a1 = dw[k] * fb + w * dfb, b0 = dw[k] * ca + w * dca, b1 = dw[k] * cb + w * dcb;
+    for (int a = 0; a < na_; ++a) v[a] += a0 * y0[a] + a1 * y1[a] + b0 * m0[a] + b1 * m1[a];
+    if (method == Method::kInitial) {
+      const double* g = sg_.get() + off;
+      for (int a = 0; a < na_; ++a) v[a] += dw[k] * g[a];
+    }
+  }
+  if (method == Method::kImproved) {
+    // S_G = -(rho(c) - R) inside the aperture, c = node_dir . n: dS_G = -rho'(c) node_dir . dn.
+    const geometry::Paraboloid para(para_, n);
+    const double cos_rim = para.rim_cos();
+    const Eigen::VectorXd cs = node_dirs_ * para.axis();
+    const Eigen::VectorXd dc = node_dirs_ * dn;
+    for (int a = 0; a < na_; ++a)
+      if (cs[a] >= cos_rim) v[a] -= para.RhoPrime(cs[a]) * dc[a];
+  }
 }
 
 }  // namespace fastcal::interp

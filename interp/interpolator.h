@@ -92,6 +92,15 @@ class Interpolator {
   QueryResult QueryAxis(const Eigen::Vector3d& axis, double temperature_c, Method method = Method::kImproved) const;
   // Reuses `result`'s storage (no allocation in steady state).
   void QueryAxisInto(const Eigen::Vector3d& axis, double temperature_c, Method method, QueryResult* result) const;
+  // The strokes and their time derivative along a motion of the apex and a drift of
+  // the temperature (docs/tracking.md "Speeds"): with axis_rate = d(axis)/dt [1/s] and
+  // temperature_rate_c_per_s = dT/dt, rate_m_per_s[a] = dS_a/dt by the chain rule
+  // through the natural spline in T, the gnomonic area coordinates and six-node shape
+  // functions of the triangle located, and (kImproved) S_G(axis) = -d(theta). The
+  // interpolant is C0 across triangle edges: on an edge the derivative is the one of
+  // the triangle the locator returns. rate_m_per_s is resized to A (valid if ok()).
+  void QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vector3d& axis_rate, double temperature_c,
+                     double temperature_rate_c_per_s, Method method, QueryResult* result, Eigen::VectorXd* rate_m_per_s) const;
 
   const database::DatabaseHeader& header() const { return db_.header; }
   int num_actuators() const { return na_; }

@@ -4,6 +4,6 @@
 # and ERFA only: no FE stack (no Ceres, CHOLMOD, UMFPACK or OpenMP).
 find_library(ERFA_LIBRARY erfa REQUIRED)
 find_path(ERFA_INCLUDE_DIR erfa.h REQUIRED)
-add_library(fastcal_tracking site.cc astrometry.cc)
+add_library(fastcal_tracking site.cc astrometry.cc pointing.cc trajectory.cc)
 target_include_directories(fastcal_tracking PUBLIC ${PROJECT_SOURCE_DIR} ${ERFA_INCLUDE_DIR})
 target_link_libraries(fastcal_tracking PUBLIC fastcal_query ${ERFA_LIBRARY} Eigen3::Eigen fmt::fmt tomlplusplus::tomlplusplus)
