@@ -7,6 +7,7 @@
 #include "app/error_study_commands.h"
 #include "app/model_commands.h"
 #include "app/query_commands.h"
+#include "app/track_command.h"
 #include "app/twin_commands.h"
 
 #include <CLI/CLI.hpp>
@@ -32,6 +33,7 @@ int main(int argc, char** argv) {
   fastcal::app::RegisterCalibCommands(&app);
   fastcal::app::RegisterBuildCommands(&app);
   fastcal::app::RegisterQueryCommands(&app);
+  fastcal::app::RegisterTrackCommand(&app);
   fastcal::app::RegisterErrorStudyCommands(&app);
   fastcal::app::RegisterTwinCommands(&app);
   try {

@@ -52,7 +52,7 @@ class TablePath : public PointingPath {
   ObservedDirection At(double t_s) override {
     const auto& ts = t_.t_s;
     if (!(t_s >= ts.front() - 1e-9 && t_s <= ts.back() + 1e-9))
-      throw std::invalid_argument(fmt::format("{}: time {} s after the start is outside the table ({} .. {} s)", t_.origin, t_s,
+      throw std::invalid_argument(fmt::format("{}: time {:.3f} s after the start is outside the table ({:.3f} .. {:.3f} s)", t_.origin, t_s,
                                               ts.front(), ts.back()));
     size_t i = std::upper_bound(ts.begin(), ts.end(), t_s) - ts.begin();
     i = std::clamp<size_t>(i, 1, ts.size() - 1) - 1;
@@ -232,7 +232,7 @@ void TemperatureProfile::At(double t_s, double* temperature_c, double* rate) con
     return;
   }
   if (!(t_s >= t_.front() - 1e-9 && t_s <= t_.back() + 1e-9))
-    throw std::invalid_argument(fmt::format("{}: time {} s after the start is outside the temperature table ({} .. {} s)", origin_,
+    throw std::invalid_argument(fmt::format("{}: time {:.3f} s after the start is outside the temperature table ({:.3f} .. {:.3f} s)", origin_,
                                             t_s, t_.front(), t_.back()));
   size_t i = std::upper_bound(t_.begin(), t_.end(), t_s) - t_.begin();
   i = std::clamp<size_t>(i, 1, t_.size() - 1) - 1;
@@ -244,7 +244,7 @@ void TemperatureProfile::At(double t_s, double* temperature_c, double* rate) con
 void TemperatureProfile::CheckCovers(double t0_s, double t1_s) const {
   if (fixed()) return;
   if (t0_s < t_.front() - 1e-9 || t1_s > t_.back() + 1e-9)
-    throw std::invalid_argument(fmt::format("{}: the temperature table covers {} .. {} s after the start, the track needs {} .. {} s",
+    throw std::invalid_argument(fmt::format("{}: the temperature table covers {:.3f} .. {:.3f} s after the start, the track needs {:.3f} .. {:.3f} s",
                                             origin_, t_.front(), t_.back(), t0_s, t1_s));
 }
 
