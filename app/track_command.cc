@@ -4,6 +4,7 @@
 #include "tracking/pointing.h"
 #include "tracking/site.h"
 #include "tracking/trajectory.h"
+#include "tracking/trajectory_file.h"
 #include "util/file.h"
 
 #include <nlohmann/json.hpp>
@@ -41,7 +42,7 @@ struct CommonArgs {
 struct TrackArgs {
   CommonArgs c;
   SourceArgs src;
-  std::string pointing_csv, pointing_frame = "compass", temperature_csv;
+  std::string pointing_csv, pointing_frame = "compass", temperature_csv, strokes = "float64";
   double duration_s = NAN, step_s = NAN, temperature_c = NAN;
 };
 
@@ -60,7 +61,7 @@ void AddCommon(CLI::App* cmd, CommonArgs* a) {
   cmd->add_option("--yp-arcsec", a->yp_arcsec, "Polar motion y [arcsec]")->capture_default_str();
   cmd->add_option("--pressure-hpa", a->pressure_hpa, "Pressure for refraction [hPa]; 0: no refraction")->capture_default_str();
   cmd->add_option("--method", a->method, "improved or initial (as query)")->capture_default_str();
-  cmd->add_option("--out", a->out, "Output prefix: writes PREFIX.csv and PREFIX.json")->required();
+  cmd->add_option("--out", a->out, "Output prefix: writes PREFIX.csv, PREFIX.json (track: and PREFIX.h5)")->required();
 }
 
 void AddSource(CLI::App* cmd, SourceArgs* s, const std::string& p) {
@@ -168,8 +169,18 @@ void RunTrack(const TrackArgs& a) {
   }
   const tracking::TemperatureProfile temp =
       a.temperature_csv.empty() ? tracking::TemperatureProfile(a.temperature_c) : tracking::TemperatureProfile::ReadCsv(a.temperature_csv, start);
+  if (a.strokes != "float64" && a.strokes != "float32" && a.strokes != "none")
+    throw std::runtime_error(fmt::format("--strokes '{}' is unknown (float64, float32 or none)", a.strokes));
+  std::unique_ptr<tracking::TrajectoryWriter> h5;
+  const int n = static_cast<int>(std::floor(o.duration_s / o.step_s + 1e-9)) + 1;
+  if (a.strokes != "none") h5 = std::make_unique<tracking::TrajectoryWriter>(a.c.out + ".h5", n, ip->header().actuator_ids, a.strokes == "float32");
   std::vector<tracking::TrackStep> steps;
-  const tracking::TrackSummary s = tracking::Track(*ip, *path, temp, site.ModelFromEnu(), o, &steps);
+  int k = 0;
+  const tracking::TrackSummary s = tracking::Track(*ip, *path, temp, site.ModelFromEnu(), o, &steps,
+                                                   [&](const tracking::TrackStep&, const Eigen::VectorXd& strokes, const Eigen::VectorXd&) {
+                                                     if (h5) h5->Append(k, strokes);
+                                                     ++k;
+                                                   });
   const auto& ids = ip->header().actuator_ids;
   auto id = [&](int a) { return a >= 0 ? ids[a] : std::string(); };
   std::string csv =
@@ -206,11 +217,13 @@ void RunTrack(const TrackArgs& a) {
       {"speed_exceeded", IntervalsJson(s.speed_exceeded, start)}, {"stroke_exceeded", IntervalsJson(s.stroke_exceeded, start)},
       {"refused", IntervalsJson(s.refused, start)}, {"released", IntervalsJson(s.released, start)},
       {"open_s", open_s}, {"track_wall_s", s.wall_s}, {"warnings", warnings}};
+  if (h5) h5->Finish(steps, tracking::FormatUtc(start), a.c.db, j.dump(), FASTCAL_VERSION);
+  j["total_wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_open).count();
   util::WriteFileAtomically(a.c.out + ".csv", csv);
   util::WriteFileAtomically(a.c.out + ".json", j.dump(1) + "\n");
   for (const auto& w : warnings) spdlog::warn("{}", w);
   spdlog::info("track: {}", s.BriefReport());
-  spdlog::info("open {:.2f} s, track {:.2f} s; wrote {}.csv and {}.json", open_s, s.wall_s, a.c.out, a.c.out);
+  spdlog::info("open {:.2f} s, track {:.2f} s; wrote {}.csv, {}.json{}", open_s, s.wall_s, a.c.out, a.c.out, h5 ? ", " + a.c.out + ".h5" : "");
   if (s.refused_steps > 0) {
     spdlog::error("{} of {} steps refused (first: {})", s.refused_steps, s.steps, s.refused.front().reason);
     throw CLI::RuntimeError(kExitRefused);
@@ -293,6 +306,7 @@ void RegisterTrackCommand(CLI::App* app) {
   track->add_option("--pointing-frame", t.pointing_frame, "Azimuths of --pointing-csv: compass or model")->capture_default_str();
   track->add_option("--temperature-c", t.temperature_c, "Fixed ambient temperature [degC]");
   track->add_option("--temperature-csv", t.temperature_csv, "CSV of utc,temperature_c (natural cubic spline in time)");
+  track->add_option("--strokes", t.strokes, "Strokes in PREFIX.h5: float64, float32 or none (no HDF5 file)")->capture_default_str();
   track->callback([&] { RunTrack(t); });
 
   auto* slew = app->add_subcommand("slew", "Shortest move between two pointings within the slewing speed limit");

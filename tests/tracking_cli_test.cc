@@ -1,6 +1,7 @@
 // `fastcal track` and `fastcal slew` on a small geometric database: outputs, exit codes
 // (0 ok, 1 error, 2 limit exceeded, 3 refused) and the messages of bad input.
 #include "tests/tracking_geometric_db.h"
+#include "tracking/astrometry.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -62,6 +63,15 @@ TEST_F(TrackingCli, FixedPointingWithinLimitsExitsZeroAndWritesCsvAndJson) {
   const std::string csv = Slurp(dir_ / "fixed.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 122);
   EXPECT_EQ(csv.rfind("t_s,utc,compass_azimuth_deg,model_azimuth_deg,zenith_deg", 0), 0u);
+  // The HDF5 trajectory: strokes [N][A] equal to the closed form, time and ids as scales.
+  const std::string py = std::string(FASTCAL_PYTHON) + " -c \"import h5py; a = lambda x: x.decode() if isinstance(x, bytes) else str(x); f = h5py.File('" + (dir_ / "fixed.h5").string() +
+                         "'); s = f['strokes_m']; assert s.shape == (121, 600), s.shape; assert a(f.attrs['format']) == 'fastcal-trajectory', f.attrs['format']; "
+                         "assert s.dims[0][0].name == '/time_s' and s.dims[1][0].name == '/actuator_ids', (s.dims[0][0].name, s.dims[1][0].name); "
+                         "assert a(f['zenith_deg'].attrs['units']) == 'deg'; print(repr(float(s[7, 3])))\" > " + (dir_ / "py.txt").string();
+  ASSERT_EQ(std::system(py.c_str()), 0) << py;
+  // The bundled model's frame (+x east, right-handed) makes model = east-north-up.
+  const Eigen::VectorXd ref = ClosedForm(*db_, tracking::FromCompassAzZen(100, 12).enu, 15);
+  EXPECT_NEAR(std::stod(Slurp(dir_ / "py.txt")), ref[3], 1e-12);
 }
 
 TEST_F(TrackingCli, ASourceIsTrackedAndAFastPlannerTableIsFlaggedWithExitTwo) {
