@@ -199,7 +199,7 @@ void RunTrack(const TrackArgs& a) {
       {"pointing", path->Describe()}, {"temperature", temp.Describe()}, {"start_utc", tracking::FormatUtc(start)},
       {"end_utc", tracking::FormatUtc(tracking::AddSeconds(start, s.duration_s))},
       {"options", {{"duration_s", o.duration_s}, {"step_s", o.step_s}, {"method", a.c.method}, {"speed_limit_m_s", o.speed_limit_m_s},
-                   {"stroke_min_m", o.stroke_min_m}, {"stroke_max_m", o.stroke_max_m}, {"full_aperture_zenith_deg", o.full_aperture_zenith_deg},
+                   {"speed_slewing_max_m_s", site.speed_slewing_max_m_s}, {"stroke_min_m", o.stroke_min_m}, {"stroke_max_m", o.stroke_max_m}, {"full_aperture_zenith_deg", o.full_aperture_zenith_deg},
                    {"cap_zenith_deg", cap}, {"dut1_s", astro.dut1_s}, {"xp_arcsec", astro.xp_arcsec}, {"yp_arcsec", astro.yp_arcsec},
                    {"pressure_hpa", astro.pressure_hpa}, {"context_refresh_s", astro.context_refresh_s}}},
       {"site", {{"longitude_deg", site.longitude_deg}, {"latitude_deg", site.latitude_deg}, {"height_m", site.height_m},

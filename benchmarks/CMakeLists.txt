@@ -9,3 +9,6 @@ target_link_libraries(query_bench PRIVATE fastcal_query fastcal_calib OpenMP::Op
 add_executable(build_bench build_bench.cc)
 target_link_libraries(build_bench PRIVATE fastcal_calib)
 target_compile_definitions(build_bench PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(tracking_bench tracking_bench.cc)
+target_link_libraries(tracking_bench PRIVATE fastcal_tracking fastcal_calib)
+target_compile_definitions(tracking_bench PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -59,7 +59,7 @@ TEST_F(TrackingCli, FixedPointingWithinLimitsExitsZeroAndWritesCsvAndJson) {
   EXPECT_EQ(j["steps"], 121);  // 0.5 s: the model's control cycle
   EXPECT_EQ(j["options"]["step_s"], 0.5);
   EXPECT_DOUBLE_EQ(j["max_fd_speed_m_s"].get<double>(), 0.0);
-  EXPECT_NEAR(j["time_in_cap_s"].get<double>(), 60.5, 1e-9);
+  EXPECT_NEAR(j["time_in_cap_s"].get<double>(), 60.0, 1e-9);
   const std::string csv = Slurp(dir_ / "fixed.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 122);
   EXPECT_EQ(csv.rfind("t_s,utc,compass_azimuth_deg,model_azimuth_deg,zenith_deg", 0), 0u);

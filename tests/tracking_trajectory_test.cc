@@ -115,7 +115,7 @@ TEST(TrackingTrajectory, LeavingTheCapIsRefusedFromThatInstantWithTheReason) {
   EXPECT_NEAR(s.refused[0].start_s, 51, 1e-9);  // zenith 40.1 deg; at t = 50 exactly 40 (on the rim: inside)
   EXPECT_NEAR(s.refused[0].end_s, 100, 1e-9);
   EXPECT_EQ(s.refused[0].reason, "apex outside the calibrated cap");
-  EXPECT_NEAR(s.time_in_cap_s, 51, 1e-9);
+  EXPECT_NEAR(s.time_in_cap_s, 50, 1e-9);  // steps 0..50 inside
   EXPECT_TRUE(std::isnan(steps[50].fd_max_speed_m_s));  // no speed into a refused step
   EXPECT_TRUE(steps[50].flags & kFlagOutsideFullAperture);
   fs::remove(g.path);

@@ -105,7 +105,8 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
     node_dirs.row(a) = Eigen::Vector3d(hd.node_positions_m[3 * a], hd.node_positions_m[3 * a + 1], hd.node_positions_m[3 * a + 2]).normalized();
   Eigen::Array<bool, Eigen::Dynamic, 1> prev_in(na), cur_in(na);
   interp::QueryResult r;
-  Eigen::VectorXd rate(na), prev_s = Eigen::VectorXd::Constant(na, NAN), prev_v = prev_s, cur_s(na), cur_v(na);
+  Eigen::VectorXd rate(na), prev_s = Eigen::VectorXd::Constant(na, NAN), prev_v = prev_s, cur_s(na), cur_v(na), fd(na);
+  Eigen::ArrayXd diff(na);
   TrackSummary sum;
   sum.steps = n;
   sum.step_s = o.step_s;
@@ -159,11 +160,11 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
     if (k > 0) {
       TrackStep& pv = steps[k - 1];
       if (!(pv.flags & kFlagRefused) && !(st.flags & kFlagRefused)) {
-        const Eigen::VectorXd fd = (cur_s - prev_s) / o.step_s;
+        fd = (cur_s - prev_s) / o.step_s;
         Eigen::Index a;
         pv.fd_max_speed_m_s = fd.cwiseAbs().maxCoeff(&a);
         pv.fd_max_actuator = static_cast<int>(a);
-        const Eigen::ArrayXd diff = (fd - 0.5 * (prev_v + cur_v)).array().abs();
+        diff = (fd - 0.5 * (prev_v + cur_v)).array().abs();
         const auto crossed = prev_in != cur_in;
         pv.fd_vs_analytic_m_s = crossed.select(0.0, diff).maxCoeff();
         if (crossed.any()) {
@@ -182,8 +183,6 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
   emit(n - 1);
   // The summary.
   for (const TrackStep& st : steps) {
-    if (st.zenith_deg <= cap) sum.time_in_cap_s += o.step_s;
-    if (st.zenith_deg <= o.full_aperture_zenith_deg) sum.time_in_full_aperture_s += o.step_s;
     if (st.flags & kFlagSpeedLimit) ++sum.speed_limit_steps;
     if (st.flags & kFlagStrokeLimit) ++sum.stroke_limit_steps;
     if (st.flags & kFlagReleased) ++sum.released_steps;
@@ -214,6 +213,8 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
   sum.in_cap = Runs(steps, [&](const TrackStep& s) { return s.zenith_deg <= cap; }, [&](const TrackStep&) { return none; });
   sum.in_full_aperture = Runs(steps, [&](const TrackStep& s) { return s.zenith_deg <= o.full_aperture_zenith_deg; },
                               [&](const TrackStep&) { return none; });
+  for (const Interval& i : sum.in_cap) sum.time_in_cap_s += i.end_s - i.start_s;
+  for (const Interval& i : sum.in_full_aperture) sum.time_in_full_aperture_s += i.end_s - i.start_s;
   sum.speed_exceeded = Runs(steps, [](const TrackStep& s) { return (s.flags & kFlagSpeedLimit) != 0; },
                             [&](const TrackStep&) { return fmt::format("> {} mm/s", o.speed_limit_m_s * 1e3); });
   sum.stroke_exceeded = Runs(steps, [](const TrackStep& s) { return (s.flags & kFlagStrokeLimit) != 0; },

@@ -75,7 +75,7 @@ struct Interval {
 struct TrackSummary {
   int steps = 0, refused_steps = 0, speed_limit_steps = 0, stroke_limit_steps = 0, released_steps = 0;
   double step_s = 0, duration_s = 0;
-  double time_in_cap_s = 0, time_in_full_aperture_s = 0;  // steps inside x step
+  double time_in_cap_s = 0, time_in_full_aperture_s = 0;  // summed (last - first step time) of the runs inside
   std::vector<Interval> in_cap, in_full_aperture, speed_exceeded, stroke_exceeded, refused, released;
   double max_fd_speed_m_s = 0, max_fd_speed_t_s = NAN;
   int max_fd_speed_actuator = -1;
