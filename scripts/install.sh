@@ -7,7 +7,8 @@ packages=(build-essential cmake pkg-config
   libeigen3-dev libsuitesparse-dev libopenblas-dev libceres-dev libhdf5-dev hdf5-tools
   libcli11-dev libtomlplusplus-dev nlohmann-json3-dev libspdlog-dev libfmt-dev libssl-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  calculix-ccx python3 python3-numpy python3-h5py python3-matplotlib)
+  calculix-ccx python3 python3-numpy python3-h5py python3-matplotlib
+  liberfa-dev python3-astropy)
 missing=()
 for p in "${packages[@]}"; do dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "ok installed" || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then
