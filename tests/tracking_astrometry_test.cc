@@ -178,5 +178,34 @@ TEST(TrackingAstrometry, TimeInputIsCheckedWithClearMessages) {
   EXPECT_EQ(FormatUtc(AddSeconds(a, 1.0), 0), "2016-12-31T23:59:60Z");
 }
 
+TEST(TrackingAstrometry, SiteIsReadFromTheModelTextWithClearErrors) {
+  std::ifstream in(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string text = ss.str();
+  const SiteConfig s = SiteFromModelText(text, "model.toml");
+  EXPECT_NEAR(s.longitude_deg, 106.856667, 1e-9);
+  EXPECT_NEAR(s.latitude_deg, 25.652944, 1e-9);
+  EXPECT_NEAR(s.speed_tracking_max_m_s, 0.0008, 1e-15);
+  EXPECT_NEAR(s.speed_slewing_max_m_s, 0.0016, 1e-15);
+  EXPECT_NEAR(s.control_cycle_s, 0.5, 1e-15);
+  EXPECT_TRUE(s.right_handed);
+  auto message = [](const std::string& t) {
+    try {
+      SiteFromModelText(t, "db: stored model text");
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string no_site = text.substr(0, text.find("[site]"));
+  EXPECT_NE(message(no_site).find("site.longitude: missing"), std::string::npos) << message(no_site);
+  EXPECT_NE(message(no_site).find("--model"), std::string::npos);
+  std::string bad = text;
+  const std::string unit = "unit = \"m/s\"";
+  bad.replace(bad.find(unit), unit.size(), "unit = \"km/h\"");
+  EXPECT_NE(message(bad).find("actuator.speed_tracking_max: unit \"km/h\" is not accepted"), std::string::npos) << message(bad);
+}
+
 }  // namespace
 }  // namespace fastcal::tracking
