@@ -49,6 +49,7 @@ struct TrackArgs {
 struct SlewArgs {
   CommonArgs c;
   SourceArgs from, to;
+  std::string from_track;  // a fastcal track JSON: start from its last command
   std::string path = "paraboloid";
   double temperature_c = NAN, resolution_deg = 0.005;
 };
@@ -216,6 +217,8 @@ void RunTrack(const TrackArgs& a) {
       {"aperture_rim_crossing_steps", s.aperture_rim_crossings},
       {"speed_exceeded", IntervalsJson(s.speed_exceeded, start)}, {"stroke_exceeded", IntervalsJson(s.stroke_exceeded, start)},
       {"refused", IntervalsJson(s.refused, start)}, {"released", IntervalsJson(s.released, start)},
+      {"end", {{"t_s", steps.back().t_s}, {"compass_azimuth_deg", steps.back().compass_azimuth_deg},
+               {"model_azimuth_deg", steps.back().model_azimuth_deg}, {"zenith_deg", steps.back().zenith_deg}}},
       {"open_s", open_s}, {"track_wall_s", s.wall_s}, {"warnings", warnings}};
   if (h5) h5->Finish(steps, tracking::FormatUtc(start), a.c.db, j.dump(), FASTCAL_VERSION);
   j["total_wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_open).count();
@@ -246,7 +249,21 @@ Eigen::Vector3d EndDirection(const SourceArgs& s, const std::string& p, const tr
   return obs.Observe(ToIcrs(s, p), *when).enu;
 }
 
-void RunSlew(const SlewArgs& a) {
+void RunSlew(SlewArgs a) {
+  if (!a.from_track.empty()) {
+    if (IsSource(a.from) || IsFixed(a.from)) throw std::runtime_error("give --from-track or a --from-... pointing, not both");
+    std::ifstream in(a.from_track);
+    if (!in) throw std::runtime_error(fmt::format("{}: cannot open", a.from_track));
+    json t;
+    try {
+      t = json::parse(in);
+      a.from.azimuth_deg = t.at("end").at("compass_azimuth_deg").get<double>();
+      a.from.zenith_deg = t.at("end").at("zenith_deg").get<double>();
+      if (a.c.start.empty()) a.c.start = t.at("end_utc").get<std::string>();
+    } catch (const json::exception& e) {
+      throw std::runtime_error(fmt::format("{}: not a fastcal track summary ({})", a.from_track, e.what()));
+    }
+  }
   if (std::isnan(a.temperature_c)) throw std::runtime_error("give --temperature-c");
   if (a.path != "paraboloid" && a.path != "linear") throw std::runtime_error(fmt::format("--path '{}' is unknown (paraboloid or linear)", a.path));
   std::vector<std::string> warnings;
@@ -313,6 +330,7 @@ void RegisterTrackCommand(CLI::App* app) {
   static SlewArgs s;
   AddCommon(slew, &s.c);
   AddSource(slew, &s.from, "from-");
+  slew->add_option("--from-track", s.from_track, "Start from the last command of a fastcal track (its PREFIX.json); --start defaults to its end");
   AddSource(slew, &s.to, "to-");
   slew->add_option("--start", s.c.start, "Start time, UTC (needed if an end is a source)");
   slew->add_option("--temperature-c", s.temperature_c, "Ambient temperature [degC]")->required();

@@ -136,6 +136,16 @@ TEST_F(TrackingCli, SlewBetweenTwoPointingsKeepsTheSlewingLimit) {
   EXPECT_LE(j["max_fd_speed_m_s"].get<double>(), 0.0016 * (1 + 1e-9));
   EXPECT_GE(j["paraboloid_duration_s"].get<double>(), j["linear_duration_s"].get<double>());
   EXPECT_EQ(j["path"], "paraboloid");
+  // From the end of a track (its JSON) to a fixed pointing, on the straight line.
+  ASSERT_EQ(Run("track" + Db() + Out("t1") + " --azimuth-deg 100 --zenith-deg 12 --start 2026-01-15T16:00:00Z --duration-s 10 "
+                "--temperature-c 20 --strokes none"), 0);
+  ASSERT_EQ(Run("slew" + Db() + Out("slew2") + " --from-track " + (dir_ / "t1.json").string() +
+                " --to-azimuth-deg 180 --to-zenith-deg 10 --temperature-c 20 --path linear", &err), 0) << err;
+  const auto k = Json("slew2");
+  EXPECT_EQ(k["path"], "linear");
+  EXPECT_EQ(k["start_utc"], "2026-01-15T16:00:10.000Z");
+  EXPECT_LE(k["max_fd_speed_m_s"].get<double>(), 0.0016 * (1 + 1e-9));
+  EXPECT_FALSE(fs::exists(dir_ / "t1.h5"));
 }
 
 }  // namespace
