@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <set>
+#include <thread>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -63,6 +64,7 @@ bool TrackOptions::Check(std::string* why) const {
   if (!(full_aperture_zenith_deg > 0 && full_aperture_zenith_deg <= 90)) return fail("full_aperture_zenith_deg must be in (0, 90]");
   if (!(speed_limit_m_s > 0)) return fail("speed_limit_m_s must be > 0");
   if (!(stroke_min_m < stroke_max_m)) return fail("stroke_min_m must be below stroke_max_m");
+  if (threads < 0) return fail("threads must be >= 0");
   return true;
 }
 
@@ -104,8 +106,7 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
   for (int a = 0; a < na; ++a)
     node_dirs.row(a) = Eigen::Vector3d(hd.node_positions_m[3 * a], hd.node_positions_m[3 * a + 1], hd.node_positions_m[3 * a + 2]).normalized();
   Eigen::Array<bool, Eigen::Dynamic, 1> prev_in(na), cur_in(na);
-  interp::QueryResult r;
-  Eigen::VectorXd rate(na), prev_s = Eigen::VectorXd::Constant(na, NAN), prev_v = prev_s, cur_s(na), cur_v(na), fd(na);
+  Eigen::VectorXd prev_s = Eigen::VectorXd::Constant(na, NAN), prev_v = prev_s, cur_s(na), cur_v(na), fd(na);
   Eigen::ArrayXd diff(na);
   TrackSummary sum;
   sum.steps = n;
@@ -115,70 +116,105 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
   auto emit = [&](int k) {
     if (sink) sink(steps[k], prev_s, prev_v);
   };
-  for (int k = 0; k < n; ++k) {
-    TrackStep& st = steps[k];
-    st.t_s = k * o.step_s;
-    const ObservedDirection d = path.At(st.t_s);
-    if (d.erfa_status > 0 && sum.warnings.empty())
-      sum.warnings.push_back("ERFA: dubious year (UTC-TAI extrapolated beyond the leap-second table)");
-    const Eigen::Vector3d u = model_from_enu * d.enu, du = model_from_enu * d.enu_rate_per_s;
-    st.compass_azimuth_deg = d.compass_azimuth_deg;
-    st.model_azimuth_deg = ModelAzimuthOf(u);
-    st.zenith_deg = d.zenith_deg;
-    temperature.At(st.t_s, &st.temperature_c, &st.temperature_rate_c_per_s);
-    // The paraboloid axis points away from the source: axis = -u.
-    ip.QueryRateInto(-u, -du, st.temperature_c, st.temperature_rate_c_per_s, o.method, &r, &rate);
-    cur_in = (node_dirs * (-u.normalized())).array() >= cos_rim;
-    st.status = r.status;
-    st.triangle = r.triangle;
-    if (st.zenith_deg > o.full_aperture_zenith_deg) st.flags |= kFlagOutsideFullAperture;
-    if (!r.ok()) {
-      st.flags |= kFlagRefused;
-      cur_s.setConstant(NAN);
-      cur_v.setConstant(NAN);
-      if (sum.refused_steps++ == 0) sum.warnings.push_back(fmt::format("refused from t = {} s: {}", st.t_s, r.message));
-    } else {
-      cur_s = r.strokes_m;
-      cur_v = rate;
-      if (r.rim_sliver) st.flags |= kFlagRimSliver;
-      st.min_stroke_m = cur_s.minCoeff();
-      st.max_stroke_m = cur_s.maxCoeff();
-      if (st.min_stroke_m < o.stroke_min_m || st.max_stroke_m > o.stroke_max_m) st.flags |= kFlagStrokeLimit;
+  // Chunks of steps: the apexes and temperatures in order (the astrometry keeps a
+  // context), the queries on the workers (Interpolator::QueryRateInto is const and
+  // thread-safe; each worker its own slots), then the speeds in order.
+  struct Slot {
+    Eigen::Vector3d axis, axis_rate;
+    interp::QueryResult r;
+    Eigen::VectorXd rate;
+    Eigen::Array<bool, Eigen::Dynamic, 1> in;
+  };
+  const int chunk = 128;
+  const int workers = std::max(1, std::min<int>(o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()), 16));
+  std::vector<Slot> slots(chunk);
+  auto query = [&](int k0, int i0, int i1) {
+    for (int i = i0; i < i1; ++i) {
+      Slot& sl = slots[i];
+      TrackStep& st = steps[k0 + i];
+      ip.QueryRateInto(sl.axis, sl.axis_rate, st.temperature_c, st.temperature_rate_c_per_s, o.method, &sl.r, &sl.rate);
+      sl.in = (node_dirs * sl.axis.normalized()).array() >= cos_rim;
+      if (!sl.r.ok()) continue;
+      st.min_stroke_m = sl.r.strokes_m.minCoeff();
+      st.max_stroke_m = sl.r.strokes_m.maxCoeff();
       Eigen::Index a;
-      st.analytic_max_speed_m_s = cur_v.cwiseAbs().maxCoeff(&a);
+      st.analytic_max_speed_m_s = sl.rate.cwiseAbs().maxCoeff(&a);
       st.analytic_max_actuator = static_cast<int>(a);
-      if (r.any_released) {
-        st.flags |= kFlagReleased;
+      if (sl.r.any_released) {
         std::set<int> rel;
         const int nt = static_cast<int>(ip.header().temperatures_c.size());
         for (int t = 0; t < nt; ++t)
-          for (int p : r.point_ids)
+          for (int p : sl.r.point_ids)
             for (int act : ip.ReleasedActuators(t, p)) rel.insert(act);
         st.released_count = static_cast<int>(rel.size());
       }
     }
-    if (k > 0) {
-      TrackStep& pv = steps[k - 1];
-      if (!(pv.flags & kFlagRefused) && !(st.flags & kFlagRefused)) {
-        fd = (cur_s - prev_s) / o.step_s;
-        Eigen::Index a;
-        pv.fd_max_speed_m_s = fd.cwiseAbs().maxCoeff(&a);
-        pv.fd_max_actuator = static_cast<int>(a);
-        diff = (fd - 0.5 * (prev_v + cur_v)).array().abs();
-        const auto crossed = prev_in != cur_in;
-        pv.fd_vs_analytic_m_s = crossed.select(0.0, diff).maxCoeff();
-        if (crossed.any()) {
-          pv.flags |= kFlagApertureRimCrossing;
-          pv.fd_vs_analytic_rim_m_s = crossed.select(diff, 0.0).maxCoeff();
-        }
-        if (pv.fd_max_speed_m_s > o.speed_limit_m_s) pv.flags |= kFlagSpeedLimit;
-        if (pv.triangle != st.triangle) pv.flags |= kFlagTriangleChange;
-      }
-      emit(k - 1);
+  };
+  for (int k0 = 0; k0 < n; k0 += chunk) {
+    const int m = std::min(chunk, n - k0);
+    for (int i = 0; i < m; ++i) {
+      TrackStep& st = steps[k0 + i];
+      st.t_s = (k0 + i) * o.step_s;
+      const ObservedDirection d = path.At(st.t_s);
+      if (d.erfa_status > 0 && sum.warnings.empty())
+        sum.warnings.push_back("ERFA: dubious year (UTC-TAI extrapolated beyond the leap-second table)");
+      const Eigen::Vector3d u = model_from_enu * d.enu, du = model_from_enu * d.enu_rate_per_s;
+      st.compass_azimuth_deg = d.compass_azimuth_deg;
+      st.model_azimuth_deg = ModelAzimuthOf(u);
+      st.zenith_deg = d.zenith_deg;
+      temperature.At(st.t_s, &st.temperature_c, &st.temperature_rate_c_per_s);
+      // The paraboloid axis points away from the source: axis = -u.
+      slots[i].axis = -u;
+      slots[i].axis_rate = -du;
     }
-    prev_s.swap(cur_s);
-    prev_v.swap(cur_v);
-    prev_in.swap(cur_in);
+    const int w = std::min(workers, m);
+    std::vector<std::thread> pool;
+    for (int t = 1; t < w; ++t) pool.emplace_back(query, k0, m * t / w, m * (t + 1) / w);
+    query(k0, 0, m / w);
+    for (auto& th : pool) th.join();
+    for (int i = 0; i < m; ++i) {
+      const int k = k0 + i;
+      TrackStep& st = steps[k];
+      Slot& sl = slots[i];
+      st.status = sl.r.status;
+      st.triangle = sl.r.triangle;
+      cur_in.swap(sl.in);
+      if (st.zenith_deg > o.full_aperture_zenith_deg) st.flags |= kFlagOutsideFullAperture;
+      if (!sl.r.ok()) {
+        st.flags |= kFlagRefused;
+        cur_s.setConstant(NAN);
+        cur_v.setConstant(NAN);
+        if (sum.refused_steps++ == 0) sum.warnings.push_back(fmt::format("refused from t = {} s: {}", st.t_s, sl.r.message));
+      } else {
+        cur_s.swap(sl.r.strokes_m);
+        cur_v.swap(sl.rate);
+        if (sl.r.rim_sliver) st.flags |= kFlagRimSliver;
+        if (st.min_stroke_m < o.stroke_min_m || st.max_stroke_m > o.stroke_max_m) st.flags |= kFlagStrokeLimit;
+        if (sl.r.any_released) st.flags |= kFlagReleased;
+      }
+      if (k > 0) {
+        TrackStep& pv = steps[k - 1];
+        if (!(pv.flags & kFlagRefused) && !(st.flags & kFlagRefused)) {
+          fd = (cur_s - prev_s) / o.step_s;
+          Eigen::Index a;
+          pv.fd_max_speed_m_s = fd.cwiseAbs().maxCoeff(&a);
+          pv.fd_max_actuator = static_cast<int>(a);
+          diff = (fd - 0.5 * (prev_v + cur_v)).array().abs();
+          const auto crossed = prev_in != cur_in;
+          pv.fd_vs_analytic_m_s = crossed.select(0.0, diff).maxCoeff();
+          if (crossed.any()) {
+            pv.flags |= kFlagApertureRimCrossing;
+            pv.fd_vs_analytic_rim_m_s = crossed.select(diff, 0.0).maxCoeff();
+          }
+          if (pv.fd_max_speed_m_s > o.speed_limit_m_s) pv.flags |= kFlagSpeedLimit;
+          if (pv.triangle != st.triangle) pv.flags |= kFlagTriangleChange;
+        }
+        emit(k - 1);
+      }
+      prev_s.swap(cur_s);
+      prev_v.swap(cur_v);
+      prev_in.swap(cur_in);
+    }
   }
   emit(n - 1);
   // The summary.

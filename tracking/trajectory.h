@@ -43,6 +43,7 @@ struct TrackOptions {
   double full_aperture_zenith_deg = 26.4;  // the zone where the whole 300 m aperture is on the dish
   double speed_limit_m_s = 0.0008;         // tracking limit (SiteConfig::speed_tracking_max_m_s)
   double stroke_min_m = -0.6, stroke_max_m = 0.6;
+  int threads = 0;  // query workers (std::thread, joined per chunk of 128 steps); 0: all cores
   bool Check(std::string* why = nullptr) const;
 };
 
