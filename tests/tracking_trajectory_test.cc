@@ -121,6 +121,36 @@ TEST(TrackingTrajectory, LeavingTheCapIsRefusedFromThatInstantWithTheReason) {
   fs::remove(g.path);
 }
 
+// Released nodes and the temperature range: a track over the synthetic database's
+// point 1 (whose entry at 20 degC has a released actuator) while the temperature drifts
+// out of the database's range (0..30 degC) is flagged and then refused with the reason.
+TEST(TrackingTrajectory, ReleasedNodesAndTheTemperatureRangeAreReported) {
+  const interp::SyntheticDb db = interp::MakeSynthetic("trk_rel");
+  const auto ip = interp::Interpolator::Open(db.path);
+  const Eigen::Vector3d p1 = db.header.layout.points[1].direction;  // an axis
+  PointingTable t;
+  t.origin = "synthetic";
+  t.t_s = {0, 100};
+  t.enu = {-p1, -p1};
+  auto path = MakeTablePath(t);
+  const TemperatureProfile temp({0, 100}, {25, 35}, "synthetic");  // 30 degC at t = 50 s
+  TrackOptions o;
+  o.duration_s = 100;
+  o.step_s = 1;
+  std::vector<TrackStep> steps;
+  const TrackSummary s = Track(*ip, *path, temp, Eigen::Matrix3d::Identity(), o, &steps);
+  ASSERT_EQ(s.released.size(), 1u);
+  EXPECT_NEAR(s.released[0].start_s, 0, 1e-9);
+  EXPECT_NEAR(s.released[0].end_s, 50, 1e-9);
+  EXPECT_EQ(steps[0].released_count, 1);
+  ASSERT_EQ(s.refused.size(), 1u);
+  EXPECT_NEAR(s.refused[0].start_s, 51, 1e-9);
+  EXPECT_EQ(s.refused[0].reason, "temperature outside the database range");
+  ASSERT_FALSE(s.warnings.empty());
+  EXPECT_NE(s.warnings[0].find("temperature 30.1 degC is outside the database range [0, 30] degC"), std::string::npos) << s.warnings[0];
+  fs::remove(db.path);
+}
+
 // On a non-trivial interpolant (noise per entry, released nodes, temperature curvature)
 // the analytic derivative equals central differences of the query inside triangles,
 // and FD speeds approach the trapezoid of the analytic ones as O(step^2).
