@@ -219,7 +219,7 @@ void RunTrack(const TrackArgs& a) {
       {"refused", IntervalsJson(s.refused, start)}, {"released", IntervalsJson(s.released, start)},
       {"end", {{"t_s", steps.back().t_s}, {"compass_azimuth_deg", steps.back().compass_azimuth_deg},
                {"model_azimuth_deg", steps.back().model_azimuth_deg}, {"zenith_deg", steps.back().zenith_deg}}},
-      {"open_s", open_s}, {"track_wall_s", s.wall_s}, {"warnings", warnings}};
+      {"brief_report", s.BriefReport()}, {"open_s", open_s}, {"track_wall_s", s.wall_s}, {"warnings", warnings}};
   if (h5) h5->Finish(steps, tracking::FormatUtc(start), a.c.db, j.dump(), FASTCAL_VERSION);
   j["total_wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_open).count();
   util::WriteFileAtomically(a.c.out + ".csv", csv);
