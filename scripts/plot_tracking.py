@@ -5,8 +5,10 @@ speed over time against the tracking and slewing limits; and, with --h5 and --db
 and speed maps of the net at three moments (start, middle, end of the track).
 
 Usage: plot_tracking.py --track PREFIX [--h5 PREFIX.h5 --db DATABASE.h5] [--fig-dir DIR] [--name NAME]
+       plot_tracking.py --slew PREFIX [--slew PREFIX2 ...] [--fig-dir DIR] [--name NAME]
 Reads PREFIX.csv and PREFIX.json; writes NAME-cap.png, NAME-speed.png (and NAME-maps.png)
-into --fig-dir (default: beside PREFIX). Needs Debian's python3 with python3-matplotlib,
+into --fig-dir (default: beside PREFIX); for slews (`fastcal slew --out PREFIX`), NAME-slew.png:
+the largest actuator speed of each command sequence against the slewing limit. Needs Debian's python3 with python3-matplotlib,
 python3-numpy (and python3-h5py for the maps); run it with /usr/bin/python3.
 """
 import argparse
@@ -105,15 +107,49 @@ def plot_maps(h5, db, c, s, path, title):
         plt.close(fig)
 
 
+def plot_slews(prefixes, path):
+    fig, ax = plt.subplots(figsize=(8, 4))
+    limit = None
+    for pre in prefixes:
+        with open(pre + ".json") as f:
+            s = json.load(f)
+        with open(pre + ".csv") as f:
+            rows = list(csv.DictReader(f))
+        t = np.array([float(r["t_s"]) for r in rows]) / 60.0
+        v = np.array([float(r["fd_max_speed_m_s"]) if r["fd_max_speed_m_s"] != "nan" else np.nan for r in rows]) * 1e3
+        ax.plot(t, v, lw=0.8, label="%s path: %.1f min over %.2f deg" % (s["path"], s["duration_s"] / 60.0, s["arc_deg"]))
+        limit = s["speed_limit_m_s"]
+    if limit:
+        ax.axhline(limit * 1e3, color="tab:purple", ls=":", label="slewing limit")
+    ax.set_xlabel("minutes after the start of the slew")
+    ax.set_ylabel("largest actuator speed [mm/s]")
+    ax.set_ylim(0, None)
+    ax.legend(fontsize=8, loc="lower center")
+    ax.grid(alpha=0.3)
+    ax.set_title("slew: largest actuator speed per command", fontsize=9)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--track", required=True, help="the --out PREFIX of fastcal track")
+    p.add_argument("--track", help="the --out PREFIX of fastcal track")
+    p.add_argument("--slew", action="append", help="the --out PREFIX of fastcal slew (repeatable)")
     p.add_argument("--h5", help="the trajectory PREFIX.h5 (for the maps)")
     p.add_argument("--db", help="the database (node positions, for the maps)")
     p.add_argument("--fig-dir", help="output directory (default: beside PREFIX)")
     p.add_argument("--name", default="track", help="file name stem of the figures")
     p.add_argument("--title", default=None)
     a = p.parse_args()
+    if not a.track and not a.slew:
+        p.error("give --track PREFIX and/or --slew PREFIX")
+    if a.slew:
+        out = a.fig_dir or os.path.dirname(os.path.abspath(a.slew[0]))
+        os.makedirs(out, exist_ok=True)
+        plot_slews(a.slew, os.path.join(out, a.name + "-slew.png"))
+        print("wrote %s-slew.png in %s" % (a.name, out))
+    if not a.track:
+        return
     c, s = read_track(a.track)
     out = a.fig_dir or os.path.dirname(os.path.abspath(a.track))
     os.makedirs(out, exist_ok=True)
