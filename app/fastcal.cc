@@ -9,6 +9,7 @@
 #include "app/model_commands.h"
 #include "app/query_commands.h"
 #include "app/serve_command.h"
+#include "app/track_command.h"
 #include "app/twin_commands.h"
 
 #include <CLI/CLI.hpp>
@@ -41,6 +42,8 @@ struct CommandArgs {
   fastcal::app::InfoArgs info;
   fastcal::app::QueryArgs query;
   fastcal::app::ServeArgs serve;
+  fastcal::app::TrackArgs track;
+  fastcal::app::SlewArgs slew;
   fastcal::app::ErrorStudyArgs error_study;
   fastcal::app::TwinCommandArgs twin;
   fastcal::app::SiteArgs site_calibrate;
@@ -87,6 +90,10 @@ int main(int argc, char** argv) {
   // The stroke service.
   AddCommand(&app, "serve", "Serve the strokes of a database over HTTP (/v1, docs/service.md) until SIGTERM; SIGHUP reloads",
              &a.serve, AddServeOptions, RunServe);
+  // Tracking and slewing.
+  AddCommand(&app, "track", "Command sequence for a source over a time span, with the actuators' speed and stroke limits", &a.track,
+             AddTrackOptions, RunTrack);
+  AddCommand(&app, "slew", "Shortest move between two pointings within the slewing speed limit", &a.slew, AddSlewOptions, RunSlew);
   // The studies.
   AddCommand(&app, "error-study",
              "Interpolation error against FE truth inside one triangle (paper Fig. 7) and between temperature knots",

@@ -14,6 +14,18 @@ enum class RingModel { kFrame, kFixed };
 enum class DownLength { kData, kTension };
 using geometry::ParaboloidConvention;
 
+// The site and frame ([site]) and the actuators' speed limits ([actuator]) for tracking
+// (docs/tracking.md). The tracking library reads the same keys from a database's stored
+// model text itself (tracking/site.h: it links no model code); this copy checks them
+// when the model is loaded.
+struct SiteConfig {
+  double longitude_deg = 106.856667, latitude_deg = 25.652944, height_m = 1110.0288;  // WGS84, east and north positive
+  double x_axis_azimuth_deg = 90;  // compass azimuth (north through east) of the model's +x axis
+  bool right_handed = true;        // +y = +z cross +x with +z up
+  double control_cycle_s = 0.5;
+  double speed_tracking_max_m_s = 0.0008, speed_slewing_max_m_s = 0.0016;
+};
+
 // Every parameter of the model file, in SI units.
 struct ModelConfig {
   std::string path;       // the model file
@@ -43,6 +55,7 @@ struct ModelConfig {
   // calibrated cap, paper section 2: zenith <= 40 deg). Not a key of the model file (so
   // the model's hash is unchanged); a library caller may set it on a parsed config.
   double max_zenith_deg = 40;
+  SiteConfig site;
   std::vector<ParameterRecord> parameters;  // as read, for reports
 };
 

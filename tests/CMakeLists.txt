@@ -88,3 +88,5 @@ target_link_libraries(service_make_test_db PRIVATE fastcal_service fastcal_calib
 add_test(NAME app/cli_serve COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_serve_test.sh $<TARGET_FILE:fastcal>
   $<TARGET_FILE:service_make_test_db> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
 set_tests_properties(app/cli_serve PROPERTIES LABELS cli TIMEOUT 180)
+# tracking/ (issue 15)
+include(${CMAKE_CURRENT_SOURCE_DIR}/tracking_tests.cmake)
