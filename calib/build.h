@@ -1,4 +1,4 @@
-// The overnight database build (paper section 3.8, DESIGN.md sections 6-7): every
+// The overnight database build (paper section 3.8; docs/database.md "Building"): every
 // (temperature, standard paraboloid) entry virtually calibrated, in parallel, into
 // one HDF5 database.
 //

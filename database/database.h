@@ -1,4 +1,4 @@
-// The open-loop control database (paper section 3.5, DESIGN.md section 7) as one
+// The open-loop control database (paper section 3.5; docs/database.md) as one
 // self-describing HDF5 file, readable with h5py, MATLAB and h5dump:
 //
 //   /                         attrs: format = "fastcal-database", format_version = 1,

@@ -1,4 +1,4 @@
-// The working paraboloid of FAST (paper eq. 12, DESIGN.md section 3).
+// The working paraboloid of FAST (paper eq. 12; docs/conventions.md §4-5).
 //
 // Frame: origin at the sphere centre, z up. A source at azimuth alpha (from +x toward
 // +y) and zenith angle zeta has the unit vector (sin zeta cos alpha, sin zeta sin

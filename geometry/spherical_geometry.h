@@ -1,6 +1,6 @@
 // Geometry on the unit trajectory sphere of paraboloid apexes.
 //
-// Frame (DESIGN §2): origin at the centre of the base sphere, z up, the
+// Frame (docs/conventions.md §2-3): origin at the centre of the base sphere, z up, the
 // reflector below (z < 0). An apex direction is the unit vector of the
 // paraboloid axis, which points from the centre AWAY from the source:
 //

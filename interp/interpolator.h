@@ -1,4 +1,4 @@
-// The controller's query (paper sections 3.3-3.4 and 3.6, DESIGN.md section 8): the
+// The controller's query (paper sections 3.3-3.4 and 3.6; docs/interpolation.md): the
 // 2226 actuator strokes for any apex (azimuth, zenith) and temperature, interpolated
 // from the database: spatially by the six-node spherical triangle that contains the
 // apex (gnomonic area coordinates, docs/interpolation.md), in temperature by the

@@ -1,5 +1,5 @@
 // Six-node quadratic interpolation on a spherical triangle of a layout
-// (paper eq. 5–6, DESIGN §8).
+// (paper eq. 5–6; docs/interpolation.md).
 //
 // Shape functions of area coordinates (L1, L2, L3):
 //   Φ_i = L_i (2 L_i − 1), i = 1, 2, 3 (vertices),

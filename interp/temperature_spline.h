@@ -5,7 +5,7 @@
 // both ends, paper eq. 10: c_1 = c_N = 0) is linear in the data:
 //     s(T) = Σ_j w_j(T) y_j.
 // The weights depend only on T and the knots, so they are computed once per
-// query temperature and applied to all 2226 strokes at once (DESIGN §8).
+// query temperature and applied to all 2226 strokes at once (docs/interpolation.md).
 // Eq. 11: on T_j ≤ T ≤ T_{j+1} the spline is the cubic of interval j.
 // Outside [T_1, T_N] there is no data: the query is refused (status
 // kOutOfRange), never extrapolated.

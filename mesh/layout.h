@@ -1,4 +1,4 @@
-// The layout of standard paraboloids on the trajectory sphere (DESIGN §6,
+// The layout of standard paraboloids on the trajectory sphere (docs/interpolation.md §2,
 // paper §3.2 and Fig. 5): a coordinate table (one row per standard
 // paraboloid / apex point) and a topology table (one row per six-node
 // spherical triangle).

@@ -1,5 +1,5 @@
 // The discrete temperatures of the calibration database (paper §3.4,
-// DESIGN §4): uniform ambient temperatures in °C.
+// docs/conventions.md §11): uniform ambient temperatures in °C.
 #ifndef FASTCAL_MESH_TEMPERATURE_GRID_H_
 #define FASTCAL_MESH_TEMPERATURE_GRID_H_
 

@@ -1,5 +1,5 @@
 // The CalculiX deck writer and results reader on small cases: number format, reader
-// errors, and the closed-form two-link cable (DESIGN.md section 4) solved by ccx.
+// errors, and the closed-form two-link cable (docs/conventions.md §12) solved by ccx.
 #include "fem/ccx/ccx_deck.h"
 #include "fem/ccx/ccx_results.h"
 

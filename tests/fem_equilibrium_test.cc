@@ -1,4 +1,4 @@
-// Closed-form equilibrium cases (DESIGN.md section 4).
+// Closed-form equilibrium cases (docs/conventions.md §12).
 #include "fem/equilibrium.h"
 
 #include <gtest/gtest.h>

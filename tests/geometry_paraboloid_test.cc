@@ -25,7 +25,7 @@ TEST(GeometryParaboloid, FastConventionMeetsTheSphereOnTheRim) {
   const double r = 300.4, a = 150.0, f = 0.4611 * r;
   EXPECT_NEAR(p.focal_length_m(), f, 1e-12);
   EXPECT_NEAR(p.vertex_offset_m(), a * a / (4 * f) - (r - std::sqrt(r * r - a * a)), 1e-12);
-  EXPECT_NEAR(p.vertex_offset_m(), 0.479, 5e-4);  // DESIGN.md: about +0.479 m
+  EXPECT_NEAR(p.vertex_offset_m(), 0.479, 5e-4);  // docs/conventions.md §4: about +0.479 m
   EXPECT_NEAR(p.Deviation(1.0), p.vertex_offset_m(), 1e-12);
   EXPECT_NEAR(p.Deviation(p.rim_cos()), 0.0, 1e-9);
   // The deviation's minimum is about -0.47 m near 22.5 deg.

@@ -86,7 +86,7 @@ TEST(InterpAreaCoordinates, ArcMidpointIsHalfHalfOnlyForGnomonic) {
   const Eigen::Vector3d s = SphericalAreaCoordinates(a, b, c, m).coordinates;
   EXPECT_NEAR(s[2], 0.0, 1e-12);  // on the edge: A3 = area(1, 2, m) = 0
   // ... but the two halves have different spherical areas: the paper's
-  // scheme would not give Φ4(m) = 1 exactly (DESIGN §8 trap 3).
+  // scheme would not give Φ4(m) = 1 exactly (docs/interpolation.md §4).
   std::printf("spherical coords of arc midpoint: (%.12f, %.12f), edge %.2f m\n",
               s[0], s[1], geometry::CentralAngle(a, b) * r);
   EXPECT_GT(std::abs(s[0] - 0.5), 1e-7);
