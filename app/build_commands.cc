@@ -21,7 +21,8 @@ namespace {
 
 void AddLayoutOptions(CLI::App* cmd, LayoutArgs* a) {
   cmd->add_option("--layout", a->layout, "Layout: default (the paper's 4101 apexes), small (a built-in patch), or files")
-      ->check(CLI::IsMember({"default", "small", "files"}))->capture_default_str();
+      ->check(CLI::IsMember({"default", "small", "files"}))
+      ->capture_default_str();
   cmd->add_option("--num-vertices", a->num_vertices, "default layout: triangle vertices [1]")->capture_default_str();
   cmd->add_option("--num-rim-vertices", a->num_rim_vertices, "default layout: vertices on the 40 deg rim [1]")->capture_default_str();
   cmd->add_option("--edge-length-m", a->edge_length_m, "default layout: derive both counts from this edge length [m]");
@@ -31,7 +32,8 @@ void AddLayoutOptions(CLI::App* cmd, LayoutArgs* a) {
   cmd->add_option("--small-rings", a->small_rings, "small layout: rings of triangles around the centre [1]")->capture_default_str();
   cmd->add_option("--coordinates", a->coordinates, "files layout: CSV id,azimuth_deg,zenith_deg (ids 0..P-1) [deg]");
   cmd->add_option("--topology", a->topology, "files layout: CSV v1,v2,v3,m12,m23,m31 (point ids)");
-  cmd->add_option("--temperatures-c", a->temperatures, "Temperatures: FIRST:STEP:LAST or a comma list, strictly increasing, within the model's range [degC]")
+  cmd->add_option("--temperatures-c", a->temperatures,
+                  "Temperatures: FIRST:STEP:LAST or a comma list, strictly increasing, within the model's range [degC]")
       ->capture_default_str();
 }
 
@@ -78,7 +80,8 @@ mesh::Layout MakeLayout(const LayoutArgs& a) {
     for (size_t k = 0; k < c.rows.size(); ++k) {
       const double id = c.Number(k, 0);
       if (id != std::floor(id) || id < 0 || id >= static_cast<double>(c.rows.size()) || seen[static_cast<size_t>(id)])
-        throw std::runtime_error(fmt::format("{}: line {}: id {} is not a new id in 0..{}", a.coordinates, c.line[k], c.rows[k][0], c.rows.size() - 1));
+        throw std::runtime_error(
+            fmt::format("{}: line {}: id {} is not a new id in 0..{}", a.coordinates, c.line[k], c.rows[k][0], c.rows.size() - 1));
       seen[static_cast<size_t>(id)] = true;
       layout.points[static_cast<size_t>(id)] = mesh::Layout::PointFromAzZen(c.Number(k, 1), c.Number(k, 2));
     }
@@ -100,8 +103,8 @@ mesh::Layout MakeLayout(const LayoutArgs& a) {
   const mesh::LayoutValidationSummary v = mesh::ValidateLayout(layout, vo);
   if (!v.ok) throw std::runtime_error("layout: " + v.BriefReport());
   const mesh::LayoutStats st = mesh::ComputeLayoutStats(layout);
-  spdlog::info("layout: {} points ({} vertices, {} midpoints), {} triangles, edges {:.2f}..{:.2f} m (mean {:.2f} m)",
-               st.num_points, st.num_vertices, st.num_midpoints, st.num_triangles, st.edge_min_m, st.edge_max_m, st.edge_mean_m);
+  spdlog::info("layout: {} points ({} vertices, {} midpoints), {} triangles, edges {:.2f}..{:.2f} m (mean {:.2f} m)", st.num_points,
+               st.num_vertices, st.num_midpoints, st.num_triangles, st.edge_min_m, st.edge_max_m, st.edge_mean_m);
   return layout;
 }
 
@@ -138,13 +141,14 @@ void RunBuildCommand(const BuildArgs& a) {
   const calib::BuildSummary s = calib::RunBuild(m, layout, temps, o, [](const calib::BuildProgress& p) {
     const double rate = p.elapsed_s > 0 ? p.done / p.elapsed_s : 0;
     const double eta = rate > 0 ? (p.total - p.done) / rate : 0;
-    spdlog::info("progress {}/{} entries ({} resumed), {:.2f} entries/s, ETA {:.0f} min {:02.0f} s, {} failed", p.done, p.total,
-                 p.skipped, rate, std::floor(eta / 60), std::fmod(eta, 60.0), p.failed);
+    spdlog::info("progress {}/{} entries ({} resumed), {:.2f} entries/s, ETA {:.0f} min {:02.0f} s, {} failed", p.done, p.total, p.skipped,
+                 rate, std::floor(eta / 60), std::fmod(eta, 60.0), p.failed);
   });
   spdlog::info("{}", s.BriefReport());
   for (const auto& f : s.failures) spdlog::warn("failed: {}", f);
   spdlog::info("wrote {}", a.out);
-  if (!s.ok) throw std::runtime_error(fmt::format("{} entries failed (listed above; stored as failed, never as converged)", s.entries_failed));
+  if (!s.ok)
+    throw std::runtime_error(fmt::format("{} entries failed (listed above; stored as failed, never as converged)", s.entries_failed));
 }
 
 void RunInfo(const InfoArgs& a) {
@@ -185,10 +189,10 @@ void RunInfo(const InfoArgs& a) {
   fmt::print("built        {} .. {}\n", h.created_utc, h.finished_utc.empty() ? "(not finished)" : h.finished_utc);
   if (n_conv > 0) {
     fmt::print("shape RMS    up to {:.3g} m over the aperture, {:.3g} m over tracking nodes\n", rms_max, rms_tr_max);
-    fmt::print("down tension {:.2f} .. {:.2f} kN; main stress {:.1f} .. {:.1f} MPa; {} entries break a limit\n", tmin * 1e-3,
-               tmax * 1e-3, smin * 1e-6, smax * 1e-6, unsafe);
-    fmt::print("released     {} entries with released nodes ({} node releases, at most {} in one entry)", released_entries,
-               released_total, released_max);
+    fmt::print("down tension {:.2f} .. {:.2f} kN; main stress {:.1f} .. {:.1f} MPa; {} entries break a limit\n", tmin * 1e-3, tmax * 1e-3,
+               smin * 1e-6, smax * 1e-6, unsafe);
+    fmt::print("released     {} entries with released nodes ({} node releases, at most {} in one entry)", released_entries, released_total,
+               released_max);
     for (const auto& [st, n] : by_limit)
       fmt::print("; {} at {}", n,
                  st >= 1 && st <= static_cast<int>(calib::NodeStatus::kMaxMainStress)

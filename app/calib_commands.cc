@@ -19,8 +19,12 @@ json ReportJson(const models::ReflectorModel& m, const calib::CalibrationReport&
   for (const auto& rn : r.released) {
     const bool stroke = rn.limit == calib::NodeStatus::kMinStroke || rn.limit == calib::NodeStatus::kMaxStroke;
     const bool stress = rn.limit == calib::NodeStatus::kMaxMainStress;
-    json j = {{"id", m.geometry().ids[rn.node]}, {"limit", calib::NodeStatusName(rn.limit)},
-              {"limit_value", rn.limit_value}, {"limit_unit", stroke ? "m" : stress ? "Pa" : "N"},
+    json j = {{"id", m.geometry().ids[rn.node]},
+              {"limit", calib::NodeStatusName(rn.limit)},
+              {"limit_value", rn.limit_value},
+              {"limit_unit", stroke   ? "m"
+                             : stress ? "Pa"
+                                      : "N"},
               {"shape_error_m", rn.shape_error_m}};
     if (stress && rn.cable >= 0) {
       // The main cable held at the allowable stress, by its two end nodes.
@@ -62,9 +66,12 @@ void RunCalibrate(const CalibrateArgs& a) {
     throw std::runtime_error(fmt::format("--zenith-deg {} is outside [0, 40] deg (FAST's zenith range)", a.zenith_deg));
   models::ModelConfig config = models::LoadModelConfig(a.model);
   if (!a.convention.empty()) {
-    if (a.convention == "fast") config.paraboloid = models::ParaboloidConvention::kFast;
-    else if (a.convention == "cumcm") config.paraboloid = models::ParaboloidConvention::kCumcm;
-    else throw std::runtime_error(fmt::format("--convention '{}' is unknown (fast or cumcm)", a.convention));
+    if (a.convention == "fast")
+      config.paraboloid = models::ParaboloidConvention::kFast;
+    else if (a.convention == "cumcm")
+      config.paraboloid = models::ParaboloidConvention::kCumcm;
+    else
+      throw std::runtime_error(fmt::format("--convention '{}' is unknown (fast or cumcm)", a.convention));
   }
   if (std::string why; !models::CheckTemperature(config, a.temperature_c, &why)) throw std::runtime_error("--temperature-c " + why);
   spdlog::info("loading model {} (form-finding the base state)", a.model);
@@ -83,14 +90,16 @@ void RunCalibrate(const CalibrateArgs& a) {
   j["apex"] = {{"azimuth_deg", az}, {"zenith_deg", a.zenith_deg}, {"axis", {para.axis().x(), para.axis().y(), para.axis().z()}}};
   j["temperature_c"] = a.temperature_c;
   j["paraboloid"] = {{"convention", m.config().paraboloid == models::ParaboloidConvention::kFast ? "fast" : "cumcm"},
-                     {"vertex_offset_m", para.vertex_offset_m()}, {"focal_length_m", para.focal_length_m()},
+                     {"vertex_offset_m", para.vertex_offset_m()},
+                     {"focal_length_m", para.focal_length_m()},
                      {"aperture_diameter_m", m.config().aperture_diameter_m}};
   j["report"] = ReportJson(m, r.report);
   WriteFileAtomically(a.report, j.dump(1));
   if (!r.report.converged) {
-    throw std::runtime_error(fmt::format("the calibration did not converge ({}; equilibrium residual {:.3g} N, largest "
-                                         "shape error {:.3g} m); {} says so, no strokes were written",
-                                         r.report.message, r.report.equilibrium_residual_n, r.report.max_shape_error_m, a.report));
+    throw std::runtime_error(
+        fmt::format("the calibration did not converge ({}; equilibrium residual {:.3g} N, largest "
+                    "shape error {:.3g} m); {} says so, no strokes were written",
+                    r.report.message, r.report.equilibrium_residual_n, r.report.max_shape_error_m, a.report));
   }
   WriteFileAtomically(a.out, models::StrokesCsv(r.strokes_m, m));
   spdlog::info("wrote {} and {}", a.out, a.report);

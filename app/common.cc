@@ -29,7 +29,6 @@ models::ReflectorModel LoadModel(const std::string& path, bool fixed_ear_plates)
   return m;
 }
 
-
 double RequireFinite(const std::string& option, double value) {
   if (!std::isfinite(value)) throw std::runtime_error(fmt::format("{} must be a finite number (got {})", option, value));
   return value;

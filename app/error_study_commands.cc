@@ -3,21 +3,21 @@
 #include "app/common.h"
 #include "calib/build.h"
 #include "geometry/paraboloid.h"
-#include "studies/error_study.h"
-#include "studies/error_study_tables.h"
 #include "interp/interpolator.h"
 #include "mesh/layout.h"
 #include "mesh/layout_generator.h"
 #include "models/csv.h"
+#include "studies/error_study.h"
+#include "studies/error_study_tables.h"
 
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
-#include <cstdint>
-#include <cstring>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <filesystem>
 #include <sstream>
 #include <thread>
@@ -47,7 +47,8 @@ void RunPlot(const ErrorStudyArgs& a, const std::string& what) {
   ro.output = util::RunProgramOptions::Output::kInherit;
   const util::RunProgramResult run = util::RunProgram({a.python, a.plot_script, "--dir", a.out_dir, "--what", what}, ro);
   if (!run.ok())
-    throw std::runtime_error(fmt::format("the plot script {} failed ({}; see above); the CSV files are written", a.plot_script, run.message));
+    throw std::runtime_error(
+        fmt::format("the plot script {} failed ({}; see above); the CSV files are written", a.plot_script, run.message));
 }
 
 int StudyThreads(int threads) {
@@ -63,11 +64,12 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   const auto& h = ip->header();
   const auto& knots = h.temperatures_c;
   if (a.temperature_c < knots.front() || a.temperature_c > knots.back())
-    throw std::runtime_error(fmt::format("--temperature-c {} is outside the database's range [{}, {}] degC", a.temperature_c,
-                                         knots.front(), knots.back()));
+    throw std::runtime_error(
+        fmt::format("--temperature-c {} is outside the database's range [{}, {}] degC", a.temperature_c, knots.front(), knots.back()));
   std::vector<studies::StudyApex> apexes;
   if (!a.map_triangles.empty()) {
-    if (a.map_apexes != "centroids") throw std::runtime_error("--map-triangles takes the listed triangles' centroids; not with --map-apexes random");
+    if (a.map_apexes != "centroids")
+      throw std::runtime_error("--map-triangles takes the listed triangles' centroids; not with --map-apexes random");
     const std::vector<studies::StudyApex> all = studies::TriangleCentroidApexes(h.layout);
     for (double t : ParseDoubleList("--map-triangles", a.map_triangles)) {
       if (t != std::floor(t) || t < 0 || t >= static_cast<double>(all.size()))
@@ -79,8 +81,8 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   } else if (a.map_apexes == "random") {
     apexes = studies::RandomLayoutApexes(h.layout, a.map_count, a.map_seed);
   } else {
-    throw std::runtime_error(fmt::format("--map-apexes '{}': give 'centroids' (one per triangle) or 'random' (--map-count of them)",
-                                         a.map_apexes));
+    throw std::runtime_error(
+        fmt::format("--map-apexes '{}': give 'centroids' (one per triangle) or 'random' (--map-count of them)", a.map_apexes));
   }
   // Warm-start order: zenith bands about one mean edge wide, swept in alternating azimuth.
   const mesh::LayoutStats stats = mesh::ComputeLayoutStats(h.layout);
@@ -104,9 +106,10 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
     last_log = now;
     const double el = std::chrono::duration<double>(now - t_start).count();
     const double eta = done > 0 ? el / done * (total - done) : 0;
-    spdlog::info("map: {}/{} apexes, {:.0f} s, ETA {:.0f} s; last {} (az {:.2f}, zen {:.2f}): initial {:.3f} mm, improved {:.3f} mm [FE {:.2f} s]",
-                 done, total, el, eta, r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, 1e3 * r.detail.errors.rms_initial_m,
-                 1e3 * r.detail.errors.rms_improved_m, r.truth_time_s);
+    spdlog::info(
+        "map: {}/{} apexes, {:.0f} s, ETA {:.0f} s; last {} (az {:.2f}, zen {:.2f}): initial {:.3f} mm, improved {:.3f} mm [FE {:.2f} s]",
+        done, total, el, eta, r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, 1e3 * r.detail.errors.rms_initial_m,
+        1e3 * r.detail.errors.rms_improved_m, r.truth_time_s);
   });
 
   const studies::MapClassTotals totals = studies::AggregateMapByClass(res.rows);
@@ -114,12 +117,22 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   const std::vector<double>& ratios = totals.ratios;
   const int ok_rows = totals.converged_rows;
   const double median = totals.median_ratio();
-  nlohmann::json meta = {{"database", db_path}, {"database_temperatures_c", knots}, {"temperature_c", a.temperature_c},
-                         {"apexes", a.map_apexes}, {"apex_count", res.rows.size()}, {"failed", res.failed},
-                         {"converged", ok_rows}, {"chains", res.chains}, {"near_edge_deg", a.near_edge_deg},
-                         {"triangles", h.layout.triangles.size()}, {"points", h.layout.points.size()},
-                         {"rms_all_initial_mm", 1e3 * all.rms_initial_m()}, {"rms_all_improved_mm", 1e3 * all.rms_improved_m()},
-                         {"median_ratio", median}, {"model", ModelJson(model)}, {"map_time_s", res.time_s},
+  nlohmann::json meta = {{"database", db_path},
+                         {"database_temperatures_c", knots},
+                         {"temperature_c", a.temperature_c},
+                         {"apexes", a.map_apexes},
+                         {"apex_count", res.rows.size()},
+                         {"failed", res.failed},
+                         {"converged", ok_rows},
+                         {"chains", res.chains},
+                         {"near_edge_deg", a.near_edge_deg},
+                         {"triangles", h.layout.triangles.size()},
+                         {"points", h.layout.points.size()},
+                         {"rms_all_initial_mm", 1e3 * all.rms_initial_m()},
+                         {"rms_all_improved_mm", 1e3 * all.rms_improved_m()},
+                         {"median_ratio", median},
+                         {"model", ModelJson(model)},
+                         {"map_time_s", res.time_s},
                          {"software_version", SoftwareVersion()}};
   if (a.map_apexes == "random") meta["seed"] = a.map_seed;
   const fs::path out(a.out_dir);
@@ -127,10 +140,11 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   WriteFileAtomically((out / "map_classes.csv").string(), studies::MapClassesTable(totals).Text());
   WriteFileAtomically((out / "map_profile.csv").string(), studies::MapProfileTable(res.profile).Text());
   WriteFileAtomically((out / "map.json").string(), meta.dump(1) + "\n");
-  fmt::print("error map: {} apexes ({} failed) in {:.0f} s; RMS over all apexes and actuators: initial {:.3f} mm, improved {:.3f} mm; "
-             "improved / initial per apex: median {:.1f} %, range {:.1f}-{:.1f} % (paper, one triangle: 10-15 %)\n",
-             res.rows.size(), res.failed, res.time_s, 1e3 * all.rms_initial_m(), 1e3 * all.rms_improved_m(), 100 * median,
-             ratios.empty() ? NAN : 100 * ratios.front(), ratios.empty() ? NAN : 100 * ratios.back());
+  fmt::print(
+      "error map: {} apexes ({} failed) in {:.0f} s; RMS over all apexes and actuators: initial {:.3f} mm, improved {:.3f} mm; "
+      "improved / initial per apex: median {:.1f} %, range {:.1f}-{:.1f} % (paper, one triangle: 10-15 %)\n",
+      res.rows.size(), res.failed, res.time_s, 1e3 * all.rms_initial_m(), 1e3 * all.rms_improved_m(), 100 * median,
+      ratios.empty() ? NAN : 100 * ratios.front(), ratios.empty() ? NAN : 100 * ratios.back());
   fmt::print("wrote {}/{{map.csv, map_classes.csv, map_profile.csv, map.json}}\n", a.out_dir);
   std::fflush(stdout);
   if (res.failed > 0) spdlog::warn("{} FE truths failed (rows with converged = 0 in map.csv)", res.failed);
@@ -202,8 +216,9 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
     const mesh::Layout layout = mesh::SubLayout(mesh::SmallLayout(az0, zen0, e, 1), {a.convergence_triangle});
     lv.edge_mean_m = mesh::ComputeLayoutStats(layout).edge_mean_m;
     const std::string path = (fs::path(work) / fmt::format("convergence_e{:g}.h5", e)).string();
-    spdlog::info("convergence: edge {} m (mean {:.4f} m): building {} (triangle {} of SmallLayout at az {} zen {} deg, 6 paraboloids, {} degC)",
-                 e, lv.edge_mean_m, path, a.convergence_triangle, az0, zen0, a.temperature_c);
+    spdlog::info(
+        "convergence: edge {} m (mean {:.4f} m): building {} (triangle {} of SmallLayout at az {} zen {} deg, 6 paraboloids, {} degC)", e,
+        lv.edge_mean_m, path, a.convergence_triangle, az0, zen0, a.temperature_c);
     BuildStudyDatabase(model, layout, {a.temperature_c}, path, a.threads, &mo.calibration);
     const auto ip = interp::Interpolator::Open(path);
     lv.result = studies::RunErrorMap(model, *ip, studies::TriangleInteriorApexes(layout, 0), mo);
@@ -216,10 +231,11 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
       const auto& at = dt.all_truth;
       const auto& cr = dt.interpolated[static_cast<int>(studies::ActuatorClass::kCrossing)];
       const auto& ct = dt.truth[static_cast<int>(studies::ActuatorClass::kCrossing)];
-      spdlog::info("displaced-S_G experiment, edge {} m: RMS improved all / crossing: standard {:.4f} / {:.4f} mm, S_G at interpolated "
-                   "node directions {:.4f} / {:.4f} mm, at the truth's directions {:.4f} / {:.4f} mm",
-                   e, 1e3 * ai.rms_initial_m(), 1e3 * cr.rms_initial_m(), 1e3 * ai.rms_improved_m(), 1e3 * cr.rms_improved_m(),
-                   1e3 * at.rms_improved_m(), 1e3 * ct.rms_improved_m());
+      spdlog::info(
+          "displaced-S_G experiment, edge {} m: RMS improved all / crossing: standard {:.4f} / {:.4f} mm, S_G at interpolated "
+          "node directions {:.4f} / {:.4f} mm, at the truth's directions {:.4f} / {:.4f} mm",
+          e, 1e3 * ai.rms_initial_m(), 1e3 * cr.rms_initial_m(), 1e3 * ai.rms_improved_m(), 1e3 * cr.rms_improved_m(),
+          1e3 * at.rms_improved_m(), 1e3 * ct.rms_improved_m());
     }
     double sum_initial = 0, sum_improved = 0;
     for (const auto& r : lv.result.rows) {
@@ -247,11 +263,18 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
         line += fmt::format(" {:>9s} [{}]", fmt::format("{:.2f}", o.order_fit), studies::PairwiseOrdersText(o.orders_pairwise));
     fmt::print("{} (improved)\n", line);
   }
-  nlohmann::json meta = {{"azimuth_deg", az0}, {"zenith_deg", zen0}, {"triangle_of_small_layout", a.convergence_triangle},
-                         {"temperature_c", a.temperature_c}, {"edges_nominal_m", edges}, {"edges_mean_m", hs},
-                         {"near_edge_deg", a.near_edge_deg}, {"shape_tolerance_m", mo.calibration.shape_tolerance_m},
-                         {"aperture_from_current_direction", a.continuous_target}, {"displaced_sg_experiment", a.displaced_sg},
-                         {"model", ModelJson(model)}, {"software_version", SoftwareVersion()}};
+  nlohmann::json meta = {{"azimuth_deg", az0},
+                         {"zenith_deg", zen0},
+                         {"triangle_of_small_layout", a.convergence_triangle},
+                         {"temperature_c", a.temperature_c},
+                         {"edges_nominal_m", edges},
+                         {"edges_mean_m", hs},
+                         {"near_edge_deg", a.near_edge_deg},
+                         {"shape_tolerance_m", mo.calibration.shape_tolerance_m},
+                         {"aperture_from_current_direction", a.continuous_target},
+                         {"displaced_sg_experiment", a.displaced_sg},
+                         {"model", ModelJson(model)},
+                         {"software_version", SoftwareVersion()}};
   const fs::path out(a.out_dir);
   WriteFileAtomically((out / "convergence.csv").string(), studies::ConvergenceTable(levels).Text());
   WriteFileAtomically((out / "convergence_summary.csv").string(), studies::ConvergenceSummaryTable(levels, totals).Text());
@@ -279,8 +302,10 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   if (a.temperature_apexes < 0 || a.temperature_apexes > 3) throw std::runtime_error("--temperature-apexes must be 0..3");
   if (!a.no_plot) {
     if (access(a.python.c_str(), X_OK) != 0)
-      throw std::runtime_error(fmt::format("--python {}: not an executable (the plot needs Debian's python3 with "
-                                           "python3-matplotlib and python3-numpy; or give --no-plot)", a.python));
+      throw std::runtime_error(
+          fmt::format("--python {}: not an executable (the plot needs Debian's python3 with "
+                      "python3-matplotlib and python3-numpy; or give --no-plot)",
+                      a.python));
     if (!fs::is_regular_file(a.plot_script))
       throw std::runtime_error(fmt::format("--plot-script {}: no such file (or give --no-plot)", a.plot_script));
   }
@@ -295,8 +320,9 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   }
   if (a.map) {
     if (have_apex && !a.db.empty())
-      throw std::runtime_error("--azimuth-deg/--zenith-deg with --map and --db: the map covers the database's whole layout "
-                               "(without --db they place the built-in database)");
+      throw std::runtime_error(
+          "--azimuth-deg/--zenith-deg with --map and --db: the map covers the database's whole layout "
+          "(without --db they place the built-in database)");
     if (a.map_count < 1) throw std::runtime_error(fmt::format("--map-count {} must be >= 1", a.map_count));
     if (a.map_max_apexes < 0) throw std::runtime_error(fmt::format("--map-max-apexes {} must be >= 0 (0: all)", a.map_max_apexes));
   }
@@ -323,8 +349,9 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
     db_path = (fs::path(work) / "error_study_small.h5").string();
     const std::vector<double> temps = ParseDoubleList("--small-temperatures-c", a.small_temperatures);
     const mesh::Layout layout = mesh::SmallLayout(az0, zen0, a.small_edge_m, a.small_rings);
-    spdlog::info("building the study's small database {}: {} paraboloids (SmallLayout at az {} zen {} deg, edge {} m, {} ring(s)) x {} temperatures",
-                 db_path, layout.points.size(), az0, zen0, a.small_edge_m, a.small_rings, temps.size());
+    spdlog::info(
+        "building the study's small database {}: {} paraboloids (SmallLayout at az {} zen {} deg, edge {} m, {} ring(s)) x {} temperatures",
+        db_path, layout.points.size(), az0, zen0, a.small_edge_m, a.small_rings, temps.size());
     BuildStudyDatabase(model, layout, temps, db_path, a.threads);
   }
   if (a.map) return RunMapCommand(a, model, db_path);
@@ -341,8 +368,8 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   }
   const auto& knots = h.temperatures_c;
   if (a.temperature_c < knots.front() || a.temperature_c > knots.back())
-    throw std::runtime_error(fmt::format("--temperature-c {} is outside the database's range [{}, {}] degC", a.temperature_c,
-                                         knots.front(), knots.back()));
+    throw std::runtime_error(
+        fmt::format("--temperature-c {} is outside the database's range [{}, {}] degC", a.temperature_c, knots.front(), knots.back()));
   studies::ErrorStudyOptions so;
   so.triangle = triangle;
   so.temperature_c = a.temperature_c;
@@ -353,8 +380,8 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
     so.between_knots_c = ParseDoubleList("--between-knots-c", a.between);
     for (double t : so.between_knots_c)
       if (t < knots.front() || t > knots.back())
-        throw std::runtime_error(fmt::format("--between-knots-c: {} degC is outside the database's range [{}, {}] degC", t,
-                                             knots.front(), knots.back()));
+        throw std::runtime_error(
+            fmt::format("--between-knots-c: {} degC is outside the database's range [{}, {}] degC", t, knots.front(), knots.back()));
   }
   std::string tlist;
   for (double t : so.between_knots_c) tlist += fmt::format("{}{:g}", tlist.empty() ? "" : ", ", t);
@@ -362,10 +389,10 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
                a.temperature_c, tlist);
   const auto t0 = std::chrono::steady_clock::now();
   const studies::ErrorStudyResult res = studies::RunErrorStudy(model, *ip, so, [](const studies::StudyRow& r) {
-    spdlog::info("  {:9s} az {:8.4f} zen {:7.4f} T {:5.2f}: RMS initial {:.4f} mm, improved {:.4f} mm ({:.1f} %); aperture {:.4f} / {:.4f} mm  [FE {:.1f} s]",
-                 r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, r.temperature_c, 1e3 * r.errors.rms_initial_m,
-                 1e3 * r.errors.rms_improved_m, 100 * r.errors.ratio(), 1e3 * r.errors.rms_aperture_initial_m,
-                 1e3 * r.errors.rms_aperture_improved_m, r.truth_time_s);
+    spdlog::info(
+        "  {:9s} az {:8.4f} zen {:7.4f} T {:5.2f}: RMS initial {:.4f} mm, improved {:.4f} mm ({:.1f} %); aperture {:.4f} / {:.4f} mm  [FE {:.1f} s]",
+        r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, r.temperature_c, 1e3 * r.errors.rms_initial_m, 1e3 * r.errors.rms_improved_m,
+        100 * r.errors.ratio(), 1e3 * r.errors.rms_aperture_initial_m, 1e3 * r.errors.rms_aperture_improved_m, r.truth_time_s);
   });
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
@@ -375,18 +402,26 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
     max_ratio = std::max(max_ratio, r.errors.ratio());
     min_ratio = std::min(min_ratio, r.errors.ratio());
   }
-  nlohmann::json meta = {{"database", db_path}, {"database_temperatures_c", knots}, {"triangle", triangle},
-                         {"temperature_c", a.temperature_c}, {"between_knots_c", so.between_knots_c},
-                         {"points", h.layout.points.size()}, {"model", ModelJson(model)},
-                         {"mean_ratio", sum_ratio / res.spatial.size()}, {"min_ratio", min_ratio}, {"max_ratio", max_ratio},
-                         {"study_time_s", elapsed}, {"software_version", SoftwareVersion()}};
+  nlohmann::json meta = {{"database", db_path},
+                         {"database_temperatures_c", knots},
+                         {"triangle", triangle},
+                         {"temperature_c", a.temperature_c},
+                         {"between_knots_c", so.between_knots_c},
+                         {"points", h.layout.points.size()},
+                         {"model", ModelJson(model)},
+                         {"mean_ratio", sum_ratio / res.spatial.size()},
+                         {"min_ratio", min_ratio},
+                         {"max_ratio", max_ratio},
+                         {"study_time_s", elapsed},
+                         {"software_version", SoftwareVersion()}};
   const fs::path out(a.out_dir);
   WriteFileAtomically((out / "triangle.csv").string(), studies::TriangleTable(res, h.layout.triangles[triangle]).Text());
   WriteFileAtomically((out / "fig7.csv").string(), studies::Fig7Table(res.spatial).Text());
   WriteFileAtomically((out / "temperature.csv").string(), studies::TemperatureTable(res.temperature, knots).Text());
   WriteFileAtomically((out / "study.json").string(), meta.dump(1) + "\n");
-  fmt::print("triangle {}: improved / initial RMS error over {} interior apexes at {} degC: mean {:.1f} %, range {:.1f}-{:.1f} % (paper: 10-15 %)\n",
-             triangle, res.spatial.size(), a.temperature_c, 100 * sum_ratio / res.spatial.size(), 100 * min_ratio, 100 * max_ratio);
+  fmt::print(
+      "triangle {}: improved / initial RMS error over {} interior apexes at {} degC: mean {:.1f} %, range {:.1f}-{:.1f} % (paper: 10-15 %)\n",
+      triangle, res.spatial.size(), a.temperature_c, 100 * sum_ratio / res.spatial.size(), 100 * min_ratio, 100 * max_ratio);
   fmt::print("wrote {}/{{fig7.csv, temperature.csv, triangle.csv, study.json}}\n", a.out_dir);
   std::fflush(stdout);
   if (a.no_plot) return;
@@ -407,10 +442,12 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
       ->capture_default_str();
   cmd->add_option("--temperature-apexes", a->temperature_apexes, "Temperature part: apexes (centroid, halfway to v0, node v0), 0..3")
       ->capture_default_str();
-  cmd->add_option("--small-temperatures-c", a->small_temperatures, "Built-in database: temperatures, comma list [degC]")->capture_default_str();
+  cmd->add_option("--small-temperatures-c", a->small_temperatures, "Built-in database: temperatures, comma list [degC]")
+      ->capture_default_str();
   cmd->add_option("--small-edge-m", a->small_edge_m, "Built-in database: edge length [m]")->capture_default_str();
   cmd->add_option("--small-rings", a->small_rings, "Built-in database: rings of triangles [1]")->capture_default_str();
-  cmd->add_option("--threads", a->threads, "Threads of the built-in database builds and of the map's FE truths (0: all cores)")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "Threads of the built-in database builds and of the map's FE truths (0: all cores)")
+      ->capture_default_str();
   cmd->add_option("--out-dir", a->out_dir, "Output directory (CSV, JSON, PNG)")->capture_default_str();
   cmd->add_option("--python", a->python, "Python with matplotlib and numpy for the plots")->capture_default_str();
   cmd->add_option("--plot-script", a->plot_script, "The plotting script")->capture_default_str();
@@ -422,7 +459,8 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
   cmd->add_option("--map-count", a->map_count, "--map-apexes random: how many")->capture_default_str();
   cmd->add_option("--map-seed", a->map_seed, "--map-apexes random: seed")->capture_default_str();
   cmd->add_option("--map-triangles", a->map_triangles, "--map: only the centroids of these triangles (comma list of ids)");
-  cmd->add_option("--map-max-apexes", a->map_max_apexes, "--map: evenly thin the apexes to at most this many (0: all)")->capture_default_str();
+  cmd->add_option("--map-max-apexes", a->map_max_apexes, "--map: evenly thin the apexes to at most this many (0: all)")
+      ->capture_default_str();
   cmd->add_option("--near-edge-deg", a->near_edge_deg,
                   "--map/--convergence: actuators within this angle of the aperture edge (for any of the six nodes or the query) "
                   "count as near it [deg]")
@@ -446,8 +484,9 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
                 "Continuity of the FE strokes at the aperture edge: for --edge-probes actuators near the edge of the aperture of "
                 "--azimuth-deg/--zenith-deg, FE truth with the node just inside and just outside (edge_probe.csv)");
   cmd->add_option("--edge-probes", a->edge_probes, "--edge-probe: how many actuators")->capture_default_str();
-  cmd->add_option("--edge-actuators", a->edge_actuators,
-                  "--edge-probe: probe these actuators (comma list of indices, as in map.csv) instead of --edge-probes spread around the edge");
+  cmd->add_option(
+      "--edge-actuators", a->edge_actuators,
+      "--edge-probe: probe these actuators (comma list of indices, as in map.csv) instead of --edge-probes spread around the edge");
   cmd->add_option("--edge-epsilons-deg", a->edge_epsilons, "--edge-probe: angles inside/outside the rim, comma list [deg]")
       ->capture_default_str();
   cmd->add_option("--convergence-triangle", a->convergence_triangle, "--convergence: triangle of the one-ring SmallLayout (0..5)")

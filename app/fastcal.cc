@@ -12,9 +12,9 @@
 #include "app/track_command.h"
 #include "app/twin_commands.h"
 
-#include <CLI/CLI.hpp>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
+#include <CLI/CLI.hpp>
 
 #include <cstdio>
 #include <exception>
@@ -65,12 +65,14 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", SoftwareVersion());
   bool quiet = false;
   app.add_flag("-q,--quiet", quiet, "Only warnings and errors on the terminal");
-  app.parse_complete_callback([&] { if (quiet) spdlog::set_level(spdlog::level::warn); });
+  app.parse_complete_callback([&] {
+    if (quiet) spdlog::set_level(spdlog::level::warn);
+  });
 
   CommandArgs a;
   // The model and the forward FE solve.
-  AddCommand(&app, "formfind", "Form-find the base state (tensions, unstressed lengths, S0) and write it", &a.formfind,
-             AddFormFindOptions, RunFormFind);
+  AddCommand(&app, "formfind", "Form-find the base state (tensions, unstressed lengths, S0) and write it", &a.formfind, AddFormFindOptions,
+             RunFormFind);
   AddCommand(&app, "solve", "Solve the equilibrium for given strokes and temperature", &a.solve, AddSolveOptions, RunSolve);
   AddCommand(&app, "model-info", "Print the model's counts, loads, tension and stress ranges", &a.model_info, AddModelInfoOptions,
              RunModelInfo);
@@ -80,32 +82,29 @@ int main(int argc, char** argv) {
   AddCommand(&app, "calibrate", "Virtually calibrate one standard paraboloid (strokes for an apex and temperature)", &a.calibrate,
              AddCalibrateOptions, RunCalibrate);
   // The database.
-  AddCommand(&app, "build", "Calibrate every standard paraboloid at every temperature into an HDF5 database", &a.build,
-             AddBuildOptions, RunBuildCommand);
+  AddCommand(&app, "build", "Calibrate every standard paraboloid at every temperature into an HDF5 database", &a.build, AddBuildOptions,
+             RunBuildCommand);
   AddCommand(&app, "merge", "Join shard databases into one", &a.merge, AddMergeOptions, RunMerge);
   AddCommand(&app, "info", "Print a database's summary", &a.info, AddInfoOptions, RunInfo);
   // The controller's query.
-  AddCommand(&app, "query", "Interpolate the strokes for an apex and temperature from a database", &a.query, AddQueryOptions,
-             RunQuery);
+  AddCommand(&app, "query", "Interpolate the strokes for an apex and temperature from a database", &a.query, AddQueryOptions, RunQuery);
   // The stroke service.
-  AddCommand(&app, "serve", "Serve the strokes of a database over HTTP (/v1, docs/service.md) until SIGTERM; SIGHUP reloads",
-             &a.serve, AddServeOptions, RunServe);
+  AddCommand(&app, "serve", "Serve the strokes of a database over HTTP (/v1, docs/service.md) until SIGTERM; SIGHUP reloads", &a.serve,
+             AddServeOptions, RunServe);
   // Tracking and slewing.
   AddCommand(&app, "track", "Command sequence for a source over a time span, with the actuators' speed and stroke limits", &a.track,
              AddTrackOptions, RunTrack);
   AddCommand(&app, "slew", "Shortest move between two pointings within the slewing speed limit", &a.slew, AddSlewOptions, RunSlew);
   // The studies.
-  AddCommand(&app, "error-study",
-             "Interpolation error against FE truth inside one triangle (paper Fig. 7) and between temperature knots",
+  AddCommand(&app, "error-study", "Interpolation error against FE truth inside one triangle (paper Fig. 7) and between temperature knots",
              &a.error_study, AddErrorStudyOptions, RunErrorStudyCommand);
   // The digital twin.
-  AddCommand(&app, "twin", "Draw a simulated as-built FAST (seeded deviations) and write its truth", &a.twin, AddTwinOptions,
-             RunTwin);
+  AddCommand(&app, "twin", "Draw a simulated as-built FAST (seeded deviations) and write its truth", &a.twin, AddTwinOptions, RunTwin);
   AddCommand(&app, "site-calibrate",
-             "Site calibration on the twin (paper 3.5): the base sphere, then (unless --base-sphere) one paraboloid",
-             &a.site_calibrate, AddSiteCalibrateOptions, RunSiteCalibrate);
-  AddCommand(&app, "twin-study", "Paper section 4 on the twin, the model update (Ceres) and the open-loop error end to end",
-             &a.twin_study, AddTwinStudyOptions, RunTwinStudy);
+             "Site calibration on the twin (paper 3.5): the base sphere, then (unless --base-sphere) one paraboloid", &a.site_calibrate,
+             AddSiteCalibrateOptions, RunSiteCalibrate);
+  AddCommand(&app, "twin-study", "Paper section 4 on the twin, the model update (Ceres) and the open-loop error end to end", &a.twin_study,
+             AddTwinStudyOptions, RunTwinStudy);
   AddCommand(&app, "update-model",
              "Model updating on its own: site-calibrate the base sphere and the given paraboloids on the twin, "
              "estimate the model parameters with Ceres, compare with the twin's truth",

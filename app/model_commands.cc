@@ -37,9 +37,15 @@ json CableRanges(const models::ReflectorModel& m, const std::vector<double>& ten
   for (size_t k = 0; k < cables.size(); ++k) {
     const double area = cables[k].ea_n / m.config().e_pa;
     switch (cables[k].kind) {
-      case fem::CableKind::kMain: main_s.Add(tension_n[k] / area); break;
-      case fem::CableKind::kBoundary: boundary_s.Add(tension_n[k] / area); break;
-      case fem::CableKind::kDown: down_t.Add(tension_n[k]); break;
+      case fem::CableKind::kMain:
+        main_s.Add(tension_n[k] / area);
+        break;
+      case fem::CableKind::kBoundary:
+        boundary_s.Add(tension_n[k] / area);
+        break;
+      case fem::CableKind::kDown:
+        down_t.Add(tension_n[k]);
+        break;
     }
   }
   return {{"main_stress_mpa", {main_s.lo * 1e-6, main_s.hi * 1e-6}},
@@ -48,11 +54,16 @@ json CableRanges(const models::ReflectorModel& m, const std::vector<double>& ten
 }
 
 json EquilibriumJson(const fem::EquilibriumSummary& s) {
-  return {{"converged", s.converged},       {"message", s.message},
-          {"iterations", s.iterations},     {"load_steps", s.load_steps},
-          {"factorizations", s.factorizations}, {"cg_iterations", s.cg_iterations},
-          {"initial_residual_n", s.initial_residual_n}, {"final_residual_n", s.final_residual_n},
-          {"slack_cables", s.slack_cables}, {"time_s", s.time_s}};
+  return {{"converged", s.converged},
+          {"message", s.message},
+          {"iterations", s.iterations},
+          {"load_steps", s.load_steps},
+          {"factorizations", s.factorizations},
+          {"cg_iterations", s.cg_iterations},
+          {"initial_residual_n", s.initial_residual_n},
+          {"final_residual_n", s.final_residual_n},
+          {"slack_cables", s.slack_cables},
+          {"time_s", s.time_s}};
 }
 
 }  // namespace
@@ -70,9 +81,13 @@ void RunFormFind(const FormFindArgs& a) {
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["reference_temperature_c"] = m.config().reference_temperature_c;
-  j["form_finding"] = {{"converged", ff.converged}, {"message", ff.message}, {"ceres", ff.ceres_report},
-                       {"max_imbalance_n", ff.max_imbalance_n}, {"at_lower_bound", ff.at_lower_bound},
-                       {"at_upper_bound", ff.at_upper_bound}, {"time_s", ff.time_s}};
+  j["form_finding"] = {{"converged", ff.converged},
+                       {"message", ff.message},
+                       {"ceres", ff.ceres_report},
+                       {"max_imbalance_n", ff.max_imbalance_n},
+                       {"at_lower_bound", ff.at_lower_bound},
+                       {"at_upper_bound", ff.at_upper_bound},
+                       {"time_s", ff.time_s}};
   j["ranges"] = CableRanges(m, m.base_tensions());
   j["units"] = {{"length", "m"}, {"force", "N"}, {"ea", "N"}};
   json cables = json::array();
@@ -81,15 +96,19 @@ void RunFormFind(const FormFindArgs& a) {
     const auto& c = s.cables[k];
     const fem::Vec3 xa = s.nodes[c.end_a].position_m;
     const fem::Vec3 xb = fem::IsAnchorEnd(c.end_b) ? base.anchors_m[fem::AnchorOfEnd(c.end_b)] : s.nodes[c.end_b].position_m;
-    cables.push_back({{"index", k}, {"kind", fem::CableKindName(c.kind)}, {"end_a", EndName(m, c.end_a)},
-                      {"end_b", EndName(m, c.end_b)}, {"length_m", (xb - xa).norm()}, {"tension_n", m.base_tensions()[k]},
-                      {"ea_n", c.ea_n}, {"unstressed_length_m", c.unstressed_length_m}});
+    cables.push_back({{"index", k},
+                      {"kind", fem::CableKindName(c.kind)},
+                      {"end_a", EndName(m, c.end_a)},
+                      {"end_b", EndName(m, c.end_b)},
+                      {"length_m", (xb - xa).norm()},
+                      {"tension_n", m.base_tensions()[k]},
+                      {"ea_n", c.ea_n},
+                      {"unstressed_length_m", c.unstressed_length_m}});
   }
   j["cables"] = std::move(cables);
   json acts = json::array();
   for (int i = 0; i < m.num_nodes(); ++i)
-    acts.push_back({{"id", m.geometry().ids[i]}, {"s0_m", m.base_strokes()[i]},
-                    {"down_tension_n", m.base_tensions()[m.down_begin() + i]}});
+    acts.push_back({{"id", m.geometry().ids[i]}, {"s0_m", m.base_strokes()[i]}, {"down_tension_n", m.base_tensions()[m.down_begin() + i]}});
   j["actuators"] = std::move(acts);
   WriteFileAtomically(out, j.dump(1));
   spdlog::info("wrote the base state to {}", out);
@@ -135,8 +154,11 @@ void RunSolve(const SolveArgs& a) {
   json nodes = json::array();
   for (size_t i = 0; i < s.nodes.size(); ++i) {
     const bool net = static_cast<int>(i) < m.num_nodes();
-    nodes.push_back({{"index", i}, {"id", EndName(m, static_cast<int>(i))}, {"kind", net ? "net" : "ear_plate"},
-                     {"position_m", Vec(st.Position(s, static_cast<int>(i)))}, {"reference_m", Vec(s.nodes[i].position_m)},
+    nodes.push_back({{"index", i},
+                     {"id", EndName(m, static_cast<int>(i))},
+                     {"kind", net ? "net" : "ear_plate"},
+                     {"position_m", Vec(st.Position(s, static_cast<int>(i)))},
+                     {"reference_m", Vec(s.nodes[i].position_m)},
                      {"load_n", Vec(s.loads_n[i])}});
   }
   j["nodes"] = std::move(nodes);
@@ -146,20 +168,28 @@ void RunSolve(const SolveArgs& a) {
     const auto& e = s.cables[k];
     const fem::Vec3 xa = st.Position(s, e.end_a);
     const fem::Vec3 xb = fem::IsAnchorEnd(e.end_b) ? target.anchors_m[fem::AnchorOfEnd(e.end_b)] : st.Position(s, e.end_b);
-    cables.push_back({{"index", k}, {"kind", fem::CableKindName(e.kind)}, {"end_a", EndName(m, e.end_a)},
-                      {"end_b", EndName(m, e.end_b)}, {"end_a_m", Vec(xa)}, {"end_b_m", Vec(xb)}, {"ea_n", e.ea_n},
+    cables.push_back({{"index", k},
+                      {"kind", fem::CableKindName(e.kind)},
+                      {"end_a", EndName(m, e.end_a)},
+                      {"end_b", EndName(m, e.end_b)},
+                      {"end_a_m", Vec(xa)},
+                      {"end_b_m", Vec(xb)},
+                      {"ea_n", e.ea_n},
                       {"unstressed_length_m", e.unstressed_length_m * (1 + e.alpha_per_k * dt)},
-                      {"length_m", cr[k].length_m}, {"tension_n", cr[k].tension_n}, {"slack", cr[k].slack}});
+                      {"length_m", cr[k].length_m},
+                      {"tension_n", cr[k].tension_n},
+                      {"slack", cr[k].slack}});
   }
   j["cables"] = std::move(cables);
   json acts = json::array();
   for (int i = 0; i < m.num_nodes(); ++i)
-    acts.push_back({{"id", m.geometry().ids[i]}, {"stroke_m", strokes[i]}, {"axis", Vec(m.actuator_axis(i))},
-                    {"top_m", Vec(target.anchors_m[i])}});
+    acts.push_back(
+        {{"id", m.geometry().ids[i]}, {"stroke_m", strokes[i]}, {"axis", Vec(m.actuator_axis(i))}, {"top_m", Vec(target.anchors_m[i])}});
   j["actuators"] = std::move(acts);
   WriteFileAtomically(out, j.dump(1));
   spdlog::info("wrote {}", out);
-  if (!sum.converged) throw std::runtime_error(fmt::format("the solve did not converge ({}); {} holds the last state and says so", sum.message, out));
+  if (!sum.converged)
+    throw std::runtime_error(fmt::format("the solve did not converge ({}); {} holds the last state and says so", sum.message, out));
 }
 
 void RunModelInfo(const ModelInfoArgs& a) {
@@ -183,8 +213,11 @@ void RunModelInfo(const ModelInfoArgs& a) {
             {"ring_beams", s.beams.size()},
             {"pillars", s.springs.size()},
             {"free_dofs", s.num_free_dofs()},
-            {"gravity_load_kn", {{"total", m.total_weight_n() * 1e-3}, {"panels", m.panel_weight_n() * 1e-3},
-                                 {"node_discs", disc * 1e-3}, {"cables", cable_weight * 1e-3}}},
+            {"gravity_load_kn",
+             {{"total", m.total_weight_n() * 1e-3},
+              {"panels", m.panel_weight_n() * 1e-3},
+              {"node_discs", disc * 1e-3},
+              {"cables", cable_weight * 1e-3}}},
             {"mass_t", m.total_weight_n() / c.gravity_m_s2 * 1e-3},
             {"base_state", ranges},
             {"s0_m", {s0_lo, s0_hi}},
@@ -253,7 +286,8 @@ void AddExportCcxOptions(CLI::App* cmd, ExportCcxArgs* a) {
   AddModelOption(cmd, &a->model);
   cmd->add_option("--strokes", a->strokes, "Stroke table (CSV id,stroke_m [m]); default S0");
   cmd->add_option("--temperature-c", a->temperature_c, "Uniform temperature [degC]")->capture_default_str();
-  cmd->add_option("--ccx-tolerance", a->ccx_tolerance, "ccx residual criterion, relative to its mean nodal force [1]")->capture_default_str();
+  cmd->add_option("--ccx-tolerance", a->ccx_tolerance, "ccx residual criterion, relative to its mean nodal force [1]")
+      ->capture_default_str();
   cmd->add_option("--out", a->out, "Deck file (.inp)")->capture_default_str();
 }
 

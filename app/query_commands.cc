@@ -15,10 +15,15 @@ using nlohmann::json;
 
 namespace {
 
-
 json ResultJson(const interp::QueryResult& r, const std::vector<std::string>& ids, double az, double zen, double t) {
-  json j = {{"azimuth_deg", az}, {"zenith_deg", zen}, {"temperature_c", t}, {"status", interp::QueryStatusName(r.status)},
-            {"message", r.message}, {"triangle", r.triangle}, {"any_released", r.any_released}, {"rim_sliver", r.rim_sliver}};
+  json j = {{"azimuth_deg", az},
+            {"zenith_deg", zen},
+            {"temperature_c", t},
+            {"status", interp::QueryStatusName(r.status)},
+            {"message", r.message},
+            {"triangle", r.triangle},
+            {"any_released", r.any_released},
+            {"rim_sliver", r.rim_sliver}};
   if (r.triangle >= 0) {
     j["point_ids"] = r.point_ids;
     j["spatial_weights"] = r.spatial_weights;
@@ -36,9 +41,12 @@ json ResultJson(const interp::QueryResult& r, const std::vector<std::string>& id
 
 void RunQuery(const QueryArgs& a) {
   if (a.format != "csv" && a.format != "json") throw std::runtime_error(fmt::format("--format '{}' is unknown (csv or json)", a.format));
-  if (a.method != "improved" && a.method != "initial") throw std::runtime_error(fmt::format("--method '{}' is unknown (improved or initial)", a.method));
+  if (a.method != "improved" && a.method != "initial")
+    throw std::runtime_error(fmt::format("--method '{}' is unknown (improved or initial)", a.method));
   const interp::Method method = a.method == "improved" ? interp::Method::kImproved : interp::Method::kInitial;
-  struct Q { double az, zen, t; };
+  struct Q {
+    double az, zen, t;
+  };
   std::vector<Q> qs;
   if (!a.batch.empty()) {
     const models::CsvTable t = models::CsvTable::Read(a.batch, {"azimuth_deg", "zenith_deg", "temperature_c"});
@@ -79,14 +87,17 @@ void RunQuery(const QueryArgs& a) {
     } else {
       out += fmt::format("{},{},{},{},{}", models::ExactDouble(q.az), models::ExactDouble(q.zen), models::ExactDouble(q.t),
                          r.ok() ? "ok" : "refused", r.any_released ? 1 : 0);
-      for (size_t i = 0; i < ids.size(); ++i) out += "," + (r.ok() ? models::ExactDouble(r.strokes_m[static_cast<int>(i)]) : std::string("nan"));
+      for (size_t i = 0; i < ids.size(); ++i)
+        out += "," + (r.ok() ? models::ExactDouble(r.strokes_m[static_cast<int>(i)]) : std::string("nan"));
       out += "\n";
     }
   }
   if (a.format == "json") out = (a.batch.empty() ? all[0] : all).dump(1) + "\n";
   if (refused > 0 && a.batch.empty()) throw std::runtime_error("the query was refused (see above); nothing written");
-  if (a.out.empty()) fmt::print("{}", out);
-  else WriteFileAtomically(a.out, out);
+  if (a.out.empty())
+    fmt::print("{}", out);
+  else
+    WriteFileAtomically(a.out, out);
   if (refused > 0) throw std::runtime_error(fmt::format("{} of {} queries were refused (marked 'refused')", refused, qs.size()));
 }
 

@@ -54,8 +54,7 @@ bool IsSource(const TrackSourceArgs& s) { return !std::isnan(s.ra_deg) || !std::
 bool IsFixed(const TrackSourceArgs& s) { return !std::isnan(s.azimuth_deg) || !std::isnan(s.zenith_deg); }
 
 tracking::IcrsSource ToIcrs(const TrackSourceArgs& s, const std::string& p) {
-  if (std::isnan(s.ra_deg) || std::isnan(s.dec_deg))
-    throw std::runtime_error(fmt::format("give both --{0}ra-deg and --{0}dec-deg", p));
+  if (std::isnan(s.ra_deg) || std::isnan(s.dec_deg)) throw std::runtime_error(fmt::format("give both --{0}ra-deg and --{0}dec-deg", p));
   tracking::IcrsSource src{s.name, s.ra_deg, s.dec_deg, s.pm_ra, s.pm_dec, s.parallax_mas, 0};
   std::string why;
   if (!src.Check(&why)) throw std::runtime_error(fmt::format("--{}ra-deg/--{}dec-deg: {}", p, p, why));
@@ -95,8 +94,12 @@ interp::Method ParseMethod(const std::string& m) {
 json IntervalsJson(const std::vector<tracking::Interval>& v, const tracking::UtcTime& start) {
   json a = json::array();
   for (const auto& i : v)
-    a.push_back({{"start_s", i.start_s}, {"end_s", i.end_s}, {"start_utc", tracking::FormatUtc(tracking::AddSeconds(start, i.start_s))},
-                 {"end_utc", tracking::FormatUtc(tracking::AddSeconds(start, i.end_s))}, {"steps", i.steps}, {"reason", i.reason}});
+    a.push_back({{"start_s", i.start_s},
+                 {"end_s", i.end_s},
+                 {"start_utc", tracking::FormatUtc(tracking::AddSeconds(start, i.start_s))},
+                 {"end_utc", tracking::FormatUtc(tracking::AddSeconds(start, i.end_s))},
+                 {"steps", i.steps},
+                 {"reason", i.reason}});
   return a;
 }
 
@@ -111,7 +114,8 @@ void RunTrack(const TrackArgs& a) {
   if (!(a.duration_s > 0)) throw std::runtime_error(fmt::format("--duration-s {} must be > 0", a.duration_s));
   const int kinds = IsSource(a.src) + IsFixed(a.src) + !a.pointing_csv.empty();
   if (kinds != 1)
-    throw std::runtime_error("give exactly one pointing: --ra-deg/--dec-deg (a source), --azimuth-deg/--zenith-deg (fixed), or --pointing-csv");
+    throw std::runtime_error(
+        "give exactly one pointing: --ra-deg/--dec-deg (a source), --azimuth-deg/--zenith-deg (fixed), or --pointing-csv");
   if (std::isnan(a.temperature_c) == a.temperature_csv.empty())
     throw std::runtime_error("give exactly one of --temperature-c and --temperature-csv");
   if (a.pointing_frame != "compass" && a.pointing_frame != "model")
@@ -126,7 +130,8 @@ void RunTrack(const TrackArgs& a) {
   o.duration_s = a.duration_s;
   o.step_s = std::isnan(a.step_s) ? site.control_cycle_s : a.step_s;
   if (!(o.step_s > 0)) throw std::runtime_error(fmt::format("--step-s {} must be > 0", o.step_s));
-  if (o.step_s > o.duration_s) throw std::runtime_error(fmt::format("--step-s {} s is longer than the track (--duration-s {} s)", o.step_s, o.duration_s));
+  if (o.step_s > o.duration_s)
+    throw std::runtime_error(fmt::format("--step-s {} s is longer than the track (--duration-s {} s)", o.step_s, o.duration_s));
   o.method = method;
   o.speed_limit_m_s = site.speed_tracking_max_m_s;
   o.stroke_min_m = site.stroke_min_m;
@@ -136,21 +141,24 @@ void RunTrack(const TrackArgs& a) {
     const tracking::IcrsSource src = ToIcrs(a.src, "");
     const double zt = tracking::TransitZenithDeg(src.dec_deg, site.latitude_deg);
     if (zt > cap)
-      throw std::runtime_error(fmt::format("declination {} deg never enters the calibrated cap at latitude {} deg: its smallest zenith "
-                                           "angle is {:.3f} deg > {} deg", src.dec_deg, site.latitude_deg, zt, cap));
+      throw std::runtime_error(
+          fmt::format("declination {} deg never enters the calibrated cap at latitude {} deg: its smallest zenith "
+                      "angle is {:.3f} deg > {} deg",
+                      src.dec_deg, site.latitude_deg, zt, cap));
     path = tracking::MakeSourcePath(src, site, astro, start);
   } else if (IsFixed(a.src)) {
     path = tracking::MakeFixedPath(a.src.azimuth_deg, a.src.zenith_deg);
   } else {
     path = tracking::MakeTablePath(tracking::ReadPointingCsv(a.pointing_csv, site, a.pointing_frame == "model", start));
   }
-  const tracking::TemperatureProfile temp =
-      a.temperature_csv.empty() ? tracking::TemperatureProfile(a.temperature_c) : tracking::TemperatureProfile::ReadCsv(a.temperature_csv, start);
+  const tracking::TemperatureProfile temp = a.temperature_csv.empty() ? tracking::TemperatureProfile(a.temperature_c)
+                                                                      : tracking::TemperatureProfile::ReadCsv(a.temperature_csv, start);
   if (a.strokes != "float64" && a.strokes != "float32" && a.strokes != "none")
     throw std::runtime_error(fmt::format("--strokes '{}' is unknown (float64, float32 or none)", a.strokes));
   std::unique_ptr<tracking::TrajectoryWriter> h5;
   const int n = static_cast<int>(std::floor(o.duration_s / o.step_s + 1e-9)) + 1;
-  if (a.strokes != "none") h5 = std::make_unique<tracking::TrajectoryWriter>(a.c.out + ".h5", n, ip->header().actuator_ids, a.strokes == "float32");
+  if (a.strokes != "none")
+    h5 = std::make_unique<tracking::TrajectoryWriter>(a.c.out + ".h5", n, ip->header().actuator_ids, a.strokes == "float32");
   std::vector<tracking::TrackStep> steps;
   int k = 0;
   const tracking::TrackSummary s = tracking::Track(*ip, *path, temp, site.ModelFromEnu(), o, &steps,
@@ -166,43 +174,80 @@ void RunTrack(const TrackArgs& a) {
   for (const auto& st : steps)
     csv += fmt::format("{},{},{:.9f},{:.9f},{:.9f},{:.6f},{},{},{},{:.9g},{},{:.9g},{},{:.3g},{:.9g},{:.9g},{}\n", st.t_s,
                        tracking::FormatUtc(tracking::AddSeconds(start, st.t_s)), st.compass_azimuth_deg, st.model_azimuth_deg,
-                       st.zenith_deg, st.temperature_c, st.status == interp::QueryStatus::kOk ? "ok" : "refused", st.flags,
-                       st.triangle, st.fd_max_speed_m_s, id(st.fd_max_actuator), st.analytic_max_speed_m_s,
-                       id(st.analytic_max_actuator), st.fd_vs_analytic_m_s, st.min_stroke_m, st.max_stroke_m, st.released_count);
+                       st.zenith_deg, st.temperature_c, st.status == interp::QueryStatus::kOk ? "ok" : "refused", st.flags, st.triangle,
+                       st.fd_max_speed_m_s, id(st.fd_max_actuator), st.analytic_max_speed_m_s, id(st.analytic_max_actuator),
+                       st.fd_vs_analytic_m_s, st.min_stroke_m, st.max_stroke_m, st.released_count);
   warnings.insert(warnings.end(), s.warnings.begin(), s.warnings.end());
-  json j = {
-      {"format", "fastcal-track"}, {"format_version", 1}, {"software_version", FASTCAL_VERSION},
-      {"database", a.c.db}, {"model_name", ip->header().model_name}, {"model_sha256", ip->header().model_sha256},
-      {"pointing", path->Describe()}, {"temperature", temp.Describe()}, {"start_utc", tracking::FormatUtc(start)},
-      {"end_utc", tracking::FormatUtc(tracking::AddSeconds(start, s.duration_s))},
-      {"options", {{"duration_s", o.duration_s}, {"step_s", o.step_s}, {"method", a.c.method}, {"speed_limit_m_s", o.speed_limit_m_s},
-                   {"speed_slewing_max_m_s", site.speed_slewing_max_m_s}, {"stroke_min_m", o.stroke_min_m}, {"stroke_max_m", o.stroke_max_m}, {"full_aperture_zenith_deg", o.full_aperture_zenith_deg},
-                   {"cap_zenith_deg", cap}, {"dut1_s", astro.dut1_s}, {"xp_arcsec", astro.xp_arcsec}, {"yp_arcsec", astro.yp_arcsec},
-                   {"pressure_hpa", astro.pressure_hpa}, {"context_refresh_s", astro.context_refresh_s}}},
-      {"site", {{"longitude_deg", site.longitude_deg}, {"latitude_deg", site.latitude_deg}, {"height_m", site.height_m},
-                {"x_axis_azimuth_deg", site.x_axis_azimuth_deg}, {"handedness", site.right_handed ? "right" : "left"},
-                {"control_cycle_s", site.control_cycle_s}}},
-      {"steps", s.steps}, {"duration_s", s.duration_s}, {"time_in_cap_s", s.time_in_cap_s},
-      {"time_in_full_aperture_s", s.time_in_full_aperture_s}, {"in_cap", IntervalsJson(s.in_cap, start)},
-      {"in_full_aperture", IntervalsJson(s.in_full_aperture, start)},
-      {"max_fd_speed_m_s", s.max_fd_speed_m_s}, {"max_fd_speed_t_s", s.max_fd_speed_t_s}, {"max_fd_speed_actuator", id(s.max_fd_speed_actuator)},
-      {"max_analytic_speed_m_s", s.max_analytic_speed_m_s}, {"max_analytic_speed_t_s", s.max_analytic_speed_t_s},
-      {"max_analytic_speed_actuator", id(s.max_analytic_speed_actuator)},
-      {"fd_vs_analytic_within_m_s", s.fd_vs_analytic_within_m_s}, {"fd_vs_analytic_across_edges_m_s", s.fd_vs_analytic_across_m_s},
-      {"edge_crossings", s.edge_crossings}, {"fd_vs_analytic_aperture_rim_m_s", s.fd_vs_analytic_rim_m_s},
-      {"aperture_rim_crossing_steps", s.aperture_rim_crossings},
-      {"speed_exceeded", IntervalsJson(s.speed_exceeded, start)}, {"stroke_exceeded", IntervalsJson(s.stroke_exceeded, start)},
-      {"refused", IntervalsJson(s.refused, start)}, {"released", IntervalsJson(s.released, start)},
-      {"end", {{"t_s", steps.back().t_s}, {"compass_azimuth_deg", steps.back().compass_azimuth_deg},
-               {"model_azimuth_deg", steps.back().model_azimuth_deg}, {"zenith_deg", steps.back().zenith_deg}}},
-      {"brief_report", s.BriefReport()}, {"open_s", open_s}, {"track_wall_s", s.wall_s}, {"warnings", warnings}};
+  json j = {{"format", "fastcal-track"},
+            {"format_version", 1},
+            {"software_version", FASTCAL_VERSION},
+            {"database", a.c.db},
+            {"model_name", ip->header().model_name},
+            {"model_sha256", ip->header().model_sha256},
+            {"pointing", path->Describe()},
+            {"temperature", temp.Describe()},
+            {"start_utc", tracking::FormatUtc(start)},
+            {"end_utc", tracking::FormatUtc(tracking::AddSeconds(start, s.duration_s))},
+            {"options",
+             {{"duration_s", o.duration_s},
+              {"step_s", o.step_s},
+              {"method", a.c.method},
+              {"speed_limit_m_s", o.speed_limit_m_s},
+              {"speed_slewing_max_m_s", site.speed_slewing_max_m_s},
+              {"stroke_min_m", o.stroke_min_m},
+              {"stroke_max_m", o.stroke_max_m},
+              {"full_aperture_zenith_deg", o.full_aperture_zenith_deg},
+              {"cap_zenith_deg", cap},
+              {"dut1_s", astro.dut1_s},
+              {"xp_arcsec", astro.xp_arcsec},
+              {"yp_arcsec", astro.yp_arcsec},
+              {"pressure_hpa", astro.pressure_hpa},
+              {"context_refresh_s", astro.context_refresh_s}}},
+            {"site",
+             {{"longitude_deg", site.longitude_deg},
+              {"latitude_deg", site.latitude_deg},
+              {"height_m", site.height_m},
+              {"x_axis_azimuth_deg", site.x_axis_azimuth_deg},
+              {"handedness", site.right_handed ? "right" : "left"},
+              {"control_cycle_s", site.control_cycle_s}}},
+            {"steps", s.steps},
+            {"duration_s", s.duration_s},
+            {"time_in_cap_s", s.time_in_cap_s},
+            {"time_in_full_aperture_s", s.time_in_full_aperture_s},
+            {"in_cap", IntervalsJson(s.in_cap, start)},
+            {"in_full_aperture", IntervalsJson(s.in_full_aperture, start)},
+            {"max_fd_speed_m_s", s.max_fd_speed_m_s},
+            {"max_fd_speed_t_s", s.max_fd_speed_t_s},
+            {"max_fd_speed_actuator", id(s.max_fd_speed_actuator)},
+            {"max_analytic_speed_m_s", s.max_analytic_speed_m_s},
+            {"max_analytic_speed_t_s", s.max_analytic_speed_t_s},
+            {"max_analytic_speed_actuator", id(s.max_analytic_speed_actuator)},
+            {"fd_vs_analytic_within_m_s", s.fd_vs_analytic_within_m_s},
+            {"fd_vs_analytic_across_edges_m_s", s.fd_vs_analytic_across_m_s},
+            {"edge_crossings", s.edge_crossings},
+            {"fd_vs_analytic_aperture_rim_m_s", s.fd_vs_analytic_rim_m_s},
+            {"aperture_rim_crossing_steps", s.aperture_rim_crossings},
+            {"speed_exceeded", IntervalsJson(s.speed_exceeded, start)},
+            {"stroke_exceeded", IntervalsJson(s.stroke_exceeded, start)},
+            {"refused", IntervalsJson(s.refused, start)},
+            {"released", IntervalsJson(s.released, start)},
+            {"end",
+             {{"t_s", steps.back().t_s},
+              {"compass_azimuth_deg", steps.back().compass_azimuth_deg},
+              {"model_azimuth_deg", steps.back().model_azimuth_deg},
+              {"zenith_deg", steps.back().zenith_deg}}},
+            {"brief_report", s.BriefReport()},
+            {"open_s", open_s},
+            {"track_wall_s", s.wall_s},
+            {"warnings", warnings}};
   if (h5) h5->Finish(steps, tracking::FormatUtc(start), a.c.db, j.dump(), FASTCAL_VERSION);
   j["total_wall_s"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_open).count();
   util::WriteFileAtomically(a.c.out + ".csv", csv);
   util::WriteFileAtomically(a.c.out + ".json", j.dump(1) + "\n");
   for (const auto& w : warnings) spdlog::warn("{}", w);
   spdlog::info("track: {}", s.BriefReport());
-  spdlog::info("open {:.2f} s, track {:.2f} s; wrote {}.csv, {}.json{}", open_s, s.wall_s, a.c.out, a.c.out, h5 ? ", " + a.c.out + ".h5" : "");
+  spdlog::info("open {:.2f} s, track {:.2f} s; wrote {}.csv, {}.json{}", open_s, s.wall_s, a.c.out, a.c.out,
+               h5 ? ", " + a.c.out + ".h5" : "");
   if (s.refused_steps > 0) {
     spdlog::error("{} of {} steps refused (first: {})", s.refused_steps, s.steps, s.refused.front().reason);
     throw CLI::RuntimeError(kExitRefused);
@@ -242,7 +287,8 @@ void RunSlew(const SlewArgs& args) {
     }
   }
   if (std::isnan(a.temperature_c)) throw std::runtime_error("give --temperature-c");
-  if (a.path != "paraboloid" && a.path != "linear") throw std::runtime_error(fmt::format("--path '{}' is unknown (paraboloid or linear)", a.path));
+  if (a.path != "paraboloid" && a.path != "linear")
+    throw std::runtime_error(fmt::format("--path '{}' is unknown (paraboloid or linear)", a.path));
   std::vector<std::string> warnings;
   tracking::UtcTime start;
   const bool timed = !a.c.start.empty();
@@ -270,13 +316,25 @@ void RunSlew(const SlewArgs& args) {
     if (!s.ok) break;
     duration = s.duration_s;
   }
-  json j = {{"format", "fastcal-slew"}, {"format_version", 1}, {"software_version", FASTCAL_VERSION}, {"database", a.c.db},
-            {"ok", s.ok}, {"message", s.message}, {"path", a.path}, {"why_path", s.why_path}, {"arc_deg", s.arc_deg},
+  json j = {{"format", "fastcal-slew"},
+            {"format_version", 1},
+            {"software_version", FASTCAL_VERSION},
+            {"database", a.c.db},
+            {"ok", s.ok},
+            {"message", s.message},
+            {"path", a.path},
+            {"why_path", s.why_path},
+            {"arc_deg", s.arc_deg},
             {"paraboloid_duration_s", std::isnan(s.paraboloid_duration_s) ? json(nullptr) : json(s.paraboloid_duration_s)},
             {"linear_duration_s", std::isnan(s.linear_duration_s) ? json(nullptr) : json(s.linear_duration_s)},
-            {"duration_s", s.duration_s}, {"commands", s.commands}, {"max_fd_speed_m_s", s.max_fd_speed_m_s},
-            {"speed_limit_m_s", o.speed_limit_m_s}, {"step_s", o.step_s}, {"temperature_c", o.temperature_c},
-            {"largest_stroke_change_m", s.largest_stroke_change_m}, {"warnings", warnings}};
+            {"duration_s", s.duration_s},
+            {"commands", s.commands},
+            {"max_fd_speed_m_s", s.max_fd_speed_m_s},
+            {"speed_limit_m_s", o.speed_limit_m_s},
+            {"step_s", o.step_s},
+            {"temperature_c", o.temperature_c},
+            {"largest_stroke_change_m", s.largest_stroke_change_m},
+            {"warnings", warnings}};
   if (timed) j["start_utc"] = tracking::FormatUtc(start);
   std::string csv = "t_s,model_azimuth_deg,zenith_deg,fd_max_speed_m_s\n";
   for (const auto& c : cmds) csv += fmt::format("{},{:.9f},{:.9f},{:.9g}\n", c.t_s, c.model_azimuth_deg, c.zenith_deg, c.fd_max_speed_m_s);
@@ -304,11 +362,13 @@ void AddSlewOptions(CLI::App* slew, SlewArgs* sa) {
   SlewArgs& s = *sa;
   AddCommon(slew, &s.c);
   AddSource(slew, &s.from, "from-");
-  slew->add_option("--from-track", s.from_track, "Start from the last command of a fastcal track (its PREFIX.json); --start defaults to its end");
+  slew->add_option("--from-track", s.from_track,
+                   "Start from the last command of a fastcal track (its PREFIX.json); --start defaults to its end");
   AddSource(slew, &s.to, "to-");
   slew->add_option("--start", s.c.start, "Start time, UTC (needed if an end is a source)");
   slew->add_option("--temperature-c", s.temperature_c, "Ambient temperature [degC]")->required();
-  slew->add_option("--path", s.path, "paraboloid (the apex moves on the great circle) or linear (straight line in strokes)")->capture_default_str();
+  slew->add_option("--path", s.path, "paraboloid (the apex moves on the great circle) or linear (straight line in strokes)")
+      ->capture_default_str();
   slew->add_option("--resolution-deg", s.resolution_deg, "Sampling of the great circle for the time law [deg]")->capture_default_str();
 }
 

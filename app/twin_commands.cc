@@ -1,10 +1,10 @@
 #include "app/twin_commands.h"
 
 #include "app/common.h"
+#include "studies/twin_study.h"
 #include "twin/model_update.h"
 #include "twin/site_calibration.h"
 #include "twin/twin.h"
-#include "studies/twin_study.h"
 
 #include <cmath>
 #include <filesystem>
@@ -55,9 +55,16 @@ json TwinJson(const twin::Twin& t, const models::ReflectorModel& m) {
 }
 
 json RecordJson(const studies::ShapeRecord& r) {
-  return {{"label", r.label}, {"azimuth_deg", r.azimuth_deg}, {"zenith_deg", r.zenith_deg}, {"temperature_c", r.temperature_c},
-          {"measured_rms_m", r.measured_rms_m}, {"true_rms_m", r.true_rms_m}, {"iterations", r.iterations},
-          {"measurements", r.measurements}, {"converged", r.converged}, {"message", r.message},
+  return {{"label", r.label},
+          {"azimuth_deg", r.azimuth_deg},
+          {"zenith_deg", r.zenith_deg},
+          {"temperature_c", r.temperature_c},
+          {"measured_rms_m", r.measured_rms_m},
+          {"true_rms_m", r.true_rms_m},
+          {"iterations", r.iterations},
+          {"measurements", r.measurements},
+          {"converged", r.converged},
+          {"message", r.message},
           {"scored_nodes", std::count(r.scored.begin(), r.scored.end(), true)}};
 }
 
@@ -84,12 +91,12 @@ void RunTwin(const TwinCommandArgs& args) {
   j["model"] = ModelJson(m);
   j["rest_state_radial_error_m"] = Stats(g);
   WriteFileAtomically((fs::path(out_dir) / "twin.json").string(), j.dump(1));
-  spdlog::info("twin seed {}: down-cable errors RMS {:.2f} mm, actuator offsets RMS {:.2f} mm, modulus {:.1f} GPa mean; at the "
-               "nominal S0 the nodes are {:.2f} mm RMS off the sphere (largest {:.1f} mm)",
-               a.seed, std::sqrt(twin.truth().down_length_m.squaredNorm() / m.num_nodes()) * 1e3,
-               std::sqrt(twin.truth().actuator_offset_m.squaredNorm() / m.num_nodes()) * 1e3,
-               twin.truth().ea_scale.mean() * m.config().e_pa * 1e-9, std::sqrt(g.squaredNorm() / g.size()) * 1e3,
-               g.cwiseAbs().maxCoeff() * 1e3);
+  spdlog::info(
+      "twin seed {}: down-cable errors RMS {:.2f} mm, actuator offsets RMS {:.2f} mm, modulus {:.1f} GPa mean; at the "
+      "nominal S0 the nodes are {:.2f} mm RMS off the sphere (largest {:.1f} mm)",
+      a.seed, std::sqrt(twin.truth().down_length_m.squaredNorm() / m.num_nodes()) * 1e3,
+      std::sqrt(twin.truth().actuator_offset_m.squaredNorm() / m.num_nodes()) * 1e3, twin.truth().ea_scale.mean() * m.config().e_pa * 1e-9,
+      std::sqrt(g.squaredNorm() / g.size()) * 1e3, g.cwiseAbs().maxCoeff() * 1e3);
   spdlog::info("wrote {}/twin_truth.csv and {}/twin.json", out_dir, out_dir);
 }
 
@@ -120,8 +127,13 @@ void RunSiteCalibrate(const SiteArgs& a) {
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
   auto rj = [](const twin::SiteCalibrationResult& s) {
-    return json{{"converged", s.converged}, {"message", s.message}, {"iterations", s.iterations}, {"measurements", s.measurements},
-                {"measured_rms_m", s.measured_rms_m}, {"true_rms_m", s.true_rms_m}, {"min_down_tension_n", s.min_down_tension_n},
+    return json{{"converged", s.converged},
+                {"message", s.message},
+                {"iterations", s.iterations},
+                {"measurements", s.measurements},
+                {"measured_rms_m", s.measured_rms_m},
+                {"true_rms_m", s.true_rms_m},
+                {"min_down_tension_n", s.min_down_tension_n},
                 {"time_s", s.time_s}};
   };
   j["base_sphere"] = rj(r);
@@ -149,7 +161,8 @@ void RunSiteCalibrate(const SiteArgs& a) {
   }
   WriteFileAtomically(a.report, j.dump(1));
   if (!r.converged)
-    throw std::runtime_error(fmt::format("the site calibration did not reach epsilon ({}); {} says so, no strokes written", r.message, a.report));
+    throw std::runtime_error(
+        fmt::format("the site calibration did not reach epsilon ({}); {} says so, no strokes written", r.message, a.report));
   WriteFileAtomically(a.out, models::StrokesCsv(r.strokes_m, m));
   spdlog::info("wrote {} and {}", a.out, a.report);
 }
@@ -176,17 +189,21 @@ std::vector<std::vector<double>> ParseStates(const std::string& option, const st
 // virtual calibration plus the site base-sphere correction, then the loop of
 // `options`. Appends its summary to `log_json`.
 twin::ObservedState SiteCalibratedState(const models::ReflectorModel& m, twin::Twin* twin, const std::string& label,
-                                         const std::vector<double>& v, const Eigen::VectorXd& base_correction_m,
-                                         const twin::SiteCalibrationOptions& options, json* log_json) {
+                                        const std::vector<double>& v, const Eigen::VectorXd& base_correction_m,
+                                        const twin::SiteCalibrationOptions& options, json* log_json) {
   calib::VirtualCalibrator cal(m);
   const geometry::Paraboloid para(models::ParaboloidOf(m.config()), v[0], v[1]);
   const calib::CalibrationResult vc = cal.Calibrate(para.axis(), v[2]);
   if (!vc.report.converged) throw std::runtime_error(label + ": virtual calibration failed: " + vc.report.BriefReport());
   const twin::SiteCalibrationResult sc = twin::SiteCalibrateParaboloid(twin, para, vc, base_correction_m, v[2], options).result;
   spdlog::info("{} ({}, {}) at {} degC: {}", label, v[0], v[1], v[2], sc.BriefReport());
-  log_json->push_back({{"azimuth_deg", v[0]}, {"zenith_deg", v[1]}, {"temperature_c", v[2]},
-                       {"measured_rms_m", sc.measured_rms_m.back()}, {"true_rms_m", sc.true_rms_m.back()},
-                       {"iterations", sc.iterations}, {"converged", sc.converged}});
+  log_json->push_back({{"azimuth_deg", v[0]},
+                       {"zenith_deg", v[1]},
+                       {"temperature_c", v[2]},
+                       {"measured_rms_m", sc.measured_rms_m.back()},
+                       {"true_rms_m", sc.true_rms_m.back()},
+                       {"iterations", sc.iterations},
+                       {"converged", sc.converged}});
   return twin::ObservationOf(label, sc, v[2], twin->config(), options.repeats);
 }
 
@@ -202,22 +219,27 @@ json UpdateAndReport(const models::ReflectorModel& m, twin::Twin* twin, const st
   const Eigen::VectorXd truth = twin::EffectiveDownLengthTruth(twin);
   const Eigen::VectorXd err = up.down_length_m - truth;
   const double e_twin = twin->truth().ea_scale.mean();
-  spdlog::info("down-cable corrections: truth RMS {:.2f} mm, estimate error RMS {:.3f} mm (largest {:.2f} mm); EA scale {:.4f} "
-               "(twin mean {:.4f}); reference offset ({:.2f}, {:.2f}, {:.2f}) mm (truth ({:.2f}, {:.2f}, {:.2f}) mm)",
-               std::sqrt(truth.squaredNorm() / truth.size()) * 1e3, std::sqrt(err.squaredNorm() / err.size()) * 1e3,
-               err.cwiseAbs().maxCoeff() * 1e3, up.ea_scale, e_twin, up.reference_offset_m.x() * 1e3,
-               up.reference_offset_m.y() * 1e3, up.reference_offset_m.z() * 1e3, twin->reference_error().offset_m.x() * 1e3,
-               twin->reference_error().offset_m.y() * 1e3, twin->reference_error().offset_m.z() * 1e3);
+  spdlog::info(
+      "down-cable corrections: truth RMS {:.2f} mm, estimate error RMS {:.3f} mm (largest {:.2f} mm); EA scale {:.4f} "
+      "(twin mean {:.4f}); reference offset ({:.2f}, {:.2f}, {:.2f}) mm (truth ({:.2f}, {:.2f}, {:.2f}) mm)",
+      std::sqrt(truth.squaredNorm() / truth.size()) * 1e3, std::sqrt(err.squaredNorm() / err.size()) * 1e3, err.cwiseAbs().maxCoeff() * 1e3,
+      up.ea_scale, e_twin, up.reference_offset_m.x() * 1e3, up.reference_offset_m.y() * 1e3, up.reference_offset_m.z() * 1e3,
+      twin->reference_error().offset_m.x() * 1e3, twin->reference_error().offset_m.y() * 1e3, twin->reference_error().offset_m.z() * 1e3);
   {
     std::string csv = "id,truth_effective_down_length_m,estimated_down_length_m\n";
     for (int i = 0; i < m.num_nodes(); ++i) csv += fmt::format("{},{:.9e},{:.9e}\n", m.geometry().ids[i], truth[i], up.down_length_m[i]);
     WriteFileAtomically(out("update_down_cables.csv"), csv);
   }
-  json j = {{"states", obs.size()}, {"summary", up.summary.BriefReport()}, {"ceres", up.summary.ceres_report},
-            {"initial_rms_m", up.summary.initial_rms_m}, {"final_rms_m", up.summary.final_rms_m},
+  json j = {{"states", obs.size()},
+            {"summary", up.summary.BriefReport()},
+            {"ceres", up.summary.ceres_report},
+            {"initial_rms_m", up.summary.initial_rms_m},
+            {"final_rms_m", up.summary.final_rms_m},
             {"down_truth_rms_m", std::sqrt(truth.squaredNorm() / truth.size())},
-            {"down_error_rms_m", std::sqrt(err.squaredNorm() / err.size())}, {"down_error_max_m", err.cwiseAbs().maxCoeff()},
-            {"ea_scale", up.ea_scale}, {"ea_scale_twin_mean", e_twin},
+            {"down_error_rms_m", std::sqrt(err.squaredNorm() / err.size())},
+            {"down_error_max_m", err.cwiseAbs().maxCoeff()},
+            {"ea_scale", up.ea_scale},
+            {"ea_scale_twin_mean", e_twin},
             {"reference_offset_m", {up.reference_offset_m.x(), up.reference_offset_m.y(), up.reference_offset_m.z()}},
             {"time_s", up.summary.time_s}};
   *result = std::move(up);
@@ -253,8 +275,9 @@ void RunTwinStudy(const StudyArgs& a) {
                    {"time_s", s4.time_s}};
   for (const auto& p : s4.paraboloids) j["section4"]["paraboloids"].push_back(RecordJson(p));
   {
-    std::string csv = "id,x_m,y_m,z_m,base_measured_m,base_true_m,open_loop_measured_m,open_loop_true_m,open_loop_scored,"
-                      "open_loop_nominal_true_m\n";
+    std::string csv =
+        "id,x_m,y_m,z_m,base_measured_m,base_true_m,open_loop_measured_m,open_loop_true_m,open_loop_scored,"
+        "open_loop_nominal_true_m\n";
     for (int i = 0; i < m.num_nodes(); ++i) {
       const auto& x = m.geometry().nodes_m[i];
       csv += fmt::format("{},{:.4f},{:.4f},{:.4f},{:.17g},{:.17g},{:.17g},{:.17g},{},{:.17g}\n", m.geometry().ids[i], x.x(), x.y(), x.z(),
@@ -277,8 +300,8 @@ void RunTwinStudy(const StudyArgs& a) {
   std::vector<twin::ObservedState> obs = studies::Section4Observations(s4, twin, so);
   // Extra site-calibrated paraboloids (other apexes and temperatures) for the update.
   for (size_t k = 0; k < extra.size(); ++k)
-    obs.push_back(SiteCalibratedState(m, &twin, "extra " + a.extra_states[k], extra[k], s4.base.strokes_m - m.base_strokes(),
-                                      so.paraboloid, &j["extra_states"]));
+    obs.push_back(SiteCalibratedState(m, &twin, "extra " + a.extra_states[k], extra[k], s4.base.strokes_m - m.base_strokes(), so.paraboloid,
+                                      &j["extra_states"]));
   twin::ModelUpdateResult up;
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("study.json"), j.dump(1));
@@ -298,16 +321,21 @@ void RunTwinStudy(const StudyArgs& a) {
     csv += fmt::format("{:.4f},{:.4f},{:.3f},{:.6e},{:.6e},{:.6e}\n", s.azimuth_deg, s.zenith_deg, s.temperature_c,
                        s.rms_nominal_uncorrected_m, s.rms_nominal_m, s.rms_updated_m);
   WriteFileAtomically(out("end_to_end.csv"), csv);
-  j["end_to_end"] = {{"samples", e2e.samples.size()}, {"temperatures_c", eo.temperatures_c},
+  j["end_to_end"] = {{"samples", e2e.samples.size()},
+                     {"temperatures_c", eo.temperatures_c},
                      {"mean_rms_nominal_uncorrected_m", e2e.mean_rms_nominal_uncorrected_m},
-                     {"mean_rms_nominal_m", e2e.mean_rms_nominal_m}, {"mean_rms_updated_m", e2e.mean_rms_updated_m},
-                     {"max_rms_nominal_m", e2e.max_rms_nominal_m}, {"max_rms_updated_m", e2e.max_rms_updated_m},
-                     {"build_time_s", e2e.build_time_s}, {"time_s", e2e.time_s}};
+                     {"mean_rms_nominal_m", e2e.mean_rms_nominal_m},
+                     {"mean_rms_updated_m", e2e.mean_rms_updated_m},
+                     {"max_rms_nominal_m", e2e.max_rms_nominal_m},
+                     {"max_rms_updated_m", e2e.max_rms_updated_m},
+                     {"build_time_s", e2e.build_time_s},
+                     {"time_s", e2e.time_s}};
   WriteFileAtomically(out("study.json"), j.dump(1));
-  spdlog::info("end to end over {} samples: true aperture RMS nominal {:.2f} mm mean ({:.2f} max), updated {:.2f} mm mean ({:.2f} max); "
-               "nominal without the base-sphere correction {:.1f} mm", e2e.samples.size(), e2e.mean_rms_nominal_m * 1e3,
-               e2e.max_rms_nominal_m * 1e3, e2e.mean_rms_updated_m * 1e3, e2e.max_rms_updated_m * 1e3,
-               e2e.mean_rms_nominal_uncorrected_m * 1e3);
+  spdlog::info(
+      "end to end over {} samples: true aperture RMS nominal {:.2f} mm mean ({:.2f} max), updated {:.2f} mm mean ({:.2f} max); "
+      "nominal without the base-sphere correction {:.1f} mm",
+      e2e.samples.size(), e2e.mean_rms_nominal_m * 1e3, e2e.max_rms_nominal_m * 1e3, e2e.mean_rms_updated_m * 1e3,
+      e2e.max_rms_updated_m * 1e3, e2e.mean_rms_nominal_uncorrected_m * 1e3);
 }
 
 // The model update on its own: the base sphere site-calibrated on the twin, then each
@@ -318,8 +346,7 @@ void RunUpdateModel(const UpdateArgs& a) {
   if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
   const models::ReflectorModel m = LoadModel(a.twin.model);
   const auto& cfg = m.config();
-  if (std::string why; !models::CheckTemperature(cfg, a.base_temperature_c, &why))
-    throw std::runtime_error("--base-temperature-c " + why);
+  if (std::string why; !models::CheckTemperature(cfg, a.base_temperature_c, &why)) throw std::runtime_error("--base-temperature-c " + why);
   const std::vector<std::vector<double>> states = ParseStates("--state", a.states, cfg);
   twin::Twin twin(m, LoadTwin(a.twin), a.twin.seed);
   fs::create_directories(a.out_dir);
@@ -334,13 +361,15 @@ void RunUpdateModel(const UpdateArgs& a) {
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
-  j["base_sphere"] = {{"temperature_c", a.base_temperature_c}, {"measured_rms_m", base.measured_rms_m.back()},
-                      {"true_rms_m", base.true_rms_m.back()}, {"iterations", base.iterations}};
+  j["base_sphere"] = {{"temperature_c", a.base_temperature_c},
+                      {"measured_rms_m", base.measured_rms_m.back()},
+                      {"true_rms_m", base.true_rms_m.back()},
+                      {"iterations", base.iterations}};
   std::vector<twin::ObservedState> obs = {twin::ObservationOf("base sphere", base, a.base_temperature_c, twin.config(), so.base.repeats)};
   j["states"] = json::array();
   for (size_t k = 0; k < states.size(); ++k)
-    obs.push_back(SiteCalibratedState(m, &twin, "state " + a.states[k], states[k], base.strokes_m - m.base_strokes(), so.paraboloid,
-                                      &j["states"]));
+    obs.push_back(
+        SiteCalibratedState(m, &twin, "state " + a.states[k], states[k], base.strokes_m - m.base_strokes(), so.paraboloid, &j["states"]));
   twin::ModelUpdateOptions uo;
   uo.num_threads = a.threads;
   uo.max_iterations = a.update_iterations;
@@ -360,7 +389,8 @@ void AddSiteCalibrateOptions(CLI::App* cmd, SiteArgs* a) {
   cmd->add_flag("--base-sphere", a->base_sphere, "Calibrate only the base sphere (at --temperature-c)");
   cmd->add_option("--azimuth-deg", a->azimuth_deg, "Paraboloid apex: source azimuth, from +x toward +y [deg]")->capture_default_str();
   cmd->add_option("--zenith-deg", a->zenith_deg, "Paraboloid apex: zenith angle, 0..40 [deg]")->capture_default_str();
-  cmd->add_option("--temperature-c", a->temperature_c, "Temperature of the paraboloid (or of the base sphere) [degC]")->capture_default_str();
+  cmd->add_option("--temperature-c", a->temperature_c, "Temperature of the paraboloid (or of the base sphere) [degC]")
+      ->capture_default_str();
   cmd->add_option("--epsilon-mm", a->epsilon_mm, "Paraboloid: measured aperture RMS to reach [mm]")->capture_default_str();
   cmd->add_option("--base-epsilon-mm", a->base_epsilon_mm, "Base sphere: measured RMS to reach [mm]")->capture_default_str();
   cmd->add_option("--repeats", a->repeats, "Paraboloid: measurements averaged per iteration")->capture_default_str();
@@ -391,7 +421,8 @@ void AddUpdateModelOptions(CLI::App* cmd, UpdateArgs* a) {
   AddTwinArgs(cmd, &a->twin);
   cmd->add_option("--state", a->states,
                   "A site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' [deg, deg, degC] (repeatable)");
-  cmd->add_option("--base-temperature-c", a->base_temperature_c, "Temperature of the base-sphere calibration [degC]")->capture_default_str();
+  cmd->add_option("--base-temperature-c", a->base_temperature_c, "Temperature of the base-sphere calibration [degC]")
+      ->capture_default_str();
   cmd->add_option("--threads", a->threads, "Threads (model-update states)")->capture_default_str();
   cmd->add_option("--update-iterations", a->update_iterations, "Ceres iterations")->capture_default_str();
   cmd->add_option("--out-dir", a->out_dir, "Output folder: update.json, update_down_cables.csv")->capture_default_str();

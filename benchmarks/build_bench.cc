@@ -5,8 +5,8 @@
 // default database (4101 paraboloids x 11 temperatures = 45111 entries).
 //
 // Usage: build_bench [--rings N] [--temperatures FIRST:STEP:LAST as three numbers]
-#include "calib/build.h"
 #include "benchmarks/bench_util.h"
+#include "calib/build.h"
 #include "mesh/layout_generator.h"
 
 #include <sys/resource.h>
@@ -19,7 +19,6 @@
 
 using namespace fastcal;
 
-
 int main(int argc, char** argv) {
   int rings = 2;
   for (int i = 1; i < argc; ++i)
@@ -28,8 +27,8 @@ int main(int argc, char** argv) {
   const mesh::Layout layout = mesh::SmallLayout(30.0, 15.0, 12.4, rings);
   const std::vector<double> temps = {10.0, 20.0, 30.0};
   const int entries = static_cast<int>(layout.points.size() * temps.size());
-  std::printf("build_bench: %zu paraboloids x %zu temperatures = %d entries; load average %.2f\n", layout.points.size(),
-              temps.size(), entries, fastcal::bench::LoadAverage());
+  std::printf("build_bench: %zu paraboloids x %zu temperatures = %d entries; load average %.2f\n", layout.points.size(), temps.size(),
+              entries, fastcal::bench::LoadAverage());
   double per_entry_2 = 0;
   for (const int threads : {1, 2}) {
     const std::string path = (std::filesystem::temp_directory_path() / ("build_bench_" + std::to_string(threads) + ".h5")).string();
@@ -42,9 +41,8 @@ int main(int argc, char** argv) {
     const calib::BuildSummary s = calib::RunBuild(m, layout, temps, o);
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const double size_mb = std::filesystem::file_size(path) / 1048576.0;
-    std::printf("%d thread%s: %.1f s wall, %.3f s per entry (wall), %.2f entries/s, %d failed, file %.1f MB (%.1f KB per entry)\n",
-                threads, threads > 1 ? "s" : " ", wall, wall / entries, entries / wall, s.entries_failed, size_mb,
-                1024 * size_mb / entries);
+    std::printf("%d thread%s: %.1f s wall, %.3f s per entry (wall), %.2f entries/s, %d failed, file %.1f MB (%.1f KB per entry)\n", threads,
+                threads > 1 ? "s" : " ", wall, wall / entries, entries / wall, s.entries_failed, size_mb, 1024 * size_mb / entries);
     if (threads == 2) per_entry_2 = wall / entries;
     std::filesystem::remove(path);
   }

@@ -37,8 +37,8 @@
 namespace {
 
 using fastcal::calib::CalibrationResult;
-using fastcal::geometry::Paraboloid;
 using fastcal::calib::VirtualCalibrator;
+using fastcal::geometry::Paraboloid;
 using fastcal::models::ReflectorModel;
 
 struct Args {
@@ -49,8 +49,10 @@ struct Args {
 };
 
 [[noreturn]] void Usage(const char* why) {
-  std::fprintf(stderr, "calibration_bench: %s\nusage: calibration_bench [--model TOML] [--dump FILE] [--compare FILE] "
-                       "[--determinism]\n", why);
+  std::fprintf(stderr,
+               "calibration_bench: %s\nusage: calibration_bench [--model TOML] [--dump FILE] [--compare FILE] "
+               "[--determinism]\n",
+               why);
   std::exit(2);
 }
 
@@ -59,19 +61,38 @@ Args Parse(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string k = argv[i];
     if (k == "--help" || k == "-h") Usage("virtual calibration timings");
-    if (k == "--determinism") { a.determinism = true; continue; }
-    if (k == "--no-reuse") { a.options.reuse_factorization = false; continue; }
-    if (k == "--no-keep") { a.options.keep_factorization_between_calls = false; continue; }
-    if (k == "--no-predictor") { a.options.geometric_predictor = false; continue; }
+    if (k == "--determinism") {
+      a.determinism = true;
+      continue;
+    }
+    if (k == "--no-reuse") {
+      a.options.reuse_factorization = false;
+      continue;
+    }
+    if (k == "--no-keep") {
+      a.options.keep_factorization_between_calls = false;
+      continue;
+    }
+    if (k == "--no-predictor") {
+      a.options.geometric_predictor = false;
+      continue;
+    }
     if (i + 1 >= argc) Usage(("missing value for " + k).c_str());
     const std::string v = argv[++i];
-    if (k == "--model") a.model = v;
-    else if (k == "--dump") a.dump = v;
-    else if (k == "--compare") a.compare = v;
-    else if (k == "--forcing") a.options.max_krylov_forcing = std::stod(v);
-    else if (k == "--verify-cg") a.options.verification.max_cg_iterations = std::stoi(v);
-    else if (k == "--refactor-after") a.options.krylov_refactor_iterations = std::stoi(v);
-    else Usage(("unknown option " + k).c_str());
+    if (k == "--model")
+      a.model = v;
+    else if (k == "--dump")
+      a.dump = v;
+    else if (k == "--compare")
+      a.compare = v;
+    else if (k == "--forcing")
+      a.options.max_krylov_forcing = std::stod(v);
+    else if (k == "--verify-cg")
+      a.options.verification.max_cg_iterations = std::stoi(v);
+    else if (k == "--refactor-after")
+      a.options.krylov_refactor_iterations = std::stoi(v);
+    else
+      Usage(("unknown option " + k).c_str());
   }
   return a;
 }
@@ -104,8 +125,7 @@ double ThreadCpuSeconds() {
 }
 
 // Calibrate() timed in thread CPU time too (robust to a loaded machine).
-CalibrationResult Timed(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t, const CalibrationResult* warm,
-                        double* cpu_s) {
+CalibrationResult Timed(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t, const CalibrationResult* warm, double* cpu_s) {
   const double c0 = ThreadCpuSeconds();
   CalibrationResult r = cal.Calibrate(axis, t, warm);
   *cpu_s = ThreadCpuSeconds() - c0;
@@ -114,12 +134,12 @@ CalibrationResult Timed(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis
 
 void Print(const Row& row) {
   const auto& p = row.r.report;
-  std::printf("%-5s az %5.1f zen %4.1f T %5.1f: %7.1f ms (cpu %7.1f), %2d it %2d fact %3d krylov %d rounds, %3zu released, verify %6.1f ms "
-              "(%d it %d fact) diff %.1e m, shape %.1e m, eq %.1e N%s\n",
-              row.label.c_str(), row.az, row.zen, row.t, 1e3 * p.time_s, 1e3 * row.cpu_s, p.iterations, p.factorizations, p.krylov_iterations,
-              p.active_set_rounds, p.released.size(), 1e3 * p.verification_time_s, p.verification_iterations,
-              p.verification_factorizations, p.verification_max_diff_m, p.max_shape_error_m, p.equilibrium_residual_n,
-              p.converged ? "" : (" FAILED: " + p.message).c_str());
+  std::printf(
+      "%-5s az %5.1f zen %4.1f T %5.1f: %7.1f ms (cpu %7.1f), %2d it %2d fact %3d krylov %d rounds, %3zu released, verify %6.1f ms "
+      "(%d it %d fact) diff %.1e m, shape %.1e m, eq %.1e N%s\n",
+      row.label.c_str(), row.az, row.zen, row.t, 1e3 * p.time_s, 1e3 * row.cpu_s, p.iterations, p.factorizations, p.krylov_iterations,
+      p.active_set_rounds, p.released.size(), 1e3 * p.verification_time_s, p.verification_iterations, p.verification_factorizations,
+      p.verification_max_diff_m, p.max_shape_error_m, p.equilibrium_residual_n, p.converged ? "" : (" FAILED: " + p.message).c_str());
 }
 
 void Summarise(const char* what, const std::vector<Row>& rows) {
@@ -132,17 +152,22 @@ void Summarise(const char* what, const std::vector<Row>& rows) {
     kr.push_back(r.r.report.krylov_iterations);
     vt.push_back(r.r.report.verification_time_s);
   }
-  std::printf("%-22s n %2zu: time median %6.1f ms min %6.1f ms max %6.1f ms (cpu median %6.1f ms); Newton it median %.1f, factorisations "
-              "median %.1f (total %.0f), Krylov it median %.1f; verification median %.1f ms\n",
-              what, rows.size(), 1e3 * Median(t), 1e3 * *std::min_element(t.begin(), t.end()),
-              1e3 * *std::max_element(t.begin(), t.end()), 1e3 * Median(cpu), Median(it), Median(fa),
-              [&] { double s = 0; for (double x : fa) s += x; return s; }(), Median(kr), 1e3 * Median(vt));
+  std::printf(
+      "%-22s n %2zu: time median %6.1f ms min %6.1f ms max %6.1f ms (cpu median %6.1f ms); Newton it median %.1f, factorisations "
+      "median %.1f (total %.0f), Krylov it median %.1f; verification median %.1f ms\n",
+      what, rows.size(), 1e3 * Median(t), 1e3 * *std::min_element(t.begin(), t.end()), 1e3 * *std::max_element(t.begin(), t.end()),
+      1e3 * Median(cpu), Median(it), Median(fa),
+      [&] {
+        double s = 0;
+        for (double x : fa) s += x;
+        return s;
+      }(),
+      Median(kr), 1e3 * Median(vt));
 }
 
 // The benchmark's sequence on `cal`: for every sample apex and base temperature, the
 // neighbour cold, the apex warm from it, the apex 5 C warmer warm from that.
-void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, std::vector<Row>* cold, std::vector<Row>* apex,
-               std::vector<Row>* temp) {
+void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, std::vector<Row>* cold, std::vector<Row>* apex, std::vector<Row>* temp) {
   constexpr double kStepDeg = 11.0 / 300.0 * 180.0 / M_PI;  // 11 m on the 300 m sphere
   const double zeniths[] = {5, 12, 19, 26, 33, 39};
   int sample = 0;
@@ -178,11 +203,12 @@ int main(int argc, char** argv) {
     setenv("OMP_NUM_THREADS", "1", 0);
     execv("/proc/self/exe", argv);
   }
-  std::printf("OPENBLAS_NUM_THREADS=%s OMP_NUM_THREADS=%s; options: reuse_factorization %d, keep_factorization_between_calls %d, "
-              "geometric_predictor %d, max_krylov_forcing %g, verification.max_cg_iterations %d\n",
-              std::getenv("OPENBLAS_NUM_THREADS"), std::getenv("OMP_NUM_THREADS"), args.options.reuse_factorization,
-              args.options.keep_factorization_between_calls, args.options.geometric_predictor,
-              args.options.max_krylov_forcing, args.options.verification.max_cg_iterations);
+  std::printf(
+      "OPENBLAS_NUM_THREADS=%s OMP_NUM_THREADS=%s; options: reuse_factorization %d, keep_factorization_between_calls %d, "
+      "geometric_predictor %d, max_krylov_forcing %g, verification.max_cg_iterations %d\n",
+      std::getenv("OPENBLAS_NUM_THREADS"), std::getenv("OMP_NUM_THREADS"), args.options.reuse_factorization,
+      args.options.keep_factorization_between_calls, args.options.geometric_predictor, args.options.max_krylov_forcing,
+      args.options.verification.max_cg_iterations);
   std::printf("load average at start: %s\n", LoadAverage().c_str());
   const ReflectorModel m = ReflectorModel::Load(args.model);
   VirtualCalibrator cal(m, args.options);
@@ -222,15 +248,15 @@ int main(int argc, char** argv) {
     worst_shape = std::max(worst_shape, r.r.report.max_shape_error_m);
     worst_verify = std::max(worst_verify, r.r.report.verification_max_diff_m);
   }
-  std::printf("warm: %d failed, worst tracking shape error %.2e m, worst verification diff %.2e m\n", failed, worst_shape,
-              worst_verify);
+  std::printf("warm: %d failed, worst tracking shape error %.2e m, worst verification diff %.2e m\n", failed, worst_shape, worst_verify);
   std::vector<double> tw, cw;
   for (const Row& r : warm) tw.push_back(r.r.report.time_s), cw.push_back(r.cpu_s);
   const double entries = 4101.0 * 11.0;
-  std::printf("extrapolated build: %.0f entries x median warm %.1f ms wall (%.1f ms cpu) / 2 threads = %.1f min wall "
-              "(%.1f min cpu) (assumes every entry is warm-started, the warm mix above is representative, 2 independent "
-              "chains scale perfectly on 2 free cores, no I/O)\n",
-              entries, 1e3 * Median(tw), 1e3 * Median(cw), entries * Median(tw) / 2.0 / 60.0, entries * Median(cw) / 2.0 / 60.0);
+  std::printf(
+      "extrapolated build: %.0f entries x median warm %.1f ms wall (%.1f ms cpu) / 2 threads = %.1f min wall "
+      "(%.1f min cpu) (assumes every entry is warm-started, the warm mix above is representative, 2 independent "
+      "chains scale perfectly on 2 free cores, no I/O)\n",
+      entries, 1e3 * Median(tw), 1e3 * Median(cw), entries * Median(tw) / 2.0 / 60.0, entries * Median(cw) / 2.0 / 60.0);
 
   std::vector<const Row*> all;
   for (const auto* rows : {&cold, &apex, &temp})

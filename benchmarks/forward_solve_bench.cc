@@ -13,24 +13,24 @@
 // Usage: forward_solve_bench [--repeat N] [--ccx-repeat M] [--seed S] [--ccx PATH]
 //                            [--workdir DIR] [--model TOML]
 // The decks and ccx's outputs stay in DIR (default: a new directory under /tmp).
-#include "fem/ccx/ccx_deck.h"
 #include "benchmarks/bench_util.h"
+#include "fem/ccx/ccx_deck.h"
 #include "fem/ccx/ccx_results.h"
 #include "fem/equilibrium.h"
 #include "models/model_variant.h"
 #include "models/reflector_model.h"
 
+#include <sys/resource.h>
+#include <unistd.h>
 #include <algorithm>
-#include <memory>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
-#include <sys/resource.h>
 #include <filesystem>
-#include <unistd.h>
 #include <fstream>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -38,10 +38,10 @@
 namespace {
 
 namespace fs = std::filesystem;
-using fastcal::fem::CableResponse;
 using fastcal::ccx::CcxDisplacements;
 using fastcal::ccx::CcxRunOptions;
 using fastcal::ccx::CcxRunSummary;
+using fastcal::fem::CableResponse;
 using fastcal::fem::EquilibriumSolver;
 using fastcal::fem::EquilibriumSummary;
 using fastcal::fem::LoadCase;
@@ -80,13 +80,20 @@ Args Parse(int argc, char** argv) {
     if (i + 1 >= argc) Usage(("missing value for " + k).c_str());
     const std::string v = argv[++i];
     try {
-      if (k == "--repeat") a.repeat = std::stoi(v);
-      else if (k == "--ccx-repeat") a.ccx_repeat = std::stoi(v);
-      else if (k == "--seed") a.seed = static_cast<unsigned>(std::stoul(v));
-      else if (k == "--ccx") a.ccx = v;
-      else if (k == "--workdir") a.workdir = v;
-      else if (k == "--model") a.model = v;
-      else Usage(("unknown option " + k).c_str());
+      if (k == "--repeat")
+        a.repeat = std::stoi(v);
+      else if (k == "--ccx-repeat")
+        a.ccx_repeat = std::stoi(v);
+      else if (k == "--seed")
+        a.seed = static_cast<unsigned>(std::stoul(v));
+      else if (k == "--ccx")
+        a.ccx = v;
+      else if (k == "--workdir")
+        a.workdir = v;
+      else if (k == "--model")
+        a.model = v;
+      else
+        Usage(("unknown option " + k).c_str());
     } catch (const std::logic_error&) {
       Usage(("bad value '" + v + "' for " + k).c_str());
     }
@@ -94,7 +101,6 @@ Args Parse(int argc, char** argv) {
   if (a.repeat < 1 || a.ccx_repeat < 0) Usage("--repeat must be >= 1 and --ccx-repeat >= 0");
   return a;
 }
-
 
 double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
@@ -120,7 +126,7 @@ double ChildrenCpuSeconds() {
 struct OursResult {
   std::vector<double> times_s;
   std::vector<double> cpu_times_s;  // CPU time of the whole process (all threads) per solve
-  EquilibriumSummary summary;  // of the last repeat
+  EquilibriumSummary summary;       // of the last repeat
   State state;
 };
 
@@ -224,8 +230,8 @@ int main(int argc, char** argv) {
 
   const std::string fixed_toml = a.workdir + "/model_fixed.toml";
   fastcal::models::WriteModelVariant(a.model, fastcal::models::RingModel::kFixed, fixed_toml);
-  std::printf("forward_solve_bench: model %s, repeat %d (ours), %d (ccx, %s, 2 threads), seed %u\nwork directory %s\n",
-              a.model.c_str(), a.repeat, a.ccx_repeat, a.ccx.c_str(), a.seed, a.workdir.c_str());
+  std::printf("forward_solve_bench: model %s, repeat %d (ours), %d (ccx, %s, 2 threads), seed %u\nwork directory %s\n", a.model.c_str(),
+              a.repeat, a.ccx_repeat, a.ccx.c_str(), a.seed, a.workdir.c_str());
   const ReflectorModel fixed = ReflectorModel::Load(fixed_toml);
   const ReflectorModel frame = ReflectorModel::Load(a.model);
 
@@ -246,51 +252,51 @@ int main(int argc, char** argv) {
   const double t0 = fixed.config().reference_temperature_c;
   const Problem problems[] = {
       {"base -> -10 C", fixed.MakeLoadCase(fixed.base_strokes(), -10.0), frame.MakeLoadCase(frame.base_strokes(), -10.0)},
-      {"300 strokes +-0.3 m", fixed.MakeLoadCase(fixed.base_strokes() + delta, t0),
-       frame.MakeLoadCase(frame.base_strokes() + delta, t0)},
+      {"300 strokes +-0.3 m", fixed.MakeLoadCase(fixed.base_strokes() + delta, t0), frame.MakeLoadCase(frame.base_strokes() + delta, t0)},
   };
 
   std::printf("\n%-12s %-20s %10s %10s %10s %10s %9s %11s %11s %5s %5s %5s %5s %5s %5s %8s %8s %9s\n", "model", "problem", "ours med",
-              "ours min", "ccx med", "ccx min", "ccx/ours", "max|dx| m", "med|dx| m", "iter", "slack", "ccx", "fact", "mods", "cg", "cpu med", "ccx cpu", "cpu ratio");
-  std::printf("%-12s %-20s %10s %10s %10s %10s %9s %11s %11s %5s %5s %5s %5s %5s %5s %8s %8s %9s\n", "", "", "[ms]", "[ms]", "[ms]", "[ms]", "",
-              "", "", "", "ours", "slack", "", "", "", "[ms]", "[ms]", "");
+              "ours min", "ccx med", "ccx min", "ccx/ours", "max|dx| m", "med|dx| m", "iter", "slack", "ccx", "fact", "mods", "cg",
+              "cpu med", "ccx cpu", "cpu ratio");
+  std::printf("%-12s %-20s %10s %10s %10s %10s %9s %11s %11s %5s %5s %5s %5s %5s %5s %8s %8s %9s\n", "", "", "[ms]", "[ms]", "[ms]", "[ms]",
+              "", "", "", "", "ours", "slack", "", "", "", "[ms]", "[ms]", "");
   int job = 0;
   const double load_before = fastcal::bench::LoadAverage();
   for (const Problem& p : problems) {
-   for (const bool warm : {true, false}) {
-    const char* fixed_name = warm ? "fixed warm" : "fixed cold";
-    const char* frame_name = warm ? "frame warm" : "frame cold";
-    const OursResult ours = TimeOurs(fixed, p.fixed_case, a.repeat, warm);
-    const double om = Median(ours.times_s) * 1e3, omin = *std::min_element(ours.times_s.begin(), ours.times_s.end()) * 1e3;
-    if (a.ccx_repeat > 0) {
-      const CcxResult c = TimeCcx(fixed, p.fixed_case, ours.state, a, "problem" + std::to_string(++job));
-      const double cm = Median(c.times_s) * 1e3, cmin = *std::min_element(c.times_s.begin(), c.times_s.end()) * 1e3;
-      const double ocpu = Median(ours.cpu_times_s) * 1e3, ccpu = Median(c.cpu_times_s) * 1e3;
-      std::printf("%-12s %-20s %10.1f %10.1f %10.1f %10.1f %9.1f %11.2e %11.2e %5d %5d %5d %5d %5d %5d %8.1f %8.1f %9.1f\n",
-                  fixed_name, p.name, om, omin, cm, cmin, cm / om, c.max_diff_m, c.median_diff_m, ours.summary.iterations,
-                  ours.summary.slack_cables, c.slack, ours.summary.factorizations, ours.summary.factor_modifications,
-                  ours.summary.cg_iterations, ocpu, ccpu, ccpu / ocpu);
-    } else {
-      std::printf("%-12s %-20s %10.1f %10.1f %10s %10s %9s %11s %11s %5d %5d %5s %5d %5d %5d %8.1f\n", fixed_name, p.name,
-                  om, omin, "-", "-", "-", "-", "-", ours.summary.iterations, ours.summary.slack_cables, "-",
-                  ours.summary.factorizations, ours.summary.factor_modifications, ours.summary.cg_iterations,
-                  Median(ours.cpu_times_s) * 1e3);
+    for (const bool warm : {true, false}) {
+      const char* fixed_name = warm ? "fixed warm" : "fixed cold";
+      const char* frame_name = warm ? "frame warm" : "frame cold";
+      const OursResult ours = TimeOurs(fixed, p.fixed_case, a.repeat, warm);
+      const double om = Median(ours.times_s) * 1e3, omin = *std::min_element(ours.times_s.begin(), ours.times_s.end()) * 1e3;
+      if (a.ccx_repeat > 0) {
+        const CcxResult c = TimeCcx(fixed, p.fixed_case, ours.state, a, "problem" + std::to_string(++job));
+        const double cm = Median(c.times_s) * 1e3, cmin = *std::min_element(c.times_s.begin(), c.times_s.end()) * 1e3;
+        const double ocpu = Median(ours.cpu_times_s) * 1e3, ccpu = Median(c.cpu_times_s) * 1e3;
+        std::printf("%-12s %-20s %10.1f %10.1f %10.1f %10.1f %9.1f %11.2e %11.2e %5d %5d %5d %5d %5d %5d %8.1f %8.1f %9.1f\n", fixed_name,
+                    p.name, om, omin, cm, cmin, cm / om, c.max_diff_m, c.median_diff_m, ours.summary.iterations, ours.summary.slack_cables,
+                    c.slack, ours.summary.factorizations, ours.summary.factor_modifications, ours.summary.cg_iterations, ocpu, ccpu,
+                    ccpu / ocpu);
+      } else {
+        std::printf("%-12s %-20s %10.1f %10.1f %10s %10s %9s %11s %11s %5d %5d %5s %5d %5d %5d %8.1f\n", fixed_name, p.name, om, omin, "-",
+                    "-", "-", "-", "-", ours.summary.iterations, ours.summary.slack_cables, "-", ours.summary.factorizations,
+                    ours.summary.factor_modifications, ours.summary.cg_iterations, Median(ours.cpu_times_s) * 1e3);
+      }
+      const OursResult fr = TimeOurs(frame, p.frame_case, a.repeat, warm);
+      std::printf("%-12s %-20s %10.1f %10.1f %10s %10s %9s %11s %11s %5d %5d %5s %5d %5d %5d %8.1f\n", frame_name, p.name,
+                  Median(fr.times_s) * 1e3, *std::min_element(fr.times_s.begin(), fr.times_s.end()) * 1e3, "-", "-", "-", "-", "-",
+                  fr.summary.iterations, fr.summary.slack_cables, "-", fr.summary.factorizations, fr.summary.factor_modifications,
+                  fr.summary.cg_iterations, Median(fr.cpu_times_s) * 1e3);
     }
-    const OursResult fr = TimeOurs(frame, p.frame_case, a.repeat, warm);
-    std::printf("%-12s %-20s %10.1f %10.1f %10s %10s %9s %11s %11s %5d %5d %5s %5d %5d %5d %8.1f\n", frame_name, p.name,
-                Median(fr.times_s) * 1e3, *std::min_element(fr.times_s.begin(), fr.times_s.end()) * 1e3, "-", "-", "-",
-                "-", "-", fr.summary.iterations, fr.summary.slack_cables, "-", fr.summary.factorizations,
-                fr.summary.factor_modifications, fr.summary.cg_iterations, Median(fr.cpu_times_s) * 1e3);
-   }
   }
   const char* ob = std::getenv("FASTCAL_BENCH_OURS_BLAS_THREADS");
   const std::string ours_blas = ob ? ob : "1";
   std::printf("\nload average (1 min) before timing %.2f, after %.2f\n", load_before, fastcal::bench::LoadAverage());
-  std::printf("ours: EquilibriumSolver::Solve only, fresh State (u = 0, the base state) each repeat; warm = solver "
-              "factorised at the base state beforehand (untimed), cold = new solver, factorisation timed; cpu = process CPU "
-              "time of the solve (all threads; OpenBLAS on %s thread(s)); ccx: wall time of "
-              "`ccx -i DECK` (OMP_NUM_THREADS=2), ccx cpu = its CPU time (all threads; getrusage of the children), "
-              "cpu ratio = ccx cpu / ours cpu; decks in %s\n",
-              ours_blas.c_str(), a.workdir.c_str());
+  std::printf(
+      "ours: EquilibriumSolver::Solve only, fresh State (u = 0, the base state) each repeat; warm = solver "
+      "factorised at the base state beforehand (untimed), cold = new solver, factorisation timed; cpu = process CPU "
+      "time of the solve (all threads; OpenBLAS on %s thread(s)); ccx: wall time of "
+      "`ccx -i DECK` (OMP_NUM_THREADS=2), ccx cpu = its CPU time (all threads; getrusage of the children), "
+      "cpu ratio = ccx cpu / ours cpu; decks in %s\n",
+      ours_blas.c_str(), a.workdir.c_str());
   return 0;
 }

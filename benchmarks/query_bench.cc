@@ -4,10 +4,10 @@
 // Usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N]
 //   --open-only: measure the open (time, its breakdown, memory) and stop;
 //   --open-threads N: worker threads of the open (default 0: all cores).
-#include "calib/database_header.h"
-#include "database/database.h"
 #include "benchmarks/bench_util.h"
 #include "benchmarks/synthetic_full_database.h"
+#include "calib/database_header.h"
+#include "database/database.h"
 #include "interp/interpolator.h"
 #include "mesh/layout_generator.h"
 
@@ -46,7 +46,6 @@ int ThreadCount() {
   return -1;
 }
 
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -55,11 +54,16 @@ int main(int argc, char** argv) {
   bool keep = false, open_only = false;
   int open_threads = 0;
   for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--db") && i + 1 < argc) path = argv[++i];
-    else if (!std::strcmp(argv[i], "--queries") && i + 1 < argc) queries = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--keep")) keep = true;
-    else if (!std::strcmp(argv[i], "--open-only")) open_only = true;
-    else if (!std::strcmp(argv[i], "--open-threads") && i + 1 < argc) open_threads = std::atoi(argv[++i]);
+    if (!std::strcmp(argv[i], "--db") && i + 1 < argc)
+      path = argv[++i];
+    else if (!std::strcmp(argv[i], "--queries") && i + 1 < argc)
+      queries = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--keep"))
+      keep = true;
+    else if (!std::strcmp(argv[i], "--open-only"))
+      open_only = true;
+    else if (!std::strcmp(argv[i], "--open-threads") && i + 1 < argc)
+      open_threads = std::atoi(argv[++i]);
     else {
       std::fprintf(stderr, "usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N]\n");
       return 2;
@@ -73,8 +77,8 @@ int main(int argc, char** argv) {
                 std::filesystem::file_size(path) / 1048576.0, std::chrono::duration<double>(Clock::now() - t0).count());
     std::fflush(stdout);
     // Open and measure in a fresh process, so that the memory figure is the reader's alone.
-    std::vector<std::string> args = {argv[0], "--db", path, "--queries", std::to_string(queries), "--open-threads",
-                                     std::to_string(open_threads)};
+    std::vector<std::string> args = {
+        argv[0], "--db", path, "--queries", std::to_string(queries), "--open-threads", std::to_string(open_threads)};
     if (keep) args.push_back("--keep");
     if (open_only) args.push_back("--open-only");
     std::vector<char*> cargs;
@@ -128,9 +132,10 @@ int main(int argc, char** argv) {
       last = r.triangle;
     }
     std::sort(lat.begin(), lat.end());
-    std::printf("improved tracking (warm cache), single thread: median %.1f us, p99 %.1f us, max %.1f us over %d queries "
-                "crossing %d triangles (%d refused)\n",
-                lat[queries / 2], lat[static_cast<size_t>(0.99 * queries)], lat.back(), queries, changes, refused);
+    std::printf(
+        "improved tracking (warm cache), single thread: median %.1f us, p99 %.1f us, max %.1f us over %d queries "
+        "crossing %d triangles (%d refused)\n",
+        lat[queries / 2], lat[static_cast<size_t>(0.99 * queries)], lat.back(), queries, changes, refused);
   }
   for (const interp::Method method : {interp::Method::kImproved, interp::Method::kInitial}) {
     interp::QueryResult r;
@@ -145,8 +150,9 @@ int main(int argc, char** argv) {
     }
     std::sort(lat.begin(), lat.end());
     const char* name = method == interp::Method::kImproved ? "improved" : "initial";
-    std::printf("%-8s random apexes (cold cache), single thread: median %.1f us, p99 %.1f us, max %.1f us over %d random queries (%d refused)\n", name,
-                lat[queries / 2], lat[static_cast<size_t>(0.99 * queries)], lat.back(), queries, refused);
+    std::printf(
+        "%-8s random apexes (cold cache), single thread: median %.1f us, p99 %.1f us, max %.1f us over %d random queries (%d refused)\n",
+        name, lat[queries / 2], lat[static_cast<size_t>(0.99 * queries)], lat.back(), queries, refused);
   }
   for (int threads : {1, 2}) {
     const auto t0 = Clock::now();

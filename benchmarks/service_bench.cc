@@ -13,8 +13,8 @@
 #include "service/server.h"
 
 #include <httplib.h>
-#include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <atomic>
@@ -66,10 +66,14 @@ int main(int argc, char** argv) {
   double seconds = 3;
   bool keep = false;
   for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--db") && i + 1 < argc) path = argv[++i];
-    else if (!std::strcmp(argv[i], "--queries") && i + 1 < argc) queries = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--seconds") && i + 1 < argc) seconds = std::atof(argv[++i]);
-    else if (!std::strcmp(argv[i], "--keep")) keep = true;
+    if (!std::strcmp(argv[i], "--db") && i + 1 < argc)
+      path = argv[++i];
+    else if (!std::strcmp(argv[i], "--queries") && i + 1 < argc)
+      queries = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--seconds") && i + 1 < argc)
+      seconds = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--keep"))
+      keep = true;
     else {
       std::fprintf(stderr, "usage: service_bench [--db PATH] [--queries N] [--seconds S] [--keep]\n");
       return 2;
@@ -195,8 +199,10 @@ int main(int argc, char** argv) {
     long n_during = 0, n_before = 0;
     std::vector<double> during_lat;
     for (const auto& [t0, us] : lat) {
-      if (t0 >= r0 && t0 <= r1) during = std::max(during, us), ++n_during, during_lat.push_back(us);
-      else if (t0 < r0 && t0 >= r0 - (r1 - r0)) before = std::max(before, us), ++n_before;
+      if (t0 >= r0 && t0 <= r1)
+        during = std::max(during, us), ++n_during, during_lat.push_back(us);
+      else if (t0 < r0 && t0 >= r0 - (r1 - r0))
+        before = std::max(before, us), ++n_before;
     }
     const Stats sd = during_lat.empty() ? Stats{} : Summarise(during_lat);
     std::printf("reload of the full database: HTTP %d in %.2f s (%s)\n", r ? r->status : 0, reload_s,
@@ -205,9 +211,10 @@ int main(int argc, char** argv) {
       const json j = json::parse(r->body);
       std::printf("  verify %.2f s, open %.2f s\n", j["verify_s"].get<double>(), j["open_s"].get<double>());
     }
-    std::printf("  queries during the reload (2 clients, binary): %ld, median %.1f us, p99 %.1f us, longest %.1f us; "
-                "longest in the %.2f s before: %.1f us (%ld queries); %ld failed\n",
-                n_during, sd.median, sd.p99, during, reload_s, before, n_before, bad.load());
+    std::printf(
+        "  queries during the reload (2 clients, binary): %ld, median %.1f us, p99 %.1f us, longest %.1f us; "
+        "longest in the %.2f s before: %.1f us (%ld queries); %ld failed\n",
+        n_during, sd.median, sd.p99, during, reload_s, before, n_before, bad.load());
   }
   std::printf("load average after: %.2f\n", bench::LoadAverage());
   server.Stop();

@@ -21,10 +21,10 @@
 #include "tracking/trajectory_file.h"
 
 #include <chrono>
-#include <ctime>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -97,9 +97,12 @@ int main(int argc, char** argv) {
   std::string out = (std::filesystem::temp_directory_path() / "fastcal_tracking_bench_track").string();
   bool keep = false;
   for (int i = 1; i < argc; ++i) {
-    if (!std::strcmp(argv[i], "--db") && i + 1 < argc) db = argv[++i];
-    else if (!std::strcmp(argv[i], "--out") && i + 1 < argc) out = argv[++i];
-    else if (!std::strcmp(argv[i], "--keep")) keep = true;
+    if (!std::strcmp(argv[i], "--db") && i + 1 < argc)
+      db = argv[++i];
+    else if (!std::strcmp(argv[i], "--out") && i + 1 < argc)
+      out = argv[++i];
+    else if (!std::strcmp(argv[i], "--keep"))
+      keep = true;
     else {
       std::fprintf(stderr, "usage: tracking_bench [--db PATH] [--out PREFIX] [--keep]\n");
       return 2;

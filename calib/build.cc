@@ -33,12 +33,15 @@ namespace fastcal::calib {
 namespace fs = std::filesystem;
 
 bool BuildOptions::Check(std::string* why) const {
-  auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
+  auto fail = [why](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
   if (out_path.empty()) return fail("out_path is empty");
   if (threads < 0) return fail(fmt::format("threads must be >= 0 (0: the OpenMP default), got {}", threads));
   if (shard_count < 1 || shard_index < 0 || shard_index >= shard_count)
-    return fail(fmt::format("shard {}/{} (shard_index {}, shard_count {}) is not k/N with 1 <= k <= N", shard_index + 1,
-                            shard_count, shard_index, shard_count));
+    return fail(fmt::format("shard {}/{} (shard_index {}, shard_count {}) is not k/N with 1 <= k <= N", shard_index + 1, shard_count,
+                            shard_index, shard_count));
   if (!(std::isfinite(snapshot_interval_s) && snapshot_interval_s > 0))
     return fail(fmt::format("snapshot_interval_s must be finite and > 0, got {}", snapshot_interval_s));
   std::string w;
@@ -55,10 +58,14 @@ std::string Flag(bool b) { return b ? "true" : "false"; }
 
 const char* OrderingName(linalg::SparseCholeskyOptions::Ordering o) {
   switch (o) {
-    case linalg::SparseCholeskyOptions::Ordering::kAuto: return "auto";
-    case linalg::SparseCholeskyOptions::Ordering::kAmd: return "amd";
-    case linalg::SparseCholeskyOptions::Ordering::kMetis: return "metis";
-    case linalg::SparseCholeskyOptions::Ordering::kNesdis: return "nesdis";
+    case linalg::SparseCholeskyOptions::Ordering::kAuto:
+      return "auto";
+    case linalg::SparseCholeskyOptions::Ordering::kAmd:
+      return "amd";
+    case linalg::SparseCholeskyOptions::Ordering::kMetis:
+      return "metis";
+    case linalg::SparseCholeskyOptions::Ordering::kNesdis:
+      return "nesdis";
   }
   return "?";
 }
@@ -67,8 +74,7 @@ const char* OrderingName(linalg::SparseCholeskyOptions::Ordering o) {
 // report field (the verification solver's options change verification_m). A field added
 // to CalibrationOptions must be added here (tests/calib_build_identity_test.cc checks
 // the struct's size to catch one that is not).
-void CalibrationFields(const std::string& prefix, const CalibrationOptions& o,
-                       std::vector<std::pair<std::string, std::string>>* f) {
+void CalibrationFields(const std::string& prefix, const CalibrationOptions& o, std::vector<std::pair<std::string, std::string>>* f) {
   auto add = [&](const std::string& k, const std::string& v) { f->emplace_back(prefix + k, v); };
   add("shape_tolerance_m", Exact(o.shape_tolerance_m));
   add("force_tolerance_n", Exact(o.force_tolerance_n));
@@ -122,8 +128,8 @@ std::string CalibrationOptionsText(const CalibrationOptions& o) {
   return out;
 }
 
-std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::string& model_sha256,
-                                                                     const std::string& layout_sha256, const BuildOptions& o) {
+std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::string& model_sha256, const std::string& layout_sha256,
+                                                                     const BuildOptions& o) {
   std::vector<std::pair<std::string, std::string>> f;
   f.emplace_back("model", model_sha256);
   f.emplace_back("layout", layout_sha256);
@@ -176,8 +182,7 @@ void LayoutTree(const mesh::Layout& layout, std::vector<int>* parent, std::vecto
   // Roots: the point of least zenith, then any point not reached (disconnected).
   std::vector<int> order(np);
   for (int p = 0; p < np; ++p) order[p] = p;
-  std::stable_sort(order.begin(), order.end(),
-                   [&](int a, int b) { return layout.points[a].zenith_deg < layout.points[b].zenith_deg; });
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return layout.points[a].zenith_deg < layout.points[b].zenith_deg; });
   for (int root : order) {
     if ((*depth)[root] >= 0) continue;
     std::deque<int> q{root};
@@ -286,9 +291,10 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   for (int p = 0; p < np; ++p) {
     const double zen = layout.points[p].zenith_deg;
     if (!(std::isfinite(zen) && zen >= 0 && zen <= mc.max_zenith_deg + 1e-9))
-      throw std::invalid_argument(fmt::format("build: layout point {} (azimuth {} deg, zenith {} deg) is outside the model's "
-                                              "apex domain: zenith_deg must be in [0, {}] (ModelConfig::max_zenith_deg)",
-                                              p, layout.points[p].azimuth_deg, zen, mc.max_zenith_deg));
+      throw std::invalid_argument(
+          fmt::format("build: layout point {} (azimuth {} deg, zenith {} deg) is outside the model's "
+                      "apex domain: zenith_deg must be in [0, {}] (ModelConfig::max_zenith_deg)",
+                      p, layout.points[p].azimuth_deg, zen, mc.max_zenith_deg));
   }
   if (fs::exists(o.out_path) && !o.resume && !o.overwrite)
     throw std::runtime_error(fmt::format("{}: the database exists; use --overwrite to replace it (or --resume)", o.out_path));
@@ -457,8 +463,10 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
                                            layout.points[p].azimuth_deg, layout.points[p].zenith_deg, e.message));
     }
   auto keep_note = [&](const std::string& what) {
-    return fmt::format("{}\n  the {} entries computed so far are safe in {}.journal: fix the cause and run the same "
-                       "command with --resume", what, sum.entries_resumed + done.load(), o.out_path);
+    return fmt::format(
+        "{}\n  the {} entries computed so far are safe in {}.journal: fix the cause and run the same "
+        "command with --resume",
+        what, sum.entries_resumed + done.load(), o.out_path);
   };
   if (!first_error.empty()) {
     try {

@@ -41,18 +41,18 @@ namespace fastcal::calib {
 // Every field that changes a stored number or byte is part of the build identity
 // (BuildIdentityFields); the others are marked "not in the identity" with the reason.
 struct BuildOptions {
-  std::string out_path;             // the database (HDF5); not in the identity: where, not what
-  bool resume = false;              // continue from OUT.journal; not in the identity: how to start
-  bool overwrite = false;           // replace an existing database (never a journal); not in the identity
-  int threads = 0;                  // 0: OpenMP default; not in the identity: the table is the same
-                                    // bit for bit for any thread count (see the file comment)
+  std::string out_path;                  // the database (HDF5); not in the identity: where, not what
+  bool resume = false;                   // continue from OUT.journal; not in the identity: how to start
+  bool overwrite = false;                // replace an existing database (never a journal); not in the identity
+  int threads = 0;                       // 0: OpenMP default; not in the identity: the table is the same
+                                         // bit for bit for any thread count (see the file comment)
   int shard_index = 0, shard_count = 1;  // build shard k (0-based) of N
-  double snapshot_interval_s = 600; // partial database rewrite interval [s], > 0; not in the
-                                    // identity: when partial files are written, not what the final holds
-  database::WriteOptions write;     // the stroke table's filter; not in the identity (see BuildIdentityFields)
-  CalibrationOptions calibration;   // first attempt
-  CalibrationOptions retry;         // retry of a failed entry (cold start, finer continuation)
-  std::string software_version;     // stored in the database; a journal of another version is refused
+  double snapshot_interval_s = 600;      // partial database rewrite interval [s], > 0; not in the
+                                         // identity: when partial files are written, not what the final holds
+  database::WriteOptions write;          // the stroke table's filter; not in the identity (see BuildIdentityFields)
+  CalibrationOptions calibration;        // first attempt
+  CalibrationOptions retry;              // retry of a failed entry (cold start, finer continuation)
+  std::string software_version;          // stored in the database; a journal of another version is refused
   // False (and why, naming the field) for an empty out_path, threads < 0, a shard not
   // k/N, snapshot_interval_s <= 0 or not finite, or bad write/calibration/retry options.
   bool Check(std::string* why) const;
@@ -68,8 +68,8 @@ struct BuildOptions {
 // out_path, resume, overwrite, snapshot_interval_s, and `write` (the final file is
 // written whole from the journal's records with the resuming run's write options, so
 // it equals an uninterrupted build's with those options).
-std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::string& model_sha256,
-                                                                     const std::string& layout_sha256, const BuildOptions& options);
+std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::string& model_sha256, const std::string& layout_sha256,
+                                                                     const BuildOptions& options);
 // The fields as the journal stores them: "key=value\n" each.
 std::string BuildIdentity(const std::string& model_sha256, const std::string& layout_sha256, const BuildOptions& options);
 // Every result-changing field of a CalibrationOptions as "name=value" separated by
@@ -108,9 +108,8 @@ std::vector<int> ShardPoints(const mesh::Layout& layout, int shard_index, int sh
 // std::runtime_error for an existing database without overwrite/resume, a journal that
 // cannot be resumed (missing, or from a build of another identity: the message names the
 // differing keys) or an I/O failure (the journal keeps the entries done).
-BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& layout,
-                      const std::vector<double>& temperatures_c, const BuildOptions& options,
-                      const std::function<void(const BuildProgress&)>& progress = nullptr);
+BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& layout, const std::vector<double>& temperatures_c,
+                      const BuildOptions& options, const std::function<void(const BuildProgress&)>& progress = nullptr);
 
 // The merge lives in database/merge.h; this name is kept for existing callers.
 using database::MergeDatabases;

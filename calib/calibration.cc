@@ -1,14 +1,14 @@
 #include "calib/calibration.h"
 
-#include "linalg/gmres.h"
 #include "fem/elements.h"
+#include "linalg/gmres.h"
 #include "linalg/sparse_lu.h"
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <cmath>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -16,12 +16,14 @@
 namespace fastcal::calib {
 
 bool CalibrationOptions::Check(std::string* why) const {
-  auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
+  auto fail = [why](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
   if (!(shape_tolerance_m > 0 && shape_tolerance_m <= 1e-6)) return fail("shape_tolerance_m must be in (0, 1e-6]");
   if (!(force_tolerance_n > 0)) return fail("force_tolerance_n must be > 0");
   if (!(step_tolerance_m > 0)) return fail("step_tolerance_m must be > 0");
-  if (max_newton_iterations < 1 || max_active_set_rounds < 1 || max_status_changes < 1)
-    return fail("iteration limits must be >= 1");
+  if (max_newton_iterations < 1 || max_active_set_rounds < 1 || max_status_changes < 1) return fail("iteration limits must be >= 1");
   if (!(shape_weight_n_per_m > 0) || !(max_stroke_step_m > 0) || !(limit_tolerance_n >= 0))
     return fail("shape_weight_n_per_m and max_stroke_step_m must be > 0, limit_tolerance_n >= 0");
   if (max_krylov_iterations < 1) return fail("max_krylov_iterations must be >= 1");
@@ -34,13 +36,13 @@ bool CalibrationOptions::Check(std::string* why) const {
 }
 
 std::string CalibrationReport::BriefReport() const {
-  return fmt::format("calibration: {} ({}), {} Newton iterations in {} active-set rounds, shape RMS {:.3g} m "
-                     "(tracking {:.3g} m, max {:.3g} m), {} released, down tension {:.2f}..{:.2f} kN, main stress "
-                     "{:.0f}..{:.0f} MPa, strokes {:.4f}..{:.4f} m, {}, verification {:.2g} m, {:.2f} s",
-                     converged ? "converged" : "FAILED", message, iterations, active_set_rounds, shape_rms_m,
-                     shape_rms_tracking_m, max_shape_error_m, released.size(), min_down_tension_n * 1e-3,
-                     max_down_tension_n * 1e-3, min_main_stress_pa * 1e-6, max_main_stress_pa * 1e-6, min_stroke_m,
-                     max_stroke_m, safe ? "safe" : "UNSAFE", verification_max_diff_m, time_s);
+  return fmt::format(
+      "calibration: {} ({}), {} Newton iterations in {} active-set rounds, shape RMS {:.3g} m "
+      "(tracking {:.3g} m, max {:.3g} m), {} released, down tension {:.2f}..{:.2f} kN, main stress "
+      "{:.0f}..{:.0f} MPa, strokes {:.4f}..{:.4f} m, {}, verification {:.2g} m, {:.2f} s",
+      converged ? "converged" : "FAILED", message, iterations, active_set_rounds, shape_rms_m, shape_rms_tracking_m, max_shape_error_m,
+      released.size(), min_down_tension_n * 1e-3, max_down_tension_n * 1e-3, min_main_stress_pa * 1e-6, max_main_stress_pa * 1e-6,
+      min_stroke_m, max_stroke_m, safe ? "safe" : "UNSAFE", verification_max_diff_m, time_s);
 }
 
 // The coupled system (its Jacobian's pattern and values), its LU preconditioner and
@@ -83,8 +85,8 @@ void VirtualCalibrator::Reset() {
 
 VirtualCalibrator::~VirtualCalibrator() = default;
 
-bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set,
-                               Eigen::VectorXd* u_io, Eigen::VectorXd* s_io, CalibrationReport* rep) {
+bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u_io,
+                               Eigen::VectorXd* s_io, CalibrationReport* rep) {
   ActiveSet& as = *set;
   const std::vector<NodeStatus>& status = as.status;
   const auto& cfg = model_.config();
@@ -111,8 +113,8 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
   Eigen::VectorXd rhs(n + m);
   for (int it = 0; it < options_.max_newton_iterations; ++it) {
     const bool shape_ok = nm.shape <= options_.shape_tolerance_m && nm.lim <= options_.limit_tolerance_n;
-    const bool eq_ok = nm.eq <= options_.force_tolerance_n ||
-                       (last_step <= options_.step_tolerance_m && nm.eq >= 0.5 * prev_eq && nm.eq < 1e-3);
+    const bool eq_ok =
+        nm.eq <= options_.force_tolerance_n || (last_step <= options_.step_tolerance_m && nm.eq >= 0.5 * prev_eq && nm.eq < 1e-3);
     rep->equilibrium_residual_n = nm.eq;
     if (shape_ok && eq_ok) return true;
     if (!w.lu.analysed()) w.lu.Analyze(n + m, sys.col_ptr(), sys.row_idx(), sys.values());
@@ -207,9 +209,12 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
     for (int i = 0; i < m; ++i) {
       if (status[i] != NodeStatus::kTracking) continue;
       NodeStatus next = NodeStatus::kTracking;
-      if (tension[i] < cfg.down_min_tension_n - options_.limit_tolerance_n) next = NodeStatus::kMinTension;
-      else if (s[i] < cfg.stroke_min_m - 1e-9) next = NodeStatus::kMinStroke;
-      else if (s[i] > cfg.stroke_max_m + 1e-9) next = NodeStatus::kMaxStroke;
+      if (tension[i] < cfg.down_min_tension_n - options_.limit_tolerance_n)
+        next = NodeStatus::kMinTension;
+      else if (s[i] < cfg.stroke_min_m - 1e-9)
+        next = NodeStatus::kMinStroke;
+      else if (s[i] > cfg.stroke_max_m + 1e-9)
+        next = NodeStatus::kMaxStroke;
       if (next == NodeStatus::kTracking) continue;
       as.Change(cfg, i, next);
       ++released;
@@ -221,8 +226,8 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
   return false;
 }
 
-bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double temperature_c, ActiveSet* set,
-                                       Eigen::VectorXd* u, Eigen::VectorXd* s, CalibrationReport* rep) {
+bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u,
+                                       Eigen::VectorXd* s, CalibrationReport* rep) {
   ActiveSet& as = *set;
   const std::vector<NodeStatus>& status = as.status;
   const auto& cfg = model_.config();
@@ -241,14 +246,19 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
       const fem::Cable& dc = w.s.cables[model_.down_begin() + i];
       const Vec3 x = st.Position(w.s, i);
       const double tension =
-          fem::EvaluateCable(x, lc.anchors_m[i], dc.ea_n, fem::UnstressedLengthAt(dc, temperature_c, cfg.reference_temperature_c)).tension_n;
+          fem::EvaluateCable(x, lc.anchors_m[i], dc.ea_n, fem::UnstressedLengthAt(dc, temperature_c, cfg.reference_temperature_c))
+              .tension_n;
       const double si = (*s)[i];
       NodeStatus next = status[i];
       if (status[i] == NodeStatus::kTracking) {
-        if (tension < cfg.down_min_tension_n - tol) next = NodeStatus::kMinTension;
-        else if (tension > cfg.down_max_tension_n + tol) next = NodeStatus::kMaxTension;
-        else if (si < cfg.stroke_min_m - 1e-9) next = NodeStatus::kMinStroke;
-        else if (si > cfg.stroke_max_m + 1e-9) next = NodeStatus::kMaxStroke;
+        if (tension < cfg.down_min_tension_n - tol)
+          next = NodeStatus::kMinTension;
+        else if (tension > cfg.down_max_tension_n + tol)
+          next = NodeStatus::kMaxTension;
+        else if (si < cfg.stroke_min_m - 1e-9)
+          next = NodeStatus::kMinStroke;
+        else if (si > cfg.stroke_max_m + 1e-9)
+          next = NodeStatus::kMaxStroke;
       } else {
         // A released node tracks again if tracking would move it back inside its
         // limit: the down cable pulls the node outward (away from the centre), and a
@@ -267,9 +277,12 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
           back = as.partner[i] ? !(status[o] == NodeStatus::kMaxMainStress && as.cable[o] == as.cable[i] && !as.partner[o])
                                : d.dot(-g * grad / grad.squaredNorm()) < 0;
         }
-        if (back && as.changes[i] < options_.max_status_changes) next = NodeStatus::kTracking;
-        else if (si < cfg.stroke_min_m - 1e-9) next = NodeStatus::kMinStroke;
-        else if (si > cfg.stroke_max_m + 1e-9) next = NodeStatus::kMaxStroke;
+        if (back && as.changes[i] < options_.max_status_changes)
+          next = NodeStatus::kTracking;
+        else if (si < cfg.stroke_min_m - 1e-9)
+          next = NodeStatus::kMinStroke;
+        else if (si > cfg.stroke_max_m + 1e-9)
+          next = NodeStatus::kMaxStroke;
         else if (status[i] != NodeStatus::kMaxTension && tension > cfg.down_max_tension_n + tol)
           next = NodeStatus::kMaxTension;
         else if (status[i] != NodeStatus::kMinTension && tension < cfg.down_min_tension_n - tol)
@@ -286,7 +299,8 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
     for (int c = model_.main_begin(); c < model_.main_end(); ++c) {
       const fem::Cable& mc = w.s.cables[c];
       const Vec3 xa = st.Position(w.s, mc.end_a), xb = st.Position(w.s, mc.end_b);
-      const double t = fem::EvaluateCable(xa, xb, mc.ea_n, fem::UnstressedLengthAt(mc, temperature_c, cfg.reference_temperature_c)).tension_n;
+      const double t =
+          fem::EvaluateCable(xa, xb, mc.ea_n, fem::UnstressedLengthAt(mc, temperature_c, cfg.reference_temperature_c)).tension_n;
       if (t <= mc.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa + tol) continue;
       const bool ta = status[mc.end_a] == NodeStatus::kTracking, tb = status[mc.end_b] == NodeStatus::kTracking;
       if (!ta && !tb) continue;
@@ -402,7 +416,8 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
   rep.max_shape_error_m = rep.max_shape_error_released_m = 0;
   for (int i = 0; i < m; ++i) {
     const double g = target.ShapeError(i, res.state.Position(w.s, i));
-    if (status[i] == NodeStatus::kTracking) rep.max_shape_error_m = std::max(rep.max_shape_error_m, std::abs(g));
+    if (status[i] == NodeStatus::kTracking)
+      rep.max_shape_error_m = std::max(rep.max_shape_error_m, std::abs(g));
     else {
       rep.max_shape_error_released_m = std::max(rep.max_shape_error_released_m, std::abs(g));
       rep.released.push_back({i, status[i], as.limit[i], g, as.cable[i], as.partner[i] != 0});

@@ -44,18 +44,18 @@
 namespace fastcal::calib {
 
 struct CalibrationOptions {
-  double shape_tolerance_m = 1e-7;     // every tracking node within this of its target
-  double force_tolerance_n = 1e-6;     // largest equilibrium residual, or ...
-  double step_tolerance_m = 1e-11;     // ... a stalled residual after a step this small
-  int max_newton_iterations = 40;      // per active-set round
+  double shape_tolerance_m = 1e-7;  // every tracking node within this of its target
+  double force_tolerance_n = 1e-6;  // largest equilibrium residual, or ...
+  double step_tolerance_m = 1e-11;  // ... a stalled residual after a step this small
+  int max_newton_iterations = 40;   // per active-set round
   int max_active_set_rounds = 30;
-  int max_status_changes = 3;          // a node that changes status this often stays released
-  double shape_weight_n_per_m = 1e5;   // scales shape rows in the Newton merit function
-  double max_stroke_step_m = 0.25;     // largest stroke change of one Newton step
-  double cold_start_step = 0.25;       // first continuation step from the base state (0, 1]
-  int max_continuation_halvings = 6;   // of the continuation step before giving up
-  double limit_tolerance_n = 1e-3;     // tension-limit violations smaller than this are ignored
-  bool verify = true;                  // independent forward solve with the final strokes
+  int max_status_changes = 3;         // a node that changes status this often stays released
+  double shape_weight_n_per_m = 1e5;  // scales shape rows in the Newton merit function
+  double max_stroke_step_m = 0.25;    // largest stroke change of one Newton step
+  double cold_start_step = 0.25;      // first continuation step from the base state (0, 1]
+  int max_continuation_halvings = 6;  // of the continuation step before giving up
+  double limit_tolerance_n = 1e-3;    // tension-limit violations smaller than this are ignored
+  bool verify = true;                 // independent forward solve with the final strokes
   // Linear solves of the Newton steps (inexact Newton-Krylov): GMRES on the coupled
   // system preconditioned by the LU factorisation of an earlier Jacobian; the Jacobian
   // is refactorised only when GMRES does not reach its tolerance in
@@ -96,21 +96,21 @@ struct ReleasedNode {
   NodeStatus limit = NodeStatus::kTracking;
   double limit_value = 0;  // N for tension limits, m for stroke limits, Pa for the main-cable stress
   double shape_error_m = 0;
-  int cable = -1;          // kMaxMainStress: the structure's index of the main cable held
-  bool follows = false;    // kMaxMainStress: follows the cable's other end (equal shape errors)
+  int cable = -1;        // kMaxMainStress: the structure's index of the main cable held
+  bool follows = false;  // kMaxMainStress: follows the cable's other end (equal shape errors)
 };
 
 struct CalibrationReport {
   bool converged = false;
   std::string message;
-  int iterations = 0;            // Newton iterations, all rounds
+  int iterations = 0;  // Newton iterations, all rounds
   int active_set_rounds = 0;
   int factorizations = 0;
-  int krylov_iterations = 0;     // preconditioned Krylov iterations on the coupled system
+  int krylov_iterations = 0;  // preconditioned Krylov iterations on the coupled system
   int aperture_nodes = 0;
-  double shape_rms_m = 0;               // over all aperture nodes
-  double shape_rms_tracking_m = 0;      // over the aperture nodes that track
-  double max_shape_error_m = 0;         // largest |g| over tracking nodes (aperture and sphere)
+  double shape_rms_m = 0;           // over all aperture nodes
+  double shape_rms_tracking_m = 0;  // over the aperture nodes that track
+  double max_shape_error_m = 0;     // largest |g| over tracking nodes (aperture and sphere)
   double max_shape_error_released_m = 0;
   double equilibrium_residual_n = 0;
   std::vector<ReleasedNode> released;
@@ -129,7 +129,7 @@ struct CalibrationReport {
 };
 
 struct CalibrationResult {
-  Vec3 axis = Vec3::Zero();     // the calibrated paraboloid's axis
+  Vec3 axis = Vec3::Zero();  // the calibrated paraboloid's axis
   double temperature_c = 0;
   Eigen::VectorXd strokes_m;
   fem::State state;
@@ -167,11 +167,11 @@ class VirtualCalibrator {
 
  private:
   struct Workspace;
-  bool Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u,
-              Eigen::VectorXd* s, CalibrationReport* report);
+  bool Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u, Eigen::VectorXd* s,
+              CalibrationReport* report);
   // Active-set rounds at one continuation point; false if Newton fails.
-  bool SolveActiveSet(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u,
-                      Eigen::VectorXd* s, CalibrationReport* report);
+  bool SolveActiveSet(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u, Eigen::VectorXd* s,
+                      CalibrationReport* report);
   const models::ReflectorModel& model_;
   CalibrationOptions options_;
   std::unique_ptr<Workspace> ws_;

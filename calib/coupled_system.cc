@@ -10,24 +10,36 @@ namespace fastcal::calib {
 
 const char* NodeStatusName(NodeStatus s) {
   switch (s) {
-    case NodeStatus::kTracking: return "tracking";
-    case NodeStatus::kMinTension: return "min_down_tension";
-    case NodeStatus::kMaxTension: return "max_down_tension";
-    case NodeStatus::kMinStroke: return "min_stroke";
-    case NodeStatus::kMaxStroke: return "max_stroke";
-    case NodeStatus::kMaxMainStress: return "max_main_stress";
+    case NodeStatus::kTracking:
+      return "tracking";
+    case NodeStatus::kMinTension:
+      return "min_down_tension";
+    case NodeStatus::kMaxTension:
+      return "max_down_tension";
+    case NodeStatus::kMinStroke:
+      return "min_stroke";
+    case NodeStatus::kMaxStroke:
+      return "max_stroke";
+    case NodeStatus::kMaxMainStress:
+      return "max_main_stress";
   }
   return "?";
 }
 
 double LimitOf(const models::ModelConfig& cfg, NodeStatus st) {
   switch (st) {
-    case NodeStatus::kMinTension: return cfg.down_min_tension_n;
-    case NodeStatus::kMaxTension: return cfg.down_max_tension_n;
-    case NodeStatus::kMinStroke: return cfg.stroke_min_m;
-    case NodeStatus::kMaxStroke: return cfg.stroke_max_m;
-    case NodeStatus::kMaxMainStress: return cfg.main_allowable_stress_pa;
-    default: return 0.0;
+    case NodeStatus::kMinTension:
+      return cfg.down_min_tension_n;
+    case NodeStatus::kMaxTension:
+      return cfg.down_max_tension_n;
+    case NodeStatus::kMinStroke:
+      return cfg.stroke_min_m;
+    case NodeStatus::kMaxStroke:
+      return cfg.stroke_max_m;
+    case NodeStatus::kMaxMainStress:
+      return cfg.main_allowable_stress_pa;
+    default:
+      return 0.0;
   }
 }
 
@@ -145,8 +157,8 @@ struct ConditionRow {
 }  // namespace
 
 CoupledSystem::Norms CoupledSystem::Evaluate(const BlendedTarget& target, double temperature_c, const ActiveSet& set,
-                                             const Eigen::VectorXd& uu, const Eigen::VectorXd& ss, bool jac,
-                                             Eigen::VectorXd* f_out, std::vector<double>* tension) {
+                                             const Eigen::VectorXd& uu, const Eigen::VectorXd& ss, bool jac, Eigen::VectorXd* f_out,
+                                             std::vector<double>* tension) {
   const std::vector<NodeStatus>& status = set.status;
   const std::vector<double>& limit = set.limit;
   const models::ReflectorModel& mdl = model_;

@@ -21,8 +21,8 @@ database::DatabaseHeader MakeDatabaseHeader(const models::ReflectorModel& model,
                                             const std::vector<double>& temps, const Eigen::VectorXd& base_strokes_m) {
   const int na = model.num_nodes();
   if (base_strokes_m.size() != na)
-    throw std::invalid_argument(fmt::format("MakeDatabaseHeader: base_strokes_m has {} values for the model's {} actuators",
-                                            base_strokes_m.size(), na));
+    throw std::invalid_argument(
+        fmt::format("MakeDatabaseHeader: base_strokes_m has {} values for the model's {} actuators", base_strokes_m.size(), na));
   database::DatabaseHeader h;
   h.model_name = model.config().name;
   h.model_sha256 = model.hash();

@@ -25,8 +25,7 @@ using Vec3 = Eigen::Vector3d;
 // in_aperture() and num_aperture_nodes() still report the base-state membership.
 class TargetSurface {
  public:
-  TargetSurface(const Paraboloid& p, const std::vector<Vec3>& base_positions_m,
-                bool membership_from_current_direction = false);
+  TargetSurface(const Paraboloid& p, const std::vector<Vec3>& base_positions_m, bool membership_from_current_direction = false);
   const Paraboloid& paraboloid() const { return p_; }
   bool in_aperture(int node) const { return in_aperture_[node]; }
   int num_aperture_nodes() const { return num_aperture_; }

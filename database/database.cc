@@ -122,12 +122,13 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
   const int np = static_cast<int>(h.layout.points.size());
   const int na = static_cast<int>(h.s0_m.size());
   const fs::path target(path);
-  const std::string tmp = (target.has_parent_path() ? target.parent_path() : fs::path(".")).string() + "/." +
-                          target.filename().string() + fmt::format(".tmp{}", ::getpid());
+  const std::string tmp = (target.has_parent_path() ? target.parent_path() : fs::path(".")).string() + "/." + target.filename().string() +
+                          fmt::format(".tmp{}", ::getpid());
   Ctx c{path};
   {
     H5 file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
-    if (!file.ok()) throw std::runtime_error(fmt::format("{}: cannot create the database file here (directory missing or not writable)", path));
+    if (!file.ok())
+      throw std::runtime_error(fmt::format("{}: cannot create the database file here (directory missing or not writable)", path));
     try {
       std::vector<bool> have(static_cast<size_t>(nt) * np, false);
       for (const auto& e : entries) have[static_cast<size_t>(e.t_index) * np + e.p_index] = true;
@@ -166,7 +167,8 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
         H5 st(H5Tcopy(H5T_C_S1), H5Tclose);
         H5Tset_size(st, width);
         H5Tset_strpad(st, H5T_STR_NULLPAD);
-        WriteDataset(c, g, "actuator_ids", st, st, {hsize_t(na)}, ids.data(), "", "actuator (= node) ids of the CUMCM data, in table order");
+        WriteDataset(c, g, "actuator_ids", st, st, {hsize_t(na)}, ids.data(), "",
+                     "actuator (= node) ids of the CUMCM data, in table order");
       }
       {
         H5 g(H5Gcreate2(file, "layout", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
@@ -199,8 +201,8 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
         // entry a contiguous hyperslab; a chunk cache that holds a row of chunks.
         const std::vector<hsize_t> chunk3 = {1, hsize_t(std::min(np, 16)), hsize_t(na)};
         WriteDataset(c, file, "strokes_m", H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, dims3, nullptr, "m",
-                     "calibrated strokes [temperature][paraboloid][actuator], positive toward the sphere centre; NaN: not done",
-                     chunk3, &nan, options.strokes_deflate_level);
+                     "calibrated strokes [temperature][paraboloid][actuator], positive toward the sphere centre; NaN: not done", chunk3,
+                     &nan, options.strokes_deflate_level);
         H5 dapl(H5Pcreate(H5P_DATASET_ACCESS), H5Pclose);
         H5Pset_chunk_cache(dapl, 12421, size_t(64) << 20, 1.0);
         H5 ds(H5Dopen2(file, "strokes_m", dapl), H5Dclose);
@@ -209,7 +211,8 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
         const std::int8_t zero8 = 0;
         WriteDataset(c, g, "actuator_status", H5T_NATIVE_INT8, H5T_STD_I8LE, dims3, nullptr, "",
                      "per actuator: 0 tracking, 1 released at min down tension, 2 at max down tension, 3 at min stroke, "
-                     "4 at max stroke", chunk3, &zero8);
+                     "4 at max stroke",
+                     chunk3, &zero8);
         H5 as(H5Dopen2(g, "actuator_status", dapl), H5Dclose);
         H5 fspace(H5Dget_space(ds), H5Sclose);
         H5 aspace(H5Dget_space(as), H5Sclose);
@@ -229,14 +232,24 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
           for (const auto& e : entries) v[static_cast<size_t>(e.t_index) * np + e.p_index] = get(e);
           WriteDataset(c, g, name, mt, ft, {hsize_t(nt), hsize_t(np)}, v.data(), units, desc);
         };
-        table("status", [](const EntryRecord& e) { return static_cast<std::int8_t>(e.status); }, H5T_NATIVE_INT8, H5T_STD_I8LE, "",
-              "0 pending, 1 converged, 2 failed (never stored as converged)");
-        table("iterations", [](const EntryRecord& e) { return e.iterations; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "", "Newton iterations");
-        table("attempts", [](const EntryRecord& e) { return e.attempts; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "", "calibration attempts");
-        table("released_count", [](const EntryRecord& e) { return e.released_count; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "",
-              "nodes released from tracking (held at a safety limit)");
-        table("safe", [](const EntryRecord& e) { return e.safe; }, H5T_NATIVE_INT8, H5T_STD_I8LE, "", "1 if every safety limit holds");
-        const struct { const char* name; double EntryRecord::*field; const char* units; const char* desc; } fields[] = {
+        table(
+            "status", [](const EntryRecord& e) { return static_cast<std::int8_t>(e.status); }, H5T_NATIVE_INT8, H5T_STD_I8LE, "",
+            "0 pending, 1 converged, 2 failed (never stored as converged)");
+        table(
+            "iterations", [](const EntryRecord& e) { return e.iterations; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "", "Newton iterations");
+        table(
+            "attempts", [](const EntryRecord& e) { return e.attempts; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "", "calibration attempts");
+        table(
+            "released_count", [](const EntryRecord& e) { return e.released_count; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "",
+            "nodes released from tracking (held at a safety limit)");
+        table(
+            "safe", [](const EntryRecord& e) { return e.safe; }, H5T_NATIVE_INT8, H5T_STD_I8LE, "", "1 if every safety limit holds");
+        const struct {
+          const char* name;
+          double EntryRecord::*field;
+          const char* units;
+          const char* desc;
+        } fields[] = {
             {"shape_rms_m", &EntryRecord::shape_rms_m, "m", "shape RMS over the aperture nodes"},
             {"shape_rms_tracking_m", &EntryRecord::shape_rms_tracking_m, "m", "shape RMS over the tracking aperture nodes"},
             {"max_shape_error_m", &EntryRecord::max_shape_error_m, "m", "largest shape error of a tracking node"},
@@ -354,7 +367,8 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
   DatabaseHeader& h = db.header;
   if (r.StringAttr(file, "format") != kFormatName) r.Fail("the 'format' attribute is not fastcal-database");
   if (const int v = r.IntAttr(file, "format_version"); v != kFormatVersion)
-    throw std::runtime_error(fmt::format("{}: database format version {} is not supported (this fastcal reads version {})", path, v, kFormatVersion));
+    throw std::runtime_error(
+        fmt::format("{}: database format version {} is not supported (this fastcal reads version {})", path, v, kFormatVersion));
   h.software_version = r.StringAttr(file, "software_version");
   h.model_name = r.StringAttr(file, "model_name");
   h.model_sha256 = r.StringAttr(file, "model_sha256");
@@ -367,7 +381,8 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
   const auto nt_d = r.Dims("layout/temperatures_c");
   const auto np_d = r.Dims("layout/azimuth_deg");
   const auto tri_d = r.Dims("layout/topology");
-  if (na_d.size() != 1 || nt_d.size() != 1 || np_d.size() != 1 || tri_d.size() != 2 || tri_d[1] != 6) r.Fail("base/layout datasets have wrong ranks");
+  if (na_d.size() != 1 || nt_d.size() != 1 || np_d.size() != 1 || tri_d.size() != 2 || tri_d[1] != 6)
+    r.Fail("base/layout datasets have wrong ranks");
   const hsize_t na = na_d[0], nt = nt_d[0], np = np_d[0], ntri = tri_d[0];
   db.num_actuators = static_cast<int>(na);
   db.num_temperatures = static_cast<int>(nt);
@@ -432,13 +447,21 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
     const auto at = r.Read<std::int32_t>("entries/attempts", H5T_NATIVE_INT32, {nt, np});
     const auto rc = r.Read<std::int32_t>("entries/released_count", H5T_NATIVE_INT32, {nt, np});
     const auto sf = r.Read<std::int8_t>("entries/safe", H5T_NATIVE_INT8, {nt, np});
-    const struct { const char* name; double EntryRecord::*field; } fields[] = {
-        {"entries/shape_rms_m", &EntryRecord::shape_rms_m}, {"entries/shape_rms_tracking_m", &EntryRecord::shape_rms_tracking_m},
-        {"entries/max_shape_error_m", &EntryRecord::max_shape_error_m}, {"entries/equilibrium_residual_n", &EntryRecord::equilibrium_residual_n},
-        {"entries/min_down_tension_n", &EntryRecord::min_down_tension_n}, {"entries/max_down_tension_n", &EntryRecord::max_down_tension_n},
-        {"entries/min_main_stress_pa", &EntryRecord::min_main_stress_pa}, {"entries/max_main_stress_pa", &EntryRecord::max_main_stress_pa},
-        {"entries/min_stroke_m", &EntryRecord::min_stroke_m}, {"entries/max_stroke_m", &EntryRecord::max_stroke_m},
-        {"entries/verification_m", &EntryRecord::verification_m}, {"entries/time_s", &EntryRecord::time_s}};
+    const struct {
+      const char* name;
+      double EntryRecord::*field;
+    } fields[] = {{"entries/shape_rms_m", &EntryRecord::shape_rms_m},
+                  {"entries/shape_rms_tracking_m", &EntryRecord::shape_rms_tracking_m},
+                  {"entries/max_shape_error_m", &EntryRecord::max_shape_error_m},
+                  {"entries/equilibrium_residual_n", &EntryRecord::equilibrium_residual_n},
+                  {"entries/min_down_tension_n", &EntryRecord::min_down_tension_n},
+                  {"entries/max_down_tension_n", &EntryRecord::max_down_tension_n},
+                  {"entries/min_main_stress_pa", &EntryRecord::min_main_stress_pa},
+                  {"entries/max_main_stress_pa", &EntryRecord::max_main_stress_pa},
+                  {"entries/min_stroke_m", &EntryRecord::min_stroke_m},
+                  {"entries/max_stroke_m", &EntryRecord::max_stroke_m},
+                  {"entries/verification_m", &EntryRecord::verification_m},
+                  {"entries/time_s", &EntryRecord::time_s}};
     for (size_t k = 0; k < st.size(); ++k) {
       EntryRecord& e = db.reports[k];
       e.t_index = static_cast<int>(k / np);
@@ -513,8 +536,10 @@ class TableReader {
       const H5Z_filter_t id = H5Pget_filter2(dcpl, static_cast<unsigned>(i), &flags, &ncd, cd, sizeof fname, fname, nullptr);
       filters_.push_back(id);
       if (!filter_names_.empty()) filter_names_ += "+";
-      if (id == H5Z_FILTER_DEFLATE) filter_names_ += fmt::format("deflate({})", ncd > 0 ? cd[0] : 0);
-      else if (id == H5Z_FILTER_SHUFFLE) filter_names_ += "shuffle";
+      if (id == H5Z_FILTER_DEFLATE)
+        filter_names_ += fmt::format("deflate({})", ncd > 0 ? cd[0] : 0);
+      else if (id == H5Z_FILTER_SHUFFLE)
+        filter_names_ += "shuffle";
       else {
         filter_names_ += fname[0] ? fname : fmt::format("filter {}", id);
         raw = false;
@@ -584,7 +609,8 @@ class TableReader {
           dest.resize(chunk_bytes);
           uLongf len = chunk_bytes;
           const int zr = uncompress(dest.data(), &len, cur, cur_size);
-          if (zr != Z_OK || len != chunk_bytes) Fail(ChunkWhat(t, p0, fmt::format("does not inflate ({})", zr == Z_OK ? "wrong size" : zError(zr))));
+          if (zr != Z_OK || len != chunk_bytes)
+            Fail(ChunkWhat(t, p0, fmt::format("does not inflate ({})", zr == Z_OK ? "wrong size" : zError(zr))));
           cur = dest.data();
           cur_size = len;
           in_tmp = !in_tmp;
@@ -654,7 +680,8 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
   H5 file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
   if (!file.ok()) throw std::runtime_error(fmt::format("{}: cannot open the HDF5 file (corrupt?)", path));
   const int nt = db.num_temperatures, np = db.num_points, na = db.num_actuators;
-  if (db.status.size() != static_cast<size_t>(nt) * np) throw std::runtime_error(fmt::format("{}: ReadTables needs the entry statuses", path));
+  if (db.status.size() != static_cast<size_t>(nt) * np)
+    throw std::runtime_error(fmt::format("{}: ReadTables needs the entry statuses", path));
   const TableReader strokes(path, file, "strokes_m", H5T_NATIVE_DOUBLE, nt, np, na);
   const TableReader status(path, file, "entries/actuator_status", H5T_NATIVE_INT8, nt, np, na);
   TableReadSummary sum;
@@ -675,7 +702,7 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
   std::mutex error_lock;
   auto work = [&](int worker) {
     {
-      std::lock_guard<std::mutex> lock(h5_lock);  // every HDF5 call of the workers under the lock
+      std::lock_guard<std::mutex> lock(h5_lock);    // every HDF5 call of the workers under the lock
       H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);  // the error stack is per thread
     }
     std::vector<unsigned char> raw, tmp, raw8, tmp8;
@@ -705,8 +732,10 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
             bool finite = true;
             for (int a = 0; a < na; ++a) finite &= std::isfinite(s[a]);
             if (!finite)
-              throw std::runtime_error(fmt::format("{}: not a valid fastcal database: entry {} (temperature {}, point {}) is marked converged "
-                                                   "but holds a non-finite stroke", path, e, t, p));
+              throw std::runtime_error(
+                  fmt::format("{}: not a valid fastcal database: entry {} (temperature {}, point {}) is marked converged "
+                              "but holds a non-finite stroke",
+                              path, e, t, p));
           }
         if (on_block) on_block(blk);
       }

@@ -43,8 +43,8 @@ enum class EntryStatus : std::int8_t { kPending = 0, kConverged = 1, kFailed = 2
 struct EntryRecord {
   int t_index = 0, p_index = 0;
   EntryStatus status = EntryStatus::kPending;
-  std::vector<double> strokes_m;            // A values (NaN if failed)
-  std::vector<std::int8_t> actuator_status; // A values (NodeStatus)
+  std::vector<double> strokes_m;             // A values (NaN if failed)
+  std::vector<std::int8_t> actuator_status;  // A values (NodeStatus)
   std::int32_t iterations = 0, attempts = 0, released_count = 0;
   double shape_rms_m = 0, shape_rms_tracking_m = 0, max_shape_error_m = 0, equilibrium_residual_n = 0;
   double min_down_tension_n = 0, max_down_tension_n = 0, min_main_stress_pa = 0, max_main_stress_pa = 0;
@@ -92,9 +92,7 @@ struct Database {
   std::vector<double> strokes_m;             // [T*P*A] (empty if not loaded)
   std::vector<std::int8_t> actuator_status;  // [T*P*A] (empty if not loaded)
   std::vector<EntryRecord> reports;          // [T*P] report fields (no strokes)
-  const double* Strokes(int t, int p) const {
-    return strokes_m.data() + (static_cast<size_t>(t) * num_points + p) * num_actuators;
-  }
+  const double* Strokes(int t, int p) const { return strokes_m.data() + (static_cast<size_t>(t) * num_points + p) * num_actuators; }
 };
 
 // Reads and checks a database: the format name and version, the shapes of every

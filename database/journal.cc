@@ -24,7 +24,9 @@ constexpr std::uint32_t kRecordMagic = 0x31434552;   // "REC1"
 struct Writer {
   std::string bytes;
   template <class T>
-  void Put(const T& v) { bytes.append(reinterpret_cast<const char*>(&v), sizeof v); }
+  void Put(const T& v) {
+    bytes.append(reinterpret_cast<const char*>(&v), sizeof v);
+  }
   void PutString(const std::string& s) {
     Put(static_cast<std::uint32_t>(s.size()));
     bytes += s;
@@ -75,9 +77,9 @@ std::string EncodeRecord(const EntryRecord& e) {
   w.Put(e.attempts);
   w.Put(e.released_count);
   w.Put(e.safe);
-  for (double v : {e.shape_rms_m, e.shape_rms_tracking_m, e.max_shape_error_m, e.equilibrium_residual_n, e.min_down_tension_n,
-                   e.max_down_tension_n, e.min_main_stress_pa, e.max_main_stress_pa, e.min_stroke_m, e.max_stroke_m,
-                   e.verification_m, e.time_s})
+  for (double v :
+       {e.shape_rms_m, e.shape_rms_tracking_m, e.max_shape_error_m, e.equilibrium_residual_n, e.min_down_tension_n, e.max_down_tension_n,
+        e.min_main_stress_pa, e.max_main_stress_pa, e.min_stroke_m, e.max_stroke_m, e.verification_m, e.time_s})
     w.Put(v);
   w.PutString(e.message);
   w.Put(static_cast<std::uint32_t>(e.strokes_m.size()));
@@ -94,8 +96,7 @@ std::string EncodeRecord(const EntryRecord& e) {
 bool DecodeRecord(const char** cursor, const char* end, EntryRecord* e) {
   ReaderBuf in{*cursor, end};
   std::uint32_t magic, len;
-  if (!in.Get(&magic) || magic != kRecordMagic || !in.Get(&len) || in.end - in.p < static_cast<std::ptrdiff_t>(len) + 4)
-    return false;
+  if (!in.Get(&magic) || magic != kRecordMagic || !in.Get(&len) || in.end - in.p < static_cast<std::ptrdiff_t>(len) + 4) return false;
   const char* payload = in.p;
   std::uint32_t crc;
   std::memcpy(&crc, payload + len, 4);
@@ -103,11 +104,11 @@ bool DecodeRecord(const char** cursor, const char* end, EntryRecord* e) {
   ReaderBuf r{payload, payload + len};
   std::uint32_t t = 0, p = 0, na = 0;
   std::int8_t st = 0;
-  double* fields[] = {&e->shape_rms_m, &e->shape_rms_tracking_m, &e->max_shape_error_m, &e->equilibrium_residual_n,
-                      &e->min_down_tension_n, &e->max_down_tension_n, &e->min_main_stress_pa, &e->max_main_stress_pa,
-                      &e->min_stroke_m, &e->max_stroke_m, &e->verification_m, &e->time_s};
-  bool ok = r.Get(&t) && r.Get(&p) && r.Get(&st) && r.Get(&e->iterations) && r.Get(&e->attempts) && r.Get(&e->released_count) &&
-            r.Get(&e->safe);
+  double* fields[] = {&e->shape_rms_m,        &e->shape_rms_tracking_m, &e->max_shape_error_m,  &e->equilibrium_residual_n,
+                      &e->min_down_tension_n, &e->max_down_tension_n,   &e->min_main_stress_pa, &e->max_main_stress_pa,
+                      &e->min_stroke_m,       &e->max_stroke_m,         &e->verification_m,     &e->time_s};
+  bool ok =
+      r.Get(&t) && r.Get(&p) && r.Get(&st) && r.Get(&e->iterations) && r.Get(&e->attempts) && r.Get(&e->released_count) && r.Get(&e->safe);
   for (double* f : fields) ok = ok && r.Get(f);
   ok = ok && r.GetString(&e->message) && r.Get(&na);
   if (!ok || r.end - r.p != static_cast<std::ptrdiff_t>(na) * 9) return false;
@@ -130,16 +131,17 @@ std::string IdentityDifference(const std::string& journal_identity, const std::s
   };
   for (const auto& [key, va] : a) {
     const auto it = b.find(key);
-    if (it == b.end()) add(key, va, "absent");
-    else if (it->second != va) add(key, va, it->second);
+    if (it == b.end())
+      add(key, va, "absent");
+    else if (it->second != va)
+      add(key, va, it->second);
   }
   for (const auto& [key, vb] : b)
     if (!a.count(key)) add(key, "absent", vb);
   return out;
 }
 
-Journal::Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered,
-                 int* dropped_bytes)
+Journal::Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered, int* dropped_bytes)
     : path_(path) {
   *dropped_bytes = 0;
   if (resume) {
@@ -156,9 +158,10 @@ Journal::Journal(const std::string& path, const std::string& identity, bool resu
     if (!in.Get(&magic) || magic != kJournalMagic || !in.GetString(&id))
       throw std::runtime_error(fmt::format("{}: not a fastcal build journal (or its header is corrupt)", path));
     if (id != identity)
-      throw std::runtime_error(fmt::format(
-          "{}: this journal belongs to a build of another model, layout, temperature list, options or shard; "
-          "refusing to resume it. Differing: {}", path, IdentityDifference(id, identity)));
+      throw std::runtime_error(
+          fmt::format("{}: this journal belongs to a build of another model, layout, temperature list, options or shard; "
+                      "refusing to resume it. Differing: {}",
+                      path, IdentityDifference(id, identity)));
     EntryRecord e;
     const char* cursor = in.p;
     while (cursor < in.end && DecodeRecord(&cursor, in.end, &e)) recovered->push_back(e);
@@ -169,8 +172,10 @@ Journal::Journal(const std::string& path, const std::string& identity, bool resu
     file_ = std::fopen(path.c_str(), "ab");
   } else {
     if (fs::exists(path))
-      throw std::runtime_error(fmt::format("{}: a build journal exists (an interrupted build): continue it with --resume, "
-                                           "or remove it to start over", path));
+      throw std::runtime_error(
+          fmt::format("{}: a build journal exists (an interrupted build): continue it with --resume, "
+                      "or remove it to start over",
+                      path));
     file_ = std::fopen(path.c_str(), "wb");
     if (file_) {
       Writer w;
@@ -188,8 +193,10 @@ Journal::~Journal() {
 
 void Journal::Append(const std::string& bytes) {
   if (std::fwrite(bytes.data(), 1, bytes.size(), file_) != bytes.size() || std::fflush(file_) != 0 || ::fsync(fileno(file_)) != 0)
-    throw std::runtime_error(fmt::format("{}: writing the build journal failed ({}; disk full?); the entries written so "
-                                         "far are safe: fix the cause and run again with --resume", path_, std::strerror(errno)));
+    throw std::runtime_error(
+        fmt::format("{}: writing the build journal failed ({}; disk full?); the entries written so "
+                    "far are safe: fix the cause and run again with --resume",
+                    path_, std::strerror(errno)));
 }
 
 void Journal::Remove() {

@@ -39,8 +39,7 @@ class Journal {
   // journal, or its identity differs from `identity` (the message names the differing
   // keys); appends every whole record to *recovered, truncates a torn tail (its size in
   // *dropped_bytes) and opens the file for appending.
-  Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered,
-          int* dropped_bytes);
+  Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered, int* dropped_bytes);
   ~Journal();
   Journal(const Journal&) = delete;
   Journal& operator=(const Journal&) = delete;

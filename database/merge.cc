@@ -13,8 +13,7 @@ namespace fs = std::filesystem;
 void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite, const WriteOptions& write) {
   if (inputs.empty()) throw std::invalid_argument("merge: no input databases");
   if (std::string why; !write.Check(&why)) throw std::invalid_argument("merge: WriteOptions: " + why);
-  if (fs::exists(out_path) && !overwrite)
-    throw std::runtime_error(fmt::format("{}: exists; use --overwrite to replace it", out_path));
+  if (fs::exists(out_path) && !overwrite) throw std::runtime_error(fmt::format("{}: exists; use --overwrite to replace it", out_path));
   Database first = ReadDatabase(inputs[0]);
   const int nt = first.num_temperatures, np = first.num_points, na = first.num_actuators;
   std::vector<EntryRecord> entries(static_cast<size_t>(nt) * np);

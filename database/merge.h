@@ -13,7 +13,6 @@ namespace fastcal::database {
 // model, layout, temperatures and options (build_options_json up to its "shard" field)
 // and agree bit for bit where they overlap, or if out_path exists and !overwrite. The
 // result's shard is "1/1" and its build_options_json records how many inputs were merged.
-void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite,
-                    const WriteOptions& write = {});
+void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite, const WriteOptions& write = {});
 
 }  // namespace fastcal::database

@@ -17,11 +17,13 @@ bool CheckTemperatureList(const std::vector<double>& t, double min_c, double max
   for (size_t i = 0; i < t.size(); ++i) {
     if (!std::isfinite(t[i])) return fail(fmt::format("temperatures_c[{}] = {} is not finite", i, t[i]));
     if (t[i] < min_c || t[i] > max_c)
-      return fail(fmt::format("temperatures_c[{}] = {} degC is outside the model's temperature range [{}, {}] degC", i, t[i],
-                              min_c, max_c));
+      return fail(
+          fmt::format("temperatures_c[{}] = {} degC is outside the model's temperature range [{}, {}] degC", i, t[i], min_c, max_c));
     if (i > 0 && !(t[i] > t[i - 1]))
-      return fail(fmt::format("temperatures_c[{}] = {} degC is not above temperatures_c[{}] = {} degC (the list must be "
-                              "strictly increasing; uniform spacing is not required)", i, t[i], i - 1, t[i - 1]));
+      return fail(
+          fmt::format("temperatures_c[{}] = {} degC is not above temperatures_c[{}] = {} degC (the list must be "
+                      "strictly increasing; uniform spacing is not required)",
+                      i, t[i], i - 1, t[i - 1]));
   }
   return true;
 }

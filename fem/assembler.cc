@@ -164,9 +164,8 @@ Vec3 Assembler::CableChord(const LoadCase& lc, const Eigen::VectorXd& u, int e) 
   return chord;
 }
 
-double Assembler::Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual,
-                           std::vector<double>* tangent, int* slack_cables,
-                           std::vector<std::uint8_t>* cable_slack) const {
+double Assembler::Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, std::vector<double>* tangent,
+                           int* slack_cables, std::vector<std::uint8_t>* cable_slack) const {
   return EvaluateImpl(lc, u, residual, tangent, nullptr, slack_cables, cable_slack);
 }
 
@@ -231,9 +230,8 @@ void Assembler::TangentTimes(const ElementTangent& t, const Eigen::VectorXd& x_i
   for (int i = 0; i < n; ++i) yy[i] += ys[i];
 }
 
-double Assembler::EvaluateImpl(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual,
-                               std::vector<double>* tangent, ElementTangent* element_tangent, int* slack_cables,
-                               std::vector<std::uint8_t>* cable_slack) const {
+double Assembler::EvaluateImpl(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, std::vector<double>* tangent,
+                               ElementTangent* element_tangent, int* slack_cables, std::vector<std::uint8_t>* cable_slack) const {
   const Structure& s = structure_;
   if (static_cast<int>(lc.anchors_m.size()) != s.num_anchors)
     throw std::invalid_argument("assembler: load case has the wrong number of anchors");

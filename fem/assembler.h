@@ -33,9 +33,8 @@ class Assembler {
   // the residual [N] (size num_dofs) and, if tangent != nullptr, the tangent values
   // on the pattern. slack_cables, if given, receives the number of slack cables;
   // cable_slack, if given, one flag per cable (1 = slack).
-  double Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual,
-                  std::vector<double>* tangent, int* slack_cables = nullptr,
-                  std::vector<std::uint8_t>* cable_slack = nullptr) const;
+  double Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, std::vector<double>* tangent,
+                  int* slack_cables = nullptr, std::vector<std::uint8_t>* cable_slack = nullptr) const;
 
   // The tangent in element form: each cable's 3x3 block k_bb (xx xy xz yy yz zz; the
   // cable's 6x6 tangent is [k -k; -k k]; zero when slack). With the constant frame and
@@ -48,8 +47,8 @@ class Assembler {
   double Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, ElementTangent* tangent,
                   int* slack_cables = nullptr, std::vector<std::uint8_t>* cable_slack = nullptr) const;
   // Energy and residual only.
-  double Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, std::nullptr_t,
-                  int* slack_cables = nullptr, std::vector<std::uint8_t>* cable_slack = nullptr) const {
+  double Evaluate(const LoadCase& lc, const Eigen::VectorXd& u, Eigen::VectorXd* residual, std::nullptr_t, int* slack_cables = nullptr,
+                  std::vector<std::uint8_t>* cable_slack = nullptr) const {
     return EvaluateImpl(lc, u, residual, nullptr, nullptr, slack_cables, cable_slack);
   }
   // The values of an element-form tangent on the pattern (as Evaluate's `tangent`).
@@ -77,9 +76,9 @@ class Assembler {
   // Per cable: value index of each of the 21 local pairs p <= q of kCablePairs (the
   // stored one of (p,q), (q,p)), -1 if not stored (a fixed DOF or an anchor).
   std::vector<std::array<int, 21>> cable_pos_;
-  std::vector<Vec3> cable_chord_ref_;            // X_b - X_a (node b), or -X_a (anchor b)
-  std::vector<int> cable_anchor_;                // anchor of end b, or -1
-  std::vector<double> linear_tangent_;           // frames and springs, on the pattern
+  std::vector<Vec3> cable_chord_ref_;   // X_b - X_a (node b), or -X_a (anchor b)
+  std::vector<int> cable_anchor_;       // anchor of end b, or -1
+  std::vector<double> linear_tangent_;  // frames and springs, on the pattern
   // Its nonzero entries, lower triangle by column (TangentTimes).
   std::vector<int> linear_col_ptr_, linear_row_idx_;
   std::vector<double> linear_values_;
@@ -89,9 +88,9 @@ class Assembler {
                       ElementTangent* element_tangent, int* slack_cables, std::vector<std::uint8_t>* cable_slack) const;
   std::vector<std::array<int, 12>> beam_dofs_;
   std::vector<Mat12> beam_k_;
-  std::vector<Vec12> beam_thermal_unit_;         // thermal force per kelvin
+  std::vector<Vec12> beam_thermal_unit_;  // thermal force per kelvin
   std::vector<std::array<int, 3>> spring_dofs_;
-  Eigen::VectorXd constant_force_;               // f_initial - f_ext on the free DOFs
+  Eigen::VectorXd constant_force_;  // f_initial - f_ext on the free DOFs
 };
 
 }  // namespace fastcal::fem

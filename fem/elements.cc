@@ -4,9 +4,7 @@
 
 namespace fastcal::fem {
 
-CableResponse EvaluateCable(const Vec3& xa, const Vec3& xb, double ea_n, double l0) {
-  return EvaluateCableChord(xb - xa, ea_n, l0);
-}
+CableResponse EvaluateCable(const Vec3& xa, const Vec3& xb, double ea_n, double l0) { return EvaluateCableChord(xb - xa, ea_n, l0); }
 
 namespace {
 
@@ -47,18 +45,30 @@ Mat12 BeamStiffness(const Beam& b, const Vec3& xi, const Vec3& xj) {
   {
     const double a = 12 * eiy / l3, c = 6 * eiy / l2, d4 = 4 * eiy / l, d2 = 2 * eiy / l;
     const int v1 = 1, t1 = 5, v2 = 7, t2 = 11;
-    k(v1, v1) = a;  k(v1, t1) = c;  k(v1, v2) = -a; k(v1, t2) = c;
-    k(t1, t1) = d4; k(t1, v2) = -c; k(t1, t2) = d2;
-    k(v2, v2) = a;  k(v2, t2) = -c;
+    k(v1, v1) = a;
+    k(v1, t1) = c;
+    k(v1, v2) = -a;
+    k(v1, t2) = c;
+    k(t1, t1) = d4;
+    k(t1, v2) = -c;
+    k(t1, t2) = d2;
+    k(v2, v2) = a;
+    k(v2, t2) = -c;
     k(t2, t2) = d4;
   }
   // w (2, 8) with ry (4, 10): plane x-z, stiffness eiz; dw/dx = -ry
   {
     const double a = 12 * eiz / l3, c = 6 * eiz / l2, d4 = 4 * eiz / l, d2 = 2 * eiz / l;
     const int w1 = 2, t1 = 4, w2 = 8, t2 = 10;
-    k(w1, w1) = a;  k(w1, t1) = -c; k(w1, w2) = -a; k(w1, t2) = -c;
-    k(t1, t1) = d4; k(t1, w2) = c;  k(t1, t2) = d2;
-    k(w2, w2) = a;  k(w2, t2) = c;
+    k(w1, w1) = a;
+    k(w1, t1) = -c;
+    k(w1, w2) = -a;
+    k(w1, t2) = -c;
+    k(t1, t1) = d4;
+    k(t1, w2) = c;
+    k(t1, t2) = d2;
+    k(w2, w2) = a;
+    k(w2, t2) = c;
     k(t2, t2) = d4;
   }
   k = k.selfadjointView<Eigen::Upper>();

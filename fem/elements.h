@@ -16,9 +16,9 @@
 namespace fastcal::fem {
 
 struct CableResponse {
-  double length_m = 0;      // current length L
-  double tension_n = 0;     // N (>= 0)
-  double energy_j = 0;      // W
+  double length_m = 0;          // current length L
+  double tension_n = 0;         // N (>= 0)
+  double energy_j = 0;          // W
   Vec3 force_b = Vec3::Zero();  // dW/dxb = N e
   Mat3 k_bb = Mat3::Zero();     // d(force_b)/dxb; the element tangent is [k -k; -k k]
   bool slack = false;

@@ -9,7 +9,10 @@
 namespace fastcal::fem {
 
 bool EquilibriumOptions::Check(std::string* why) const {
-  auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
+  auto fail = [why](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
   if (!(force_tolerance_n > 0)) return fail(fmt::format("force_tolerance_n must be > 0 (is {})", force_tolerance_n));
   if (!(step_tolerance_m > 0)) return fail(fmt::format("step_tolerance_m must be > 0 (is {})", step_tolerance_m));
   if (max_iterations < 1) return fail(fmt::format("max_iterations must be >= 1 (is {})", max_iterations));
@@ -19,10 +22,8 @@ bool EquilibriumOptions::Check(std::string* why) const {
   if (!(cg_relative_tolerance > 0 && cg_relative_tolerance < 1))
     return fail(fmt::format("cg_relative_tolerance must be in (0, 1) (is {})", cg_relative_tolerance));
   if (!(cg_loosest_relative_tolerance >= cg_relative_tolerance && cg_loosest_relative_tolerance < 1))
-    return fail(fmt::format("cg_loosest_relative_tolerance must be in [cg_relative_tolerance, 1) (is {})",
-                            cg_loosest_relative_tolerance));
-  if (max_factor_modifications < 0)
-    return fail(fmt::format("max_factor_modifications must be >= 0 (is {})", max_factor_modifications));
+    return fail(fmt::format("cg_loosest_relative_tolerance must be in [cg_relative_tolerance, 1) (is {})", cg_loosest_relative_tolerance));
+  if (max_factor_modifications < 0) return fail(fmt::format("max_factor_modifications must be >= 0 (is {})", max_factor_modifications));
   if (!(predictor_step > 0 && predictor_step <= 1e-2))
     return fail(fmt::format("predictor_step must be in (0, 1e-2] (is {})", predictor_step));
   std::string cholesky_why;
@@ -31,11 +32,11 @@ bool EquilibriumOptions::Check(std::string* why) const {
 }
 
 std::string EquilibriumSummary::BriefReport() const {
-  return fmt::format("equilibrium: {} ({}), {} iterations ({} factorizations, {} factor modifications, {} CG{}), {} load steps, "
-                     "|R|max {:.3g} -> {:.3g} N, {} slack cables, {:.1f} ms",
-                     converged ? "converged" : "FAILED", message, iterations, factorizations, factor_modifications, cg_iterations,
-                     predictor_used ? ", linear predictor" : "", load_steps,
-                     initial_residual_n, final_residual_n, slack_cables, 1e3 * time_s);
+  return fmt::format(
+      "equilibrium: {} ({}), {} iterations ({} factorizations, {} factor modifications, {} CG{}), {} load steps, "
+      "|R|max {:.3g} -> {:.3g} N, {} slack cables, {:.1f} ms",
+      converged ? "converged" : "FAILED", message, iterations, factorizations, factor_modifications, cg_iterations,
+      predictor_used ? ", linear predictor" : "", load_steps, initial_residual_n, final_residual_n, slack_cables, 1e3 * time_s);
 }
 
 bool SameLoadCase(const LoadCase& a, const LoadCase& b) {
@@ -60,8 +61,7 @@ EquilibriumSolver::EquilibriumSolver(const Structure& structure, const Equilibri
   cholesky_.Analyze(assembler_.num_dofs(), assembler_.col_ptr(), assembler_.row_idx());
 }
 
-bool EquilibriumSolver::Newton(const LoadCase& lc, Eigen::VectorXd* u_io, EquilibriumSummary* sum,
-                               const Evaluation* start) {
+bool EquilibriumSolver::Newton(const LoadCase& lc, Eigen::VectorXd* u_io, EquilibriumSummary* sum, const Evaluation* start) {
   Eigen::VectorXd& u = *u_io;
   const int n = assembler_.num_dofs();
   Eigen::VectorXd r(n), r_trial(n), du(n), u_trial(n);
@@ -144,9 +144,8 @@ bool EquilibriumSolver::Newton(const LoadCase& lc, Eigen::VectorXd* u_io, Equili
   return false;
 }
 
-bool EquilibriumSolver::SolveTangent(const LoadCase& lc, const Eigen::VectorXd& u, const Eigen::VectorXd& b,
-                                     Eigen::VectorXd* x, double tolerance, double max_norm_tolerance,
-                                     EquilibriumSummary* sum) {
+bool EquilibriumSolver::SolveTangent(const LoadCase& lc, const Eigen::VectorXd& u, const Eigen::VectorXd& b, Eigen::VectorXd* x,
+                                     double tolerance, double max_norm_tolerance, EquilibriumSummary* sum) {
   if (options_.reuse_factorization && have_factor_ && (!options_.modify_factor || SyncFactor(lc, u, sum)) &&
       PreconditionedCg(b, x, tolerance, max_norm_tolerance, sum))
     return true;
@@ -155,8 +154,7 @@ bool EquilibriumSolver::SolveTangent(const LoadCase& lc, const Eigen::VectorXd& 
   // which costs less than CHOLMOD's double solve (its first after a factorisation,
   // ~1-3 ms here). Not with a shifted factor (a singular tangent): the shift's solve is
   // the step then.
-  if (use_rounded_ && !factor_shifted_ && PreconditionedCg(b, x, tolerance, max_norm_tolerance, sum, kFreshFactorCgIterations))
-    return true;
+  if (use_rounded_ && !factor_shifted_ && PreconditionedCg(b, x, tolerance, max_norm_tolerance, sum, kFreshFactorCgIterations)) return true;
   cholesky_.Solve(b.data(), x->data());
   return true;
 }
@@ -250,12 +248,10 @@ void EquilibriumSolver::Precondition(const Eigen::VectorXd& r, Eigen::VectorXd* 
     cholesky_.Solve(r.data(), z->data());
 }
 
-void EquilibriumSolver::TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* y) const {
-  assembler_.TangentTimes(tangent_, x, y);
-}
+void EquilibriumSolver::TangentTimes(const Eigen::VectorXd& x, Eigen::VectorXd* y) const { assembler_.TangentTimes(tangent_, x, y); }
 
-bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x_out, double tolerance,
-                                         double max_norm_tolerance, EquilibriumSummary* sum, int max_iterations) {
+bool EquilibriumSolver::PreconditionedCg(const Eigen::VectorXd& b, Eigen::VectorXd* x_out, double tolerance, double max_norm_tolerance,
+                                         EquilibriumSummary* sum, int max_iterations) {
   const int n = static_cast<int>(b.size());
   Eigen::VectorXd& x = *x_out;
   Eigen::VectorXd r = b, z(n), p(n), q(n);
@@ -299,8 +295,8 @@ bool EquilibriumSolver::Prepare(const LoadCase& lc, const State& state) {
   return true;
 }
 
-bool EquilibriumSolver::Predict(const LoadCase& from, const LoadCase& target, Eigen::VectorXd* u_io,
-                                EquilibriumSummary* sum, Evaluation* at_prediction, bool prepared) {
+bool EquilibriumSolver::Predict(const LoadCase& from, const LoadCase& target, Eigen::VectorXd* u_io, EquilibriumSummary* sum,
+                                Evaluation* at_prediction, bool prepared) {
   const Eigen::VectorXd& u = *u_io;
   Eigen::VectorXd r0, r1, du(u.size());
   if (prepared && SameLoadCase(from, prepared_case_) && (u.array() == prepared_u_.array()).all())

@@ -16,9 +16,9 @@
 #pragma once
 
 #include "fem/assembler.h"
+#include "fem/structure.h"
 #include "linalg/rounded_factor.h"
 #include "linalg/sparse_cholesky.h"
-#include "fem/structure.h"
 
 #include <string>
 #include <vector>
@@ -74,17 +74,17 @@ struct EquilibriumOptions {
 
 struct EquilibriumSummary {
   bool converged = false;
-  std::string message;          // why it stopped
-  int iterations = 0;           // Newton iterations, all load steps together
-  int load_steps = 0;           // 1 for a direct solve
+  std::string message;  // why it stopped
+  int iterations = 0;   // Newton iterations, all load steps together
+  int load_steps = 0;   // 1 for a direct solve
   int factorizations = 0;
   int regularized_factorizations = 0;  // tangent not positive definite: a diagonal shift was used
   int cg_iterations = 0;               // inner preconditioned CG iterations
   int factor_modifications = 0;        // rank-1 updates/downdates of the kept factor
   bool predictor_used = false;         // Newton started from the linear prediction
-  double initial_residual_n = 0;  // max-norm
-  double final_residual_n = 0;    // max-norm
-  double last_step_m = 0;         // max-norm of the last Newton step
+  double initial_residual_n = 0;       // max-norm
+  double final_residual_n = 0;         // max-norm
+  double last_step_m = 0;              // max-norm of the last Newton step
   int slack_cables = 0;
   double time_s = 0;
   std::string BriefReport() const;
@@ -126,16 +126,16 @@ class EquilibriumSolver {
   // then returns true and fills *at_prediction.
   // `prepared`: tangent_, cable_slack_ and prepared_residual_ are still those of the
   // last Prepare (at prepared_case_, prepared_u_), reused if that is (from, *u).
-  bool Predict(const LoadCase& from, const LoadCase& target, Eigen::VectorXd* u, EquilibriumSummary* summary,
-               Evaluation* at_prediction, bool prepared);
+  bool Predict(const LoadCase& from, const LoadCase& target, Eigen::VectorXd* u, EquilibriumSummary* summary, Evaluation* at_prediction,
+               bool prepared);
   // x = tangent_^-1 b, tangent_ evaluated at (lc, u): CG preconditioned by the kept
   // factor (brought in step with the slack cables) or a new factorisation. False if
   // the tangent could not be factorised.
   // CG stops at a relative residual |b - K x|_2 <= tolerance |b|_2 or an absolute
   // |b - K x|_max <= max_norm_tolerance [N] (the part of the next Newton residual that
   // the linear solve leaves, against the force tolerance).
-  bool SolveTangent(const LoadCase& lc, const Eigen::VectorXd& u, const Eigen::VectorXd& b, Eigen::VectorXd* x,
-                    double tolerance, double max_norm_tolerance, EquilibriumSummary* summary);
+  bool SolveTangent(const LoadCase& lc, const Eigen::VectorXd& u, const Eigen::VectorXd& b, Eigen::VectorXd* x, double tolerance,
+                    double max_norm_tolerance, EquilibriumSummary* summary);
   // Factorises tangent_ (with a diagonal shift if needed), evaluated at (lc, u); false if impossible.
   bool FactorizeTangent(const LoadCase& lc, const Eigen::VectorXd& u, EquilibriumSummary* summary);
   // Updates/downdates the factor for the cables whose slack state (cable_slack_) differs
@@ -164,10 +164,10 @@ class EquilibriumSolver {
   // modified and solved with.
   linalg::RoundedFactor rounded_;
   bool use_rounded_ = false;
-  bool factor_shifted_ = false;  // the last factorisation needed a diagonal shift
-  Assembler::ElementTangent tangent_;   // at the current iterate
-  std::vector<double> tangent_values_;  // its assembled values, for a factorisation
-  std::vector<std::uint8_t> cable_slack_;     // per cable, at the state of tangent_
+  bool factor_shifted_ = false;            // the last factorisation needed a diagonal shift
+  Assembler::ElementTangent tangent_;      // at the current iterate
+  std::vector<double> tangent_values_;     // its assembled values, for a factorisation
+  std::vector<std::uint8_t> cable_slack_;  // per cable, at the state of tangent_
   // Per cable: whether the factor holds its material stiffness, and with which vector.
   std::vector<std::uint8_t> factor_has_cable_;
   std::vector<Vec3> factor_cable_w_;

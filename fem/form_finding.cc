@@ -13,7 +13,10 @@
 namespace fastcal::fem {
 
 bool FormFindingOptions::Check(std::string* why) const {
-  auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
+  auto fail = [why](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
   if (!(std::isfinite(equilibrium_scale_n) && equilibrium_scale_n > 0))
     return fail(fmt::format("equilibrium_scale_n must be finite and > 0, got {}", equilibrium_scale_n));
   if (max_iterations < 1) return fail(fmt::format("max_iterations must be >= 1, got {}", max_iterations));
@@ -28,10 +31,11 @@ bool FormFindingOptions::Check(std::string* why) const {
 }
 
 std::string FormFindingSummary::BriefReport() const {
-  return fmt::format("form-finding: {} ({}), {} Ceres iterations, imbalance {:.3g} N after Ceres, {:.3g} N after "
-                     "projection, {} at lower / {} at upper bound, {:.2f} s",
-                     converged ? "converged" : "FAILED", message, ceres_iterations, max_imbalance_after_ceres_n,
-                     max_imbalance_n, at_lower_bound, at_upper_bound, time_s);
+  return fmt::format(
+      "form-finding: {} ({}), {} Ceres iterations, imbalance {:.3g} N after Ceres, {:.3g} N after "
+      "projection, {} at lower / {} at upper bound, {:.2f} s",
+      converged ? "converged" : "FAILED", message, ceres_iterations, max_imbalance_after_ceres_n, max_imbalance_n, at_lower_bound,
+      at_upper_bound, time_s);
 }
 
 NodeEquilibriumCost::NodeEquilibriumCost(std::vector<Vec3> directions, const Vec3& load_n, double scale_n)
@@ -80,8 +84,7 @@ std::vector<std::vector<Incidence>> BuildIncidence(const Structure& s, const Loa
 
 }  // namespace
 
-double MaxImbalance(const Structure& s, const LoadCase& lc, const std::vector<bool>& enforce,
-                    const std::vector<double>& t) {
+double MaxImbalance(const Structure& s, const LoadCase& lc, const std::vector<bool>& enforce, const std::vector<double>& t) {
   const auto inc = BuildIncidence(s, lc);
   double worst = 0;
   for (size_t i = 0; i < s.nodes.size(); ++i) {
@@ -93,8 +96,8 @@ double MaxImbalance(const Structure& s, const LoadCase& lc, const std::vector<bo
   return worst;
 }
 
-std::vector<double> FindForm(const Structure& s, const LoadCase& lc, const FormFindingProblem& pb,
-                             const FormFindingOptions& options, FormFindingSummary* sum) {
+std::vector<double> FindForm(const Structure& s, const LoadCase& lc, const FormFindingProblem& pb, const FormFindingOptions& options,
+                             FormFindingSummary* sum) {
   const auto t0 = std::chrono::steady_clock::now();
   std::string why;
   if (!options.Check(&why)) throw std::invalid_argument("FormFindingOptions: " + why);
@@ -104,14 +107,13 @@ std::vector<double> FindForm(const Structure& s, const LoadCase& lc, const FormF
     throw std::invalid_argument("FindForm: problem arrays do not match the structure");
   for (size_t c = 0; c < nc; ++c)
     if (!(pb.target_n[c] > 0) || !(pb.min_n[c] <= pb.max_n[c]))
-      throw std::invalid_argument(fmt::format("FindForm: cable {} has target {} N and bounds [{}, {}] N", c,
-                                              pb.target_n[c], pb.min_n[c], pb.max_n[c]));
+      throw std::invalid_argument(
+          fmt::format("FindForm: cable {} has target {} N and bounds [{}, {}] N", c, pb.target_n[c], pb.min_n[c], pb.max_n[c]));
   const auto inc = BuildIncidence(s, lc);
 
   // Start from the design tensions clamped into the bounds.
   std::vector<double> t(nc);
-  for (size_t c = 0; c < nc; ++c)
-    t[c] = std::clamp(pb.initial_n.size() == nc ? pb.initial_n[c] : pb.target_n[c], pb.min_n[c], pb.max_n[c]);
+  for (size_t c = 0; c < nc; ++c) t[c] = std::clamp(pb.initial_n.size() == nc ? pb.initial_n[c] : pb.target_n[c], pb.min_n[c], pb.max_n[c]);
 
   ceres::Problem::Options popt;
   popt.cost_function_ownership = ceres::TAKE_OWNERSHIP;

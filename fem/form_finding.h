@@ -26,12 +26,12 @@ struct FormFindingOptions {
   // Force scale of the equilibrium residuals [N]: an imbalance of this size costs as
   // much as a unit relative deviation from the design tension. Small = stiff constraint.
   double equilibrium_scale_n = 1.0;
-  int max_iterations = 100;              // Ceres iterations
+  int max_iterations = 100;  // Ceres iterations
   double function_tolerance = 1e-14;
   double gradient_tolerance = 1e-14;
   double parameter_tolerance = 1e-14;
-  int projection_rounds = 20;            // exact projection / active-set / refinement rounds
-  double imbalance_tolerance_n = 1e-8;   // stop refining once the largest nodal imbalance is below this [N]
+  int projection_rounds = 20;           // exact projection / active-set / refinement rounds
+  double imbalance_tolerance_n = 1e-8;  // stop refining once the largest nodal imbalance is below this [N]
   int num_threads = 1;
   // False (and why, naming the field and its value) unless the scale is > 0, the
   // iteration and round counts and num_threads are >= 1 and the tolerances are >= 0.
@@ -39,29 +39,29 @@ struct FormFindingOptions {
 };
 
 struct FormFindingProblem {
-  std::vector<double> target_n;   // Nt per cable (> 0) [N]
-  std::vector<double> weight;     // w per cable (>= 0; 0: free within its bounds)
-  std::vector<double> min_n;      // lower bound [N]
-  std::vector<double> max_n;      // upper bound [N]
-  std::vector<bool> enforce_node; // equilibrium enforced at this node
-  std::vector<double> initial_n;  // optional starting tensions (default: targets clamped to the bounds)
+  std::vector<double> target_n;    // Nt per cable (> 0) [N]
+  std::vector<double> weight;      // w per cable (>= 0; 0: free within its bounds)
+  std::vector<double> min_n;       // lower bound [N]
+  std::vector<double> max_n;       // upper bound [N]
+  std::vector<bool> enforce_node;  // equilibrium enforced at this node
+  std::vector<double> initial_n;   // optional starting tensions (default: targets clamped to the bounds)
 };
 
 struct FormFindingSummary {
   bool converged = false;
   std::string message;
-  std::string ceres_report;       // Ceres' BriefReport
+  std::string ceres_report;  // Ceres' BriefReport
   int ceres_iterations = 0;
   double max_imbalance_after_ceres_n = 0;
-  double max_imbalance_n = 0;     // after the exact projection
+  double max_imbalance_n = 0;  // after the exact projection
   int at_lower_bound = 0, at_upper_bound = 0;
   double time_s = 0;
   std::string BriefReport() const;
 };
 
 // Returns the tensions (one per cable); fills the summary.
-std::vector<double> FindForm(const Structure& s, const LoadCase& lc, const FormFindingProblem& problem,
-                             const FormFindingOptions& options, FormFindingSummary* summary);
+std::vector<double> FindForm(const Structure& s, const LoadCase& lc, const FormFindingProblem& problem, const FormFindingOptions& options,
+                             FormFindingSummary* summary);
 
 // The Ceres cost of the equilibrium of one node: 3 residuals
 //   r = (sum_k N_k d_k + f) / scale,
@@ -89,7 +89,6 @@ class TensionPriorCost : public ceres::SizedCostFunction<1, 1> {
 };
 
 // Largest nodal imbalance |sum N e + f| over the enforced nodes [N].
-double MaxImbalance(const Structure& s, const LoadCase& lc, const std::vector<bool>& enforce,
-                    const std::vector<double>& tension_n);
+double MaxImbalance(const Structure& s, const LoadCase& lc, const std::vector<bool>& enforce, const std::vector<double>& tension_n);
 
 }  // namespace fastcal::fem

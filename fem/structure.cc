@@ -9,9 +9,12 @@ namespace fastcal::fem {
 
 const char* CableKindName(CableKind kind) {
   switch (kind) {
-    case CableKind::kMain: return "main";
-    case CableKind::kBoundary: return "boundary";
-    case CableKind::kDown: return "down";
+    case CableKind::kMain:
+      return "main";
+    case CableKind::kBoundary:
+      return "boundary";
+    case CableKind::kDown:
+      return "down";
   }
   return "?";
 }

@@ -32,11 +32,11 @@ inline bool IsAnchorEnd(int end) { return end < 0; }
 inline int AnchorOfEnd(int end) { return -1 - end; }
 
 struct Cable {
-  int end_a = 0;                    // node index (always a node)
-  int end_b = 0;                    // node index, or AnchorEnd(k)
-  double ea_n = 0.0;                // axial stiffness E*A [N]
-  double unstressed_length_m = 0;   // L0 at the reference temperature [m]
-  double alpha_per_k = 0.0;         // thermal expansion coefficient [1/K]
+  int end_a = 0;                   // node index (always a node)
+  int end_b = 0;                   // node index, or AnchorEnd(k)
+  double ea_n = 0.0;               // axial stiffness E*A [N]
+  double unstressed_length_m = 0;  // L0 at the reference temperature [m]
+  double alpha_per_k = 0.0;        // thermal expansion coefficient [1/K]
   CableKind kind = CableKind::kMain;
 };
 
@@ -60,8 +60,8 @@ struct Spring {
 };
 
 struct Node {
-  Vec3 position_m = Vec3::Zero();  // reference (undeformed) position
-  bool has_rotations = false;      // frame nodes carry 3 rotational DOFs
+  Vec3 position_m = Vec3::Zero();                              // reference (undeformed) position
+  bool has_rotations = false;                                  // frame nodes carry 3 rotational DOFs
   bool fixed[6] = {false, false, false, false, false, false};  // ux uy uz rx ry rz
 };
 

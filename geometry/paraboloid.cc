@@ -7,9 +7,7 @@
 
 namespace fastcal::geometry {
 
-const char* ParaboloidConventionName(ParaboloidConvention c) {
-  return c == ParaboloidConvention::kFast ? "fast" : "cumcm";
-}
+const char* ParaboloidConventionName(ParaboloidConvention c) { return c == ParaboloidConvention::kFast ? "fast" : "cumcm"; }
 
 ParaboloidConvention ParseParaboloidConvention(const std::string& name) {
   if (name == "fast") return ParaboloidConvention::kFast;
@@ -25,8 +23,8 @@ bool ParaboloidParams::Check(std::string* why) const {
   if (!(std::isfinite(sphere_radius_m) && sphere_radius_m > 0))
     return fail(fmt::format("sphere_radius_m = {} must be finite and > 0", sphere_radius_m));
   if (!(std::isfinite(aperture_diameter_m) && aperture_diameter_m > 0 && 0.5 * aperture_diameter_m < sphere_radius_m))
-    return fail(fmt::format("aperture_diameter_m = {} must be > 0 and below the sphere's diameter {}", aperture_diameter_m,
-                            2 * sphere_radius_m));
+    return fail(
+        fmt::format("aperture_diameter_m = {} must be > 0 and below the sphere's diameter {}", aperture_diameter_m, 2 * sphere_radius_m));
   if (convention == ParaboloidConvention::kFast && !(std::isfinite(focal_ratio) && focal_ratio > 0))
     return fail(fmt::format("focal_ratio = {} must be finite and > 0", focal_ratio));
   if (convention == ParaboloidConvention::kCumcm && !(std::isfinite(cumcm_focal_fraction) && cumcm_focal_fraction > 0))

@@ -37,10 +37,10 @@ ParaboloidConvention ParseParaboloidConvention(const std::string& name);
 // [sphere] radius and [paraboloid] table, the database's /base/node_positions_m attrs).
 struct ParaboloidParams {
   ParaboloidConvention convention = ParaboloidConvention::kFast;
-  double sphere_radius_m = 300.4;      // R, of the base sphere
-  double focal_ratio = 0.4611;         // f / R (convention fast)
-  double cumcm_focal_fraction = 0.466; // F / R (convention cumcm)
-  double aperture_diameter_m = 300;    // of the illuminated aperture, < 2 R
+  double sphere_radius_m = 300.4;       // R, of the base sphere
+  double focal_ratio = 0.4611;          // f / R (convention fast)
+  double cumcm_focal_fraction = 0.466;  // F / R (convention cumcm)
+  double aperture_diameter_m = 300;     // of the illuminated aperture, < 2 R
   // True if every field is finite and in range; otherwise `why` names the field.
   bool Check(std::string* why = nullptr) const;
 };
@@ -61,7 +61,7 @@ class Paraboloid {
   double sphere_radius_m() const { return r_; }
   double vertex_offset_m() const { return h_; }  // h
   double focal_length_m() const { return f_; }
-  double rim_cos() const { return cos_rim_; }     // cos(theta_rim)
+  double rim_cos() const { return cos_rim_; }  // cos(theta_rim)
 
   // Polar radius of the paraboloid at angle theta to the axis (c = cos theta) [m].
   double Rho(double c) const;
@@ -77,7 +77,6 @@ class Paraboloid {
   Vec3 axis_;
   double r_ = 0, h_ = 0, f_ = 0, q_ = 0, cos_rim_ = 0;
 };
-
 
 // The geometric strokes S_G of eq. 12-13 in this project's convention (strokes positive
 // toward the centre) for nodes at the given base positions (any length; only their

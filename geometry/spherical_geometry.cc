@@ -42,17 +42,11 @@ AzZen AzZenFromDirection(const Eigen::Vector3d& direction) {
   return out;
 }
 
-double ZenithDeg(const Eigen::Vector3d& d) {
-  return std::atan2(std::hypot(d.x(), d.y()), -d.z()) * kRadToDeg;
-}
+double ZenithDeg(const Eigen::Vector3d& d) { return std::atan2(std::hypot(d.x(), d.y()), -d.z()) * kRadToDeg; }
 
-double CentralAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::atan2(a.cross(b).norm(), a.dot(b));
-}
+double CentralAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return std::atan2(a.cross(b).norm(), a.dot(b)); }
 
-double SignedSphericalTriangleArea(const Eigen::Vector3d& a,
-                                   const Eigen::Vector3d& b,
-                                   const Eigen::Vector3d& c) {
+double SignedSphericalTriangleArea(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
   const double triple = a.dot(b.cross(c));
   const double denom = 1.0 + a.dot(b) + b.dot(c) + c.dot(a);
   // atan2 returns the half excess in (−π, π]; for triangles smaller than a
@@ -60,13 +54,11 @@ double SignedSphericalTriangleArea(const Eigen::Vector3d& a,
   return 2.0 * std::atan2(triple, denom);
 }
 
-double SphericalTriangleArea(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                             const Eigen::Vector3d& c) {
+double SphericalTriangleArea(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
   return std::abs(SignedSphericalTriangleArea(a, b, c));
 }
 
-double SphericalCornerAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                            const Eigen::Vector3d& c) {
+double SphericalCornerAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
   // Normals of the planes (a, b) and (a, c); the corner angle is the angle
   // between them.
   const Eigen::Vector3d nb = a.cross(b);
@@ -74,9 +66,7 @@ double SphericalCornerAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
   return std::atan2(nb.cross(nc).norm(), nb.dot(nc));
 }
 
-Eigen::Vector3d ArcMidpoint(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return (a + b).normalized();
-}
+Eigen::Vector3d ArcMidpoint(const Eigen::Vector3d& a, const Eigen::Vector3d& b) { return (a + b).normalized(); }
 
 double CapArea(double cap_zenith_deg) {
   // 2π(1 − cos ζ) = 4π sin²(ζ/2), the latter without cancellation.
@@ -87,8 +77,7 @@ double CapArea(double cap_zenith_deg) {
 double RimSliverArea(double cap_zenith_deg, double azimuth_span_rad) {
   const Eigen::Vector3d pole(0.0, 0.0, -1.0);
   const Eigen::Vector3d r1 = DirectionFromAzZen(0.0, cap_zenith_deg);
-  const Eigen::Vector3d r2 =
-      DirectionFromAzZen(azimuth_span_rad * kRadToDeg, cap_zenith_deg);
+  const Eigen::Vector3d r2 = DirectionFromAzZen(azimuth_span_rad * kRadToDeg, cap_zenith_deg);
   const double s = std::sin(0.5 * cap_zenith_deg * kDegToRad);
   const double sector = azimuth_span_rad * 2.0 * s * s;  // span (1 − cos ζ)
   return sector - SphericalTriangleArea(pole, r1, r2);

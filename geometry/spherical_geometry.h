@@ -11,8 +11,7 @@
 // calibrated cap is ζ ≤ 40°. Angles are in degrees where the name says
 // `_deg`, otherwise in radians; areas of spherical triangles are in
 // steradians (multiply by R² for m²).
-#ifndef FASTCAL_MESH_SPHERICAL_GEOMETRY_H_
-#define FASTCAL_MESH_SPHERICAL_GEOMETRY_H_
+#pragma once
 
 #include <Eigen/Core>
 
@@ -27,9 +26,7 @@ struct AzZen {
 // Unit apex direction for (azimuth_deg, zenith_deg); any finite angles are
 // accepted (azimuth is periodic). Returns NaNs for non-finite input.
 Eigen::Vector3d DirectionFromAzZen(double azimuth_deg, double zenith_deg);
-inline Eigen::Vector3d DirectionFromAzZen(const AzZen& a) {
-  return DirectionFromAzZen(a.azimuth_deg, a.zenith_deg);
-}
+inline Eigen::Vector3d DirectionFromAzZen(const AzZen& a) { return DirectionFromAzZen(a.azimuth_deg, a.zenith_deg); }
 
 // Inverse of DirectionFromAzZen. `direction` need not be unit length (it is
 // normalised). Azimuth is in [0, 360); at the poles (ζ = 0 or 180, where it
@@ -53,18 +50,14 @@ double CentralAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b);
 // when a, b, c are counterclockwise seen from outside the sphere
 // (a·(b×c) > 0). Valid for triangles smaller than a hemisphere; inputs must
 // be unit vectors (not checked).
-double SignedSphericalTriangleArea(const Eigen::Vector3d& a,
-                                   const Eigen::Vector3d& b,
-                                   const Eigen::Vector3d& c);
+double SignedSphericalTriangleArea(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c);
 
 // |SignedSphericalTriangleArea(a, b, c)|.
-double SphericalTriangleArea(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                             const Eigen::Vector3d& c);
+double SphericalTriangleArea(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c);
 
 // Interior angle in radians at vertex a of the spherical triangle (a, b, c)
 // (angle between the great circles a–b and a–c), in [0, π]. Unit inputs.
-double SphericalCornerAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                            const Eigen::Vector3d& c);
+double SphericalCornerAngle(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c);
 
 // Arc midpoint of the great-circle arc a–b (unit vectors, not antipodal):
 // the normalised chord midpoint (a + b)/|a + b|.
@@ -80,5 +73,3 @@ double CapArea(double cap_zenith_deg);
 double RimSliverArea(double cap_zenith_deg, double azimuth_span_rad);
 
 }  // namespace fastcal::geometry
-
-#endif  // FASTCAL_MESH_SPHERICAL_GEOMETRY_H_

@@ -17,8 +17,7 @@
 // Both are exactly 1 at their own vertex, sum to 1, are ≥ 0 inside the
 // triangle and negative outside across the corresponding edge; they agree
 // to O(h²) for a triangle of angular size h.
-#ifndef FASTCAL_INTERP_AREA_COORDINATES_H_
-#define FASTCAL_INTERP_AREA_COORDINATES_H_
+#pragma once
 
 #include <Eigen/Core>
 
@@ -28,25 +27,20 @@ namespace fastcal::interp {
 // in the triangle v1, v2, v3 (unit vectors, counterclockwise or not, the
 // triangle smaller than a hemisphere, p on the triangle's side of the sphere
 // so that V_1 + V_2 + V_3 > 0). Returns NaNs if V_1 + V_2 + V_3 is not > 0.
-Eigen::Vector3d GnomonicCoordinates(const Eigen::Vector3d& v1,
-                                    const Eigen::Vector3d& v2,
-                                    const Eigen::Vector3d& v3,
+Eigen::Vector3d GnomonicCoordinates(const Eigen::Vector3d& v1, const Eigen::Vector3d& v2, const Eigen::Vector3d& v3,
                                     const Eigen::Vector3d& p);
 
 struct SphericalAreaCoordinatesResult {
-  Eigen::Vector3d coordinates;  // L_i = A_i / A_0
-  Eigen::Vector3d sub_areas_sr; // signed A_1, A_2, A_3, steradians
-  double area_sr = 0.0;         // signed A_0 (> 0 when counterclockwise)
+  Eigen::Vector3d coordinates;   // L_i = A_i / A_0
+  Eigen::Vector3d sub_areas_sr;  // signed A_1, A_2, A_3, steradians
+  double area_sr = 0.0;          // signed A_0 (> 0 when counterclockwise)
 };
 
 // The paper's spherical area coordinates of unit direction p in triangle
 // v1, v2, v3 (unit vectors). Sub-areas are signed with the orientation of
 // (v1, v2, v3), so A_1 + A_2 + A_3 = A_0 also for p outside the triangle.
 // NaN coordinates for a degenerate triangle (A_0 = 0).
-SphericalAreaCoordinatesResult SphericalAreaCoordinates(
-    const Eigen::Vector3d& v1, const Eigen::Vector3d& v2,
-    const Eigen::Vector3d& v3, const Eigen::Vector3d& p);
+SphericalAreaCoordinatesResult SphericalAreaCoordinates(const Eigen::Vector3d& v1, const Eigen::Vector3d& v2, const Eigen::Vector3d& v3,
+                                                        const Eigen::Vector3d& p);
 
 }  // namespace fastcal::interp
-
-#endif  // FASTCAL_INTERP_AREA_COORDINATES_H_

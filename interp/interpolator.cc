@@ -5,11 +5,11 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
-#include <cstdlib>
 #include <chrono>
 #include <cmath>
-#include <thread>
+#include <cstdlib>
 #include <stdexcept>
+#include <thread>
 
 #include <fmt/format.h>
 
@@ -17,12 +17,18 @@ namespace fastcal::interp {
 
 const char* QueryStatusName(QueryStatus s) {
   switch (s) {
-    case QueryStatus::kOk: return "ok";
-    case QueryStatus::kOutsideCap: return "apex outside the calibrated cap";
-    case QueryStatus::kOutsideLayout: return "apex outside the layout's triangles";
-    case QueryStatus::kTemperatureOutOfRange: return "temperature outside the database range";
-    case QueryStatus::kInvalidInput: return "invalid input";
-    case QueryStatus::kFailedEntries: return "failed entries in the triangle used";
+    case QueryStatus::kOk:
+      return "ok";
+    case QueryStatus::kOutsideCap:
+      return "apex outside the calibrated cap";
+    case QueryStatus::kOutsideLayout:
+      return "apex outside the layout's triangles";
+    case QueryStatus::kTemperatureOutOfRange:
+      return "temperature outside the database range";
+    case QueryStatus::kInvalidInput:
+      return "invalid input";
+    case QueryStatus::kFailedEntries:
+      return "failed entries in the triangle used";
   }
   return "?";
 }
@@ -36,11 +42,11 @@ double SecondsSince(std::chrono::steady_clock::time_point t0) {
 }  // namespace
 
 std::string OpenSummary::BriefReport() const {
-  return fmt::format("open {:.2f} s: header {:.2f} s, allocate {:.2f} s, tables {:.2f} s on {} thread{} ({} blocks of {} points, {}, {}; "
-                     "summed over the workers: read+decode {:.2f} s, S_G+S_C+moments {:.2f} s), locator+spline {:.3f} s",
-                     total_s, header_s, allocate_s, tables_s, tables.threads, tables.threads == 1 ? "" : "s", tables.blocks,
-                     tables.block_points, tables.filters, tables.raw_chunks ? "raw chunks decoded in the workers" : "HDF5 reads",
-                     read_s, convert_s, finish_s);
+  return fmt::format(
+      "open {:.2f} s: header {:.2f} s, allocate {:.2f} s, tables {:.2f} s on {} thread{} ({} blocks of {} points, {}, {}; "
+      "summed over the workers: read+decode {:.2f} s, S_G+S_C+moments {:.2f} s), locator+spline {:.3f} s",
+      total_s, header_s, allocate_s, tables_s, tables.threads, tables.threads == 1 ? "" : "s", tables.blocks, tables.block_points,
+      tables.filters, tables.raw_chunks ? "raw chunks decoded in the workers" : "HDF5 reads", read_s, convert_s, finish_s);
 }
 
 std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const OpenOptions& options, OpenSummary* summary) {
@@ -151,7 +157,8 @@ void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_
   // The block's rows of the moment and S_G tables are first written here.
   database::PrefaultForWrite(sg_.get() + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(double));
   for (int t = 0; t < nt_; ++t)
-    database::PrefaultForWrite(moments_.get() + t * slab + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(float));
+    database::PrefaultForWrite(moments_.get() + t * slab + static_cast<size_t>(p0) * na_,
+                               static_cast<size_t>(p1 - p0) * na_ * sizeof(float));
   // S_G of the block's standard paraboloids, and S_C = S - S0 - S_G in place of S.
   for (int p = p0; p < p1; ++p) GeometricStrokes(h.layout.points[p].direction, sg_.get() + static_cast<size_t>(p) * na_);
   for (int t = 0; t < nt_; ++t)
@@ -271,7 +278,7 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
   const SpatialWeights sw = ComputeSpatialWeights(db_.header.layout, *locator_, axis.normalized());
   if (sw.location.status == LocateStatus::kOutsideCap || sw.location.status == LocateStatus::kOutsideLayout ||
       sw.location.status == LocateStatus::kInvalidDirection) {
-    r->status = sw.location.status == LocateStatus::kOutsideCap ? QueryStatus::kOutsideCap
+    r->status = sw.location.status == LocateStatus::kOutsideCap      ? QueryStatus::kOutsideCap
                 : sw.location.status == LocateStatus::kOutsideLayout ? QueryStatus::kOutsideLayout
                                                                      : QueryStatus::kInvalidInput;
     r->message = fmt::format("apex at zenith {:.6g} deg: {}", sw.location.zenith_deg, LocateStatusName(sw.location.status));
@@ -356,8 +363,11 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
   const Eigen::Vector3d lam = vol / sum;
   const Eigen::Vector3d dlam = (dvol - lam * dsum) / sum;
   // Shape functions: Phi_i = L_i (2 L_i - 1), Phi_4 = 4 L1 L2, Phi_5 = 4 L2 L3, Phi_6 = 4 L3 L1.
-  const std::array<double, 6> dw = {(4 * lam[0] - 1) * dlam[0], (4 * lam[1] - 1) * dlam[1], (4 * lam[2] - 1) * dlam[2],
-                                    4 * (lam[0] * dlam[1] + lam[1] * dlam[0]), 4 * (lam[1] * dlam[2] + lam[2] * dlam[1]),
+  const std::array<double, 6> dw = {(4 * lam[0] - 1) * dlam[0],
+                                    (4 * lam[1] - 1) * dlam[1],
+                                    (4 * lam[2] - 1) * dlam[2],
+                                    4 * (lam[0] * dlam[1] + lam[1] * dlam[0]),
+                                    4 * (lam[1] * dlam[2] + lam[2] * dlam[1]),
                                     4 * (lam[2] * dlam[0] + lam[0] * dlam[2])};
   // The spline interval and its factors and their T-derivatives.
   const auto& tk = db_.header.temperatures_c;

@@ -45,14 +45,14 @@ const char* QueryStatusName(QueryStatus s);
 struct QueryResult {
   QueryStatus status = QueryStatus::kInvalidInput;
   std::string message;
-  Eigen::VectorXd strokes_m;                 // one per actuator (valid if status == kOk)
+  Eigen::VectorXd strokes_m;  // one per actuator (valid if status == kOk)
   int triangle = -1;
   std::array<int, 6> point_ids{};
   std::array<double, 6> spatial_weights{};
-  std::vector<double> temperature_weights;   // one per database temperature
-  bool rim_sliver = false;                   // in the thin strip between a rim edge and the 40 deg circle
-  bool any_released = false;                 // a contributing entry has released nodes
-  bool any_failed = false;                   // a contributing entry failed (status kFailedEntries)
+  std::vector<double> temperature_weights;  // one per database temperature
+  bool rim_sliver = false;                  // in the thin strip between a rim edge and the 40 deg circle
+  bool any_released = false;                // a contributing entry has released nodes
+  bool any_failed = false;                  // a contributing entry failed (status kFailedEntries)
   bool ok() const { return status == QueryStatus::kOk; }
 };
 
@@ -64,13 +64,13 @@ struct OpenOptions {
 // What an open did and where its time went.
 struct OpenSummary {
   database::TableReadSummary tables;  // how the tables were read (raw chunks or HDF5 reads, filters, threads)
-  double header_s = 0;             // header, layout and entry reports (ReadDatabase without tables)
-  double allocate_s = 0;           // Init: node directions, spline factors, table allocations (pages first touched by the workers)
-  double tables_s = 0;             // wall time of the fused pass below, on all workers
+  double header_s = 0;                // header, layout and entry reports (ReadDatabase without tables)
+  double allocate_s = 0;              // Init: node directions, spline factors, table allocations (pages first touched by the workers)
+  double tables_s = 0;                // wall time of the fused pass below, on all workers
   // Summed over the workers (CPU-side; > tables_s when the workers overlap):
-  double read_s = 0;      // raw chunk reads + inflate + unshuffle (or HDF5 reads)
-  double convert_s = 0;   // S_G of the block's points, S_C = S - S0 - S_G, released flags, spline moments
-  double finish_s = 0;    // locator and spline
+  double read_s = 0;     // raw chunk reads + inflate + unshuffle (or HDF5 reads)
+  double convert_s = 0;  // S_G of the block's points, S_C = S - S0 - S_G, released flags, spline moments
+  double finish_s = 0;   // locator and spline
   double total_s = 0;
   std::string BriefReport() const;
 };
@@ -99,8 +99,8 @@ class Interpolator {
   // functions of the triangle located, and (kImproved) S_G(axis) = -d(theta). The
   // interpolant is C0 across triangle edges: on an edge the derivative is the one of
   // the triangle the locator returns. rate_m_per_s is resized to A (valid if ok()).
-  void QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vector3d& axis_rate, double temperature_c,
-                     double temperature_rate_c_per_s, Method method, QueryResult* result, Eigen::VectorXd* rate_m_per_s) const;
+  void QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vector3d& axis_rate, double temperature_c, double temperature_rate_c_per_s,
+                     Method method, QueryResult* result, Eigen::VectorXd* rate_m_per_s) const;
 
   const database::DatabaseHeader& header() const { return db_.header; }
   int num_actuators() const { return na_; }
@@ -124,17 +124,17 @@ class Interpolator {
 
   database::Database db_;
   int nt_ = 0, np_ = 0, na_ = 0;
-  size_t table_size_ = 0;                 // T * P * A
-  std::unique_ptr<double[]> sc_;          // S_C [T][P][A]
-  std::unique_ptr<float[]> moments_;      // natural-spline second derivatives of S_C in T [T][P][A] (1/K^2 * m)
-  std::unique_ptr<double[]> sg_;          // S_G(P_i) [P][A]
+  size_t table_size_ = 0;                             // T * P * A
+  std::unique_ptr<double[]> sc_;                      // S_C [T][P][A]
+  std::unique_ptr<float[]> moments_;                  // natural-spline second derivatives of S_C in T [T][P][A] (1/K^2 * m)
+  std::unique_ptr<double[]> sg_;                      // S_G(P_i) [P][A]
   std::vector<double> thomas_cprime_, thomas_denom_;  // the spline system's LU factors (interior knots)
-  std::vector<std::uint8_t> entry_released_;  // [T][P]
+  std::vector<std::uint8_t> entry_released_;          // [T][P]
   std::vector<std::vector<int>> released_actuators_;  // [T][P]: released actuator indices
   Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> node_dirs_;  // unit base-node directions
   std::unique_ptr<TriangleLocator> locator_;
   std::unique_ptr<NaturalCubicSpline> spline_;
-  geometry::ParaboloidParams para_;      // the database's paraboloid convention
+  geometry::ParaboloidParams para_;  // the database's paraboloid convention
 };
 
 }  // namespace fastcal::interp

@@ -8,8 +8,7 @@
 // midpoints of the layout are exactly at (½, ½, 0), so each Φ_i is 1 at its
 // own node and 0 at the other five: nodal values are reproduced exactly and
 // the interpolant is continuous across shared edges.
-#ifndef FASTCAL_INTERP_SHAPE_FUNCTIONS_H_
-#define FASTCAL_INTERP_SHAPE_FUNCTIONS_H_
+#pragma once
 
 #include <array>
 
@@ -38,20 +37,15 @@ std::array<double, 6> QuadraticShapeFunctions(const Eigen::Vector3d& L);
 
 // Area coordinates of `direction` (any length > 0) in triangle `triangle`
 // of `layout` under `scheme`.
-Eigen::Vector3d TriangleAreaCoordinates(
-    const mesh::Layout& layout, mesh::TriangleId triangle,
-    const Eigen::Vector3d& direction,
-    AreaCoordinateScheme scheme = AreaCoordinateScheme::kGnomonic);
+Eigen::Vector3d TriangleAreaCoordinates(const mesh::Layout& layout, mesh::TriangleId triangle, const Eigen::Vector3d& direction,
+                                        AreaCoordinateScheme scheme = AreaCoordinateScheme::kGnomonic);
 
 // Interpolation weights of `direction` in `triangle` (normally the one
 // returned by TriangleLocator). A direction slightly outside the triangle
 // (rim sliver) gives the quadratic extrapolation. Throws
 // std::invalid_argument if `triangle` is not a row of the topology table;
 // returns NaN weights for a zero or non-finite direction.
-Weights6 ShapeWeights(const mesh::Layout& layout, mesh::TriangleId triangle,
-                      const Eigen::Vector3d& direction,
+Weights6 ShapeWeights(const mesh::Layout& layout, mesh::TriangleId triangle, const Eigen::Vector3d& direction,
                       AreaCoordinateScheme scheme = AreaCoordinateScheme::kGnomonic);
 
 }  // namespace fastcal::interp
-
-#endif  // FASTCAL_INTERP_SHAPE_FUNCTIONS_H_

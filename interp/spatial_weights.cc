@@ -2,14 +2,11 @@
 
 namespace fastcal::interp {
 
-SpatialWeights ComputeSpatialWeights(const mesh::Layout& layout,
-                                     const TriangleLocator& locator,
-                                     const Eigen::Vector3d& direction,
+SpatialWeights ComputeSpatialWeights(const mesh::Layout& layout, const TriangleLocator& locator, const Eigen::Vector3d& direction,
                                      AreaCoordinateScheme scheme) {
   SpatialWeights out;
   out.location = locator.Locate(direction);
-  if (out.location.ok())
-    out.weights = ShapeWeights(layout, out.location.triangle, direction, scheme);
+  if (out.location.ok()) out.weights = ShapeWeights(layout, out.location.triangle, direction, scheme);
   return out;
 }
 

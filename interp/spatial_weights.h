@@ -1,6 +1,5 @@
 // Convenience: locate an apex and compute its six-node weights in one call.
-#ifndef FASTCAL_INTERP_SPATIAL_WEIGHTS_H_
-#define FASTCAL_INTERP_SPATIAL_WEIGHTS_H_
+#pragma once
 
 #include <Eigen/Core>
 
@@ -19,11 +18,7 @@ struct SpatialWeights {
 // the calibrated cap (kInside or kRimSliver), fills the six ids and weights.
 // Otherwise `weights` is left zero and location.status says why. Never
 // throws for a locator built from the same layout.
-SpatialWeights ComputeSpatialWeights(
-    const mesh::Layout& layout, const TriangleLocator& locator,
-    const Eigen::Vector3d& direction,
-    AreaCoordinateScheme scheme = AreaCoordinateScheme::kGnomonic);
+SpatialWeights ComputeSpatialWeights(const mesh::Layout& layout, const TriangleLocator& locator, const Eigen::Vector3d& direction,
+                                     AreaCoordinateScheme scheme = AreaCoordinateScheme::kGnomonic);
 
 }  // namespace fastcal::interp
-
-#endif  // FASTCAL_INTERP_SPATIAL_WEIGHTS_H_

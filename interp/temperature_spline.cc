@@ -12,15 +12,17 @@ namespace fastcal::interp {
 
 const char* SplineStatusName(SplineStatus status) {
   switch (status) {
-    case SplineStatus::kOk: return "ok";
-    case SplineStatus::kOutOfRange: return "temperature outside the calibrated range";
-    case SplineStatus::kSizeMismatch: return "data size differs from the number of temperatures";
+    case SplineStatus::kOk:
+      return "ok";
+    case SplineStatus::kOutOfRange:
+      return "temperature outside the calibrated range";
+    case SplineStatus::kSizeMismatch:
+      return "data size differs from the number of temperatures";
   }
   return "unknown";
 }
 
-NaturalCubicSpline::NaturalCubicSpline(std::vector<double> knots_c)
-    : knots_(std::move(knots_c)) {
+NaturalCubicSpline::NaturalCubicSpline(std::vector<double> knots_c) : knots_(std::move(knots_c)) {
   const int n = static_cast<int>(knots_.size());
   std::ostringstream m;
   m.precision(17);
@@ -34,8 +36,8 @@ NaturalCubicSpline::NaturalCubicSpline(std::vector<double> knots_c)
       throw std::invalid_argument(m.str());
     }
     if (i > 0 && !(knots_[i] > knots_[i - 1])) {
-      m << "NaturalCubicSpline: temperatures must be strictly increasing: [" << i - 1
-        << "] = " << knots_[i - 1] << ", [" << i << "] = " << knots_[i];
+      m << "NaturalCubicSpline: temperatures must be strictly increasing: [" << i - 1 << "] = " << knots_[i - 1] << ", [" << i
+        << "] = " << knots_[i];
       throw std::invalid_argument(m.str());
     }
   }
@@ -62,10 +64,13 @@ NaturalCubicSpline::NaturalCubicSpline(std::vector<double> knots_c)
 int NaturalCubicSpline::Interval(double t) const {
   const int n = static_cast<int>(knots_.size());
   if (!(t >= knots_.front() && t <= knots_.back())) return -1;  // also NaN
-  int lo = 0, hi = n - 1;  // invariant: knots_[lo] <= t, answer in [lo, hi-1]
+  int lo = 0, hi = n - 1;                                       // invariant: knots_[lo] <= t, answer in [lo, hi-1]
   while (hi - lo > 1) {
     const int mid = (lo + hi) / 2;
-    if (knots_[mid] <= t) lo = mid; else hi = mid;
+    if (knots_[mid] <= t)
+      lo = mid;
+    else
+      hi = mid;
   }
   return lo;
 }
@@ -82,15 +87,13 @@ SplineStatus NaturalCubicSpline::Weights(double t, std::vector<double>* w) const
   const double cj = h * h / 6.0 * (v * v * v - v);
   const double cj1 = h * h / 6.0 * (u * u * u - u);
   w->assign(n, 0.0);
-  for (int k = 0; k < n; ++k)
-    (*w)[k] = cj * second_derivative_map_(j, k) + cj1 * second_derivative_map_(j + 1, k);
+  for (int k = 0; k < n; ++k) (*w)[k] = cj * second_derivative_map_(j, k) + cj1 * second_derivative_map_(j + 1, k);
   (*w)[j] += v;
   (*w)[j + 1] += u;
   return SplineStatus::kOk;
 }
 
-SplineStatus NaturalCubicSpline::Evaluate(const std::vector<double>& y, double t,
-                                          double* value) const {
+SplineStatus NaturalCubicSpline::Evaluate(const std::vector<double>& y, double t, double* value) const {
   *value = std::numeric_limits<double>::quiet_NaN();
   if (y.size() != knots_.size()) return SplineStatus::kSizeMismatch;
   std::vector<double> w;

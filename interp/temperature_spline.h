@@ -9,8 +9,7 @@
 // Eq. 11: on T_j ≤ T ≤ T_{j+1} the spline is the cubic of interval j.
 // Outside [T_1, T_N] there is no data: the query is refused (status
 // kOutOfRange), never extrapolated.
-#ifndef FASTCAL_INTERP_TEMPERATURE_SPLINE_H_
-#define FASTCAL_INTERP_TEMPERATURE_SPLINE_H_
+#pragma once
 
 #include <vector>
 
@@ -40,8 +39,7 @@ class NaturalCubicSpline {
   SplineStatus Weights(double temperature_c, std::vector<double>* w) const;
 
   // s(T) for data y (size N); on failure *value is NaN.
-  SplineStatus Evaluate(const std::vector<double>& y, double temperature_c,
-                        double* value) const;
+  SplineStatus Evaluate(const std::vector<double>& y, double temperature_c, double* value) const;
 
   // Interval j (0-based) with T_j ≤ T ≤ T_{j+1} (T = T_N gives N − 2), or
   // -1 outside [T_1, T_N].
@@ -57,5 +55,3 @@ class NaturalCubicSpline {
 };
 
 }  // namespace fastcal::interp
-
-#endif  // FASTCAL_INTERP_TEMPERATURE_SPLINE_H_

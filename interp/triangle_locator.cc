@@ -16,43 +16,41 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-Eigen::Vector2d Gnomonic(const Eigen::Vector3d& p) {
-  return Eigen::Vector2d(p.x() / -p.z(), p.y() / -p.z());
-}
+Eigen::Vector2d Gnomonic(const Eigen::Vector3d& p) { return Eigen::Vector2d(p.x() / -p.z(), p.y() / -p.z()); }
 
-double Cross2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
-  return a.x() * b.y() - a.y() * b.x();
-}
+double Cross2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
 
 }  // namespace
 
 const char* LocateStatusName(LocateStatus status) {
   switch (status) {
-    case LocateStatus::kInside: return "inside";
-    case LocateStatus::kRimSliver: return "rim sliver";
-    case LocateStatus::kOutsideCap: return "outside the calibrated cap";
-    case LocateStatus::kOutsideLayout: return "outside the layout's triangles";
-    case LocateStatus::kInvalidDirection: return "invalid direction";
+    case LocateStatus::kInside:
+      return "inside";
+    case LocateStatus::kRimSliver:
+      return "rim sliver";
+    case LocateStatus::kOutsideCap:
+      return "outside the calibrated cap";
+    case LocateStatus::kOutsideLayout:
+      return "outside the layout's triangles";
+    case LocateStatus::kInvalidDirection:
+      return "invalid direction";
   }
   return "unknown";
 }
 
 bool TriangleLocatorOptions::Check(std::string* why) const {
   if (!(cells_per_triangle >= 0.1 && cells_per_triangle <= 100.0)) {
-    if (why) *why = "cells_per_triangle must be in [0.1, 100], got " +
-                    std::to_string(cells_per_triangle);
+    if (why) *why = "cells_per_triangle must be in [0.1, 100], got " + std::to_string(cells_per_triangle);
     return false;
   }
-  if (!(edge_tolerance >= 0.0) || !std::isfinite(edge_tolerance) ||
-      !(cap_tolerance_deg >= 0.0) || !std::isfinite(cap_tolerance_deg)) {
+  if (!(edge_tolerance >= 0.0) || !std::isfinite(edge_tolerance) || !(cap_tolerance_deg >= 0.0) || !std::isfinite(cap_tolerance_deg)) {
     if (why) *why = "edge_tolerance and cap_tolerance_deg must be finite and >= 0";
     return false;
   }
   return true;
 }
 
-TriangleLocator::TriangleLocator(const mesh::Layout& layout,
-                                 const TriangleLocatorOptions& options)
+TriangleLocator::TriangleLocator(const mesh::Layout& layout, const TriangleLocatorOptions& options)
     : options_(options), cap_zenith_deg_(layout.cap_zenith_deg) {
   std::string why;
   if (!options.Check(&why)) throw std::invalid_argument("TriangleLocatorOptions: " + why);
@@ -67,13 +65,11 @@ TriangleLocator::TriangleLocator(const mesh::Layout& layout,
     const mesh::TriangleNodes& tri = layout.triangles[t];
     for (int k = 0; k < 3; ++k) {
       if (tri[k] < 0 || tri[k] >= np)
-        throw std::invalid_argument("TriangleLocator: triangle " + std::to_string(t) +
-                                    " refers to point " + std::to_string(tri[k]) +
+        throw std::invalid_argument("TriangleLocator: triangle " + std::to_string(t) + " refers to point " + std::to_string(tri[k]) +
                                     " (layout has " + std::to_string(np) + " points)");
       const double zen = geometry::ZenithDeg(layout.points[tri[k]].direction);
       if (!(zen < 80.0))
-        throw std::invalid_argument("TriangleLocator: point " + std::to_string(tri[k]) +
-                                    " at zenith " + std::to_string(zen) +
+        throw std::invalid_argument("TriangleLocator: point " + std::to_string(tri[k]) + " at zenith " + std::to_string(zen) +
                                     " deg; the locator needs zenith < 80 deg");
       const mesh::PointId a = tri[k], b = tri[(k + 1) % 3];
       ++edge_count[{std::min(a, b), std::max(a, b)}];
@@ -88,15 +84,12 @@ TriangleLocator::TriangleLocator(const mesh::Layout& layout,
   }
   // Rim edges: boundary edges with both vertices on the rim circle.
   const double tan_cap = std::tan(cap_zenith_deg_ * kPi / 180.0);
-  auto on_rim = [&](mesh::PointId id) {
-    return std::abs(geometry::ZenithDeg(layout.points[id].direction) - cap_zenith_deg_) <= 1e-9;
-  };
+  auto on_rim = [&](mesh::PointId id) { return std::abs(geometry::ZenithDeg(layout.points[id].direction) - cap_zenith_deg_) <= 1e-9; };
   for (int t = 0; t < nt; ++t) {
     const mesh::TriangleNodes& tri = layout.triangles[t];
     for (int k = 0; k < 3; ++k) {
       const mesh::PointId a = tri[k], b = tri[(k + 1) % 3];
-      if (edge_count[{std::min(a, b), std::max(a, b)}] != 1 || !on_rim(a) || !on_rim(b))
-        continue;
+      if (edge_count[{std::min(a, b), std::max(a, b)}] != 1 || !on_rim(a) || !on_rim(b)) continue;
       RimEdge e;
       e.triangle = t;
       e.edge = k;
@@ -115,8 +108,7 @@ TriangleLocator::TriangleLocator(const mesh::Layout& layout,
   // Tiny padding against rounding of the projection.
   Eigen::AlignedBox2d all;
   for (auto& b : boxes) {
-    const Eigen::Vector2d eps = Eigen::Vector2d::Constant(
-        1e-9 * std::max(1.0, b.diagonal().norm()));
+    const Eigen::Vector2d eps = Eigen::Vector2d::Constant(1e-9 * std::max(1.0, b.diagonal().norm()));
     b.extend(b.min() - eps);
     b.extend(b.max() + eps);
     all.extend(b);
@@ -146,9 +138,7 @@ TriangleLocator::TriangleLocator(const mesh::Layout& layout,
   }
 }
 
-double TriangleLocator::Margin(mesh::TriangleId t, const Eigen::Vector3d& p) const {
-  return normals_[t].Margin(p.data());
-}
+double TriangleLocator::Margin(mesh::TriangleId t, const Eigen::Vector3d& p) const { return normals_[t].Margin(p.data()); }
 
 bool TriangleLocator::InRimSliver(const RimEdge& e, const Eigen::Vector3d& p) const {
   if (!(normals_[e.triangle].Dot(e.edge, p.data()) < 0.0)) return false;
@@ -157,8 +147,7 @@ bool TriangleLocator::InRimSliver(const RimEdge& e, const Eigen::Vector3d& p) co
   return Cross2(e.a, q) * s >= 0.0 && Cross2(q, e.b) * s >= 0.0;
 }
 
-LocateResult TriangleLocator::Prelude(const Eigen::Vector3d& direction,
-                                      Eigen::Vector3d* p) const {
+LocateResult TriangleLocator::Prelude(const Eigen::Vector3d& direction, Eigen::Vector3d* p) const {
   LocateResult r;
   const double n = direction.norm();
   if (!std::isfinite(n) || !(n > 0.0)) {
@@ -168,9 +157,7 @@ LocateResult TriangleLocator::Prelude(const Eigen::Vector3d& direction,
   }
   *p = direction / n;
   r.zenith_deg = geometry::ZenithDeg(*p);
-  r.status = r.zenith_deg > cap_zenith_deg_ + options_.cap_tolerance_deg
-                 ? LocateStatus::kOutsideCap
-                 : LocateStatus::kOutsideLayout;
+  r.status = r.zenith_deg > cap_zenith_deg_ + options_.cap_tolerance_deg ? LocateStatus::kOutsideCap : LocateStatus::kOutsideLayout;
   return r;
 }
 

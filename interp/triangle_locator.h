@@ -21,8 +21,7 @@
 // edge spans its azimuth (status kRimSliver; its area coordinates are
 // slightly negative and the shape functions extrapolate by < 1 % of the
 // triangle's height).
-#ifndef FASTCAL_INTERP_TRIANGLE_LOCATOR_H_
-#define FASTCAL_INTERP_TRIANGLE_LOCATOR_H_
+#pragma once
 
 #include <string>
 #include <vector>
@@ -47,14 +46,12 @@ const char* LocateStatusName(LocateStatus status);
 struct LocateResult {
   LocateStatus status = LocateStatus::kInvalidDirection;
   mesh::TriangleId triangle = -1;  // valid for kInside and kRimSliver only
-  double margin = 0.0;  // min_k P·n_k for `triangle` (sine of the angular
-                        // distance to the nearest edge circle; < 0 outside)
-  double zenith_deg = 0.0;  // zenith of the query (NaN if invalid)
+  double margin = 0.0;             // min_k P·n_k for `triangle` (sine of the angular
+                                   // distance to the nearest edge circle; < 0 outside)
+  double zenith_deg = 0.0;         // zenith of the query (NaN if invalid)
 
   // True when `triangle` can be interpolated in (kInside or kRimSliver).
-  bool ok() const {
-    return status == LocateStatus::kInside || status == LocateStatus::kRimSliver;
-  }
+  bool ok() const { return status == LocateStatus::kInside || status == LocateStatus::kRimSliver; }
 };
 
 struct TriangleLocatorOptions {
@@ -77,8 +74,7 @@ class TriangleLocator {
   // below the horizon of the gnomonic plane (every vertex at zenith < 80°);
   // only copies of its geometry are kept, not a reference. Throws
   // std::invalid_argument naming the bad option, point or triangle.
-  explicit TriangleLocator(const mesh::Layout& layout,
-                           const TriangleLocatorOptions& options = TriangleLocatorOptions());
+  explicit TriangleLocator(const mesh::Layout& layout, const TriangleLocatorOptions& options = TriangleLocatorOptions());
 
   // Locates `direction` (any length > 0). Never throws; const and without
   // internal state, so safe to call from several threads.
@@ -103,9 +99,7 @@ class TriangleLocator {
     // Inward unit normals of edges 1–2, 2–3, 3–1 as plain xyz triples
     // (the hot loop of Locate; plain doubles stay fast in Debug builds).
     double n[3][3];
-    double Dot(int k, const double* p) const {
-      return n[k][0] * p[0] + n[k][1] * p[1] + n[k][2] * p[2];
-    }
+    double Dot(int k, const double* p) const { return n[k][0] * p[0] + n[k][1] * p[1] + n[k][2] * p[2]; }
     double Margin(const double* p) const {
       const double a = Dot(0, p), b = Dot(1, p), c = Dot(2, p);
       return a < b ? (a < c ? a : c) : (b < c ? b : c);
@@ -128,11 +122,9 @@ class TriangleLocator {
   // Grid over [x0, x0 + nx·cell] × [y0, y0 + ny·cell] in the gnomonic plane.
   double x0_ = 0.0, y0_ = 0.0, cell_ = 1.0;
   int nx_ = 1, ny_ = 1;
-  std::vector<int> cell_start_;  // CSR: candidates of cell c are
+  std::vector<int> cell_start_;                   // CSR: candidates of cell c are
   std::vector<mesh::TriangleId> cell_triangles_;  // [start[c], start[c+1])
   int max_candidates_ = 0;
 };
 
 }  // namespace fastcal::interp
-
-#endif  // FASTCAL_INTERP_TRIANGLE_LOCATOR_H_

@@ -17,8 +17,8 @@ bool GmresOptions::Check(std::string* why) const {
   return true;
 }
 
-GmresSummary Gmres::Solve(const LinearOperator& a, const LinearOperator& m_inv, const Eigen::VectorXd& b,
-                          const GmresOptions& options, Eigen::VectorXd* x_out) {
+GmresSummary Gmres::Solve(const LinearOperator& a, const LinearOperator& m_inv, const Eigen::VectorXd& b, const GmresOptions& options,
+                          Eigen::VectorXd* x_out) {
   GmresSummary sum;
   Eigen::VectorXd& x = *x_out;
   const int n = static_cast<int>(b.size());

@@ -33,8 +33,8 @@ class Gmres {
  public:
   // Solves A x = b from x = 0 with right preconditioner M (m_inv applies M^-1). On
   // return x holds the best iterate whether or not it converged. A zero b gives x = 0.
-  GmresSummary Solve(const LinearOperator& a, const LinearOperator& m_inv, const Eigen::VectorXd& b,
-                     const GmresOptions& options, Eigen::VectorXd* x);
+  GmresSummary Solve(const LinearOperator& a, const LinearOperator& m_inv, const Eigen::VectorXd& b, const GmresOptions& options,
+                     Eigen::VectorXd* x);
 
  private:
   Eigen::MatrixXd v_, z_, h_;  // workspace kept between solves

@@ -39,9 +39,9 @@ struct SparseCholesky::Impl {
   cholmod_dense* x = nullptr;
   cholmod_dense* y = nullptr;
   cholmod_dense* e = nullptr;
-  std::vector<double> values;     // of P A P', lower triangle
-  std::vector<int> perm;          // row k of P A P' is row perm[k] of A
-  std::vector<int> inverse_perm;  // original row -> row of P A P'
+  std::vector<double> values;        // of P A P', lower triangle
+  std::vector<int> perm;             // row k of P A P' is row perm[k] of A
+  std::vector<int> inverse_perm;     // original row -> row of P A P'
   mutable std::vector<double> work;  // a permuted right-hand side
   double flops = 0;
   int n = 0;
@@ -70,10 +70,17 @@ SparseCholesky::SparseCholesky(const SparseCholeskyOptions& options) : impl_(std
   if (!options.Check(&why)) throw std::invalid_argument("SparseCholeskyOptions: " + why);
   cholmod_common& c = impl_->common;
   switch (options.ordering) {
-    case SparseCholeskyOptions::Ordering::kAuto: break;
-    case SparseCholeskyOptions::Ordering::kAmd: c.nmethods = 1, c.method[0].ordering = CHOLMOD_AMD; break;
-    case SparseCholeskyOptions::Ordering::kMetis: c.nmethods = 1, c.method[0].ordering = CHOLMOD_METIS; break;
-    case SparseCholeskyOptions::Ordering::kNesdis: c.nmethods = 1, c.method[0].ordering = CHOLMOD_NESDIS; break;
+    case SparseCholeskyOptions::Ordering::kAuto:
+      break;
+    case SparseCholeskyOptions::Ordering::kAmd:
+      c.nmethods = 1, c.method[0].ordering = CHOLMOD_AMD;
+      break;
+    case SparseCholeskyOptions::Ordering::kMetis:
+      c.nmethods = 1, c.method[0].ordering = CHOLMOD_METIS;
+      break;
+    case SparseCholeskyOptions::Ordering::kNesdis:
+      c.nmethods = 1, c.method[0].ordering = CHOLMOD_NESDIS;
+      break;
   }
   c.postorder = 1;
   impl_->serial = options.serial;
@@ -118,8 +125,7 @@ void SparseCholesky::Analyze(int n, const std::vector<int>& col_ptr, const std::
   // 2. The lower triangle of P A P' (rows sorted) and where each entry comes from.
   std::vector<int> count(n + 1, 0);
   for (int j = 0; j < n; ++j)
-    for (int q = col_ptr[j]; q < col_ptr[j + 1]; ++q)
-      ++count[std::min(m.inverse_perm[row_idx[q]], m.inverse_perm[j])];
+    for (int q = col_ptr[j]; q < col_ptr[j + 1]; ++q) ++count[std::min(m.inverse_perm[row_idx[q]], m.inverse_perm[j])];
   m.p_col_ptr.assign(n + 1, 0);
   for (int j = 0; j < n; ++j) m.p_col_ptr[j + 1] = m.p_col_ptr[j] + count[j];
   std::vector<std::pair<int, int>> entries(row_idx.size());  // (row, original entry), by permuted column
@@ -172,8 +178,8 @@ bool SparseCholesky::Factorize(const std::vector<double>& values, double shift) 
   ++num_factorizations_;
   const SerialOpenMp serial(m.serial);
   double beta[2] = {shift, 0.0};
-  const int ok = shift != 0.0 ? cholmod_factorize_p(&m.a, beta, nullptr, 0, m.factor, &m.common)
-                              : cholmod_factorize(&m.a, m.factor, &m.common);
+  const int ok =
+      shift != 0.0 ? cholmod_factorize_p(&m.a, beta, nullptr, 0, m.factor, &m.common) : cholmod_factorize(&m.a, m.factor, &m.common);
   return ok && m.common.status == CHOLMOD_OK && m.factor->minor == m.factor->n;
 }
 
@@ -205,8 +211,7 @@ bool SparseCholesky::Modify(bool update, const std::vector<SparseColumn>& column
   // C in the factor's row order (rows of P A P'), sorted within each column.
   size_t nnz = 0;
   for (const SparseColumn& col : columns) nnz += col.rows.size();
-  cholmod_sparse* c = cholmod_allocate_sparse(m.n, columns.size(), nnz, /*sorted=*/1, /*packed=*/1, /*stype=*/0,
-                                              CHOLMOD_REAL, &m.common);
+  cholmod_sparse* c = cholmod_allocate_sparse(m.n, columns.size(), nnz, /*sorted=*/1, /*packed=*/1, /*stype=*/0, CHOLMOD_REAL, &m.common);
   if (!c) throw std::runtime_error("CHOLMOD: out of memory for an update");
   int* cp = static_cast<int*>(c->p);
   int* ci = static_cast<int*>(c->i);
@@ -243,8 +248,7 @@ void SparseCholesky::MakeModifiable() {
   if (!m.factor || m.factor->xtype == CHOLMOD_PATTERN) throw std::logic_error("SparseCholesky::MakeModifiable without a factor");
   if (!m.factor->is_super && !m.factor->is_ll) return;
   const SerialOpenMp serial(m.serial);
-  if (!cholmod_change_factor(CHOLMOD_REAL, /*to_ll=*/0, /*to_super=*/0, /*to_packed=*/1, /*to_monotonic=*/1, m.factor,
-                             &m.common))
+  if (!cholmod_change_factor(CHOLMOD_REAL, /*to_ll=*/0, /*to_super=*/0, /*to_packed=*/1, /*to_monotonic=*/1, m.factor, &m.common))
     throw std::runtime_error("CHOLMOD: conversion to a simplicial LDL' factor failed");
 }
 

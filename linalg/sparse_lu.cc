@@ -29,8 +29,7 @@ struct SparseLU::Impl {
 SparseLU::SparseLU() : impl_(std::make_unique<Impl>()) {}
 SparseLU::~SparseLU() = default;
 
-void SparseLU::Analyze(int n, const std::vector<int>& col_ptr, const std::vector<int>& row_idx,
-                        const std::vector<double>& values) {
+void SparseLU::Analyze(int n, const std::vector<int>& col_ptr, const std::vector<int>& row_idx, const std::vector<double>& values) {
   Impl& m = *impl_;
   if (m.numeric) umfpack_di_free_numeric(&m.numeric);
   if (m.symbolic) umfpack_di_free_symbolic(&m.symbolic);
@@ -41,10 +40,8 @@ void SparseLU::Analyze(int n, const std::vector<int>& col_ptr, const std::vector
   m.wi.assign(n, 0);
   m.w.assign(5 * static_cast<size_t>(n), 0.0);
   double info[UMFPACK_INFO];
-  const int status =
-      umfpack_di_symbolic(n, n, col_ptr.data(), row_idx.data(), values.data(), &m.symbolic, m.control, info);
-  if (status != UMFPACK_OK)
-    throw std::runtime_error("UMFPACK symbolic analysis failed (status " + std::to_string(status) + ")");
+  const int status = umfpack_di_symbolic(n, n, col_ptr.data(), row_idx.data(), values.data(), &m.symbolic, m.control, info);
+  if (status != UMFPACK_OK) throw std::runtime_error("UMFPACK symbolic analysis failed (status " + std::to_string(status) + ")");
 }
 
 bool SparseLU::analysed() const { return impl_->symbolic != nullptr; }
@@ -60,8 +57,7 @@ bool SparseLU::Factorize(const std::vector<double>& values) {
   if (!m.symbolic) throw std::logic_error("SparseLU::Factorize before Analyze");
   Clear();
   double info[UMFPACK_INFO];
-  const int status =
-      umfpack_di_numeric(m.col_ptr->data(), m.row_idx->data(), values.data(), m.symbolic, &m.numeric, m.control, info);
+  const int status = umfpack_di_numeric(m.col_ptr->data(), m.row_idx->data(), values.data(), m.symbolic, &m.numeric, m.control, info);
   if (status != UMFPACK_OK) {
     Clear();
     return false;
@@ -75,8 +71,8 @@ void SparseLU::Solve(const Eigen::VectorXd& b, Eigen::VectorXd* x) const {
   x->resize(m.n);
   double info[UMFPACK_INFO];
   // Ax is only read by iterative refinement, which is off.
-  const int status = umfpack_di_wsolve(UMFPACK_A, m.col_ptr->data(), m.row_idx->data(), nullptr, x->data(), b.data(),
-                                       m.numeric, const_cast<double*>(m.control), info, m.wi.data(), m.w.data());
+  const int status = umfpack_di_wsolve(UMFPACK_A, m.col_ptr->data(), m.row_idx->data(), nullptr, x->data(), b.data(), m.numeric,
+                                       const_cast<double*>(m.control), info, m.wi.data(), m.w.data());
   if (status != UMFPACK_OK) throw std::runtime_error("UMFPACK solve failed (status " + std::to_string(status) + ")");
 }
 

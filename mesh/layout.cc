@@ -53,18 +53,13 @@ LayoutStats ComputeLayoutStats(const Layout& layout) {
     for (int k = 0; k < 3; ++k) v[k] = &layout.points[t[k]].direction;
     s.total_area_sr += geometry::SphericalTriangleArea(*v[0], *v[1], *v[2]);
     for (int k = 0; k < 3; ++k) {
-      const double ang =
-          geometry::SphericalCornerAngle(*v[k], *v[(k + 1) % 3], *v[(k + 2) % 3]) *
-          kRadToDeg;
+      const double ang = geometry::SphericalCornerAngle(*v[k], *v[(k + 1) % 3], *v[(k + 2) % 3]) * kRadToDeg;
       s.min_corner_angle_deg = std::min(s.min_corner_angle_deg, ang);
       s.max_corner_angle_deg = std::max(s.max_corner_angle_deg, ang);
       PointId a = t[k], b = t[(k + 1) % 3];
       if (a > b) std::swap(a, b);
       if (edge_use[{a, b}]++ == 0) {
-        const double len =
-            geometry::CentralAngle(layout.points[a].direction,
-                         layout.points[b].direction) *
-            layout.trajectory_radius_m;
+        const double len = geometry::CentralAngle(layout.points[a].direction, layout.points[b].direction) * layout.trajectory_radius_m;
         sum += len;
         sum2 += len * len;
         s.edge_min_m = std::min(s.edge_min_m, len);
@@ -98,10 +93,8 @@ std::string LayoutStats::Report() const {
                 "edge length [m]: min %.3f  mean %.3f  max %.3f  (std/mean %.4f)\n"
                 "corner angles [deg]: min %.2f  max %.2f\n"
                 "total triangle area: %.9f sr\n",
-                num_points, num_vertices, num_midpoints, num_triangles,
-                num_edges, num_boundary_edges, euler_characteristic,
-                edge_min_m, edge_mean_m, edge_max_m, edge_rms_spread,
-                min_corner_angle_deg, max_corner_angle_deg, total_area_sr);
+                num_points, num_vertices, num_midpoints, num_triangles, num_edges, num_boundary_edges, euler_characteristic, edge_min_m,
+                edge_mean_m, edge_max_m, edge_rms_spread, min_corner_angle_deg, max_corner_angle_deg, total_area_sr);
   return buf;
 }
 

@@ -11,8 +11,7 @@
 //  - Edges are great-circle arcs; a midpoint is the arc midpoint
 //    (v_a + v_b)/|v_a + v_b| (see docs/interpolation.md for why).
 //  - A shared edge has the same midpoint id in both triangles.
-#ifndef FASTCAL_MESH_LAYOUT_H_
-#define FASTCAL_MESH_LAYOUT_H_
+#pragma once
 
 #include <array>
 #include <cstdint>
@@ -29,8 +28,8 @@ using TriangleId = std::int32_t;  // row of the topology table
 // One standard paraboloid apex. The three fields are redundant on purpose
 // (the database stores both forms); ValidateLayout checks they agree.
 struct ApexPoint {
-  double azimuth_deg = 0.0;  // in [0, 360)
-  double zenith_deg = 0.0;   // in [0, cap]
+  double azimuth_deg = 0.0;                                     // in [0, 360)
+  double zenith_deg = 0.0;                                      // in [0, cap]
   Eigen::Vector3d direction = Eigen::Vector3d(0.0, 0.0, -1.0);  // unit axis
 };
 
@@ -56,26 +55,24 @@ struct Layout {
 
   // Unit direction of vertex k (0, 1, 2) or node k (0..5) of triangle t.
   // No bounds checks: call on a validated layout.
-  const Eigen::Vector3d& NodeDirection(TriangleId t, int k) const {
-    return points[static_cast<std::size_t>(triangles[t][k])].direction;
-  }
+  const Eigen::Vector3d& NodeDirection(TriangleId t, int k) const { return points[static_cast<std::size_t>(triangles[t][k])].direction; }
 };
 
 // Counts and edge statistics of a layout. Edge lengths are great-circle arcs
 // between triangle VERTICES (not the half-edges to midpoints), in metres on
 // the trajectory sphere; each edge counted once.
 struct LayoutStats {
-  int num_points = 0;      // rows of the coordinate table
-  int num_vertices = 0;    // points used as triangle vertices
-  int num_midpoints = 0;   // points used as edge midpoints
-  int num_triangles = 0;   // rows of the topology table
-  int num_edges = 0;       // distinct vertex–vertex edges
-  int num_boundary_edges = 0;  // edges used by one triangle only
+  int num_points = 0;            // rows of the coordinate table
+  int num_vertices = 0;          // points used as triangle vertices
+  int num_midpoints = 0;         // points used as edge midpoints
+  int num_triangles = 0;         // rows of the topology table
+  int num_edges = 0;             // distinct vertex–vertex edges
+  int num_boundary_edges = 0;    // edges used by one triangle only
   int euler_characteristic = 0;  // V − E + T (1 for a disc)
   double edge_min_m = 0.0;
   double edge_mean_m = 0.0;
   double edge_max_m = 0.0;
-  double edge_rms_spread = 0.0;    // standard deviation / mean of edge lengths
+  double edge_rms_spread = 0.0;       // standard deviation / mean of edge lengths
   double min_corner_angle_deg = 0.0;  // smallest triangle corner angle
   double max_corner_angle_deg = 0.0;  // largest triangle corner angle
   double total_area_sr = 0.0;         // sum of triangle areas, steradians
@@ -89,5 +86,3 @@ struct LayoutStats {
 LayoutStats ComputeLayoutStats(const Layout& layout);
 
 }  // namespace fastcal::mesh
-
-#endif  // FASTCAL_MESH_LAYOUT_H_

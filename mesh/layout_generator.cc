@@ -5,15 +5,15 @@
 #include <cstdint>
 #include <cstdio>
 #include <map>
-#include <set>
 #include <numeric>
+#include <set>
 #include <stdexcept>
 #include <utility>
 
 #include <Eigen/Geometry>
 
-#include "mesh/layout_validation.h"
 #include "geometry/spherical_geometry.h"
+#include "mesh/layout_validation.h"
 
 namespace fastcal::mesh {
 namespace {
@@ -29,17 +29,14 @@ constexpr double kDegToRad = kPi / 180.0;
 
 // Appends triangle (a, b, c) with counterclockwise orientation seen from
 // outside the sphere.
-void AddOriented(const std::vector<Eigen::Vector3d>& v, PointId a, PointId b,
-                 PointId c, std::vector<TriangleNodes>* tris) {
+void AddOriented(const std::vector<Eigen::Vector3d>& v, PointId a, PointId b, PointId c, std::vector<TriangleNodes>* tris) {
   if (v[a].dot(v[b].cross(v[c])) < 0.0) std::swap(b, c);
   tris->push_back({a, b, c, -1, -1, -1});
 }
 
 // Stitches ring A (inner) to ring B (outer); both are lists of vertex ids in
 // increasing azimuth. Shortest-diagonal rule; produces |A| + |B| triangles.
-void StitchRings(const std::vector<Eigen::Vector3d>& v,
-                 const std::vector<PointId>& ring_a,
-                 const std::vector<PointId>& ring_b,
+void StitchRings(const std::vector<Eigen::Vector3d>& v, const std::vector<PointId>& ring_a, const std::vector<PointId>& ring_b,
                  std::vector<TriangleNodes>* tris) {
   const int na = static_cast<int>(ring_a.size());
   const int nb = static_cast<int>(ring_b.size());
@@ -80,31 +77,21 @@ bool CapLayoutOptions::Check(std::string* why) const {
     return false;
   };
   if (!(trajectory_radius_m > 0.0) || !std::isfinite(trajectory_radius_m))
-    return fail("trajectory_radius_m must be finite and > 0, got " +
-                std::to_string(trajectory_radius_m));
+    return fail("trajectory_radius_m must be finite and > 0, got " + std::to_string(trajectory_radius_m));
   if (!(cap_zenith_deg > 0.0 && cap_zenith_deg < 90.0))
-    return fail("cap_zenith_deg must be in (0, 90), got " +
-                std::to_string(cap_zenith_deg));
+    return fail("cap_zenith_deg must be in (0, 90), got " + std::to_string(cap_zenith_deg));
   const double cap_arc_m = cap_zenith_deg * kDegToRad * trajectory_radius_m;
-  if ((num_vertices == 0 || num_rim_vertices == 0) &&
-      !(edge_length_m > 0.0 && edge_length_m <= 0.5 * cap_arc_m))
-    return fail("edge_length_m must be in (0, " + std::to_string(0.5 * cap_arc_m) +
-                "] (half the cap's arc radius), got " +
+  if ((num_vertices == 0 || num_rim_vertices == 0) && !(edge_length_m > 0.0 && edge_length_m <= 0.5 * cap_arc_m))
+    return fail("edge_length_m must be in (0, " + std::to_string(0.5 * cap_arc_m) + "] (half the cap's arc radius), got " +
                 std::to_string(edge_length_m));
   if (num_rim_vertices != 0 && (num_rim_vertices < 6 || num_rim_vertices > 1000000))
-    return fail("num_rim_vertices must be 0 or in [6, 1e6], got " +
-                std::to_string(num_rim_vertices));
-  if (num_vertices < 0 || num_vertices > 1000000)
-    return fail("num_vertices must be in [0, 1e6], got " +
-                std::to_string(num_vertices));
-  if (num_vertices != 0 && num_rim_vertices != 0 &&
-      num_vertices < num_rim_vertices + 4)
+    return fail("num_rim_vertices must be 0 or in [6, 1e6], got " + std::to_string(num_rim_vertices));
+  if (num_vertices < 0 || num_vertices > 1000000) return fail("num_vertices must be in [0, 1e6], got " + std::to_string(num_vertices));
+  if (num_vertices != 0 && num_rim_vertices != 0 && num_vertices < num_rim_vertices + 4)
     return fail("num_vertices (" + std::to_string(num_vertices) +
-                ") must be >= num_rim_vertices + 4 = " +
-                std::to_string(num_rim_vertices + 4));
+                ") must be >= num_rim_vertices + 4 = " + std::to_string(num_rim_vertices + 4));
   if (relaxation_iterations < 0 || relaxation_iterations > 100000)
-    return fail("relaxation_iterations must be in [0, 100000], got " +
-                std::to_string(relaxation_iterations));
+    return fail("relaxation_iterations must be in [0, 100000], got " + std::to_string(relaxation_iterations));
   return true;
 }
 
@@ -113,8 +100,7 @@ std::string CapLayoutSummary::BriefReport() const {
   std::snprintf(buf, sizeof(buf),
                 "cap layout: V = %d (rim %d), %zu initial rings, %d relaxation "
                 "sweeps, %d flips (last move %.3g m)\n",
-                num_vertices, num_rim_vertices, ring_counts.size(),
-                relaxation_iterations, num_flips, last_relaxation_move_m);
+                num_vertices, num_rim_vertices, ring_counts.size(), relaxation_iterations, num_flips, last_relaxation_move_m);
   return buf + stats.Report();
 }
 
@@ -127,8 +113,8 @@ void AddEdgeMidpoints(Layout* layout) {
       auto it = mid.find({a, b});
       if (it == mid.end()) {
         const PointId id = static_cast<PointId>(layout->points.size());
-        layout->points.push_back(Layout::PointFromDirection(geometry::ArcMidpoint(
-            layout->points[a].direction, layout->points[b].direction)));
+        layout->points.push_back(
+            Layout::PointFromDirection(geometry::ArcMidpoint(layout->points[a].direction, layout->points[b].direction)));
         it = mid.emplace(std::make_pair(a, b), id).first;
       }
       t[3 + k] = it->second;
@@ -140,18 +126,14 @@ namespace {
 
 // One pass of spherical Delaunay flips over the interior edges; a triangle
 // takes part in at most one flip per pass. Returns the number of flips.
-int DelaunayFlipPass(const std::vector<Eigen::Vector3d>& v,
-                     std::vector<TriangleNodes>* tris) {
+int DelaunayFlipPass(const std::vector<Eigen::Vector3d>& v, std::vector<TriangleNodes>* tris) {
   struct HalfEdge {
     std::uint64_t key;  // (min << 32) | max
     int t, k;
-    bool operator<(const HalfEdge& o) const {
-      return key != o.key ? key < o.key : t < o.t;
-    }
+    bool operator<(const HalfEdge& o) const { return key != o.key ? key < o.key : t < o.t; }
   };
   auto key = [](PointId a, PointId b) {
-    return (static_cast<std::uint64_t>(std::min(a, b)) << 32) |
-           static_cast<std::uint32_t>(std::max(a, b));
+    return (static_cast<std::uint64_t>(std::min(a, b)) << 32) | static_cast<std::uint32_t>(std::max(a, b));
   };
   const int nt = static_cast<int>(tris->size());
   std::vector<HalfEdge> he;
@@ -165,9 +147,7 @@ int DelaunayFlipPass(const std::vector<Eigen::Vector3d>& v,
     }
   }
   std::sort(he.begin(), he.end());
-  auto connected = [&](PointId c, PointId d) {
-    return std::find(adj[c].begin(), adj[c].end(), d) != adj[c].end();
-  };
+  auto connected = [&](PointId c, PointId d) { return std::find(adj[c].begin(), adj[c].end(), d) != adj[c].end(); };
   std::vector<char> touched(nt, 0);
   int flips = 0;
   for (std::size_t i = 0; i + 1 < he.size(); ++i) {
@@ -186,8 +166,7 @@ int DelaunayFlipPass(const std::vector<Eigen::Vector3d>& v,
     const Eigen::Vector3d ad = v[d] - v[a];
     if (!(ad.dot(n) > 1e-12 * n.norm() * ad.norm())) continue;
     // t1 = (a, b, c), t2 = (b, a, d); quad a, d, b, c counterclockwise.
-    if (v[a].dot(v[d].cross(v[c])) <= 0.0 || v[d].dot(v[b].cross(v[c])) <= 0.0)
-      continue;
+    if (v[a].dot(v[d].cross(v[c])) <= 0.0 || v[d].dot(v[b].cross(v[c])) <= 0.0) continue;
     (*tris)[t1] = {a, d, c, -1, -1, -1};
     (*tris)[t2] = {d, b, c, -1, -1, -1};
     touched[t1] = touched[t2] = 1;
@@ -206,11 +185,9 @@ int DelaunayFlipPass(const std::vector<Eigen::Vector3d>& v,
 
 }  // namespace
 
-Layout GenerateCapLayout(const CapLayoutOptions& options,
-                         CapLayoutSummary* summary) {
+Layout GenerateCapLayout(const CapLayoutOptions& options, CapLayoutSummary* summary) {
   std::string why;
-  if (!options.Check(&why))
-    throw std::invalid_argument("CapLayoutOptions: " + why);
+  if (!options.Check(&why)) throw std::invalid_argument("CapLayoutOptions: " + why);
   const double cap_rad = options.cap_zenith_deg * kDegToRad;
   const double cap_area = geometry::CapArea(options.cap_zenith_deg);
   const double h = options.edge_length_m / options.trajectory_radius_m;
@@ -221,9 +198,7 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
     const double t = cap_area / (std::sqrt(3.0) / 4.0 * h * h);
     nv = std::max(nb + 4, static_cast<int>(std::lround((t + nb) / 2.0 + 1.0)));
   }
-  if (nv < nb + 4)
-    throw std::invalid_argument("CapLayoutOptions: derived num_vertices " +
-                                std::to_string(nv) + " < num_rim_vertices + 4");
+  if (nv < nb + 4) throw std::invalid_argument("CapLayoutOptions: derived num_vertices " + std::to_string(nv) + " < num_rim_vertices + 4");
   const int n_interior = nv - 1 - nb;
   const int n_tri = 2 * nv - 2 - nb;
   // Ideal equilateral edge for this triangle count, and ring spacing.
@@ -255,9 +230,7 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
       given += whole;
       rem.push_back({share - whole, k});
     }
-    std::sort(rem.begin(), rem.end(), [](auto& x, auto& y) {
-      return x.first != y.first ? x.first > y.first : x.second < y.second;
-    });
+    std::sort(rem.begin(), rem.end(), [](auto& x, auto& y) { return x.first != y.first ? x.first > y.first : x.second < y.second; });
     for (int i = 0; i < extra - given; ++i) ++counts[rem[i].second];
   }
   counts.push_back(nb);
@@ -279,13 +252,11 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
     rings.push_back(ring);
   }
   std::vector<TriangleNodes> tris;
-  for (std::size_t i = 0; i < rings[1].size(); ++i)
-    AddOriented(v, 0, rings[1][i], rings[1][(i + 1) % rings[1].size()], &tris);
+  for (std::size_t i = 0; i < rings[1].size(); ++i) AddOriented(v, 0, rings[1][i], rings[1][(i + 1) % rings[1].size()], &tris);
   for (int k = 1; k < n; ++k) StitchRings(v, rings[k], rings[k + 1], &tris);
 
   // Relaxation of the interior vertices, alternating with Delaunay flips.
-  const double max_interior_zenith_deg =
-      options.cap_zenith_deg - kRimClearance * a_ideal / kDegToRad;
+  const double max_interior_zenith_deg = options.cap_zenith_deg - kRimClearance * a_ideal / kDegToRad;
   const PointId first_rim = rings[n][0];
   int flips = 0;
   double last_move = 0.0;
@@ -299,8 +270,7 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
     for (int c = 0; c < 3; ++c) pos[3 * p + c] = v[p][c];
   for (int it = 0; it < options.relaxation_iterations; ++it) {
     if (it % 10 == 0) {  // flips on the current positions, then edge list
-      for (std::size_t p = 0; p < nv_all; ++p)
-        v[p] = Eigen::Vector3d(pos[3 * p], pos[3 * p + 1], pos[3 * p + 2]);
+      for (std::size_t p = 0; p < nv_all; ++p) v[p] = Eigen::Vector3d(pos[3 * p], pos[3 * p + 1], pos[3 * p + 2]);
       for (int pass = 0; pass < 50; ++pass) {
         const int f = DelaunayFlipPass(v, &tris);
         flips += f;
@@ -316,8 +286,7 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
     }
     std::fill(force.begin(), force.end(), 0.0);
     for (const auto& [p, q] : edges) {
-      const double dx = pos[3 * q] - pos[3 * p], dy = pos[3 * q + 1] - pos[3 * p + 1],
-                   dz = pos[3 * q + 2] - pos[3 * p + 2];
+      const double dx = pos[3 * q] - pos[3 * p], dy = pos[3 * q + 1] - pos[3 * p + 1], dz = pos[3 * q + 2] - pos[3 * p + 2];
       const double len = std::sqrt(dx * dx + dy * dy + dz * dz);
       // Repulsive only: an edge shorter than the rest length pushes.
       if (len >= rest) continue;
@@ -327,8 +296,7 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
     }
     // Step decays linearly from 0.2 to 0.02 so that the vertices settle
     // (repulsive springs alone keep jittering at a fixed step).
-    const double step =
-        0.2 - 0.18 * it / std::max(1, options.relaxation_iterations - 1);
+    const double step = 0.2 - 0.18 * it / std::max(1, options.relaxation_iterations - 1);
     last_move = 0.0;
     for (PointId p = 1; p < first_rim; ++p) {
       double* x = &pos[3 * p];
@@ -340,9 +308,8 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
       const double norm = std::sqrt(nx * nx + ny * ny + nz * nz);
       nx /= norm, ny /= norm, nz /= norm;
       if (-nz < max_interior_minus_z) {  // too close to the rim: clamp
-        const Eigen::Vector3d c = geometry::DirectionFromAzZen(
-            geometry::AzZenFromDirection(Eigen::Vector3d(nx, ny, nz)).azimuth_deg,
-            max_interior_zenith_deg);
+        const Eigen::Vector3d c =
+            geometry::DirectionFromAzZen(geometry::AzZenFromDirection(Eigen::Vector3d(nx, ny, nz)).azimuth_deg, max_interior_zenith_deg);
         nx = c.x(), ny = c.y(), nz = c.z();
       }
       const double mx = nx - x[0], my = ny - x[1], mz = nz - x[2];
@@ -351,8 +318,7 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
     }
   }
   if (options.relaxation_iterations > 0) {
-    for (std::size_t p = 0; p < nv_all; ++p)
-      v[p] = Eigen::Vector3d(pos[3 * p], pos[3 * p + 1], pos[3 * p + 2]);
+    for (std::size_t p = 0; p < nv_all; ++p) v[p] = Eigen::Vector3d(pos[3 * p], pos[3 * p + 1], pos[3 * p + 2]);
   }
   if (options.relaxation_iterations > 0) {
     for (int pass = 0; pass < 50; ++pass) {
@@ -376,13 +342,10 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
   // too few rim vertices for the interior) must not produce a layout.
   const LayoutValidationSummary check = ValidateLayout(layout);
   if (!check.ok) {
-    throw std::runtime_error(
-        "GenerateCapLayout: the layout for num_vertices = " + std::to_string(nv) +
-        ", num_rim_vertices = " + std::to_string(nb) +
-        " is not valid (rim and interior densities too different? a rim of about " +
-        std::to_string(static_cast<int>(std::lround(
-            2.0 * kPi * std::sin(cap_rad) / a_ideal))) +
-        " vertices matches these triangles): " + check.BriefReport());
+    throw std::runtime_error("GenerateCapLayout: the layout for num_vertices = " + std::to_string(nv) + ", num_rim_vertices = " +
+                             std::to_string(nb) + " is not valid (rim and interior densities too different? a rim of about " +
+                             std::to_string(static_cast<int>(std::lround(2.0 * kPi * std::sin(cap_rad) / a_ideal))) +
+                             " vertices matches these triangles): " + check.BriefReport());
   }
   if (summary) {
     summary->validation = check;
@@ -398,18 +361,12 @@ Layout GenerateCapLayout(const CapLayoutOptions& options,
   return layout;
 }
 
-Layout SmallLayout(double center_azimuth_deg, double center_zenith_deg,
-                   double edge_length_m, int n_rings,
-                   double trajectory_radius_m) {
+Layout SmallLayout(double center_azimuth_deg, double center_zenith_deg, double edge_length_m, int n_rings, double trajectory_radius_m) {
   if (!std::isfinite(center_azimuth_deg) || !std::isfinite(center_zenith_deg))
     throw std::invalid_argument("SmallLayout: centre angles must be finite");
-  if (n_rings < 1)
-    throw std::invalid_argument("SmallLayout: n_rings must be >= 1, got " +
-                                std::to_string(n_rings));
+  if (n_rings < 1) throw std::invalid_argument("SmallLayout: n_rings must be >= 1, got " + std::to_string(n_rings));
   if (!(trajectory_radius_m > 0.0))
-    throw std::invalid_argument(
-        "SmallLayout: trajectory_radius_m must be > 0, got " +
-        std::to_string(trajectory_radius_m));
+    throw std::invalid_argument("SmallLayout: trajectory_radius_m must be > 0, got " + std::to_string(trajectory_radius_m));
   const double h = edge_length_m / trajectory_radius_m;  // unit-sphere edge
   if (!(h > 0.0) || !(h * n_rings <= 60.0 * kDegToRad))
     throw std::invalid_argument(
@@ -443,12 +400,9 @@ Layout SmallLayout(double center_azimuth_deg, double center_zenith_deg,
   auto has = [&](int i, int j) { return id.count({i, j}) > 0; };
   for (int j = -n; j <= n; ++j) {
     for (int i = -n; i <= n; ++i) {
-      if (has(i, j) && has(i + 1, j) && has(i, j + 1))
-        AddOriented(v, id[{i, j}], id[{i + 1, j}], id[{i, j + 1}],
-                    &layout.triangles);
+      if (has(i, j) && has(i + 1, j) && has(i, j + 1)) AddOriented(v, id[{i, j}], id[{i + 1, j}], id[{i, j + 1}], &layout.triangles);
       if (has(i + 1, j) && has(i + 1, j + 1) && has(i, j + 1))
-        AddOriented(v, id[{i + 1, j}], id[{i + 1, j + 1}], id[{i, j + 1}],
-                    &layout.triangles);
+        AddOriented(v, id[{i + 1, j}], id[{i + 1, j + 1}], id[{i, j + 1}], &layout.triangles);
     }
   }
   AddEdgeMidpoints(&layout);

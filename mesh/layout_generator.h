@@ -22,8 +22,7 @@
 // triangles leave thin slivers of the cap uncovered (sagitta ≈ 9 cm at the
 // default size, ≈ 5e-4 of the cap area); interp::TriangleLocator assigns a
 // sliver point to its rim triangle (see docs/interpolation.md).
-#ifndef FASTCAL_MESH_LAYOUT_GENERATOR_H_
-#define FASTCAL_MESH_LAYOUT_GENERATOR_H_
+#pragma once
 
 #include <string>
 #include <vector>
@@ -62,14 +61,14 @@ struct CapLayoutOptions {
 };
 
 struct CapLayoutSummary {
-  int num_vertices = 0;            // V used (after deriving counts)
-  int num_rim_vertices = 0;        // B used
-  std::vector<int> ring_counts;    // initial rings: apex, interior…, rim
-  int relaxation_iterations = 0;   // sweeps done
-  int num_flips = 0;               // Delaunay edge flips done
+  int num_vertices = 0;                 // V used (after deriving counts)
+  int num_rim_vertices = 0;             // B used
+  std::vector<int> ring_counts;         // initial rings: apex, interior…, rim
+  int relaxation_iterations = 0;        // sweeps done
+  int num_flips = 0;                    // Delaunay edge flips done
   double last_relaxation_move_m = 0.0;  // largest vertex move, last sweep
-  LayoutStats stats;              // of the generated layout
-  LayoutValidationSummary validation;  // ValidateLayout of the result (ok)
+  LayoutStats stats;                    // of the generated layout
+  LayoutValidationSummary validation;   // ValidateLayout of the result (ok)
 
   std::string BriefReport() const;
 };
@@ -78,8 +77,7 @@ struct CapLayoutSummary {
 // std::invalid_argument (naming the bad value) if options.Check fails, and
 // std::runtime_error with the validation report if the counts cannot be
 // meshed validly (e.g. 20 vertices with a rim of 6). `summary` may be null.
-Layout GenerateCapLayout(const CapLayoutOptions& options = CapLayoutOptions(),
-                         CapLayoutSummary* summary = nullptr);
+Layout GenerateCapLayout(const CapLayoutOptions& options = CapLayoutOptions(), CapLayoutSummary* summary = nullptr);
 
 // A small layout for tests: a hexagonal patch of 6·n_rings² near-equilateral
 // six-node triangles (1 + 3 n (n+1) vertices) centred on the apex
@@ -90,8 +88,7 @@ Layout GenerateCapLayout(const CapLayoutOptions& options = CapLayoutOptions(),
 // with require_cap_coverage = false. Throws std::invalid_argument for
 // n_rings < 1, a non-positive or too large edge (patch wider than 60°), or
 // non-finite angles.
-Layout SmallLayout(double center_azimuth_deg, double center_zenith_deg,
-                   double edge_length_m, int n_rings,
+Layout SmallLayout(double center_azimuth_deg, double center_zenith_deg, double edge_length_m, int n_rings,
                    double trajectory_radius_m = 300.4);
 
 // The part of `layout` made of the given triangles (in that order; no repeats): the
@@ -108,5 +105,3 @@ Layout SubLayout(const Layout& layout, const std::vector<TriangleId>& triangles)
 void AddEdgeMidpoints(Layout* layout);
 
 }  // namespace fastcal::mesh
-
-#endif  // FASTCAL_MESH_LAYOUT_GENERATOR_H_

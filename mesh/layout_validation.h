@@ -1,7 +1,6 @@
 // Validation of a layout given as a coordinate table and a topology table
 // (generated here or read from a user's files by a higher layer).
-#ifndef FASTCAL_MESH_LAYOUT_VALIDATION_H_
-#define FASTCAL_MESH_LAYOUT_VALIDATION_H_
+#pragma once
 
 #include <string>
 #include <vector>
@@ -68,10 +67,6 @@ struct LayoutValidationSummary {
 //    every interior vertex, Σ areas + Σ rim slivers = cap area.
 // Throws std::invalid_argument if options.Check fails; layout errors are
 // reported in the summary, never thrown.
-LayoutValidationSummary ValidateLayout(
-    const Layout& layout,
-    const LayoutValidationOptions& options = LayoutValidationOptions());
+LayoutValidationSummary ValidateLayout(const Layout& layout, const LayoutValidationOptions& options = LayoutValidationOptions());
 
 }  // namespace fastcal::mesh
-
-#endif  // FASTCAL_MESH_LAYOUT_VALIDATION_H_

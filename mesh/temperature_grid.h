@@ -1,7 +1,6 @@
 // The discrete temperatures of the calibration database (paper §3.4,
 // docs/conventions.md §11): uniform ambient temperatures in °C.
-#ifndef FASTCAL_MESH_TEMPERATURE_GRID_H_
-#define FASTCAL_MESH_TEMPERATURE_GRID_H_
+#pragma once
 
 #include <string>
 #include <vector>
@@ -23,8 +22,7 @@ struct TemperatureGridOptions {
 // 5 °C steps: 11 values). Each value is first + i·step (no accumulation of
 // rounding); the last is exactly `last_c`. Throws std::invalid_argument
 // naming the bad value if options.Check fails.
-std::vector<double> MakeTemperatureGrid(
-    const TemperatureGridOptions& options = TemperatureGridOptions());
+std::vector<double> MakeTemperatureGrid(const TemperatureGridOptions& options = TemperatureGridOptions());
 
 // True if `temperatures_c` (°C) is a uniform grid such as MakeTemperatureGrid
 // makes: at least 2 values, all finite, strictly increasing and uniformly
@@ -33,10 +31,6 @@ std::vector<double> MakeTemperatureGrid(
 // value. This is NOT the rule for a database's temperature list, which need
 // not be uniform: see database::CheckTemperatureList
 // (database/temperature_list.h).
-bool ValidateTemperatureGrid(const std::vector<double>& temperatures_c,
-                             std::string* why,
-                             double relative_tolerance = 1e-9);
+bool ValidateTemperatureGrid(const std::vector<double>& temperatures_c, std::string* why, double relative_tolerance = 1e-9);
 
 }  // namespace fastcal::mesh
-
-#endif  // FASTCAL_MESH_TEMPERATURE_GRID_H_

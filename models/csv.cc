@@ -67,8 +67,7 @@ double CsvTable::Number(size_t row, size_t col) const {
   char* end = nullptr;
   const double v = std::strtod(s.c_str(), &end);
   if (s.empty() || end != s.c_str() + s.size() || errno == ERANGE || !std::isfinite(v))
-    throw std::runtime_error(
-        fmt::format("{}: line {}: column '{}' is '{}', not a finite number", path, line[row], header[col], s));
+    throw std::runtime_error(fmt::format("{}: line {}: column '{}' is '{}', not a finite number", path, line[row], header[col], s));
   return v;
 }
 

@@ -26,9 +26,10 @@ Geometry LoadGeometry(const ModelConfig& c) {
     Vec3 x(nodes.Number(k, 1), nodes.Number(k, 2), nodes.Number(k, 3));
     const double rad = x.norm();
     if (std::abs(rad - r) > 0.01 * r)
-      throw std::runtime_error(fmt::format("{}: line {}: node '{}' is at radius {:.4f} m, not on the sphere of "
-                                           "geometry.sphere_radius = {} m (wrong units?)",
-                                           c.nodes_path, nodes.line[k], id, rad, r));
+      throw std::runtime_error(
+          fmt::format("{}: line {}: node '{}' is at radius {:.4f} m, not on the sphere of "
+                      "geometry.sphere_radius = {} m (wrong units?)",
+                      c.nodes_path, nodes.line[k], id, rad, r));
     if (c.project_nodes_to_sphere) x *= r / rad;
     g.nodes_m.push_back(x);
   }
@@ -50,12 +51,12 @@ Geometry LoadGeometry(const ModelConfig& c) {
     const Vec3 up(act.Number(k, 4), act.Number(k, 5), act.Number(k, 6));
     const double len = (up - lo).norm();
     if (!(len > 1e-3) || len > 100.0)
-      throw std::runtime_error(fmt::format("{}: line {}: actuator '{}' has length {:.4f} m (expected 1e-3..100 m)",
-                                           c.actuators_path, act.line[k], id, len));
+      throw std::runtime_error(
+          fmt::format("{}: line {}: actuator '{}' has length {:.4f} m (expected 1e-3..100 m)", c.actuators_path, act.line[k], id, len));
     const double dl = (g.nodes_m[it->second] - up).norm();
     if (dl > 0.5 * r)
-      throw std::runtime_error(fmt::format("{}: line {}: actuator '{}' top is {:.1f} m from its node (wrong units?)",
-                                           c.actuators_path, act.line[k], id, dl));
+      throw std::runtime_error(
+          fmt::format("{}: line {}: actuator '{}' top is {:.1f} m from its node (wrong units?)", c.actuators_path, act.line[k], id, dl));
     g.actuator_lower_m[it->second] = lo;
     g.actuator_upper_m[it->second] = up;
   }
@@ -71,7 +72,8 @@ Geometry LoadGeometry(const ModelConfig& c) {
     for (int j = 0; j < 3; ++j) {
       const auto it = g.index.find(pan.rows[k][j]);
       if (it == g.index.end())
-        throw std::runtime_error(fmt::format("{}: line {}: panel references unknown node '{}'", c.panels_path, pan.line[k], pan.rows[k][j]));
+        throw std::runtime_error(
+            fmt::format("{}: line {}: panel references unknown node '{}'", c.panels_path, pan.line[k], pan.rows[k][j]));
       p[j] = it->second;
     }
     if (p[0] == p[1] || p[1] == p[2] || p[0] == p[2])
@@ -79,14 +81,14 @@ Geometry LoadGeometry(const ModelConfig& c) {
     std::array<int, 3> key = p;
     std::sort(key.begin(), key.end());
     if (!unique_panels.insert(key).second)
-      throw std::runtime_error(fmt::format("{}: line {}: duplicate panel {},{},{}", c.panels_path, pan.line[k], pan.rows[k][0],
-                                           pan.rows[k][1], pan.rows[k][2]));
+      throw std::runtime_error(
+          fmt::format("{}: line {}: duplicate panel {},{},{}", c.panels_path, pan.line[k], pan.rows[k][0], pan.rows[k][1], pan.rows[k][2]));
     for (int j = 0; j < 3; ++j) {
       node_panels[p[j]]++;
       const int a = std::min(p[j], p[(j + 1) % 3]), b = std::max(p[j], p[(j + 1) % 3]);
       if (++edge_count[{a, b}] > 2)
-        throw std::runtime_error(fmt::format("{}: line {}: edge {}-{} belongs to more than two panels", c.panels_path, pan.line[k],
-                                             g.ids[a], g.ids[b]));
+        throw std::runtime_error(
+            fmt::format("{}: line {}: edge {}-{} belongs to more than two panels", c.panels_path, pan.line[k], g.ids[a], g.ids[b]));
     }
     g.panels.push_back(p);
   }

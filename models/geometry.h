@@ -16,9 +16,9 @@ namespace fastcal::models {
 using Vec3 = Eigen::Vector3d;
 
 struct Geometry {
-  std::vector<std::string> ids;                 // node ids, row order of nodes.csv
-  std::unordered_map<std::string, int> index;   // id -> row
-  std::vector<Vec3> nodes_m;                    // base-state node positions (projected if configured)
+  std::vector<std::string> ids;                          // node ids, row order of nodes.csv
+  std::unordered_map<std::string, int> index;            // id -> row
+  std::vector<Vec3> nodes_m;                             // base-state node positions (projected if configured)
   std::vector<Vec3> actuator_lower_m, actuator_upper_m;  // by node row
   std::vector<std::array<int, 3>> panels;
   std::vector<std::array<int, 2>> main_cables;  // unique panel edges (i < j), sorted

@@ -42,8 +42,8 @@ ModelConfig LoadModelConfig(const std::string& path) {
   c.min_temperature_c = r.Get("temperature.min", D::kTemperature, -80, 80);
   c.max_temperature_c = r.Get("temperature.max", D::kTemperature, -80, 100);
   if (!(c.min_temperature_c <= c.reference_temperature_c && c.reference_temperature_c <= c.max_temperature_c))
-    throw std::runtime_error(fmt::format("{}: temperature: need min <= reference <= max (have {}, {}, {})", path,
-                                         c.min_temperature_c, c.reference_temperature_c, c.max_temperature_c));
+    throw std::runtime_error(fmt::format("{}: temperature: need min <= reference <= max (have {}, {}, {})", path, c.min_temperature_c,
+                                         c.reference_temperature_c, c.max_temperature_c));
   c.e_pa = r.Get("steel.youngs_modulus", D::kStress, 1e9, 1e12);
   c.alpha_per_k = r.Get("steel.thermal_expansion", D::kPerKelvin, 0.0, 1e-4);
   c.density_kg_m3 = r.Get("steel.density", D::kDensity, 0.0, 3e4);
@@ -60,16 +60,17 @@ ModelConfig LoadModelConfig(const std::string& path) {
        {std::tuple{"main_cable", c.main_min_stress_pa, c.main_design_stress_pa, c.main_allowable_stress_pa},
         std::tuple{"boundary_cable", c.boundary_min_stress_pa, c.boundary_design_stress_pa, c.boundary_allowable_stress_pa}})
     if (!(lo < design && design < hi))
-      throw std::runtime_error(fmt::format("{}: {}: need form_finding_min_stress < design_stress < allowable_stress "
-                                           "(have {:g}, {:g}, {:g} Pa)", path, name, lo, design, hi));
+      throw std::runtime_error(
+          fmt::format("{}: {}: need form_finding_min_stress < design_stress < allowable_stress "
+                      "(have {:g}, {:g}, {:g} Pa)",
+                      path, name, lo, design, hi));
   c.down_area_m2 = r.Get("down_cable.area", D::kArea, 1e-6, 1e-1);
   c.down_min_tension_n = r.Get("down_cable.min_tension", D::kForce, 0.0, 1e7);
   c.down_max_tension_n = r.Get("down_cable.max_tension", D::kForce, 1.0, 1e7);
   c.down_design_tension_n = r.Get("down_cable.design_tension", D::kForce, 1.0, 1e7);
   if (!(c.down_min_tension_n < c.down_design_tension_n && c.down_design_tension_n < c.down_max_tension_n))
     throw std::runtime_error(fmt::format("{}: down_cable: need min_tension < design_tension < max_tension", path));
-  c.down_length = r.GetString("down_cable.unstressed_length", {"data", "tension"}) == "data" ? DownLength::kData
-                                                                                              : DownLength::kTension;
+  c.down_length = r.GetString("down_cable.unstressed_length", {"data", "tension"}) == "data" ? DownLength::kData : DownLength::kTension;
   c.stroke_min_m = r.Get("actuator.stroke_min", D::kLength, -10.0, 0.0);
   c.stroke_max_m = r.Get("actuator.stroke_max", D::kLength, 0.0, 10.0);
   c.site.speed_tracking_max_m_s = r.Get("actuator.speed_tracking_max", D::kSpeed, 1e-6, 1.0);
@@ -107,8 +108,8 @@ ModelConfig LoadModelConfig(const std::string& path) {
 bool CheckTemperature(const ModelConfig& c, double t, std::string* why) {
   if (std::isfinite(t) && t >= c.min_temperature_c && t <= c.max_temperature_c) return true;
   if (why)
-    *why = fmt::format("{} degC is outside the model's range [{}, {}] degC (model file {})", t, c.min_temperature_c,
-                       c.max_temperature_c, c.path.empty() ? "in memory" : c.path);
+    *why = fmt::format("{} degC is outside the model's range [{}, {}] degC (model file {})", t, c.min_temperature_c, c.max_temperature_c,
+                       c.path.empty() ? "in memory" : c.path);
   return false;
 }
 

@@ -43,8 +43,8 @@ struct ModelConfig {
   DownLength down_length = DownLength::kData;
   double stroke_min_m = 0, stroke_max_m = 0;
   RingModel ring = RingModel::kFrame;
-  double ear_plate_radius_m = 0, ring_area_m2 = 0, ring_i_vertical_m4 = 0, ring_i_lateral_m4 = 0, ring_torsion_m4 = 0,
-         ring_e_pa = 0, ring_g_pa = 0;
+  double ear_plate_radius_m = 0, ring_area_m2 = 0, ring_i_vertical_m4 = 0, ring_i_lateral_m4 = 0, ring_torsion_m4 = 0, ring_e_pa = 0,
+         ring_g_pa = 0;
   int pillar_count = 50;
   double pillar_radial_n_per_m = 0, pillar_tangential_n_per_m = 0;
   double panel_areal_mass_kg_m2 = 0, node_disc_mass_kg = 0;

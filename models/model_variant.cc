@@ -13,8 +13,7 @@ void WriteModelVariant(const std::string& model_toml, RingModel ring, const std:
   toml::table root = toml::parse(c.text, model_toml);
   toml::table* geometry = root["geometry"].as_table();
   toml::table* ring_girder = root["ring_girder"].as_table();
-  if (!geometry || !ring_girder)
-    throw std::runtime_error(fmt::format("{}: [geometry] or [ring_girder] is not a table", model_toml));
+  if (!geometry || !ring_girder) throw std::runtime_error(fmt::format("{}: [geometry] or [ring_girder] is not a table", model_toml));
   geometry->insert_or_assign("nodes", c.nodes_path);
   geometry->insert_or_assign("actuators", c.actuators_path);
   geometry->insert_or_assign("panels", c.panels_path);

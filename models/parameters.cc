@@ -41,9 +41,7 @@ std::string UnitList(Dimension d) {
 
 }  // namespace
 
-toml::node_view<const toml::node> ParameterReader::Find(const std::string& key) const {
-  return root_.at_path(key);
-}
+toml::node_view<const toml::node> ParameterReader::Find(const std::string& key) const { return root_.at_path(key); }
 
 void ParameterReader::Fail(const std::string& key, const std::string& what) const {
   throw std::runtime_error(fmt::format("{}: {}: {}", file_, key, what));
@@ -66,12 +64,10 @@ double ParameterReader::Get(const std::string& key, Dimension dim, double min_si
   const auto it = table.find(*unit);
   if (it == table.end()) Fail(key, fmt::format("unit \"{}\" is not accepted here (one of {})", *unit, UnitList(dim)));
   const auto source = (*t)["source"].value<std::string>();
-  if (!source || (*source != "published" && *source != "assumed"))
-    Fail(key, "source must be \"published\" or \"assumed\"");
+  if (!source || (*source != "published" && *source != "assumed")) Fail(key, "source must be \"published\" or \"assumed\"");
   const double si = value * it->second;
   if (!std::isfinite(si)) Fail(key, fmt::format("value {} is not finite", value));
-  if (si < min_si || si > max_si)
-    Fail(key, fmt::format("value {} {} is out of range [{:g}, {:g}] (SI)", value, *unit, min_si, max_si));
+  if (si < min_si || si > max_si) Fail(key, fmt::format("value {} {} is out of range [{:g}, {:g}] (SI)", value, *unit, min_si, max_si));
   records_.push_back({key, si, value, *unit, *source, (*t)["note"].value_or(std::string())});
   return si;
 }

@@ -11,11 +11,27 @@
 
 namespace fastcal::models {
 
-enum class Dimension { kLength, kArea, kStress, kForce, kStiffness, kMassPerArea, kMass, kDensity, kPerKelvin,
-                       kTemperature, kAcceleration, kSecondMoment, kDimensionless, kAngle, kSpeed, kTime };
+enum class Dimension {
+  kLength,
+  kArea,
+  kStress,
+  kForce,
+  kStiffness,
+  kMassPerArea,
+  kMass,
+  kDensity,
+  kPerKelvin,
+  kTemperature,
+  kAcceleration,
+  kSecondMoment,
+  kDimensionless,
+  kAngle,
+  kSpeed,
+  kTime
+};
 
 struct ParameterRecord {
-  std::string key;     // dotted key
+  std::string key;  // dotted key
   double value_si = 0;
   double value = 0;    // as written
   std::string unit;    // as written

@@ -62,7 +62,7 @@ ReflectorModel ReflectorModel::FromConfig(ModelConfig config, const LoadOptions&
   m.config_ = std::move(config);
   m.geometry_ = LoadGeometry(m.config_);
   m.hash_ = util::Sha256Hex(m.config_.text + "\n--nodes--\n" + ReadFile(m.config_.nodes_path) + "\n--actuators--\n" +
-                      ReadFile(m.config_.actuators_path) + "\n--panels--\n" + ReadFile(m.config_.panels_path));
+                            ReadFile(m.config_.actuators_path) + "\n--panels--\n" + ReadFile(m.config_.panels_path));
   m.Build();
   if (options.form_find) {
     m.FormFind(options.form_finding);
@@ -72,8 +72,10 @@ ReflectorModel ReflectorModel::FromConfig(ModelConfig config, const LoadOptions&
 }
 
 void ReflectorModel::ThrowNoBaseState(const char* what) const {
-  throw std::logic_error(fmt::format("{}: {}() needs the form-found base state, but the model was loaded with "
-                                     "LoadOptions::form_find = false", config_.path, what));
+  throw std::logic_error(
+      fmt::format("{}: {}() needs the form-found base state, but the model was loaded with "
+                  "LoadOptions::form_find = false",
+                  config_.path, what));
 }
 
 void ReflectorModel::Build() {
@@ -130,8 +132,8 @@ void ReflectorModel::Build() {
       const Vec3 tangential(-radial.y(), radial.x(), 0);
       fem::Spring sp;
       sp.node = n + best;
-      sp.k_n_per_m = c.pillar_radial_n_per_m * radial * radial.transpose() +
-                     c.pillar_tangential_n_per_m * tangential * tangential.transpose();
+      sp.k_n_per_m =
+          c.pillar_radial_n_per_m * radial * radial.transpose() + c.pillar_tangential_n_per_m * tangential * tangential.transpose();
       s.springs.push_back(sp);
     }
   }
@@ -225,8 +227,7 @@ void ReflectorModel::FormFind(const fem::FormFindingOptions& ff) {
     const fem::LoadCase lc = MakeLoadCase(s0_, c.reference_temperature_c);
     pb.initial_n = base_tensions_;  // empty in the first round
     base_tensions_ = fem::FindForm(s, lc, pb, ff, &ff_summary_);
-    if (!ff_summary_.converged)
-      throw std::runtime_error(fmt::format("{}: form-finding failed: {}", c.path, ff_summary_.BriefReport()));
+    if (!ff_summary_.converged) throw std::runtime_error(fmt::format("{}: form-finding failed: {}", c.path, ff_summary_.BriefReport()));
     change = 0;
     for (size_t k = 0; k < nc; ++k) {
       fem::Cable& cab = s.cables[k];
@@ -256,8 +257,8 @@ void ReflectorModel::FormFind(const fem::FormFindingOptions& ff) {
   if (change > 1e-9) throw std::runtime_error(fmt::format("{}: base strokes did not settle (change {:.3g} m)", c.path, change));
   for (int i = 0; i < n; ++i)
     if (s0_[i] < c.stroke_min_m || s0_[i] > c.stroke_max_m)
-      throw std::runtime_error(fmt::format("{}: base stroke of actuator '{}' is {:.4f} m, outside the actuator range",
-                                           c.path, geometry_.ids[i], s0_[i]));
+      throw std::runtime_error(
+          fmt::format("{}: base stroke of actuator '{}' is {:.4f} m, outside the actuator range", c.path, geometry_.ids[i], s0_[i]));
   // The ring girder's self-stress: the erected frame sits at its design geometry
   // under the base-state boundary-cable forces.
   {
@@ -299,13 +300,12 @@ Eigen::VectorXd ReadStrokes(const std::string& path, const ReflectorModel& model
     const auto it = model.geometry().index.find(t.rows[k][0]);
     if (it == model.geometry().index.end())
       throw std::runtime_error(fmt::format("{}: line {}: unknown actuator id '{}'", path, t.line[k], t.rows[k][0]));
-    if (seen[it->second])
-      throw std::runtime_error(fmt::format("{}: line {}: actuator '{}' appears twice", path, t.line[k], t.rows[k][0]));
+    if (seen[it->second]) throw std::runtime_error(fmt::format("{}: line {}: actuator '{}' appears twice", path, t.line[k], t.rows[k][0]));
     seen[it->second] = true;
     const double v = t.Number(k, 1);
     if (v < c.stroke_min_m || v > c.stroke_max_m)
-      throw std::runtime_error(fmt::format("{}: line {}: stroke {} m of actuator '{}' is outside the actuator range [{}, {}] m",
-                                           path, t.line[k], v, t.rows[k][0], c.stroke_min_m, c.stroke_max_m));
+      throw std::runtime_error(fmt::format("{}: line {}: stroke {} m of actuator '{}' is outside the actuator range [{}, {}] m", path,
+                                           t.line[k], v, t.rows[k][0], c.stroke_min_m, c.stroke_max_m));
     s[it->second] = v;
   }
   for (int i = 0; i < n; ++i)

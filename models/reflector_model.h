@@ -78,11 +78,20 @@ class ReflectorModel {
   std::vector<Vec3> Anchors(const Eigen::VectorXd& strokes_m) const;
   fem::LoadCase MakeLoadCase(const Eigen::VectorXd& strokes_m, double temperature_c) const;
   // The base state: strokes S0 at T0, in which every node is on the base sphere.
-  const Eigen::VectorXd& base_strokes() const { RequireBaseState("base_strokes"); return s0_; }
+  const Eigen::VectorXd& base_strokes() const {
+    RequireBaseState("base_strokes");
+    return s0_;
+  }
   fem::LoadCase BaseLoadCase() const { return MakeLoadCase(base_strokes(), config_.reference_temperature_c); }
   // Form-found tensions at the base state, one per cable [N].
-  const std::vector<double>& base_tensions() const { RequireBaseState("base_tensions"); return base_tensions_; }
-  const fem::FormFindingSummary& form_finding_summary() const { RequireBaseState("form_finding_summary"); return ff_summary_; }
+  const std::vector<double>& base_tensions() const {
+    RequireBaseState("base_tensions");
+    return base_tensions_;
+  }
+  const fem::FormFindingSummary& form_finding_summary() const {
+    RequireBaseState("form_finding_summary");
+    return ff_summary_;
+  }
   // sha256 of the model file's text and the three tables (hex); for a model from
   // WithCableProperties, of the parent's hash, the tag and the new properties.
   const std::string& hash() const { return hash_; }

@@ -6,28 +6,44 @@ namespace fastcal::service {
 
 const char* RouteName(Route r) {
   switch (r) {
-    case Route::kQuery: return "query";
-    case Route::kQueryBatch: return "query_batch";
-    case Route::kInfo: return "info";
-    case Route::kHealthz: return "healthz";
-    case Route::kReadyz: return "readyz";
-    case Route::kReload: return "reload";
-    case Route::kMetrics: return "metrics";
-    case Route::kOther: return "other";
+    case Route::kQuery:
+      return "query";
+    case Route::kQueryBatch:
+      return "query_batch";
+    case Route::kInfo:
+      return "info";
+    case Route::kHealthz:
+      return "healthz";
+    case Route::kReadyz:
+      return "readyz";
+    case Route::kReload:
+      return "reload";
+    case Route::kMetrics:
+      return "metrics";
+    case Route::kOther:
+      return "other";
   }
   return "other";
 }
 
 const char* AnswerStatusName(AnswerStatus s) {
   switch (s) {
-    case AnswerStatus::kOk: return "ok";
-    case AnswerStatus::kOutsideCap: return "outside_cap";
-    case AnswerStatus::kOutsideLayout: return "outside_layout";
-    case AnswerStatus::kTemperatureOutOfRange: return "temperature_out_of_range";
-    case AnswerStatus::kInvalidInput: return "invalid_input";
-    case AnswerStatus::kFailedEntries: return "failed_entries";
-    case AnswerStatus::kStrokeOutOfRange: return "stroke_out_of_range";
-    case AnswerStatus::kSpeedLimit: return "speed_limit";
+    case AnswerStatus::kOk:
+      return "ok";
+    case AnswerStatus::kOutsideCap:
+      return "outside_cap";
+    case AnswerStatus::kOutsideLayout:
+      return "outside_layout";
+    case AnswerStatus::kTemperatureOutOfRange:
+      return "temperature_out_of_range";
+    case AnswerStatus::kInvalidInput:
+      return "invalid_input";
+    case AnswerStatus::kFailedEntries:
+      return "failed_entries";
+    case AnswerStatus::kStrokeOutOfRange:
+      return "stroke_out_of_range";
+    case AnswerStatus::kSpeedLimit:
+      return "speed_limit";
   }
   return "?";
 }

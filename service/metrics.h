@@ -16,7 +16,14 @@ const char* RouteName(Route r);
 
 // The answer status of one query (what the JSON "status" field says).
 enum class AnswerStatus {
-  kOk, kOutsideCap, kOutsideLayout, kTemperatureOutOfRange, kInvalidInput, kFailedEntries, kStrokeOutOfRange, kSpeedLimit
+  kOk,
+  kOutsideCap,
+  kOutsideLayout,
+  kTemperatureOutOfRange,
+  kInvalidInput,
+  kFailedEntries,
+  kStrokeOutOfRange,
+  kSpeedLimit
 };
 constexpr int kNumAnswerStatuses = 8;
 const char* AnswerStatusName(AnswerStatus s);  // "ok", "outside_cap", ... (docs/service.md)
@@ -32,8 +39,7 @@ class Metrics {
   std::string PrometheusText(const std::string& extra) const;
 
   // Upper bounds of the latency histogram's buckets [s] (then +Inf).
-  static constexpr std::array<double, 12> kBuckets = {25e-6, 50e-6, 100e-6, 200e-6, 500e-6, 1e-3,
-                                                       2e-3,  5e-3,  10e-3,  50e-3,  0.1,    1.0};
+  static constexpr std::array<double, 12> kBuckets = {25e-6, 50e-6, 100e-6, 200e-6, 500e-6, 1e-3, 2e-3, 5e-3, 10e-3, 50e-3, 0.1, 1.0};
 
  private:
   // HTTP status codes counted separately; anything else goes to the last slot.

@@ -39,16 +39,22 @@ bool Bool(const json& j, const char* key, bool* out, std::string* why) {
 }
 
 bool ParseMethod(const std::string& s, interp::Method* m, std::string* why) {
-  if (s == "improved") *m = interp::Method::kImproved;
-  else if (s == "initial") *m = interp::Method::kInitial;
-  else return Fail(why, fmt::format("'method' = '{}' is not 'improved' or 'initial'", s.substr(0, 64)));
+  if (s == "improved")
+    *m = interp::Method::kImproved;
+  else if (s == "initial")
+    *m = interp::Method::kInitial;
+  else
+    return Fail(why, fmt::format("'method' = '{}' is not 'improved' or 'initial'", s.substr(0, 64)));
   return true;
 }
 
 bool ParseMotion(const std::string& s, bool* slewing, std::string* why) {
-  if (s == "tracking") *slewing = false;
-  else if (s == "slewing") *slewing = true;
-  else return Fail(why, fmt::format("'motion' = '{}' is not 'tracking' or 'slewing'", s.substr(0, 64)));
+  if (s == "tracking")
+    *slewing = false;
+  else if (s == "slewing")
+    *slewing = true;
+  else
+    return Fail(why, fmt::format("'motion' = '{}' is not 'tracking' or 'slewing'", s.substr(0, 64)));
   return true;
 }
 

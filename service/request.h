@@ -20,11 +20,11 @@ struct QueryRequest {
   double zenith_deg = 0;     // source zenith angle [deg], in [0, 90]
   double temperature_c = 0;  // ambient temperature [degC], finite, |value| <= 1000
   interp::Method method = interp::Method::kImproved;
-  bool weights = false;      // add triangle, point ids, spatial and temperature weights to the answer
+  bool weights = false;  // add triangle, point ids, spatial and temperature weights to the answer
   // Speed check (single queries only):
-  bool slewing = false;      // "motion": "slewing" checks against the slewing limit, else tracking
-  std::optional<double> time_s;      // time of this command [s] (client's clock)
-  std::string stream;                // client stream id (server keeps its last OK command), <= 64 chars [A-Za-z0-9._-]
+  bool slewing = false;                    // "motion": "slewing" checks against the slewing limit, else tracking
+  std::optional<double> time_s;            // time of this command [s] (client's clock)
+  std::string stream;                      // client stream id (server keeps its last OK command), <= 64 chars [A-Za-z0-9._-]
   std::vector<double> previous_strokes_m;  // previous command, one per actuator (empty: none)
   std::optional<double> previous_time_s;   // its time [s]
 };

@@ -74,8 +74,7 @@ SafetyLimits ResolveLimits(const std::string& model_text, const LimitDefaults& d
   try {
     root = toml::parse(std::string_view(model_text), std::string_view("model text"));
   } catch (const toml::parse_error& e) {
-    throw std::runtime_error(fmt::format("the database's model text is not TOML: {} (line {})", e.description(),
-                                         e.source().begin.line));
+    throw std::runtime_error(fmt::format("the database's model text is not TOML: {} (line {})", e.description(), e.source().begin.line));
   }
   const auto lo = ReadValue(root, "stroke_min", {{"m", 1.0}, {"cm", 0.01}, {"mm", 0.001}});
   const auto hi = ReadValue(root, "stroke_max", {{"m", 1.0}, {"cm", 0.01}, {"mm", 0.001}});

@@ -4,11 +4,11 @@
 #include "geometry/paraboloid.h"
 #include "interp/interpolator.h"
 
-#include <httplib.h>
 #include <fmt/compile.h>
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
+#include <httplib.h>
 #include <spdlog/spdlog.h>
+#include <nlohmann/json.hpp>
 
 #include <arpa/inet.h>
 #include <pthread.h>
@@ -57,8 +57,8 @@ bool ServerOptions::Check(std::string* why) const {
   if (db_path.empty()) return fail("db_path is empty: name the database to serve");
   if (listen_address.empty()) return fail("listen_address is empty");
   if (!IsLoopbackAddress(listen_address) && token_file.empty())
-    return fail(fmt::format("listen_address '{}' is not a loopback address: give token_file (a bearer token) to listen on it",
-                            listen_address));
+    return fail(
+        fmt::format("listen_address '{}' is not a loopback address: give token_file (a bearer token) to listen on it", listen_address));
   if (port < 0 || port > 65535) return fail(fmt::format("port {} is outside 0..65535", port));
   if (threads < 1 || threads > 1024) return fail(fmt::format("threads {} is outside 1..1024", threads));
   if (max_body_bytes < 1024 || max_body_bytes > (size_t{1} << 30))
@@ -92,7 +92,7 @@ std::string ReloadSummary::BriefReport() const {
 struct Server::Loaded {
   std::unique_ptr<interp::Interpolator> interp;
   DatabaseIdentity identity;
-  std::string path;          // as opened
+  std::string path;  // as opened
   SafetyLimits limits;
   int failed_entries = 0;
   std::string identity_json;  // {"file": ..., ...}: spliced into every JSON answer
@@ -147,8 +147,9 @@ std::shared_ptr<const Server::Loaded> OpenVerified(const std::string& path, cons
     if (want != got) {
       size_t i = 0;
       while (i < want.size() && i < got.size() && want[i] == got[i]) ++i;
-      throw ReloadError(422, fmt::format("'{}' is foreign: its {} actuator ids differ from the {} in service (first at index {}: '{}' vs '{}')",
-                                         name, got.size(), want.size(), i, i < got.size() ? got[i] : "", i < want.size() ? want[i] : ""));
+      throw ReloadError(
+          422, fmt::format("'{}' is foreign: its {} actuator ids differ from the {} in service (first at index {}: '{}' vs '{}')", name,
+                           got.size(), want.size(), i, i < got.size() ? got[i] : "", i < want.size() ? want[i] : ""));
     }
     if (!force && head.header.model_name != current->identity.model_name)
       throw ReloadError(422, fmt::format("'{}' is of model '{}', the database in service of '{}'; force accepts it", name,
@@ -178,13 +179,14 @@ std::shared_ptr<const Server::Loaded> OpenVerified(const std::string& path, cons
   out->limits = limits;
   out->failed_entries = failed;
   out->loaded_utc = NowUtc();
-  out->identity_json = json{{"file", name},
-                            {"model_name", h.model_name},
-                            {"model_sha256", h.model_sha256},
-                            {"layout_sha256", h.layout_sha256},
-                            {"created_utc", h.created_utc},
-                            {"generation", generation}}
-                           .dump();
+  out->identity_json = json{
+      {"file", name},
+      {"model_name", h.model_name},
+      {"model_sha256", h.model_sha256},
+      {"layout_sha256", h.layout_sha256},
+      {"created_utc", h.created_utc},
+      {"generation",
+       generation}}.dump();
   *open_s = Seconds(t1, t2);
   *verify_s = Seconds(t0, t1);
   return out;
@@ -197,9 +199,11 @@ std::string ReadToken(const std::string& file) {
   ss << in.rdbuf();
   std::string t = ss.str();
   while (!t.empty() && (t.back() == '\n' || t.back() == '\r' || t.back() == ' ' || t.back() == '\t')) t.pop_back();
-  if (t.size() < 16) throw std::runtime_error(fmt::format("token_file '{}' holds a token of {} characters; use at least 16", file, t.size()));
+  if (t.size() < 16)
+    throw std::runtime_error(fmt::format("token_file '{}' holds a token of {} characters; use at least 16", file, t.size()));
   for (const char c : t)
-    if (c <= ' ' || c > '~') throw std::runtime_error(fmt::format("token_file '{}': the token must be printable ASCII without spaces", file));
+    if (c <= ' ' || c > '~')
+      throw std::runtime_error(fmt::format("token_file '{}': the token must be printable ASCII without spaces", file));
   return t;
 }
 
@@ -212,12 +216,18 @@ bool ConstantTimeEqual(const std::string& a, const std::string& b) {
 
 AnswerStatus FromQueryStatus(interp::QueryStatus s) {
   switch (s) {
-    case interp::QueryStatus::kOk: return AnswerStatus::kOk;
-    case interp::QueryStatus::kOutsideCap: return AnswerStatus::kOutsideCap;
-    case interp::QueryStatus::kOutsideLayout: return AnswerStatus::kOutsideLayout;
-    case interp::QueryStatus::kTemperatureOutOfRange: return AnswerStatus::kTemperatureOutOfRange;
-    case interp::QueryStatus::kInvalidInput: return AnswerStatus::kInvalidInput;
-    case interp::QueryStatus::kFailedEntries: return AnswerStatus::kFailedEntries;
+    case interp::QueryStatus::kOk:
+      return AnswerStatus::kOk;
+    case interp::QueryStatus::kOutsideCap:
+      return AnswerStatus::kOutsideCap;
+    case interp::QueryStatus::kOutsideLayout:
+      return AnswerStatus::kOutsideLayout;
+    case interp::QueryStatus::kTemperatureOutOfRange:
+      return AnswerStatus::kTemperatureOutOfRange;
+    case interp::QueryStatus::kInvalidInput:
+      return AnswerStatus::kInvalidInput;
+    case interp::QueryStatus::kFailedEntries:
+      return AnswerStatus::kFailedEntries;
   }
   return AnswerStatus::kInvalidInput;
 }
@@ -288,22 +298,38 @@ int Negotiate(const std::string& accept) {
 
 const char* ReasonText(int status) {
   switch (status) {
-    case 400: return "bad request";
-    case 401: return "unauthorized";
-    case 403: return "forbidden";
-    case 404: return "not found";
-    case 405: return "method not allowed";
-    case 406: return "not acceptable";
-    case 408: return "request timeout";
-    case 409: return "conflict";
-    case 413: return "payload too large";
-    case 414: return "URI too long";
-    case 415: return "unsupported media type";
-    case 416: return "range not satisfiable";
-    case 422: return "unprocessable";
-    case 431: return "request header fields too large";
-    case 500: return "internal server error";
-    case 503: return "service unavailable";
+    case 400:
+      return "bad request";
+    case 401:
+      return "unauthorized";
+    case 403:
+      return "forbidden";
+    case 404:
+      return "not found";
+    case 405:
+      return "method not allowed";
+    case 406:
+      return "not acceptable";
+    case 408:
+      return "request timeout";
+    case 409:
+      return "conflict";
+    case 413:
+      return "payload too large";
+    case 414:
+      return "URI too long";
+    case 415:
+      return "unsupported media type";
+    case 416:
+      return "range not satisfiable";
+    case 422:
+      return "unprocessable";
+    case 431:
+      return "request header fields too large";
+    case 500:
+      return "internal server error";
+    case 503:
+      return "service unavailable";
   }
   return "error";
 }
@@ -576,13 +602,16 @@ struct Server::Impl {
     thread_local interp::QueryResult r;
     fmt::memory_buffer b;
     std::string bin, statuses, flags;
-    if (binary) bin.resize(n * na * sizeof(double));
-    else b.reserve(n * (static_cast<size_t>(na) * 24 + 512) + 1024);
+    if (binary)
+      bin.resize(n * na * sizeof(double));
+    else
+      b.reserve(n * (static_cast<size_t>(na) * 24 + 512) + 1024);
     if (!binary) b.append(std::string_view("{\"results\":["));
     for (size_t k = 0; k < n; ++k) {
       if (Seconds(tl_request.start, Clock::now()) > server->options_.max_request_s)
-        return Error(res, 503, fmt::format("the batch took longer than max_request_s = {} s after {} of {} queries; send smaller batches",
-                                           server->options_.max_request_s, k, n));
+        return Error(res, 503,
+                     fmt::format("the batch took longer than max_request_s = {} s after {} of {} queries; send smaller batches",
+                                 server->options_.max_request_s, k, n));
       const QueryRequest& q = batch.queries[k];
       db->interp->QueryAxisInto(geometry::AxisFromPointing(q.azimuth_deg, q.zenith_deg), q.temperature_c, q.method, &r);
       Evaluated e;
@@ -590,8 +619,10 @@ struct Server::Impl {
       server->metrics_.CountAnswer(e.status);
       if (binary) {
         double* row = reinterpret_cast<double*>(bin.data()) + k * na;
-        if (e.status == AnswerStatus::kOk) std::memcpy(row, r.strokes_m.data(), sizeof(double) * na);
-        else std::fill(row, row + na, std::numeric_limits<double>::quiet_NaN());
+        if (e.status == AnswerStatus::kOk)
+          std::memcpy(row, r.strokes_m.data(), sizeof(double) * na);
+        else
+          std::fill(row, row + na, std::numeric_limits<double>::quiet_NaN());
         statuses += (k ? "," : "") + std::string(AnswerStatusName(e.status));
         flags += (k ? ";" : "") + Flags(r, e);
       } else {
@@ -652,7 +683,8 @@ struct Server::Impl {
                 {"max_request_s", o.max_request_s},
                 {"max_streams", o.max_streams},
                 {"uptime_s", Seconds(server->started_, Clock::now())}}},
-              {"last_reload", [&] {
+              {"last_reload",
+               [&] {
                  std::lock_guard<std::mutex> lock(server->last_reload_mutex_);
                  return server->last_reload_;
                }()},
@@ -733,12 +765,14 @@ struct Server::Impl {
       std::string why;
       if (res.status >= 400) {
         const json j = json::parse(res.body, nullptr, false);
-        if (j.is_object() && j.contains("error")) why = j["error"].value("message", "");
-        else if (j.is_object()) why = j.value("status", "");
+        if (j.is_object() && j.contains("error"))
+          why = j["error"].value("message", "");
+        else if (j.is_object())
+          why = j.value("status", "");
       }
       spdlog::log(level, "request_id={} remote={}:{} method={} path={} status={} duration_us={:.0f}{}{}", tl_request.id, req.remote_addr,
-                  req.remote_port, req.method.substr(0, 16), req.path.substr(0, 128), res.status, s * 1e6, why.empty() ? "" : " message=",
-                  why.empty() ? "" : json(why).dump(-1, ' ', false, json::error_handler_t::replace));
+                  req.remote_port, req.method.substr(0, 16), req.path.substr(0, 128), res.status, s * 1e6,
+                  why.empty() ? "" : " message=", why.empty() ? "" : json(why).dump(-1, ' ', false, json::error_handler_t::replace));
     }
     tl_request.active = false;
   }
@@ -757,16 +791,18 @@ Server::Server(ServerOptions options) : options_(std::move(options)), started_(C
   }
   double open_s = 0, verify_s = 0;
   try {
-    std::atomic_store(&current_, OpenVerified(options_.db_path, fs::path(options_.db_path).filename().string(), nullptr, false,
-                                              options_.allow_failed_entries, options_.open_threads, options_.limits, 0, &open_s, &verify_s));
+    std::atomic_store(&current_,
+                      OpenVerified(options_.db_path, fs::path(options_.db_path).filename().string(), nullptr, false,
+                                   options_.allow_failed_entries, options_.open_threads, options_.limits, 0, &open_s, &verify_s));
   } catch (const ReloadError& e) {
     throw std::runtime_error(fmt::format("cannot serve '{}': {}", options_.db_path, e.what()));
   }
   const auto db = std::atomic_load(&current_);
-  spdlog::info("opened '{}' ({} actuators, model '{}' {}, created {}) in {:.2f} s; stroke range [{}, {}] m ({}), speed limits {} / {} m/s ({})",
-               options_.db_path, db->interp->num_actuators(), db->identity.model_name, db->identity.model_sha256.substr(0, 12),
-               db->identity.created_utc, open_s + verify_s, db->limits.stroke_min_m, db->limits.stroke_max_m, db->limits.stroke_source,
-               db->limits.speed_tracking_max_m_per_s, db->limits.speed_slewing_max_m_per_s, db->limits.speed_source);
+  spdlog::info(
+      "opened '{}' ({} actuators, model '{}' {}, created {}) in {:.2f} s; stroke range [{}, {}] m ({}), speed limits {} / {} m/s ({})",
+      options_.db_path, db->interp->num_actuators(), db->identity.model_name, db->identity.model_sha256.substr(0, 12),
+      db->identity.created_utc, open_s + verify_s, db->limits.stroke_min_m, db->limits.stroke_max_m, db->limits.stroke_source,
+      db->limits.speed_tracking_max_m_per_s, db->limits.speed_slewing_max_m_per_s, db->limits.speed_source);
   impl_ = std::make_unique<Impl>(this);
   std::random_device rd;
   impl_->request_prefix = fmt::format("{:08x}", rd());
@@ -845,8 +881,8 @@ void Server::Start() {
     if (port_ < 0) throw std::runtime_error(fmt::format("cannot bind {} (any port)", options_.listen_address));
   } else {
     if (!http_->bind_to_port(options_.listen_address, options_.port))
-      throw std::runtime_error(fmt::format("cannot bind {}:{} (in use, or not an address of this host)", options_.listen_address,
-                                           options_.port));
+      throw std::runtime_error(
+          fmt::format("cannot bind {}:{} (in use, or not an address of this host)", options_.listen_address, options_.port));
     port_ = options_.port;
   }
   // httplib listens with a backlog of 5: a burst of new connections would wait for SYN
@@ -894,8 +930,10 @@ ReloadSummary Server::Reload(const ReloadRequest& request) {
     std::lock_guard<std::mutex> l(last_reload_mutex_);
     last_reload_ = NowUtc() + ": " + s.BriefReport();
   }
-  if (s.ok) spdlog::info("{}", s.BriefReport());
-  else spdlog::error("{}", s.BriefReport());
+  if (s.ok)
+    spdlog::info("{}", s.BriefReport());
+  else
+    spdlog::error("{}", s.BriefReport());
   return s;
 }
 
@@ -911,7 +949,8 @@ ReloadSummary Server::DoReload(const ReloadRequest& request) {
   s.identity = old->identity;
   const std::string name = request.file.empty() ? old->identity.file : request.file;
   try {
-    if (options_.db_dir.empty()) throw ReloadError(403, "reload is disabled: the server was started without a database directory (--db-dir)");
+    if (options_.db_dir.empty())
+      throw ReloadError(403, "reload is disabled: the server was started without a database directory (--db-dir)");
     if (!IsPlainFileName(name))
       throw ReloadError(400, fmt::format("'{}' is not a plain file name inside the database directory", name.substr(0, 256)));
     std::error_code ec;
@@ -921,8 +960,7 @@ ReloadSummary Server::DoReload(const ReloadRequest& request) {
     if (!fs::exists(fs::symlink_status(p, ec))) throw ReloadError(404, fmt::format("no file '{}' in the database directory", name));
     const fs::path real = fs::canonical(p, ec);
     if (ec) throw ReloadError(404, fmt::format("'{}' cannot be resolved (a dangling link?): {}", name, ec.message()));
-    if (real.parent_path() != dir)
-      throw ReloadError(403, fmt::format("'{}' resolves outside the database directory; refused", name));
+    if (real.parent_path() != dir) throw ReloadError(403, fmt::format("'{}' resolves outside the database directory; refused", name));
     if (!fs::is_regular_file(real, ec)) throw ReloadError(422, fmt::format("'{}' is not a regular file", name));
     const int generation = generation_.load() + 1;
     std::shared_ptr<const Loaded> fresh = OpenVerified(real.string(), name, old.get(), request.force, request.allow_failed,

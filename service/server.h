@@ -30,25 +30,25 @@ class Server;
 namespace fastcal::service {
 
 struct ServerOptions {
-  std::string db_path;                     // the database opened at start (required)
-  std::string db_dir;                      // the only directory reloads may read (empty: reload disabled)
+  std::string db_path;                       // the database opened at start (required)
+  std::string db_dir;                        // the only directory reloads may read (empty: reload disabled)
   std::string listen_address = "127.0.0.1";  // a loopback address, or any other with token_file
-  int port = 8573;                         // TCP port; 0: any free port (see Server::port())
-  std::string token_file;                  // file holding the bearer token (required off loopback); every request must carry it
-  int threads = 16;                        // HTTP worker threads (each serves one connection at a time), 1..1024
-  size_t max_body_bytes = 1 << 20;         // request body limit (413 beyond)
-  size_t max_header_bytes = 8192;          // sum of the request's header lines (431 beyond); the request line <= 8 KiB (414)
-  int max_batch = 256;                     // queries per batch (400 beyond)
-  double read_timeout_s = 5;               // longest wait for the next bytes of a request (slow clients)
-  double write_timeout_s = 5;              // longest wait to send the next bytes of an answer
-  double max_request_s = 2;                // handler time limit of a batch (503 beyond)
-  int keep_alive_max_count = 10000;        // requests per connection
-  double keep_alive_timeout_s = 5;         // idle time before a kept-alive connection is closed
-  int max_streams = 1024;                  // stream ids kept (the least recently used is dropped beyond)
-  int open_threads = 0;                    // workers of the first open (0: all cores)
-  int reload_threads = 1;                  // workers of a reload's open (1: leaves the other cores to the queries)
-  bool allow_failed_entries = false;       // accept a database with failed entries at start
-  LimitDefaults limits;                    // for limits the database's model text lacks
+  int port = 8573;                           // TCP port; 0: any free port (see Server::port())
+  std::string token_file;                    // file holding the bearer token (required off loopback); every request must carry it
+  int threads = 16;                          // HTTP worker threads (each serves one connection at a time), 1..1024
+  size_t max_body_bytes = 1 << 20;           // request body limit (413 beyond)
+  size_t max_header_bytes = 8192;            // sum of the request's header lines (431 beyond); the request line <= 8 KiB (414)
+  int max_batch = 256;                       // queries per batch (400 beyond)
+  double read_timeout_s = 5;                 // longest wait for the next bytes of a request (slow clients)
+  double write_timeout_s = 5;                // longest wait to send the next bytes of an answer
+  double max_request_s = 2;                  // handler time limit of a batch (503 beyond)
+  int keep_alive_max_count = 10000;          // requests per connection
+  double keep_alive_timeout_s = 5;           // idle time before a kept-alive connection is closed
+  int max_streams = 1024;                    // stream ids kept (the least recently used is dropped beyond)
+  int open_threads = 0;                      // workers of the first open (0: all cores)
+  int reload_threads = 1;                    // workers of a reload's open (1: leaves the other cores to the queries)
+  bool allow_failed_entries = false;         // accept a database with failed entries at start
+  LimitDefaults limits;                      // for limits the database's model text lacks
   // True if the options are usable; otherwise `why` names the field and its value.
   // Refuses a non-loopback listen_address without token_file.
   bool Check(std::string* why) const;
@@ -59,15 +59,15 @@ bool IsLoopbackAddress(const std::string& address);
 
 // The identity of a served database (in every answer).
 struct DatabaseIdentity {
-  std::string file;       // file name (no directory)
+  std::string file;  // file name (no directory)
   std::string model_name, model_sha256, layout_sha256, created_utc;
-  int generation = 0;     // 0 for the first database, +1 per successful reload
+  int generation = 0;  // 0 for the first database, +1 per successful reload
 };
 
 struct ReloadSummary {
   bool ok = false;
-  int http_status = 500;  // 200 ok; 400 bad name, 403 disabled or outside db_dir, 404 missing, 409 busy, 422 refused
-  std::string message;    // why it was refused, or what was loaded
+  int http_status = 500;      // 200 ok; 400 bad name, 403 disabled or outside db_dir, 404 missing, 409 busy, 422 refused
+  std::string message;        // why it was refused, or what was loaded
   DatabaseIdentity identity;  // of the database serving after the call
   double open_s = 0, verify_s = 0, total_s = 0;
   std::string BriefReport() const;
@@ -111,15 +111,15 @@ class Server {
   std::unique_ptr<httplib::Server> http_;
   std::unique_ptr<Impl> impl_;
   std::thread listen_thread_;
-  std::mutex reload_mutex_;                // held by the running reload
+  std::mutex reload_mutex_;  // held by the running reload
   std::mutex background_mutex_;
-  std::vector<std::thread> background_;    // SIGHUP reloads (joined by Stop)
+  std::vector<std::thread> background_;  // SIGHUP reloads (joined by Stop)
   std::atomic<int> generation_{0};
   int port_ = 0;
   Metrics metrics_;
   std::chrono::steady_clock::time_point started_;
   mutable std::mutex last_reload_mutex_;
-  std::string last_reload_;                // BriefReport of the last reload (for /v1/info)
+  std::string last_reload_;  // BriefReport of the last reload (for /v1/info)
   friend struct Impl;
 };
 

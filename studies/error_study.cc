@@ -68,8 +68,8 @@ std::vector<StudyApex> TriangleInteriorApexes(const mesh::Layout& layout, int tr
   return out;
 }
 
-StrokeErrors CompareWithTruth(const Interpolator& ip, const Eigen::Vector3d& axis, double temperature_c,
-                              const Eigen::VectorXd& truth, const std::vector<bool>& in_aperture, int* triangle) {
+StrokeErrors CompareWithTruth(const Interpolator& ip, const Eigen::Vector3d& axis, double temperature_c, const Eigen::VectorXd& truth,
+                              const std::vector<bool>& in_aperture, int* triangle) {
   const int na = ip.num_actuators();
   if (truth.size() != na || static_cast<int>(in_aperture.size()) != na)
     throw std::runtime_error(fmt::format("FE truth has {} strokes, the database {} actuators", truth.size(), na));
@@ -77,8 +77,8 @@ StrokeErrors CompareWithTruth(const Interpolator& ip, const Eigen::Vector3d& axi
   const QueryResult rm = ip.QueryAxis(axis, temperature_c, Method::kImproved);
   for (const QueryResult* r : {&ri, &rm})
     if (!r->ok())
-      throw std::runtime_error(fmt::format("the query at T = {} degC was refused: {}: {}", temperature_c,
-                                           QueryStatusName(r->status), r->message));
+      throw std::runtime_error(
+          fmt::format("the query at T = {} degC was refused: {}: {}", temperature_c, QueryStatusName(r->status), r->message));
   if (triangle) *triangle = rm.triangle;
   StrokeErrors e;
   e.actuators = na;
@@ -104,23 +104,22 @@ StrokeErrors CompareWithTruth(const Interpolator& ip, const Eigen::Vector3d& axi
   return e;
 }
 
-ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interpolator& ip,
-                               const ErrorStudyOptions& options, const std::function<void(const StudyRow&)>& progress) {
+ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interpolator& ip, const ErrorStudyOptions& options,
+                               const std::function<void(const StudyRow&)>& progress) {
   const auto& h = ip.header();
   if (h.actuator_ids != model.geometry().ids)
-    throw std::runtime_error(fmt::format("the database's {} actuators are not the model's {} nodes (model {})",
-                                         h.actuator_ids.size(), model.num_nodes(), model.config().name));
+    throw std::runtime_error(fmt::format("the database's {} actuators are not the model's {} nodes (model {})", h.actuator_ids.size(),
+                                         model.num_nodes(), model.config().name));
   ErrorStudyResult res;
   res.triangle = options.triangle;
   res.nodes = TriangleNodes(h.layout, options.triangle);
   calib::VirtualCalibrator cal(model, options.calibration);
 
-  auto evaluate = [&](const StudyApex& apex, double t, const calib::CalibrationResult* warm,
-                      calib::CalibrationResult* truth_out) {
+  auto evaluate = [&](const StudyApex& apex, double t, const calib::CalibrationResult* warm, calib::CalibrationResult* truth_out) {
     calib::CalibrationResult truth = cal.Calibrate(apex.axis, t, warm);
     if (!truth.report.converged)
-      throw std::runtime_error(fmt::format("FE truth at {} (az {:.4f}, zen {:.4f} deg), T = {} degC did not converge: {}",
-                                           apex.label, apex.azimuth_deg, apex.zenith_deg, t, truth.report.BriefReport()));
+      throw std::runtime_error(fmt::format("FE truth at {} (az {:.4f}, zen {:.4f} deg), T = {} degC did not converge: {}", apex.label,
+                                           apex.azimuth_deg, apex.zenith_deg, t, truth.report.BriefReport()));
     StudyRow row;
     row.apex = apex;
     row.temperature_c = t;
@@ -139,8 +138,8 @@ ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interp
   for (size_t k = 0; k < apexes.size(); ++k) {
     res.spatial.push_back(evaluate(apexes[k], options.temperature_c, k > 0 ? &truths[k - 1] : nullptr, &truths[k]));
     if (res.spatial.back().triangle != options.triangle)
-      throw std::runtime_error(fmt::format("apex {} was interpolated in triangle {}, not {}", apexes[k].label,
-                                           res.spatial.back().triangle, options.triangle));
+      throw std::runtime_error(
+          fmt::format("apex {} was interpolated in triangle {}, not {}", apexes[k].label, res.spatial.back().triangle, options.triangle));
   }
 
   // Temperature part: centroid, "to v0" and the standard paraboloid v0 itself (where the
@@ -170,13 +169,20 @@ ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interp
 
 const char* ActuatorClassName(ActuatorClass c) {
   switch (c) {
-    case ActuatorClass::kInsideFar: return "inside_far";
-    case ActuatorClass::kInsideNear: return "inside_near";
-    case ActuatorClass::kCrossing: return "crossing";
-    case ActuatorClass::kOutsideNear: return "outside_near";
-    case ActuatorClass::kOutsideFar: return "outside_far";
-    case ActuatorClass::kReleasedAll: return "released_all";
-    case ActuatorClass::kReleasedSome: return "released_some";
+    case ActuatorClass::kInsideFar:
+      return "inside_far";
+    case ActuatorClass::kInsideNear:
+      return "inside_near";
+    case ActuatorClass::kCrossing:
+      return "crossing";
+    case ActuatorClass::kOutsideNear:
+      return "outside_near";
+    case ActuatorClass::kOutsideFar:
+      return "outside_far";
+    case ActuatorClass::kReleasedAll:
+      return "released_all";
+    case ActuatorClass::kReleasedSome:
+      return "released_some";
   }
   return "?";
 }
@@ -235,20 +241,23 @@ std::vector<ActuatorClass> ClassifyCore(const models::ReflectorModel& model, con
       min_abs = std::min(min_abs, std::abs(off));
       if (k == 6 && edge_offset_deg_out) (*edge_offset_deg_out)[a] = off;
     }
-    if (released[a] > 0) cls[a] = released[a] == sources ? ActuatorClass::kReleasedAll : ActuatorClass::kReleasedSome;
-    else if (any_in && any_out) cls[a] = ActuatorClass::kCrossing;
-    else if (any_in) cls[a] = min_abs < near_edge_deg ? ActuatorClass::kInsideNear : ActuatorClass::kInsideFar;
-    else cls[a] = min_abs < near_edge_deg ? ActuatorClass::kOutsideNear : ActuatorClass::kOutsideFar;
+    if (released[a] > 0)
+      cls[a] = released[a] == sources ? ActuatorClass::kReleasedAll : ActuatorClass::kReleasedSome;
+    else if (any_in && any_out)
+      cls[a] = ActuatorClass::kCrossing;
+    else if (any_in)
+      cls[a] = min_abs < near_edge_deg ? ActuatorClass::kInsideNear : ActuatorClass::kInsideFar;
+    else
+      cls[a] = min_abs < near_edge_deg ? ActuatorClass::kOutsideNear : ActuatorClass::kOutsideFar;
   }
   return cls;
 }
 
 }  // namespace
 
-std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model, const Interpolator& ip,
-                                             const QueryResult& query, const Eigen::Vector3d& axis,
-                                             const std::vector<calib::NodeStatus>& truth_status, double near_edge_deg,
-                                             std::vector<double>* edge_offset_deg_out) {
+std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model, const Interpolator& ip, const QueryResult& query,
+                                             const Eigen::Vector3d& axis, const std::vector<calib::NodeStatus>& truth_status,
+                                             double near_edge_deg, std::vector<double>* edge_offset_deg_out) {
   const int na = model.num_nodes();
   if (ip.num_actuators() != na)
     throw std::runtime_error(fmt::format("the database has {} actuators, the model {} nodes", ip.num_actuators(), na));
@@ -272,9 +281,9 @@ std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model
   return ClassifyCore(model, axes, released, sources, near_edge_deg, edge_offset_deg_out);
 }
 
-ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const Interpolator& ip,
-                                   const Eigen::Vector3d& axis, double temperature_c,
-                                   const calib::CalibrationResult& truth, double near_edge_deg, EdgeProfile* profile) {
+ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const Interpolator& ip, const Eigen::Vector3d& axis,
+                                   double temperature_c, const calib::CalibrationResult& truth, double near_edge_deg,
+                                   EdgeProfile* profile) {
   ApexDetail d;
   d.errors = CompareWithTruth(ip, axis, temperature_c, truth.strokes_m, ApertureMask(model, axis), &d.triangle);
   const QueryResult ri = ip.QueryAxis(axis, temperature_c, Method::kInitial);
@@ -341,7 +350,8 @@ std::vector<StudyApex> RandomLayoutApexes(const mesh::Layout& layout, int count,
       l1 = 1 - l1;
       l2 = 1 - l2;
     }
-    const Eigen::Vector3d p = (1 - l1 - l2) * layout.NodeDirection(t, 0) + l1 * layout.NodeDirection(t, 1) + l2 * layout.NodeDirection(t, 2);
+    const Eigen::Vector3d p =
+        (1 - l1 - l2) * layout.NodeDirection(t, 0) + l1 * layout.NodeDirection(t, 1) + l2 * layout.NodeDirection(t, 2);
     out.push_back(MakeApex(fmt::format("r{}", k), p.normalized()));
   }
   return out;
@@ -373,9 +383,8 @@ bool ErrorMapOptions::Check(std::string* why) const {
   return true;
 }
 
-ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolator& ip,
-                           const std::vector<StudyApex>& apexes, const ErrorMapOptions& options,
-                           const std::function<void(const MapRow&, int, int)>& progress) {
+ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolator& ip, const std::vector<StudyApex>& apexes,
+                           const ErrorMapOptions& options, const std::function<void(const MapRow&, int, int)>& progress) {
   std::string why;
   if (!options.Check(&why)) throw std::invalid_argument("ErrorMapOptions: " + why);
   if (ip.header().actuator_ids != model.geometry().ids)
@@ -415,8 +424,7 @@ ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolat
         if (row.converged) {
           row.truth_released = static_cast<int>(truth.report.released.size());
           row.truth_shape_rms_m = truth.report.shape_rms_m;
-          row.detail = CompareWithTruthByClass(model, ip, row.apex.axis, options.temperature_c, truth, options.near_edge_deg,
-                                               &profiles[c]);
+          row.detail = CompareWithTruthByClass(model, ip, row.apex.axis, options.temperature_c, truth, options.near_edge_deg, &profiles[c]);
           last = std::move(truth);
           have_last = true;
         } else {
@@ -604,8 +612,8 @@ std::vector<EdgeProbeKink> EdgeProbeKinks(const std::vector<EdgeProbeRow>& rows)
 }
 
 std::vector<DisplacedSgRow> RunDisplacedSgExperiment(const models::ReflectorModel& model, const mesh::Layout& layout,
-                                                     const std::vector<StudyApex>& apexes, double temperature_c,
-                                                     double near_edge_deg, const calib::CalibrationOptions& calibration) {
+                                                     const std::vector<StudyApex>& apexes, double temperature_c, double near_edge_deg,
+                                                     const calib::CalibrationOptions& calibration) {
   if (layout.triangles.size() != 1 || layout.points.size() != 6)
     throw std::invalid_argument("RunDisplacedSgExperiment: the layout must be one six-node triangle");
   const int na = model.num_nodes();
@@ -636,7 +644,8 @@ std::vector<DisplacedSgRow> RunDisplacedSgExperiment(const models::ReflectorMode
   for (int k = 0; k < 6; ++k) {
     nodes[k] = cal.Calibrate(layout.points[k].direction, temperature_c, k > 0 ? &nodes[k - 1] : nullptr);
     if (!nodes[k].report.converged)
-      throw std::runtime_error("RunDisplacedSgExperiment: node " + std::to_string(k) + " did not converge: " + nodes[k].report.BriefReport());
+      throw std::runtime_error("RunDisplacedSgExperiment: node " + std::to_string(k) +
+                               " did not converge: " + nodes[k].report.BriefReport());
     node_dirs[k] = dirs_of(nodes[k]);
     for (int a = 0; a < na; ++a) released_nodes[a] += nodes[k].status[a] != calib::NodeStatus::kTracking;
   }

@@ -33,7 +33,7 @@ using interp::Method;
 using interp::QueryResult;
 
 struct StudyApex {
-  std::string label;           // "centroid", "to v0".."to v2", "to m3".."to m5", or "v0".. for a node
+  std::string label;  // "centroid", "to v0".."to v2", "to m3".."to m5", or "v0".. for a node
   Eigen::Vector3d axis = Eigen::Vector3d(0, 0, -1);
   double azimuth_deg = 0, zenith_deg = 0;
 };
@@ -44,34 +44,33 @@ std::vector<StudyApex> TriangleInteriorApexes(const mesh::Layout& layout, int tr
 std::vector<StudyApex> TriangleNodes(const mesh::Layout& layout, int triangle);
 
 struct StrokeErrors {
-  double rms_initial_m = 0, rms_improved_m = 0;                   // over all actuators
-  double rms_aperture_initial_m = 0, rms_aperture_improved_m = 0; // over the aperture actuators
-  double max_initial_m = 0, max_improved_m = 0;                   // largest |difference|
+  double rms_initial_m = 0, rms_improved_m = 0;                    // over all actuators
+  double rms_aperture_initial_m = 0, rms_aperture_improved_m = 0;  // over the aperture actuators
+  double max_initial_m = 0, max_improved_m = 0;                    // largest |difference|
   int actuators = 0, aperture_actuators = 0;
   double ratio() const { return rms_improved_m / rms_initial_m; }
 };
 
 // Interpolates at (axis, T) by both methods and compares with `truth` (one stroke per
 // actuator). Throws std::runtime_error if the interpolator refuses the query.
-StrokeErrors CompareWithTruth(const Interpolator& ip, const Eigen::Vector3d& axis, double temperature_c,
-                              const Eigen::VectorXd& truth, const std::vector<bool>& in_aperture,
-                              int* triangle = nullptr);
+StrokeErrors CompareWithTruth(const Interpolator& ip, const Eigen::Vector3d& axis, double temperature_c, const Eigen::VectorXd& truth,
+                              const std::vector<bool>& in_aperture, int* triangle = nullptr);
 
 struct StudyRow {
   StudyApex apex;
   double temperature_c = 0;
   StrokeErrors errors;
-  int triangle = -1;                   // the triangle the query used
-  int truth_released = 0;              // released nodes of the FE truth
-  double truth_shape_rms_m = 0;        // the FE truth's own shape error (aperture RMS)
+  int triangle = -1;             // the triangle the query used
+  int truth_released = 0;        // released nodes of the FE truth
+  double truth_shape_rms_m = 0;  // the FE truth's own shape error (aperture RMS)
   double truth_time_s = 0;
 };
 
 struct ErrorStudyOptions {
   int triangle = 0;
-  double temperature_c = 10;                   // the spatial part (Fig. 7)
-  std::vector<double> between_knots_c;         // the temperature part (empty: skipped)
-  int temperature_apexes = 3;                  // first n of: centroid, "to v0", node v0
+  double temperature_c = 10;            // the spatial part (Fig. 7)
+  std::vector<double> between_knots_c;  // the temperature part (empty: skipped)
+  int temperature_apexes = 3;           // first n of: centroid, "to v0", node v0
   calib::CalibrationOptions calibration;
 };
 
@@ -85,8 +84,7 @@ struct ErrorStudyResult {
 // Runs the study. The FE truth at each apex is warm-started from the previous one.
 // Throws std::runtime_error if an FE truth does not converge, a query is refused, or
 // the database's actuators are not the model's.
-ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interpolator& ip,
-                               const ErrorStudyOptions& options,
+ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interpolator& ip, const ErrorStudyOptions& options,
                                const std::function<void(const StudyRow&)>& progress = nullptr);
 
 // ---------------------------------------------------------------------------------
@@ -137,11 +135,11 @@ struct EdgeProfile {
 };
 
 struct ApexDetail {
-  StrokeErrors errors;                                   // as CompareWithTruth
+  StrokeErrors errors;  // as CompareWithTruth
   std::array<ClassErrors, kNumActuatorClasses> by_class;
   int triangle = -1;
   bool rim_sliver = false;
-  bool entries_released = false;                         // a contributing entry has released nodes
+  bool entries_released = false;  // a contributing entry has released nodes
   // The actuator with the largest |difference| of each method: index, class, edge
   // offset at the query [deg], and the zenith angle of its base node [deg] (the
   // reflector's own rim is at about 56 deg).
@@ -156,16 +154,14 @@ struct ApexDetail {
 // `truth_status` the FE truth's node statuses (may be empty: then only the database's
 // released nodes count). edge_offset_deg_out (may be null) receives every
 // actuator's edge offset at the query axis.
-std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model, const Interpolator& ip,
-                                             const QueryResult& query, const Eigen::Vector3d& axis,
-                                             const std::vector<calib::NodeStatus>& truth_status, double near_edge_deg,
-                                             std::vector<double>* edge_offset_deg_out = nullptr);
+std::vector<ActuatorClass> ClassifyActuators(const models::ReflectorModel& model, const Interpolator& ip, const QueryResult& query,
+                                             const Eigen::Vector3d& axis, const std::vector<calib::NodeStatus>& truth_status,
+                                             double near_edge_deg, std::vector<double>* edge_offset_deg_out = nullptr);
 
 // CompareWithTruth, split by class; adds the non-released actuators to `profile` if
 // given. Throws std::runtime_error as CompareWithTruth.
-ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const Interpolator& ip,
-                                   const Eigen::Vector3d& axis, double temperature_c,
-                                   const calib::CalibrationResult& truth, double near_edge_deg,
+ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const Interpolator& ip, const Eigen::Vector3d& axis,
+                                   double temperature_c, const calib::CalibrationResult& truth, double near_edge_deg,
                                    EdgeProfile* profile = nullptr);
 
 // Apexes for the map. One per triangle: its centroid (as TriangleInteriorApexes),
@@ -183,27 +179,27 @@ std::vector<int> WarmStartOrder(const std::vector<StudyApex>& apexes, double ban
 
 struct ErrorMapOptions {
   double temperature_c = 10;
-  int threads = 1;              // chains run in parallel; the ordered list is cut into this many
-  double near_edge_deg = 2.0;   // ClassifyActuators
+  int threads = 1;             // chains run in parallel; the ordered list is cut into this many
+  double near_edge_deg = 2.0;  // ClassifyActuators
   calib::CalibrationOptions calibration;
   bool Check(std::string* why) const;
 };
 
 struct MapRow {
-  int index = 0;               // position in the evaluation order
-  int chain = 0;               // which chain (thread) computed it
+  int index = 0;  // position in the evaluation order
+  int chain = 0;  // which chain (thread) computed it
   StudyApex apex;
   bool converged = false;
-  bool cold_start = false;     // no warm start (first of a chain, or retried cold)
-  std::string message;         // why the FE truth failed (converged = false)
+  bool cold_start = false;  // no warm start (first of a chain, or retried cold)
+  std::string message;      // why the FE truth failed (converged = false)
   int truth_released = 0;
   double truth_shape_rms_m = 0, truth_time_s = 0;
-  ApexDetail detail;           // valid if converged
+  ApexDetail detail;  // valid if converged
 };
 
 struct ErrorMapResult {
-  std::vector<MapRow> rows;    // in evaluation order
-  EdgeProfile profile;         // over all converged rows
+  std::vector<MapRow> rows;  // in evaluation order
+  EdgeProfile profile;       // over all converged rows
   int chains = 0, failed = 0;
   double time_s = 0;
 };
@@ -216,9 +212,8 @@ struct ErrorMapResult {
 // Throws std::invalid_argument for bad options, std::runtime_error if the
 // database's actuators are not the model's or a query is refused (apex outside the
 // layout, temperature outside the database).
-ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolator& ip,
-                           const std::vector<StudyApex>& apexes, const ErrorMapOptions& options,
-                           const std::function<void(const MapRow&, int, int)>& progress = nullptr);
+ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolator& ip, const std::vector<StudyApex>& apexes,
+                           const ErrorMapOptions& options, const std::function<void(const MapRow&, int, int)>& progress = nullptr);
 
 // Least-squares slope of log(e) against log(h) (the observed order of e ~ h^p);
 // pairs with e <= 0 or h <= 0 are skipped; NaN with fewer than two pairs.
@@ -244,12 +239,12 @@ struct EdgeProbeRow {
   double epsilon_deg = 0;
   bool converged = false;
   double stroke_inside_m = 0, stroke_outside_m = 0;
-  double jump_m = 0;                 // stroke inside - outside
-  double max_other_jump_m = 0;       // largest |change| of the other actuators' strokes
+  double jump_m = 0;            // stroke inside - outside
+  double max_other_jump_m = 0;  // largest |change| of the other actuators' strokes
   int max_other_actuator = -1;
-  double geometric_inside_m = 0;     // S_G of the actuator at the inside axis: -d(base direction)
-  double target_jump_m = 0;          // paraboloid radius - R along the node's current direction (outside solve)
-  double lateral_offset_m = 0;       // current vs base direction of the node, along the angle to the axis
+  double geometric_inside_m = 0;  // S_G of the actuator at the inside axis: -d(base direction)
+  double target_jump_m = 0;       // paraboloid radius - R along the node's current direction (outside solve)
+  double lateral_offset_m = 0;    // current vs base direction of the node, along the angle to the axis
 };
 
 // From two epsilons e1 > e2 of one actuator: the stroke's jump extrapolated to
@@ -260,7 +255,7 @@ struct EdgeProbeRow {
 struct EdgeProbeKink {
   int actuator = 0;
   double node_zenith_deg = 0, lateral_offset_m = 0;
-  double jump0_m = 0;                           // extrapolated to epsilon = 0
+  double jump0_m = 0;  // extrapolated to epsilon = 0
   double kink_m_per_deg = 0, geometric_kink_m_per_deg = 0;
   double ratio() const { return kink_m_per_deg / geometric_kink_m_per_deg; }
 };
@@ -271,8 +266,8 @@ struct EdgeProbeOptions {
   double temperature_c = 10;
   int probes = 8;
   std::vector<double> epsilons_deg = {1e-3, 1e-4};
-  double max_offset_deg = 1.0;       // candidates: |edge offset| at the axis below this
-  std::vector<int> actuators;        // probe these instead (any offset; probes and max_offset_deg unused)
+  double max_offset_deg = 1.0;  // candidates: |edge offset| at the axis below this
+  std::vector<int> actuators;   // probe these instead (any offset; probes and max_offset_deg unused)
   calib::CalibrationOptions calibration;
   bool Check(std::string* why) const;
 };
@@ -305,8 +300,8 @@ struct DisplacedSgRow {
 // Throws std::invalid_argument unless the layout has one triangle, std::runtime_error
 // if a calibration does not converge.
 std::vector<DisplacedSgRow> RunDisplacedSgExperiment(const models::ReflectorModel& model, const mesh::Layout& layout,
-                                                     const std::vector<StudyApex>& apexes, double temperature_c,
-                                                     double near_edge_deg, const calib::CalibrationOptions& calibration);
+                                                     const std::vector<StudyApex>& apexes, double temperature_c, double near_edge_deg,
+                                                     const calib::CalibrationOptions& calibration);
 
 // ---------------------------------------------------------------------------------
 // Pieces of the study's set-up.

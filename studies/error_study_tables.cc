@@ -16,9 +16,16 @@ namespace {
 std::string Exact(double x) { return models::ExactDouble(x); }
 
 // The columns of the error-against-truth part of fig7.csv and temperature.csv.
-const std::vector<std::string> kStudyErrorColumns = {"rms_initial_mm", "rms_improved_mm", "rms_aperture_initial_mm",
-                                                      "rms_aperture_improved_mm", "ratio", "max_initial_mm", "max_improved_mm",
-                                                      "actuators", "aperture_actuators", "truth_released"};
+const std::vector<std::string> kStudyErrorColumns = {"rms_initial_mm",
+                                                     "rms_improved_mm",
+                                                     "rms_aperture_initial_mm",
+                                                     "rms_aperture_improved_mm",
+                                                     "ratio",
+                                                     "max_initial_mm",
+                                                     "max_improved_mm",
+                                                     "actuators",
+                                                     "aperture_actuators",
+                                                     "truth_released"};
 
 void SetStudyErrors(const StudyRow& r, CsvTable* t) {
   const auto& e = r.errors;
@@ -74,15 +81,30 @@ MapClassTotals AggregateMapByClass(const std::vector<MapRow>& rows) {
 }
 
 CsvTable MapTable(const ErrorMapResult& res) {
-  std::vector<std::string> cols = {"order", "chain", "label", "azimuth_deg", "zenith_deg", "triangle", "converged", "cold_start",
-                                   "rim_sliver", "entries_released", "truth_released", "rms_initial_mm", "rms_improved_mm",
-                                   "rms_aperture_initial_mm", "rms_aperture_improved_mm", "ratio", "max_initial_mm", "max_improved_mm"};
+  std::vector<std::string> cols = {"order",
+                                   "chain",
+                                   "label",
+                                   "azimuth_deg",
+                                   "zenith_deg",
+                                   "triangle",
+                                   "converged",
+                                   "cold_start",
+                                   "rim_sliver",
+                                   "entries_released",
+                                   "truth_released",
+                                   "rms_initial_mm",
+                                   "rms_improved_mm",
+                                   "rms_aperture_initial_mm",
+                                   "rms_aperture_improved_mm",
+                                   "ratio",
+                                   "max_initial_mm",
+                                   "max_improved_mm"};
   for (const auto& c : ActuatorClassNames())
     for (const char* q : {"n_{}", "rms_initial_{}_mm", "rms_improved_{}_mm", "max_initial_{}_mm", "max_improved_{}_mm"})
       cols.push_back(fmt::format(q, c));
   cols = Concat(cols, {"worst_initial_actuator", "worst_initial_class", "worst_initial_offset_deg", "worst_initial_node_zenith_deg",
-                       "worst_improved_actuator", "worst_improved_class", "worst_improved_offset_deg",
-                       "worst_improved_node_zenith_deg", "truth_time_s", "x", "y", "z"});
+                       "worst_improved_actuator", "worst_improved_class", "worst_improved_offset_deg", "worst_improved_node_zenith_deg",
+                       "truth_time_s", "x", "y", "z"});
   CsvTable t(cols);
   for (const auto& r : res.rows) {
     const auto& d = r.detail;
@@ -154,7 +176,8 @@ CsvTable MapClassesTable(const MapClassTotals& totals) {
       t.Set("share_sumsq_initial", "1").Set("share_sumsq_improved", "1");
     } else {
       t.Set("share_sumsq_initial", fmt::format("{:.6f}", all.sumsq_initial_m2 > 0 ? g.sumsq_initial_m2 / all.sumsq_initial_m2 : 0.0))
-          .Set("share_sumsq_improved", fmt::format("{:.6f}", all.sumsq_improved_m2 > 0 ? g.sumsq_improved_m2 / all.sumsq_improved_m2 : 0.0));
+          .Set("share_sumsq_improved",
+               fmt::format("{:.6f}", all.sumsq_improved_m2 > 0 ? g.sumsq_improved_m2 / all.sumsq_improved_m2 : 0.0));
     }
   }
   return t;
@@ -240,8 +263,8 @@ std::vector<ObservedOrder> ObservedOrders(const std::vector<double>& h, const st
 }
 
 CsvTable ConvergenceTable(const std::vector<ConvergenceLevel>& levels) {
-  CsvTable t({"edge_nominal_m", "edge_mean_m", "label", "azimuth_deg", "zenith_deg", "class", "count", "rms_initial_mm",
-              "rms_improved_mm", "max_initial_mm", "max_improved_mm", "truth_released"});
+  CsvTable t({"edge_nominal_m", "edge_mean_m", "label", "azimuth_deg", "zenith_deg", "class", "count", "rms_initial_mm", "rms_improved_mm",
+              "max_initial_mm", "max_improved_mm", "truth_released"});
   for (const auto& lv : levels)
     for (const auto& r : lv.result.rows) {
       auto line = [&](const std::string& cname, const ClassErrors& ce) {
@@ -371,8 +394,8 @@ CsvTable EdgeProbeTable(const models::ReflectorModel& model, const std::vector<E
 }
 
 CsvTable EdgeProbeKinksTable(const models::ReflectorModel& model, const std::vector<EdgeProbeKink>& kinks) {
-  CsvTable t({"actuator", "actuator_id", "node_zenith_deg", "lateral_offset_mm", "jump0_mm", "kink_mm_per_deg",
-              "geometric_kink_mm_per_deg", "kink_ratio"});
+  CsvTable t({"actuator", "actuator_id", "node_zenith_deg", "lateral_offset_mm", "jump0_mm", "kink_mm_per_deg", "geometric_kink_mm_per_deg",
+              "kink_ratio"});
   for (const auto& k : kinks)
     t.NewRow()
         .Set("actuator", k.actuator)

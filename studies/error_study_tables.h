@@ -29,7 +29,7 @@ struct MapClassTotals {
   std::array<ClassErrors, kNumActuatorClasses> by_class;
   ClassErrors all;
   int converged_rows = 0;
-  std::vector<double> ratios;  // improved / initial RMS of every converged row, ascending
+  std::vector<double> ratios;   // improved / initial RMS of every converged row, ascending
   double median_ratio() const;  // ratios[n / 2]; NaN if none
 };
 MapClassTotals AggregateMapByClass(const std::vector<MapRow>& rows);

@@ -35,8 +35,8 @@ double Seconds(std::chrono::steady_clock::time_point t0) {
 // A database in memory: the given layout, temperatures and entries (strokes and
 // actuator statuses per (t, p)), with S0 = base_strokes.
 database::Database InMemoryDatabase(const models::ReflectorModel& m, const mesh::Layout& layout, const std::vector<double>& temps,
-                                 const Eigen::VectorXd& base_strokes, const std::vector<Eigen::VectorXd>& strokes,
-                                 const std::vector<std::vector<calib::NodeStatus>>& status) {
+                                    const Eigen::VectorXd& base_strokes, const std::vector<Eigen::VectorXd>& strokes,
+                                    const std::vector<std::vector<calib::NodeStatus>>& status) {
   database::Database db;
   const int na = m.num_nodes(), np = static_cast<int>(layout.points.size()), nt = static_cast<int>(temps.size());
   db.header = calib::MakeDatabaseHeader(m, layout, temps, base_strokes);
@@ -96,7 +96,10 @@ ShapeRecord OpenLoop(twin::Twin* twin, const std::string& label, double az, doub
 }  // namespace
 
 bool Section4Options::Check(std::string* why) const {
-  auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
+  auto fail = [why](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
   if (!std::isfinite(apex_azimuth_deg) || !(apex_zenith_deg >= 0 && apex_zenith_deg <= 40)) return fail("apex outside the 40 deg cap");
   std::string e;
   if (!base.Check(&e)) return fail("base: " + e);
@@ -111,13 +114,14 @@ Section4Result RunSection4(const models::ReflectorModel& m, twin::Twin* twin, co
   const auto t0 = std::chrono::steady_clock::now();
   std::string why;
   if (!o.Check(&why)) throw std::invalid_argument("Section4Options: " + why);
-  auto say = [&](const std::string& s) { if (log) log(s); };
+  auto say = [&](const std::string& s) {
+    if (log) log(s);
+  };
   Section4Result res;
   const int n = m.num_nodes();
   const std::vector<bool> all(n, true);
   // 1. The base sphere.
-  const twin::SiteCalibrationResult base =
-      twin::SiteCalibrate(twin, nullptr, o.base_temperature_c, m.base_strokes(), all, all, o.base);
+  const twin::SiteCalibrationResult base = twin::SiteCalibrate(twin, nullptr, o.base_temperature_c, m.base_strokes(), all, all, o.base);
   res.base = RecordOf("base sphere", 0, 0, o.base_temperature_c, base, all);
   say(fmt::format("base sphere at {} degC: {}", o.base_temperature_c, base.BriefReport()));
   const Eigen::VectorXd s0_correction = base.strokes_m - m.base_strokes();
@@ -125,8 +129,9 @@ Section4Result RunSection4(const models::ReflectorModel& m, twin::Twin* twin, co
   const mesh::Layout cap = mesh::GenerateCapLayout();
   const TriangleLocator locator(cap);
   const LocateResult loc = locator.Locate(o.apex_azimuth_deg, o.apex_zenith_deg);
-  if (!loc.ok()) throw std::runtime_error(fmt::format("apex ({}, {}) deg: {} in the default layout", o.apex_azimuth_deg,
-                                                      o.apex_zenith_deg, LocateStatusName(loc.status)));
+  if (!loc.ok())
+    throw std::runtime_error(
+        fmt::format("apex ({}, {}) deg: {} in the default layout", o.apex_azimuth_deg, o.apex_zenith_deg, LocateStatusName(loc.status)));
   res.triangle = loc.triangle;
   mesh::Layout tri;
   tri.trajectory_radius_m = cap.trajectory_radius_m;
@@ -144,15 +149,15 @@ Section4Result RunSection4(const models::ReflectorModel& m, twin::Twin* twin, co
     const mesh::ApexPoint& p = tri.points[static_cast<size_t>(k)];
     const calib::CalibrationResult vc = cal.Calibrate(p.direction, tp, k ? &prev : nullptr);
     if (!vc.report.converged)
-      throw std::runtime_error(fmt::format("virtual calibration of {} ({:.2f}, {:.2f}) failed: {}", labels[k], p.azimuth_deg,
-                                           p.zenith_deg, vc.report.BriefReport()));
+      throw std::runtime_error(fmt::format("virtual calibration of {} ({:.2f}, {:.2f}) failed: {}", labels[k], p.azimuth_deg, p.zenith_deg,
+                                           vc.report.BriefReport()));
     prev = vc;
     const geometry::Paraboloid para(models::ParaboloidOf(m.config()), p.direction);
     const twin::ParaboloidSiteCalibration psc = twin::SiteCalibrateParaboloid(twin, para, vc, s0_correction, tp, o.paraboloid);
     const twin::SiteCalibrationResult& sc = psc.result;
     const std::vector<bool>& scored = psc.scored;
-    say(fmt::format("paraboloid {} ({:.2f}, {:.2f}) at {} degC: {} ({} released in the virtual calibration)", labels[k],
-                    p.azimuth_deg, p.zenith_deg, tp, sc.BriefReport(), vc.report.released.size()));
+    say(fmt::format("paraboloid {} ({:.2f}, {:.2f}) at {} degC: {} ({} released in the virtual calibration)", labels[k], p.azimuth_deg,
+                    p.zenith_deg, tp, sc.BriefReport(), vc.report.released.size()));
     res.paraboloids.push_back(RecordOf(labels[k], p.azimuth_deg, p.zenith_deg, tp, sc, scored));
     site_strokes.push_back(sc.strokes_m);
     nominal_strokes.push_back(vc.strokes_m + s0_correction);
@@ -173,12 +178,12 @@ Section4Result RunSection4(const models::ReflectorModel& m, twin::Twin* twin, co
     for (const auto& st : statuses) tracking = tracking && st[i] == calib::NodeStatus::kTracking;
     scored[i] = target.in_aperture(i) && tracking;
   }
-  res.open_loop = OpenLoop(twin, "open loop (site database)", o.apex_azimuth_deg, o.apex_zenith_deg, tp, q.strokes_m, target,
-                           scored, o.open_loop_repeats);
-  say(fmt::format("open loop at ({}, {}) from the six site calibrations: measured RMS {:.3f} mm, true {:.3f} mm",
-                  o.apex_azimuth_deg, o.apex_zenith_deg, res.open_loop.measured_rms_m * 1e3, res.open_loop.true_rms_m * 1e3));
-  res.open_loop_nominal = OpenLoop(twin, "open loop (nominal virtual calibrations + S0 correction)", o.apex_azimuth_deg,
-                                   o.apex_zenith_deg, tp, qn.strokes_m, target, scored, o.open_loop_repeats);
+  res.open_loop = OpenLoop(twin, "open loop (site database)", o.apex_azimuth_deg, o.apex_zenith_deg, tp, q.strokes_m, target, scored,
+                           o.open_loop_repeats);
+  say(fmt::format("open loop at ({}, {}) from the six site calibrations: measured RMS {:.3f} mm, true {:.3f} mm", o.apex_azimuth_deg,
+                  o.apex_zenith_deg, res.open_loop.measured_rms_m * 1e3, res.open_loop.true_rms_m * 1e3));
+  res.open_loop_nominal = OpenLoop(twin, "open loop (nominal virtual calibrations + S0 correction)", o.apex_azimuth_deg, o.apex_zenith_deg,
+                                   tp, qn.strokes_m, target, scored, o.open_loop_repeats);
   say(fmt::format("open loop from the nominal virtual calibrations: measured RMS {:.3f} mm, true {:.3f} mm",
                   res.open_loop_nominal.measured_rms_m * 1e3, res.open_loop_nominal.true_rms_m * 1e3));
   res.time_s = Seconds(t0);
@@ -202,7 +207,10 @@ std::vector<twin::ObservedState> Section4Observations(const Section4Result& s4, 
 }
 
 bool EndToEndOptions::Check(std::string* why) const {
-  auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
+  auto fail = [why](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
   if (!(edge_m > 1 && edge_m < 100) || rings < 1 || rings > 4) return fail("edge_m in (1, 100) m and rings in [1, 4]");
   // The database's one rule (the model's range is checked by the build).
   const double inf = std::numeric_limits<double>::infinity();
@@ -218,7 +226,9 @@ EndToEndResult RunEndToEnd(const models::ReflectorModel& nominal, const models::
   const auto t0 = std::chrono::steady_clock::now();
   std::string why;
   if (!o.Check(&why)) throw std::invalid_argument("EndToEndOptions: " + why);
-  auto say = [&](const std::string& s) { if (log) log(s); };
+  auto say = [&](const std::string& s) {
+    if (log) log(s);
+  };
   const mesh::Layout patch = mesh::SmallLayout(o.center_azimuth_deg, o.center_zenith_deg, o.edge_m, o.rings);
   namespace fs = std::filesystem;
   fs::create_directories(o.work_dir);
@@ -248,8 +258,8 @@ EndToEndResult RunEndToEnd(const models::ReflectorModel& nominal, const models::
     const auto& tr = patch.triangles[static_cast<size_t>(rng.Uniform() * patch.triangles.size()) % patch.triangles.size()];
     double a = rng.Uniform(), b = rng.Uniform();
     if (a + b > 1) a = 1 - a, b = 1 - b;
-    const Eigen::Vector3d dir = ((1 - a - b) * patch.points[tr[0]].direction + a * patch.points[tr[1]].direction +
-                                 b * patch.points[tr[2]].direction).normalized();
+    const Eigen::Vector3d dir =
+        ((1 - a - b) * patch.points[tr[0]].direction + a * patch.points[tr[1]].direction + b * patch.points[tr[2]].direction).normalized();
     const mesh::ApexPoint p = mesh::Layout::PointFromDirection(dir);
     const double t = rng.Uniform(o.temperatures_c.front(), o.temperatures_c.back());
     const QueryResult qa = db[0]->QueryAxis(dir, t), qb = db[1]->QueryAxis(dir, t);
@@ -267,9 +277,10 @@ EndToEndResult RunEndToEnd(const models::ReflectorModel& nominal, const models::
     s.rms_nominal_uncorrected_m = true_rms(qa.strokes_m);
     s.rms_nominal_m = true_rms(qa.strokes_m + s0_correction);
     s.rms_updated_m = true_rms(qb.strokes_m);
-    say(fmt::format("sample {:2d}: apex ({:.2f}, {:.2f}) {:5.1f} degC: true aperture RMS nominal {:.2f} mm (uncorrected {:.1f} "
-                    "mm), updated {:.2f} mm", k, s.azimuth_deg, s.zenith_deg, t, s.rms_nominal_m * 1e3,
-                    s.rms_nominal_uncorrected_m * 1e3, s.rms_updated_m * 1e3));
+    say(
+        fmt::format("sample {:2d}: apex ({:.2f}, {:.2f}) {:5.1f} degC: true aperture RMS nominal {:.2f} mm (uncorrected {:.1f} "
+                    "mm), updated {:.2f} mm",
+                    k, s.azimuth_deg, s.zenith_deg, t, s.rms_nominal_m * 1e3, s.rms_nominal_uncorrected_m * 1e3, s.rms_updated_m * 1e3));
     res.samples.push_back(s);
   }
   for (const auto& s : res.samples) {

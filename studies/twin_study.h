@@ -28,10 +28,10 @@
 #pragma once
 
 #include "calib/calibration.h"
+#include "mesh/layout.h"
 #include "twin/model_update.h"
 #include "twin/site_calibration.h"
 #include "twin/twin.h"
-#include "mesh/layout.h"
 
 #include <cstdint>
 #include <functional>
@@ -40,18 +40,18 @@
 
 namespace fastcal::studies {
 
+using fem::Vec3;
 using twin::ObservedState;
 using twin::SiteCalibrationOptions;
 using twin::Twin;
-using fem::Vec3;
 
 struct Section4Options {
   double apex_azimuth_deg = 269.29, apex_zenith_deg = 26.41;
   double base_temperature_c = 20, paraboloid_temperature_c = 6;
   twin::SiteCalibrationOptions base;        // default: epsilon 2 mm, 3 measurements averaged
   twin::SiteCalibrationOptions paraboloid;  // default: epsilon 3 mm, 1 measurement
-  int open_loop_repeats = 1;          // measurements of the open-loop shape
-  calib::CalibrationOptions calibration;  // the nominal virtual calibrations
+  int open_loop_repeats = 1;                // measurements of the open-loop shape
+  calib::CalibrationOptions calibration;    // the nominal virtual calibrations
   Section4Options() {
     base.tolerance_m = 2e-3;
     base.repeats = 3;
@@ -69,18 +69,18 @@ struct ShapeRecord {
   Eigen::VectorXd measured_error_m, true_error_m;  // per node
   std::vector<bool> scored;                        // the nodes of the RMS
   double measured_rms_m = 0, true_rms_m = 0;
-  int iterations = 0, measurements = 0;            // site calibration (0 for open loop)
+  int iterations = 0, measurements = 0;  // site calibration (0 for open loop)
   bool converged = true;
   std::string message;
 };
 
 struct Section4Result {
   ShapeRecord base;
-  int triangle = -1;                   // in the default cap layout
+  int triangle = -1;                     // in the default cap layout
   std::vector<ShapeRecord> paraboloids;  // the six nodes, v0 v1 v2 m12 m23 m31
-  ShapeRecord open_loop;               // the interpolated paraboloid
-  ShapeRecord open_loop_nominal;       // the same apex from the nominal virtual calibrations (+ S0 correction)
-  mesh::Layout triangle_layout;        // the six points and the triangle
+  ShapeRecord open_loop;                 // the interpolated paraboloid
+  ShapeRecord open_loop_nominal;         // the same apex from the nominal virtual calibrations (+ S0 correction)
+  mesh::Layout triangle_layout;          // the six points and the triangle
   double time_s = 0;
 };
 
@@ -91,18 +91,17 @@ Section4Result RunSection4(const models::ReflectorModel& nominal, twin::Twin* tw
                            const std::function<void(const std::string&)>& log = nullptr);
 
 // The section-4 states as observations (all nodes measured; sigma = noise / sqrt(repeats)).
-std::vector<twin::ObservedState> Section4Observations(const Section4Result& s4, const twin::Twin& twin,
-                                                const Section4Options& options);
+std::vector<twin::ObservedState> Section4Observations(const Section4Result& s4, const twin::Twin& twin, const Section4Options& options);
 
 struct EndToEndOptions {
   double center_azimuth_deg = 269.29, center_zenith_deg = 26.41;
-  double edge_m = 12.4;             // patch layout (mesh::SmallLayout), one ring of triangles
+  double edge_m = 12.4;  // patch layout (mesh::SmallLayout), one ring of triangles
   int rings = 1;
   std::vector<double> temperatures_c = {0, 10, 20, 30};  // database knots
-  int samples = 20;                 // random (apex, temperature) pairs
-  std::uint64_t seed = 1;           // of the samples
-  int threads = 2;                  // database builds
-  std::string work_dir = ".";       // the patch databases (HDF5) go here
+  int samples = 20;                                      // random (apex, temperature) pairs
+  std::uint64_t seed = 1;                                // of the samples
+  int threads = 2;                                       // database builds
+  std::string work_dir = ".";                            // the patch databases (HDF5) go here
   bool Check(std::string* why) const;
 };
 

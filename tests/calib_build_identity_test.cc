@@ -61,27 +61,26 @@ void AddCalibrationMutations(const std::string& prefix, CalibrationOptions* (*pi
       [](CalibrationOptions* c) { c->verification.reuse_factorization = !c->verification.reuse_factorization; });
   add("verification.max_cg_iterations", [](CalibrationOptions* c) { c->verification.max_cg_iterations += 1; });
   add("verification.cg_relative_tolerance", [](CalibrationOptions* c) { c->verification.cg_relative_tolerance *= 2; });
-  add("verification.cg_loosest_relative_tolerance",
-      [](CalibrationOptions* c) { c->verification.cg_loosest_relative_tolerance /= 2; });
+  add("verification.cg_loosest_relative_tolerance", [](CalibrationOptions* c) { c->verification.cg_loosest_relative_tolerance /= 2; });
   add("verification.modify_factor", [](CalibrationOptions* c) { c->verification.modify_factor = !c->verification.modify_factor; });
   add("verification.max_factor_modifications", [](CalibrationOptions* c) { c->verification.max_factor_modifications += 1; });
-  add("verification.linear_predictor",
-      [](CalibrationOptions* c) { c->verification.linear_predictor = !c->verification.linear_predictor; });
+  add("verification.linear_predictor", [](CalibrationOptions* c) { c->verification.linear_predictor = !c->verification.linear_predictor; });
   add("verification.predictor_step", [](CalibrationOptions* c) { c->verification.predictor_step *= 2; });
   add("verification.cholesky.ordering",
       [](CalibrationOptions* c) { c->verification.cholesky.ordering = linalg::SparseCholeskyOptions::Ordering::kAmd; });
   add("verification.cholesky.supernodal",
       [](CalibrationOptions* c) { c->verification.cholesky.supernodal = !c->verification.cholesky.supernodal; });
-  add("verification.cholesky.serial",
-      [](CalibrationOptions* c) { c->verification.cholesky.serial = !c->verification.cholesky.serial; });
+  add("verification.cholesky.serial", [](CalibrationOptions* c) { c->verification.cholesky.serial = !c->verification.cholesky.serial; });
 }
 
 std::vector<Mutation> ResultChangingMutations() {
   std::vector<Mutation> m;
   m.emplace_back("shard", [](BuildOptions* o) { o->shard_index = 1, o->shard_count = 2; });
   m.emplace_back("software_version", [](BuildOptions* o) { o->software_version = "other"; });
-  AddCalibrationMutations("calibration.", [](BuildOptions* o) { return &o->calibration; }, &m);
-  AddCalibrationMutations("retry.", [](BuildOptions* o) { return &o->retry; }, &m);
+  AddCalibrationMutations(
+      "calibration.", [](BuildOptions* o) { return &o->calibration; }, &m);
+  AddCalibrationMutations(
+      "retry.", [](BuildOptions* o) { return &o->retry; }, &m);
   return m;
 }
 
@@ -95,8 +94,8 @@ BuildOptions Base() {
 class CalibBuildIdentity : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("fastcal_identity_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    dir_ = fs::temp_directory_path() /
+           ("fastcal_identity_" + std::to_string(::getpid()) + "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(dir_);
     fs::create_directories(dir_);
   }
@@ -141,8 +140,8 @@ TEST_F(CalibBuildIdentity, EveryResultChangingFieldRefusesTheResume) {
   // The model and the layout (with the temperature list) are part of it too.
   for (const auto& [m, l, key] : {std::tuple{"M2", "L", "model"}, std::tuple{"M", "L2", "layout"}}) {
     const std::string diff = database::IdentityDifference(base, BuildIdentity(m, l, Base()));
-    EXPECT_EQ(diff, std::string(key) + " (journal: " + (key == std::string("model") ? "M" : "L") + ", this build: " +
-                        (key == std::string("model") ? m : l) + ")");
+    EXPECT_EQ(diff, std::string(key) + " (journal: " + (key == std::string("model") ? "M" : "L") +
+                        ", this build: " + (key == std::string("model") ? m : l) + ")");
   }
   // The unchanged identity resumes (no records yet).
   database::Journal same(path, base, true, &recovered, &dropped);
@@ -175,8 +174,7 @@ TEST_F(CalibBuildIdentity, ValuesAreExactAndOneLineEach) {
   b.software_version = "1.0\nshard=9/9";
   const std::string id = BuildIdentity("M", "L", b);
   // The newline is escaped: the value cannot forge a "shard" line.
-  EXPECT_EQ(database::IdentityDifference(BuildIdentity("M", "L", a), id),
-            "software_version (journal: test, this build: 1.0\\nshard=9/9)");
+  EXPECT_EQ(database::IdentityDifference(BuildIdentity("M", "L", a), id), "software_version (journal: test, this build: 1.0\\nshard=9/9)");
   EXPECT_EQ(BuildIdentityFields("M", "L", a).size(), 5u + 2u * 36u);
 }
 
@@ -192,8 +190,7 @@ TEST_F(CalibBuildIdentity, BuildOptionsCheckNamesTheField) {
   EXPECT_NE(why_of([](BuildOptions* o) { o->threads = -1; }).find("threads"), std::string::npos);
   EXPECT_NE(why_of([](BuildOptions* o) { o->shard_index = 2; }).find("shard_index"), std::string::npos);
   EXPECT_NE(why_of([](BuildOptions* o) { o->snapshot_interval_s = 0; }).find("snapshot_interval_s"), std::string::npos);
-  EXPECT_NE(why_of([](BuildOptions* o) { o->write.strokes_deflate_level = 10; }).find("write: strokes_deflate_level"),
-            std::string::npos);
+  EXPECT_NE(why_of([](BuildOptions* o) { o->write.strokes_deflate_level = 10; }).find("write: strokes_deflate_level"), std::string::npos);
   EXPECT_NE(why_of([](BuildOptions* o) { o->retry.max_newton_iterations = 0; }).find("retry: "), std::string::npos);
 }
 
@@ -212,8 +209,7 @@ TEST_F(CalibBuildIdentity, RunBuildRefusesForeignJournalsAndBadInput) {
     const database::DatabaseHeader h = MakeDatabaseHeader(model, layout, temps, model.base_strokes());
     std::vector<database::EntryRecord> recovered;
     int dropped = 0;
-    database::Journal j(o.out_path + ".journal", BuildIdentity(h.model_sha256, h.layout_sha256, other), false, &recovered,
-                        &dropped);
+    database::Journal j(o.out_path + ".journal", BuildIdentity(h.model_sha256, h.layout_sha256, other), false, &recovered, &dropped);
   }
   o.resume = true;
   auto expect_error = [&](const std::vector<double>& t, const mesh::Layout& l, const std::string& fragment, bool runtime) {

@@ -12,8 +12,7 @@ namespace fastcal::calib {
 namespace {
 
 const models::ReflectorModel& Model() {
-  static const models::ReflectorModel m =
-      models::ReflectorModel::Load(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
+  static const models::ReflectorModel m = models::ReflectorModel::Load(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
   return m;
 }
 
@@ -29,8 +28,7 @@ TEST(CalibCalibration, ZenithParaboloidAtT0IsExactAndReproducedByAForwardSolve) 
   // Every controlled node on its target within 1e-6 m.
   const TargetSurface target(p, m.geometry().nodes_m);
   double worst = 0;
-  for (int i = 0; i < m.num_nodes(); ++i)
-    worst = std::max(worst, std::abs(target.ShapeError(i, r.state.Position(m.structure(), i))));
+  for (int i = 0; i < m.num_nodes(); ++i) worst = std::max(worst, std::abs(target.ShapeError(i, r.state.Position(m.structure(), i))));
   EXPECT_LE(worst, 1e-6);
   // An independent forward solve with only the final strokes, from the base state.
   fem::EquilibriumSolver solver(m.structure());
@@ -38,8 +36,7 @@ TEST(CalibCalibration, ZenithParaboloidAtT0IsExactAndReproducedByAForwardSolve) 
   const auto sum = solver.Solve(m.BaseLoadCase(), m.MakeLoadCase(r.strokes_m, 20.0), &fwd);
   ASSERT_TRUE(sum.converged) << sum.BriefReport();
   double shape_fwd = 0;
-  for (int i = 0; i < m.num_nodes(); ++i)
-    shape_fwd = std::max(shape_fwd, std::abs(target.ShapeError(i, fwd.Position(m.structure(), i))));
+  for (int i = 0; i < m.num_nodes(); ++i) shape_fwd = std::max(shape_fwd, std::abs(target.ShapeError(i, fwd.Position(m.structure(), i))));
   EXPECT_LE(shape_fwd, 1e-6);
   // The aperture strokes differ from S0 by about the geometric d(theta) of eq. 12: the
   // rest is the elastic part S_C (cable stretch from the changed tensions).
@@ -65,12 +62,12 @@ TEST(CalibCalibration, SweepOfApexesAndTemperaturesIsConvergedAndSafe) {
       for (size_t k = 0; k < std::size(zeniths); ++k) {
         const Paraboloid p(models::ParaboloidOf(m.config()), az, zeniths[k]);
         const CalibrationResult r = cal.Calibrate(p.axis(), t, k ? &prev : nullptr);
-        std::printf("T %5.1f az %5.1f zen %4.1f: %zu released, RMS %.4f m (tracking %.1e m), tension %.1f..%.1f kN, "
-                    "main stress %.0f..%.0f MPa, strokes %.3f..%.3f m, %d Newton it, %.2f s\n",
-                    t, az, zeniths[k], r.report.released.size(), r.report.shape_rms_m, r.report.shape_rms_tracking_m,
-                    r.report.min_down_tension_n * 1e-3, r.report.max_down_tension_n * 1e-3, r.report.min_main_stress_pa * 1e-6,
-                    r.report.max_main_stress_pa * 1e-6, r.report.min_stroke_m, r.report.max_stroke_m, r.report.iterations,
-                    r.report.time_s);
+        std::printf(
+            "T %5.1f az %5.1f zen %4.1f: %zu released, RMS %.4f m (tracking %.1e m), tension %.1f..%.1f kN, "
+            "main stress %.0f..%.0f MPa, strokes %.3f..%.3f m, %d Newton it, %.2f s\n",
+            t, az, zeniths[k], r.report.released.size(), r.report.shape_rms_m, r.report.shape_rms_tracking_m,
+            r.report.min_down_tension_n * 1e-3, r.report.max_down_tension_n * 1e-3, r.report.min_main_stress_pa * 1e-6,
+            r.report.max_main_stress_pa * 1e-6, r.report.min_stroke_m, r.report.max_stroke_m, r.report.iterations, r.report.time_s);
         ASSERT_TRUE(r.report.converged) << r.report.BriefReport();
         EXPECT_TRUE(r.report.safe) << fmt::format("{}", fmt::join(r.report.violations, "; "));
         EXPECT_LE(r.report.max_shape_error_m, 1e-6);
@@ -122,8 +119,7 @@ TEST(CalibCalibration, MainCableAboveTheAllowableStressIsHeldAtItByReleasingItsE
     EXPECT_EQ(r.stress_cable[rn.node], rn.cable);
     // The held cable is at the allowable stress (to the limit tolerance, 1e-3 N).
     const double l0 = fem::UnstressedLengthAt(c, -10.0, cfg.reference_temperature_c);
-    const double tension =
-        fem::EvaluateCable(r.state.Position(s, c.end_a), r.state.Position(s, c.end_b), c.ea_n, l0).tension_n;
+    const double tension = fem::EvaluateCable(r.state.Position(s, c.end_a), r.state.Position(s, c.end_b), c.ea_n, l0).tension_n;
     EXPECT_NEAR(tension, c.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa, 2e-3) << m.geometry().ids[rn.node];
     std::printf("%s held at the allowable stress on %s-%s, shape error %.4f m\n", m.geometry().ids[rn.node].c_str(),
                 m.geometry().ids[c.end_a].c_str(), m.geometry().ids[c.end_b].c_str(), rn.shape_error_m);
@@ -163,11 +159,12 @@ TEST(CalibCalibration, StrokesAreContinuousAlongAPathOfApexes) {
     ASSERT_TRUE(half.report.converged && full.report.converged);
     const double d_half = (half.strokes_m - at.strokes_m).lpNorm<Eigen::Infinity>();
     const double d_full = (full.strokes_m - at.strokes_m).lpNorm<Eigen::Infinity>();
-    const double g_full = (TargetSurface(p1, m.geometry().nodes_m).GeometricStrokes() -
-                           TargetSurface(p0, m.geometry().nodes_m).GeometricStrokes()).lpNorm<Eigen::Infinity>();
+    const double g_full =
+        (TargetSurface(p1, m.geometry().nodes_m).GeometricStrokes() - TargetSurface(p0, m.geometry().nodes_m).GeometricStrokes())
+            .lpNorm<Eigen::Infinity>();
     const bool same = released_set(at) == released_set(half) && released_set(half) == released_set(full);
-    std::printf("zenith %.1f -> +%.1f deg: max |dS| %.4f m (half step %.4f m), max |dS_G| %.4f m, %zu released%s\n", z, h,
-                d_full, d_half, g_full, full.report.released.size(), same ? "" : " (active set changes)");
+    std::printf("zenith %.1f -> +%.1f deg: max |dS| %.4f m (half step %.4f m), max |dS_G| %.4f m, %zu released%s\n", z, h, d_full, d_half,
+                g_full, full.report.released.size(), same ? "" : " (active set changes)");
     EXPECT_LE(d_full, 1.5 * g_full + 0.005);
     if (same) {
       EXPECT_LE(d_half, 0.7 * d_full) << "a jump: the change does not shrink with the step";
@@ -181,8 +178,8 @@ TEST(CalibCalibration, StrokesAreContinuousAlongAPathOfApexes) {
 }  // namespace
 }  // namespace fastcal::calib
 
-#include "linalg/sparse_lu.h"
 #include "linalg/gmres.h"
+#include "linalg/sparse_lu.h"
 
 namespace fastcal::calib {
 namespace {
@@ -260,7 +257,8 @@ TEST(CalibCalibration, NewtonKrylovMatchesFactorisingEveryIterationAndIsDetermin
   direct.keep_factorization_between_calls = false;
   direct.geometric_predictor = false;
   VirtualCalibrator fast(m), slow(m, direct);
-  const Vec3 a0 = Paraboloid(models::ParaboloidOf(m.config()), 30.0, 20.0).axis(), a1 = Paraboloid(models::ParaboloidOf(m.config()), 30.0, 22.0).axis();
+  const Vec3 a0 = Paraboloid(models::ParaboloidOf(m.config()), 30.0, 20.0).axis(),
+             a1 = Paraboloid(models::ParaboloidOf(m.config()), 30.0, 22.0).axis();
   const CalibrationResult f0 = fast.Calibrate(a0, 20.0), s0 = slow.Calibrate(a0, 20.0);
   ASSERT_TRUE(f0.report.converged && s0.report.converged) << f0.report.BriefReport() << "\n" << s0.report.BriefReport();
   const CalibrationResult f1 = fast.Calibrate(a1, 20.0, &f0), s1 = slow.Calibrate(a1, 20.0, &s0);
@@ -270,10 +268,11 @@ TEST(CalibCalibration, NewtonKrylovMatchesFactorisingEveryIterationAndIsDetermin
   for (int k = 0; k < 3; ++k) {
     const CalibrationReport& fp = fr[k]->report;
     ASSERT_TRUE(fp.converged && sr[k]->report.converged) << fp.BriefReport();
-    std::printf("case %d: Newton-Krylov %d it, %d factorisations, %d Krylov, %.0f ms; direct %d it, %d factorisations, "
-                "%.0f ms; max |dS| %.2e m\n", k, fp.iterations, fp.factorizations, fp.krylov_iterations, 1e3 * fp.time_s,
-                sr[k]->report.iterations, sr[k]->report.factorizations, 1e3 * sr[k]->report.time_s,
-                (fr[k]->strokes_m - sr[k]->strokes_m).lpNorm<Eigen::Infinity>());
+    std::printf(
+        "case %d: Newton-Krylov %d it, %d factorisations, %d Krylov, %.0f ms; direct %d it, %d factorisations, "
+        "%.0f ms; max |dS| %.2e m\n",
+        k, fp.iterations, fp.factorizations, fp.krylov_iterations, 1e3 * fp.time_s, sr[k]->report.iterations, sr[k]->report.factorizations,
+        1e3 * sr[k]->report.time_s, (fr[k]->strokes_m - sr[k]->strokes_m).lpNorm<Eigen::Infinity>());
     EXPECT_LE(fp.max_shape_error_m, 1e-7);
     EXPECT_LE(fp.equilibrium_residual_n, 1e-5);
     EXPECT_LE(fp.verification_max_diff_m, 1e-6);

@@ -13,8 +13,7 @@ namespace fastcal::calib {
 namespace {
 
 const models::ReflectorModel& Model() {
-  static const models::ReflectorModel m =
-      models::ReflectorModel::Load(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
+  static const models::ReflectorModel m = models::ReflectorModel::Load(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
   return m;
 }
 
@@ -49,8 +48,8 @@ TEST(CalibCoupledSystem, JacobianMatchesCentralDifferences) {
   const int holder = mc.end_a, follower = mc.end_b;
   as.Change(cfg, holder, NodeStatus::kMaxMainStress, m.main_begin() + 100, false);
   as.Change(cfg, follower, NodeStatus::kMaxMainStress, m.main_begin() + 100, true);
-  const std::vector<std::pair<int, NodeStatus>> limits = {{1000, NodeStatus::kMinTension}, {1200, NodeStatus::kMaxTension},
-                                                          {1400, NodeStatus::kMinStroke}, {1600, NodeStatus::kMaxStroke}};
+  const std::vector<std::pair<int, NodeStatus>> limits = {
+      {1000, NodeStatus::kMinTension}, {1200, NodeStatus::kMaxTension}, {1400, NodeStatus::kMinStroke}, {1600, NodeStatus::kMaxStroke}};
   for (const auto& [node, st] : limits) {
     ASSERT_NE(node, holder);
     ASSERT_NE(node, follower);
@@ -100,7 +99,10 @@ TEST(CalibCoupledSystem, JacobianMatchesCentralDifferences) {
   double worst = 0;
   for (const int c : cols) {
     Eigen::VectorXd du = Eigen::VectorXd::Zero(n), ds = Eigen::VectorXd::Zero(nm);
-    if (c < n) du[c] = 1; else ds[c - n] = 1;
+    if (c < n)
+      du[c] = 1;
+    else
+      ds[c - n] = 1;
     const Eigen::VectorXd num = fd(du, ds), col = Column(jac, c);
     const double scale = std::max(col.lpNorm<Eigen::Infinity>(), 1.0);
     const double err = (num - col).lpNorm<Eigen::Infinity>() / scale;

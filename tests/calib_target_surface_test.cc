@@ -1,8 +1,8 @@
 // The calibration's target surface across the aperture edge.
 #include "calib/target_surface.h"
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include <cmath>
 #include <vector>
@@ -43,7 +43,7 @@ TEST(CalibTargetSurface, ShapeErrorGradientMatchesCentralDifferences) {
 // crosses the rim; with membership from the current direction (the error study's
 // experiment) it is continuous, d = 0 on the rim.
 TEST(CalibTargetSurface, TargetAcrossTheApertureEdgeJumpsOnlyWithBaseMembership) {
-    geometry::ParaboloidParams c;  // FAST's defaults
+  geometry::ParaboloidParams c;  // FAST's defaults
   const Paraboloid p(c, 40.0, 20.0);
   const double rim = std::acos(p.rim_cos());
   const Vec3 side = p.axis().cross(Vec3(1, 2, 0)).normalized();  // perpendicular: rotation by theta = angle theta

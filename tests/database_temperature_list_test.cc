@@ -24,8 +24,8 @@ std::string Why(const std::vector<double>& t, double lo = -20, double hi = 50) {
 }
 
 TEST(DatabaseTemperatureList, AcceptsWhatTheSplineAccepts) {
-  for (const std::vector<double>& t : std::vector<std::vector<double>>{
-           {20}, {-10, -5, 0, 5, 10, 15, 20, 25, 30, 35, 40}, {-10, 0, 5, 7.5, 40}, {-20, 50}, {0, 1e-9}}) {
+  for (const std::vector<double>& t :
+       std::vector<std::vector<double>>{{20}, {-10, -5, 0, 5, 10, 15, 20, 25, 30, 35, 40}, {-10, 0, 5, 7.5, 40}, {-20, 50}, {0, 1e-9}}) {
     std::string why;
     EXPECT_TRUE(CheckTemperatureList(t, -20, 50, &why)) << why;
     if (t.size() >= 2) {
@@ -55,8 +55,7 @@ TEST(DatabaseTemperatureList, RefusesWithTheIndexAndValue) {
 // Where the spline refuses, the rule refuses too (no list the rule passes that the
 // spline would reject: the converse of the first test on its failure cases).
 TEST(DatabaseTemperatureList, RefusesWhatTheSplineRefuses) {
-  for (const std::vector<double>& t :
-       std::vector<std::vector<double>>{{0, 0}, {5, 0}, {0, std::nan("")}, {0, 5, 5, 10}}) {
+  for (const std::vector<double>& t : std::vector<std::vector<double>>{{0, 0}, {5, 0}, {0, std::nan("")}, {0, 5, 5, 10}}) {
     EXPECT_THROW(interp::NaturalCubicSpline{t}, std::invalid_argument);
     EXPECT_FALSE(CheckTemperatureList(t, -100, 100, nullptr));
   }

@@ -25,7 +25,8 @@ Structure SmallStructure() {
   for (int i = 3; i < 6; ++i) s.nodes[i].has_rotations = true;
   s.nodes[3].fixed[2] = true;
   for (int a = 0; a < 3; ++a)
-    for (int b = a + 1; b < 3; ++b) s.cables.push_back({a, b, 1.4e8, 0.995 * (s.nodes[b].position_m - s.nodes[a].position_m).norm(), 1.2e-5, CableKind::kMain});
+    for (int b = a + 1; b < 3; ++b)
+      s.cables.push_back({a, b, 1.4e8, 0.995 * (s.nodes[b].position_m - s.nodes[a].position_m).norm(), 1.2e-5, CableKind::kMain});
   for (int a = 0; a < 3; ++a) {
     s.cables.push_back({a, 3 + a, 2.5e8, 0.99 * (s.nodes[3 + a].position_m - s.nodes[a].position_m).norm(), 1.2e-5, CableKind::kBoundary});
     s.cables.push_back({a, AnchorEnd(a), 2e7, 2.0, 1.2e-5, CableKind::kDown});

@@ -30,8 +30,8 @@ std::string MakeTempDir() {
 }
 
 TEST(FemCcxDeck, RealsFitTwentyCharactersWithADecimalPoint) {
-  for (double v : {0.0, 1.0, -300.4, 1e-5, -0.008052708999999325, 124181818.1859038, -1.2345678901234567e-123,
-                   6.02214076e23, 2.0 / 3.0, -1.0 / 3.0 * 1e-7}) {
+  for (double v : {0.0, 1.0, -300.4, 1e-5, -0.008052708999999325, 124181818.1859038, -1.2345678901234567e-123, 6.02214076e23, 2.0 / 3.0,
+                   -1.0 / 3.0 * 1e-7}) {
     const std::string s = ccx::CcxReal(v);
     EXPECT_LE(s.size(), 20u) << s;
     EXPECT_NE(s.find('.'), std::string::npos) << s;
@@ -59,10 +59,8 @@ TEST(FemCcxDeck, ReaderNamesTheProblem) {
   EXPECT_NE(message(dir + "/absent.dat", 0).find("cannot open"), std::string::npos);
   EXPECT_NE(message(write("empty.dat", "\n"), 0).find("no displacement table"), std::string::npos);
   const std::string head = "\n displacements (vx,vy,vz) for set NALL and time  0.1000000E+01\n\n";
-  EXPECT_NE(message(write("garbled.dat", head + "         1  0.1E+00  x  0.0E+00\n"), 0).find("garbled.dat:4"),
-            std::string::npos);
-  EXPECT_NE(message(write("short.dat", head + "         1  1.0E+00  2.0E+00  3.0E+00\n"), 2).find("lacks node 2"),
-            std::string::npos);
+  EXPECT_NE(message(write("garbled.dat", head + "         1  0.1E+00  x  0.0E+00\n"), 0).find("garbled.dat:4"), std::string::npos);
+  EXPECT_NE(message(write("short.dat", head + "         1  1.0E+00  2.0E+00  3.0E+00\n"), 2).find("lacks node 2"), std::string::npos);
   // Two tables: the last one counts.
   const std::string two = head + "  1  1.0E+00  2.0E+00  3.0E+00\n" + head + "  1  4.0E+00  5.0E+00  6.5E-01\n";
   const ccx::CcxDisplacements d = ccx::ReadCcxDisplacements(write("two.dat", two), 1);

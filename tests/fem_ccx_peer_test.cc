@@ -95,12 +95,15 @@ Comparison Compare(const ReflectorModel& m, const LoadCase& target, const std::s
   c.median_diff_m = diffs[diffs.size() / 2];
   c.ours_slack = c.ours.slack_cables;
   for (const CableResponse& r : CableResponses(s, target, theirs)) c.ccx_slack += r.slack ? 1 : 0;
-  std::printf("[%s] ours: %s\n[%s] %s\n[%s] %d free nodes: max |x_ours - x_ccx| = %.3g m, median %.3g m; "
-              "slack cables: ours %d, ccx %d\n",
-              tag.c_str(), c.ours.BriefReport().c_str(), tag.c_str(), c.ccx.BriefReport().c_str(), tag.c_str(),
-              c.compared_nodes, c.max_diff_m, c.median_diff_m, c.ours_slack, c.ccx_slack);
-  if (c.max_diff_m <= kAgreementM) fs::remove_all(dir);
-  else std::printf("[%s] deck and results kept in %s\n", tag.c_str(), dir.c_str());
+  std::printf(
+      "[%s] ours: %s\n[%s] %s\n[%s] %d free nodes: max |x_ours - x_ccx| = %.3g m, median %.3g m; "
+      "slack cables: ours %d, ccx %d\n",
+      tag.c_str(), c.ours.BriefReport().c_str(), tag.c_str(), c.ccx.BriefReport().c_str(), tag.c_str(), c.compared_nodes, c.max_diff_m,
+      c.median_diff_m, c.ours_slack, c.ccx_slack);
+  if (c.max_diff_m <= kAgreementM)
+    fs::remove_all(dir);
+  else
+    std::printf("[%s] deck and results kept in %s\n", tag.c_str(), dir.c_str());
   return c;
 }
 
@@ -144,8 +147,7 @@ TEST(FemCcxPeer, SmallTensionNetAgreesWithCalculiX) {
       }
       // Down cables 3 m below; the centre's is slack (L0 longer than its chord).
       lc.anchors_m.push_back(x + Vec3(0.1 * i, -0.1 * j, -3.0));
-      add(id(i, j), AnchorEnd(anchor++), x + Vec3(0.1 * i, -0.1 * j, -3.0), 2e7, (i == 1 && j == 1) ? 1.2 : 0.98,
-          CableKind::kDown);
+      add(id(i, j), AnchorEnd(anchor++), x + Vec3(0.1 * i, -0.1 * j, -3.0), 2e7, (i == 1 && j == 1) ? 1.2 : 0.98, CableKind::kDown);
     }
   s.num_anchors = anchor;
   s.loads_n.assign(s.nodes.size(), Vec3(30.0, -20.0, -500.0));
@@ -182,8 +184,10 @@ TEST(FemCcxPeer, SmallTensionNetAgreesWithCalculiX) {
   }
   int ccx_slack = 0;
   for (const CableResponse& r : CableResponses(s, lc, theirs)) ccx_slack += r.slack;
-  std::printf("small net: %s; %s; largest displacement %.4f m, max |x_ours - x_ccx| = %.3g m, slack cables: ours %d, "
-              "ccx %d\n", sum.BriefReport().c_str(), cs.BriefReport().c_str(), moved, worst, slack, ccx_slack);
+  std::printf(
+      "small net: %s; %s; largest displacement %.4f m, max |x_ours - x_ccx| = %.3g m, slack cables: ours %d, "
+      "ccx %d\n",
+      sum.BriefReport().c_str(), cs.BriefReport().c_str(), moved, worst, slack, ccx_slack);
   EXPECT_GT(moved, 1e-3);  // the loads and the temperature do move the net
   EXPECT_EQ(ccx_slack, slack);
   EXPECT_LE(worst, kAgreementM);  // the criterion of the FAST comparisons below (measured: 5e-8 m)

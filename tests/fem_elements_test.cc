@@ -1,8 +1,8 @@
 // Element laws against finite differences and closed forms.
 #include "fem/elements.h"
 
-#include <Eigen/Dense>
 #include <gtest/gtest.h>
+#include <Eigen/Dense>
 
 #include <random>
 

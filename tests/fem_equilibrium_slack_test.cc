@@ -69,8 +69,7 @@ Structure Net() {
   for (int i = 0; i < kNx; ++i)
     for (int j = 0; j < kNy; ++j)
       if (Interior(i, j))
-        s.cables.push_back({Id(i, j), AnchorEnd(anchors++), kDownEa, kDownLength / (1 + kDownTension / kDownEa), 1.2e-5,
-                            CableKind::kDown});
+        s.cables.push_back({Id(i, j), AnchorEnd(anchors++), kDownEa, kDownLength / (1 + kDownTension / kDownEa), 1.2e-5, CableKind::kDown});
   s.num_anchors = anchors;
   s.Finalize();
   return s;
@@ -88,8 +87,8 @@ struct Outcome {
   State state;
 };
 
-Outcome SolveFromBase(const Structure& s, const State& base, const LoadCase& base_lc, const LoadCase& target,
-                  const EquilibriumOptions& opt, bool warm) {
+Outcome SolveFromBase(const Structure& s, const State& base, const LoadCase& base_lc, const LoadCase& target, const EquilibriumOptions& opt,
+                      bool warm) {
   EquilibriumSolver solver(s, opt);
   Outcome r;
   r.state = base;

@@ -1,8 +1,8 @@
 // The paraboloid of eq. 12 in both conventions, and the shape-error gradient.
 #include "geometry/paraboloid.h"
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include <cmath>
 

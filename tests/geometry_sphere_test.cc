@@ -2,8 +2,8 @@
 #include <cmath>
 #include <random>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
 #include "geometry/spherical_geometry.h"
 
@@ -47,25 +47,21 @@ TEST(GeometrySphereCoords, RoundTrip) {
 
 TEST(GeometrySphereCoords, InvalidGivesNaN) {
   EXPECT_TRUE(std::isnan(geometry::AzZenFromDirection(Eigen::Vector3d::Zero()).zenith_deg));
-  EXPECT_TRUE(std::isnan(
-      geometry::AzZenFromDirection(Eigen::Vector3d(NAN, 0, -1)).azimuth_deg));
+  EXPECT_TRUE(std::isnan(geometry::AzZenFromDirection(Eigen::Vector3d(NAN, 0, -1)).azimuth_deg));
 }
 
 // Independent Girard: excess = sum of corner angles − π, corner angles from
 // the spherical law of cosines on the side lengths.
-double GirardByAngles(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                      const Eigen::Vector3d& c) {
+double GirardByAngles(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
   const double A = std::acos(b.dot(c)), B = std::acos(c.dot(a)), C = std::acos(a.dot(b));
   auto angle = [](double opp, double s1, double s2) {
-    return std::acos((std::cos(opp) - std::cos(s1) * std::cos(s2)) /
-                     (std::sin(s1) * std::sin(s2)));
+    return std::acos((std::cos(opp) - std::cos(s1) * std::cos(s2)) / (std::sin(s1) * std::sin(s2)));
   };
   return angle(A, B, C) + angle(B, C, A) + angle(C, A, B) - kPi;
 }
 
 TEST(GeometrySphericalArea, OctantIsHalfPi) {
-  const Eigen::Vector3d x = Eigen::Vector3d::UnitX(), y = Eigen::Vector3d::UnitY(),
-                        z = Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d x = Eigen::Vector3d::UnitX(), y = Eigen::Vector3d::UnitY(), z = Eigen::Vector3d::UnitZ();
   EXPECT_NEAR(geometry::SignedSphericalTriangleArea(x, y, z), kPi / 2, 1e-15);
   EXPECT_NEAR(geometry::SignedSphericalTriangleArea(x, z, y), -kPi / 2, 1e-15);
   EXPECT_NEAR(geometry::SphericalCornerAngle(x, y, z), kPi / 2, 1e-15);
@@ -79,11 +75,10 @@ TEST(GeometrySphericalArea, MatchesAngleSumForMediumTriangles) {
     auto near = [&]() { return (c + 0.3 * Eigen::Vector3d(g(rng), g(rng), g(rng))).normalized(); };
     const Eigen::Vector3d a = near(), b = near(), d = near();
     // The acos-based reference loses digits for small areas: 1e-8 relative.
-    EXPECT_NEAR(geometry::SphericalTriangleArea(a, b, d), GirardByAngles(a, b, d),
-                1e-8 * GirardByAngles(a, b, d) + 1e-13);
+    EXPECT_NEAR(geometry::SphericalTriangleArea(a, b, d), GirardByAngles(a, b, d), 1e-8 * GirardByAngles(a, b, d) + 1e-13);
     // The corner angles also sum to π + area.
-    const double sum = geometry::SphericalCornerAngle(a, b, d) + geometry::SphericalCornerAngle(b, d, a) +
-                       geometry::SphericalCornerAngle(d, a, b);
+    const double sum =
+        geometry::SphericalCornerAngle(a, b, d) + geometry::SphericalCornerAngle(b, d, a) + geometry::SphericalCornerAngle(d, a, b);
     EXPECT_NEAR(sum - kPi, geometry::SphericalTriangleArea(a, b, d), 1e-12);
   }
 }

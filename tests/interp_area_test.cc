@@ -3,13 +3,13 @@
 #include <cstdio>
 #include <random>
 
+#include <gtest/gtest.h>
 #include <Eigen/Geometry>
 #include <Eigen/LU>
-#include <gtest/gtest.h>
 
+#include "geometry/spherical_geometry.h"
 #include "interp/area_coordinates.h"
 #include "mesh/layout_generator.h"
-#include "geometry/spherical_geometry.h"
 
 namespace fastcal::interp {
 namespace {
@@ -23,8 +23,7 @@ const mesh::Layout& Default() {
 // vertex vectors, normalised.
 Eigen::Vector3d RandomInside(const mesh::Layout& l, int t, std::mt19937_64& rng) {
   std::uniform_real_distribution<double> u(0.01, 1.0);
-  return (u(rng) * l.NodeDirection(t, 0) + u(rng) * l.NodeDirection(t, 1) +
-          u(rng) * l.NodeDirection(t, 2)).normalized();
+  return (u(rng) * l.NodeDirection(t, 0) + u(rng) * l.NodeDirection(t, 1) + u(rng) * l.NodeDirection(t, 2)).normalized();
 }
 
 TEST(InterpAreaCoordinates, SubAreasSumToTriangleArea) {
@@ -34,8 +33,8 @@ TEST(InterpAreaCoordinates, SubAreasSumToTriangleArea) {
   for (int i = 0; i < 20000; ++i) {
     const int t = pick(rng);
     const Eigen::Vector3d p = RandomInside(l, t, rng);
-    const SphericalAreaCoordinatesResult r = SphericalAreaCoordinates(
-        l.NodeDirection(t, 0), l.NodeDirection(t, 1), l.NodeDirection(t, 2), p);
+    const SphericalAreaCoordinatesResult r =
+        SphericalAreaCoordinates(l.NodeDirection(t, 0), l.NodeDirection(t, 1), l.NodeDirection(t, 2), p);
     ASSERT_GT(r.area_sr, 0.0);
     EXPECT_NEAR(r.sub_areas_sr.sum() / r.area_sr, 1.0, 1e-12) << "triangle " << t;
     EXPECT_GT(r.sub_areas_sr.minCoeff(), 0.0);
@@ -46,8 +45,7 @@ TEST(InterpAreaCoordinates, SubAreasSumToTriangleArea) {
 TEST(InterpAreaCoordinates, BothSchemesAreOneAtTheirVertex) {
   const mesh::Layout& l = Default();
   for (int t = 0; t < static_cast<int>(l.triangles.size()); t += 7) {
-    const Eigen::Vector3d a = l.NodeDirection(t, 0), b = l.NodeDirection(t, 1),
-                          c = l.NodeDirection(t, 2);
+    const Eigen::Vector3d a = l.NodeDirection(t, 0), b = l.NodeDirection(t, 1), c = l.NodeDirection(t, 2);
     const Eigen::Vector3d* v[3] = {&a, &b, &c};
     for (int k = 0; k < 3; ++k) {
       const Eigen::Vector3d e = Eigen::Vector3d::Unit(k);
@@ -69,8 +67,7 @@ TEST(InterpAreaCoordinates, GnomonicIsCentralProjectionBarycentric) {
     const Eigen::Vector3d lambda = GnomonicCoordinates(V.col(0), V.col(1), V.col(2), p);
     EXPECT_LT((lambda - mu / mu.sum()).norm(), 1e-12);
     // Scale invariant in p.
-    EXPECT_LT((GnomonicCoordinates(V.col(0), V.col(1), V.col(2), 7.0 * p) - lambda).norm(),
-              1e-14);
+    EXPECT_LT((GnomonicCoordinates(V.col(0), V.col(1), V.col(2), 7.0 * p) - lambda).norm(), 1e-14);
   }
 }
 
@@ -87,8 +84,7 @@ TEST(InterpAreaCoordinates, ArcMidpointIsHalfHalfOnlyForGnomonic) {
   EXPECT_NEAR(s[2], 0.0, 1e-12);  // on the edge: A3 = area(1, 2, m) = 0
   // ... but the two halves have different spherical areas: the paper's
   // scheme would not give Φ4(m) = 1 exactly (docs/interpolation.md §4).
-  std::printf("spherical coords of arc midpoint: (%.12f, %.12f), edge %.2f m\n",
-              s[0], s[1], geometry::CentralAngle(a, b) * r);
+  std::printf("spherical coords of arc midpoint: (%.12f, %.12f), edge %.2f m\n", s[0], s[1], geometry::CentralAngle(a, b) * r);
   EXPECT_GT(std::abs(s[0] - 0.5), 1e-7);
   EXPECT_LT(std::abs(s[0] - 0.5), 1e-3);
 }
@@ -119,10 +115,8 @@ TEST(InterpAreaCoordinates, SchemesAgreeToSecondOrderOnDefaultLayout) {
   for (int t = 0; t < static_cast<int>(l.triangles.size()); ++t) {
     for (int i = 0; i < 5; ++i) {
       const Eigen::Vector3d p = RandomInside(l, t, rng);
-      const Eigen::Vector3d a = l.NodeDirection(t, 0), b = l.NodeDirection(t, 1),
-                            c = l.NodeDirection(t, 2);
-      worst = std::max(worst, (SphericalAreaCoordinates(a, b, c, p).coordinates -
-                               GnomonicCoordinates(a, b, c, p)).cwiseAbs().maxCoeff());
+      const Eigen::Vector3d a = l.NodeDirection(t, 0), b = l.NodeDirection(t, 1), c = l.NodeDirection(t, 2);
+      worst = std::max(worst, (SphericalAreaCoordinates(a, b, c, p).coordinates - GnomonicCoordinates(a, b, c, p)).cwiseAbs().maxCoeff());
     }
   }
   std::printf("max |L_spherical - lambda_gnomonic| on the default layout: %.3g\n", worst);

@@ -41,8 +41,8 @@ TEST(InterpFeTruth, ImprovedMethodBeatsTheInitialOneAtInteriorApexes) {
     ASSERT_TRUE(ri.ok() && rm.ok());
     const double rms_i = std::sqrt((ri.strokes_m - truth.strokes_m).squaredNorm() / m.num_nodes());
     const double rms_m = std::sqrt((rm.strokes_m - truth.strokes_m).squaredNorm() / m.num_nodes());
-    std::printf("apex (%.3f, %.3f, %.3f): RMS error initial %.3f mm, improved %.3f mm, ratio %.1f %%\n", p.x(), p.y(), p.z(),
-                1e3 * rms_i, 1e3 * rms_m, 100 * rms_m / rms_i);
+    std::printf("apex (%.3f, %.3f, %.3f): RMS error initial %.3f mm, improved %.3f mm, ratio %.1f %%\n", p.x(), p.y(), p.z(), 1e3 * rms_i,
+                1e3 * rms_m, 100 * rms_m / rms_i);
     EXPECT_LT(rms_m, rms_i);
     sum_ratio += rms_m / rms_i;
   }

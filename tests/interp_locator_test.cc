@@ -5,14 +5,14 @@
 #include <limits>
 #include <random>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
+#include "geometry/spherical_geometry.h"
 #include "interp/area_coordinates.h"
 #include "interp/spatial_weights.h"
 #include "interp/triangle_locator.h"
 #include "mesh/layout_generator.h"
-#include "geometry/spherical_geometry.h"
 
 namespace fastcal::interp {
 namespace {
@@ -33,8 +33,7 @@ void ExpectSame(const LocateResult& fast, const LocateResult& brute, const char*
 
 TEST(InterpLocator, AgreesWithBruteForceOnRandomApexes) {
   const TriangleLocator& loc = Locator();
-  std::printf("grid %d cells, at most %d candidates per cell\n", loc.num_cells(),
-              loc.max_candidates());
+  std::printf("grid %d cells, at most %d candidates per cell\n", loc.num_cells(), loc.max_candidates());
   EXPECT_LE(loc.max_candidates(), 16);
   std::mt19937_64 rng(9);
   // Uniform in area over the cap: cos ζ uniform in [cos 40°, 1].
@@ -73,8 +72,7 @@ TEST(InterpLocator, VerticesMidpointsAndEdgePointsGetAContainingTriangle) {
     }
     for (int k = 0; k < 3; ++k) {  // random points on the edge arcs
       const double x = u(rng);
-      const Eigen::Vector3d d = (x * l.NodeDirection(t, k) +
-                                 (1 - x) * l.NodeDirection(t, (k + 1) % 3)).normalized();
+      const Eigen::Vector3d d = (x * l.NodeDirection(t, k) + (1 - x) * l.NodeDirection(t, (k + 1) % 3)).normalized();
       const LocateResult f = loc.Locate(d);
       ExpectSame(f, loc.LocateBruteForce(d), "edge", t);
       ASSERT_EQ(f.status, LocateStatus::kInside);
@@ -103,8 +101,7 @@ TEST(InterpLocator, RimSliverGoesToItsRimTriangle) {
       ASSERT_LT(f.margin, 0.0);
       ExpectSame(f, loc.LocateBruteForce(geometry::DirectionFromAzZen(az, 40.0)), "sliver", t);
       const Eigen::Vector3d lambda =
-          GnomonicCoordinates(l.NodeDirection(t, 0), l.NodeDirection(t, 1),
-                              l.NodeDirection(t, 2), geometry::DirectionFromAzZen(az, 40.0));
+          GnomonicCoordinates(l.NodeDirection(t, 0), l.NodeDirection(t, 1), l.NodeDirection(t, 2), geometry::DirectionFromAzZen(az, 40.0));
       most_negative = std::min(most_negative, lambda.minCoeff());
       ++checked;
     }
@@ -144,8 +141,7 @@ TEST(InterpLocator, PaperFigure10Apex) {
   double sum = 0.0;
   for (int k = 0; k < 6; ++k) {
     const auto& p = l.points[w.ids[k]];
-    std::printf("  node %d: point %4d (%7.3f, %6.3f) deg, weight %+.4f\n", k + 1, w.ids[k],
-                p.azimuth_deg, p.zenith_deg, w.weights[k]);
+    std::printf("  node %d: point %4d (%7.3f, %6.3f) deg, weight %+.4f\n", k + 1, w.ids[k], p.azimuth_deg, p.zenith_deg, w.weights[k]);
     EXPECT_LT(geometry::CentralAngle(p.direction, geometry::DirectionFromAzZen(269.29, 26.41)) * 300.4,
               16.0);  // all six within one edge length
     sum += w.weights[k];
@@ -165,9 +161,7 @@ TEST(InterpLocator, PartialLayoutReportsOutsideLayout) {
 // Max interpolation error of a smooth field over random apexes of the cap.
 double MaxError(const mesh::Layout& l) {
   const TriangleLocator loc(l);
-  auto f = [](const Eigen::Vector3d& d) {
-    return std::sin(3 * d.x()) * std::cos(2 * d.y()) + d.z() * d.z();
-  };
+  auto f = [](const Eigen::Vector3d& d) { return std::sin(3 * d.x()) * std::cos(2 * d.y()) + d.z() * d.z(); };
   std::vector<double> y;
   for (const auto& p : l.points) y.push_back(f(p.direction));
   std::mt19937_64 rng(13);
@@ -194,12 +188,10 @@ TEST(InterpLocator, SpatialWeightsConvergeLikeHCubed) {
   const double coarse = MaxError(mesh::GenerateCapLayout(o));
   o.edge_length_m = 12.0;
   const double fine = MaxError(mesh::GenerateCapLayout(o));
-  std::printf("smooth field: max error %.3g (24 m edges), %.3g (12 m), ratio %.2f\n",
-              coarse, fine, coarse / fine);
+  std::printf("smooth field: max error %.3g (24 m edges), %.3g (12 m), ratio %.2f\n", coarse, fine, coarse / fine);
   EXPECT_GT(coarse / fine, 5.0);
   EXPECT_LT(fine, 1e-4);
-  EXPECT_FALSE(
-      ComputeSpatialWeights(Default(), Locator(), geometry::DirectionFromAzZen(0, 41)).location.ok());
+  EXPECT_FALSE(ComputeSpatialWeights(Default(), Locator(), geometry::DirectionFromAzZen(0, 41)).location.ok());
 }
 
 // The grid's answers are the brute-force scan's where the grid is hardest: points a

@@ -158,7 +158,8 @@ TEST(InterpOpen, CorruptChunksAndNonFiniteConvergedStrokesAreClearErrors) {
   // Uncompressed chunks carry no checksum, but a NaN in a converged entry is caught.
   const SyntheticDb plain = MakeSynthetic("o_nan");
   const double nan = std::nan("");
-  Overwrite(plain.path, ChunkLocation(plain.path, "strokes_m", 0).first + 5 * sizeof(double), std::string(reinterpret_cast<const char*>(&nan), 8));
+  Overwrite(plain.path, ChunkLocation(plain.path, "strokes_m", 0).first + 5 * sizeof(double),
+            std::string(reinterpret_cast<const char*>(&nan), 8));
   const std::string e2 = ErrorOf(plain.path);
   EXPECT_NE(e2.find("marked converged but holds a non-finite stroke"), std::string::npos) << e2;
   std::printf("NaN in a converged entry: %s\n", e2.c_str());

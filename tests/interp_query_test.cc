@@ -155,8 +155,12 @@ TEST(InterpQuery, ConcurrentQueriesAgreeWithSerialOnes) {
   std::vector<QueryResult> serial(200), parallel(200);
   auto q = [&](int k) { return ip->Query(30.0 + 0.01 * k, 14.0 + 0.01 * k, 5.0 + 0.1 * k); };
   for (int k = 0; k < 200; ++k) serial[k] = q(k);
-  std::thread t1([&] { for (int k = 0; k < 200; k += 2) parallel[k] = q(k); });
-  std::thread t2([&] { for (int k = 1; k < 200; k += 2) parallel[k] = q(k); });
+  std::thread t1([&] {
+    for (int k = 0; k < 200; k += 2) parallel[k] = q(k);
+  });
+  std::thread t2([&] {
+    for (int k = 1; k < 200; k += 2) parallel[k] = q(k);
+  });
   t1.join();
   t2.join();
   for (int k = 0; k < 200; ++k) {

@@ -6,9 +6,9 @@
 #include <random>
 #include <stdexcept>
 
+#include <gtest/gtest.h>
 #include <Eigen/Geometry>
 #include <Eigen/LU>
-#include <gtest/gtest.h>
 
 #include "interp/shape_functions.h"
 #include "mesh/layout_generator.h"
@@ -49,8 +49,7 @@ TEST(InterpShapeFunctions, PaperSphericalSchemeIsNotExactAtMidpoints) {
   double worst = 0.0;
   for (int t = 0; t < static_cast<int>(l.triangles.size()); ++t) {
     for (int node = 3; node < 6; ++node) {
-      const Weights6 w = ShapeWeights(l, t, l.NodeDirection(t, node),
-                                      AreaCoordinateScheme::kSphericalArea);
+      const Weights6 w = ShapeWeights(l, t, l.NodeDirection(t, node), AreaCoordinateScheme::kSphericalArea);
       worst = std::max(worst, std::abs(w.weights[node] - 1.0));
     }
   }
@@ -64,8 +63,8 @@ TEST(InterpShapeFunctions, PartitionOfUnity) {
   std::mt19937_64 rng(6);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   for (int t = 0; t < static_cast<int>(l.triangles.size()); t += 5) {
-    const Eigen::Vector3d p = (u(rng) * l.NodeDirection(t, 0) + u(rng) * l.NodeDirection(t, 1) +
-                               u(rng) * l.NodeDirection(t, 2)).normalized();
+    const Eigen::Vector3d p =
+        (u(rng) * l.NodeDirection(t, 0) + u(rng) * l.NodeDirection(t, 1) + u(rng) * l.NodeDirection(t, 2)).normalized();
     const Weights6 w = ShapeWeights(l, t, p);
     double sum = 0.0;
     for (double x : w.weights) sum += x;
@@ -104,7 +103,7 @@ TEST(InterpShapeFunctions, ContinuousAcrossSharedEdges) {
   std::mt19937_64 rng(8);
   std::uniform_real_distribution<double> u(0.0, 1.0), val(-1.0, 1.0);
   std::vector<double> y(l.points.size());
-  for (double& v : y) v = val(rng);  // arbitrary nodal field (e.g. one stroke)
+  for (double& v : y) v = val(rng);                              // arbitrary nodal field (e.g. one stroke)
   std::map<std::pair<int, int>, std::pair<int, int>> first_use;  // edge -> (t, k)
   int shared = 0;
   double worst = 0.0, worst_paper = 0.0;
@@ -120,19 +119,15 @@ TEST(InterpShapeFunctions, ContinuousAcrossSharedEdges) {
       const int t2 = it->second.first;
       for (int s = 0; s < 3; ++s) {
         const double x = u(rng);
-        const Eigen::Vector3d p =
-            (x * l.points[a].direction + (1 - x) * l.points[b].direction).normalized();
-        worst = std::max(worst, std::abs(Interpolate(ShapeWeights(l, t, p), y) -
-                                         Interpolate(ShapeWeights(l, t2, p), y)));
+        const Eigen::Vector3d p = (x * l.points[a].direction + (1 - x) * l.points[b].direction).normalized();
+        worst = std::max(worst, std::abs(Interpolate(ShapeWeights(l, t, p), y) - Interpolate(ShapeWeights(l, t2, p), y)));
         constexpr auto kPaper = AreaCoordinateScheme::kSphericalArea;
-        worst_paper = std::max(
-            worst_paper, std::abs(Interpolate(ShapeWeights(l, t, p, kPaper), y) -
-                                  Interpolate(ShapeWeights(l, t2, p, kPaper), y)));
+        worst_paper =
+            std::max(worst_paper, std::abs(Interpolate(ShapeWeights(l, t, p, kPaper), y) - Interpolate(ShapeWeights(l, t2, p, kPaper), y)));
       }
     }
   }
-  std::printf("%d shared edges, worst jump %.3g (paper's spherical-area scheme: %.3g)\n",
-              shared, worst, worst_paper);
+  std::printf("%d shared edges, worst jump %.3g (paper's spherical-area scheme: %.3g)\n", shared, worst, worst_paper);
   EXPECT_EQ(shared, 3052 - 92);
   EXPECT_LT(worst, 1e-12);
 }

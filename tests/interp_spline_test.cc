@@ -19,11 +19,9 @@ namespace {
 // algorithm for the second derivatives, then the textbook evaluation.
 double ReferenceSpline(const std::vector<double>& x, const std::vector<double>& y, double t) {
   const int n = static_cast<int>(x.size());
-  std::vector<double> h(n - 1), alpha(n, 0.0), l(n, 1.0), mu(n, 0.0), z(n, 0.0), c(n, 0.0),
-      b(n - 1), d(n - 1);
+  std::vector<double> h(n - 1), alpha(n, 0.0), l(n, 1.0), mu(n, 0.0), z(n, 0.0), c(n, 0.0), b(n - 1), d(n - 1);
   for (int i = 0; i < n - 1; ++i) h[i] = x[i + 1] - x[i];
-  for (int i = 1; i < n - 1; ++i)
-    alpha[i] = 3.0 / h[i] * (y[i + 1] - y[i]) - 3.0 / h[i - 1] * (y[i] - y[i - 1]);
+  for (int i = 1; i < n - 1; ++i) alpha[i] = 3.0 / h[i] * (y[i + 1] - y[i]) - 3.0 / h[i - 1] * (y[i] - y[i - 1]);
   for (int i = 1; i < n - 1; ++i) {
     l[i] = 2.0 * (x[i + 1] - x[i - 1]) - h[i - 1] * mu[i - 1];
     mu[i] = h[i] / l[i];
@@ -41,8 +39,7 @@ double ReferenceSpline(const std::vector<double>& x, const std::vector<double>& 
 }
 
 const std::vector<double> kUniform = mesh::MakeTemperatureGrid();  // −10 … 40
-const std::vector<double> kNonUniform = {-12.0, -7.5, -1.0, 0.0, 6.0, 13.5,
-                                         20.0, 21.0, 29.0, 41.0};
+const std::vector<double> kNonUniform = {-12.0, -7.5, -1.0, 0.0, 6.0, 13.5, 20.0, 21.0, 29.0, 41.0};
 
 TEST(InterpSpline, MatchesReferenceOnRandomData) {
   std::mt19937_64 rng(12);
@@ -119,8 +116,7 @@ TEST(InterpSpline, ReproducesCubicAwayFromNaturalEnds) {
 TEST(InterpSpline, RefusesTemperaturesOutsideTheGrid) {
   const NaturalCubicSpline spline(kUniform);
   std::vector<double> w = {1.0};
-  for (double t : {-10.000001, 40.000001, -100.0, std::numeric_limits<double>::quiet_NaN(),
-                   std::numeric_limits<double>::infinity()}) {
+  for (double t : {-10.000001, 40.000001, -100.0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
     EXPECT_EQ(spline.Weights(t, &w), SplineStatus::kOutOfRange) << t;
     EXPECT_TRUE(w.empty());
     double s = 0.0;

@@ -1,8 +1,8 @@
 // SparseCholesky: solves to round-off for every ordering / factor kind, a factor
 // modified by low-rank updates and downdates solves the modified matrix, and the
 // single-precision copy (RoundedFactor) follows the factor and its own modifications.
-#include "linalg/sparse_cholesky.h"
 #include "linalg/rounded_factor.h"
+#include "linalg/sparse_cholesky.h"
 
 #include <gtest/gtest.h>
 

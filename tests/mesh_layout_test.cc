@@ -4,12 +4,12 @@
 #include <cstdio>
 #include <stdexcept>
 
-#include <Eigen/Geometry>
 #include <gtest/gtest.h>
+#include <Eigen/Geometry>
 
+#include "geometry/spherical_geometry.h"
 #include "mesh/layout_generator.h"
 #include "mesh/layout_validation.h"
-#include "geometry/spherical_geometry.h"
 
 namespace fastcal::mesh {
 namespace {

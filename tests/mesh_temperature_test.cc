@@ -55,8 +55,7 @@ TEST(MeshTemperatureGrid, ValidationNamesTheProblem) {
   EXPECT_NE(why.find("uniformly spaced"), std::string::npos);
   EXPECT_FALSE(ValidateTemperatureGrid({0, std::nan(""), 10}, &why));
   EXPECT_NE(why.find("not finite"), std::string::npos);
-  EXPECT_FALSE(ValidateTemperatureGrid(
-      {0, 5, std::numeric_limits<double>::infinity()}, &why));
+  EXPECT_FALSE(ValidateTemperatureGrid({0, 5, std::numeric_limits<double>::infinity()}, &why));
   EXPECT_TRUE(ValidateTemperatureGrid({-10, -5}, &why));
 }
 

@@ -4,9 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include "geometry/spherical_geometry.h"
 #include "mesh/layout_generator.h"
 #include "mesh/layout_validation.h"
-#include "geometry/spherical_geometry.h"
 
 namespace fastcal::mesh {
 namespace {
@@ -24,17 +24,14 @@ Layout Coarse() {
 int InteriorTriangle(const Layout& l) {
   for (std::size_t t = 0; t < l.triangles.size(); ++t) {
     bool ok = true;
-    for (int k = 0; k < 3; ++k)
-      ok = ok && l.triangles[t][k] != 0 && l.points[l.triangles[t][k]].zenith_deg < 30.0;
+    for (int k = 0; k < 3; ++k) ok = ok && l.triangles[t][k] != 0 && l.points[l.triangles[t][k]].zenith_deg < 30.0;
     if (ok) return static_cast<int>(t);
   }
   return -1;
 }
 
 bool Mentions(const LayoutValidationSummary& v, const std::string& what) {
-  return std::any_of(v.messages.begin(), v.messages.end(), [&](const std::string& m) {
-    return m.find(what) != std::string::npos;
-  });
+  return std::any_of(v.messages.begin(), v.messages.end(), [&](const std::string& m) { return m.find(what) != std::string::npos; });
 }
 
 TEST(MeshValidation, CoarseLayoutIsValid) {
@@ -49,8 +46,7 @@ TEST(MeshValidation, MissingIdIsNamed) {
   l.triangles[7][4] = bad;
   const LayoutValidationSummary v = ValidateLayout(l);
   EXPECT_FALSE(v.ok);
-  EXPECT_TRUE(Mentions(v, "triangle 7: node 5 refers to point id " + std::to_string(bad)))
-      << v.BriefReport();
+  EXPECT_TRUE(Mentions(v, "triangle 7: node 5 refers to point id " + std::to_string(bad))) << v.BriefReport();
   // Dropping the last point of the coordinate table is the same error.
   Layout l2 = Coarse();
   l2.points.pop_back();
@@ -120,8 +116,7 @@ TEST(MeshValidation, RimVertexOffTheRimIsNamed) {
   l.points[rim].zenith_deg = 40.5;  // table says 40.5, direction says 40
   const LayoutValidationSummary v = ValidateLayout(l);
   EXPECT_FALSE(v.ok);
-  EXPECT_TRUE(Mentions(v, "point " + std::to_string(rim) + ": direction disagrees"))
-      << v.BriefReport();
+  EXPECT_TRUE(Mentions(v, "point " + std::to_string(rim) + ": direction disagrees")) << v.BriefReport();
 }
 
 TEST(MeshValidation, PartialLayoutFailsCoverageOnlyWhenRequired) {

@@ -34,8 +34,7 @@ TEST(ModelsBaseState, ForwardSolveAtT0ReturnsTheSphere) {
   const auto sum = solver.Solve(base, base, &st);
   ASSERT_TRUE(sum.converged) << sum.BriefReport();
   double worst = 0;
-  for (int i = 0; i < m.num_nodes(); ++i)
-    worst = std::max(worst, (st.Position(m.structure(), i) - m.geometry().nodes_m[i]).norm());
+  for (int i = 0; i < m.num_nodes(); ++i) worst = std::max(worst, (st.Position(m.structure(), i) - m.geometry().nodes_m[i]).norm());
   EXPECT_LE(worst, 1e-6);
   std::printf("base state: %s, largest node offset %.3g m\n", sum.BriefReport().c_str(), worst);
   const auto cr = fem::CableResponses(m.structure(), base, st);

@@ -28,8 +28,8 @@ void Spit(const fs::path& p, const std::string& s) { std::ofstream(p) << s; }
 class ModelsInput : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("fastcal_input_" + std::to_string(::getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    dir_ = fs::temp_directory_path() /
+           ("fastcal_input_" + std::to_string(::getpid()) + "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     for (const char* f : {"model.toml", "nodes.csv", "actuators.csv", "panels.csv"})
@@ -45,7 +45,8 @@ class ModelsInput : public ::testing::Test {
       LoadGeometry(c);
       FAIL() << "no error";
     } catch (const std::runtime_error& e) {
-      for (const auto& f : fragments) EXPECT_NE(std::string(e.what()).find(f), std::string::npos) << "message: " << e.what() << "\nmissing: " << f;
+      for (const auto& f : fragments)
+        EXPECT_NE(std::string(e.what()).find(f), std::string::npos) << "message: " << e.what() << "\nmissing: " << f;
     }
   }
   static std::string Replace(std::string s, const std::string& from, const std::string& to) {

@@ -80,7 +80,8 @@ TEST(ServiceEndpoints, SingleQueryJsonBinaryAndGetEqualTheDirectQuery) {
       for (const std::string method : {"improved", "initial"}) {
         const Probe& p = f.probes[3 * pi + pj];
         const double az = p.az, zen = p.zen, t = p.t;
-        const interp::QueryResult d = f.direct->Query(az, zen, t, method == "improved" ? interp::Method::kImproved : interp::Method::kInitial);
+        const interp::QueryResult d =
+            f.direct->Query(az, zen, t, method == "improved" ? interp::Method::kImproved : interp::Method::kInitial);
         ASSERT_TRUE(d.ok()) << d.message;
         json body = QueryBody(az, zen, t, method);
         body["weights"] = true;
@@ -127,7 +128,8 @@ TEST(ServiceEndpoints, SingleQueryJsonBinaryAndGetEqualTheDirectQuery) {
   ASSERT_TRUE(hot);
   EXPECT_EQ(json::parse(hot->body)["status"], "temperature_out_of_range");
   // Content negotiation and media types.
-  auto na = c->Post("/v1/query", {{"Accept", "text/html"}}, QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json");
+  auto na =
+      c->Post("/v1/query", {{"Accept", "text/html"}}, QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json");
   ASSERT_TRUE(na);
   EXPECT_EQ(na->status, 406);
   auto ct = c->Post("/v1/query", QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "text/plain");
@@ -329,8 +331,14 @@ TEST(ServiceEndpoints, TokenAndAddressRules) {
     EXPECT_EQ(r->get_header_value("WWW-Authenticate").substr(0, 6), "Bearer");
   }
   EXPECT_EQ(c->Post("/v1/query", QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")->status, 401);
-  EXPECT_EQ(c->Post("/v1/query", {{"Authorization", "Bearer s3cret-token-0123456788"}}, QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")->status, 401);
-  EXPECT_EQ(c->Post("/v1/query", {{"Authorization", "Basic s3cret-token-0123456789"}}, QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")->status, 401);
+  EXPECT_EQ(c->Post("/v1/query", {{"Authorization", "Bearer s3cret-token-0123456788"}},
+                    QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")
+                ->status,
+            401);
+  EXPECT_EQ(c->Post("/v1/query", {{"Authorization", "Basic s3cret-token-0123456789"}},
+                    QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")
+                ->status,
+            401);
   c->set_bearer_token_auth("s3cret-token-0123456789");
   EXPECT_EQ(c->Get("/v1/info")->status, 200);
   EXPECT_EQ(c->Post("/v1/query", QueryBody(f.probes[0].az, f.probes[0].zen, f.probes[0].t).dump(), "application/json")->status, 200);

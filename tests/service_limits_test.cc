@@ -107,10 +107,12 @@ TEST(ServiceRequest, QueryStringsBatchesAndReloadNames) {
   EXPECT_FALSE(ParseQueryParams({{"azimuth_deg", "1"}, {"azimuth_deg", "2"}, {"zenith_deg", "2"}, {"temperature_c", "1"}}, &q, &why));
   EXPECT_NE(why.find("more than once"), std::string::npos);
   BatchRequest b;
-  EXPECT_TRUE(ParseBatch(json::parse(R"({"queries": [{"azimuth_deg": 1, "zenith_deg": 1, "temperature_c": 1}], "weights": true})"), 4, &b, &why));
+  EXPECT_TRUE(
+      ParseBatch(json::parse(R"({"queries": [{"azimuth_deg": 1, "zenith_deg": 1, "temperature_c": 1}], "weights": true})"), 4, &b, &why));
   EXPECT_TRUE(b.queries[0].weights);
   EXPECT_FALSE(ParseBatch(json::parse(R"({"queries": []})"), 4, &b, &why));
-  EXPECT_FALSE(ParseBatch(json::parse(R"({"queries": [{"azimuth_deg": 1, "zenith_deg": 1, "temperature_c": 1, "stream": "x"}]})"), 4, &b, &why));
+  EXPECT_FALSE(
+      ParseBatch(json::parse(R"({"queries": [{"azimuth_deg": 1, "zenith_deg": 1, "temperature_c": 1, "stream": "x"}]})"), 4, &b, &why));
   EXPECT_NE(why.find("queries[0]"), std::string::npos);
   ReloadRequest r;
   EXPECT_TRUE(ParseReload(nullptr, &r, &why));

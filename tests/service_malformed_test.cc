@@ -108,9 +108,10 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
   for (const char* body : {R"({"queries": {}})", R"({"queries": [1]})", R"({"queries": []})", R"({"queries": [{"azimuth_deg": 1}]})",
                            R"({"queries": [{"azimuth_deg": 1, "zenith_deg": 1, "temperature_c": 1, "x": 1}]})", R"({"q": []})"})
     for (int rep = 0; rep < 5; ++rep) expect("bad batch", c->Post("/v1/query/batch", body, "application/json"), {400});
-  for (const char* q : {"/v1/query", "/v1/query?azimuth_deg=1", "/v1/query?azimuth_deg=1&zenith_deg=2&temperature_c=x",
-                        "/v1/query?azimuth_deg=1&zenith_deg=2&temperature_c=1&foo=1", "/v1/query?azimuth_deg=inf&zenith_deg=2&temperature_c=1",
-                        "/v1/query?azimuth_deg=1&zenith_deg=2&temperature_c=1&weights=maybe"})
+  for (const char* q :
+       {"/v1/query", "/v1/query?azimuth_deg=1", "/v1/query?azimuth_deg=1&zenith_deg=2&temperature_c=x",
+        "/v1/query?azimuth_deg=1&zenith_deg=2&temperature_c=1&foo=1", "/v1/query?azimuth_deg=inf&zenith_deg=2&temperature_c=1",
+        "/v1/query?azimuth_deg=1&zenith_deg=2&temperature_c=1&weights=maybe"})
     for (int rep = 0; rep < 5; ++rep) expect("bad query string", c->Get(q), {400});
   for (int n : {0, 1, 2225, 2227}) {
     json b = json::parse(valid);
@@ -177,8 +178,7 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
     const std::string full = head + "Content-Length: " + std::to_string(valid.size()) + "\r\n\r\n" + valid;
     std::atomic<int> slow_ok{0};
     std::vector<std::thread> slow;
-    for (int k = 0; k < 4; ++k)
-      slow.emplace_back([&] { slow_ok += RawStatus(RawExchange(server.port(), full, 4, 0.4)) == 200; });
+    for (int k = 0; k < 4; ++k) slow.emplace_back([&] { slow_ok += RawStatus(RawExchange(server.port(), full, 4, 0.4)) == 200; });
     std::vector<std::thread> stalled;
     std::atomic<int> stalled_cut{0};
     for (int k = 0; k < 3; ++k)

@@ -109,8 +109,10 @@ TEST(ServiceReload, UnderLoadEveryAnswerComesFromExactlyOneDatabase) {
     Clock::time_point last_old_sent = Clock::time_point::min(), first_new_received = Clock::time_point::max();
     for (const auto& list : answers)
       for (const Answer& a : list) {
-        if (a.generation < boundary) last_old_sent = std::max(last_old_sent, a.sent);
-        else first_new_received = std::min(first_new_received, a.received);
+        if (a.generation < boundary)
+          last_old_sent = std::max(last_old_sent, a.sent);
+        else
+          first_new_received = std::min(first_new_received, a.received);
       }
     // No request sent after any client had an answer of the new database got the old one.
     EXPECT_LT(last_old_sent, first_new_received) << "boundary " << boundary;
@@ -195,8 +197,8 @@ TEST(ServiceReload, RefusedReloadsKeepTheOldDatabaseServing) {
   // Forced and allowed: accepted; a link inside the directory is fine; an empty body
   // reloads the current file's name.
   int generation = 0;
-  for (const json& body : {json{{"file", "other_model.h5"}, {"force", true}}, json{{"file", "a.h5"}, {"force", true}},
-                           json{{"file", "inside_link.h5"}}}) {
+  for (const json& body :
+       {json{{"file", "other_model.h5"}, {"force", true}}, json{{"file", "a.h5"}, {"force", true}}, json{{"file", "inside_link.h5"}}}) {
     auto r = c->Post("/v1/reload", body.dump(), "application/json");
     ASSERT_TRUE(r);
     EXPECT_EQ(r->status, 200) << body.dump() << " -> " << r->body;
@@ -286,7 +288,7 @@ TEST(ServiceReload, ResidentMemoryIsStableOverAHundredThousandQueries) {
           if (k % 4 == 0) b["stream"] = fmt::format("s{}-{}", w, rng() % 500);  // more ids than max_streams: the oldest are dropped
           const bool bin = (k % 2) != 0;
           auto r = bin ? c->Post("/v1/query", {{"Accept", "application/octet-stream"}}, b.dump(), "application/json")
-                           : c->Post("/v1/query", b.dump(), "application/json");
+                       : c->Post("/v1/query", b.dump(), "application/json");
           if (!r || (r->status != 200 && r->status != 422)) ++failures;
         }
       });

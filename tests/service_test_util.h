@@ -47,13 +47,13 @@ struct TempDir {
 
 // Variants of the synthetic database (tests/synthetic_database.h).
 struct DbVariant {
-  double stroke_offset_m = 0;   // added to every stroke (a "regenerated" database differs from the first)
+  double stroke_offset_m = 0;  // added to every stroke (a "regenerated" database differs from the first)
   std::string model_name = "synthetic";
-  std::string model_text;       // stored model text (limits)
+  std::string model_text;  // stored model text (limits)
   std::string created_utc = "2024-01-01T00:00:00Z";
-  bool foreign_ids = false;     // other actuator ids
-  bool drop_one_entry = false;  // incomplete
-  int fail_t = -1, fail_p = -1; // a failed entry
+  bool foreign_ids = false;      // other actuator ids
+  bool drop_one_entry = false;   // incomplete
+  int fail_t = -1, fail_p = -1;  // a failed entry
 };
 
 // Writes a synthetic database with `v` to dir/name; returns its path.

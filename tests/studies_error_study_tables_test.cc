@@ -106,8 +106,9 @@ TEST(StudiesErrorStudyTables, AggregatesConvergedMapRowsByClass) {
 
   const std::vector<std::string> cls = Lines(MapClassesTable(t).Text());
   ASSERT_EQ(cls.size(), static_cast<size_t>(1 + kNumActuatorClasses + 1));
-  EXPECT_EQ(cls[0], "class,actuators_per_apex,rms_initial_mm,rms_improved_mm,max_initial_mm,max_improved_mm,share_sumsq_initial,"
-                    "share_sumsq_improved");
+  EXPECT_EQ(cls[0],
+            "class,actuators_per_apex,rms_initial_mm,rms_improved_mm,max_initial_mm,max_improved_mm,share_sumsq_initial,"
+            "share_sumsq_improved");
   EXPECT_EQ(cls[2], "inside_near,0.000,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000");
   EXPECT_EQ(cls.back().substr(0, 10), "all,3.000,");
   EXPECT_EQ(cls.back().substr(cls.back().size() - 4), ",1,1");
@@ -161,7 +162,7 @@ TEST(StudiesErrorStudySetUp, KnotMidpointsAroundATemperature) {
   EXPECT_EQ(KnotMidpointsAround(knots, 10), (std::vector<double>{7.5, 12.5}));  // a knot: both neighbours
   EXPECT_EQ(KnotMidpointsAround(knots, 11), (std::vector<double>{12.5}));       // inside one interval
   EXPECT_EQ(KnotMidpointsAround(knots, 5), (std::vector<double>{7.5}));         // the first knot
-  EXPECT_TRUE(KnotMidpointsAround({10}, 10).empty());                          // one knot: no interval
+  EXPECT_TRUE(KnotMidpointsAround({10}, 10).empty());                           // one knot: no interval
   EXPECT_TRUE(KnotMidpointsAround(knots, 30).empty());
 }
 

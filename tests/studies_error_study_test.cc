@@ -1,9 +1,9 @@
 // The pure parts of the error study's map and convergence modes (no FE): the order
 // fit, the apex generators and the warm-start order on the default layout.
-#include "studies/error_study.h"
+#include "geometry/spherical_geometry.h"
 #include "interp/triangle_locator.h"
 #include "mesh/layout_generator.h"
-#include "geometry/spherical_geometry.h"
+#include "studies/error_study.h"
 
 #include <gtest/gtest.h>
 

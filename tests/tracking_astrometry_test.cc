@@ -45,7 +45,10 @@ TEST(TrackingAstrometry, AgreesWithAstropyForRandomSourcesAndTimesOverAYear) {
   fs::create_directories(dir);
   std::mt19937 rng(2021);
   std::uniform_real_distribution<double> u01(0, 1);
-  struct Pair { std::string utc; IcrsSource s; };
+  struct Pair {
+    std::string utc;
+    IcrsSource s;
+  };
   std::vector<Pair> pairs;
   const UtcTime t0 = ParseUtc("2021-01-01T00:00:00Z");
   for (int k = 0; k < 150; ++k) {
@@ -68,8 +71,8 @@ TEST(TrackingAstrometry, AgreesWithAstropyForRandomSourcesAndTimesOverAYear) {
     f << "site," << site.longitude_deg << "," << site.latitude_deg << "," << site.height_m << "\n";
     f << "utc,ra_deg,dec_deg,pm_ra_cosdec_mas_yr,pm_dec_mas_yr,parallax_mas\n";
     for (const Pair& p : pairs)
-      f << p.utc << "," << p.s.ra_deg << "," << p.s.dec_deg << "," << p.s.pm_ra_cosdec_mas_per_yr << "," << p.s.pm_dec_mas_per_yr
-        << "," << p.s.parallax_mas << "\n";
+      f << p.utc << "," << p.s.ra_deg << "," << p.s.dec_deg << "," << p.s.pm_ra_cosdec_mas_per_yr << "," << p.s.pm_dec_mas_per_yr << ","
+        << p.s.parallax_mas << "\n";
   }
   const std::string cmd = std::string(FASTCAL_PYTHON) + " " + FASTCAL_SOURCE_DIR + "/tests/tracking_astropy_reference.py " +
                           (dir / "in.csv").string() + " " + (dir / "out.csv").string();
@@ -92,8 +95,8 @@ TEST(TrackingAstrometry, AgreesWithAstropyForRandomSourcesAndTimesOverAYear) {
     worst_zen = std::max(worst_zen, std::abs(dzen));
     above += d.zenith_deg < 90;
   }
-  std::printf("%zu pairs (%d above the horizon): largest |d az| sin(zen) %.3g arcsec, |d zen| %.3g arcsec\n", pairs.size(),
-              above, worst_az, worst_zen);
+  std::printf("%zu pairs (%d above the horizon): largest |d az| sin(zen) %.3g arcsec, |d zen| %.3g arcsec\n", pairs.size(), above, worst_az,
+              worst_zen);
   EXPECT_LE(worst_az, 1e-3);
   EXPECT_LE(worst_zen, 1e-3);
   EXPECT_GE(above, 60);
@@ -129,9 +132,9 @@ TEST(TrackingAstrometry, ContextReuseAndRateAreAccurate) {
 
 TEST(TrackingAstrometry, AzimuthConventionsRoundTrip) {
   SiteConfig s;
-  s.x_axis_azimuth_deg = 90;  // +x east, right-handed: +y north
-  EXPECT_NEAR(s.ModelAzimuthDeg(90), 0, 1e-12);    // east is +x
-  EXPECT_NEAR(s.ModelAzimuthDeg(0), 90, 1e-12);    // north is +y
+  s.x_axis_azimuth_deg = 90;                        // +x east, right-handed: +y north
+  EXPECT_NEAR(s.ModelAzimuthDeg(90), 0, 1e-12);     // east is +x
+  EXPECT_NEAR(s.ModelAzimuthDeg(0), 90, 1e-12);     // north is +y
   EXPECT_NEAR(s.ModelAzimuthDeg(180), 270, 1e-12);  // south is -y
   const Eigen::Matrix3d m = s.ModelFromEnu();
   EXPECT_NEAR((m * Eigen::Vector3d(0, 1, 0) - Eigen::Vector3d(0, 1, 0)).norm(), 0, 1e-15);

@@ -6,11 +6,11 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include <sys/wait.h>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-#include <sys/wait.h>
 
 namespace fastcal::tracking {
 namespace {
@@ -53,8 +53,10 @@ class TrackingCli : public ::testing::Test {
 };
 
 TEST_F(TrackingCli, FixedPointingWithinLimitsExitsZeroAndWritesCsvAndJson) {
-  ASSERT_EQ(Run("track" + Db() + Out("fixed") + " --azimuth-deg 100 --zenith-deg 12 --start 2026-01-15T16:00:00Z --duration-s 60 "
-                "--temperature-c 15"), 0);
+  ASSERT_EQ(Run("track" + Db() + Out("fixed") +
+                " --azimuth-deg 100 --zenith-deg 12 --start 2026-01-15T16:00:00Z --duration-s 60 "
+                "--temperature-c 15"),
+            0);
   const auto j = Json("fixed");
   EXPECT_EQ(j["steps"], 121);  // 0.5 s: the model's control cycle
   EXPECT_EQ(j["options"]["step_s"], 0.5);
@@ -64,10 +66,13 @@ TEST_F(TrackingCli, FixedPointingWithinLimitsExitsZeroAndWritesCsvAndJson) {
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 122);
   EXPECT_EQ(csv.rfind("t_s,utc,compass_azimuth_deg,model_azimuth_deg,zenith_deg", 0), 0u);
   // The HDF5 trajectory: strokes [N][A] equal to the closed form, time and ids as scales.
-  const std::string py = std::string(FASTCAL_PYTHON) + " -c \"import h5py; a = lambda x: x.decode() if isinstance(x, bytes) else str(x); f = h5py.File('" + (dir_ / "fixed.h5").string() +
-                         "'); s = f['strokes_m']; assert s.shape == (121, 600), s.shape; assert a(f.attrs['format']) == 'fastcal-trajectory', f.attrs['format']; "
-                         "assert s.dims[0][0].name == '/time_s' and s.dims[1][0].name == '/actuator_ids', (s.dims[0][0].name, s.dims[1][0].name); "
-                         "assert a(f['zenith_deg'].attrs['units']) == 'deg'; print(repr(float(s[7, 3])))\" > " + (dir_ / "py.txt").string();
+  const std::string py =
+      std::string(FASTCAL_PYTHON) + " -c \"import h5py; a = lambda x: x.decode() if isinstance(x, bytes) else str(x); f = h5py.File('" +
+      (dir_ / "fixed.h5").string() +
+      "'); s = f['strokes_m']; assert s.shape == (121, 600), s.shape; assert a(f.attrs['format']) == 'fastcal-trajectory', f.attrs['format']; "
+      "assert s.dims[0][0].name == '/time_s' and s.dims[1][0].name == '/actuator_ids', (s.dims[0][0].name, s.dims[1][0].name); "
+      "assert a(f['zenith_deg'].attrs['units']) == 'deg'; print(repr(float(s[7, 3])))\" > " +
+      (dir_ / "py.txt").string();
   ASSERT_EQ(std::system(py.c_str()), 0) << py;
   // The bundled model's frame (+x east, right-handed) makes model = east-north-up.
   const Eigen::VectorXd ref = ClosedForm(*db_, tracking::FromCompassAzZen(100, 12).enu, 15);
@@ -76,8 +81,10 @@ TEST_F(TrackingCli, FixedPointingWithinLimitsExitsZeroAndWritesCsvAndJson) {
 
 TEST_F(TrackingCli, ASourceIsTrackedAndAFastPlannerTableIsFlaggedWithExitTwo) {
   // The Crab passes 3.6 deg from the zenith at FAST: through its transit.
-  ASSERT_EQ(Run("track" + Db() + Out("crab") + " --ra-deg 83.633221 --dec-deg 22.014461 --name crab --start 2026-01-15T15:50:00Z "
-                "--duration-s 1200 --step-s 1 --temperature-c 10"), 0);
+  ASSERT_EQ(Run("track" + Db() + Out("crab") +
+                " --ra-deg 83.633221 --dec-deg 22.014461 --name crab --start 2026-01-15T15:50:00Z "
+                "--duration-s 1200 --step-s 1 --temperature-c 10"),
+            0);
   const auto j = Json("crab");
   EXPECT_GT(j["max_fd_speed_m_s"].get<double>(), 0.0);
   EXPECT_LT(j["max_fd_speed_m_s"].get<double>(), 0.0008);
@@ -85,7 +92,10 @@ TEST_F(TrackingCli, ASourceIsTrackedAndAFastPlannerTableIsFlaggedWithExitTwo) {
   Write("fast.csv", "utc,azimuth_deg,zenith_deg\n2026-01-15T16:00:00Z,30,5\n2026-01-15T16:00:20Z,30,5.5\n2026-01-15T16:01:00Z,30,5.6\n");
   std::string err;
   EXPECT_EQ(Run("track" + Db() + Out("fast") + " --pointing-csv " + (dir_ / "fast.csv").string() +
-                " --pointing-frame model --start 2026-01-15T16:00:00Z --duration-s 60 --temperature-c 10", &err), 2) << err;
+                    " --pointing-frame model --start 2026-01-15T16:00:00Z --duration-s 60 --temperature-c 10",
+                &err),
+            2)
+      << err;
   const auto f = Json("fast");
   ASSERT_EQ(f["speed_exceeded"].size(), 1u);
   EXPECT_DOUBLE_EQ(f["speed_exceeded"][0]["start_s"].get<double>(), 0.0);
@@ -97,7 +107,9 @@ TEST_F(TrackingCli, LeavingTheCapExitsThreeWithTheReason) {
   Write("out.csv", "utc,azimuth_deg,zenith_deg\n2026-01-15T16:00:00Z,30,38\n2026-01-15T16:01:40Z,30,42\n");
   std::string err;
   EXPECT_EQ(Run("track" + Db() + Out("leave") + " --pointing-csv " + (dir_ / "out.csv").string() +
-                " --start 2026-01-15T16:00:00Z --duration-s 100 --step-s 1 --temperature-c 10", &err), 3);
+                    " --start 2026-01-15T16:00:00Z --duration-s 100 --step-s 1 --temperature-c 10",
+                &err),
+            3);
   const auto j = Json("leave");
   ASSERT_EQ(j["refused"].size(), 1u);
   EXPECT_EQ(j["refused"][0]["reason"], "apex outside the calibrated cap");
@@ -129,18 +141,27 @@ TEST_F(TrackingCli, BadInputGivesAClearError) {
 
 TEST_F(TrackingCli, SlewBetweenTwoPointingsKeepsTheSlewingLimit) {
   std::string err;
-  ASSERT_EQ(Run("slew" + Db() + Out("slew") + " --from-azimuth-deg 0 --from-zenith-deg 5 --to-azimuth-deg 180 --to-zenith-deg 10 "
-                "--temperature-c 20", &err), 0) << err;
+  ASSERT_EQ(Run("slew" + Db() + Out("slew") +
+                    " --from-azimuth-deg 0 --from-zenith-deg 5 --to-azimuth-deg 180 --to-zenith-deg 10 "
+                    "--temperature-c 20",
+                &err),
+            0)
+      << err;
   const auto j = Json("slew");
   EXPECT_TRUE(j["ok"].get<bool>());
   EXPECT_LE(j["max_fd_speed_m_s"].get<double>(), 0.0016 * (1 + 1e-9));
   EXPECT_GE(j["paraboloid_duration_s"].get<double>(), j["linear_duration_s"].get<double>());
   EXPECT_EQ(j["path"], "paraboloid");
   // From the end of a track (its JSON) to a fixed pointing, on the straight line.
-  ASSERT_EQ(Run("track" + Db() + Out("t1") + " --azimuth-deg 100 --zenith-deg 12 --start 2026-01-15T16:00:00Z --duration-s 10 "
-                "--temperature-c 20 --strokes none"), 0);
+  ASSERT_EQ(Run("track" + Db() + Out("t1") +
+                " --azimuth-deg 100 --zenith-deg 12 --start 2026-01-15T16:00:00Z --duration-s 10 "
+                "--temperature-c 20 --strokes none"),
+            0);
   ASSERT_EQ(Run("slew" + Db() + Out("slew2") + " --from-track " + (dir_ / "t1.json").string() +
-                " --to-azimuth-deg 180 --to-zenith-deg 10 --temperature-c 20 --path linear", &err), 0) << err;
+                    " --to-azimuth-deg 180 --to-zenith-deg 10 --temperature-c 20 --path linear",
+                &err),
+            0)
+      << err;
   const auto k = Json("slew2");
   EXPECT_EQ(k["path"], "linear");
   EXPECT_EQ(k["start_utc"], "2026-01-15T16:00:10.000Z");

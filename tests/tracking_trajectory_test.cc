@@ -65,19 +65,18 @@ TEST(TrackingTrajectory, SpeedsMatchTheClosedFormAndTheLimitIsFlaggedExactly) {
     const double t = k * 0.5;
     if (std::abs(t - 40) > 0.01 && std::abs(t - 60) > 0.01 && k > 0) {
       const double hh = 1e-3;
-      const Eigen::VectorXd d =
-          (ClosedForm(g, pref->At(t + hh).enu, 15) - ClosedForm(g, pref->At(t - hh).enu, 15)) / (2 * hh);
+      const Eigen::VectorXd d = (ClosedForm(g, pref->At(t + hh).enu, 15) - ClosedForm(g, pref->At(t - hh).enu, 15)) / (2 * hh);
       worst_an = std::max(worst_an, std::abs(d.cwiseAbs().maxCoeff() - steps[k].analytic_max_speed_m_s));
     }
   }
   std::printf("largest speed %.4g mm/s; %d of %d steps over the limit; |FD - closed form| %.3g m/s, |analytic - closed form| %.3g m/s\n",
               vmax * 1e3, flagged_ref, s.steps - 1, worst_fd, worst_an);
-  EXPECT_GT(flagged_ref, 20);                    // the fast leg crosses the limit
-  EXPECT_LT(flagged_ref, s.steps - 60);          // the slow legs do not
+  EXPECT_GT(flagged_ref, 20);            // the fast leg crosses the limit
+  EXPECT_LT(flagged_ref, s.steps - 60);  // the slow legs do not
   EXPECT_EQ(mismatches, 0);
-  EXPECT_LE(worst_fd, 1e-12);                    // the interpolant is exact here (rounding only)
-  EXPECT_LE(worst_an, 1e-9);                     // central-difference error of the reference
-  ASSERT_EQ(s.speed_exceeded.size(), 1u);        // one run: the fast leg, steps [80, 120)
+  EXPECT_LE(worst_fd, 1e-12);              // the interpolant is exact here (rounding only)
+  EXPECT_LE(worst_an, 1e-9);               // central-difference error of the reference
+  ASSERT_EQ(s.speed_exceeded.size(), 1u);  // one run: the fast leg, steps [80, 120)
   EXPECT_NEAR(s.speed_exceeded[0].start_s, 40, 1e-9);
   EXPECT_NEAR(s.speed_exceeded[0].end_s, 59.5, 1e-9);
   fs::remove(g.path);
@@ -115,7 +114,7 @@ TEST(TrackingTrajectory, LeavingTheCapIsRefusedFromThatInstantWithTheReason) {
   EXPECT_NEAR(s.refused[0].start_s, 51, 1e-9);  // zenith 40.1 deg; at t = 50 exactly 40 (on the rim: inside)
   EXPECT_NEAR(s.refused[0].end_s, 100, 1e-9);
   EXPECT_EQ(s.refused[0].reason, "apex outside the calibrated cap");
-  EXPECT_NEAR(s.time_in_cap_s, 50, 1e-9);  // steps 0..50 inside
+  EXPECT_NEAR(s.time_in_cap_s, 50, 1e-9);               // steps 0..50 inside
   EXPECT_TRUE(std::isnan(steps[50].fd_max_speed_m_s));  // no speed into a refused step
   EXPECT_TRUE(steps[50].flags & kFlagOutsideFullAperture);
   fs::remove(g.path);
@@ -194,9 +193,11 @@ TEST(TrackingTrajectory, FiniteDifferencesConvergeToTheAnalyticSpeedAsStepSquare
     std::vector<TrackStep> steps;
     const TrackSummary s = Track(*ip, *path, TemperatureProfile(13.0), Eigen::Matrix3d::Identity(), o, &steps);
     ASSERT_EQ(s.refused_steps, 0);
-    std::printf("step %.2f s: FD vs analytic %.3g m/s within triangles (%d edge crossings: %.3g m/s; %d steps with a node crossing the "
-                "aperture rim: %.3g m/s), largest speed %.3g m/s\n", step, s.fd_vs_analytic_within_m_s, s.edge_crossings,
-                s.fd_vs_analytic_across_m_s, s.aperture_rim_crossings, s.fd_vs_analytic_rim_m_s, s.max_fd_speed_m_s);
+    std::printf(
+        "step %.2f s: FD vs analytic %.3g m/s within triangles (%d edge crossings: %.3g m/s; %d steps with a node crossing the "
+        "aperture rim: %.3g m/s), largest speed %.3g m/s\n",
+        step, s.fd_vs_analytic_within_m_s, s.edge_crossings, s.fd_vs_analytic_across_m_s, s.aperture_rim_crossings,
+        s.fd_vs_analytic_rim_m_s, s.max_fd_speed_m_s);
     if (prev > 0) {
       EXPECT_GT(prev / s.fd_vs_analytic_within_m_s, 3.0);  // ~4 for O(step^2)
     }

@@ -2,9 +2,9 @@
 // FAST model: seeded reproducibility, the calibration loop's termination, the
 // analytic Jacobian against ceres::GradientChecker, and recovery of a small twin's
 // truth by the model update.
+#include "twin/twin.h"
 #include "twin/model_update.h"
 #include "twin/site_calibration.h"
-#include "twin/twin.h"
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
@@ -17,8 +17,7 @@ namespace fastcal::calib {
 namespace {
 
 const models::ReflectorModel& Model() {
-  static const models::ReflectorModel m =
-      models::ReflectorModel::Load(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
+  static const models::ReflectorModel m = models::ReflectorModel::Load(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
   return m;
 }
 
@@ -241,17 +240,14 @@ TEST(TwinModelUpdate, ASmallTwinIsRecoveredWithinItsNoise) {
   const Eigen::VectorXd truth_c = twin::EffectiveDownLengthTruth(&twin);
   for (int j : down) {
     const double err = r.down_length_m[j] - truth_c[j];
-    EXPECT_LT(std::abs(err), 4 * r.down_length_sigma_m[j] + 1e-6)
-        << "actuator " << j << ": estimated " << r.down_length_m[j] << " m, truth " << truth_c[j] << " m, sigma "
-        << r.down_length_sigma_m[j];
+    EXPECT_LT(std::abs(err), 4 * r.down_length_sigma_m[j] + 1e-6) << "actuator " << j << ": estimated " << r.down_length_m[j]
+                                                                  << " m, truth " << truth_c[j] << " m, sigma " << r.down_length_sigma_m[j];
   }
-  std::printf("  theta %.5f +- %.5f (truth 0.97000); offset (%.3f %.3f %.3f) +- (%.3f %.3f %.3f) mm (truth 0.4 -0.3 0.8)\n",
-              r.ea_scale, r.ea_scale_sigma, r.reference_offset_m.x() * 1e3, r.reference_offset_m.y() * 1e3,
-              r.reference_offset_m.z() * 1e3, r.reference_offset_sigma_m.x() * 1e3, r.reference_offset_sigma_m.y() * 1e3,
-              r.reference_offset_sigma_m.z() * 1e3);
+  std::printf("  theta %.5f +- %.5f (truth 0.97000); offset (%.3f %.3f %.3f) +- (%.3f %.3f %.3f) mm (truth 0.4 -0.3 0.8)\n", r.ea_scale,
+              r.ea_scale_sigma, r.reference_offset_m.x() * 1e3, r.reference_offset_m.y() * 1e3, r.reference_offset_m.z() * 1e3,
+              r.reference_offset_sigma_m.x() * 1e3, r.reference_offset_sigma_m.y() * 1e3, r.reference_offset_sigma_m.z() * 1e3);
   EXPECT_LT(std::abs(r.ea_scale - 0.97), 4 * r.ea_scale_sigma + 1e-9);
-  for (int k = 0; k < 3; ++k)
-    EXPECT_LT(std::abs(r.reference_offset_m[k] - ref.offset_m[k]), 4 * r.reference_offset_sigma_m[k] + 1e-9) << k;
+  for (int k = 0; k < 3; ++k) EXPECT_LT(std::abs(r.reference_offset_m[k] - ref.offset_m[k]), 4 * r.reference_offset_sigma_m[k] + 1e-9) << k;
   // The fit is at the noise level.
   for (double rms : r.summary.final_rms_m) EXPECT_LT(rms, 1.3 * c.noise_sigma_m);
 }

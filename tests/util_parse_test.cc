@@ -24,9 +24,7 @@ TEST(UtilParse, ReadsACommaList) {
   EXPECT_EQ(ParseDoubleList("--x-c", "0.1,0.2"), (std::vector<double>{0.1, 0.2}));  // exactly stod's doubles
 }
 
-TEST(UtilParse, AllowsSpacesAroundItems) {
-  EXPECT_EQ(ParseDoubleList("--x-c", " 1, 2 ,\t3 "), (std::vector<double>{1, 2, 3}));
-}
+TEST(UtilParse, AllowsSpacesAroundItems) { EXPECT_EQ(ParseDoubleList("--x-c", " 1, 2 ,\t3 "), (std::vector<double>{1, 2, 3})); }
 
 TEST(UtilParse, RefusesEmptyTextAndEmptyItems) {
   EXPECT_NE(ErrorOf("").find("--x-c: no values"), std::string::npos);
@@ -46,7 +44,8 @@ TEST(UtilParse, RefusesNonNumbersNamingTheItem) {
 }
 
 TEST(UtilParse, RefusesNonFiniteValues) {
-  for (const char* t : {"nan", "NaN", "inf", "-inf", "1,infinity"}) EXPECT_NE(ErrorOf(t).find("is not a finite number"), std::string::npos) << t;
+  for (const char* t : {"nan", "NaN", "inf", "-inf", "1,infinity"})
+    EXPECT_NE(ErrorOf(t).find("is not a finite number"), std::string::npos) << t;
 }
 
 TEST(UtilParse, OneNumber) {

@@ -34,23 +34,33 @@ UtcTime ParseUtc(const std::string& text, std::vector<std::string>* warnings) {
   UtcTime t;
   const int j = eraDtf2d("UTC", iy, im, id, ih, imin, sec, &t.jd1, &t.jd2);
   switch (j) {
-    case 0: break;
+    case 0:
+      break;
     case 1:
       if (warnings)
-        warnings->push_back(fmt::format("time '{}': ERFA: dubious year (UTC-TAI not known then: before 1960 or after the "
-                                        "leap-second table; leap seconds assumed as at the table's end)", text));
+        warnings->push_back(
+            fmt::format("time '{}': ERFA: dubious year (UTC-TAI not known then: before 1960 or after the "
+                        "leap-second table; leap seconds assumed as at the table's end)",
+                        text));
       break;
     case 2:
       throw std::invalid_argument(fmt::format("time '{}': seconds {} are beyond the day's leap second", text, sec));
     case 3:
       throw std::invalid_argument(fmt::format("time '{}': seconds {} are out of range [0, 60)", text, sec));
-    case -1: throw std::invalid_argument(fmt::format("time '{}': bad year", text));
-    case -2: throw std::invalid_argument(fmt::format("time '{}': bad month {}", text, im));
-    case -3: throw std::invalid_argument(fmt::format("time '{}': bad day {}", text, id));
-    case -4: throw std::invalid_argument(fmt::format("time '{}': bad hour {}", text, ih));
-    case -5: throw std::invalid_argument(fmt::format("time '{}': bad minute {}", text, imin));
-    case -6: throw std::invalid_argument(fmt::format("time '{}': bad second {}", text, sec));
-    default: throw std::invalid_argument(fmt::format("time '{}': ERFA status {}", text, j));
+    case -1:
+      throw std::invalid_argument(fmt::format("time '{}': bad year", text));
+    case -2:
+      throw std::invalid_argument(fmt::format("time '{}': bad month {}", text, im));
+    case -3:
+      throw std::invalid_argument(fmt::format("time '{}': bad day {}", text, id));
+    case -4:
+      throw std::invalid_argument(fmt::format("time '{}': bad hour {}", text, ih));
+    case -5:
+      throw std::invalid_argument(fmt::format("time '{}': bad minute {}", text, imin));
+    case -6:
+      throw std::invalid_argument(fmt::format("time '{}': bad second {}", text, sec));
+    default:
+      throw std::invalid_argument(fmt::format("time '{}': ERFA status {}", text, j));
   }
   return t;
 }
@@ -59,8 +69,7 @@ std::string FormatUtc(const UtcTime& t, int decimals) {
   int iy, im, id, ihmsf[4];
   if (eraD2dtf("UTC", decimals, t.jd1, t.jd2, &iy, &im, &id, ihmsf) < 0) return "invalid";
   if (decimals <= 0) return fmt::format("{:04d}-{:02d}-{:02d}T{:02d}:{:02d}:{:02d}Z", iy, im, id, ihmsf[0], ihmsf[1], ihmsf[2]);
-  return fmt::format("{:04d}-{:02d}-{:02d}T{:02d}:{:02d}:{:02d}.{:0{}d}Z", iy, im, id, ihmsf[0], ihmsf[1], ihmsf[2], ihmsf[3],
-                     decimals);
+  return fmt::format("{:04d}-{:02d}-{:02d}T{:02d}:{:02d}:{:02d}.{:0{}d}Z", iy, im, id, ihmsf[0], ihmsf[1], ihmsf[2], ihmsf[3], decimals);
 }
 
 UtcTime AddSeconds(const UtcTime& t, double seconds) {
@@ -134,9 +143,8 @@ Observer::Observer(const SiteConfig& site, const AstrometryOptions& options) : s
 void Observer::Refresh(const UtcTime& utc) {
   double eo;
   const int j = eraApco13(utc.jd1, utc.jd2, options_.dut1_s, site_.longitude_deg * kDegToRad, site_.latitude_deg * kDegToRad,
-                          site_.height_m, options_.xp_arcsec * kArcsecToRad, options_.yp_arcsec * kArcsecToRad,
-                          options_.pressure_hpa, options_.ambient_temperature_c, options_.relative_humidity,
-                          options_.wavelength_um, &astrom_, &eo);
+                          site_.height_m, options_.xp_arcsec * kArcsecToRad, options_.yp_arcsec * kArcsecToRad, options_.pressure_hpa,
+                          options_.ambient_temperature_c, options_.relative_humidity, options_.wavelength_um, &astrom_, &eo);
   if (j < 0) throw std::invalid_argument(fmt::format("ERFA eraApco13: unacceptable date {} (status {})", FormatUtc(utc), j));
   context_status_ = j;
   context_utc_ = utc;

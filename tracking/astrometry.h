@@ -16,8 +16,8 @@
 
 #include "tracking/site.h"
 
-#include <Eigen/Core>
 #include <erfa.h>
+#include <Eigen/Core>
 
 #include <string>
 #include <vector>
@@ -43,19 +43,19 @@ double SecondsBetween(const UtcTime& a, const UtcTime& b);
 
 struct IcrsSource {
   std::string name;
-  double ra_deg = 0, dec_deg = 0;  // ICRS, epoch J2000.0
+  double ra_deg = 0, dec_deg = 0;                             // ICRS, epoch J2000.0
   double pm_ra_cosdec_mas_per_yr = 0, pm_dec_mas_per_yr = 0;  // proper motion (mu_alpha* = mu_alpha cos dec)
   double parallax_mas = 0, radial_velocity_km_s = 0;
   bool Check(std::string* why = nullptr) const;
 };
 
 struct AstrometryOptions {
-  double dut1_s = 0;                 // UT1 - UTC [s], |.| < 1
+  double dut1_s = 0;                    // UT1 - UTC [s], |.| < 1
   double xp_arcsec = 0, yp_arcsec = 0;  // polar motion [arcsec]
-  double pressure_hpa = 0;           // 0: no refraction (the default; radio refraction off)
-  double ambient_temperature_c = 10;  // for refraction only
-  double relative_humidity = 0.5;     // 0..1, for refraction only
-  double wavelength_um = 2.14e5;      // 21.4 cm (1.4 GHz), for refraction only (> 100 um: radio formula)
+  double pressure_hpa = 0;              // 0: no refraction (the default; radio refraction off)
+  double ambient_temperature_c = 10;    // for refraction only
+  double relative_humidity = 0.5;       // 0..1, for refraction only
+  double wavelength_um = 2.14e5;        // 21.4 cm (1.4 GHz), for refraction only (> 100 um: radio formula)
   // Recompute ERFA's full astrometry context every this many seconds and only the
   // Earth rotation angle in between (eraAper13); 0: every call. The error of reuse is
   // the drift of the annual and diurnal aberration: measured 0.12 mas at 10 s, 0.7 mas
@@ -66,13 +66,13 @@ struct AstrometryOptions {
 
 // An observed direction of a source at the site.
 struct ObservedDirection {
-  double compass_azimuth_deg = 0;  // from north through east, [0, 360)
-  double zenith_deg = 0;           // observed zenith angle
+  double compass_azimuth_deg = 0;                  // from north through east, [0, 360)
+  double zenith_deg = 0;                           // observed zenith angle
   Eigen::Vector3d enu = Eigen::Vector3d::UnitZ();  // unit vector toward the source, east-north-up
   // d(enu)/dt [1/s] from the Earth's rotation (omega = 7.2921150e-5 rad/s about the
   // celestial pole): exact to ~1e-5 relative (aberration drift, precession, proper motion).
   Eigen::Vector3d enu_rate_per_s = Eigen::Vector3d::Zero();
-  int erfa_status = 0;             // +1: dubious year (ERFA), 0 ok
+  int erfa_status = 0;  // +1: dubious year (ERFA), 0 ok
 };
 
 // The observed direction of a unit vector in the horizon frame (no astrometry).

@@ -158,8 +158,8 @@ std::unique_ptr<PointingPath> MakeSourcePath(const IcrsSource& source, const Sit
 
 std::unique_ptr<PointingPath> MakeFixedPath(double compass_azimuth_deg, double zenith_deg) {
   if (!std::isfinite(compass_azimuth_deg) || !(zenith_deg >= 0 && zenith_deg <= 90))
-    throw std::invalid_argument(fmt::format("fixed pointing: azimuth {} must be finite and zenith {} in [0, 90] deg",
-                                            compass_azimuth_deg, zenith_deg));
+    throw std::invalid_argument(
+        fmt::format("fixed pointing: azimuth {} must be finite and zenith {} in [0, 90] deg", compass_azimuth_deg, zenith_deg));
   return std::make_unique<FixedPath>(compass_azimuth_deg, zenith_deg);
 }
 
@@ -232,8 +232,8 @@ void TemperatureProfile::At(double t_s, double* temperature_c, double* rate) con
     return;
   }
   if (!(t_s >= t_.front() - 1e-9 && t_s <= t_.back() + 1e-9))
-    throw std::invalid_argument(fmt::format("{}: time {:.3f} s after the start is outside the temperature table ({:.3f} .. {:.3f} s)", origin_,
-                                            t_s, t_.front(), t_.back()));
+    throw std::invalid_argument(fmt::format("{}: time {:.3f} s after the start is outside the temperature table ({:.3f} .. {:.3f} s)",
+                                            origin_, t_s, t_.front(), t_.back()));
   size_t i = std::upper_bound(t_.begin(), t_.end(), t_s) - t_.begin();
   i = std::clamp<size_t>(i, 1, t_.size() - 1) - 1;
   const double h = t_[i + 1] - t_[i], a = (t_[i + 1] - t_s) / h, b = 1 - a;
@@ -244,8 +244,9 @@ void TemperatureProfile::At(double t_s, double* temperature_c, double* rate) con
 void TemperatureProfile::CheckCovers(double t0_s, double t1_s) const {
   if (fixed()) return;
   if (t0_s < t_.front() - 1e-9 || t1_s > t_.back() + 1e-9)
-    throw std::invalid_argument(fmt::format("{}: the temperature table covers {:.3f} .. {:.3f} s after the start, the track needs {:.3f} .. {:.3f} s",
-                                            origin_, t_.front(), t_.back(), t0_s, t1_s));
+    throw std::invalid_argument(
+        fmt::format("{}: the temperature table covers {:.3f} .. {:.3f} s after the start, the track needs {:.3f} .. {:.3f} s", origin_,
+                    t_.front(), t_.back(), t0_s, t1_s));
 }
 
 std::string TemperatureProfile::Describe() const {

@@ -34,9 +34,9 @@ std::unique_ptr<PointingPath> MakeFixedPath(double compass_azimuth_deg, double z
 // `model_frame`: the azimuths are in the model frame (from +x toward +y), else compass.
 // Refuses (throws) times outside the table.
 struct PointingTable {
-  std::vector<double> t_s;                 // seconds after `start`
-  std::vector<Eigen::Vector3d> enu;        // unit, toward the source
-  std::string origin;                      // the file, for messages
+  std::vector<double> t_s;           // seconds after `start`
+  std::vector<Eigen::Vector3d> enu;  // unit, toward the source
+  std::string origin;                // the file, for messages
 };
 // Reads a CSV with a header naming columns utc, azimuth_deg, zenith_deg (any order,
 // other columns ignored). Throws std::runtime_error naming the file, line and column.

@@ -21,8 +21,8 @@ double Wrap360(double deg) {
 }
 
 // One { value, unit, source } parameter in SI (the model file's form).
-double Parameter(const toml::table& root, const std::string& origin, const std::string& key,
-                 const std::map<std::string, double>& units, double lo, double hi) {
+double Parameter(const toml::table& root, const std::string& origin, const std::string& key, const std::map<std::string, double>& units,
+                 double lo, double hi) {
   const auto node = root.at_path(key);
   const std::string hint = key.rfind("site.", 0) == 0
                                ? " (a database built before the [site] table: pass --model with a model file that has one)"
@@ -74,8 +74,10 @@ Eigen::Matrix3d SiteConfig::ModelFromEnu() const {
   const double ax = x_axis_azimuth_deg * kDegToRad;
   Eigen::Matrix3d m;
   m.row(0) << std::sin(ax), std::cos(ax), 0;  // +x in ENU
-  if (right_handed) m.row(1) << -std::cos(ax), std::sin(ax), 0;
-  else m.row(1) << std::cos(ax), -std::sin(ax), 0;
+  if (right_handed)
+    m.row(1) << -std::cos(ax), std::sin(ax), 0;
+  else
+    m.row(1) << std::cos(ax), -std::sin(ax), 0;
   m.row(2) << 0, 0, 1;
   return m;
 }

@@ -22,14 +22,14 @@
 namespace fastcal::tracking {
 
 struct SiteConfig {
-  double longitude_deg = 106.856667;  // WGS84 geodetic, east positive
-  double latitude_deg = 25.652944;    // WGS84 geodetic, north positive
-  double height_m = 1110.0288;        // above the WGS84 ellipsoid
-  double x_axis_azimuth_deg = 90;     // compass azimuth of the model's +x axis (ASSUMED: east)
-  bool right_handed = true;           // ASSUMED
-  double control_cycle_s = 0.5;       // command cycle
-  double speed_tracking_max_m_s = 0.0008;  // largest actuator speed in tracking
-  double speed_slewing_max_m_s = 0.0016;   // ... in slewing
+  double longitude_deg = 106.856667;               // WGS84 geodetic, east positive
+  double latitude_deg = 25.652944;                 // WGS84 geodetic, north positive
+  double height_m = 1110.0288;                     // above the WGS84 ellipsoid
+  double x_axis_azimuth_deg = 90;                  // compass azimuth of the model's +x axis (ASSUMED: east)
+  bool right_handed = true;                        // ASSUMED
+  double control_cycle_s = 0.5;                    // command cycle
+  double speed_tracking_max_m_s = 0.0008;          // largest actuator speed in tracking
+  double speed_slewing_max_m_s = 0.0016;           // ... in slewing
   double stroke_min_m = -0.6, stroke_max_m = 0.6;  // actuator stroke range
   // True if every field is finite and in range; otherwise `why` names the field.
   bool Check(std::string* why = nullptr) const;

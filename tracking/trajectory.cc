@@ -8,8 +8,8 @@
 #include <chrono>
 #include <cmath>
 #include <set>
-#include <thread>
 #include <stdexcept>
+#include <thread>
 
 #include <fmt/format.h>
 
@@ -75,13 +75,13 @@ std::string TrackSummary::BriefReport() const {
       "within triangles, {:.3g} mm/s at {} edge crossings, {:.3g} mm/s for actuators crossing the aperture rim ({} steps); speed limit exceeded: {}; stroke limit exceeded: {}; refused: {}; "
       "released nodes: {}",
       steps, step_s, duration_s, time_in_cap_s, time_in_full_aperture_s, max_fd_speed_m_s * 1e3, max_fd_speed_t_s, max_fd_speed_actuator,
-      max_analytic_speed_m_s * 1e3, speed_limit_m_s * 1e3, fd_vs_analytic_within_m_s * 1e3, fd_vs_analytic_across_m_s * 1e3,
-      edge_crossings, fd_vs_analytic_rim_m_s * 1e3, aperture_rim_crossings, IntervalsText(speed_exceeded), IntervalsText(stroke_exceeded), IntervalsText(refused), IntervalsText(released));
+      max_analytic_speed_m_s * 1e3, speed_limit_m_s * 1e3, fd_vs_analytic_within_m_s * 1e3, fd_vs_analytic_across_m_s * 1e3, edge_crossings,
+      fd_vs_analytic_rim_m_s * 1e3, aperture_rim_crossings, IntervalsText(speed_exceeded), IntervalsText(stroke_exceeded),
+      IntervalsText(refused), IntervalsText(released));
 }
 
 TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const TemperatureProfile& temperature,
-                   const Eigen::Matrix3d& model_from_enu, const TrackOptions& o, std::vector<TrackStep>* steps_out,
-                   const StepSink& sink) {
+                   const Eigen::Matrix3d& model_from_enu, const TrackOptions& o, std::vector<TrackStep>* steps_out, const StepSink& sink) {
   std::string why;
   if (!o.Check(&why)) throw std::invalid_argument("TrackOptions: " + why);
   const auto wall0 = std::chrono::steady_clock::now();
@@ -104,7 +104,8 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
   const double cos_rim = geometry::Paraboloid(pp, Eigen::Vector3d(0, 0, -1)).rim_cos();
   Eigen::Matrix<double, Eigen::Dynamic, 3> node_dirs(na, 3);
   for (int a = 0; a < na; ++a)
-    node_dirs.row(a) = Eigen::Vector3d(hd.node_positions_m[3 * a], hd.node_positions_m[3 * a + 1], hd.node_positions_m[3 * a + 2]).normalized();
+    node_dirs.row(a) =
+        Eigen::Vector3d(hd.node_positions_m[3 * a], hd.node_positions_m[3 * a + 1], hd.node_positions_m[3 * a + 2]).normalized();
   Eigen::Array<bool, Eigen::Dynamic, 1> prev_in(na), cur_in(na);
   Eigen::VectorXd prev_s = Eigen::VectorXd::Constant(na, NAN), prev_v = prev_s, cur_s(na), cur_v(na), fd(na);
   Eigen::ArrayXd diff(na);
@@ -246,19 +247,24 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
     }
   }
   const std::string none;
-  sum.in_cap = Runs(steps, [&](const TrackStep& s) { return s.zenith_deg <= cap; }, [&](const TrackStep&) { return none; });
-  sum.in_full_aperture = Runs(steps, [&](const TrackStep& s) { return s.zenith_deg <= o.full_aperture_zenith_deg; },
-                              [&](const TrackStep&) { return none; });
+  sum.in_cap = Runs(
+      steps, [&](const TrackStep& s) { return s.zenith_deg <= cap; }, [&](const TrackStep&) { return none; });
+  sum.in_full_aperture = Runs(
+      steps, [&](const TrackStep& s) { return s.zenith_deg <= o.full_aperture_zenith_deg; }, [&](const TrackStep&) { return none; });
   for (const Interval& i : sum.in_cap) sum.time_in_cap_s += i.end_s - i.start_s;
   for (const Interval& i : sum.in_full_aperture) sum.time_in_full_aperture_s += i.end_s - i.start_s;
-  sum.speed_exceeded = Runs(steps, [](const TrackStep& s) { return (s.flags & kFlagSpeedLimit) != 0; },
-                            [&](const TrackStep&) { return fmt::format("> {} mm/s", o.speed_limit_m_s * 1e3); });
-  sum.stroke_exceeded = Runs(steps, [](const TrackStep& s) { return (s.flags & kFlagStrokeLimit) != 0; },
-                             [&](const TrackStep&) { return fmt::format("outside [{}, {}] m", o.stroke_min_m, o.stroke_max_m); });
-  sum.refused = Runs(steps, [](const TrackStep& s) { return (s.flags & kFlagRefused) != 0; },
-                     [](const TrackStep& s) { return std::string(interp::QueryStatusName(s.status)); });
-  sum.released = Runs(steps, [](const TrackStep& s) { return (s.flags & kFlagReleased) != 0; },
-                      [](const TrackStep& s) { return fmt::format("{} released actuators", s.released_count); });
+  sum.speed_exceeded = Runs(
+      steps, [](const TrackStep& s) { return (s.flags & kFlagSpeedLimit) != 0; },
+      [&](const TrackStep&) { return fmt::format("> {} mm/s", o.speed_limit_m_s * 1e3); });
+  sum.stroke_exceeded = Runs(
+      steps, [](const TrackStep& s) { return (s.flags & kFlagStrokeLimit) != 0; },
+      [&](const TrackStep&) { return fmt::format("outside [{}, {}] m", o.stroke_min_m, o.stroke_max_m); });
+  sum.refused = Runs(
+      steps, [](const TrackStep& s) { return (s.flags & kFlagRefused) != 0; },
+      [](const TrackStep& s) { return std::string(interp::QueryStatusName(s.status)); });
+  sum.released = Runs(
+      steps, [](const TrackStep& s) { return (s.flags & kFlagReleased) != 0; },
+      [](const TrackStep& s) { return fmt::format("{} released actuators", s.released_count); });
   sum.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   return sum;
 }
@@ -279,12 +285,12 @@ bool SlewOptions::Check(std::string* why) const {
 
 std::string SlewSummary::BriefReport() const {
   if (!ok) return "slew refused: " + message;
-  return fmt::format("slew over {:.4f} deg: shortest {:.1f} s on the paraboloid path, {:.1f} s on the straight line in stroke space; "
-                     "using the {} path ({}): {} commands over {:.1f} s, largest speed {:.4g} mm/s (actuator {}), largest stroke "
-                     "change {:.4g} m (actuator {})",
-                     arc_deg, paraboloid_duration_s, linear_duration_s, path == SlewPath::kParaboloid ? "paraboloid" : "linear",
-                     why_path, commands, duration_s, max_fd_speed_m_s * 1e3, max_fd_actuator, largest_stroke_change_m,
-                     largest_stroke_change_actuator);
+  return fmt::format(
+      "slew over {:.4f} deg: shortest {:.1f} s on the paraboloid path, {:.1f} s on the straight line in stroke space; "
+      "using the {} path ({}): {} commands over {:.1f} s, largest speed {:.4g} mm/s (actuator {}), largest stroke "
+      "change {:.4g} m (actuator {})",
+      arc_deg, paraboloid_duration_s, linear_duration_s, path == SlewPath::kParaboloid ? "paraboloid" : "linear", why_path, commands,
+      duration_s, max_fd_speed_m_s * 1e3, max_fd_actuator, largest_stroke_change_m, largest_stroke_change_actuator);
 }
 
 SlewSummary Slew(const interp::Interpolator& ip, const Eigen::Vector3d& from_enu, const Eigen::Vector3d& to_enu,

@@ -26,19 +26,19 @@ namespace fastcal::tracking {
 
 // Per-step flags (bit mask).
 enum StepFlag : std::uint32_t {
-  kFlagRefused = 1u << 0,             // the query was refused (status, message): no strokes
-  kFlagSpeedLimit = 1u << 1,          // the finite-difference speed of the step to the next exceeds the limit
-  kFlagStrokeLimit = 1u << 2,         // a stroke is outside the actuator range
-  kFlagReleased = 1u << 3,            // entries with released nodes contribute
+  kFlagRefused = 1u << 0,              // the query was refused (status, message): no strokes
+  kFlagSpeedLimit = 1u << 1,           // the finite-difference speed of the step to the next exceeds the limit
+  kFlagStrokeLimit = 1u << 2,          // a stroke is outside the actuator range
+  kFlagReleased = 1u << 3,             // entries with released nodes contribute
   kFlagOutsideFullAperture = 1u << 4,  // zenith > the full-aperture zone (the 300 m aperture leaves the dish)
-  kFlagRimSliver = 1u << 5,           // in the thin strip between a rim edge and the cap circle
-  kFlagTriangleChange = 1u << 6,      // the apex crosses into another triangle before the next step
+  kFlagRimSliver = 1u << 5,            // in the thin strip between a rim edge and the cap circle
+  kFlagTriangleChange = 1u << 6,       // the apex crosses into another triangle before the next step
   kFlagApertureRimCrossing = 1u << 7,  // a node enters or leaves the illuminated aperture before the next step
 };
 
 struct TrackOptions {
-  double duration_s = 0;       // > 0
-  double step_s = 0;           // > 0 and <= duration_s (the CLI defaults it to the control cycle)
+  double duration_s = 0;  // > 0
+  double step_s = 0;      // > 0 and <= duration_s (the CLI defaults it to the control cycle)
   interp::Method method = interp::Method::kImproved;
   double full_aperture_zenith_deg = 26.4;  // the zone where the whole 300 m aperture is on the dish
   double speed_limit_m_s = 0.0008;         // tracking limit (SiteConfig::speed_tracking_max_m_s)
@@ -63,7 +63,7 @@ struct TrackStep {
   double fd_vs_analytic_m_s = NAN;      // max_a |FD_a - (v_a(t_k) + v_a(t_k+1)) / 2| over actuators staying in (or out of) the aperture
   double fd_vs_analytic_rim_m_s = NAN;  // the same over actuators crossing the aperture rim (NaN: none)
   double min_stroke_m = NAN, max_stroke_m = NAN;
-  int released_count = 0;               // distinct released actuators of the contributing entries
+  int released_count = 0;  // distinct released actuators of the contributing entries
 };
 
 // A run of consecutive steps sharing a condition.
@@ -120,7 +120,7 @@ struct SlewOptions {
   double speed_limit_m_s = 0.0016;  // SiteConfig::speed_slewing_max_m_s
   double step_s = 0.5;              // command cycle
   SlewPath path = SlewPath::kParaboloid;
-  double resolution_deg = 0.005;    // sampling of the great circle for the time law
+  double resolution_deg = 0.005;  // sampling of the great circle for the time law
   interp::Method method = interp::Method::kImproved;
   bool Check(std::string* why = nullptr) const;
 };
@@ -133,16 +133,16 @@ struct SlewCommand {
 
 struct SlewSummary {
   bool ok = false;
-  std::string message;              // why not, if !ok
+  std::string message;  // why not, if !ok
   SlewPath path = SlewPath::kParaboloid;
-  std::string why_path;             // why this path
-  double arc_deg = 0;               // between the two apexes
+  std::string why_path;  // why this path
+  double arc_deg = 0;    // between the two apexes
   // Shortest durations within the limit (continuous), both paths; the paraboloid one
   // is NaN if the great circle leaves the calibrated cap (message says where).
   double paraboloid_duration_s = NAN, linear_duration_s = NAN;
-  double duration_s = 0;            // of the sequence: whole steps, >= the shortest
+  double duration_s = 0;  // of the sequence: whole steps, >= the shortest
   int commands = 0;
-  double max_fd_speed_m_s = 0;      // of the sequence (<= the limit)
+  double max_fd_speed_m_s = 0;  // of the sequence (<= the limit)
   int max_fd_actuator = -1;
   double largest_stroke_change_m = 0;
   int largest_stroke_change_actuator = -1;

@@ -49,7 +49,8 @@ struct TrajectoryWriter::Impl {
   void Flush() {
     if (buffered == 0) return;
     const hid_t fs = H5Dget_space(strokes);
-    const hsize_t start[2] = {static_cast<hsize_t>(buffered_from), 0}, count[2] = {static_cast<hsize_t>(buffered), static_cast<hsize_t>(na)};
+    const hsize_t start[2] = {static_cast<hsize_t>(buffered_from), 0},
+                  count[2] = {static_cast<hsize_t>(buffered), static_cast<hsize_t>(na)};
     H5Sselect_hyperslab(fs, H5S_SELECT_SET, start, nullptr, count, nullptr);
     const hid_t ms = H5Screate_simple(2, count, nullptr);
     const bool ok = H5Dwrite(strokes, H5T_NATIVE_DOUBLE, ms, fs, H5P_DEFAULT, buffer.data()) >= 0;
@@ -96,7 +97,8 @@ TrajectoryWriter::TrajectoryWriter(const std::string& path, int num_steps, const
   H5Sclose(space);
   Check(m.strokes >= 0, m.tmp, "create /strokes_m");
   StringAttr(m.strokes, "units", "m", m.tmp);
-  StringAttr(m.strokes, "description", "actuator strokes per step (positive toward the sphere centre), NaN where the step was refused", m.tmp);
+  StringAttr(m.strokes, "description", "actuator strokes per step (positive toward the sphere centre), NaN where the step was refused",
+             m.tmp);
   m.buffer.assign(static_cast<size_t>(chunk[0]) * m.na, NAN);
 }
 
@@ -164,19 +166,33 @@ void TrajectoryWriter::Finish(const std::vector<TrackStep>& steps, const std::st
     const auto v = col(get);
     m.Dataset1(name, H5T_NATIVE_INT, i32, v.data(), units, desc, time);
   };
-  d("compass_azimuth_deg", [](const TrackStep& s) { return s.compass_azimuth_deg; }, "deg", "source azimuth from north through east");
-  d("model_azimuth_deg", [](const TrackStep& s) { return s.model_azimuth_deg; }, "deg", "source azimuth in the model frame, from +x toward +y");
-  d("zenith_deg", [](const TrackStep& s) { return s.zenith_deg; }, "deg", "source (apex) zenith angle");
-  d("temperature_c", [](const TrackStep& s) { return s.temperature_c; }, "degC", "ambient temperature used for the query");
-  d("fd_max_speed_m_s", [](const TrackStep& s) { return s.fd_max_speed_m_s; }, "m/s",
-    "largest |S(k+1) - S(k)| / step over the actuators (NaN: last step or refused neighbour)");
-  d("analytic_max_speed_m_s", [](const TrackStep& s) { return s.analytic_max_speed_m_s; }, "m/s", "largest |dS/dt| of the interpolant at the step");
-  d("fd_vs_analytic_m_s", [](const TrackStep& s) { return s.fd_vs_analytic_m_s; }, "m/s",
-    "largest |FD - mean of the analytic speeds at both ends| over actuators not crossing the aperture rim");
-  i("fd_max_actuator", [](const TrackStep& s) { return s.fd_max_actuator; }, "1", "index into actuator_ids of fd_max_speed (-1: none)");
-  i("analytic_max_actuator", [](const TrackStep& s) { return s.analytic_max_actuator; }, "1", "index into actuator_ids (-1: none)");
-  i("released_count", [](const TrackStep& s) { return s.released_count; }, "1", "distinct released actuators of the contributing entries");
-  i("triangle", [](const TrackStep& s) { return s.triangle; }, "1", "layout triangle used (-1: refused)");
+  d(
+      "compass_azimuth_deg", [](const TrackStep& s) { return s.compass_azimuth_deg; }, "deg", "source azimuth from north through east");
+  d(
+      "model_azimuth_deg", [](const TrackStep& s) { return s.model_azimuth_deg; }, "deg",
+      "source azimuth in the model frame, from +x toward +y");
+  d(
+      "zenith_deg", [](const TrackStep& s) { return s.zenith_deg; }, "deg", "source (apex) zenith angle");
+  d(
+      "temperature_c", [](const TrackStep& s) { return s.temperature_c; }, "degC", "ambient temperature used for the query");
+  d(
+      "fd_max_speed_m_s", [](const TrackStep& s) { return s.fd_max_speed_m_s; }, "m/s",
+      "largest |S(k+1) - S(k)| / step over the actuators (NaN: last step or refused neighbour)");
+  d(
+      "analytic_max_speed_m_s", [](const TrackStep& s) { return s.analytic_max_speed_m_s; }, "m/s",
+      "largest |dS/dt| of the interpolant at the step");
+  d(
+      "fd_vs_analytic_m_s", [](const TrackStep& s) { return s.fd_vs_analytic_m_s; }, "m/s",
+      "largest |FD - mean of the analytic speeds at both ends| over actuators not crossing the aperture rim");
+  i(
+      "fd_max_actuator", [](const TrackStep& s) { return s.fd_max_actuator; }, "1", "index into actuator_ids of fd_max_speed (-1: none)");
+  i(
+      "analytic_max_actuator", [](const TrackStep& s) { return s.analytic_max_actuator; }, "1", "index into actuator_ids (-1: none)");
+  i(
+      "released_count", [](const TrackStep& s) { return s.released_count; }, "1",
+      "distinct released actuators of the contributing entries");
+  i(
+      "triangle", [](const TrackStep& s) { return s.triangle; }, "1", "layout triangle used (-1: refused)");
   {
     const auto st = col([](const TrackStep& s) { return static_cast<std::int8_t>(s.status); });
     m.Dataset1("status", H5T_NATIVE_INT8, H5T_STD_I8LE, st.data(), "1",
@@ -184,7 +200,8 @@ void TrajectoryWriter::Finish(const std::vector<TrackStep>& steps, const std::st
     const auto fl = col([](const TrackStep& s) { return s.flags; });
     m.Dataset1("flags", H5T_NATIVE_UINT32, H5T_STD_U32LE, fl.data(), "1",
                "bits: 1 refused, 2 speed limit, 4 stroke limit, 8 released nodes, 16 outside full aperture, 32 rim sliver, "
-               "64 triangle change, 128 aperture-rim crossing", time);
+               "64 triangle change, 128 aperture-rim crossing",
+               time);
   }
   H5Dclose(time);
   StringAttr(m.file, "format", "fastcal-trajectory", m.tmp);

@@ -11,7 +11,10 @@
 namespace fastcal::twin {
 
 bool ModelUpdateOptions::Check(std::string* why) const {
-  auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
+  auto fail = [why](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
   if (!(down_prior_sigma_m > 0)) return fail("down_prior_sigma_m must be > 0");
   if (!(modulus_prior_sigma > 0)) return fail("modulus_prior_sigma must be > 0");
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
@@ -25,7 +28,10 @@ bool ModelUpdateOptions::Check(std::string* why) const {
 
 std::string ModelUpdateSummary::BriefReport() const {
   return fmt::format("model update: {} ({}), {} iterations, {} Jacobians, cost {:.6g} -> {:.6g}, {:.1f} s",
-                     converged ? "converged" : usable ? "not converged (estimate usable)" : "FAILED", message, iterations, jacobian_evaluations, initial_cost, final_cost, time_s);
+                     converged ? "converged"
+                     : usable  ? "not converged (estimate usable)"
+                               : "FAILED",
+                     message, iterations, jacobian_evaluations, initial_cost, final_cost, time_s);
 }
 
 NetDeviations ModelUpdateResult::AsDeviations(const models::ReflectorModel& nominal) const {
@@ -37,8 +43,8 @@ NetDeviations ModelUpdateResult::AsDeviations(const models::ReflectorModel& nomi
 
 // ---------------------------------------------------------------------------------
 
-StateShapeCost::StateShapeCost(const models::ReflectorModel& nominal, ObservedState state, std::vector<int> down_cables,
-                               bool with_modulus, bool with_offset, const fem::EquilibriumOptions& equilibrium)
+StateShapeCost::StateShapeCost(const models::ReflectorModel& nominal, ObservedState state, std::vector<int> down_cables, bool with_modulus,
+                               bool with_offset, const fem::EquilibriumOptions& equilibrium)
     : nominal_(nominal), obs_(std::move(state)), down_(std::move(down_cables)), with_modulus_(with_modulus), with_offset_(with_offset) {
   const int n = nominal.num_nodes();
   if (obs_.strokes_m.size() != n || static_cast<int>(obs_.measured_m.size()) != n)
@@ -137,7 +143,8 @@ bool StateShapeCost::Evaluate(double const* const* p, double* residuals, double*
   auto cable_state = [&](int k, double* tension, Vec3* e, double* length) {
     const fem::Cable& c = s.cables[k];
     const Vec3 xa = as.EndPosition(lc_, state_.u, c.end_a), xb = as.EndPosition(lc_, state_.u, c.end_b);
-    const fem::CableResponse cr = fem::EvaluateCable(xa, xb, c.ea_n, fem::UnstressedLengthAt(c, lc_.temperature_c, s.reference_temperature_c));
+    const fem::CableResponse cr =
+        fem::EvaluateCable(xa, xb, c.ea_n, fem::UnstressedLengthAt(c, lc_.temperature_c, s.reference_temperature_c));
     *length = cr.length_m;
     *e = (xb - xa) / cr.length_m;
     *tension = cr.slack ? 0.0 : cr.tension_n;
@@ -338,8 +345,8 @@ ModelUpdateResult UpdateModel(const models::ReflectorModel& nominal, const std::
 Eigen::VectorXd EffectiveDownLengthTruth(Twin* twin) {
   const models::ReflectorModel& m = twin->nominal();
   const TwinResponse rest = twin->Apply(m.base_strokes(), m.config().reference_temperature_c);
-  const fem::LoadCase lc = twin->as_built().MakeLoadCase(m.base_strokes() + twin->truth().actuator_offset_m,
-                                                         m.config().reference_temperature_c);
+  const fem::LoadCase lc =
+      twin->as_built().MakeLoadCase(m.base_strokes() + twin->truth().actuator_offset_m, m.config().reference_temperature_c);
   const int n = m.num_nodes();
   Eigen::VectorXd c(n);
   for (int i = 0; i < n; ++i) {
@@ -349,8 +356,8 @@ Eigen::VectorXd EffectiveDownLengthTruth(Twin* twin) {
   return c;
 }
 
-ObservedState ObservationOf(const std::string& label, const SiteCalibrationResult& result, double temperature_c,
-                            const TwinConfig& twin, int repeats) {
+ObservedState ObservationOf(const std::string& label, const SiteCalibrationResult& result, double temperature_c, const TwinConfig& twin,
+                            int repeats) {
   ObservedState st;
   st.label = label;
   st.strokes_m = result.strokes_m;

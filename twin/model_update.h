@@ -32,10 +32,10 @@
 //     radial distance (nor, to first order, a shape error).
 #pragma once
 
-#include "twin/site_calibration.h"
-#include "twin/twin.h"
 #include "linalg/sparse_cholesky.h"
 #include "models/reflector_model.h"
+#include "twin/site_calibration.h"
+#include "twin/twin.h"
 
 #include <ceres/ceres.h>
 #include <Eigen/Core>
@@ -49,21 +49,21 @@ namespace fastcal::twin {
 // One measured calibrated state.
 struct ObservedState {
   std::string label;
-  Eigen::VectorXd strokes_m;        // commanded strokes
+  Eigen::VectorXd strokes_m;  // commanded strokes
   double temperature_c = 20;
-  std::vector<Vec3> measured_m;     // one (averaged) measurement of every node (only `nodes` are used)
-  std::vector<int> nodes;           // the measured targets (empty: every node), e.g. the aperture
-  double sigma_m = 1e-3;            // its noise per coordinate
+  std::vector<Vec3> measured_m;  // one (averaged) measurement of every node (only `nodes` are used)
+  std::vector<int> nodes;        // the measured targets (empty: every node), e.g. the aperture
+  double sigma_m = 1e-3;         // its noise per coordinate
 };
 
 // The observation of a site calibration's last (averaged) measurement: its strokes,
 // measurement and MeasurementSigma(twin, repeats) (repeats: the options' that ran it).
-ObservedState ObservationOf(const std::string& label, const SiteCalibrationResult& result, double temperature_c,
-                            const TwinConfig& twin, int repeats);
+ObservedState ObservationOf(const std::string& label, const SiteCalibrationResult& result, double temperature_c, const TwinConfig& twin,
+                            int repeats);
 
 struct ModelUpdateOptions {
-  std::vector<int> down_cables;     // actuators whose correction c_j is estimated (empty: all)
-  bool estimate_modulus = true;     // theta
+  std::vector<int> down_cables;           // actuators whose correction c_j is estimated (empty: all)
+  bool estimate_modulus = true;           // theta
   bool estimate_reference_offset = true;  // t
   double down_prior_sigma_m = 0.0115;     // sigma of a c_j (uniform +-20 mm has 11.5 mm)
   double modulus_prior_sigma = 0.05;      // of theta
@@ -72,16 +72,16 @@ struct ModelUpdateOptions {
   double function_tolerance = 1e-8;
   // Linear solver: dense QR up to this many parameters, CGNR (Jacobi) above.
   int dense_max_parameters = 400;
-  bool compute_covariance = false;        // standard deviations (dense SVD: small problems only)
-  fem::EquilibriumOptions equilibrium;    // the forward solves
+  bool compute_covariance = false;      // standard deviations (dense SVD: small problems only)
+  fem::EquilibriumOptions equilibrium;  // the forward solves
   bool Check(std::string* why) const;
 };
 
 struct ModelUpdateSummary {
-  bool converged = false;                 // Ceres reached a tolerance
-  bool usable = false;                    // the estimate may be used (also at the iteration limit)
+  bool converged = false;  // Ceres reached a tolerance
+  bool usable = false;     // the estimate may be used (also at the iteration limit)
   std::string message;
-  std::string ceres_report;               // Ceres' BriefReport
+  std::string ceres_report;  // Ceres' BriefReport
   int iterations = 0;
   int jacobian_evaluations = 0, residual_evaluations = 0;
   double initial_cost = 0, final_cost = 0;
@@ -91,9 +91,9 @@ struct ModelUpdateSummary {
 };
 
 struct ModelUpdateResult {
-  std::vector<int> down_cables;           // the estimated ones
-  Eigen::VectorXd down_length_m;          // c_j per actuator (0 where not estimated)
-  Eigen::VectorXd down_length_sigma_m;    // standard deviations (empty unless computed)
+  std::vector<int> down_cables;         // the estimated ones
+  Eigen::VectorXd down_length_m;        // c_j per actuator (0 where not estimated)
+  Eigen::VectorXd down_length_sigma_m;  // standard deviations (empty unless computed)
   double ea_scale = 1, ea_scale_sigma = 0;
   Vec3 reference_offset_m = Vec3::Zero(), reference_offset_sigma_m = Vec3::Zero();
   ModelUpdateSummary summary;

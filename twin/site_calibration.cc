@@ -10,7 +10,10 @@
 namespace fastcal::twin {
 
 bool SiteCalibrationOptions::Check(std::string* why) const {
-  auto fail = [why](const std::string& m) { if (why) *why = m; return false; };
+  auto fail = [why](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
   if (!(tolerance_m > 0 && tolerance_m < 1)) return fail("tolerance_m must be in (0, 1) m");
   if (max_iterations < 1 || max_iterations > 1000) return fail("max_iterations must be in [1, 1000]");
   if (repeats < 1 || repeats > 100) return fail("repeats must be in [1, 100]");
@@ -19,10 +22,11 @@ bool SiteCalibrationOptions::Check(std::string* why) const {
 }
 
 std::string SiteCalibrationResult::BriefReport() const {
-  return fmt::format("site calibration: {} ({}), {} corrections, {} measurements, measured RMS {:.3f} mm, true RMS {:.3f} mm, "
-                     "{:.2f} s", converged ? "converged" : "FAILED", message, iterations, measurements,
-                     measured_rms_m.empty() ? NAN : measured_rms_m.back() * 1e3, true_rms_m.empty() ? NAN : true_rms_m.back() * 1e3,
-                     time_s);
+  return fmt::format(
+      "site calibration: {} ({}), {} corrections, {} measurements, measured RMS {:.3f} mm, true RMS {:.3f} mm, "
+      "{:.2f} s",
+      converged ? "converged" : "FAILED", message, iterations, measurements, measured_rms_m.empty() ? NAN : measured_rms_m.back() * 1e3,
+      true_rms_m.empty() ? NAN : true_rms_m.back() * 1e3, time_s);
 }
 
 Eigen::VectorXd ShapeErrors(const models::ReflectorModel& model, const TargetSurface* target, const std::vector<Vec3>& x) {
@@ -42,9 +46,8 @@ double MaskedRms(const Eigen::VectorXd& e, const std::vector<bool>& mask) {
   return k ? std::sqrt(s / k) : 0.0;
 }
 
-SiteCalibrationResult SiteCalibrate(Twin* twin, const TargetSurface* target, double temperature_c,
-                                    const Eigen::VectorXd& initial_strokes_m, const std::vector<bool>& adjust,
-                                    const std::vector<bool>& scored, const SiteCalibrationOptions& o) {
+SiteCalibrationResult SiteCalibrate(Twin* twin, const TargetSurface* target, double temperature_c, const Eigen::VectorXd& initial_strokes_m,
+                                    const std::vector<bool>& adjust, const std::vector<bool>& scored, const SiteCalibrationOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   std::string why;
   if (!o.Check(&why)) throw std::invalid_argument("SiteCalibrationOptions: " + why);
@@ -100,9 +103,11 @@ ParaboloidSiteCalibration SiteCalibrateParaboloid(Twin* twin, const geometry::Pa
                                                   double temperature_c, const SiteCalibrationOptions& options) {
   const models::ReflectorModel& m = twin->nominal();
   const int n = m.num_nodes();
-  if (!nominal.report.converged) throw std::invalid_argument("site calibration of a paraboloid: its nominal virtual calibration did not converge");
+  if (!nominal.report.converged)
+    throw std::invalid_argument("site calibration of a paraboloid: its nominal virtual calibration did not converge");
   if (static_cast<int>(nominal.status.size()) != n || nominal.strokes_m.size() != n || base_correction_m.size() != n)
-    throw std::invalid_argument("site calibration of a paraboloid: the nominal calibration and the base correction need one entry per actuator");
+    throw std::invalid_argument(
+        "site calibration of a paraboloid: the nominal calibration and the base correction need one entry per actuator");
   const calib::TargetSurface target(paraboloid, m.geometry().nodes_m);
   ParaboloidSiteCalibration p;
   p.adjust.resize(n);

@@ -45,25 +45,25 @@ struct SiteCalibrationOptions {
 struct SiteCalibrationResult {
   bool converged = false;
   std::string message;
-  int iterations = 0;                    // corrections applied
-  int measurements = 0;                  // single measurements taken
-  std::vector<double> measured_rms_m;    // per measurement epoch (the averaged one)
-  std::vector<double> true_rms_m;        // the same epochs against the twin's truth
-  Eigen::VectorXd strokes_m;             // the recorded (last measured) strokes
-  std::vector<Vec3> measured_m;          // the last (averaged) measurement
-  std::vector<Vec3> true_positions_m;    // the twin's true positions for it
-  Eigen::VectorXd measured_error_m;      // g_i of the last measurement, every node
-  Eigen::VectorXd true_error_m;          // g_i of the true positions, every node
-  double min_down_tension_n = 0;         // of the final state (the twin's truth)
+  int iterations = 0;                  // corrections applied
+  int measurements = 0;                // single measurements taken
+  std::vector<double> measured_rms_m;  // per measurement epoch (the averaged one)
+  std::vector<double> true_rms_m;      // the same epochs against the twin's truth
+  Eigen::VectorXd strokes_m;           // the recorded (last measured) strokes
+  std::vector<Vec3> measured_m;        // the last (averaged) measurement
+  std::vector<Vec3> true_positions_m;  // the twin's true positions for it
+  Eigen::VectorXd measured_error_m;    // g_i of the last measurement, every node
+  Eigen::VectorXd true_error_m;        // g_i of the true positions, every node
+  double min_down_tension_n = 0;       // of the final state (the twin's truth)
   double time_s = 0;
   std::string BriefReport() const;
 };
 
 // Calibrates on the twin. `target` = nullptr: the base sphere. `adjust` and `scored`
 // have one flag per node. Throws std::invalid_argument on bad options or sizes.
-SiteCalibrationResult SiteCalibrate(Twin* twin, const TargetSurface* target, double temperature_c,
-                                    const Eigen::VectorXd& initial_strokes_m, const std::vector<bool>& adjust,
-                                    const std::vector<bool>& scored, const SiteCalibrationOptions& options);
+SiteCalibrationResult SiteCalibrate(Twin* twin, const TargetSurface* target, double temperature_c, const Eigen::VectorXd& initial_strokes_m,
+                                    const std::vector<bool>& adjust, const std::vector<bool>& scored,
+                                    const SiteCalibrationOptions& options);
 
 // One paraboloid site-calibrated from its nominal virtual calibration (paper 3.5,
 // docs/digital-twin.md section 2): the loop of SiteCalibrate on `paraboloid`'s target

@@ -13,8 +13,6 @@
 
 namespace fastcal::twin {
 
-
-
 TwinConfig LoadTwinConfig(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw std::runtime_error(fmt::format("{}: cannot open twin file", path));
@@ -46,9 +44,7 @@ TwinConfig LoadTwinConfig(const std::string& path) {
   return c;
 }
 
-std::string DefaultTwinPath() {
-  return (std::filesystem::path(models::DefaultModelPath()).parent_path() / "twin.toml").string();
-}
+std::string DefaultTwinPath() { return (std::filesystem::path(models::DefaultModelPath()).parent_path() / "twin.toml").string(); }
 
 NetDeviations NetDeviations::Zero(const models::ReflectorModel& m) {
   NetDeviations d;

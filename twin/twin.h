@@ -41,14 +41,14 @@ using fem::Vec3;
 // The twin's deviation and measurement parameters (SI units).
 struct TwinConfig {
   std::string path, text;
-  double main_length_half_width_m = 0;      // uniform per main cable
-  double down_length_half_width_m = 0;      // uniform per down cable
-  double actuator_offset_half_width_m = 0;  // uniform per actuator
-  double modulus_mean_pa = 0;               // as-built cable steel modulus, mean
-  double modulus_half_width_pa = 0;         // uniform per cable about the mean
-  double noise_sigma_m = 0;                 // measurement noise per coordinate
-  double reference_offset_sigma_m = 0;      // measurement-frame offset per axis
-  double reference_rotation_sigma_rad = 0;  // measurement-frame rotation per axis
+  double main_length_half_width_m = 0;              // uniform per main cable
+  double down_length_half_width_m = 0;              // uniform per down cable
+  double actuator_offset_half_width_m = 0;          // uniform per actuator
+  double modulus_mean_pa = 0;                       // as-built cable steel modulus, mean
+  double modulus_half_width_pa = 0;                 // uniform per cable about the mean
+  double noise_sigma_m = 0;                         // measurement noise per coordinate
+  double reference_offset_sigma_m = 0;              // measurement-frame offset per axis
+  double reference_rotation_sigma_rad = 0;          // measurement-frame rotation per axis
   std::vector<models::ParameterRecord> parameters;  // as read, for reports
 };
 
@@ -85,8 +85,8 @@ struct ReferenceError {
 // What the twin did with one command.
 struct TwinResponse {
   fem::EquilibriumSummary summary;
-  std::vector<Vec3> positions_m;      // true node positions (main-cable nodes)
-  Eigen::VectorXd down_tension_n;     // true down-cable tensions
+  std::vector<Vec3> positions_m;   // true node positions (main-cable nodes)
+  Eigen::VectorXd down_tension_n;  // true down-cable tensions
 };
 
 class Twin {
@@ -97,8 +97,8 @@ class Twin {
   Twin(const models::ReflectorModel& nominal, const TwinConfig& config, std::uint64_t seed,
        const fem::EquilibriumOptions& solver_options = {});
   // A twin with given deviations and reference error (tests).
-  Twin(const models::ReflectorModel& nominal, const TwinConfig& config, NetDeviations truth, ReferenceError reference,
-       std::uint64_t seed, const fem::EquilibriumOptions& solver_options = {});
+  Twin(const models::ReflectorModel& nominal, const TwinConfig& config, NetDeviations truth, ReferenceError reference, std::uint64_t seed,
+       const fem::EquilibriumOptions& solver_options = {});
   ~Twin();
 
   const models::ReflectorModel& nominal() const { return nominal_; }

@@ -29,8 +29,10 @@ CsvTable& CsvTable::Set(const std::string& column, std::string text) {
   const auto it = index_.find(column);
   if (it == index_.end()) throw std::invalid_argument(fmt::format("CsvTable: no column '{}'", column));
   if (rows_.empty()) throw std::invalid_argument(fmt::format("CsvTable: column '{}' set before NewRow()", column));
-  if (set_.back()[it->second]) throw std::invalid_argument(fmt::format("CsvTable: column '{}' set twice in row {}", column, rows_.size() - 1));
-  if (NeedsQuoting(text)) throw std::invalid_argument(fmt::format("CsvTable: the cell '{}' of column '{}' would need quoting", text, column));
+  if (set_.back()[it->second])
+    throw std::invalid_argument(fmt::format("CsvTable: column '{}' set twice in row {}", column, rows_.size() - 1));
+  if (NeedsQuoting(text))
+    throw std::invalid_argument(fmt::format("CsvTable: the cell '{}' of column '{}' would need quoting", text, column));
   rows_.back()[it->second] = std::move(text);
   set_.back()[it->second] = true;
   return *this;

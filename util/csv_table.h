@@ -34,7 +34,7 @@ class CsvTable {
   CsvTable& Set(const std::string& column, T value) {
     return Set(column, fmt::format("{}", value));
   }
-  CsvTable& Set(const std::string& column, bool) = delete;  // say what a flag is written as: Set(c, b ? 1 : 0)
+  CsvTable& Set(const std::string& column, bool) = delete;    // say what a flag is written as: Set(c, b ? 1 : 0)
   CsvTable& Set(const std::string& column, double) = delete;  // format it: Set(c, fmt::format("{:.6f}", x))
 
   // The header line and every row, each ended by '\n'.

@@ -104,8 +104,10 @@ RunProgramResult RunProgram(const std::vector<std::string>& argv, const RunProgr
     _exit(127);
   }
   close(err_pipe[1]);
-  if (o.output == RunProgramOptions::Output::kCapture) close(out_pipe[1]);
-  else if (out_fd >= 0) close(out_fd);
+  if (o.output == RunProgramOptions::Output::kCapture)
+    close(out_pipe[1]);
+  else if (out_fd >= 0)
+    close(out_fd);
   // Did the exec succeed? (EOF on the error pipe: yes.)
   int msg[2] = {0, 0};
   ssize_t got;
@@ -124,7 +126,8 @@ RunProgramResult RunProgram(const std::vector<std::string>& argv, const RunProgr
       if (poll(&p, 1, wait_ms) > 0) {
         char buf[4096];
         const ssize_t n = read(read_fd, buf, sizeof buf);
-        if (n > 0) res.output.append(buf, static_cast<size_t>(n));
+        if (n > 0)
+          res.output.append(buf, static_cast<size_t>(n));
         else if (n == 0 || (n < 0 && errno != EINTR && errno != EAGAIN)) {
           close(read_fd);
           read_fd = -1;
@@ -134,8 +137,10 @@ RunProgramResult RunProgram(const std::vector<std::string>& argv, const RunProgr
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
     const pid_t w = waitpid(pid, &status, WNOHANG);
-    if (w == pid) reaped = true;
-    else if (w < 0 && errno != EINTR) break;
+    if (w == pid)
+      reaped = true;
+    else if (w < 0 && errno != EINTR)
+      break;
     if (!reaped && o.timeout_s > 0 && std::chrono::steady_clock::now() > deadline) {
       kill(-pid, SIGKILL);
       kill(pid, SIGKILL);

@@ -32,8 +32,8 @@ struct RunProgramResult {
   int signal = 0;          // the signal that ended it (when !exited and started)
   bool timed_out = false;  // killed after timeout_s
   double wall_time_s = 0;
-  std::string output;      // with Output::kCapture
-  std::string message;     // why it did not start, or how it ended if not by exit(0)
+  std::string output;   // with Output::kCapture
+  std::string message;  // why it did not start, or how it ended if not by exit(0)
   bool ok() const { return started && exited && exit_status == 0; }
   std::string BriefReport() const;
 };

@@ -15,9 +15,9 @@ class SeededRandom {
  public:
   SeededRandom(std::uint64_t seed, std::uint64_t stream);
   explicit SeededRandom(std::mt19937_64* engine) : ext_(engine) {}
-  double Uniform();                 // [0, 1)
+  double Uniform();  // [0, 1)
   double Uniform(double lo, double hi);
-  double Normal();                  // N(0, 1), Box-Muller
+  double Normal();  // N(0, 1), Box-Muller
  private:
   std::mt19937_64& engine() { return ext_ ? *ext_ : own_; }
   std::mt19937_64 own_;

@@ -48,16 +48,13 @@ void WriteCcxDeck(const Structure& s, const LoadCase& lc, const CcxDeckOptions& 
   if (!o.Check(&why)) throw std::invalid_argument("CcxDeckOptions: " + why);
   if (!s.finalized()) throw std::invalid_argument("ccx export: the structure is not finalized");
   if (static_cast<int>(lc.anchors_m.size()) != s.num_anchors)
-    throw std::invalid_argument(
-        fmt::format("ccx export: load case has {} anchors, structure {}", lc.anchors_m.size(), s.num_anchors));
+    throw std::invalid_argument(fmt::format("ccx export: load case has {} anchors, structure {}", lc.anchors_m.size(), s.num_anchors));
   const int nn = static_cast<int>(s.nodes.size());
-  auto translations_fixed = [&](int node) {
-    return s.nodes[node].fixed[0] && s.nodes[node].fixed[1] && s.nodes[node].fixed[2];
-  };
+  auto translations_fixed = [&](int node) { return s.nodes[node].fixed[0] && s.nodes[node].fixed[1] && s.nodes[node].fixed[2]; };
   for (int i = 0; i < nn; ++i)
     if (s.nodes[i].has_rotations && !translations_fixed(i))
-      throw std::invalid_argument(fmt::format(
-          "ccx export: frame node {} has a free translation; frames are not exported (hold the ear plates fixed)", i));
+      throw std::invalid_argument(
+          fmt::format("ccx export: frame node {} has a free translation; frames are not exported (hold the ear plates fixed)", i));
   for (size_t b = 0; b < s.beams.size(); ++b)
     if (!translations_fixed(s.beams[b].node_i) || !translations_fixed(s.beams[b].node_j))
       throw std::invalid_argument(fmt::format("ccx export: beam {} has a node with a free translation", b));
@@ -73,8 +70,8 @@ void WriteCcxDeck(const Structure& s, const LoadCase& lc, const CcxDeckOptions& 
   auto position = [&](int end) { return IsAnchorEnd(end) ? lc.anchors_m[AnchorOfEnd(end)] : s.nodes[end].position_m; };
   const auto r = CcxReal;
 
-  fmt::print(out, "** fastcal export: {} nodes, {} anchors, {} cables, T = {} C (T_ref = {} C)\n", nn, s.num_anchors,
-             s.cables.size(), lc.temperature_c, s.reference_temperature_c);
+  fmt::print(out, "** fastcal export: {} nodes, {} anchors, {} cables, T = {} C (T_ref = {} C)\n", nn, s.num_anchors, s.cables.size(),
+             lc.temperature_c, s.reference_temperature_c);
   out << "*NODE, NSET=NALL\n";
   for (int i = 0; i < nn; ++i) {
     const Vec3& x = s.nodes[i].position_m;
@@ -98,8 +95,8 @@ void WriteCcxDeck(const Structure& s, const LoadCase& lc, const CcxDeckOptions& 
     const double slack = l0 - lin;  // elongation at which the cable becomes taut
     const double k = e.ea_n / l0;
     const double span = 10.0 + 2.0 * lin;  // [m]
-    fmt::print(out, "*SPRING, ELSET=C{}, NONLINEAR\n{}, {}\n{}, {}\n{}, {}\n", c + 1, r(0.0), r(slack - span), r(0.0),
-               r(slack), r(k * span), r(slack + span));
+    fmt::print(out, "*SPRING, ELSET=C{}, NONLINEAR\n{}, {}\n{}, {}\n{}, {}\n", c + 1, r(0.0), r(slack - span), r(0.0), r(slack),
+               r(k * span), r(slack + span));
   }
   out << "*BOUNDARY\n";
   for (int i = 0; i < nn; ++i)
@@ -111,8 +108,8 @@ void WriteCcxDeck(const Structure& s, const LoadCase& lc, const CcxDeckOptions& 
   // that the correction check is skipped) is set below R_n.
   fmt::print(out, "*STEP, NLGEOM, INC={}\n*STATIC\n{}, 1., {}, 1.\n", o.max_increments, r(o.initial_increment),
              r(std::min(1e-5, o.initial_increment)));
-  fmt::print(out, "*CONTROLS, PARAMETERS=FIELD\n{}, {}, 0., 0., {}, 1.e-5, 1.e-3, {}\n", r(o.residual_tolerance),
-             r(o.correction_tolerance), r(o.residual_tolerance), r(0.1 * o.residual_tolerance));
+  fmt::print(out, "*CONTROLS, PARAMETERS=FIELD\n{}, {}, 0., 0., {}, 1.e-5, 1.e-3, {}\n", r(o.residual_tolerance), r(o.correction_tolerance),
+             r(o.residual_tolerance), r(0.1 * o.residual_tolerance));
   out << "*CLOAD\n";
   for (int i = 0; i < nn; ++i)
     for (int d = 0; d < 3; ++d)

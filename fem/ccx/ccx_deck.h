@@ -30,8 +30,8 @@
 
 namespace fastcal::ccx {
 
-using fem::Structure;
 using fem::LoadCase;
+using fem::Structure;
 using fem::Vec3;
 
 struct CcxDeckOptions {

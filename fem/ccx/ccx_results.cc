@@ -2,8 +2,8 @@
 
 #include "util/process.h"
 
-#include <chrono>
 #include <cctype>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -21,7 +21,6 @@ using fem::IsAnchorEnd;
 namespace {
 
 bool StartsWith(const std::string& s, size_t from, const char* prefix) { return s.compare(from, std::string(prefix).size(), prefix) == 0; }
-
 
 }  // namespace
 
@@ -59,14 +58,12 @@ CcxDisplacements ReadCcxDisplacements(const std::string& path, int expected_node
     double u[3];
     char extra = 0;
     const int got = std::sscanf(line.c_str(), "%ld %lf %lf %lf %c", &node, &u[0], &u[1], &u[2], &extra);
-    if (got != 4 || node < 1)
-      throw std::runtime_error(fmt::format("{}:{}: garbled displacement row: '{}'", path, line_no, line));
+    if (got != 4 || node < 1) throw std::runtime_error(fmt::format("{}:{}: garbled displacement row: '{}'", path, line_no, line));
     if (static_cast<size_t>(node) > cur.u_m.size()) {
       cur.u_m.resize(node, Vec3::Zero());
       cur.present.resize(node, false);
     }
-    if (cur.present[node - 1])
-      throw std::runtime_error(fmt::format("{}:{}: node {} listed twice in one table", path, line_no, node));
+    if (cur.present[node - 1]) throw std::runtime_error(fmt::format("{}:{}: node {} listed twice in one table", path, line_no, node));
     cur.u_m[node - 1] = Vec3(u[0], u[1], u[2]);
     cur.present[node - 1] = true;
   }

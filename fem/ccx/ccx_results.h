@@ -10,18 +10,18 @@
 
 namespace fastcal::ccx {
 
-using fem::Structure;
 using fem::LoadCase;
 using fem::State;
+using fem::Structure;
 using fem::Vec3;
 
 // The last "displacements (vx,vy,vz) for set ... and time ..." table of a ccx .dat
 // file (written by *NODE PRINT, U), by deck node number.
 struct CcxDisplacements {
-  double time = 0;                      // step time of the table
-  std::vector<Vec3> u_m;                // index = deck node - 1 [m]; zero where absent
-  std::vector<bool> present;            // whether the table lists that node
-  int num_tables = 0;                   // tables found in the file
+  double time = 0;            // step time of the table
+  std::vector<Vec3> u_m;      // index = deck node - 1 [m]; zero where absent
+  std::vector<bool> present;  // whether the table lists that node
+  int num_tables = 0;         // tables found in the file
 };
 
 // Reads `dat_path`. `expected_nodes` > 0 requires deck nodes 1..expected_nodes all to
@@ -36,20 +36,20 @@ CcxDisplacements ReadCcxDisplacements(const std::string& dat_path, int expected_
 State StateFromCcx(const Structure& s, const CcxDisplacements& d);
 
 struct CcxRunOptions {
-  std::string ccx_path = "ccx";   // the executable
-  std::string directory;          // where DECK.inp is and the results go
-  std::string job = "deck";       // DECK, without .inp
-  int threads = 2;                // OMP_NUM_THREADS for ccx
+  std::string ccx_path = "ccx";  // the executable
+  std::string directory;         // where DECK.inp is and the results go
+  std::string job = "deck";      // DECK, without .inp
+  int threads = 2;               // OMP_NUM_THREADS for ccx
   bool Check(std::string* why) const;
 };
 
 struct CcxRunSummary {
-  bool ok = false;          // exit status 0, "Job finished" in the log and a .dat file
-  int exit_status = -1;     // ccx's exit status (-1: it could not be run)
-  double wall_time_s = 0;   // of the whole ccx process
-  std::string log_path;     // ccx's stdout and stderr
+  bool ok = false;         // exit status 0, "Job finished" in the log and a .dat file
+  int exit_status = -1;    // ccx's exit status (-1: it could not be run)
+  double wall_time_s = 0;  // of the whole ccx process
+  std::string log_path;    // ccx's stdout and stderr
   std::string dat_path;
-  std::string message;      // why not ok
+  std::string message;  // why not ok
   std::string BriefReport() const;
 };
 
