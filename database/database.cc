@@ -1,7 +1,5 @@
 #include "database/database.h"
 
-#include "models/reflector_model.h"
-
 #include <hdf5.h>
 #include <sys/mman.h>
 #include <unistd.h>
