@@ -104,9 +104,28 @@ StrokeErrors CompareWithTruth(const Interpolator& ip, const Eigen::Vector3d& axi
   return e;
 }
 
+bool ErrorStudyOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (triangle < 0) return fail(fmt::format("triangle = {} must be >= 0", triangle));
+  if (!std::isfinite(temperature_c)) return fail(fmt::format("temperature_c = {} is not finite", temperature_c));
+  for (double t : between_knots_c)
+    if (!std::isfinite(t)) return fail(fmt::format("between_knots_c holds {}, not finite", t));
+  if (temperature_apexes < 0 || temperature_apexes > 3)
+    return fail(fmt::format("temperature_apexes = {} must be in [0, 3]", temperature_apexes));
+  if (std::string e; !calibration.Check(&e)) return fail("calibration: " + e);
+  return true;
+}
+
 ErrorStudyResult RunErrorStudy(const models::ReflectorModel& model, const Interpolator& ip, const ErrorStudyOptions& options,
                                const std::function<void(const StudyRow&)>& progress) {
+  if (std::string why; !options.Check(&why)) throw std::invalid_argument("ErrorStudyOptions: " + why);
   const auto& h = ip.header();
+  if (options.triangle >= static_cast<int>(h.layout.triangles.size()))
+    throw std::invalid_argument(fmt::format("ErrorStudyOptions: triangle = {} is not a triangle of the layout ({} triangles)",
+                                            options.triangle, h.layout.triangles.size()));
   if (h.actuator_ids != model.geometry().ids)
     throw std::runtime_error(fmt::format("the database's {} actuators are not the model's {} nodes (model {})", h.actuator_ids.size(),
                                          model.num_nodes(), model.config().name));

@@ -72,6 +72,11 @@ struct ErrorStudyOptions {
   std::vector<double> between_knots_c;  // the temperature part (empty: skipped)
   int temperature_apexes = 3;           // first n of: centroid, "to v0", node v0
   calib::CalibrationOptions calibration;
+  // False if a field is out of range (triangle < 0, a non-finite temperature,
+  // temperature_apexes outside [0, 3], the calibration's own Check); *why names it. The
+  // triangle's upper bound and the temperatures' range are checked by RunErrorStudy
+  // against the database and the model.
+  bool Check(std::string* why = nullptr) const;
 };
 
 struct ErrorStudyResult {

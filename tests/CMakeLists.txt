@@ -67,6 +67,7 @@ fastcal_test(twin_twin_test verification fastcal_twin)
 fastcal_test(twin_measurement_sigma_test unit fastcal_twin)
 fastcal_test(studies_error_study_test verification fastcal_studies)
 fastcal_test(studies_error_study_tables_test unit fastcal_studies)
+fastcal_test(studies_options_test unit fastcal_studies)
 # app/: the program end to end
 fastcal_cli_test(cli_solve 1500 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
 fastcal_cli_test(cli_calibrate 1500 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
