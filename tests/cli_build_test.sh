@@ -87,8 +87,12 @@ kill -9 $pid; wait $pid 2>/dev/null
 "$fastcal" -q build "${small[@]}" --model other.toml --out o.h5 --resume 2>err.txt; rc=$?
 check "resuming with another model is refused" "[ $rc -ne 0 ] && grep -q 'refusing to resume' err.txt"
 
-"$fastcal" -q build --layout small --temperatures-c 10,20,35 --out x.h5 2>err.txt; rc=$?
-check "a non-uniform temperature list is refused" "[ $rc -ne 0 ] && grep -q 'uniform' err.txt && [ ! -e x.h5 ]"
+# The one rule of a temperature list (database/temperature_list.h): strictly increasing,
+# within the model's range; uniform spacing is not required (the spline takes any knots).
+"$fastcal" -q build --layout small --temperatures-c 10,20,15 --out x.h5 2>err.txt; rc=$?
+check "a decreasing temperature list is refused" "[ $rc -ne 0 ] && grep -q 'strictly increasing' err.txt && [ ! -e x.h5 ]"
+"$fastcal" -q build --layout small --temperatures-c 10,20,60 --out x.h5 2>err.txt; rc=$?
+check "a temperature outside the model's range is refused" "[ $rc -ne 0 ] && grep -q \"outside the model's temperature range\" err.txt && [ ! -e x.h5 ]"
 "$fastcal" -q build "${small[@]}" --out /nonexistent/x.h5 2>err.txt; rc=$?
 check "an unwritable path is a clear error" "[ $rc -ne 0 ] && grep -q '/nonexistent/x.h5' err.txt"
 "$fastcal" -q build "${small[@]}" --out a.h5 2>err.txt; rc=$?
