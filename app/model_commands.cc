@@ -163,7 +163,6 @@ void RunSolve(const SolveArgs& a) {
   }
   j["nodes"] = std::move(nodes);
   json cables = json::array();
-  const double dt = temperature_c - s.reference_temperature_c;
   for (size_t k = 0; k < s.cables.size(); ++k) {
     const auto& e = s.cables[k];
     const fem::Vec3 xa = st.Position(s, e.end_a);
@@ -175,7 +174,7 @@ void RunSolve(const SolveArgs& a) {
                       {"end_a_m", Vec(xa)},
                       {"end_b_m", Vec(xb)},
                       {"ea_n", e.ea_n},
-                      {"unstressed_length_m", e.unstressed_length_m * (1 + e.alpha_per_k * dt)},
+                      {"unstressed_length_m", fem::UnstressedLengthAt(e, temperature_c, s.reference_temperature_c)},
                       {"length_m", cr[k].length_m},
                       {"tension_n", cr[k].tension_n},
                       {"slack", cr[k].slack}});

@@ -159,7 +159,8 @@ bool StateShapeCost::Evaluate(double const* const* p, double* residuals, double*
       Vec3 e;
       rhs.setZero();
       if (cable_state(k, &tension, &e, &len)) {
-        // N = EA (L - L0') / L0', L0' = L0 (1 + alpha dT): dN/dL0 = -EA L (1 + alpha dT) / L0'^2.
+        // N = EA (L - L0') / L0', L0' = L0 (1 + alpha dT) (fem::UnstressedLengthAt, written out here
+        // because the derivative needs the factor f): dN/dL0 = -EA L (1 + alpha dT) / L0'^2.
         const double f = 1 + c.alpha_per_k * dt, l0p = c.unstressed_length_m * f;
         const double dn = -c.ea_n * len * f / (l0p * l0p);
         // Internal force at end a is -N e (at end b, +N e).
