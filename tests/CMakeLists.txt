@@ -3,7 +3,8 @@
 # Labels (ctest -L):
 #   unit          fast checks of one piece (the whole label runs in well under a minute)
 #   verification  closed-form cases on the real model, CalculiX cross-checks, convergence
-#                 and FE-truth studies, calibrations over sweeps (minutes)
+#                 and FE-truth studies, calibrations over sweeps, the service's load and
+#                 fault tests (minutes)
 #   cli           end-to-end runs of the `fastcal` program
 # scripts/test.sh runs all of them.
 
@@ -79,10 +80,16 @@ fastcal_cli_test(cli_error_map 300 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 add_subdirectory(query_consumer)
 # The stroke service (issue 14): servers on loopback ports chosen by the kernel, started
 # and stopped by the tests themselves, bounded in time.
-foreach(name service_limits_test service_endpoints_test service_malformed_test service_reload_test)
+# The limits and endpoints are unit tests; the malformed-request storm, the reload under
+# load and the memory test are load and fault tests (label verification).
+foreach(entry service_limits_test:unit service_endpoints_test:unit service_malformed_test:verification
+              service_reload_test:verification)
+  string(REPLACE ":" ";" parts ${entry})
+  list(GET parts 0 name)
+  list(GET parts 1 label)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE fastcal_service fastcal_calib PkgConfig::HTTPLIB GTest::gtest_main)
-  gtest_discover_tests(${name} TEST_PREFIX "service/" PROPERTIES LABELS unit TIMEOUT 180 DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} TEST_PREFIX "service/" PROPERTIES LABELS ${label} TIMEOUT 180 DISCOVERY_TIMEOUT 60)
 endforeach()
 add_executable(service_make_test_db service_make_test_db.cc)
 target_link_libraries(service_make_test_db PRIVATE fastcal_service fastcal_calib PkgConfig::HTTPLIB)
