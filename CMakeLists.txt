@@ -25,8 +25,15 @@ find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
-find_package(GTest REQUIRED)
-find_package(benchmark REQUIRED)
+# Test-only dependencies: GoogleTest only when the tests are built. (The benchmarks are
+# plain programs: they need no Google Benchmark.)
+option(FASTCAL_BUILD_TESTS "Build the test suite (needs GoogleTest)" ON)
+option(FASTCAL_BUILD_BENCHMARKS "Build the benchmark programs" ON)
+option(FASTCAL_BUILD_PYTHON "Build the Python module (needs pybind11-dev and python3-dev)" ON)
+if(FASTCAL_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+endif()
+include(GNUInstallDirs)
 
 # SuiteSparse 5 (Debian 12) ships no CMake package: find CHOLMOD directly.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
@@ -40,11 +47,11 @@ target_link_libraries(fastcal_cholmod INTERFACE ${CHOLMOD_LIBRARY} ${UMFPACK_LIB
 find_program(CCX_EXECUTABLE ccx)
 find_program(SYSTEM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 
-# Where the bundled default model lives (used by the program when --model is not given).
-set(FASTCAL_DEFAULT_MODEL_DIR "${CMAKE_CURRENT_SOURCE_DIR}/models/fast")
-
-enable_testing()
-include(GoogleTest)
+# The data the program finds relative to itself (util/install_dirs.h): the bundled model
+# and the scripts, installed in <prefix>/share/fastcal and staged in the build tree in
+# <build>/share/fastcal (one level above every program of the build tree).
+set(FASTCAL_STAGED_DATA_DIR "${PROJECT_BINARY_DIR}/share/fastcal")
+set(FASTCAL_SCRIPTS check_equilibrium.py compare_databases.py plot_error_study.py plot_tracking.py plot_twin.py)
 
 add_subdirectory(util)
 add_subdirectory(geometry)
@@ -60,5 +67,15 @@ add_subdirectory(tracking)
 add_subdirectory(twin)
 add_subdirectory(studies)
 add_subdirectory(app)
-add_subdirectory(tests)
-add_subdirectory(benchmarks)
+if(FASTCAL_BUILD_PYTHON)
+  add_subdirectory(python)
+endif()
+if(FASTCAL_BUILD_TESTS)
+  enable_testing()
+  include(GoogleTest)
+  add_subdirectory(tests)
+endif()
+if(FASTCAL_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+include(cmake/install.cmake)

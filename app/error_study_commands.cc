@@ -9,6 +9,7 @@
 #include "models/csv.h"
 #include "studies/error_study.h"
 #include "studies/error_study_tables.h"
+#include "util/install_dirs.h"
 
 #include <unistd.h>
 
@@ -24,10 +25,6 @@
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
-
-#ifndef FASTCAL_SCRIPT_DIR
-#define FASTCAL_SCRIPT_DIR "scripts"
-#endif
 
 namespace fastcal::app {
 
@@ -430,7 +427,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
 }
 
 void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
-  a->plot_script = std::string(FASTCAL_SCRIPT_DIR) + "/plot_error_study.py";
+  a->plot_script = util::DataDir() + "/scripts/plot_error_study.py";  // <prefix>/share/fastcal/scripts
   cmd->add_option("--db", a->db, "Database (HDF5); default: build a small one (SmallLayout around the apex) into --work-dir");
   cmd->add_option("--work-dir", a->work_dir, "Where the built-in database is built [default: OUT_DIR/work]");
   cmd->add_option("--triangle", a->triangle, "Triangle id of the database's layout");

@@ -2,5 +2,5 @@
 # temperature list, the build journal and the merge of shards. No model code: HDF5,
 # zlib, the layout (mesh) and fmt.
 add_library(fastcal_database database.cc journal.cc merge.cc temperature_list.cc)
-target_include_directories(fastcal_database PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(fastcal_database PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/fastcal>)
 target_link_libraries(fastcal_database PUBLIC fastcal_mesh fmt::fmt PRIVATE HDF5::HDF5 ZLIB::ZLIB)

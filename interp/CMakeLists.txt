@@ -9,5 +9,5 @@ add_library(fastcal_query
   triangle_locator.cc
   temperature_spline.cc
   interpolator.cc)
-target_include_directories(fastcal_query PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(fastcal_query PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/fastcal>)
 target_link_libraries(fastcal_query PUBLIC fastcal_database fastcal_mesh fastcal_geometry Eigen3::Eigen fmt::fmt)

@@ -1,5 +1,7 @@
 #include "models/model_config.h"
 
+#include "models/reflector_model.h"
+
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -14,7 +16,10 @@ namespace fs = std::filesystem;
 
 ModelConfig LoadModelConfig(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(fmt::format("{}: cannot open model file", path));
+  if (!in) {
+    if (path == DefaultModelPath()) throw std::runtime_error(fmt::format("{}: cannot open model file ({})", path, DefaultModelLookup()));
+    throw std::runtime_error(fmt::format("{}: cannot open model file", path));
+  }
   std::stringstream ss;
   ss << in.rdbuf();
   ModelConfig c;

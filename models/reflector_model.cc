@@ -3,6 +3,7 @@
 #include "fem/assembler.h"
 #include "models/csv.h"
 #include "util/file.h"
+#include "util/install_dirs.h"
 
 #include <cmath>
 #include <cstdlib>
@@ -16,7 +17,20 @@ namespace fastcal::models {
 
 std::string DefaultModelPath() {
   if (const char* env = std::getenv("FASTCAL_MODEL"); env && *env) return env;
-  return std::string(FASTCAL_DEFAULT_MODEL_DIR) + "/model.toml";
+  if (const char* dir = std::getenv("FASTCAL_MODEL_DIR"); dir && *dir) return std::string(dir) + "/model.toml";
+  return util::DataDir() + "/models/fast/model.toml";
+}
+
+std::string DefaultModelLookup() {
+  if (const char* env = std::getenv("FASTCAL_MODEL"); env && *env)
+    return fmt::format("the default model comes from FASTCAL_MODEL={}; give --model or fix FASTCAL_MODEL", env);
+  if (const char* dir = std::getenv("FASTCAL_MODEL_DIR"); dir && *dir)
+    return fmt::format("FASTCAL_MODEL_DIR={} holds no readable model.toml; point it at a model folder (e.g. <prefix>/share/fastcal/models/fast) or give --model", dir);
+  const std::string program = util::ProgramPath();
+  return fmt::format(
+      "the bundled model is looked for relative to the program ({} -> {}/models/fast), and that install has no model data; "
+      "reinstall with `cmake --install`, set FASTCAL_MODEL_DIR to a model folder, or give --model",
+      program.empty() ? "unknown" : program, util::DataDir());
 }
 
 namespace {

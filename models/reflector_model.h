@@ -129,9 +129,19 @@ class ReflectorModel {
   double total_weight_n_ = 0, panel_weight_n_ = 0;
 };
 
-// The bundled default model file (models/fast/model.toml of the source tree or the
-// installed copy); FASTCAL_MODEL in the environment overrides it.
+// The bundled default model file, looked up in this order (docs/install.md):
+//   1. $FASTCAL_MODEL (a model file), if set and not empty;
+//   2. $FASTCAL_MODEL_DIR/model.toml, if FASTCAL_MODEL_DIR is set and not empty;
+//   3. util::DataDir()/models/fast/model.toml: relative to the running program,
+//      <prefix>/bin/fastcal -> <prefix>/share/fastcal/models/fast (the build tree stages
+//      the same layout in <build>/share/fastcal).
+// Never a path compiled in from the source tree. The file may not exist: the loader's
+// error then carries DefaultModelLookup().
 std::string DefaultModelPath();
+
+// One sentence saying where the default model was looked for and how to give one, for
+// the error when DefaultModelPath() cannot be opened.
+std::string DefaultModelLookup();
 
 // Reads a stroke table (CSV `id,stroke_m`, one row per actuator, any order) for the
 // model; throws naming file, line and value on unknown/duplicate/missing ids,

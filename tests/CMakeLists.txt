@@ -90,3 +90,8 @@ add_test(NAME app/cli_serve COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_serve_test.s
 set_tests_properties(app/cli_serve PROPERTIES LABELS cli TIMEOUT 180)
 # tracking/ (issue 15)
 include(${CMAKE_CURRENT_SOURCE_DIR}/tracking_tests.cmake)
+# Installed and embedded (issue 13): install to a temporary prefix, move it, run the
+# installed program with the source and build trees hidden, build tests/downstream
+# against the package (docs/install.md).
+add_test(NAME app/downstream COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/downstream/downstream_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+set_tests_properties(app/downstream PROPERTIES LABELS cli TIMEOUT 900)

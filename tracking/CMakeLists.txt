@@ -6,6 +6,6 @@ find_library(ERFA_LIBRARY erfa REQUIRED)
 find_path(ERFA_INCLUDE_DIR erfa.h REQUIRED)
 find_library(HDF5_HL_LIBRARY NAMES hdf5_serial_hl hdf5_hl REQUIRED)
 add_library(fastcal_tracking site.cc astrometry.cc pointing.cc trajectory.cc trajectory_file.cc)
-target_include_directories(fastcal_tracking PUBLIC ${PROJECT_SOURCE_DIR} ${ERFA_INCLUDE_DIR})
+target_include_directories(fastcal_tracking PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/fastcal> ${ERFA_INCLUDE_DIR})
 target_link_libraries(fastcal_tracking PUBLIC fastcal_query ${ERFA_LIBRARY} Eigen3::Eigen fmt::fmt tomlplusplus::tomlplusplus
   PRIVATE HDF5::HDF5 ${HDF5_HL_LIBRARY})

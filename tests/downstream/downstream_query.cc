@@ -1,0 +1,34 @@
+// A controller's program built against an installed fastcal (fastcal::query): opens a
+// database and prints the strokes of one query as `fastcal query` writes them (CSV
+// `id,stroke_m`, 17 significant digits). Exit 0 on an answer, 2 on a refusal, 1 on an
+// error (message on stderr).
+//
+// Usage: downstream_query DB AZIMUTH_DEG ZENITH_DEG TEMPERATURE_C
+#include "interp/interpolator.h"
+
+#include <cstdio>
+#include <exception>
+#include <string>
+
+int main(int argc, char** argv) {
+  if (argc != 5) {
+    std::fprintf(stderr, "usage: %s DB AZIMUTH_DEG ZENITH_DEG TEMPERATURE_C\n", argv[0]);
+    return 1;
+  }
+  try {
+    const auto ip = fastcal::interp::Interpolator::Open(argv[1]);
+    const fastcal::interp::QueryResult r =
+        ip->Query(std::stod(argv[2]), std::stod(argv[3]), std::stod(argv[4]), fastcal::interp::Method::kImproved);
+    if (!r.ok()) {
+      std::fprintf(stderr, "refused: %s: %s\n", fastcal::interp::QueryStatusName(r.status), r.message.c_str());
+      return 2;
+    }
+    const auto& ids = ip->header().actuator_ids;
+    std::printf("id,stroke_m\n");
+    for (int a = 0; a < ip->num_actuators(); ++a) std::printf("%s,%.17g\n", ids[a].c_str(), r.strokes_m[a]);
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "downstream_query: %s\n", e.what());
+    return 1;
+  }
+}
