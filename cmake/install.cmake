@@ -46,6 +46,8 @@ install(DIRECTORY ${PROJECT_SOURCE_DIR}/models/fast/ DESTINATION ${CMAKE_INSTALL
 foreach(script ${FASTCAL_SCRIPTS})
   install(PROGRAMS ${PROJECT_SOURCE_DIR}/scripts/${script} DESTINATION ${CMAKE_INSTALL_DATADIR}/fastcal/scripts)
 endforeach()
+install(PROGRAMS ${PROJECT_SOURCE_DIR}/scripts/slurm/submit.sh ${PROJECT_SOURCE_DIR}/scripts/slurm/shard.sbatch
+        ${PROJECT_SOURCE_DIR}/scripts/slurm/merge.sbatch DESTINATION ${CMAKE_INSTALL_DATADIR}/fastcal/scripts/slurm)
 
 set(FASTCAL_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/fastcal)
 install(EXPORT fastcalQueryTargets NAMESPACE fastcal:: DESTINATION ${FASTCAL_CMAKE_DIR})

@@ -95,3 +95,7 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/tracking_tests.cmake)
 # against the package (docs/install.md).
 add_test(NAME app/downstream COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/downstream/downstream_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
 set_tests_properties(app/downstream PROPERTIES LABELS cli TIMEOUT 900)
+# scripts/slurm/ on a real single-node SLURM started by the test itself (docs/cluster.md);
+# "SKIP:" when the daemons cannot start on this machine.
+add_test(NAME app/slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
+set_tests_properties(app/slurm PROPERTIES LABELS cli TIMEOUT 1500 SKIP_REGULAR_EXPRESSION "SKIP:")
