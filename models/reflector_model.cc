@@ -25,7 +25,9 @@ std::string DefaultModelLookup() {
   if (const char* env = std::getenv("FASTCAL_MODEL"); env && *env)
     return fmt::format("the default model comes from FASTCAL_MODEL={}; give --model or fix FASTCAL_MODEL", env);
   if (const char* dir = std::getenv("FASTCAL_MODEL_DIR"); dir && *dir)
-    return fmt::format("FASTCAL_MODEL_DIR={} holds no readable model.toml; point it at a model folder (e.g. <prefix>/share/fastcal/models/fast) or give --model", dir);
+    return fmt::format(
+        "FASTCAL_MODEL_DIR={} holds no readable model.toml; point it at a model folder (e.g. <prefix>/share/fastcal/models/fast) or give --model",
+        dir);
   const std::string program = util::ProgramPath();
   return fmt::format(
       "the bundled model is looked for relative to the program ({} -> {}/models/fast), and that install has no model data; "

@@ -51,7 +51,8 @@ void RequireFinite(const char* name, double v) {
 
 // A 1-D float64 array (no casts: a wrong dtype is the caller's error).
 py::array_t<double> RequireVector(const char* name, const py::object& o) {
-  if (!py::isinstance<py::array>(o)) throw py::type_error(fmt::format("{}: expected a numpy float64 array, got {}", name, std::string(py::str(o.get_type()))));
+  if (!py::isinstance<py::array>(o))
+    throw py::type_error(fmt::format("{}: expected a numpy float64 array, got {}", name, std::string(py::str(o.get_type()))));
   py::array a = o.cast<py::array>();
   if (!a.dtype().is(py::dtype::of<double>()))
     throw py::type_error(fmt::format("{}: expected dtype float64, got {}", name, std::string(py::str(a.dtype()))));
@@ -150,21 +151,22 @@ py::tuple QueryOne(const PyDatabase& d, double az, double zen, double t, const s
   return py::make_tuple(strokes, flags);
 }
 
-py::tuple QueryBatch(const PyDatabase& d, const py::object& az_o, const py::object& zen_o, const py::object& t_o, const std::string& method) {
+py::tuple QueryBatch(const PyDatabase& d, const py::object& az_o, const py::object& zen_o, const py::object& t_o,
+                     const std::string& method) {
   const py::array_t<double> az = RequireVector("azimuth_deg", az_o), zen = RequireVector("zenith_deg", zen_o),
                             t = RequireVector("temperature_c", t_o);
   const py::ssize_t n = az.shape(0);
   if (zen.shape(0) != n || t.shape(0) != n)
-    throw py::value_error(fmt::format("azimuth_deg, zenith_deg and temperature_c must have the same length (got {}, {}, {})", n,
-                                      zen.shape(0), t.shape(0)));
+    throw py::value_error(
+        fmt::format("azimuth_deg, zenith_deg and temperature_c must have the same length (got {}, {}, {})", n, zen.shape(0), t.shape(0)));
   const Method m = ParseMethod(method);
   auto a_az = az.unchecked<1>();
   auto a_zen = zen.unchecked<1>();
   auto a_t = t.unchecked<1>();
   for (py::ssize_t i = 0; i < n; ++i) {
     if (!std::isfinite(a_az(i)) || !std::isfinite(a_zen(i)) || !std::isfinite(a_t(i)))
-      throw py::value_error(fmt::format("row {}: azimuth_deg, zenith_deg and temperature_c must be finite (got {}, {}, {})", i, a_az(i),
-                                        a_zen(i), a_t(i)));
+      throw py::value_error(
+          fmt::format("row {}: azimuth_deg, zenith_deg and temperature_c must be finite (got {}, {}, {})", i, a_az(i), a_zen(i), a_t(i)));
   }
   const int na = d.ip().num_actuators();
   py::array_t<double> strokes({n, static_cast<py::ssize_t>(na)});
@@ -248,11 +250,13 @@ PYBIND11_MODULE(fastcal, mod) {
                                i["build_options_json"] = h.build_options_json;
                                return i;
                              })
-      .def_property_readonly("entry_qa", &PyDatabase::EntryQa, "Per-entry QA, [T][P] numpy arrays (status 0 pending, 1 converged, 2 failed)")
+      .def_property_readonly("entry_qa", &PyDatabase::EntryQa,
+                             "Per-entry QA, [T][P] numpy arrays (status 0 pending, 1 converged, 2 failed)")
       .def("query", &QueryOne, py::arg("azimuth_deg"), py::arg("zenith_deg"), py::arg("temperature_c"), py::arg("method") = "improved",
            "The strokes [A] (NaN if refused) and a dict of flags (ok, status, message, triangle, ...)")
       .def("query_batch", &QueryBatch, py::arg("azimuth_deg"), py::arg("zenith_deg"), py::arg("temperature_c"),
-           py::arg("method") = "improved", "[N] float64 arrays in: strokes [N][A] (NaN rows where refused) and status codes [N] (STATUS_NAMES)");
+           py::arg("method") = "improved",
+           "[N] float64 arrays in: strokes [N][A] (NaN rows where refused) and status codes [N] (STATUS_NAMES)");
 
   mod.def(
       "open", [](const std::string& path, int threads) { return std::make_unique<PyDatabase>(path, threads); }, py::arg("path"),

@@ -10,7 +10,7 @@ packages=(build-essential cmake pkg-config
   calculix-ccx python3 python3-numpy python3-h5py python3-matplotlib
   liberfa-dev python3-astropy
   pybind11-dev python3-dev python3-pytest
-  slurm-wlm munge bc)
+  slurm-wlm munge)
 missing=()
 for p in "${packages[@]}"; do dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "ok installed" || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

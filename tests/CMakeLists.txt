@@ -99,3 +99,9 @@ set_tests_properties(app/downstream PROPERTIES LABELS cli TIMEOUT 900)
 # "SKIP:" when the daemons cannot start on this machine.
 add_test(NAME app/slurm COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/slurm_test.sh $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
 set_tests_properties(app/slurm PROPERTIES LABELS cli TIMEOUT 1500 SKIP_REGULAR_EXPRESSION "SKIP:")
+# The Python module (docs/python.md): pytest by the system Python, bit for bit against `fastcal query`.
+if(FASTCAL_BUILD_PYTHON)
+  add_test(NAME python/pytest COMMAND ${SYSTEM_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python/pytest PROPERTIES LABELS cli TIMEOUT 600
+    ENVIRONMENT "PYTHONPATH=$<TARGET_FILE_DIR:fastcal_python>;FASTCAL_BIN=$<TARGET_FILE:fastcal>;OMP_NUM_THREADS=2")
+endif()

@@ -124,7 +124,7 @@ t2=$(date +%s.%N)
 grep -q "merged 3 shards" "$work/out/merge.log" || fail "the merge job did not verify the merge"
 /usr/bin/env "$python" "$src/scripts/compare_databases.py" "$work/single/small.h5" "$work/out/merged.h5" ||
   fail "the merged database differs from the single-process build"
-echo "array + merge: identical to the single-process build; single process $(echo "$t1 - $t0" | bc) s, array+merge $(echo "$t2 - $t1" | bc) s"
+echo "array + merge: identical to the single-process build; single process $(awk "BEGIN{print $t1 - $t0}") s, array+merge $(awk "BEGIN{print $t2 - $t1}") s"
 
 # 5. A task killed mid-shard and requeued resumes from its journal.
 mkdir -p "$work/out2"

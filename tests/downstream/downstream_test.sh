@@ -15,7 +15,7 @@
 set -euo pipefail
 src=$(cd "$1" && pwd) build=$(cd "$2" && pwd)
 work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
+trap '[ -n "${KEEP_WORK:-}" ] || rm -rf "$work"' EXIT
 fail() { echo "FAIL: $*" >&2; exit 1; }
 unset FASTCAL_MODEL FASTCAL_MODEL_DIR
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
@@ -42,9 +42,11 @@ export PATH=$prefix/bin:/usr/bin:/bin
 [ -n "\${HIDE:-}" ] && { [ -r "$src/CMakeLists.txt" ] && { echo "the source tree is still readable" >&2; exit 1; }; true; }
 fastcal -q build --layout small --temperatures-c 20:10:30 --out "$work/small.h5"
 fastcal -q query --db "$work/small.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 25 --out "$work/cli.csv"
-fastcal error-study --help | grep -qF "$prefix/share/fastcal/scripts/plot_error_study.py" || { echo "error-study's plot script is not the installed one" >&2; exit 1; }
+fastcal error-study --help > "$work/help.txt"
+grep -qF "$prefix/share/fastcal/scripts/plot_error_study.py" "$work/help.txt" || { echo "error-study's plot script is not the installed one" >&2; exit 1; }
 INNER
-hide="mount -t tmpfs none '$src' && mount -t tmpfs none '$build'"
+# The build tree first: it may be inside the source tree.
+hide="mount -t tmpfs none '$build' && mount -t tmpfs none '$src'"
 if unshare --user --map-root-user --mount sh -c "$hide" 2> /dev/null; then
   unshare --user --map-root-user --mount sh -c "$hide && HIDE=1 bash '$work/installed_run.sh'" || fail "the installed fastcal failed with the source and build trees hidden"
   echo "installed fastcal: ran with $src and $build hidden (private mount namespace)"
