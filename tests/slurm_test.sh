@@ -80,6 +80,7 @@ JobCompType=jobcomp/none
 SwitchType=switch/none
 MpiDefault=none
 SchedulerType=sched/builtin
+SchedulerParameters=sched_interval=5
 SelectType=select/cons_tres
 SelectTypeParameters=CR_CPU
 ReturnToService=2
@@ -133,6 +134,9 @@ jid=$(sbatch --parsable --export=ALL --array=1-1 --output="$work/out2/shard_%a.l
 journal_has_entries() { [ -s "$work/out2/shard_1_of_1.h5.journal" ] && [ "$(stat -c %s "$work/out2/shard_1_of_1.h5.journal")" -gt 100000 ]; }
 wait_for 300 journal_has_entries || fail "the shard task wrote no journal within 300 s"
 scontrol requeue "${jid}_1" || fail "scontrol requeue failed"
+# SLURM holds a requeued job for a while (reason BeginTime); release it now.
+job_pending() { squeue -h -j "$jid" -o '%T' | grep -q PENDING; }
+wait_for 30 job_pending && scontrol update JobId="${jid}_1" StartTime=now > /dev/null 2>&1
 wait_for 600 job_done "$jid" || fail "the requeued shard did not finish within 600 s"
 grep -q "resuming from" "$work/out2/shard_1.log" || fail "the requeued task did not resume from its journal: $(cat "$work/out2/shard_1.log")"
 grep -Eq "[1-9][0-9]* resumed" "$work/out2/shard_1.log" || fail "the resumed task reused no entry: $(tail -3 "$work/out2/shard_1.log")"
