@@ -15,6 +15,7 @@
 set -euo pipefail
 src=$(cd "$1" && pwd) build=$(cd "$2" && pwd)
 work=$(mktemp -d)
+# KEEP_WORK=1 keeps the work directory (debugging).
 trap '[ -n "${KEEP_WORK:-}" ] || rm -rf "$work"' EXIT
 fail() { echo "FAIL: $*" >&2; exit 1; }
 unset FASTCAL_MODEL FASTCAL_MODEL_DIR
