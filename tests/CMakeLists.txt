@@ -5,16 +5,22 @@
 #   verification  closed-form cases on the real model, CalculiX cross-checks, convergence
 #                 and FE-truth studies, calibrations over sweeps (minutes)
 #   cli           end-to-end runs of the `fastcal` program
+#   reliability   hardening (issue 17): corrupt files, torn journals, kills, disk full,
+#                 overwrites, locks; each test also carries unit or cli
 # scripts/test.sh runs all of them.
 
-# fastcal_test(<file stem> <label> <libraries>...)
+# fastcal_test(<file stem> <label or "label;label"> <libraries>...)
 function(fastcal_test name label)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     FASTCAL_CCX="${CCX_EXECUTABLE}" FASTCAL_PYTHON="${SYSTEM_PYTHON3}")
   string(REGEX MATCH "^[a-z]+" module ${name})
-  gtest_discover_tests(${name} TEST_PREFIX "${module}/" PROPERTIES LABELS ${label} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} TEST_PREFIX "${module}/" TEST_LIST ${name}_TESTS DISCOVERY_TIMEOUT 60)
+  # The labels are set after discovery (gtest_discover_tests flattens a list of them).
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/${name}_labels.cmake
+    "if(${name}_TESTS)\n  set_tests_properties(\${${name}_TESTS} PROPERTIES LABELS \"${label}\")\nendif()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/${name}_labels.cmake)
 endfunction()
 
 # fastcal_cli_test(<script stem> <timeout s> <arguments>...): tests/<stem>_test.sh
@@ -50,6 +56,7 @@ foreach(name mesh_layout_test mesh_validation_test mesh_temperature_test)
 endforeach()
 # database/
 fastcal_test(database_temperature_list_test unit fastcal_query)
+fastcal_test(database_journal_test "unit;reliability" fastcal_database)
 # interp/ (the query)
 foreach(name interp_area_test interp_shape_test interp_locator_test interp_spline_test)
   fastcal_test(${name} unit fastcal_query fastcal_mesh)

@@ -1,0 +1,121 @@
+// The build journal's torn tail (issue 17, defect 2): a journal cut at any byte offset of
+// its last two records resumes with exactly the whole records before the cut, is
+// truncated at the last whole record (never inside one), and the records appended by that
+// resume are all there at the next resume.
+#include "database/journal.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+namespace fastcal::database {
+namespace {
+
+namespace fs = std::filesystem;
+
+EntryRecord Entry(int p, int num_actuators) {
+  EntryRecord e;
+  e.t_index = 0;
+  e.p_index = p;
+  e.status = EntryStatus::kConverged;
+  e.iterations = 3 + p;
+  e.safe = 1;
+  e.shape_rms_m = 1e-4 * p;
+  e.message = p % 2 ? "" : "a message of some length";
+  for (int a = 0; a < num_actuators; ++a) {
+    e.strokes_m.push_back(0.001 * a - 0.01 * p);
+    e.actuator_status.push_back(static_cast<std::int8_t>(a % 3));
+  }
+  return e;
+}
+
+std::string ReadAll(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void WriteAll(const fs::path& path, const std::string& bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+class DatabaseJournal : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("fastcal_journal_test_" + std::to_string(::getpid()));
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path dir_;
+};
+
+TEST_F(DatabaseJournal, DecodeLeavesTheCursorOnFailure) {
+  const std::string rec = EncodeRecord(Entry(1, 5));
+  for (size_t n = 0; n < rec.size(); ++n) {
+    const char* cursor = rec.data();
+    EntryRecord e;
+    EXPECT_FALSE(DecodeRecord(&cursor, rec.data() + n, &e)) << "a record cut at " << n << " bytes decoded";
+    EXPECT_EQ(cursor, rec.data()) << "the cursor moved on a record cut at " << n << " bytes";
+  }
+  const char* cursor = rec.data();
+  EntryRecord e;
+  ASSERT_TRUE(DecodeRecord(&cursor, rec.data() + rec.size(), &e));
+  EXPECT_EQ(cursor, rec.data() + rec.size());
+  EXPECT_EQ(e.p_index, 1);
+  EXPECT_EQ(e.strokes_m, Entry(1, 5).strokes_m);
+}
+
+// Tears the journal at every byte offset of its last two records, resumes (appending two
+// records), and resumes again: the second resume has every whole record and drops nothing.
+TEST_F(DatabaseJournal, TornAtEveryOffsetOfTheLastTwoRecordsResumesTwice) {
+  constexpr int kActuators = 7, kRecords = 5;
+  const std::string identity = "model=M\nlayout=L\n";
+  const fs::path full = dir_ / "full.journal";
+  std::vector<size_t> record_end;  // byte offset after each record
+  {
+    std::vector<EntryRecord> recovered;
+    int dropped = 0;
+    Journal j(full.string(), identity, false, &recovered, &dropped);
+    for (int p = 0; p < kRecords; ++p) j.Append(EncodeRecord(Entry(p, kActuators)));
+  }
+  const std::string bytes = ReadAll(full);
+  const size_t header = 8 + identity.size();  // magic, length, identity
+  size_t at = header;
+  for (int p = 0; p < kRecords; ++p) record_end.push_back(at += EncodeRecord(Entry(p, kActuators)).size());
+  ASSERT_EQ(record_end.back(), bytes.size());
+  const size_t begin = record_end[kRecords - 3];
+  const fs::path torn = dir_ / "torn.journal";
+  for (size_t cut = begin; cut <= bytes.size(); ++cut) {
+    WriteAll(torn, bytes.substr(0, cut));
+    int whole = 0;
+    while (whole < kRecords && record_end[whole] <= cut) ++whole;
+    {
+      std::vector<EntryRecord> recovered;
+      int dropped = -1;
+      Journal j(torn.string(), identity, true, &recovered, &dropped);
+      ASSERT_EQ(static_cast<int>(recovered.size()), whole) << "cut at " << cut;
+      EXPECT_EQ(dropped, static_cast<int>(cut - (whole ? record_end[whole - 1] : header))) << "cut at " << cut;
+      EXPECT_EQ(fs::file_size(torn), whole ? record_end[whole - 1] : header) << "not truncated at the last whole record, cut " << cut;
+      for (int i = 0; i < whole; ++i) EXPECT_EQ(recovered[i].p_index, i);
+      j.Append(EncodeRecord(Entry(100, kActuators)));
+      j.Append(EncodeRecord(Entry(101, kActuators)));
+    }
+    std::vector<EntryRecord> again;
+    int dropped = -1;
+    Journal j(torn.string(), identity, true, &again, &dropped);
+    ASSERT_EQ(static_cast<int>(again.size()), whole + 2) << "the records appended by the first resume were lost, cut at " << cut;
+    EXPECT_EQ(dropped, 0) << "cut at " << cut;
+    EXPECT_EQ(again[whole].p_index, 100);
+    EXPECT_EQ(again[whole + 1].p_index, 101);
+    EXPECT_EQ(again[whole + 1].strokes_m, Entry(101, kActuators).strokes_m);
+  }
+}
+
+}  // namespace
+}  // namespace fastcal::database
