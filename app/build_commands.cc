@@ -177,7 +177,7 @@ void RunInfo(const InfoArgs& a) {
       if (const int st = db.actuator_status[k * db.num_actuators + a]; st != 0) by_limit[st]++;
   }
   fmt::print("database     {}\n", path);
-  fmt::print("format       fastcal-database v1, software {}, shard {}\n", h.software_version, h.shard);
+  fmt::print("format       fastcal-database v{}, software {}, shard {}\n", db.format_version, h.software_version, h.shard);
   fmt::print("model        {} (sha256 {})\n", h.model_name, h.model_sha256);
   fmt::print("layout       {} paraboloids, {} triangles (sha256 {})\n", db.num_points, h.layout.triangles.size(), h.layout_sha256);
   std::string temps;
@@ -207,7 +207,7 @@ void RunInfo(const InfoArgs& a) {
 }
 
 void RunMerge(const MergeArgs& a) {
-  calib::MergeDatabases(a.inputs, a.out, a.overwrite, a.write);
+  calib::MergeDatabases(a.inputs, a.out, a.overwrite, a.write, a.allow_incomplete);
   spdlog::info("merged {} databases into {}", a.inputs.size(), a.out);
 }
 
@@ -230,6 +230,7 @@ void AddMergeOptions(CLI::App* cmd, MergeArgs* a) {
   cmd->add_option("inputs", a->inputs, "Shard databases (HDF5)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--out", a->out, "Merged database (HDF5)")->required();
   cmd->add_flag("--overwrite", a->overwrite, "Replace an existing output");
+  cmd->add_flag("--allow-incomplete", a->allow_incomplete, "Write the merge even if entries stay pending (a shard missing or unfinished)");
   cmd->add_option("--strokes-deflate", a->write.strokes_deflate_level,
                   "Stroke table compression: 0 none (fastest open), 1-9 shuffle + deflate at that zlib level (smaller file)")
       ->capture_default_str()
@@ -237,5 +238,22 @@ void AddMergeOptions(CLI::App* cmd, MergeArgs* a) {
 }
 
 void AddInfoOptions(CLI::App* cmd, InfoArgs* a) { cmd->add_option("db", a->db, "Database (HDF5)")->required(); }
+
+void AddVerifyOptions(CLI::App* cmd, VerifyArgs* a) { cmd->add_option("db", a->db, "Database (HDF5)")->required(); }
+
+void RunVerify(const VerifyArgs& a) {
+  const database::Database db = database::ReadDatabase(a.db, /*load_tables=*/true);
+  const auto& h = db.header;
+  int n_conv = 0;
+  for (auto s : db.status) n_conv += s == database::EntryStatus::kConverged;
+  fmt::print("{}: ok\n", a.db);
+  fmt::print("  format version {}: {}\n", db.format_version,
+             db.format_version >= 2 ? "the Fletcher-32 checksum of every chunk of every dataset verified"
+                                    : "no checksums in this version (only the plausibility checks below)");
+  fmt::print("  base strokes S0 finite{}; temperature list strictly increasing; layout and temperatures match layout_sha256\n",
+             std::isfinite(h.stroke_min_m) ? fmt::format(" and inside the stroke range [{}, {}] m", h.stroke_min_m, h.stroke_max_m) : "");
+  fmt::print("  {} converged entries of {} with finite strokes{}\n", n_conv, db.status.size(),
+             std::isfinite(h.stroke_min_m) ? " inside the stroke range" : " (no stroke range recorded in the file)");
+}
 
 }  // namespace fastcal::app

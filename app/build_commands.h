@@ -35,7 +35,7 @@ void RunBuildCommand(const BuildArgs& a);
 struct MergeArgs {
   std::vector<std::string> inputs;
   std::string out;
-  bool overwrite = false;
+  bool overwrite = false, allow_incomplete = false;
   database::WriteOptions write;
 };
 void AddMergeOptions(CLI::App* cmd, MergeArgs* a);
@@ -46,5 +46,15 @@ struct InfoArgs {
 };
 void AddInfoOptions(CLI::App* cmd, InfoArgs* a);
 void RunInfo(const InfoArgs& a);
+
+// fastcal verify FILE: every check of the open (ReadDatabase with the tables: format,
+// shapes, the Fletcher-32 checksum of every chunk of a version-2 file, the plausibility
+// of S0, strokes, temperatures and layout hash); prints what was checked, throws
+// std::runtime_error naming the dataset and entry on the first failure.
+struct VerifyArgs {
+  std::string db;
+};
+void AddVerifyOptions(CLI::App* cmd, VerifyArgs* a);
+void RunVerify(const VerifyArgs& a);
 
 }  // namespace fastcal::app

@@ -64,6 +64,9 @@ void RunCalibrate(const CalibrateArgs& a) {
   RequireFinite("--temperature-c", a.temperature_c);
   if (a.zenith_deg < 0 || a.zenith_deg > 40)
     throw std::runtime_error(fmt::format("--zenith-deg {} is outside [0, 40] deg (FAST's zenith range)", a.zenith_deg));
+  if (a.out == a.report) throw std::runtime_error(fmt::format("--out and --report are the same file ({})", a.out));
+  CheckOutputPath("--out", a.out, {a.model}, {{"id,stroke_m"}, ""}, a.overwrite);
+  CheckOutputPath("--report", a.report, {a.model}, {{}, "\"format\": \"fastcal-calibration-report\""}, a.overwrite);
   models::ModelConfig config = models::LoadModelConfig(a.model);
   if (!a.convention.empty()) {
     if (a.convention == "fast")
@@ -114,6 +117,7 @@ void AddCalibrateOptions(CLI::App* cmd, CalibrateArgs* a) {
   cmd->add_option("--convention", a->convention, "Paraboloid convention: fast or cumcm [default: the model file's]");
   cmd->add_option("--out", a->out, "Strokes (CSV id,stroke_m [m], positive toward the centre)")->capture_default_str();
   cmd->add_option("--report", a->report, "Calibration report (JSON)")->capture_default_str();
+  cmd->add_flag("--overwrite", a->overwrite, "Replace an existing --out or --report that is not a calibration output");
 }
 
 }  // namespace fastcal::app

@@ -10,6 +10,7 @@ namespace fastcal::app {
 struct CalibrateArgs {
   std::string model, out = "strokes.csv", report = "report.json", convention;
   double azimuth_deg = 0, zenith_deg = 0, temperature_c = 20;
+  bool overwrite = false;  // --overwrite: replace an --out or --report that is not a calibration output
 };
 void AddCalibrateOptions(CLI::App* cmd, CalibrateArgs* a);
 void RunCalibrate(const CalibrateArgs& a);

@@ -34,6 +34,31 @@ double RequireFinite(const std::string& option, double value) {
   return value;
 }
 
+void CheckOutputPath(const std::string& flag, const std::string& path, const std::vector<std::string>& inputs, const OutputKind& kind,
+                     bool overwrite) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::exists(path, ec)) return;
+  for (const std::string& in : inputs)
+    if (!in.empty() && fs::equivalent(path, in, ec))
+      throw std::runtime_error(fmt::format("{} {} is one of this command's inputs ({}): refusing to write over it", flag, path, in));
+  if (fs::is_directory(path, ec)) throw std::runtime_error(fmt::format("{} {} is a directory: give a file name", flag, path));
+  if (overwrite) return;
+  std::string text;
+  if (std::FILE* f = std::fopen(path.c_str(), "rb")) {
+    char buf[1 << 16];
+    size_t n;
+    while (text.size() < (size_t(64) << 20) && (n = std::fread(buf, 1, sizeof buf, f)) > 0) text.append(buf, n);
+    std::fclose(f);
+  }
+  bool ours = false;
+  for (const std::string& h : kind.csv_headers) ours = ours || text.compare(0, h.size(), h) == 0;
+  if (!kind.json_marker.empty()) ours = ours || (!text.empty() && text.find(kind.json_marker) != std::string::npos);
+  if (!ours)
+    throw std::runtime_error(fmt::format(
+        "{} {} exists and is not an output of this command: refusing to replace it (give --overwrite to replace it)", flag, path));
+}
+
 nlohmann::json ModelJson(const models::ReflectorModel& m) {
   return {{"path", m.config().path}, {"name", m.config().name}, {"sha256", m.hash()}};
 }

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include <string>
+#include <vector>
 
 namespace fastcal::app {
 
@@ -29,5 +30,20 @@ double RequireFinite(const std::string& option, double value);
 nlohmann::json ModelJson(const models::ReflectorModel& model);
 
 std::string SoftwareVersion();
+
+// What an output file of a command looks like: an existing file at the output path that
+// does not look like one (first line not starting with csv_header, or a JSON text
+// without json_marker) is "foreign".
+struct OutputKind {
+  std::vector<std::string> csv_headers;  // accepted first lines (prefixes)
+  std::string json_marker;               // a substring of the JSON text (e.g. "\"format\": \"fastcal-")
+};
+
+// Refuses to write `path` (the value of option `flag`), throwing std::runtime_error naming
+// the flag: if it is one of `inputs` (the same file, by path equivalence: never, even with
+// --overwrite), a directory, or an existing file that is not an output of this kind
+// unless `overwrite` (--overwrite).
+void CheckOutputPath(const std::string& flag, const std::string& path, const std::vector<std::string>& inputs, const OutputKind& kind,
+                     bool overwrite);
 
 }  // namespace fastcal::app

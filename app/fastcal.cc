@@ -40,6 +40,7 @@ struct CommandArgs {
   fastcal::app::BuildArgs build;
   fastcal::app::MergeArgs merge;
   fastcal::app::InfoArgs info;
+  fastcal::app::VerifyArgs verify;
   fastcal::app::QueryArgs query;
   fastcal::app::ServeArgs serve;
   fastcal::app::TrackArgs track;
@@ -86,6 +87,8 @@ int main(int argc, char** argv) {
              RunBuildCommand);
   AddCommand(&app, "merge", "Join shard databases into one", &a.merge, AddMergeOptions, RunMerge);
   AddCommand(&app, "info", "Print a database's summary", &a.info, AddInfoOptions, RunInfo);
+  AddCommand(&app, "verify", "Check a database's integrity (checksums, plausibility) and say what was checked", &a.verify, AddVerifyOptions,
+             RunVerify);
   // The controller's query.
   AddCommand(&app, "query", "Interpolate the strokes for an apex and temperature from a database", &a.query, AddQueryOptions, RunQuery);
   // The stroke service.

@@ -125,6 +125,7 @@ void RunSolve(const SolveArgs& a) {
   const std::string& out = a.out;
   const bool fixed_ear_plates = a.fixed_ear_plates;
   RequireFinite("--temperature-c", temperature_c);
+  CheckOutputPath("--out", out, {model_path, strokes_path}, {{}, "\"format\": \"fastcal-"}, a.overwrite);
   const models::ReflectorModel m = LoadModel(model_path, fixed_ear_plates);
   const auto& c = m.config();
   if (std::string why; !models::CheckTemperature(c, temperature_c, &why)) throw std::runtime_error("--temperature-c " + why);
@@ -274,6 +275,7 @@ void AddSolveOptions(CLI::App* cmd, SolveArgs* a) {
   cmd->add_option("--strokes", a->strokes, "Stroke table (CSV id,stroke_m [m], positive toward the centre); default S0");
   cmd->add_option("--temperature-c", a->temperature_c, "Uniform temperature [degC]")->capture_default_str();
   cmd->add_option("--out", a->out, "Results (JSON; layout in docs/results-format.md)")->capture_default_str();
+  cmd->add_flag("--overwrite", a->overwrite, "Replace an existing --out that is not a solve output");
   cmd->add_flag("--fixed-ear-plates", a->fixed_ear_plates, "Hold the ear plates fixed instead of the ring-girder frame");
 }
 

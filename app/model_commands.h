@@ -17,6 +17,7 @@ struct SolveArgs {
   std::string model, strokes, out = "solve.json";
   double temperature_c = 20.0;
   bool fixed_ear_plates = false;
+  bool overwrite = false;  // --overwrite: replace an --out that is not a solve output
 };
 void AddSolveOptions(CLI::App* cmd, SolveArgs* a);
 void RunSolve(const SolveArgs& a);

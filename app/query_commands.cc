@@ -15,14 +15,18 @@ using nlohmann::json;
 
 namespace {
 
+// The status as printed: "ok_unsafe" for strokes that use an unsafe entry.
+std::string StatusName(const interp::QueryResult& r) { return r.ok() && r.any_unsafe ? "ok_unsafe" : interp::QueryStatusName(r.status); }
+
 json ResultJson(const interp::QueryResult& r, const std::vector<std::string>& ids, double az, double zen, double t) {
   json j = {{"azimuth_deg", az},
             {"zenith_deg", zen},
             {"temperature_c", t},
-            {"status", interp::QueryStatusName(r.status)},
+            {"status", StatusName(r)},
             {"message", r.message},
             {"triangle", r.triangle},
             {"any_released", r.any_released},
+            {"any_unsafe", r.any_unsafe},
             {"rim_sliver", r.rim_sliver}};
   if (r.triangle >= 0) {
     j["point_ids"] = r.point_ids;
@@ -57,6 +61,9 @@ void RunQuery(const QueryArgs& a) {
     qs.push_back({RequireFinite("--azimuth-deg", a.azimuth_deg), RequireFinite("--zenith-deg", a.zenith_deg),
                   RequireFinite("--temperature-c", a.temperature_c)});
   }
+  if (!a.out.empty())
+    CheckOutputPath("--out", a.out, {a.db, a.batch},
+                    {{"id,stroke_m", "azimuth_deg,zenith_deg,temperature_c,status"}, "\"temperature_weights\""}, a.overwrite);
   const auto ip = interp::Interpolator::Open(a.db);
   const auto& ids = ip->header().actuator_ids;
   std::string out;
@@ -66,16 +73,24 @@ void RunQuery(const QueryArgs& a) {
     if (a.batch.empty()) {
       out = "id,stroke_m\n";
     } else {
-      out = "azimuth_deg,zenith_deg,temperature_c,status,any_released";
+      out = "azimuth_deg,zenith_deg,temperature_c,status,any_released,any_unsafe";
       for (const auto& id : ids) out += "," + id;
       out += "\n";
     }
   }
   for (const Q& q : qs) {
-    const interp::QueryResult r = ip->Query(q.az, q.zen, q.t, method);
+    interp::QueryResult r = ip->Query(q.az, q.zen, q.t, method);
+    if (r.ok() && r.any_unsafe && a.refuse_unsafe) {
+      r.status = interp::QueryStatus::kUnsafeEntries;
+      r.message =
+          fmt::format("triangle {} uses entries that break a safety limit (stored safe = 0); refused (--refuse-unsafe)", r.triangle);
+    }
     if (!r.ok()) {
       ++refused;
       spdlog::error("query (az {}, zen {}, T {}): {}: {}", q.az, q.zen, q.t, interp::QueryStatusName(r.status), r.message);
+    } else if (r.any_unsafe) {
+      spdlog::warn("query (az {}, zen {}, T {}): ok_unsafe: entries that break a safety limit contribute (--refuse-unsafe refuses)", q.az,
+                   q.zen, q.t);
     } else if (r.any_released) {
       spdlog::warn("query (az {}, zen {}, T {}): entries with released nodes contribute", q.az, q.zen, q.t);
     }
@@ -85,8 +100,8 @@ void RunQuery(const QueryArgs& a) {
       if (r.ok())
         for (size_t i = 0; i < ids.size(); ++i) out += ids[i] + "," + models::ExactDouble(r.strokes_m[static_cast<int>(i)]) + "\n";
     } else {
-      out += fmt::format("{},{},{},{},{}", models::ExactDouble(q.az), models::ExactDouble(q.zen), models::ExactDouble(q.t),
-                         r.ok() ? "ok" : "refused", r.any_released ? 1 : 0);
+      out += fmt::format("{},{},{},{},{},{}", models::ExactDouble(q.az), models::ExactDouble(q.zen), models::ExactDouble(q.t),
+                         r.ok() ? (r.any_unsafe ? "ok_unsafe" : "ok") : "refused", r.any_released ? 1 : 0, r.any_unsafe ? 1 : 0);
       for (size_t i = 0; i < ids.size(); ++i)
         out += "," + (r.ok() ? models::ExactDouble(r.strokes_m[static_cast<int>(i)]) : std::string("nan"));
       out += "\n";
@@ -109,7 +124,10 @@ void AddQueryOptions(CLI::App* cmd, QueryArgs* a) {
   cmd->add_option("--batch", a->batch, "CSV of queries: azimuth_deg,zenith_deg,temperature_c [deg, deg, degC]");
   cmd->add_option("--method", a->method, "improved (interpolate S_C, eq. 13) or initial (interpolate S)")->capture_default_str();
   cmd->add_option("--format", a->format, "Output: csv (id,stroke_m [m]; batch: one row per query) or json")->capture_default_str();
-  cmd->add_option("--out", a->out, "Output file (default: standard output)");
+  cmd->add_option("--out", a->out, "Output file (default: standard output); never one of the inputs");
+  cmd->add_flag("--overwrite", a->overwrite, "Replace an existing --out that is not a query output");
+  cmd->add_flag("--refuse-unsafe", a->refuse_unsafe,
+                "Refuse a query whose triangle uses an entry that breaks a safety limit (default: answer with status ok_unsafe)");
 }
 
 }  // namespace fastcal::app

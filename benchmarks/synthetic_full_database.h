@@ -31,6 +31,7 @@ inline void WriteFullSizeSyntheticDatabase(const std::string& path) {
     h.actuator_ids.push_back("N" + std::to_string(a));
   }
   h.layout_sha256 = calib::LayoutHash(h.layout, h.temperatures_c);
+  h.stroke_min_m = -0.6, h.stroke_max_m = 0.6;  // FAST's actuator range (checked on open)
   std::vector<database::EntryRecord> entries;
   entries.reserve(static_cast<size_t>(nt) * np);
   std::mt19937 rng(1);

@@ -296,8 +296,13 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
                       "apex domain: zenith_deg must be in [0, {}] (ModelConfig::max_zenith_deg)",
                       p, layout.points[p].azimuth_deg, zen, mc.max_zenith_deg));
   }
+  if (fs::is_directory(o.out_path)) throw std::runtime_error(fmt::format("{}: is a directory; give a database file name", o.out_path));
   if (fs::exists(o.out_path) && !o.resume && !o.overwrite)
     throw std::runtime_error(fmt::format("{}: the database exists; use --overwrite to replace it (or --resume)", o.out_path));
+  // Snapshots go to OUT.partial, never over OUT: an existing database (--overwrite) stays
+  // whole until the new one is complete.
+  const std::string partial_path = o.out_path + ".partial";
+  const std::string journal_path = o.out_path + ".journal";
 
   database::DatabaseHeader h = MakeDatabaseHeader(model, layout, temps, model.base_strokes());
   h.software_version = o.software_version;
@@ -310,10 +315,36 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
                                      CalibrationOptionsText(o.calibration), CalibrationOptionsText(o.retry), kBuildOrder, h.shard);
   const std::string identity = BuildIdentity(h.model_sha256, h.layout_sha256, o);
 
+  // --resume of a build that already completed (no journal, OUT is this build's complete
+  // database): nothing to do, and say so.
+  if (o.resume && !fs::exists(journal_path) && fs::exists(o.out_path)) {
+    const database::Database done = database::ReadDatabase(o.out_path, false);
+    if (done.complete && done.header.model_sha256 == h.model_sha256 && done.header.layout_sha256 == h.layout_sha256 &&
+        done.header.shard == h.shard && done.header.build_options_json == h.build_options_json) {
+      for (auto st : done.status) {
+        if (st == database::EntryStatus::kPending) continue;
+        sum.entries_total++;
+        sum.entries_resumed++;
+        if (st == database::EntryStatus::kFailed) sum.entries_failed++;
+      }
+      sum.ok = sum.entries_failed == 0;
+      sum.message = fmt::format("already complete: {} is this build's complete database, nothing to resume", o.out_path);
+      sum.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+      return sum;
+    }
+    if (!o.overwrite)
+      throw std::runtime_error(fmt::format(
+          "{}: exists and is not this build's complete database, and there is no journal to resume; use --overwrite to replace it",
+          o.out_path));
+  }
+
   // The journal, and what it already holds (only complete chains count).
   std::vector<database::EntryRecord> recovered;
   int dropped = 0;
-  database::Journal journal(o.out_path + ".journal", identity, o.resume, &recovered, &dropped);
+  bool started = false;
+  database::Journal journal(journal_path, identity, o.resume, &recovered, &dropped, &started);
+  // A killed run's temporary files (.OUT.tmpPID, .OUT.partial.tmpPID) whose process is gone.
+  const std::vector<std::string> stale = database::RemoveStaleTemporaries(o.out_path);
   std::vector<database::EntryRecord> entries(static_cast<size_t>(nt) * np);
   std::vector<bool> have(static_cast<size_t>(nt) * np, false);
   {
@@ -359,7 +390,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     std::vector<database::EntryRecord> list;
     for (size_t k = 0; k < have.size(); ++k)
       if (have[k]) list.push_back(entries[k]);
-    database::WriteDatabase(o.out_path, h, list, o.write);
+    database::WriteDatabase(partial_path, h, list, o.write);
   };
   report(true);
   if (o.threads > 0) omp_set_num_threads(o.threads);
@@ -441,6 +472,11 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
           entries[idx] = std::move(e);
           have[idx] = true;
         }
+        // Snapshots on time, not only between tree levels (one level can take hours).
+        if (std::chrono::steady_clock::now() - last_snapshot > std::chrono::duration<double>(o.snapshot_interval_s)) {
+          snapshot();
+          last_snapshot = std::chrono::steady_clock::now();
+        }
       } catch (const std::exception& ex) {
         std::lock_guard<std::mutex> lock(mu);
         if (first_error.empty()) first_error = ex.what();
@@ -476,14 +512,20 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     throw std::runtime_error(keep_note(first_error));
   }
   try {
-    snapshot();
+    std::vector<database::EntryRecord> list;
+    for (size_t k = 0; k < have.size(); ++k)
+      if (have[k]) list.push_back(entries[k]);
+    database::WriteDatabase(o.out_path, h, list, o.write);
   } catch (const std::exception& e) {
     throw std::runtime_error(keep_note(e.what()));
   }
+  std::remove(partial_path.c_str());
   journal.Remove();
   sum.ok = sum.entries_failed == 0;
   sum.message = sum.ok ? "every entry converged" : fmt::format("{} entries failed", sum.entries_failed);
   if (dropped > 0) sum.message += fmt::format("; dropped a torn journal tail of {} bytes", dropped);
+  if (o.resume && started) sum.message += "; there was no journal to resume: started the build";
+  if (!stale.empty()) sum.message += fmt::format("; removed {} temporary files of killed runs", stale.size());
   sum.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return sum;
 }

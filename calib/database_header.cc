@@ -8,15 +8,6 @@
 
 namespace fastcal::calib {
 
-std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& temperatures_c) {
-  std::string bytes;
-  auto add = [&bytes](const void* p, size_t n) { bytes.append(static_cast<const char*>(p), n); };
-  for (const auto& pt : layout.points) add(pt.direction.data(), 3 * sizeof(double));
-  for (const auto& t : layout.triangles) add(t.data(), t.size() * sizeof(t[0]));
-  add(temperatures_c.data(), temperatures_c.size() * sizeof(double));
-  return util::Sha256Hex(bytes);
-}
-
 database::DatabaseHeader MakeDatabaseHeader(const models::ReflectorModel& model, const mesh::Layout& layout,
                                             const std::vector<double>& temps, const Eigen::VectorXd& base_strokes_m) {
   const int na = model.num_nodes();
@@ -40,6 +31,8 @@ database::DatabaseHeader MakeDatabaseHeader(const models::ReflectorModel& model,
   h.focal_ratio = mc.focal_ratio;
   h.cumcm_focal_fraction = mc.cumcm_focal_fraction;
   h.aperture_diameter_m = mc.aperture_diameter_m;
+  h.stroke_min_m = mc.stroke_min_m;
+  h.stroke_max_m = mc.stroke_max_m;
   return h;
 }
 

@@ -14,7 +14,7 @@
 namespace fastcal::calib {
 
 // sha256 of the layout tables and temperatures (identity of a layout).
-std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& temperatures_c);
+using database::LayoutHash;
 
 // The header of a database of `model` on `layout` x `temperatures_c`: model name, hash
 // and text, layout and its hash, T0, the base strokes (`base_strokes_m`, one per

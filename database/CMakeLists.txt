@@ -3,4 +3,4 @@
 # zlib, the layout (mesh) and fmt.
 add_library(fastcal_database database.cc journal.cc merge.cc temperature_list.cc)
 target_include_directories(fastcal_database PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(fastcal_database PUBLIC fastcal_mesh fmt::fmt PRIVATE HDF5::HDF5 ZLIB::ZLIB)
+target_link_libraries(fastcal_database PUBLIC fastcal_mesh fmt::fmt PRIVATE fastcal_util HDF5::HDF5 ZLIB::ZLIB)

@@ -1,13 +1,16 @@
 #include "database/database.h"
 
-#include "models/reflector_model.h"
+#include "database/temperature_list.h"
+#include "util/file.h"
 
 #include <hdf5.h>
+#include <signal.h>
 #include <sys/mman.h>
 #include <unistd.h>
 #include <zlib.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -25,8 +28,15 @@ namespace fastcal::database {
 
 namespace {
 
-constexpr int kFormatVersion = 1;
+// Version 2 (issue 17): every dataset chunked with HDF5's Fletcher-32 checksum filter
+// (the stroke and status tables per chunk, the small datasets as one chunk), object
+// headers with metadata checksums (file format of HDF5 1.8), the actuator stroke range
+// as /base attributes. Version 1 (no checksums) still opens.
+constexpr int kFormatVersion = 2;
+constexpr int kOldestFormatVersion = 1;
 constexpr const char* kFormatName = "fastcal-database";
+// A stored stroke may exceed the actuator range by the calibration's own tolerance.
+constexpr double kStrokeSlackM = 1e-9;
 
 // An HDF5 handle closed on scope exit.
 class H5 {
@@ -39,11 +49,49 @@ class H5 {
   H5& operator=(const H5&) = delete;
   operator hid_t() const { return id_; }
   bool ok() const { return id_ >= 0; }
+  // Gives up ownership (the caller closes the id).
+  hid_t release() {
+    const hid_t id = id_;
+    id_ = -1;
+    return id;
+  }
 
  private:
   hid_t id_;
   herr_t (*close_)(hid_t);
 };
+
+// Closes every object still open in `file`, then the file (H5F_CLOSE_STRONG semantics,
+// whatever the file's close degree): on an error path (a full disk) HDF5 must not be
+// left holding an open file, whose close at exit (H5F__close_cb) crashed. Returns the
+// result of H5Fclose (< 0: the final flush failed; the file is closed nevertheless).
+herr_t CloseFileAndObjects(hid_t file) {
+  const unsigned types = H5F_OBJ_DATASET | H5F_OBJ_GROUP | H5F_OBJ_DATATYPE | H5F_OBJ_ATTR | H5F_OBJ_LOCAL;
+  const ssize_t n = H5Fget_obj_count(file, types);
+  if (n > 0) {
+    std::vector<hid_t> ids(static_cast<size_t>(n));
+    const ssize_t got = H5Fget_obj_ids(file, types, static_cast<size_t>(n), ids.data());
+    for (ssize_t k = 0; k < got; ++k) {
+      switch (H5Iget_type(ids[k])) {
+        case H5I_DATASET:
+          H5Dclose(ids[k]);
+          break;
+        case H5I_GROUP:
+          H5Gclose(ids[k]);
+          break;
+        case H5I_DATATYPE:
+          H5Tclose(ids[k]);
+          break;
+        case H5I_ATTR:
+          H5Aclose(ids[k]);
+          break;
+        default:
+          break;
+      }
+    }
+  }
+  return H5Fclose(file);
+}
 
 struct Ctx {
   std::string path;
@@ -75,19 +123,26 @@ void SetIntAttr(const Ctx& c, hid_t obj, const char* name, int value) {
   c.Check(attr.ok() && H5Awrite(attr, H5T_NATIVE_INT, &value) >= 0, fmt::format("attribute {}", name));
 }
 
-// Creates and writes a dataset; `chunk` (optional) enables chunking, and
-// deflate_level > 0 shuffle + deflate at that level.
+// Creates and writes a dataset; `chunk` (optional) sets the chunks (default: the
+// whole dataset as one chunk), deflate_level > 0 (with `chunk`) shuffle + deflate at that
+// level; every chunk carries a Fletcher-32 checksum (the last filter), verified by HDF5
+// on every read and by ReadTables on its raw reads. A dataset with a zero dimension is
+// contiguous (no data, nothing to check).
 void WriteDataset(const Ctx& c, hid_t loc, const char* name, hid_t mem_type, hid_t file_type, const std::vector<hsize_t>& dims,
                   const void* data, const char* units, const char* description, const std::vector<hsize_t>& chunk = {},
                   const void* fill = nullptr, int deflate_level = 4) {
   H5 space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose);
   H5 dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
-  if (!chunk.empty()) {
-    H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data());
-    if (deflate_level > 0) {
+  bool empty = false;
+  for (hsize_t d : dims) empty = empty || d == 0;
+  if (!empty) {
+    const std::vector<hsize_t>& ch = chunk.empty() ? dims : chunk;
+    H5Pset_chunk(dcpl, static_cast<int>(ch.size()), ch.data());
+    if (!chunk.empty() && deflate_level > 0) {
       H5Pset_shuffle(dcpl);
       H5Pset_deflate(dcpl, static_cast<unsigned>(deflate_level));
     }
+    c.Check(H5Pset_fletcher32(dcpl) >= 0, fmt::format("checksum filter of {}", name));
   }
   if (fill) H5Pset_fill_value(dcpl, mem_type, fill);
   H5 ds(H5Dcreate2(loc, name, file_type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose);
@@ -105,6 +160,36 @@ std::string NowUtc() {
 }
 
 }  // namespace
+
+std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& temperatures_c) {
+  std::string bytes;
+  auto add = [&bytes](const void* p, size_t n) { bytes.append(static_cast<const char*>(p), n); };
+  for (const auto& pt : layout.points) add(pt.direction.data(), 3 * sizeof(double));
+  for (const auto& t : layout.triangles) add(t.data(), t.size() * sizeof(t[0]));
+  add(temperatures_c.data(), temperatures_c.size() * sizeof(double));
+  return util::Sha256Hex(bytes);
+}
+
+std::vector<std::string> RemoveStaleTemporaries(const std::string& path) {
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  std::vector<std::string> removed;
+  std::error_code ec;
+  for (const std::string& base : {target.filename().string(), target.filename().string() + ".partial"}) {
+    const std::string prefix = "." + base + ".tmp";
+    for (const auto& entry : fs::directory_iterator(dir, ec)) {
+      const std::string name = entry.path().filename().string();
+      if (name.compare(0, prefix.size(), prefix) != 0 || name.size() == prefix.size()) continue;
+      const std::string pid_text = name.substr(prefix.size());
+      if (pid_text.find_first_not_of("0123456789") != std::string::npos) continue;
+      const long pid = std::stol(pid_text);
+      if (pid == ::getpid() || (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM)) continue;  // alive
+      if (fs::remove(entry.path(), ec)) removed.push_back(entry.path().string());
+    }
+  }
+  return removed;
+}
 
 bool WriteOptions::Check(std::string* why) const {
   if (strokes_deflate_level < 0 || strokes_deflate_level > 9) {
@@ -126,7 +211,11 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
                           fmt::format(".tmp{}", ::getpid());
   Ctx c{path};
   {
-    H5 file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
+    // HDF5 1.8 file format: object headers (and so the attributes) carry checksums.
+    H5 fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+    H5Pset_libver_bounds(fapl, H5F_LIBVER_V18, H5F_LIBVER_V18);
+    H5Pset_fclose_degree(fapl, H5F_CLOSE_STRONG);
+    H5 file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl), H5Fclose);
     if (!file.ok())
       throw std::runtime_error(fmt::format("{}: cannot create the database file here (directory missing or not writable)", path));
     try {
@@ -160,6 +249,10 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
         SetDoubleAttr(c, g, "focal_ratio", h.focal_ratio);
         SetDoubleAttr(c, g, "cumcm_focal_fraction", h.cumcm_focal_fraction);
         SetDoubleAttr(c, g, "aperture_diameter_m", h.aperture_diameter_m);
+        if (std::isfinite(h.stroke_min_m) && std::isfinite(h.stroke_max_m)) {
+          SetDoubleAttr(c, g, "stroke_min_m", h.stroke_min_m);
+          SetDoubleAttr(c, g, "stroke_max_m", h.stroke_max_m);
+        }
         size_t width = 1;
         for (const auto& id : h.actuator_ids) width = std::max(width, id.size());
         std::string ids(width * na, '\0');
@@ -278,14 +371,25 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
       }
       c.Check(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, "flush");
     } catch (...) {
+      CloseFileAndObjects(file.release());
       ::unlink(tmp.c_str());
       throw;
+    }
+    // The close writes the last metadata: a failure here (a full disk) is a failed write.
+    if (CloseFileAndObjects(file.release()) < 0) {
+      ::unlink(tmp.c_str());
+      throw std::runtime_error(fmt::format("{}: HDF5 close (the final metadata write) failed (disk full or not writable?)", path));
     }
   }
   // fsync then rename over the target.
   if (FILE* f = std::fopen(tmp.c_str(), "rb")) {
-    ::fsync(fileno(f));
+    const int synced = ::fsync(fileno(f));
     std::fclose(f);
+    if (synced != 0) {
+      const int err = errno;
+      ::unlink(tmp.c_str());
+      throw std::runtime_error(fmt::format("{}: fsync of the new database failed ({})", path, std::strerror(err)));
+    }
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     ::unlink(tmp.c_str());
@@ -366,9 +470,10 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
   Database db;
   DatabaseHeader& h = db.header;
   if (r.StringAttr(file, "format") != kFormatName) r.Fail("the 'format' attribute is not fastcal-database");
-  if (const int v = r.IntAttr(file, "format_version"); v != kFormatVersion)
-    throw std::runtime_error(
-        fmt::format("{}: database format version {} is not supported (this fastcal reads version {})", path, v, kFormatVersion));
+  db.format_version = r.IntAttr(file, "format_version");
+  if (db.format_version < kOldestFormatVersion || db.format_version > kFormatVersion)
+    throw std::runtime_error(fmt::format("{}: database format version {} is not supported (this fastcal reads versions {} to {})", path,
+                                         db.format_version, kOldestFormatVersion, kFormatVersion));
   h.software_version = r.StringAttr(file, "software_version");
   h.model_name = r.StringAttr(file, "model_name");
   h.model_sha256 = r.StringAttr(file, "model_sha256");
@@ -396,6 +501,11 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
     h.focal_ratio = r.DoubleAttr(g, "focal_ratio");
     h.cumcm_focal_fraction = r.DoubleAttr(g, "cumcm_focal_fraction");
     h.aperture_diameter_m = r.DoubleAttr(g, "aperture_diameter_m");
+    if (H5Aexists(g, "stroke_min_m") > 0) {
+      h.stroke_min_m = r.DoubleAttr(g, "stroke_min_m");
+      h.stroke_max_m = r.DoubleAttr(g, "stroke_max_m");
+      if (!(h.stroke_min_m < h.stroke_max_m)) r.Fail(fmt::format("base: stroke range [{}, {}] m is empty", h.stroke_min_m, h.stroke_max_m));
+    }
     H5 ds(H5Dopen2(file, "base/actuator_ids", H5P_DEFAULT), H5Dclose);
     H5 type(H5Dget_type(ds), H5Tclose);
     const size_t width = H5Tget_size(type);
@@ -435,6 +545,18 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
     h.build_options_json = r.StringAttr(g, "build_options");
     h.host = r.StringAttr(g, "host");
   }
+  // Plausibility: the base strokes, the temperature list and the layout's hash.
+  for (hsize_t a = 0; a < na; ++a)
+    if (!std::isfinite(h.s0_m[a]) || h.s0_m[a] < h.stroke_min_m - kStrokeSlackM || h.s0_m[a] > h.stroke_max_m + kStrokeSlackM)
+      r.Fail(fmt::format(
+          "dataset 'base/s0_m' is corrupt: S0 of actuator {} ({}) is {} m{}", a, h.actuator_ids[a], h.s0_m[a],
+          std::isfinite(h.s0_m[a]) ? fmt::format(", outside the stroke range [{}, {}] m", h.stroke_min_m, h.stroke_max_m) : ""));
+  if (std::string why;
+      !CheckTemperatureList(h.temperatures_c, -std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(), &why))
+    r.Fail("dataset 'layout/temperatures_c' is corrupt: " + why);
+  if (const std::string hash = LayoutHash(h.layout, h.temperatures_c); hash != h.layout_sha256)
+    r.Fail(fmt::format("the layout tables or 'layout/temperatures_c' do not match the layout_sha256 attribute (recomputed {}, stored {})",
+                       hash, h.layout_sha256));
   const auto st = r.Read<std::int8_t>("entries/status", H5T_NATIVE_INT8, {nt, np});
   db.status.resize(st.size());
   for (size_t k = 0; k < st.size(); ++k) {
@@ -506,6 +628,33 @@ void PrefaultForWrite(void* p, size_t bytes) {
 
 namespace {
 
+// HDF5's Fletcher-32 (H5_checksum_fletcher32: 16-bit big-endian words, sums folded
+// every 360 words; an odd last byte is the high byte of a word).
+std::uint32_t Fletcher32(const unsigned char* data, size_t bytes) {
+  std::uint32_t sum1 = 0, sum2 = 0;
+  size_t words = bytes / 2;
+  while (words) {
+    size_t n = words > 360 ? 360 : words;
+    words -= n;
+    do {
+      sum1 += (static_cast<std::uint32_t>(data[0]) << 8) | data[1];
+      data += 2;
+      sum2 += sum1;
+    } while (--n);
+    sum1 = (sum1 & 0xffff) + (sum1 >> 16);
+    sum2 = (sum2 & 0xffff) + (sum2 >> 16);
+  }
+  if (bytes % 2) {
+    sum1 += static_cast<std::uint32_t>(*data) << 8;
+    sum2 += sum1;
+    sum1 = (sum1 & 0xffff) + (sum1 >> 16);
+    sum2 = (sum2 & 0xffff) + (sum2 >> 16);
+  }
+  sum1 = (sum1 & 0xffff) + (sum1 >> 16);
+  sum2 = (sum2 & 0xffff) + (sum2 >> 16);
+  return (sum2 << 16) | sum1;
+}
+
 // One of the two [T][P][A] tables, read block by block (a block: points [p0, p1) at
 // every temperature). Fast path: the chunks are [1][c][A] rows, the file type is the
 // native one and the filters are shuffle and/or deflate: the chunk's bytes are read raw
@@ -540,6 +689,8 @@ class TableReader {
         filter_names_ += fmt::format("deflate({})", ncd > 0 ? cd[0] : 0);
       else if (id == H5Z_FILTER_SHUFFLE)
         filter_names_ += "shuffle";
+      else if (id == H5Z_FILTER_FLETCHER32)
+        filter_names_ += "fletcher32";
       else {
         filter_names_ += fname[0] ? fname : fmt::format("filter {}", id);
         raw = false;
@@ -604,6 +755,15 @@ class TableReader {
       bool in_tmp = false;
       for (int i = static_cast<int>(filters_.size()) - 1; i >= 0; --i) {
         if (mask & (1u << i)) continue;
+        if (filters_[i] == H5Z_FILTER_FLETCHER32) {  // the checksum: the chunk's last 4 bytes, little-endian
+          if (cur_size < 4) Fail(ChunkWhat(t, p0, "is too short for its checksum"));
+          cur_size -= 4;
+          const std::uint32_t stored = static_cast<std::uint32_t>(cur[cur_size]) | static_cast<std::uint32_t>(cur[cur_size + 1]) << 8 |
+                                       static_cast<std::uint32_t>(cur[cur_size + 2]) << 16 |
+                                       static_cast<std::uint32_t>(cur[cur_size + 3]) << 24;
+          if (stored != Fletcher32(cur, cur_size)) Fail(ChunkWhat(t, p0, "fails its Fletcher-32 checksum"));
+          continue;
+        }
         if (filters_[i] == H5Z_FILTER_DEFLATE) {
           std::vector<unsigned char>& dest = in_tmp ? *raw_buf : *tmp_buf;
           dest.resize(chunk_bytes);
@@ -695,6 +855,9 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
   const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   sum.threads = std::max(1, std::min(options.threads > 0 ? options.threads : hw, sum.blocks));
   const size_t slab = static_cast<size_t>(np) * na;
+  // The plausible stroke range (the whole real line where the file records none: NaN).
+  const double lo = std::isfinite(db.header.stroke_min_m) ? db.header.stroke_min_m - kStrokeSlackM : -HUGE_VAL;
+  const double hi = std::isfinite(db.header.stroke_max_m) ? db.header.stroke_max_m + kStrokeSlackM : HUGE_VAL;
   std::mutex h5_lock;
   std::atomic<int> next{0};
   std::atomic<bool> abort{false};
@@ -729,13 +892,18 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
             const size_t e = static_cast<size_t>(t) * np + p;
             if (db.status[e] != EntryStatus::kConverged) continue;
             const double* s = strokes_m + e * na;
-            bool finite = true;
-            for (int a = 0; a < na; ++a) finite &= std::isfinite(s[a]);
-            if (!finite)
-              throw std::runtime_error(
-                  fmt::format("{}: not a valid fastcal database: entry {} (temperature {}, point {}) is marked converged "
-                              "but holds a non-finite stroke",
-                              path, e, t, p));
+            bool plausible = true;
+            for (int a = 0; a < na; ++a) plausible &= s[a] >= lo && s[a] <= hi;  // false for NaN
+            if (!plausible) {
+              int a = 0;
+              while (s[a] >= lo && s[a] <= hi) ++a;
+              throw std::runtime_error(fmt::format(
+                  "{}: not a valid fastcal database: dataset 'strokes_m' is corrupt: entry {} (temperature {}, point {}) "
+                  "is marked converged but the stroke of actuator {} is {} m{}",
+                  path, e, t, p, a, s[a],
+                  std::isfinite(s[a]) ? fmt::format(", outside the stroke range [{}, {}] m", db.header.stroke_min_m, db.header.stroke_max_m)
+                                      : ""));
+            }
           }
         if (on_block) on_block(blk);
       }

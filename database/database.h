@@ -1,14 +1,16 @@
 // The open-loop control database (paper section 3.5; docs/database.md) as one
 // self-describing HDF5 file, readable with h5py, MATLAB and h5dump:
 //
-//   /                         attrs: format = "fastcal-database", format_version = 1,
+//   /                         attrs: format = "fastcal-database", format_version = 2
+//                             (1 still read: the same without checksums and stroke range),
 //                             software_version, model_name, model_sha256, layout_sha256,
 //                             created_utc, finished_utc, complete (0/1), shard
 //   /base/s0_m                [A] base-sphere strokes S0 (m); attr t0_c
 //   /base/actuator_ids        [A] fixed-length strings, the actuator (node) ids
 //   /base/node_positions_m    [A][3] base-sphere node positions (for S_G of eq. 12-13);
 //                             attrs sphere_radius_m, paraboloid_convention, focal_ratio,
-//                             cumcm_focal_fraction, aperture_diameter_m
+//                             cumcm_focal_fraction, aperture_diameter_m; on /base
+//                             stroke_min_m, stroke_max_m (the model's actuator range)
 //   /layout/temperatures_c    [T] discrete temperatures (degC), strictly increasing
 //                             (database/temperature_list.h; uniform not required)
 //   /layout/topology          [N_tri][6] int32: v1 v2 v3 m12 m23 m31 (point ids)
@@ -25,13 +27,16 @@
 //                             verification_m, time_s (float64); safe (int8)
 //   /entries/actuator_status  [T][P][A] int8: calib::NodeStatus of every actuator
 //   /provenance               attrs: model_text, build_options (JSON), host, notes
-// Units and meanings are attributes of every dataset.
+// Units and meanings are attributes of every dataset. Integrity (version 2): every
+// dataset is chunked with a Fletcher-32 checksum per chunk, and the object headers carry
+// HDF5's metadata checksums.
 #pragma once
 
 #include "mesh/layout.h"
 
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -62,6 +67,8 @@ struct DatabaseHeader {
   std::vector<double> node_positions_m;  // [A*3]
   double sphere_radius_m = 300.4, focal_ratio = 0.4611, cumcm_focal_fraction = 0.466, aperture_diameter_m = 300;
   std::string paraboloid_convention = "fast";
+  // The model's actuator stroke range [m]; NaN: not recorded (no range check on open).
+  double stroke_min_m = std::numeric_limits<double>::quiet_NaN(), stroke_max_m = std::numeric_limits<double>::quiet_NaN();
   std::vector<double> temperatures_c;
   mesh::Layout layout;
 };
@@ -84,8 +91,13 @@ struct WriteOptions {
 void WriteDatabase(const std::string& path, const DatabaseHeader& header, const std::vector<EntryRecord>& entries,
                    const WriteOptions& options = {});
 
+// sha256 of the layout tables and temperatures (identity of a layout; the file's
+// layout_sha256, recomputed on open).
+std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& temperatures_c);
+
 struct Database {
   DatabaseHeader header;
+  int format_version = 0;  // as read
   int num_temperatures = 0, num_points = 0, num_actuators = 0;
   bool complete = false;
   std::vector<EntryStatus> status;           // [T*P]
@@ -99,8 +111,17 @@ struct Database {
 // dataset against each other, the layout tables; with load_tables, the stroke and
 // actuator-status tables too (by ReadTables on all cores). Throws std::runtime_error
 // naming the file and what is wrong (not HDF5, another format or version, missing or
-// inconsistent dataset, corrupt chunk, a converged entry with a non-finite stroke).
+// inconsistent dataset, corrupt chunk or failed checksum, and implausible contents: a
+// non-finite S0 or one outside the stroke range, a temperature list not strictly
+// increasing, layout tables or temperatures that do not match layout_sha256, a converged
+// entry with a non-finite stroke or one outside the stroke range); the message names
+// the dataset and the entry or element.
 Database ReadDatabase(const std::string& path, bool load_tables = true);
+
+// Removes the temporary files that a killed WriteDatabase of `path` (or of its snapshot
+// path + ".partial") leaves beside it (".NAME.tmpPID", ".NAME.partial.tmpPID") whose
+// process PID is no longer alive; returns the paths removed.
+std::vector<std::string> RemoveStaleTemporaries(const std::string& path);
 
 // Maps the pages of [p, p + bytes) writable in one call (MADV_POPULATE_WRITE, Linux
 // 5.14+) instead of one fault per 4 KB page on the first write (measured: ~0.1 s less

@@ -1,5 +1,7 @@
 #include "database/journal.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 #include <zlib.h>
 
@@ -141,12 +143,34 @@ std::string IdentityDifference(const std::string& journal_identity, const std::s
   return out;
 }
 
-Journal::Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered, int* dropped_bytes)
+Journal::Lock::~Lock() {
+  if (fd >= 0) ::close(fd);
+}
+
+Journal::Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered, int* dropped_bytes,
+                 bool* started)
     : path_(path) {
   *dropped_bytes = 0;
+  if (started) *started = false;
+  const std::string lock_path = path + ".lock";
+  lock_.fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_.fd < 0) throw std::runtime_error(fmt::format("{}: cannot create the build's lock file ({})", lock_path, std::strerror(errno)));
+  if (::flock(lock_.fd, LOCK_EX | LOCK_NB) != 0) {
+    char pid[32] = {0};
+    const ssize_t n = ::pread(lock_.fd, pid, sizeof pid - 1, 0);
+    throw std::runtime_error(fmt::format("{}: another fastcal process (PID {}) is building this database now; refusing to join it", path,
+                                         n > 0 ? std::string(pid, static_cast<size_t>(n)) : std::string("unknown")));
+  }
+  const std::string me = std::to_string(::getpid());
+  if (::ftruncate(lock_.fd, 0) != 0 || ::pwrite(lock_.fd, me.data(), me.size(), 0) != static_cast<ssize_t>(me.size()))
+    throw std::runtime_error(fmt::format("{}: cannot write the build's lock file ({})", lock_path, std::strerror(errno)));
+  if (resume && !fs::exists(path)) {
+    resume = false;  // nothing to continue: start
+    if (started) *started = true;
+  }
   if (resume) {
     std::FILE* f = std::fopen(path.c_str(), "rb");
-    if (!f) throw std::runtime_error(fmt::format("{}: no journal to resume from (start the build without --resume)", path));
+    if (!f) throw std::runtime_error(fmt::format("{}: cannot read the journal ({})", path, std::strerror(errno)));
     std::string bytes;
     char buf[1 << 16];
     size_t n;
@@ -203,6 +227,7 @@ void Journal::Remove() {
   if (file_) std::fclose(file_);
   file_ = nullptr;
   std::remove(path_.c_str());
+  std::remove((path_ + ".lock").c_str());
 }
 
 }  // namespace fastcal::database

@@ -10,6 +10,11 @@
 // an exchange format). The identity is text, one "key=value" per line (BuildIdentity in
 // calib/build.h): a journal whose identity differs from the build's is refused with the
 // keys that differ.
+//
+// Exclusion: a Journal holds an exclusive flock on PATH.lock (which holds its PID) from
+// construction to destruction, so a second build or resume of the same output, in any
+// process, is refused with the holder's PID. The kernel drops the lock when a holder is
+// killed, so a stale PATH.lock never blocks.
 #pragma once
 
 #include "database/database.h"
@@ -33,13 +38,17 @@ std::string IdentityDifference(const std::string& journal_identity, const std::s
 
 class Journal {
  public:
+  // First takes the lock (throws std::runtime_error naming the holder's PID if another
+  // Journal holds it).
   // resume = false: creates `path` with the identity header; throws std::runtime_error
   // if `path` exists (an interrupted build) or cannot be written.
-  // resume = true: reads `path`, throws std::runtime_error if it is missing, is not a
-  // journal, or its identity differs from `identity` (the message names the differing
-  // keys); appends every whole record to *recovered, truncates a torn tail (its size in
-  // *dropped_bytes) and opens the file for appending.
-  Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered, int* dropped_bytes);
+  // resume = true ("start or continue"): if `path` is missing, creates it as above
+  // (*started = true if not null); otherwise reads it, throws std::runtime_error if it is
+  // not a journal or its identity differs from `identity` (the message names the
+  // differing keys); appends every whole record to *recovered, truncates a torn tail at
+  // the last whole record (its size in *dropped_bytes) and opens the file for appending.
+  Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered, int* dropped_bytes,
+          bool* started = nullptr);
   ~Journal();
   Journal(const Journal&) = delete;
   Journal& operator=(const Journal&) = delete;
@@ -47,12 +56,17 @@ class Journal {
   // Appends bytes (whole records) and fsyncs; throws std::runtime_error naming the path
   // and the cause on failure (the records written before are kept).
   void Append(const std::string& bytes);
-  // Closes and deletes the journal (the build is complete).
+  // Closes and deletes the journal and its lock file (the build is complete).
   void Remove();
   const std::string& path() const { return path_; }
 
  private:
+  struct Lock {  // the flock'ed PATH.lock (closed, so released, on destruction)
+    int fd = -1;
+    ~Lock();
+  };
   std::string path_;
+  Lock lock_;
   std::FILE* file_ = nullptr;
 };
 

@@ -29,6 +29,8 @@ const char* QueryStatusName(QueryStatus s) {
       return "invalid input";
     case QueryStatus::kFailedEntries:
       return "failed entries in the triangle used";
+    case QueryStatus::kUnsafeEntries:
+      return "entries that break a safety limit in the triangle used";
   }
   return "?";
 }
@@ -148,6 +150,10 @@ void Interpolator::Init() {
   moments_.reset(new float[table_size_]);
   sg_.reset(new double[static_cast<size_t>(np_) * na_]);
   entry_released_.assign(static_cast<size_t>(nt_) * np_, 0);
+  entry_unsafe_.assign(static_cast<size_t>(nt_) * np_, 0);
+  if (db_.reports.size() == entry_unsafe_.size())
+    for (size_t e = 0; e < entry_unsafe_.size(); ++e)
+      entry_unsafe_[e] = db_.status[e] == database::EntryStatus::kConverged && db_.reports[e].safe == 0;
   released_actuators_.assign(static_cast<size_t>(nt_) * np_, {});
 }
 
@@ -252,7 +258,7 @@ QueryResult Interpolator::QueryAxis(const Eigen::Vector3d& axis, double temperat
 }
 
 void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature_c, Method method, QueryResult* r) const {
-  r->any_released = r->any_failed = r->rim_sliver = false;
+  r->any_released = r->any_failed = r->any_unsafe = r->rim_sliver = false;
   r->triangle = -1;
   r->message.clear();
   if (!std::isfinite(temperature_c) || !axis.allFinite() || axis.norm() == 0) {
@@ -295,6 +301,7 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
       const size_t e = static_cast<size_t>(t) * np_ + r->point_ids[k];
       if (db_.status[e] != database::EntryStatus::kConverged) r->any_failed = true;
       if (entry_released_[e]) r->any_released = true;
+      if (entry_unsafe_[e]) r->any_unsafe = true;
     }
   if (r->any_failed) {
     r->status = QueryStatus::kFailedEntries;

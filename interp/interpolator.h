@@ -20,7 +20,8 @@
 // Refusals are statuses, never silent extrapolation: an apex outside the calibrated
 // cap (or the layout), a temperature outside the database's range, non-finite input.
 // Entries that failed in the triangle used give kFailedEntries (no strokes); entries
-// with released nodes are flagged (any_released) for the caller to handle.
+// with released nodes are flagged (any_released), and entries that break a safety limit
+// (stored safe = 0) are flagged (any_unsafe), for the caller to handle.
 #pragma once
 
 #include "database/database.h"
@@ -39,7 +40,9 @@ namespace fastcal::interp {
 
 enum class Method { kInitial, kImproved };
 
-enum class QueryStatus { kOk, kOutsideCap, kOutsideLayout, kTemperatureOutOfRange, kInvalidInput, kFailedEntries };
+// kUnsafeEntries is never returned by Query (which flags any_unsafe); callers that refuse
+// unsafe answers (the CLI's --refuse-unsafe) set it.
+enum class QueryStatus { kOk, kOutsideCap, kOutsideLayout, kTemperatureOutOfRange, kInvalidInput, kFailedEntries, kUnsafeEntries };
 const char* QueryStatusName(QueryStatus s);
 
 struct QueryResult {
@@ -53,6 +56,11 @@ struct QueryResult {
   bool rim_sliver = false;                  // in the thin strip between a rim edge and the 40 deg circle
   bool any_released = false;                // a contributing entry has released nodes
   bool any_failed = false;                  // a contributing entry failed (status kFailedEntries)
+  // A contributing converged entry breaks a safety limit (its stored `safe` is 0: a
+  // down-cable tension or main-cable stress outside the model's limits). The strokes
+  // are given (status kOk) but are not a plain ok: the caller decides (the CLI's
+  // query reports "ok_unsafe" and refuses with --refuse-unsafe).
+  bool any_unsafe = false;
   bool ok() const { return status == QueryStatus::kOk; }
 };
 
@@ -130,6 +138,7 @@ class Interpolator {
   std::unique_ptr<double[]> sg_;                      // S_G(P_i) [P][A]
   std::vector<double> thomas_cprime_, thomas_denom_;  // the spline system's LU factors (interior knots)
   std::vector<std::uint8_t> entry_released_;          // [T][P]
+  std::vector<std::uint8_t> entry_unsafe_;            // [T][P]: converged with safe = 0
   std::vector<std::vector<int>> released_actuators_;  // [T][P]: released actuator indices
   Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> node_dirs_;  // unit base-node directions
   std::unique_ptr<TriangleLocator> locator_;

@@ -227,6 +227,7 @@ AnswerStatus FromQueryStatus(interp::QueryStatus s) {
     case interp::QueryStatus::kInvalidInput:
       return AnswerStatus::kInvalidInput;
     case interp::QueryStatus::kFailedEntries:
+    case interp::QueryStatus::kUnsafeEntries:  // set by callers that refuse unsafe answers, never by Query
       return AnswerStatus::kFailedEntries;
   }
   return AnswerStatus::kInvalidInput;

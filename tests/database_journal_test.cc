@@ -117,5 +117,46 @@ TEST_F(DatabaseJournal, TornAtEveryOffsetOfTheLastTwoRecordsResumesTwice) {
   }
 }
 
+// Before: a second build --resume joined a live build and both computed the same entries.
+TEST_F(DatabaseJournal, ASecondHolderIsRefusedWithThePid) {
+  const std::string path = (dir_ / "x.h5.journal").string();
+  std::vector<EntryRecord> recovered;
+  int dropped = 0;
+  {
+    Journal first(path, "id", false, &recovered, &dropped);
+    try {
+      Journal second(path, "id", true, &recovered, &dropped);
+      ADD_FAILURE() << "a second journal holder was let in";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("another fastcal process (PID " + std::to_string(::getpid()) + ")"), std::string::npos)
+          << e.what();
+    }
+  }
+  // The holder gone (a kill drops the lock the same way), the journal resumes.
+  Journal again(path, "id", true, &recovered, &dropped);
+  again.Remove();
+  EXPECT_FALSE(fs::exists(path));
+  EXPECT_FALSE(fs::exists(path + ".lock"));
+}
+
+// Before: --resume failed when there was no journal yet (a requeued task always passes it).
+TEST_F(DatabaseJournal, ResumeWithoutAJournalStarts) {
+  const std::string path = (dir_ / "y.h5.journal").string();
+  std::vector<EntryRecord> recovered;
+  int dropped = -1;
+  bool started = false;
+  {
+    Journal j(path, "id", true, &recovered, &dropped, &started);
+    EXPECT_TRUE(started);
+    EXPECT_TRUE(recovered.empty());
+    EXPECT_EQ(dropped, 0);
+    j.Append(EncodeRecord(Entry(3, 2)));
+  }
+  Journal j(path, "id", true, &recovered, &dropped, &started);
+  EXPECT_FALSE(started);
+  ASSERT_EQ(recovered.size(), 1u);
+  EXPECT_EQ(recovered[0].p_index, 3);
+}
+
 }  // namespace
 }  // namespace fastcal::database

@@ -1,0 +1,83 @@
+#!/usr/bin/env bash
+# End-to-end hardening checks (issue 17) on the committed version-1 database
+# tests/data/format_v1_small.h5 (19 points, 2 temperatures, 6 actuators) and a version-2
+# copy made by `fastcal merge`: `fastcal verify` passes a good file and names the dataset
+# of a flipped byte; `query --out` never writes over an input and refuses a foreign file
+# without --overwrite; an unsafe entry answers ok_unsafe and --refuse-unsafe refuses it;
+# a full disk (a small tmpfs, skipped with a message when it cannot be mounted) is a
+# clean error.
+# Usage: cli_hardening_test.sh FASTCAL PYTHON SOURCE_DIR
+set -u
+fastcal=$1 py=$2 src=$3
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail=0
+check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+export OMP_NUM_THREADS=2
+v1=$work/v1.h5
+cp "$src/tests/data/format_v1_small.h5" "$v1"
+
+"$fastcal" -q verify "$v1" >"$work/out" 2>"$work/err"
+check "verify passes the version-1 file and says it has no checksums" "[ \$? -eq 0 ] && grep -q 'format version 1: no checksums' '$work/out'"
+"$fastcal" -q merge "$v1" --out "$work/v2.h5" 2>"$work/err"
+check "merge writes a version-2 copy" "[ \$? -eq 0 ] && [ -f '$work/v2.h5' ]"
+"$fastcal" -q verify "$work/v2.h5" >"$work/out" 2>"$work/err"
+check "verify passes the version-2 copy, checksums verified" "[ \$? -eq 0 ] && grep -q 'Fletcher-32 checksum of every chunk' '$work/out'"
+
+# One flipped byte in the stroke table (the middle of its first chunk).
+cp "$work/v2.h5" "$work/flip.h5"
+"$py" - "$work/flip.h5" <<'PY'
+import sys, h5py
+path = sys.argv[1]
+with h5py.File(path, "r") as f:
+    info = f["strokes_m"].id.get_chunk_info(0)
+with open(path, "r+b") as g:
+    g.seek(info.byte_offset + info.size // 2)
+    b = g.read(1)
+    g.seek(info.byte_offset + info.size // 2)
+    g.write(bytes([b[0] ^ 0x5A]))
+PY
+"$fastcal" -q verify "$work/flip.h5" >"$work/out" 2>"$work/err"
+check "verify refuses a flipped byte, naming the dataset and the checksum" \
+  "[ \$? -ne 0 ] && grep -q \"dataset 'strokes_m' is corrupt\" '$work/err' && grep -q 'Fletcher-32' '$work/err'"
+"$fastcal" -q query --db "$work/flip.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 10 >"$work/out" 2>"$work/err"
+check "query refuses the corrupt database" "[ \$? -ne 0 ] && grep -q 'Fletcher-32' '$work/err' && [ ! -s '$work/out' ]"
+
+# query --out over its own input, and over a foreign file.
+sum_before=$(sha256sum <"$work/v2.h5")
+"$fastcal" -q query --db "$work/v2.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 10 --out "$work/v2.h5" 2>"$work/err"
+check "query --out the database itself is refused" "[ \$? -ne 0 ] && grep -q 'is one of this command.s inputs' '$work/err'"
+"$fastcal" -q query --db "$work/v2.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 10 --out "$work/v2.h5" --overwrite 2>"$work/err"
+check "... even with --overwrite, and the database is unchanged" \
+  "[ \$? -ne 0 ] && [ \"\$(sha256sum <'$work/v2.h5')\" = '$sum_before' ]"
+echo "my notes" >"$work/notes.txt"
+"$fastcal" -q query --db "$work/v2.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 10 --out "$work/notes.txt" 2>"$work/err"
+check "query --out a foreign file is refused without --overwrite" \
+  "[ \$? -ne 0 ] && grep -q 'not an output of this command' '$work/err' && grep -q 'my notes' '$work/notes.txt'"
+"$fastcal" -q query --db "$work/v2.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 10 --out "$work/notes.txt" --overwrite 2>"$work/err"
+check "... and replaced with --overwrite" "[ \$? -eq 0 ] && head -1 '$work/notes.txt' | grep -q '^id,stroke_m'"
+"$fastcal" -q query --db "$work/v2.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 20 --out "$work/notes.txt" 2>"$work/err"
+check "a query output is replaced by the next query" "[ \$? -eq 0 ]"
+
+# An unsafe entry (stored safe = 0) at every point: ok_unsafe, and refused on request.
+cp "$work/v2.h5" "$work/unsafe.h5"
+"$py" -c "import h5py,sys; f=h5py.File(sys.argv[1],'r+'); f['entries/safe'][...]=0; f.close()" "$work/unsafe.h5"
+"$fastcal" -q query --db "$work/unsafe.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 10 --format json >"$work/out" 2>"$work/err"
+check "an unsafe entry answers status ok_unsafe (strokes given)" \
+  "[ \$? -eq 0 ] && grep -q '\"status\": \"ok_unsafe\"' '$work/out' && grep -q '\"any_unsafe\": true' '$work/out'"
+"$fastcal" -q query --db "$work/unsafe.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 10 --refuse-unsafe >"$work/out" 2>"$work/err"
+check "--refuse-unsafe refuses it" "[ \$? -ne 0 ] && grep -q 'break a safety limit' '$work/err' && [ ! -s '$work/out' ]"
+"$fastcal" -q query --db "$work/v2.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 10 --refuse-unsafe --format json >"$work/out" 2>"$work/err"
+check "a safe database answers plain ok with --refuse-unsafe" "[ \$? -eq 0 ] && grep -q '\"status\": \"ok\"' '$work/out'"
+# A full disk (a 16 KB tmpfs; the database is ~40 KB): a clean error, exit code 1 (not
+# a crash, 139), no temporary file left behind.
+mkdir -p "$work/tiny"
+if mount -t tmpfs -o size=16k tmpfs "$work/tiny" 2>/dev/null; then
+  "$fastcal" -q merge "$v1" --out "$work/tiny/m.h5" 2>"$work/err"; rc=$?
+  check "merge onto a full disk exits 1 with a clear message (was SIGSEGV, 139)" "[ $rc -eq 1 ] && grep -q 'disk full' '$work/err'"
+  check "... and leaves no file behind" "[ -z \"\$(ls -A '$work/tiny')\" ]"
+  umount "$work/tiny"
+else
+  echo "SKIP - cannot mount a tmpfs here (mount needs root): the full-disk case is not exercised"
+fi
+exit $fail
