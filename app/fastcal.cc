@@ -11,6 +11,7 @@
 #include "app/serve_command.h"
 #include "app/track_command.h"
 #include "app/twin_commands.h"
+#include "database/hdf5_exit.h"
 
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -56,6 +57,7 @@ struct CommandArgs {
 
 int main(int argc, char** argv) {
   using namespace fastcal::app;
+  fastcal::database::SkipHdf5TerminationAtExit();  // before any HDF5 call: a full disk must not crash the exit
   auto logger = spdlog::stderr_color_mt("fastcal");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("[%H:%M:%S.%e] %v");

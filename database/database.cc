@@ -1,5 +1,6 @@
 #include "database/database.h"
 
+#include "database/hdf5_exit.h"
 #include "database/temperature_list.h"
 #include "util/file.h"
 
@@ -169,6 +170,8 @@ std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& te
   add(temperatures_c.data(), temperatures_c.size() * sizeof(double));
   return util::Sha256Hex(bytes);
 }
+
+void SkipHdf5TerminationAtExit() { H5dont_atexit(); }
 
 std::vector<std::string> RemoveStaleTemporaries(const std::string& path) {
   namespace fs = std::filesystem;
