@@ -57,6 +57,14 @@ std::vector<double> ParseTemperatures(const std::string& s) {
 mesh::Layout MakeLayout(const LayoutArgs& a) {
   mesh::Layout layout;
   mesh::LayoutValidationOptions vo;
+  // Sizes and counts: the flag's own name, no hidden meaning for a negative or zero value.
+  if (!(std::isfinite(a.edge_length_m) && a.edge_length_m >= 0))
+    throw std::runtime_error(fmt::format("--edge-length-m {} must be a positive length [m] (or absent: --num-vertices)", a.edge_length_m));
+  if (a.num_vertices < 1) throw std::runtime_error(fmt::format("--num-vertices {} must be a positive count", a.num_vertices));
+  if (a.num_rim_vertices < 1) throw std::runtime_error(fmt::format("--num-rim-vertices {} must be a positive count", a.num_rim_vertices));
+  if (!(std::isfinite(a.small_edge_m) && a.small_edge_m > 0))
+    throw std::runtime_error(fmt::format("--small-edge-m {} must be a positive length [m]", a.small_edge_m));
+  if (a.small_rings < 1) throw std::runtime_error(fmt::format("--small-rings {} must be a positive count", a.small_rings));
   if (a.layout == "default") {
     mesh::CapLayoutOptions o;
     o.num_vertices = a.num_vertices;

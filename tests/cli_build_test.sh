@@ -18,11 +18,11 @@ check "the database opens in h5py with the documented layout" "'$py' - <<'PY'
 import h5py, numpy as np, sys
 f = h5py.File('a.h5', 'r')
 assert f.attrs['format'] in (b'fastcal-database', 'fastcal-database'), f.attrs['format']
-assert int(f.attrs['format_version']) == 1 and int(f.attrs['complete']) == 1
+assert int(f.attrs['format_version']) == 2 and int(f.attrs['complete']) == 1
 s = f['strokes_m']; nt, npnt, na = s.shape
 assert na == 2226 and nt == 2 and npnt == f['layout/azimuth_deg'].shape[0] == f['layout/zenith_deg'].shape[0]
 assert f['layout/topology'].shape[1] == 6 and f['layout/temperatures_c'][:].tolist() == [10.0, 20.0]
-assert s.chunks[0] == 1 and s.chunks[2] == 2226 and s.compression is None and s.attrs['units'] in (b'm', 'm')
+assert s.chunks[0] == 1 and s.chunks[2] == 2226 and s.compression is None and s.fletcher32 and s.attrs['units'] in (b'm', 'm')
 assert f['entries/actuator_status'].compression == 'gzip'
 assert (f['entries/status'][:] == 1).all() and np.isfinite(s[:]).all()
 assert f['base/s0_m'].shape == (2226,) and f['base/actuator_ids'][0] in (b'A0', 'A0')

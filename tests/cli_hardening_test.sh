@@ -69,6 +69,13 @@ check "an unsafe entry answers status ok_unsafe (strokes given)" \
 check "--refuse-unsafe refuses it" "[ \$? -ne 0 ] && grep -q 'break a safety limit' '$work/err' && [ ! -s '$work/out' ]"
 "$fastcal" -q query --db "$work/v2.h5" --azimuth-deg 30 --zenith-deg 15 --temperature-c 10 --refuse-unsafe --format json >"$work/out" 2>"$work/err"
 check "a safe database answers plain ok with --refuse-unsafe" "[ \$? -eq 0 ] && grep -q '\"status\": \"ok\"' '$work/out'"
+# Layout sizes and counts: refused with the flag's name (before: -3 built the default
+# layout, 0 vertices built 4077 points).
+"$fastcal" -q build --edge-length-m -3 --out "$work/e.h5" 2>"$work/err"
+check "--edge-length-m -3 is refused, naming the flag" "[ \$? -ne 0 ] && grep -q -- '--edge-length-m -3 must be a positive length' '$work/err' && [ ! -e '$work/e.h5' ]"
+"$fastcal" -q build --num-vertices 0 --out "$work/e.h5" 2>"$work/err"
+check "--num-vertices 0 is refused, naming the flag" "[ \$? -ne 0 ] && grep -q -- '--num-vertices 0 must be a positive count' '$work/err'"
+
 # A full disk (a 16 KB tmpfs; the database is ~40 KB): a clean error, exit code 1 (not
 # a crash, 139), no temporary file left behind.
 mkdir -p "$work/tiny"
