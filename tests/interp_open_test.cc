@@ -120,8 +120,8 @@ TEST(InterpOpen, EveryLayoutAndThreadCountGivesTheSameInterpolator) {
     for (size_t k = 0; k < got.size(); ++k) ASSERT_EQ(got[k], want[k]) << path << " with " << threads << " threads, probe " << k;
   };
   for (const int threads : {1, 2, 3}) {
-    same(plain.path, threads, "none", true);
-    same(packed.path, threads, "shuffle+deflate(4)", true);
+    same(plain.path, threads, "fletcher32", true);
+    same(packed.path, threads, "shuffle+deflate(4)+fletcher32", true);
   }
   // Chunks of 5 points (the status table's 16-point chunks then go through H5Dread),
   // unfiltered 7-point chunks, and a contiguous table (H5Dread block by block).
@@ -148,20 +148,21 @@ TEST(InterpOpen, CorruptChunksAndNonFiniteConvergedStrokesAreClearErrors) {
   Overwrite(packed.path, addr + size / 2, std::string(64, '\x5a'));
   const std::string e1 = ErrorOf(packed.path);
   EXPECT_NE(e1.find("dataset 'strokes_m' is corrupt"), std::string::npos) << e1;
-  EXPECT_NE(e1.find("does not inflate"), std::string::npos) << e1;
+  EXPECT_NE(e1.find("fails its Fletcher-32 checksum"), std::string::npos) << e1;  // checked before the inflate
   std::printf("corrupt chunk: %s\n", e1.c_str());
   fs::resize_file(packed.path, addr + size / 2);  // truncated inside the table
   const std::string e3 = ErrorOf(packed.path);
   EXPECT_FALSE(e3.empty());
   std::printf("truncated: %s\n", e3.c_str());
   fs::remove(packed.path);
-  // Uncompressed chunks carry no checksum, but a NaN in a converged entry is caught.
+  // Uncompressed chunks carry a checksum too (format version 2): a NaN written over a
+  // converged entry fails it (a NaN stored with a good checksum: tests/database_integrity_test.cc).
   const SyntheticDb plain = MakeSynthetic("o_nan");
   const double nan = std::nan("");
   Overwrite(plain.path, ChunkLocation(plain.path, "strokes_m", 0).first + 5 * sizeof(double),
             std::string(reinterpret_cast<const char*>(&nan), 8));
   const std::string e2 = ErrorOf(plain.path);
-  EXPECT_NE(e2.find("marked converged but holds a non-finite stroke"), std::string::npos) << e2;
+  EXPECT_NE(e2.find("the chunk of temperature 0, points 0..15 fails its Fletcher-32 checksum"), std::string::npos) << e2;
   std::printf("NaN in a converged entry: %s\n", e2.c_str());
   fs::remove(plain.path);
 }
