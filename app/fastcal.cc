@@ -11,6 +11,7 @@
 #include "app/serve_command.h"
 #include "app/track_command.h"
 #include "app/twin_commands.h"
+#include "database/hdf5_exit.h"
 
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
@@ -40,6 +41,7 @@ struct CommandArgs {
   fastcal::app::BuildArgs build;
   fastcal::app::MergeArgs merge;
   fastcal::app::InfoArgs info;
+  fastcal::app::VerifyArgs verify;
   fastcal::app::QueryArgs query;
   fastcal::app::ServeArgs serve;
   fastcal::app::TrackArgs track;
@@ -55,6 +57,7 @@ struct CommandArgs {
 
 int main(int argc, char** argv) {
   using namespace fastcal::app;
+  fastcal::database::SkipHdf5TerminationAtExit();  // before any HDF5 call: a full disk must not crash the exit
   auto logger = spdlog::stderr_color_mt("fastcal");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("[%H:%M:%S.%e] %v");
@@ -86,6 +89,8 @@ int main(int argc, char** argv) {
              RunBuildCommand);
   AddCommand(&app, "merge", "Join shard databases into one", &a.merge, AddMergeOptions, RunMerge);
   AddCommand(&app, "info", "Print a database's summary", &a.info, AddInfoOptions, RunInfo);
+  AddCommand(&app, "verify", "Check a database's integrity (checksums, plausibility) and say what was checked", &a.verify, AddVerifyOptions,
+             RunVerify);
   // The controller's query.
   AddCommand(&app, "query", "Interpolate the strokes for an apex and temperature from a database", &a.query, AddQueryOptions, RunQuery);
   // The stroke service.

@@ -24,8 +24,8 @@ add_custom_target(fastcal_stage_data ${_stage_commands} COMMENT "staging share/f
 add_dependencies(fastcal_util fastcal_stage_data)
 
 # Export names: fastcal::query, fastcal::database, ... ; fastcal::fastcal is the whole toolchain.
-set(FASTCAL_QUERY_TARGETS fastcal_query fastcal_database fastcal_mesh fastcal_geometry)
-set(FASTCAL_FULL_TARGETS fastcal_util fastcal_linalg fastcal_cholmod fastcal_fem fastcal_ccx fastcal_models fastcal_calib fastcal_twin
+set(FASTCAL_QUERY_TARGETS fastcal_query fastcal_database fastcal_mesh fastcal_geometry fastcal_util)
+set(FASTCAL_FULL_TARGETS fastcal_linalg fastcal_cholmod fastcal_fem fastcal_ccx fastcal_models fastcal_calib fastcal_twin
     fastcal_studies fastcal_service fastcal_tracking)
 foreach(t ${FASTCAL_QUERY_TARGETS} ${FASTCAL_FULL_TARGETS})
   string(REGEX REPLACE "^fastcal_" "" export_name ${t})

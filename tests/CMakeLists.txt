@@ -6,16 +6,22 @@
 #                 and FE-truth studies, calibrations over sweeps, the service's load and
 #                 fault tests (minutes)
 #   cli           end-to-end runs of the `fastcal` program
+#   reliability   hardening (issue 17): corrupt files, torn journals, kills, disk full,
+#                 overwrites, locks; each test also carries unit or cli
 # scripts/test.sh runs all of them.
 
-# fastcal_test(<file stem> <label> <libraries>...)
+# fastcal_test(<file stem> <label or "label;label"> <libraries>...)
 function(fastcal_test name label)
   add_executable(${name} ${name}.cc)
   target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     FASTCAL_CCX="${CCX_EXECUTABLE}" FASTCAL_PYTHON="${SYSTEM_PYTHON3}")
   string(REGEX MATCH "^[a-z]+" module ${name})
-  gtest_discover_tests(${name} TEST_PREFIX "${module}/" PROPERTIES LABELS ${label} DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(${name} TEST_PREFIX "${module}/" TEST_LIST ${name}_TESTS DISCOVERY_TIMEOUT 60)
+  # The labels are set after discovery (gtest_discover_tests flattens a list of them).
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/${name}_labels.cmake
+    "if(${name}_TESTS)\n  set_tests_properties(\${${name}_TESTS} PROPERTIES LABELS \"${label}\")\nendif()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/${name}_labels.cmake)
 endfunction()
 
 # fastcal_cli_test(<script stem> <timeout s> <arguments>...): tests/<stem>_test.sh
@@ -51,12 +57,16 @@ foreach(name mesh_layout_test mesh_validation_test mesh_temperature_test)
 endforeach()
 # database/
 fastcal_test(database_temperature_list_test unit fastcal_query)
+fastcal_test(database_journal_test "unit;reliability" fastcal_database)
+fastcal_test(database_integrity_test "unit;reliability" fastcal_database fastcal_mesh HDF5::HDF5)
+fastcal_test(database_merge_test "unit;reliability" fastcal_database fastcal_mesh)
 # interp/ (the query)
 foreach(name interp_area_test interp_shape_test interp_locator_test interp_spline_test)
   fastcal_test(${name} unit fastcal_query fastcal_mesh)
 endforeach()
 fastcal_test(interp_query_test unit fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_open_test unit fastcal_query fastcal_calib HDF5::HDF5)
+fastcal_test(interp_unsafe_test "unit;reliability" fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_fe_truth_test verification fastcal_studies)
 # calib/
 fastcal_test(calib_target_surface_test unit fastcal_calib)
@@ -76,6 +86,8 @@ fastcal_cli_test(cli_build 1200 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJE
 fastcal_cli_test(cli_error_study 900 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_twin 1500 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_error_map 300 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
+fastcal_cli_test(cli_hardening 120 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
+set_tests_properties(app/cli_hardening PROPERTIES LABELS "cli;reliability")
 # The lean query target linked alone (its link closure and its answers)
 add_subdirectory(query_consumer)
 # The stroke service (issue 14): servers on loopback ports chosen by the kernel, started
