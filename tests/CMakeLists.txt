@@ -65,6 +65,7 @@ fastcal_test(calib_build_identity_test unit fastcal_calib)
 # twin/, studies/
 fastcal_test(twin_twin_test verification fastcal_twin)
 fastcal_test(twin_measurement_sigma_test unit fastcal_twin)
+fastcal_test(twin_measurements_test unit fastcal_twin)
 fastcal_test(studies_error_study_test verification fastcal_studies)
 fastcal_test(studies_error_study_tables_test unit fastcal_studies)
 # app/: the program end to end
