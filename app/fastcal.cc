@@ -47,6 +47,7 @@ struct CommandArgs {
   fastcal::app::ErrorStudyArgs error_study;
   fastcal::app::TwinCommandArgs twin;
   fastcal::app::SiteArgs site_calibrate;
+  fastcal::app::TwinSurveyArgs twin_survey;
   fastcal::app::StudyArgs twin_study;
   fastcal::app::UpdateArgs update_model;
 };
@@ -103,6 +104,8 @@ int main(int argc, char** argv) {
   AddCommand(&app, "site-calibrate",
              "Site calibration on the twin (paper 3.5): the base sphere, then (unless --base-sphere) one paraboloid", &a.site_calibrate,
              AddSiteCalibrateOptions, RunSiteCalibrate);
+  AddCommand(&app, "twin-survey", "A simulated survey of the twin at given strokes, written as a measurement file (docs/measurements.md)",
+             &a.twin_survey, AddTwinSurveyOptions, RunTwinSurvey);
   AddCommand(&app, "twin-study", "Paper section 4 on the twin, the model update (Ceres) and the open-loop error end to end", &a.twin_study,
              AddTwinStudyOptions, RunTwinStudy);
   AddCommand(&app, "update-model",

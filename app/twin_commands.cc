@@ -2,6 +2,7 @@
 
 #include "app/common.h"
 #include "studies/twin_study.h"
+#include "twin/measurements.h"
 #include "twin/model_update.h"
 #include "twin/site_calibration.h"
 #include "twin/twin.h"
@@ -9,6 +10,7 @@
 #include <cmath>
 #include <filesystem>
 #include <functional>
+#include <memory>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -100,7 +102,78 @@ void RunTwin(const TwinCommandArgs& args) {
   spdlog::info("wrote {}/twin_truth.csv and {}/twin.json", out_dir, out_dir);
 }
 
+namespace {
+
+// One round of site calibration on a survey file (issue 16): no twin, the model without
+// form-finding (only its geometry, actuator axes and ranges are used).
+void RunSiteRound(const SiteArgs& a) {
+  if (a.strokes.empty()) throw std::runtime_error("--measurements needs --strokes (the commanded strokes the survey measured)");
+  models::LoadOptions lo;
+  lo.form_find = false;
+  spdlog::info("loading model {} (no form-finding)", a.twin.model);
+  const models::ReflectorModel m = models::ReflectorModel::Load(a.twin.model, lo);
+  const twin::Survey survey = twin::ReadSurvey(a.measurements, m, a.strokes);
+  const Eigen::VectorXd commanded = models::ReadStrokes(a.strokes, m);
+  const twin::SurveyFrameFit fit = twin::FitSurveyFrame(survey, m);
+  spdlog::info("{}", fit.BriefReport());
+  const twin::ModelFrameNodes nodes = twin::NodesInModelFrame(survey, fit, m);
+  twin::SiteCalibrationOptions o;
+  o.gain = a.gain;
+  o.tolerance_m = (survey.state.paraboloid ? a.epsilon_mm : a.base_epsilon_mm) * 1e-3;
+  std::string why;
+  if (!o.Check(&why)) throw std::runtime_error("site-calibration options: " + why);
+  std::unique_ptr<calib::TargetSurface> target;
+  if (survey.state.paraboloid) {
+    const geometry::Paraboloid para(models::ParaboloidOf(m.config()), survey.state.apex_azimuth_deg, survey.state.apex_zenith_deg);
+    target = std::make_unique<calib::TargetSurface>(para, m.geometry().nodes_m);
+  }
+  const twin::SiteRoundResult r = twin::SiteCalibrationRound(m, target.get(), nodes, commanded, o);
+  spdlog::info("{}", r.BriefReport());
+  json j;
+  j["format"] = "fastcal-site-calibration-round";
+  j["software"] = SoftwareVersion();
+  j["model"] = {{"path", m.config().path}, {"name", m.config().name}};
+  j["survey"] = {{"path", survey.path},
+                 {"sha256", survey.sha256},
+                 {"state", survey.state.paraboloid ? "paraboloid" : "base_sphere"},
+                 {"temperature_c", survey.state.temperature_c},
+                 {"strokes_file", a.strokes},
+                 {"strokes_sha256", survey.state.strokes_sha256}};
+  if (survey.state.paraboloid)
+    j["survey"]["apex"] = {{"azimuth_deg", survey.state.apex_azimuth_deg}, {"zenith_deg", survey.state.apex_zenith_deg}};
+  j["frame"] = {{"frame", twin::SurveyFrameName(fit.frame)},
+                {"references", fit.references},
+                {"translation_m", {fit.translation_m.x(), fit.translation_m.y(), fit.translation_m.z()}},
+                {"scale", fit.scale},
+                {"residual_rms_m", fit.rms_m},
+                {"residual_max_m", fit.max_m},
+                {"residual_max_line", fit.worst_line}};
+  j["frame"]["rotation"] = json::array();
+  for (int k = 0; k < 3; ++k) j["frame"]["rotation"].push_back({fit.rotation(k, 0), fit.rotation(k, 1), fit.rotation(k, 2)});
+  json not_measured = json::array();
+  for (const int i : r.not_measured) not_measured.push_back(m.geometry().ids[i]);
+  j["round"] = {{"converged", r.converged},
+                {"message", r.message},
+                {"measured_rms_m", r.measured_rms_m},
+                {"epsilon_m", r.tolerance_m},
+                {"largest_error_m", r.largest_error_m},
+                {"largest_error_node", r.largest_error_node >= 0 ? m.geometry().ids[r.largest_error_node] : ""},
+                {"measured", r.measured},
+                {"scored", r.scored},
+                {"clamped", r.clamped},
+                {"not_measured_policy", "held at the commanded stroke"},
+                {"not_measured", not_measured},
+                {"gain", o.gain}};
+  WriteFileAtomically(a.report, j.dump(1));
+  WriteFileAtomically(a.out, models::StrokesCsv(r.next_strokes_m, m));
+  spdlog::info("wrote {} ({}) and {}", a.out, r.converged ? "the commanded strokes: converged" : "the next strokes", a.report);
+}
+
+}  // namespace
+
 void RunSiteCalibrate(const SiteArgs& a) {
+  if (!a.measurements.empty()) return RunSiteRound(a);
+  if (!a.strokes.empty()) throw std::runtime_error("--strokes is only for a round on a survey (--measurements)");
   RequireFinite("--azimuth-deg", a.azimuth_deg);
   RequireFinite("--zenith-deg", a.zenith_deg);
   RequireFinite("--temperature-c", a.temperature_c);
@@ -399,6 +472,64 @@ void AddSiteCalibrateOptions(CLI::App* cmd, SiteArgs* a) {
   cmd->add_option("--gain", a->gain, "Fraction of the radial correction applied, (0, 1.5]")->capture_default_str();
   cmd->add_option("--out", a->out, "Recorded strokes (CSV id,stroke_m [m])")->capture_default_str();
   cmd->add_option("--report", a->report, "Report (JSON)")->capture_default_str();
+  cmd->add_option("--measurements", a->measurements,
+                  "One round on a survey file (docs/measurements.md) instead of the twin: --out gets the next strokes");
+  cmd->add_option("--strokes", a->strokes, "With --measurements: the commanded strokes the survey measured (hash checked)");
+}
+
+void RunTwinSurvey(const TwinSurveyArgs& a) {
+  RequireFinite("--azimuth-deg", a.azimuth_deg);
+  RequireFinite("--zenith-deg", a.zenith_deg);
+  RequireFinite("--temperature-c", a.temperature_c);
+  if (a.strokes.empty()) throw std::runtime_error("--strokes (the commanded strokes file) is required");
+  twin::SurveyState st;
+  if (a.frame == "identity")
+    st.frame = twin::SurveyFrame::kIdentity;
+  else if (a.frame == "rigid")
+    st.frame = twin::SurveyFrame::kRigid;
+  else if (a.frame == "similarity")
+    st.frame = twin::SurveyFrame::kSimilarity;
+  else
+    throw std::runtime_error(fmt::format("--frame '{}' is not identity, rigid or similarity", a.frame));
+  if (a.repeats < 1 || a.repeats > 100) throw std::runtime_error(fmt::format("--repeats {} is outside 1..100", a.repeats));
+  if (a.reference_stride < 0) throw std::runtime_error(fmt::format("--reference-stride {} must be >= 0", a.reference_stride));
+  const twin::TwinConfig c = LoadTwin(a.twin);
+  const models::ReflectorModel m = LoadModel(a.twin.model);
+  if (a.zenith_deg < 0 || a.zenith_deg > m.config().max_zenith_deg)
+    throw std::runtime_error(fmt::format("--zenith-deg {} is outside [0, {}] deg", a.zenith_deg, m.config().max_zenith_deg));
+  if (std::string why; !models::CheckTemperature(m.config(), a.temperature_c, &why)) throw std::runtime_error("--temperature-c " + why);
+  const Eigen::VectorXd strokes = models::ReadStrokes(a.strokes, m);
+  st.paraboloid = !a.base_sphere;
+  st.apex_azimuth_deg = a.azimuth_deg;
+  st.apex_zenith_deg = a.zenith_deg;
+  st.temperature_c = a.temperature_c;
+  st.strokes_file = fs::path(a.strokes).filename().string();
+  st.strokes_sha256 = twin::FileSha256(a.strokes);
+  twin::Twin twin(m, c, a.twin.seed);
+  const twin::TwinResponse resp = twin.Apply(strokes, a.temperature_c);
+  twin::Survey s = twin::TwinSurvey(&twin, resp.positions_m, st, a.repeats,
+                                    st.frame == twin::SurveyFrame::kIdentity ? 0 : a.reference_stride, a.epoch_utc, a.station);
+  // The labels go into the file: check them as the reader will.
+  WriteFileAtomically(a.out, twin::SurveyCsv(s, m));
+  twin::ReadSurvey(a.out, m, a.strokes);
+  spdlog::info("twin seed {}: wrote {} ({} node targets, {} reference targets, sigma {:.3g} mm)", a.twin.seed, a.out, s.num_nodes(),
+               s.num_references(), s.rows.front().sigma_m * 1e3);
+}
+
+void AddTwinSurveyOptions(CLI::App* cmd, TwinSurveyArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_option("--strokes", a->strokes, "Commanded strokes (CSV id,stroke_m) the twin takes")->required();
+  cmd->add_flag("--base-sphere", a->base_sphere, "The state is the base sphere (else the paraboloid of --azimuth-deg/--zenith-deg)");
+  cmd->add_option("--azimuth-deg", a->azimuth_deg, "Paraboloid apex: source azimuth [deg]")->capture_default_str();
+  cmd->add_option("--zenith-deg", a->zenith_deg, "Paraboloid apex: zenith angle [deg]")->capture_default_str();
+  cmd->add_option("--temperature-c", a->temperature_c, "Temperature of the state [degC]")->capture_default_str();
+  cmd->add_option("--repeats", a->repeats, "Measurements averaged per target")->capture_default_str();
+  cmd->add_option("--frame", a->frame, "Survey frame written in the header: identity, rigid or similarity")->capture_default_str();
+  cmd->add_option("--reference-stride", a->reference_stride, "Every k-th actuator's lower end is a reference target (0: none)")
+      ->capture_default_str();
+  cmd->add_option("--epoch-utc", a->epoch_utc, "Epoch written on every row (ISO 8601 UTC)")->capture_default_str();
+  cmd->add_option("--station", a->station, "Station id written on every row")->capture_default_str();
+  cmd->add_option("--out", a->out, "Survey file (docs/measurements.md)")->capture_default_str();
 }
 
 void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a) {

@@ -30,10 +30,24 @@ struct SiteArgs {
   int repeats = 1, base_repeats = 3, max_iterations = 12;
   double gain = 1.0;
   std::string out = "site_strokes.csv", report = "site_report.json";
+  std::string measurements, strokes;  // one round on a survey file (no twin)
 };
 
 void AddSiteCalibrateOptions(CLI::App* cmd, SiteArgs* a);
 void RunSiteCalibrate(const SiteArgs& a);
+
+// A simulated survey of the twin (docs/measurements.md): the twin takes the commanded
+// strokes at the temperature and its node targets (and reference targets) are measured.
+struct TwinSurveyArgs {
+  TwinArgs twin;
+  std::string strokes, out = "survey.csv", frame = "rigid";
+  bool base_sphere = false;
+  double azimuth_deg = 0, zenith_deg = 0, temperature_c = 20;
+  int repeats = 1, reference_stride = 20;
+  std::string epoch_utc = "2026-01-01T00:00:00Z", station = "twin";
+};
+void AddTwinSurveyOptions(CLI::App* cmd, TwinSurveyArgs* a);
+void RunTwinSurvey(const TwinSurveyArgs& a);
 
 struct StudyArgs {
   TwinArgs twin;

@@ -2,6 +2,7 @@
 // user error a clear message naming the file and line, and the survey-frame
 // transformation recovered from known rotation, shift and scale to the noise.
 #include "twin/measurements.h"
+#include "twin/site_calibration.h"
 
 #include "util/file.h"
 #include "util/random.h"
@@ -191,6 +192,51 @@ TEST(TwinMeasurements, CollinearReferencesAreRefused) {
   for (auto& r : s.rows)
     if (r.reference) r.index = 0, r.position_m = p0 + Vec3(1, 2, 3) * (k++) * 1e-9;  // all at one point
   EXPECT_THROW(FitSurveyFrame(s, Model()), std::runtime_error);
+}
+
+// One site-calibration round on a survey: known radial errors give the radial rule's
+// strokes; unmeasured nodes are held; below epsilon the commanded strokes are kept.
+TEST(TwinMeasurements, SiteCalibrationRoundOnASurvey) {
+  const auto& m = Model();
+  const int n = m.num_nodes();
+  const double r = m.config().sphere_radius_m;
+  ModelFrameNodes nodes;
+  nodes.position_m.resize(n);
+  nodes.measured.assign(n, true);
+  nodes.sigma_m.assign(n, 1e-3);
+  Eigen::VectorXd err(n);
+  for (int i = 0; i < n; ++i) {
+    err[i] = 0.01 * std::sin(0.37 * i);  // +-10 mm radial
+    nodes.position_m[i] = m.geometry().nodes_m[i].normalized() * (r + err[i]);
+  }
+  nodes.measured[5] = nodes.measured[77] = false;
+  const Eigen::VectorXd s = Eigen::VectorXd::Constant(n, 0.1);
+  SiteCalibrationOptions o;
+  o.gain = 0.8;
+  const SiteRoundResult res = SiteCalibrationRound(m, nullptr, nodes, s, o);
+  EXPECT_FALSE(res.converged);
+  EXPECT_EQ(res.measured, n - 2);
+  EXPECT_EQ(res.not_measured, (std::vector<int>{5, 77}));
+  EXPECT_EQ(res.next_strokes_m[5], 0.1);
+  EXPECT_EQ(res.next_strokes_m[77], 0.1);
+  double ss = 0;
+  for (int i = 0; i < n; ++i) {
+    if (i == 5 || i == 77) continue;
+    ss += err[i] * err[i];
+    EXPECT_NEAR(res.shape_error_m[i], err[i], 1e-9);
+    const double ar = m.actuator_axis(i).dot(m.geometry().nodes_m[i].normalized());
+    EXPECT_NEAR(res.next_strokes_m[i], std::clamp(0.1 - 0.8 * err[i] / ar, m.config().stroke_min_m, m.config().stroke_max_m), 1e-12);
+  }
+  EXPECT_NEAR(res.measured_rms_m, std::sqrt(ss / (n - 2)), 1e-12);
+  EXPECT_TRUE(std::isnan(res.shape_error_m[5]));
+  // Below epsilon: converged, the commanded strokes are the recorded ones.
+  o.tolerance_m = 0.05;
+  const SiteRoundResult done = SiteCalibrationRound(m, nullptr, nodes, s, o);
+  EXPECT_TRUE(done.converged);
+  EXPECT_EQ(done.next_strokes_m, s);
+  // Nothing measured: refused.
+  nodes.measured.assign(n, false);
+  EXPECT_THROW(SiteCalibrationRound(m, nullptr, nodes, s, o), std::invalid_argument);
 }
 
 }  // namespace

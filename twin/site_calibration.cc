@@ -120,6 +120,58 @@ ParaboloidSiteCalibration SiteCalibrateParaboloid(Twin* twin, const geometry::Pa
   return p;
 }
 
+std::string SiteRoundResult::BriefReport() const {
+  return fmt::format(
+      "site-calibration round: {} ({}); measured RMS {:.3f} mm over {} scored nodes (epsilon {:.3g} mm), largest |error| {:.3f} mm; {} "
+      "nodes measured, {} not measured (held), {} strokes clamped",
+      converged ? "converged" : "next strokes", message, measured_rms_m * 1e3, scored, tolerance_m * 1e3, largest_error_m * 1e3, measured,
+      not_measured.size(), clamped);
+}
+
+SiteRoundResult SiteCalibrationRound(const models::ReflectorModel& m, const TargetSurface* target, const ModelFrameNodes& nodes,
+                                     const Eigen::VectorXd& s, const SiteCalibrationOptions& o) {
+  std::string why;
+  if (!o.Check(&why)) throw std::invalid_argument("SiteCalibrationOptions: " + why);
+  const int n = m.num_nodes();
+  if (s.size() != n || static_cast<int>(nodes.measured.size()) != n || static_cast<int>(nodes.position_m.size()) != n)
+    throw std::invalid_argument("site-calibration round: strokes and measured nodes need one entry per actuator");
+  const auto& cfg = m.config();
+  SiteRoundResult r;
+  r.tolerance_m = o.tolerance_m;
+  r.shape_error_m = Eigen::VectorXd::Constant(n, NAN);
+  r.next_strokes_m = s;
+  double ss = 0;
+  for (int i = 0; i < n; ++i) {
+    if (!nodes.measured[i]) {
+      r.not_measured.push_back(i);
+      continue;
+    }
+    ++r.measured;
+    const double g = target ? target->ShapeError(i, nodes.position_m[i]) : nodes.position_m[i].norm() - cfg.sphere_radius_m;
+    r.shape_error_m[i] = g;
+    if (target && !target->in_aperture(i)) continue;
+    ++r.scored;
+    ss += g * g;
+    if (std::abs(g) > r.largest_error_m) r.largest_error_m = std::abs(g), r.largest_error_node = i;
+  }
+  if (r.scored == 0) throw std::invalid_argument("site-calibration round: no measured node to score (none in the aperture?)");
+  r.measured_rms_m = std::sqrt(ss / r.scored);
+  if (r.measured_rms_m < o.tolerance_m) {
+    r.converged = true;
+    r.message = fmt::format("measured RMS below {:.3g} mm: record the commanded strokes", o.tolerance_m * 1e3);
+    return r;
+  }
+  for (int i = 0; i < n; ++i) {
+    if (!nodes.measured[i]) continue;
+    const double ar = m.actuator_axis(i).dot(m.geometry().nodes_m[i].normalized());
+    const double v = s[i] - o.gain / ar * r.shape_error_m[i];
+    r.next_strokes_m[i] = std::clamp(v, cfg.stroke_min_m, cfg.stroke_max_m);
+    r.clamped += r.next_strokes_m[i] != v;
+  }
+  r.message = fmt::format("measured RMS above {:.3g} mm: command the next strokes and survey again", o.tolerance_m * 1e3);
+  return r;
+}
+
 double MeasurementSigma(const TwinConfig& twin, int repeats) {
   if (repeats < 1) throw std::invalid_argument(fmt::format("measurement sigma: repeats {} must be >= 1", repeats));
   const double sigma_m = twin.noise_sigma_m / std::sqrt(static_cast<double>(repeats));

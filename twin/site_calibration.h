@@ -23,6 +23,7 @@
 #include "calib/calibration.h"
 #include "calib/target_surface.h"
 #include "geometry/paraboloid.h"
+#include "twin/measurements.h"
 #include "twin/twin.h"
 
 #include <Eigen/Core>
@@ -81,6 +82,30 @@ struct ParaboloidSiteCalibration {
 ParaboloidSiteCalibration SiteCalibrateParaboloid(Twin* twin, const geometry::Paraboloid& paraboloid,
                                                   const calib::CalibrationResult& nominal, const Eigen::VectorXd& base_correction_m,
                                                   double temperature_c, const SiteCalibrationOptions& options);
+
+// One round of the site-calibration loop on a survey (issue 16; paper 3.5): the shape
+// error g_i of every measured node (model frame) against `target` (nullptr: the base
+// sphere), and the next commanded strokes by the radial rule of SiteCalibrate,
+// s_i + (-gain g_i / (a_i . r_i)) clamped to the actuator range, for the measured nodes.
+// Nodes not measured are held at their commanded stroke (listed in not_measured). The
+// RMS is over the measured nodes (and, for a paraboloid, only those in its aperture).
+// If it is below options.tolerance_m the loop has converged: next_strokes_m are the
+// commanded strokes (the ones to record). options.repeats and max_iterations are not
+// used. Throws std::invalid_argument for bad options, sizes, or no scored node.
+struct SiteRoundResult {
+  bool converged = false;
+  std::string message;
+  double measured_rms_m = 0, largest_error_m = 0;  // over the scored nodes
+  int largest_error_node = -1;                     // node row of the largest |g_i|
+  double tolerance_m = 0;
+  int measured = 0, scored = 0, clamped = 0;  // nodes measured, scored, strokes clamped
+  std::vector<int> not_measured;              // node rows held at their commanded stroke
+  Eigen::VectorXd shape_error_m;              // g_i (NaN where not measured)
+  Eigen::VectorXd next_strokes_m;
+  std::string BriefReport() const;
+};
+SiteRoundResult SiteCalibrationRound(const models::ReflectorModel& model, const TargetSurface* target, const ModelFrameNodes& nodes,
+                                     const Eigen::VectorXd& commanded_strokes_m, const SiteCalibrationOptions& options);
 
 // The measurement sigma per coordinate of a state measured as the average of `repeats`
 // measurements: the twin's noise_sigma_m / sqrt(repeats) [m] (docs/digital-twin.md,

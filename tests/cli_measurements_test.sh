@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# End-to-end through files (issue 16): the twin writes a survey (docs/measurements.md),
+# `fastcal site-calibrate --measurements` turns it into the next strokes, and the loop
+# reaches epsilon on the base sphere; bad inputs are clear errors naming the file.
+# Usage: cli_measurements_test.sh FASTCAL PYTHON
+set -u
+fastcal=$1 py=$2
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail=0
+check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+export OPENBLAS_NUM_THREADS=1
+
+"$fastcal" -q formfind --out "$work/base.json" --strokes-out "$work/s0.csv"
+check "formfind writes S0" "[ $? -eq 0 ] && [ \$(wc -l < '$work/s0.csv') -eq 2227 ]"
+"$fastcal" -q twin-survey --seed 4 --strokes "$work/s0.csv" --base-sphere --temperature-c 20 --repeats 3 --out "$work/r1.csv"
+check "twin-survey writes a survey with 2226 node and 112 reference targets" \
+  "[ $? -eq 0 ] && [ \$(grep -c '^node,' '$work/r1.csv') -eq 2226 ] && [ \$(grep -c '^reference,' '$work/r1.csv') -eq 112 ]"
+"$fastcal" -q site-calibrate --measurements "$work/r1.csv" --strokes "$work/s0.csv" --out "$work/s1.csv" --report "$work/r1.json"
+check "round 1: above epsilon, next strokes written, frame residuals at the noise" "[ $? -eq 0 ] && '$py' -c \"
+import json,sys; j=json.load(open('$work/r1.json')); r=j['round']; f=j['frame']
+sys.exit(0 if not r['converged'] and r['measured_rms_m'] > 5e-3 and r['measured']==2226 and r['not_measured']==[]
+  and f['references']==112 and 0.7e-3 < f['residual_rms_m'] < 1.3e-3 else 1)\""
+"$fastcal" -q twin-survey --seed 4 --strokes "$work/s1.csv" --base-sphere --temperature-c 20 --repeats 3 --out "$work/r2.csv"
+"$fastcal" -q site-calibrate --measurements "$work/r2.csv" --strokes "$work/s1.csv" --out "$work/s2.csv" --report "$work/r2.json"
+check "round 2: below 2 mm, the commanded strokes recorded" "[ $? -eq 0 ] && cmp -s '$work/s1.csv' '$work/s2.csv' && '$py' -c \"
+import json,sys; r=json.load(open('$work/r2.json'))['round']
+sys.exit(0 if r['converged'] and r['measured_rms_m'] < 2e-3 else 1)\""
+
+# Errors.
+"$fastcal" -q site-calibrate --measurements "$work/r2.csv" --strokes "$work/s0.csv" --out "$work/x.csv" --report "$work/x.json" 2>"$work/err"
+check "a survey of other strokes is refused (hash)" "[ $? -ne 0 ] && grep -q 'r2.csv: line 5: strokes_sha256 .* does not match the commanded strokes file' '$work/err' && [ ! -e '$work/x.csv' ]"
+"$fastcal" -q site-calibrate --measurements "$work/r2.csv" --out "$work/x.csv" 2>"$work/err"
+check "--measurements without --strokes is refused" "[ $? -ne 0 ] && grep -q 'needs --strokes' '$work/err'"
+sed '8s/^node,[^,]*,/node,NOPE,/' "$work/r1.csv" > "$work/bad.csv"
+"$fastcal" -q site-calibrate --measurements "$work/bad.csv" --strokes "$work/s0.csv" --out "$work/x.csv" 2>"$work/err"
+check "an unknown node id is refused with file and line" "[ $? -ne 0 ] && grep -q \"bad.csv: line 8: unknown node id 'NOPE'\" '$work/err'"
+"$fastcal" -q twin-survey --seed 4 --strokes "$work/s0.csv" --base-sphere --temperature-c 99 --out "$work/x.csv" 2>"$work/err"
+check "twin-survey refuses a temperature outside the model's range" "[ $? -ne 0 ] && grep -q 'temperature-c' '$work/err'"
+exit $fail
