@@ -1,19 +1,25 @@
 #include "app/twin_commands.h"
 
 #include "app/common.h"
+#include "models/csv.h"
 #include "studies/twin_study.h"
 #include "twin/measurements.h"
 #include "twin/model_update.h"
 #include "twin/site_calibration.h"
 #include "twin/twin.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <memory>
+#include <sstream>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
+#include <toml++/toml.h>
 
 namespace fastcal::app {
 
@@ -414,7 +420,142 @@ void RunTwinStudy(const StudyArgs& a) {
 // The model update on its own: the base sphere site-calibrated on the twin, then each
 // --state, then Ceres; writes update.json and update_down_cables.csv (estimate vs the
 // twin's truth).
+namespace {
+
+std::string ReadBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(fmt::format("{}: cannot open file", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// The model update on survey files: a complete model folder in a.out (docs/measurements.md).
+void RunUpdateFromSurveys(const UpdateArgs& a) {
+  if (a.out.empty()) throw std::runtime_error("--measurements needs --out DIR (the updated model's folder)");
+  if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
+  if (!(a.huber_k > 0) || a.robust_rounds < 1) throw std::runtime_error("--huber-k must be > 0 and --robust-rounds >= 1");
+  const models::ReflectorModel m = LoadModel(a.twin.model);
+  if (m.config().has_update)
+    throw std::runtime_error(
+        fmt::format("{}: the model is itself an updated model ([update]); update its parent model with all the surveys", m.config().path));
+  const int n = m.num_nodes();
+  std::vector<twin::ObservedState> obs;
+  std::vector<twin::Survey> surveys;
+  std::vector<twin::SurveyFrameFit> fits;
+  std::vector<bool> any(n, false);
+  long residuals = 0;
+  for (const std::string& path : a.measurements) {
+    // The commanded strokes: the header's file name, beside the survey (read once to
+    // learn it, then again with the hash check).
+    const twin::Survey first = twin::ReadSurvey(path, m);
+    const std::string strokes_path = (fs::path(path).parent_path() / first.state.strokes_file).string();
+    const twin::Survey s = twin::ReadSurvey(path, m, strokes_path);
+    const twin::SurveyFrameFit fit = twin::FitSurveyFrame(s, m);
+    spdlog::info("{}: {} node targets, {}", path, s.num_nodes(), fit.BriefReport());
+    const twin::ModelFrameNodes nodes = twin::NodesInModelFrame(s, fit, m);
+    twin::ObservedState st;
+    st.label = path;
+    st.strokes_m = models::ReadStrokes(strokes_path, m);
+    st.temperature_c = s.state.temperature_c;
+    st.measured_m = nodes.position_m;
+    st.nodes = nodes.nodes;
+    double ss = 0;
+    for (const int i : nodes.nodes) ss += nodes.sigma_m[i] * nodes.sigma_m[i], any[i] = true;
+    st.sigma_m = std::sqrt(ss / nodes.nodes.size());
+    residuals += static_cast<long>(nodes.nodes.size());
+    obs.push_back(std::move(st));
+    surveys.push_back(s);
+    fits.push_back(fit);
+  }
+  twin::ModelUpdateOptions uo;
+  uo.num_threads = a.threads;
+  uo.max_iterations = a.update_iterations;
+  uo.compute_covariance = !a.no_covariance;
+  for (int i = 0; i < n; ++i)
+    if (any[i]) uo.down_cables.push_back(i);
+  const long params = static_cast<long>(uo.down_cables.size()) + 4;
+  if (residuals < params)
+    throw std::runtime_error(fmt::format("the surveys ({}) have {} measured node targets for {} parameters: too few",
+                                         fmt::join(a.measurements, ", "), residuals, params));
+  spdlog::info(
+      "model update from {} surveys: {} residuals, {} parameters ({} down-cable corrections, EA scale, frame offset), Huber k = {}",
+      obs.size(), residuals, params, uo.down_cables.size(), a.huber_k);
+  const twin::RobustModelUpdate ru = twin::RobustUpdateModel(m, obs, uo, a.huber_k, a.robust_rounds);
+  const twin::ModelUpdateResult& up = ru.result;
+  spdlog::info("{} ({} robust rounds, {} outliers down-weighted)", up.summary.BriefReport(), ru.rounds, ru.outliers.size());
+  if (!up.summary.usable) throw std::runtime_error("the model update failed: " + up.summary.BriefReport());
+
+  // The model folder: the parent's tables, the corrections, model.toml with [update].
+  fs::create_directories(a.out);
+  auto out = [&](const std::string& f) { return (fs::path(a.out) / f).string(); };
+  const auto& cfg = m.config();
+  toml::table root = toml::parse(cfg.text, cfg.path);
+  toml::table* geometry = root["geometry"].as_table();
+  if (!geometry) throw std::runtime_error(cfg.path + ": [geometry] is not a table");
+  for (const auto& [key, path] :
+       {std::pair<const char*, std::string>{"nodes", cfg.nodes_path}, {"actuators", cfg.actuators_path}, {"panels", cfg.panels_path}}) {
+    const std::string name = fs::path(path).filename().string();
+    WriteFileAtomically(out(name), ReadBytes(path));
+    geometry->insert_or_assign(key, name);
+  }
+  std::string csv = "id,down_length_correction_m\n";
+  std::string sig = "id,down_length_correction_m,sigma_m,measured_states\n";
+  for (int i = 0; i < n; ++i) {
+    csv += m.geometry().ids[i] + "," + models::ExactDouble(up.down_length_m[i]) + "\n";
+    int k = 0;
+    for (const auto& o : obs) k += std::binary_search(o.nodes.begin(), o.nodes.end(), i);
+    sig += fmt::format("{},{:.6e},{},{}\n", m.geometry().ids[i], up.down_length_m[i],
+                       up.down_length_sigma_m.size() ? fmt::format("{:.6e}", up.down_length_sigma_m[i]) : std::string(), k);
+  }
+  WriteFileAtomically(out("down_length_corrections.csv"), csv);
+  WriteFileAtomically(out("down_length_uncertainty.csv"), sig);
+  std::string oc = "survey,node,residual_sigma,weight\n";
+  for (const auto& o : ru.outliers)
+    oc += fmt::format("{},{},{:.3f},{:.4f}\n", fs::path(a.measurements[o.state]).filename().string(), m.geometry().ids[o.node],
+                      o.residual_sigma, o.weight);
+  WriteFileAtomically(out("outliers.csv"), oc);
+  toml::array survey_list;
+  for (size_t k = 0; k < surveys.size(); ++k)
+    survey_list.push_back(toml::table{{"file", fs::path(a.measurements[k]).filename().string()},
+                                      {"sha256", surveys[k].sha256},
+                                      {"state", surveys[k].state.paraboloid ? "paraboloid" : "base_sphere"},
+                                      {"temperature_c", surveys[k].state.temperature_c},
+                                      {"node_targets", surveys[k].num_nodes()},
+                                      {"frame", twin::SurveyFrameName(fits[k].frame)},
+                                      {"frame_residual_rms_m", fits[k].rms_m},
+                                      {"final_residual_rms_m", up.summary.final_rms_m[k]}});
+  toml::table update{{"parent_sha256", m.hash()},
+                     {"parent_name", cfg.name},
+                     {"software", SoftwareVersion()},
+                     {"ea_scale", up.ea_scale},
+                     {"ea_scale_sigma", up.ea_scale_sigma},
+                     {"down_length_corrections", "down_length_corrections.csv"},
+                     {"down_length_uncertainty", "down_length_uncertainty.csv"},
+                     {"non_identifiable",
+                      "a down cable's unstressed length and its actuator's zero offset are not separable: each correction is their sum "
+                      "dL_j + o_j (e_j . a_j); per-main-cable lengths and a frame rotation are not estimated"},
+                     {"frame_offset_m", toml::array{up.reference_offset_m.x(), up.reference_offset_m.y(), up.reference_offset_m.z()}},
+                     {"ceres_summary", up.summary.ceres_report},
+                     {"summary", up.summary.BriefReport()},
+                     {"robust_loss", fmt::format("huber, k = {} sigma, {} IRLS rounds", a.huber_k, ru.rounds)},
+                     {"outliers", static_cast<int64_t>(ru.outliers.size())},
+                     {"outlier_list", "outliers.csv"},
+                     {"covariance", uo.compute_covariance ? "ceres::Covariance (dense SVD)" : "not computed"},
+                     {"surveys", survey_list}};
+  root.insert_or_assign("update", update);
+  std::ostringstream text;
+  text << "# updated model written by fastcal update-model from " << surveys.size() << " surveys; parent model " << cfg.name << "\n"
+       << root << "\n";
+  WriteFileAtomically(out("model.toml"), text.str());
+  spdlog::info("wrote the updated model {} (EA scale {:.5f} +- {:.5f}, down-cable corrections RMS {:.2f} mm, {} outliers)",
+               out("model.toml"), up.ea_scale, up.ea_scale_sigma, std::sqrt(up.down_length_m.squaredNorm() / n) * 1e3, ru.outliers.size());
+}
+
+}  // namespace
+
 void RunUpdateModel(const UpdateArgs& a) {
+  if (!a.measurements.empty()) return RunUpdateFromSurveys(a);
   RequireFinite("--base-temperature-c", a.base_temperature_c);
   if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
   const models::ReflectorModel m = LoadModel(a.twin.model);
@@ -557,6 +698,12 @@ void AddUpdateModelOptions(CLI::App* cmd, UpdateArgs* a) {
   cmd->add_option("--threads", a->threads, "Threads (model-update states)")->capture_default_str();
   cmd->add_option("--update-iterations", a->update_iterations, "Ceres iterations")->capture_default_str();
   cmd->add_option("--out-dir", a->out_dir, "Output folder: update.json, update_down_cables.csv")->capture_default_str();
+  cmd->add_option("--measurements", a->measurements,
+                  "Survey files (docs/measurements.md) instead of the twin; each names its commanded strokes file beside it");
+  cmd->add_option("--out", a->out, "With --measurements: the updated model's folder (model.toml and its tables)");
+  cmd->add_option("--huber-k", a->huber_k, "With --measurements: Huber loss threshold [sigma]")->capture_default_str();
+  cmd->add_option("--robust-rounds", a->robust_rounds, "With --measurements: reweighted updates at most")->capture_default_str();
+  cmd->add_flag("--no-covariance", a->no_covariance, "With --measurements: skip ceres::Covariance (dense SVD, slow for 2226 parameters)");
 }
 
 }  // namespace fastcal::app

@@ -68,6 +68,12 @@ struct UpdateArgs {
   double base_temperature_c = 20;
   int threads = 2, update_iterations = 10;
   std::string out_dir = "model-update";
+  // On survey files (issue 16): --measurements S1.csv ... --out DIR.
+  std::vector<std::string> measurements;
+  std::string out;
+  double huber_k = 3.0;
+  int robust_rounds = 3;
+  bool no_covariance = false;
 };
 
 void AddUpdateModelOptions(CLI::App* cmd, UpdateArgs* a);

@@ -102,6 +102,19 @@ ModelConfig LoadModelConfig(const std::string& path) {
   c.site.right_handed = r.GetString("site.handedness", {"right", "left"}) == "right";
   c.site.control_cycle_s = r.Get("site.control_cycle", D::kTime, 0.01, 60.0);
   c.parameters = r.records();
+  if (const toml::table* u = root["update"].as_table()) {
+    c.has_update = true;
+    if (const auto* v = u->get("ea_scale")) {
+      const std::optional<double> x = v->value<double>();
+      if (!x || !(*x > 0.5 && *x < 2)) throw std::runtime_error(fmt::format("{}: update.ea_scale must be a number in (0.5, 2)", path));
+      c.update_ea_scale = *x;
+    }
+    if (const auto* v = u->get("down_length_corrections")) {
+      const std::optional<std::string> x = v->value<std::string>();
+      if (!x || x->empty()) throw std::runtime_error(fmt::format("{}: update.down_length_corrections must be a file name", path));
+      c.update_down_length_path = rel(*x);
+    }
+  }
   return c;
 }
 

@@ -56,6 +56,15 @@ struct ModelConfig {
   // the model's hash is unchanged); a library caller may set it on a parsed config.
   double max_zenith_deg = 40;
   SiteConfig site;
+  // An updated model (issue 16, docs/measurements.md): the optional [update] table that
+  // `fastcal update-model` writes. After form-finding the nominal base state, every
+  // cable's EA is multiplied by update_ea_scale and every down cable's unstressed length
+  // gets its correction from the table update_down_length_path (CSV
+  // id,down_length_correction_m, one row per actuator); the other [update] keys are
+  // provenance (hashed with the text, not read).
+  bool has_update = false;
+  double update_ea_scale = 1;
+  std::string update_down_length_path;      // "" if the table is not given
   std::vector<ParameterRecord> parameters;  // as read, for reports
 };
 

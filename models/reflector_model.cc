@@ -61,12 +61,15 @@ ReflectorModel ReflectorModel::FromConfig(ModelConfig config, const LoadOptions&
   ReflectorModel m;
   m.config_ = std::move(config);
   m.geometry_ = LoadGeometry(m.config_);
-  m.hash_ = util::Sha256Hex(m.config_.text + "\n--nodes--\n" + ReadFile(m.config_.nodes_path) + "\n--actuators--\n" +
-                            ReadFile(m.config_.actuators_path) + "\n--panels--\n" + ReadFile(m.config_.panels_path));
+  std::string bytes = m.config_.text + "\n--nodes--\n" + ReadFile(m.config_.nodes_path) + "\n--actuators--\n" +
+                      ReadFile(m.config_.actuators_path) + "\n--panels--\n" + ReadFile(m.config_.panels_path);
+  if (!m.config_.update_down_length_path.empty()) bytes += "\n--down_length_corrections--\n" + ReadFile(m.config_.update_down_length_path);
+  m.hash_ = util::Sha256Hex(bytes);
   m.Build();
   if (options.form_find) {
     m.FormFind(options.form_finding);
     m.has_base_state_ = true;
+    if (m.config_.has_update) m.ApplyUpdate();
   }
   return m;
 }
@@ -288,6 +291,32 @@ ReflectorModel ReflectorModel::WithCableProperties(const std::vector<double>& l0
   }
   m.hash_ = util::Sha256Hex(bytes);
   return m;
+}
+
+void ReflectorModel::ApplyUpdate() {
+  const ModelConfig& c = config_;
+  const int n = num_nodes();
+  std::vector<double> dl(n, 0.0);
+  if (!c.update_down_length_path.empty()) {
+    const CsvTable t = CsvTable::Read(c.update_down_length_path, {"id", "down_length_correction_m"});
+    std::vector<bool> seen(n, false);
+    for (size_t k = 0; k < t.rows.size(); ++k) {
+      const auto it = geometry_.index.find(t.rows[k][0]);
+      if (it == geometry_.index.end())
+        throw std::runtime_error(fmt::format("{}: line {}: unknown actuator id '{}'", t.path, t.line[k], t.rows[k][0]));
+      if (seen[it->second])
+        throw std::runtime_error(fmt::format("{}: line {}: actuator '{}' appears twice", t.path, t.line[k], t.rows[k][0]));
+      seen[it->second] = true;
+      dl[it->second] = t.Number(k, 1);
+      if (std::abs(dl[it->second]) > 0.5)
+        throw std::runtime_error(fmt::format("{}: line {}: correction {} m is beyond 0.5 m", t.path, t.line[k], dl[it->second]));
+    }
+    for (int i = 0; i < n; ++i)
+      if (!seen[i]) throw std::runtime_error(fmt::format("{}: no correction for actuator '{}'", t.path, geometry_.ids[i]));
+  }
+  // The arithmetic of twin::ApplyDeviations (same order: bit-identical cables).
+  for (size_t k = 0; k < structure_.cables.size(); ++k) structure_.cables[k].ea_n *= c.update_ea_scale;
+  for (int i = 0; i < n; ++i) structure_.cables[down_begin() + i].unstressed_length_m += dl[i];
 }
 
 Eigen::VectorXd ReadStrokes(const std::string& path, const ReflectorModel& model) {

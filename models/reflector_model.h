@@ -117,6 +117,7 @@ class ReflectorModel {
     if (!has_base_state_) ThrowNoBaseState(what);
   }
   [[noreturn]] void ThrowNoBaseState(const char* what) const;
+  void ApplyUpdate();  // the config's [update] (after form-finding)
   bool has_base_state_ = false;
   ModelConfig config_;
   Geometry geometry_;

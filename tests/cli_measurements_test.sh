@@ -27,6 +27,22 @@ check "round 2: below 2 mm, the commanded strokes recorded" "[ $? -eq 0 ] && cmp
 import json,sys; r=json.load(open('$work/r2.json'))['round']
 sys.exit(0 if r['converged'] and r['measured_rms_m'] < 2e-3 else 1)\""
 
+# The model update on the two surveys (one Ceres iteration, no covariance: ~40 s): a
+# complete model folder with its provenance, which the model loader accepts.
+"$fastcal" -q update-model --measurements "$work/r1.csv" "$work/r2.csv" --out "$work/upd" --update-iterations 1 --robust-rounds 1 \
+  --threads 2 --no-covariance
+check "update-model --measurements writes a model folder with [update] provenance" "[ $? -eq 0 ] && '$py' -c \"
+import sys, tomllib, hashlib
+u = tomllib.load(open('$work/upd/model.toml','rb'))['update']
+h = [hashlib.sha256(open('$work/'+s['file'],'rb').read()).hexdigest() == s['sha256'] for s in u['surveys']]
+rows = open('$work/upd/down_length_corrections.csv').read().splitlines()
+sys.exit(0 if all(h) and len(h) == 2 and len(u['parent_sha256']) == 64 and 0.9 < u['ea_scale'] < 1.1
+  and 'Ceres Solver Report' in u['ceres_summary'] and 'sum' in u['non_identifiable'] and len(rows) == 2227 else 1)\""
+"$fastcal" -q model-info --model "$work/upd/model.toml" > "$work/info.txt"
+check "the updated model loads" "[ $? -eq 0 ]"
+"$fastcal" -q update-model --measurements "$work/r2.csv" --out "$work/upd2" --model "$work/upd/model.toml" 2>"$work/err"
+check "an updated model is not updated again (its parent must be)" "[ $? -ne 0 ] && grep -q 'is itself an updated model' '$work/err'"
+
 # Errors.
 "$fastcal" -q site-calibrate --measurements "$work/r2.csv" --strokes "$work/s0.csv" --out "$work/x.csv" --report "$work/x.json" 2>"$work/err"
 check "a survey of other strokes is refused (hash)" "[ $? -ne 0 ] && grep -q 'r2.csv: line 5: strokes_sha256 .* does not match the commanded strokes file' '$work/err' && [ ! -e '$work/x.csv' ]"

@@ -11,6 +11,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 
 namespace fastcal::calib {
@@ -280,6 +281,43 @@ TEST(TwinModelUpdate, BadInputsAreClearErrors) {
   std::string why;
   EXPECT_FALSE(o.Check(&why));
   EXPECT_NE(why.find("down_prior_sigma_m"), std::string::npos);
+}
+
+// An updated model file ([update]: EA scale and a down-cable correction table) loads as
+// the nominal model with those deviations applied (twin::ApplyDeviations), bit for bit.
+TEST(Twin, AnUpdatedModelFileIsTheNominalWithTheDeviations) {
+  namespace fs = std::filesystem;
+  const models::ReflectorModel& m = Model();
+  const std::string dir = ::testing::TempDir() + "/updated_model";
+  fs::create_directories(dir);
+  for (const char* f : {"model.toml", "nodes.csv", "actuators.csv", "panels.csv"})
+    fs::copy_file(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/" + f, dir + "/" + f, fs::copy_options::overwrite_existing);
+  twin::NetDeviations d = twin::NetDeviations::Zero(m);
+  d.ea_scale.setConstant(1.0123);
+  std::string csv = "id,down_length_correction_m\n";
+  for (int i = 0; i < m.num_nodes(); ++i) {
+    d.down_length_m[i] = 0.01 * std::sin(0.3 * i);
+    csv += m.geometry().ids[i] + "," + fmt::format("{:.17g}", d.down_length_m[i]) + "\n";
+  }
+  { std::ofstream(dir + "/corrections.csv") << csv; }
+  { std::ofstream(dir + "/model.toml", std::ios::app) << "\n[update]\nea_scale = 1.0123\ndown_length_corrections = \"corrections.csv\"\n"; }
+  const models::ReflectorModel u = models::ReflectorModel::Load(dir + "/model.toml");
+  const models::ReflectorModel e = twin::ApplyDeviations(m, d, "expected");
+  ASSERT_EQ(u.structure().cables.size(), e.structure().cables.size());
+  for (size_t k = 0; k < e.structure().cables.size(); ++k) {
+    EXPECT_EQ(u.structure().cables[k].unstressed_length_m, e.structure().cables[k].unstressed_length_m) << k;
+    EXPECT_EQ(u.structure().cables[k].ea_n, e.structure().cables[k].ea_n) << k;
+  }
+  EXPECT_EQ(u.base_strokes(), m.base_strokes());
+  EXPECT_NE(u.hash(), m.hash());
+  // A correction table with an unknown id: the file and line.
+  { std::ofstream(dir + "/corrections.csv") << "id,down_length_correction_m\nNOPE,0\n"; }
+  try {
+    models::ReflectorModel::Load(dir + "/model.toml");
+    FAIL() << "accepted an unknown actuator";
+  } catch (const std::runtime_error& ex) {
+    EXPECT_NE(std::string(ex.what()).find("corrections.csv: line 2: unknown actuator id 'NOPE'"), std::string::npos) << ex.what();
+  }
 }
 
 }  // namespace

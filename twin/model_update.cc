@@ -57,6 +57,14 @@ StateShapeCost::StateShapeCost(const models::ReflectorModel& nominal, ObservedSt
     for (int i = 0; i < n; ++i) rows_.push_back(i);
   for (int i : rows_)
     if (i < 0 || i >= n) throw std::invalid_argument(fmt::format("observed state '{}': node index {} out of range", obs_.label, i));
+  if (!obs_.weights.empty() && static_cast<int>(obs_.weights.size()) != n)
+    throw std::invalid_argument(fmt::format("observed state '{}': weights need one entry per node", obs_.label));
+  for (int i : rows_) {
+    const double w = obs_.weights.empty() ? 1.0 : obs_.weights[i];
+    if (!(w > 0 && w <= 1))
+      throw std::invalid_argument(fmt::format("observed state '{}': weight {} of node {} is not in (0, 1]", obs_.label, w, i));
+    w_.push_back(std::sqrt(w));
+  }
   set_num_residuals(static_cast<int>(rows_.size()));
   if (!down_.empty()) mutable_parameter_block_sizes()->push_back(static_cast<int>(down_.size()));
   if (with_modulus_) mutable_parameter_block_sizes()->push_back(1);
@@ -103,7 +111,7 @@ bool StateShapeCost::Evaluate(double const* const* p, double* residuals, double*
   for (int q = 0; q < nr; ++q) {
     const int i = rows_[q];
     const double d = radial_[i].dot(state_.Position(s, i) + t - obs_.measured_m[i]);
-    residuals[q] = d / obs_.sigma_m;
+    residuals[q] = d / obs_.sigma_m * w_[q];
     ss += d * d;
   }
   last_rms_m_ = std::sqrt(ss / nr);
@@ -114,7 +122,7 @@ bool StateShapeCost::Evaluate(double const* const* p, double* residuals, double*
   double* j_t = with_offset_ ? jacobians[b++] : nullptr;
   if (j_t)
     for (int q = 0; q < nr; ++q)
-      for (int k = 0; k < 3; ++k) j_t[3 * q + k] = radial_[rows_[q]][k] / obs_.sigma_m;
+      for (int k = 0; k < 3; ++k) j_t[3 * q + k] = radial_[rows_[q]][k] / obs_.sigma_m * w_[q];
   if (!j_down && !j_theta) return true;
   // The equilibrium tangent at the solution, factorised.
   const fem::Assembler& as = solver_->assembler();
@@ -136,7 +144,7 @@ bool StateShapeCost::Evaluate(double const* const* p, double* residuals, double*
       double v = 0;
       for (int k = 0; k < 3; ++k)
         if (const int d = s.Dof(i, k); d >= 0) v += radial_[i][k] * duv[d];
-      jac[q * stride + col] = v / obs_.sigma_m;
+      jac[q * stride + col] = v / obs_.sigma_m * w_[q];
     }
   };
   // A cable's axial response at the solution: tension N and unit vector e (a to b).
@@ -303,9 +311,17 @@ ModelUpdateResult UpdateModel(const models::ReflectorModel& nominal, const std::
   {
     std::vector<double> r(n);
     std::vector<const double*> pb(blocks.begin(), blocks.end());
-    for (auto* cost : costs) {
-      cost->Evaluate(pb.data(), r.data(), nullptr);
-      sum.final_rms_m.push_back(cost->last_rms_m());
+    for (size_t q = 0; q < costs.size(); ++q) {
+      costs[q]->Evaluate(pb.data(), r.data(), nullptr);
+      sum.final_rms_m.push_back(costs[q]->last_rms_m());
+      const std::vector<int>& rows = costs[q]->measured_nodes();
+      Eigen::VectorXd e(static_cast<Eigen::Index>(rows.size()));
+      for (size_t j = 0; j < rows.size(); ++j) {
+        const double w = states[q].weights.empty() ? 1.0 : states[q].weights[rows[j]];
+        e[static_cast<Eigen::Index>(j)] = r[j] / std::sqrt(w);
+      }
+      res.residual_nodes.push_back(rows);
+      res.normalized_residuals.push_back(e);
     }
   }
   res.down_length_m = Eigen::VectorXd::Zero(n);
@@ -340,6 +356,34 @@ ModelUpdateResult UpdateModel(const models::ReflectorModel& nominal, const std::
   }
   sum.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
+}
+
+RobustModelUpdate RobustUpdateModel(const models::ReflectorModel& nominal, std::vector<ObservedState> states,
+                                    const ModelUpdateOptions& options, double huber_k, int rounds) {
+  if (!(huber_k > 0) || rounds < 1) throw std::invalid_argument("robust model update: huber_k must be > 0 and rounds >= 1");
+  RobustModelUpdate out;
+  for (int round = 0; round < rounds; ++round) {
+    out.result = UpdateModel(nominal, states, options);
+    out.rounds = round + 1;
+    if (!out.result.summary.usable) break;
+    bool changed = false;
+    out.outliers.clear();
+    for (size_t q = 0; q < states.size(); ++q) {
+      ObservedState& st = states[q];
+      if (st.weights.empty()) st.weights.assign(static_cast<size_t>(nominal.num_nodes()), 1.0);
+      const auto& rows = out.result.residual_nodes[q];
+      const Eigen::VectorXd& e = out.result.normalized_residuals[q];
+      for (size_t j = 0; j < rows.size(); ++j) {
+        const double a = std::abs(e[static_cast<Eigen::Index>(j)]);
+        const double w = a <= huber_k ? 1.0 : huber_k / a;  // Huber's weight
+        if (std::abs(w - st.weights[rows[j]]) > 1e-3 * st.weights[rows[j]]) changed = true;
+        st.weights[rows[j]] = w;
+        if (w < 1) out.outliers.push_back({static_cast<int>(q), rows[j], e[static_cast<Eigen::Index>(j)], w});
+      }
+    }
+    if (!changed) break;
+  }
+  return out;
 }
 
 Eigen::VectorXd EffectiveDownLengthTruth(Twin* twin) {

@@ -54,6 +54,7 @@ struct ObservedState {
   std::vector<Vec3> measured_m;  // one (averaged) measurement of every node (only `nodes` are used)
   std::vector<int> nodes;        // the measured targets (empty: every node), e.g. the aperture
   double sigma_m = 1e-3;         // its noise per coordinate
+  std::vector<double> weights;   // per node row, in (0, 1] (empty: 1): the robust loss's weights
 };
 
 // The observation of a site calibration's last (averaged) measurement: its strokes,
@@ -97,6 +98,10 @@ struct ModelUpdateResult {
   double ea_scale = 1, ea_scale_sigma = 0;
   Vec3 reference_offset_m = Vec3::Zero(), reference_offset_sigma_m = Vec3::Zero();
   ModelUpdateSummary summary;
+  // Per state: the measured node rows and their residuals at the estimate in sigma units
+  // (r_ki without any robust weight).
+  std::vector<std::vector<int>> residual_nodes;
+  std::vector<Eigen::VectorXd> normalized_residuals;
   // The estimate as deviations of the nominal model (ApplyDeviations gives the updated model).
   NetDeviations AsDeviations(const models::ReflectorModel& nominal) const;
 };
@@ -105,6 +110,24 @@ struct ModelUpdateResult {
 // actuator ids); a Ceres failure is reported in the summary (converged = false).
 ModelUpdateResult UpdateModel(const models::ReflectorModel& nominal, const std::vector<ObservedState>& states,
                               const ModelUpdateOptions& options);
+
+// The update with Huber's robust loss by iteratively reweighted least squares: after
+// each UpdateModel, a residual r (sigma units) beyond huber_k gets weight huber_k / |r|
+// (the Huber loss's IRLS weight), and the update runs again, for at most `rounds` runs
+// or until the weights no longer change (relative 1e-3). The outliers are the rows of
+// the last weights below 1. Throws std::invalid_argument for huber_k <= 0 or rounds < 1.
+struct RobustModelUpdate {
+  struct Outlier {
+    int state, node;            // index into the states, node row
+    double residual_sigma = 0;  // at the estimate before the last reweighting
+    double weight = 1;
+  };
+  ModelUpdateResult result;
+  std::vector<Outlier> outliers;
+  int rounds = 0;
+};
+RobustModelUpdate RobustUpdateModel(const models::ReflectorModel& nominal, std::vector<ObservedState> states,
+                                    const ModelUpdateOptions& options, double huber_k = 3.0, int rounds = 3);
 
 // The twin's truth in the update's parameters: c_j = dL_j + o_j (e_j . a_j) at the
 // twin's rest state (per actuator), and the mean EA scale of all cables.
@@ -130,6 +153,7 @@ class StateShapeCost : public ceres::CostFunction {
   ObservedState obs_;
   std::vector<int> down_;
   std::vector<int> rows_;  // the measured nodes
+  std::vector<double> w_;  // sqrt of their weights
   bool with_modulus_, with_offset_;
   std::vector<Vec3> radial_;
   fem::LoadCase lc_;
