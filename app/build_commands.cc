@@ -119,6 +119,7 @@ void RunBuildCommand(const BuildArgs& a) {
   o.snapshot_interval_s = a.snapshot_s;
   o.write.strokes_deflate_level = a.strokes_deflate;
   o.software_version = SoftwareVersion();
+  o.warm_start_path = a.warm_start;
   {
     int k = 0, n = 0;
     char tail = 0;
@@ -216,6 +217,8 @@ void AddBuildOptions(CLI::App* cmd, BuildArgs* a) {
   AddLayoutOptions(cmd, &a->layout);
   cmd->add_option("--out", a->out, "Database (HDF5); its journal is OUT.journal")->capture_default_str();
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: all cores) [1]")->capture_default_str();
+  cmd->add_option("--warm-start", a->warm_start,
+                  "Start every entry from this old database's entry at the same apex and temperature (same layout and temperatures)");
   cmd->add_flag("--resume", a->resume, "Continue an interrupted build from OUT.journal");
   cmd->add_flag("--overwrite", a->overwrite, "Replace an existing database");
   cmd->add_option("--shard", a->shard, "Build shard k of N (k/N), for cluster array jobs; join with fastcal merge")->capture_default_str();

@@ -22,7 +22,7 @@ struct LayoutArgs {
 };
 
 struct BuildArgs {
-  std::string model, out = "fastcal.h5", shard = "1/1";
+  std::string model, out = "fastcal.h5", shard = "1/1", warm_start;
   LayoutArgs layout;
   int threads = 0;
   bool resume = false, overwrite = false;

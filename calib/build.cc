@@ -3,6 +3,7 @@
 #include "calib/database_header.h"
 #include "database/journal.h"
 #include "database/temperature_list.h"
+#include "util/file.h"
 
 #include <omp.h>
 #include <unistd.h>
@@ -15,10 +16,13 @@
 #include <cstring>
 #include <deque>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <set>
+#include <sstream>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -128,6 +132,21 @@ std::string CalibrationOptionsText(const CalibrationOptions& o) {
   return out;
 }
 
+namespace {
+// sha256 of the old database's bytes (cached per path: the identity is asked for more than once).
+std::string WarmStartSha256(const std::string& path) {
+  static std::mutex mu;
+  static std::map<std::string, std::string> cache;
+  std::lock_guard<std::mutex> lock(mu);
+  if (auto it = cache.find(path); it != cache.end()) return it->second;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(fmt::format("{}: cannot open the warm-start database", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return cache[path] = util::Sha256Hex(ss.str());
+}
+}  // namespace
+
 std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::string& model_sha256, const std::string& layout_sha256,
                                                                      const BuildOptions& o) {
   std::vector<std::pair<std::string, std::string>> f;
@@ -143,6 +162,7 @@ std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::
   // uninterrupted build with that filter gives (docs/database.md, "Stroke table").
   CalibrationFields("calibration.", o.calibration, &f);
   CalibrationFields("retry.", o.retry, &f);
+  if (!o.warm_start_path.empty()) f.emplace_back("warm_start", WarmStartSha256(o.warm_start_path));
   return f;
 }
 
@@ -309,6 +329,19 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   h.build_options_json = fmt::format("{{\"calibration\": \"{}\", \"retry\": \"{}\", \"order\": \"{}\", \"shard\": \"{}\"}}",
                                      CalibrationOptionsText(o.calibration), CalibrationOptionsText(o.retry), kBuildOrder, h.shard);
   const std::string identity = BuildIdentity(h.model_sha256, h.layout_sha256, o);
+  // The warm-start database: the same layout, temperatures and actuators.
+  std::unique_ptr<database::Database> old;
+  if (!o.warm_start_path.empty()) {
+    old = std::make_unique<database::Database>(database::ReadDatabase(o.warm_start_path, true));
+    if (old->header.layout_sha256 != h.layout_sha256)
+      throw std::invalid_argument(fmt::format(
+          "--warm-start {}: its layout and temperature list (layout sha256 {}, {} apexes x {} temperatures) differ from this build's "
+          "(layout sha256 {}, {} apexes x {} temperatures)",
+          o.warm_start_path, old->header.layout_sha256, old->num_points, old->num_temperatures, h.layout_sha256, np, nt));
+    if (old->num_actuators != na || old->header.actuator_ids != h.actuator_ids)
+      throw std::invalid_argument(
+          fmt::format("--warm-start {}: its {} actuators are not this model's {}", o.warm_start_path, old->num_actuators, na));
+  }
 
   // The journal, and what it already holds (only complete chains count).
   std::vector<database::EntryRecord> recovered;
@@ -410,6 +443,22 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         }
         for (int j = 0; j < nt; ++j) {
           const auto t0 = std::chrono::steady_clock::now();
+          if (old && old->status[static_cast<size_t>(j) * np + p] == database::EntryStatus::kConverged) {
+            // The old database's entry at this apex and temperature.
+            cal.Reset();
+            CalibrationResult ow;
+            ow.axis = axis;
+            ow.temperature_c = temps[j];
+            ow.strokes_m = Eigen::Map<const Eigen::VectorXd>(old->Strokes(j, p), na);
+            ow.status.resize(na);
+            const std::int8_t* st = old->actuator_status.data() + (static_cast<size_t>(j) * np + p) * na;
+            for (int a = 0; a < na; ++a) ow.status[a] = static_cast<NodeStatus>(st[a]);
+            fem::EquilibriumSolver fwd(model.structure());
+            if (fwd.Solve(model.BaseLoadCase(), model.MakeLoadCase(ow.strokes_m, temps[j]), &ow.state).converged) {
+              warm = std::move(ow);
+              have_warm = true;
+            }
+          }
           CalibrationResult r = cal.Calibrate(axis, temps[j], have_warm ? &warm : nullptr);
           int attempts = 1;
           if (!r.report.converged) {

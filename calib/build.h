@@ -53,6 +53,12 @@ struct BuildOptions {
   CalibrationOptions calibration;        // first attempt
   CalibrationOptions retry;              // retry of a failed entry (cold start, finer continuation)
   std::string software_version;          // stored in the database; a journal of another version is refused
+  // Warm start (issue 16): every entry starts from the entry of this old database at the
+  // same apex and temperature (its strokes and released set, the state by a forward solve
+  // of the new model); an old entry that failed falls back to the usual chain start. The
+  // old database must have the same layout and temperature list (layout_sha256) and the
+  // same actuators; in the identity as "warm_start" = the old file's sha256 ("" = cold).
+  std::string warm_start_path;
   // False (and why, naming the field) for an empty out_path, threads < 0, a shard not
   // k/N, snapshot_interval_s <= 0 or not finite, or bad write/calibration/retry options.
   bool Check(std::string* why) const;

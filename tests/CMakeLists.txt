@@ -75,6 +75,7 @@ fastcal_cli_test(cli_build 1200 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJE
 fastcal_cli_test(cli_error_study 900 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_twin 1500 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_measurements 600 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
+fastcal_cli_test(cli_warm_start 600 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_error_map 300 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 # The lean query target linked alone (its link closure and its answers)
 add_subdirectory(query_consumer)

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# `fastcal build --warm-start OLD.h5` (issue 16): on a one-ring patch, a build warm-started
+# from the cold database of the same model equals it to the calibration's shape tolerance
+# (1e-7 m), is the same table for 1 and 2 threads, and an old database of another
+# temperature list is refused with both identities. Usage: cli_warm_start_test.sh FASTCAL PYTHON
+set -u
+fastcal=$1 py=$2
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+fail=0
+check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+export OPENBLAS_NUM_THREADS=1
+patch="--layout small --small-rings 1 --temperatures-c 20"
+"$fastcal" -q build $patch --threads 2 --out "$work/cold.h5"
+check "cold patch build" "[ $? -eq 0 ]"
+"$fastcal" -q build $patch --threads 2 --warm-start "$work/cold.h5" --out "$work/warm2.h5"
+check "warm patch build (2 threads)" "[ $? -eq 0 ]"
+"$fastcal" -q build $patch --threads 1 --warm-start "$work/cold.h5" --out "$work/warm1.h5"
+check "warm patch build (1 thread)" "[ $? -eq 0 ]"
+check "warm equals cold to 1e-7 m, same statuses; 1 and 2 threads give the same table" "'$py' -c \"
+import sys, h5py, numpy as np
+t = {k: h5py.File('$work/'+k+'.h5','r') for k in ('cold','warm1','warm2')}
+s = {k: f['strokes_m'][()] for k, f in t.items()}; a = {k: f['entries/actuator_status'][()] for k, f in t.items()}
+d = np.abs(s['cold'] - s['warm2']).max(); print('largest warm-cold difference', d, 'm')
+sys.exit(0 if d < 1e-7 and (a['cold'] == a['warm2']).all() and np.array_equal(s['warm1'], s['warm2']) and (a['warm1'] == a['warm2']).all() else 1)\""
+"$fastcal" -q build --layout small --small-rings 1 --temperatures-c 10,20 --threads 2 --warm-start "$work/cold.h5" --out "$work/bad.h5" 2>"$work/err"
+check "another temperature list is refused with both identities" \
+  "[ $? -ne 0 ] && grep -q 'warm-start .*cold.h5: its layout and temperature list (layout sha256 .*19 apexes x 1 temperatures) differ from this build.s (layout sha256 .*19 apexes x 2 temperatures)' '$work/err' && [ ! -e '$work/bad.h5' ]"
+exit $fail
