@@ -1,4 +1,4 @@
-add_library(fastcal_app common.cc model_commands.cc calib_commands.cc build_commands.cc query_commands.cc serve_command.cc track_command.cc error_study_commands.cc twin_commands.cc)
+add_library(fastcal_app common.cc model_commands.cc calib_commands.cc build_commands.cc query_commands.cc serve_command.cc track_command.cc error_study_commands.cc twin_commands.cc diff_command.cc)
 target_include_directories(fastcal_app PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(fastcal_app PUBLIC fastcal_util fastcal_models fastcal_ccx fastcal_calib fastcal_query fastcal_service fastcal_tracking fastcal_twin fastcal_studies CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt)
 target_compile_definitions(fastcal_app PRIVATE FASTCAL_VERSION="${PROJECT_VERSION}" FASTCAL_SCRIPT_DIR="${PROJECT_SOURCE_DIR}/scripts")

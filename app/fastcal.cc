@@ -5,6 +5,7 @@
 #include "app/build_commands.h"
 #include "app/calib_commands.h"
 #include "app/common.h"
+#include "app/diff_command.h"
 #include "app/error_study_commands.h"
 #include "app/model_commands.h"
 #include "app/query_commands.h"
@@ -48,6 +49,7 @@ struct CommandArgs {
   fastcal::app::TwinCommandArgs twin;
   fastcal::app::SiteArgs site_calibrate;
   fastcal::app::TwinSurveyArgs twin_survey;
+  fastcal::app::DiffArgs diff;
   fastcal::app::StudyArgs twin_study;
   fastcal::app::UpdateArgs update_model;
 };
@@ -86,6 +88,8 @@ int main(int argc, char** argv) {
   AddCommand(&app, "build", "Calibrate every standard paraboloid at every temperature into an HDF5 database", &a.build, AddBuildOptions,
              RunBuildCommand);
   AddCommand(&app, "merge", "Join shard databases into one", &a.merge, AddMergeOptions, RunMerge);
+  AddCommand(&app, "diff", "What changed between two databases of the same layout: JSON summary, cap and net maps (PNG)", &a.diff,
+             AddDiffOptions, RunDiff);
   AddCommand(&app, "info", "Print a database's summary", &a.info, AddInfoOptions, RunInfo);
   // The controller's query.
   AddCommand(&app, "query", "Interpolate the strokes for an apex and temperature from a database", &a.query, AddQueryOptions, RunQuery);

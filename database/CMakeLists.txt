@@ -1,6 +1,6 @@
 # fastcal_database: the HDF5 database format (docs/database.md), the rule for a
 # temperature list, the build journal and the merge of shards. No model code: HDF5,
 # zlib, the layout (mesh) and fmt.
-add_library(fastcal_database database.cc journal.cc merge.cc temperature_list.cc)
+add_library(fastcal_database database.cc diff.cc journal.cc merge.cc temperature_list.cc)
 target_include_directories(fastcal_database PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(fastcal_database PUBLIC fastcal_mesh fmt::fmt PRIVATE HDF5::HDF5 ZLIB::ZLIB)

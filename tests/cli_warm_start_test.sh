@@ -26,4 +26,12 @@ sys.exit(0 if d < 1e-7 and (a['cold'] == a['warm2']).all() and np.array_equal(s[
 "$fastcal" -q build --layout small --small-rings 1 --temperatures-c 10,20 --threads 2 --warm-start "$work/cold.h5" --out "$work/bad.h5" 2>"$work/err"
 check "another temperature list is refused with both identities" \
   "[ $? -ne 0 ] && grep -q 'warm-start .*cold.h5: its layout and temperature list (layout sha256 .*19 apexes x 1 temperatures) differ from this build.s (layout sha256 .*19 apexes x 2 temperatures)' '$work/err' && [ ! -e '$work/bad.h5' ]"
+# fastcal diff: cold against warm, nothing but rounding; the maps are written.
+"$fastcal" -q diff "$work/cold.h5" "$work/warm2.h5" --out-dir "$work/d" --python "$py"
+check "diff: 19 entries compared, largest change below 1e-7 m, no status change, PNG maps" "[ $? -eq 0 ] && [ -s '$work/d/cap.png' ] && [ -s '$work/d/net.png' ] && '$py' -c \"
+import json, sys; j = json.load(open('$work/d/diff.json')); e = j['entries']
+sys.exit(0 if e['compared'] == 19 and j['stroke_change_m']['max'] < 1e-7 and e['became_failed'] == 0 and e['became_unsafe'] == 0 and j['header_differences'] == [] else 1)\""
+"$fastcal" -q build --layout small --small-rings 1 --temperatures-c 10,20 --threads 2 --out "$work/two.h5" >/dev/null 2>&1
+"$fastcal" -q diff "$work/cold.h5" "$work/two.h5" --out-dir "$work/d2" --no-plot 2>"$work/err"
+check "diff refuses databases of other temperature lists" "[ $? -ne 0 ] && grep -q 'different layouts or temperature lists' '$work/err'"
 exit $fail
