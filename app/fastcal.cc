@@ -5,6 +5,7 @@
 #include "app/build_commands.h"
 #include "app/calib_commands.h"
 #include "app/common.h"
+#include "app/diff_command.h"
 #include "app/error_study_commands.h"
 #include "app/model_commands.h"
 #include "app/query_commands.h"
@@ -49,6 +50,8 @@ struct CommandArgs {
   fastcal::app::ErrorStudyArgs error_study;
   fastcal::app::TwinCommandArgs twin;
   fastcal::app::SiteArgs site_calibrate;
+  fastcal::app::TwinSurveyArgs twin_survey;
+  fastcal::app::DiffArgs diff;
   fastcal::app::StudyArgs twin_study;
   fastcal::app::UpdateArgs update_model;
 };
@@ -88,6 +91,8 @@ int main(int argc, char** argv) {
   AddCommand(&app, "build", "Calibrate every standard paraboloid at every temperature into an HDF5 database", &a.build, AddBuildOptions,
              RunBuildCommand);
   AddCommand(&app, "merge", "Join shard databases into one", &a.merge, AddMergeOptions, RunMerge);
+  AddCommand(&app, "diff", "What changed between two databases of the same layout: JSON summary, cap and net maps (PNG)", &a.diff,
+             AddDiffOptions, RunDiff);
   AddCommand(&app, "info", "Print a database's summary", &a.info, AddInfoOptions, RunInfo);
   AddCommand(&app, "verify", "Check a database's integrity (checksums, plausibility) and say what was checked", &a.verify, AddVerifyOptions,
              RunVerify);
@@ -108,6 +113,8 @@ int main(int argc, char** argv) {
   AddCommand(&app, "site-calibrate",
              "Site calibration on the twin (paper 3.5): the base sphere, then (unless --base-sphere) one paraboloid", &a.site_calibrate,
              AddSiteCalibrateOptions, RunSiteCalibrate);
+  AddCommand(&app, "twin-survey", "A simulated survey of the twin at given strokes, written as a measurement file (docs/measurements.md)",
+             &a.twin_survey, AddTwinSurveyOptions, RunTwinSurvey);
   AddCommand(&app, "twin-study", "Paper section 4 on the twin, the model update (Ceres) and the open-loop error end to end", &a.twin_study,
              AddTwinStudyOptions, RunTwinStudy);
   AddCommand(&app, "update-model",

@@ -1,17 +1,25 @@
 #include "app/twin_commands.h"
 
 #include "app/common.h"
+#include "models/csv.h"
 #include "studies/twin_study.h"
+#include "twin/measurements.h"
 #include "twin/model_update.h"
 #include "twin/site_calibration.h"
 #include "twin/twin.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <functional>
+#include <memory>
+#include <sstream>
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
+#include <toml++/toml.h>
 
 namespace fastcal::app {
 
@@ -100,7 +108,78 @@ void RunTwin(const TwinCommandArgs& args) {
   spdlog::info("wrote {}/twin_truth.csv and {}/twin.json", out_dir, out_dir);
 }
 
+namespace {
+
+// One round of site calibration on a survey file (issue 16): no twin, the model without
+// form-finding (only its geometry, actuator axes and ranges are used).
+void RunSiteRound(const SiteArgs& a) {
+  if (a.strokes.empty()) throw std::runtime_error("--measurements needs --strokes (the commanded strokes the survey measured)");
+  models::LoadOptions lo;
+  lo.form_find = false;
+  spdlog::info("loading model {} (no form-finding)", a.twin.model);
+  const models::ReflectorModel m = models::ReflectorModel::Load(a.twin.model, lo);
+  const twin::Survey survey = twin::ReadSurvey(a.measurements, m, a.strokes);
+  const Eigen::VectorXd commanded = models::ReadStrokes(a.strokes, m);
+  const twin::SurveyFrameFit fit = twin::FitSurveyFrame(survey, m);
+  spdlog::info("{}", fit.BriefReport());
+  const twin::ModelFrameNodes nodes = twin::NodesInModelFrame(survey, fit, m);
+  twin::SiteCalibrationOptions o;
+  o.gain = a.gain;
+  o.tolerance_m = (survey.state.paraboloid ? a.epsilon_mm : a.base_epsilon_mm) * 1e-3;
+  std::string why;
+  if (!o.Check(&why)) throw std::runtime_error("site-calibration options: " + why);
+  std::unique_ptr<calib::TargetSurface> target;
+  if (survey.state.paraboloid) {
+    const geometry::Paraboloid para(models::ParaboloidOf(m.config()), survey.state.apex_azimuth_deg, survey.state.apex_zenith_deg);
+    target = std::make_unique<calib::TargetSurface>(para, m.geometry().nodes_m);
+  }
+  const twin::SiteRoundResult r = twin::SiteCalibrationRound(m, target.get(), nodes, commanded, o);
+  spdlog::info("{}", r.BriefReport());
+  json j;
+  j["format"] = "fastcal-site-calibration-round";
+  j["software"] = SoftwareVersion();
+  j["model"] = {{"path", m.config().path}, {"name", m.config().name}};
+  j["survey"] = {{"path", survey.path},
+                 {"sha256", survey.sha256},
+                 {"state", survey.state.paraboloid ? "paraboloid" : "base_sphere"},
+                 {"temperature_c", survey.state.temperature_c},
+                 {"strokes_file", a.strokes},
+                 {"strokes_sha256", survey.state.strokes_sha256}};
+  if (survey.state.paraboloid)
+    j["survey"]["apex"] = {{"azimuth_deg", survey.state.apex_azimuth_deg}, {"zenith_deg", survey.state.apex_zenith_deg}};
+  j["frame"] = {{"frame", twin::SurveyFrameName(fit.frame)},
+                {"references", fit.references},
+                {"translation_m", {fit.translation_m.x(), fit.translation_m.y(), fit.translation_m.z()}},
+                {"scale", fit.scale},
+                {"residual_rms_m", fit.rms_m},
+                {"residual_max_m", fit.max_m},
+                {"residual_max_line", fit.worst_line}};
+  j["frame"]["rotation"] = json::array();
+  for (int k = 0; k < 3; ++k) j["frame"]["rotation"].push_back({fit.rotation(k, 0), fit.rotation(k, 1), fit.rotation(k, 2)});
+  json not_measured = json::array();
+  for (const int i : r.not_measured) not_measured.push_back(m.geometry().ids[i]);
+  j["round"] = {{"converged", r.converged},
+                {"message", r.message},
+                {"measured_rms_m", r.measured_rms_m},
+                {"epsilon_m", r.tolerance_m},
+                {"largest_error_m", r.largest_error_m},
+                {"largest_error_node", r.largest_error_node >= 0 ? m.geometry().ids[r.largest_error_node] : ""},
+                {"measured", r.measured},
+                {"scored", r.scored},
+                {"clamped", r.clamped},
+                {"not_measured_policy", "held at the commanded stroke"},
+                {"not_measured", not_measured},
+                {"gain", o.gain}};
+  WriteFileAtomically(a.report, j.dump(1));
+  WriteFileAtomically(a.out, models::StrokesCsv(r.next_strokes_m, m));
+  spdlog::info("wrote {} ({}) and {}", a.out, r.converged ? "the commanded strokes: converged" : "the next strokes", a.report);
+}
+
+}  // namespace
+
 void RunSiteCalibrate(const SiteArgs& a) {
+  if (!a.measurements.empty()) return RunSiteRound(a);
+  if (!a.strokes.empty()) throw std::runtime_error("--strokes is only for a round on a survey (--measurements)");
   RequireFinite("--azimuth-deg", a.azimuth_deg);
   RequireFinite("--zenith-deg", a.zenith_deg);
   RequireFinite("--temperature-c", a.temperature_c);
@@ -341,7 +420,142 @@ void RunTwinStudy(const StudyArgs& a) {
 // The model update on its own: the base sphere site-calibrated on the twin, then each
 // --state, then Ceres; writes update.json and update_down_cables.csv (estimate vs the
 // twin's truth).
+namespace {
+
+std::string ReadBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(fmt::format("{}: cannot open file", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// The model update on survey files: a complete model folder in a.out (docs/measurements.md).
+void RunUpdateFromSurveys(const UpdateArgs& a) {
+  if (a.out.empty()) throw std::runtime_error("--measurements needs --out DIR (the updated model's folder)");
+  if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
+  if (!(a.huber_k > 0) || a.robust_rounds < 1) throw std::runtime_error("--huber-k must be > 0 and --robust-rounds >= 1");
+  const models::ReflectorModel m = LoadModel(a.twin.model);
+  if (m.config().has_update)
+    throw std::runtime_error(
+        fmt::format("{}: the model is itself an updated model ([update]); update its parent model with all the surveys", m.config().path));
+  const int n = m.num_nodes();
+  std::vector<twin::ObservedState> obs;
+  std::vector<twin::Survey> surveys;
+  std::vector<twin::SurveyFrameFit> fits;
+  std::vector<bool> any(n, false);
+  long residuals = 0;
+  for (const std::string& path : a.measurements) {
+    // The commanded strokes: the header's file name, beside the survey (read once to
+    // learn it, then again with the hash check).
+    const twin::Survey first = twin::ReadSurvey(path, m);
+    const std::string strokes_path = (fs::path(path).parent_path() / first.state.strokes_file).string();
+    const twin::Survey s = twin::ReadSurvey(path, m, strokes_path);
+    const twin::SurveyFrameFit fit = twin::FitSurveyFrame(s, m);
+    spdlog::info("{}: {} node targets, {}", path, s.num_nodes(), fit.BriefReport());
+    const twin::ModelFrameNodes nodes = twin::NodesInModelFrame(s, fit, m);
+    twin::ObservedState st;
+    st.label = path;
+    st.strokes_m = models::ReadStrokes(strokes_path, m);
+    st.temperature_c = s.state.temperature_c;
+    st.measured_m = nodes.position_m;
+    st.nodes = nodes.nodes;
+    double ss = 0;
+    for (const int i : nodes.nodes) ss += nodes.sigma_m[i] * nodes.sigma_m[i], any[i] = true;
+    st.sigma_m = std::sqrt(ss / nodes.nodes.size());
+    residuals += static_cast<long>(nodes.nodes.size());
+    obs.push_back(std::move(st));
+    surveys.push_back(s);
+    fits.push_back(fit);
+  }
+  twin::ModelUpdateOptions uo;
+  uo.num_threads = a.threads;
+  uo.max_iterations = a.update_iterations;
+  uo.compute_covariance = !a.no_covariance;
+  for (int i = 0; i < n; ++i)
+    if (any[i]) uo.down_cables.push_back(i);
+  const long params = static_cast<long>(uo.down_cables.size()) + 4;
+  if (residuals < params)
+    throw std::runtime_error(fmt::format("the surveys ({}) have {} measured node targets for {} parameters: too few",
+                                         fmt::join(a.measurements, ", "), residuals, params));
+  spdlog::info(
+      "model update from {} surveys: {} residuals, {} parameters ({} down-cable corrections, EA scale, frame offset), Huber k = {}",
+      obs.size(), residuals, params, uo.down_cables.size(), a.huber_k);
+  const twin::RobustModelUpdate ru = twin::RobustUpdateModel(m, obs, uo, a.huber_k, a.robust_rounds);
+  const twin::ModelUpdateResult& up = ru.result;
+  spdlog::info("{} ({} robust rounds, {} outliers down-weighted)", up.summary.BriefReport(), ru.rounds, ru.outliers.size());
+  if (!up.summary.usable) throw std::runtime_error("the model update failed: " + up.summary.BriefReport());
+
+  // The model folder: the parent's tables, the corrections, model.toml with [update].
+  fs::create_directories(a.out);
+  auto out = [&](const std::string& f) { return (fs::path(a.out) / f).string(); };
+  const auto& cfg = m.config();
+  toml::table root = toml::parse(cfg.text, cfg.path);
+  toml::table* geometry = root["geometry"].as_table();
+  if (!geometry) throw std::runtime_error(cfg.path + ": [geometry] is not a table");
+  for (const auto& [key, path] :
+       {std::pair<const char*, std::string>{"nodes", cfg.nodes_path}, {"actuators", cfg.actuators_path}, {"panels", cfg.panels_path}}) {
+    const std::string name = fs::path(path).filename().string();
+    WriteFileAtomically(out(name), ReadBytes(path));
+    geometry->insert_or_assign(key, name);
+  }
+  std::string csv = "id,down_length_correction_m\n";
+  std::string sig = "id,down_length_correction_m,sigma_m,measured_states\n";
+  for (int i = 0; i < n; ++i) {
+    csv += m.geometry().ids[i] + "," + models::ExactDouble(up.down_length_m[i]) + "\n";
+    int k = 0;
+    for (const auto& o : obs) k += std::binary_search(o.nodes.begin(), o.nodes.end(), i);
+    sig += fmt::format("{},{:.6e},{},{}\n", m.geometry().ids[i], up.down_length_m[i],
+                       up.down_length_sigma_m.size() ? fmt::format("{:.6e}", up.down_length_sigma_m[i]) : std::string(), k);
+  }
+  WriteFileAtomically(out("down_length_corrections.csv"), csv);
+  WriteFileAtomically(out("down_length_uncertainty.csv"), sig);
+  std::string oc = "survey,node,residual_sigma,weight\n";
+  for (const auto& o : ru.outliers)
+    oc += fmt::format("{},{},{:.3f},{:.4f}\n", fs::path(a.measurements[o.state]).filename().string(), m.geometry().ids[o.node],
+                      o.residual_sigma, o.weight);
+  WriteFileAtomically(out("outliers.csv"), oc);
+  toml::array survey_list;
+  for (size_t k = 0; k < surveys.size(); ++k)
+    survey_list.push_back(toml::table{{"file", fs::path(a.measurements[k]).filename().string()},
+                                      {"sha256", surveys[k].sha256},
+                                      {"state", surveys[k].state.paraboloid ? "paraboloid" : "base_sphere"},
+                                      {"temperature_c", surveys[k].state.temperature_c},
+                                      {"node_targets", surveys[k].num_nodes()},
+                                      {"frame", twin::SurveyFrameName(fits[k].frame)},
+                                      {"frame_residual_rms_m", fits[k].rms_m},
+                                      {"final_residual_rms_m", up.summary.final_rms_m[k]}});
+  toml::table update{{"parent_sha256", m.hash()},
+                     {"parent_name", cfg.name},
+                     {"software", SoftwareVersion()},
+                     {"ea_scale", up.ea_scale},
+                     {"ea_scale_sigma", up.ea_scale_sigma},
+                     {"down_length_corrections", "down_length_corrections.csv"},
+                     {"down_length_uncertainty", "down_length_uncertainty.csv"},
+                     {"non_identifiable",
+                      "a down cable's unstressed length and its actuator's zero offset are not separable: each correction is their sum "
+                      "dL_j + o_j (e_j . a_j); per-main-cable lengths and a frame rotation are not estimated"},
+                     {"frame_offset_m", toml::array{up.reference_offset_m.x(), up.reference_offset_m.y(), up.reference_offset_m.z()}},
+                     {"ceres_summary", up.summary.ceres_report},
+                     {"summary", up.summary.BriefReport()},
+                     {"robust_loss", fmt::format("huber, k = {} sigma, {} IRLS rounds", a.huber_k, ru.rounds)},
+                     {"outliers", static_cast<int64_t>(ru.outliers.size())},
+                     {"outlier_list", "outliers.csv"},
+                     {"covariance", uo.compute_covariance ? "ceres::Covariance (dense SVD)" : "not computed"},
+                     {"surveys", survey_list}};
+  root.insert_or_assign("update", update);
+  std::ostringstream text;
+  text << "# updated model written by fastcal update-model from " << surveys.size() << " surveys; parent model " << cfg.name << "\n"
+       << root << "\n";
+  WriteFileAtomically(out("model.toml"), text.str());
+  spdlog::info("wrote the updated model {} (EA scale {:.5f} +- {:.5f}, down-cable corrections RMS {:.2f} mm, {} outliers)",
+               out("model.toml"), up.ea_scale, up.ea_scale_sigma, std::sqrt(up.down_length_m.squaredNorm() / n) * 1e3, ru.outliers.size());
+}
+
+}  // namespace
+
 void RunUpdateModel(const UpdateArgs& a) {
+  if (!a.measurements.empty()) return RunUpdateFromSurveys(a);
   RequireFinite("--base-temperature-c", a.base_temperature_c);
   if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
   const models::ReflectorModel m = LoadModel(a.twin.model);
@@ -399,6 +613,64 @@ void AddSiteCalibrateOptions(CLI::App* cmd, SiteArgs* a) {
   cmd->add_option("--gain", a->gain, "Fraction of the radial correction applied, (0, 1.5]")->capture_default_str();
   cmd->add_option("--out", a->out, "Recorded strokes (CSV id,stroke_m [m])")->capture_default_str();
   cmd->add_option("--report", a->report, "Report (JSON)")->capture_default_str();
+  cmd->add_option("--measurements", a->measurements,
+                  "One round on a survey file (docs/measurements.md) instead of the twin: --out gets the next strokes");
+  cmd->add_option("--strokes", a->strokes, "With --measurements: the commanded strokes the survey measured (hash checked)");
+}
+
+void RunTwinSurvey(const TwinSurveyArgs& a) {
+  RequireFinite("--azimuth-deg", a.azimuth_deg);
+  RequireFinite("--zenith-deg", a.zenith_deg);
+  RequireFinite("--temperature-c", a.temperature_c);
+  if (a.strokes.empty()) throw std::runtime_error("--strokes (the commanded strokes file) is required");
+  twin::SurveyState st;
+  if (a.frame == "identity")
+    st.frame = twin::SurveyFrame::kIdentity;
+  else if (a.frame == "rigid")
+    st.frame = twin::SurveyFrame::kRigid;
+  else if (a.frame == "similarity")
+    st.frame = twin::SurveyFrame::kSimilarity;
+  else
+    throw std::runtime_error(fmt::format("--frame '{}' is not identity, rigid or similarity", a.frame));
+  if (a.repeats < 1 || a.repeats > 100) throw std::runtime_error(fmt::format("--repeats {} is outside 1..100", a.repeats));
+  if (a.reference_stride < 0) throw std::runtime_error(fmt::format("--reference-stride {} must be >= 0", a.reference_stride));
+  const twin::TwinConfig c = LoadTwin(a.twin);
+  const models::ReflectorModel m = LoadModel(a.twin.model);
+  if (a.zenith_deg < 0 || a.zenith_deg > m.config().max_zenith_deg)
+    throw std::runtime_error(fmt::format("--zenith-deg {} is outside [0, {}] deg", a.zenith_deg, m.config().max_zenith_deg));
+  if (std::string why; !models::CheckTemperature(m.config(), a.temperature_c, &why)) throw std::runtime_error("--temperature-c " + why);
+  const Eigen::VectorXd strokes = models::ReadStrokes(a.strokes, m);
+  st.paraboloid = !a.base_sphere;
+  st.apex_azimuth_deg = a.azimuth_deg;
+  st.apex_zenith_deg = a.zenith_deg;
+  st.temperature_c = a.temperature_c;
+  st.strokes_file = fs::path(a.strokes).filename().string();
+  st.strokes_sha256 = twin::FileSha256(a.strokes);
+  twin::Twin twin(m, c, a.twin.seed);
+  const twin::TwinResponse resp = twin.Apply(strokes, a.temperature_c);
+  twin::Survey s = twin::TwinSurvey(&twin, resp.positions_m, st, a.repeats,
+                                    st.frame == twin::SurveyFrame::kIdentity ? 0 : a.reference_stride, a.epoch_utc, a.station);
+  // The labels go into the file: check them as the reader will.
+  WriteFileAtomically(a.out, twin::SurveyCsv(s, m));
+  twin::ReadSurvey(a.out, m, a.strokes);
+  spdlog::info("twin seed {}: wrote {} ({} node targets, {} reference targets, sigma {:.3g} mm)", a.twin.seed, a.out, s.num_nodes(),
+               s.num_references(), s.rows.front().sigma_m * 1e3);
+}
+
+void AddTwinSurveyOptions(CLI::App* cmd, TwinSurveyArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_option("--strokes", a->strokes, "Commanded strokes (CSV id,stroke_m) the twin takes")->required();
+  cmd->add_flag("--base-sphere", a->base_sphere, "The state is the base sphere (else the paraboloid of --azimuth-deg/--zenith-deg)");
+  cmd->add_option("--azimuth-deg", a->azimuth_deg, "Paraboloid apex: source azimuth [deg]")->capture_default_str();
+  cmd->add_option("--zenith-deg", a->zenith_deg, "Paraboloid apex: zenith angle [deg]")->capture_default_str();
+  cmd->add_option("--temperature-c", a->temperature_c, "Temperature of the state [degC]")->capture_default_str();
+  cmd->add_option("--repeats", a->repeats, "Measurements averaged per target")->capture_default_str();
+  cmd->add_option("--frame", a->frame, "Survey frame written in the header: identity, rigid or similarity")->capture_default_str();
+  cmd->add_option("--reference-stride", a->reference_stride, "Every k-th actuator's lower end is a reference target (0: none)")
+      ->capture_default_str();
+  cmd->add_option("--epoch-utc", a->epoch_utc, "Epoch written on every row (ISO 8601 UTC)")->capture_default_str();
+  cmd->add_option("--station", a->station, "Station id written on every row")->capture_default_str();
+  cmd->add_option("--out", a->out, "Survey file (docs/measurements.md)")->capture_default_str();
 }
 
 void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a) {
@@ -426,6 +698,12 @@ void AddUpdateModelOptions(CLI::App* cmd, UpdateArgs* a) {
   cmd->add_option("--threads", a->threads, "Threads (model-update states)")->capture_default_str();
   cmd->add_option("--update-iterations", a->update_iterations, "Ceres iterations")->capture_default_str();
   cmd->add_option("--out-dir", a->out_dir, "Output folder: update.json, update_down_cables.csv")->capture_default_str();
+  cmd->add_option("--measurements", a->measurements,
+                  "Survey files (docs/measurements.md) instead of the twin; each names its commanded strokes file beside it");
+  cmd->add_option("--out", a->out, "With --measurements: the updated model's folder (model.toml and its tables)");
+  cmd->add_option("--huber-k", a->huber_k, "With --measurements: Huber loss threshold [sigma]")->capture_default_str();
+  cmd->add_option("--robust-rounds", a->robust_rounds, "With --measurements: reweighted updates at most")->capture_default_str();
+  cmd->add_flag("--no-covariance", a->no_covariance, "With --measurements: skip ceres::Covariance (dense SVD, slow for 2226 parameters)");
 }
 
 }  // namespace fastcal::app
