@@ -51,7 +51,7 @@ find_program(SYSTEM_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 # and the scripts, installed in <prefix>/share/fastcal and staged in the build tree in
 # <build>/share/fastcal (one level above every program of the build tree).
 set(FASTCAL_STAGED_DATA_DIR "${PROJECT_BINARY_DIR}/share/fastcal")
-set(FASTCAL_SCRIPTS check_equilibrium.py compare_databases.py plot_error_study.py plot_tracking.py plot_twin.py)
+set(FASTCAL_SCRIPTS check_equilibrium.py compare_databases.py plot_diff.py plot_error_study.py plot_tracking.py plot_twin.py)
 
 add_subdirectory(util)
 add_subdirectory(geometry)

@@ -2,6 +2,7 @@
 
 #include "app/common.h"
 #include "database/diff.h"
+#include "util/install_dirs.h"
 #include "util/process.h"
 
 #include <cmath>
@@ -94,7 +95,7 @@ void RunDiff(const DiffArgs& a) {
       "{} of {} entries compared: stroke change RMS {:.3f} mm, largest {:.3f} mm; {} became unsafe, {} failed, {} gained released nodes; {} header differences",
       d.compared, nt * np, d.rms_m * 1e3, d.max_m * 1e3, d.became_unsafe, d.became_failed, d.gained_released, d.header_differences.size());
   if (a.no_plot) return;
-  const std::string script = a.plot_script.empty() ? std::string(FASTCAL_SCRIPT_DIR) + "/plot_diff.py" : a.plot_script;
+  const std::string script = a.plot_script.empty() ? util::DataDir() + "/scripts/plot_diff.py" : a.plot_script;
   util::RunProgramOptions ro;
   ro.output = util::RunProgramOptions::Output::kInherit;
   const util::RunProgramResult run = util::RunProgram({a.python, script, "--dir", a.out_dir}, ro);
