@@ -26,11 +26,12 @@ database::DatabaseHeader MakeDatabaseHeader(const models::ReflectorModel& model,
   h.actuator_ids = model.geometry().ids;
   for (const auto& x : model.geometry().nodes_m) h.node_positions_m.insert(h.node_positions_m.end(), {x.x(), x.y(), x.z()});
   const auto& mc = model.config();
-  h.sphere_radius_m = mc.sphere_radius_m;
-  h.paraboloid_convention = geometry::ParaboloidConventionName(mc.paraboloid);
-  h.focal_ratio = mc.focal_ratio;
-  h.cumcm_focal_fraction = mc.cumcm_focal_fraction;
-  h.aperture_diameter_m = mc.aperture_diameter_m;
+  const geometry::ParaboloidParams para = models::ParaboloidOf(mc);
+  h.sphere_radius_m = para.sphere_radius_m;
+  h.paraboloid_convention = geometry::ParaboloidConventionName(para.convention);
+  h.focal_ratio = para.focal_ratio;
+  h.cumcm_focal_fraction = para.cumcm_focal_fraction;
+  h.aperture_diameter_m = para.aperture_diameter_m;
   h.stroke_min_m = mc.stroke_min_m;
   h.stroke_max_m = mc.stroke_max_m;
   return h;
