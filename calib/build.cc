@@ -1,6 +1,7 @@
 #include "calib/build.h"
 
 #include "calib/database_header.h"
+#include "calib/target_surface.h"
 #include "database/journal.h"
 #include "database/temperature_list.h"
 #include "util/file.h"
@@ -121,6 +122,11 @@ void CalibrationFields(const std::string& prefix, const CalibrationOptions& o, s
 }
 
 constexpr const char* kBuildOrder = "breadth-first tree from the zenith point; chains over increasing temperature";
+// A warm-started build's order: the same chains; each entry starts from the chain
+// neighbour's new solution plus the old database's change between the two entries.
+constexpr const char* kWarmBuildOrder =
+    "breadth-first tree from the zenith point; chains over increasing temperature; warm start: the neighbour's new entry plus the "
+    "old database's change along the chain";
 
 }  // namespace
 
@@ -132,28 +138,16 @@ std::string CalibrationOptionsText(const CalibrationOptions& o) {
   return out;
 }
 
-namespace {
-// sha256 of the old database's bytes (cached per path: the identity is asked for more than once).
-std::string WarmStartSha256(const std::string& path) {
-  static std::mutex mu;
-  static std::map<std::string, std::string> cache;
-  std::lock_guard<std::mutex> lock(mu);
-  if (auto it = cache.find(path); it != cache.end()) return it->second;
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(fmt::format("{}: cannot open the warm-start database", path));
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return cache[path] = util::Sha256Hex(ss.str());
-}
-}  // namespace
-
 std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::string& model_sha256, const std::string& layout_sha256,
-                                                                     const BuildOptions& o) {
+                                                                     const BuildOptions& o, const std::string& warm_start_sha256) {
+  if (o.warm_start_path.empty() != warm_start_sha256.empty())
+    throw std::invalid_argument(fmt::format("build identity: warm_start_path '{}' needs its file's sha256 (and only then), got '{}'",
+                                            o.warm_start_path, warm_start_sha256));
   std::vector<std::pair<std::string, std::string>> f;
   f.emplace_back("model", model_sha256);
   f.emplace_back("layout", layout_sha256);
   f.emplace_back("shard", fmt::format("{}/{}", o.shard_index + 1, o.shard_count));
-  f.emplace_back("order", kBuildOrder);
+  f.emplace_back("order", o.warm_start_path.empty() ? kBuildOrder : kWarmBuildOrder);
   f.emplace_back("software_version", o.software_version);
   // Not in the identity: threads (the table is the same for any count), out_path,
   // resume, overwrite, snapshot_interval_s (where, how and when, not what), and `write`:
@@ -162,13 +156,14 @@ std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::
   // uninterrupted build with that filter gives (docs/database.md, "Stroke table").
   CalibrationFields("calibration.", o.calibration, &f);
   CalibrationFields("retry.", o.retry, &f);
-  if (!o.warm_start_path.empty()) f.emplace_back("warm_start", WarmStartSha256(o.warm_start_path));
+  if (!o.warm_start_path.empty()) f.emplace_back("warm_start", warm_start_sha256);
   return f;
 }
 
-std::string BuildIdentity(const std::string& model_sha256, const std::string& layout_sha256, const BuildOptions& o) {
+std::string BuildIdentity(const std::string& model_sha256, const std::string& layout_sha256, const BuildOptions& o,
+                          const std::string& warm_start_sha256) {
   std::string out;
-  for (const auto& [k, v] : BuildIdentityFields(model_sha256, layout_sha256, o)) {
+  for (const auto& [k, v] : BuildIdentityFields(model_sha256, layout_sha256, o, warm_start_sha256)) {
     // A newline in a value (a software version) would split the line: escaped.
     std::string value;
     for (char c : v) value += c == '\n' ? std::string("\\n") : std::string(1, c);
@@ -288,6 +283,68 @@ database::EntryRecord ToRecord(int t, int p, const CalibrationResult& r, int att
   return e;
 }
 
+// A solved start read back from a table (a database entry: strokes and actuator
+// statuses, no state): the state of `model` at those strokes by a forward solve from
+// the base state. False if that solve does not converge.
+bool StartFromStored(const models::ReflectorModel& model, const Vec3& axis, double temperature_c, const double* strokes_m,
+                     const std::int8_t* status, CalibrationResult* start) {
+  const int na = model.num_nodes();
+  start->axis = axis;
+  start->temperature_c = temperature_c;
+  start->strokes_m = Eigen::Map<const Eigen::VectorXd>(strokes_m, na);
+  start->status.resize(na);
+  for (int a = 0; a < na; ++a) start->status[a] = static_cast<NodeStatus>(status[a]);
+  start->stress_cable.clear();
+  start->stress_follows.clear();
+  fem::EquilibriumSolver fwd(model.structure());
+  return fwd.Solve(model.BaseLoadCase(), model.MakeLoadCase(start->strokes_m, temperature_c), &start->state).converged;
+}
+
+// The warm-started build's start of entry (t, p) (issue 16): the chain neighbour's new
+// solution `nb` (at (t_nb, p_nb)) moved by the old database's change between the two
+// entries, s = s_nb + (s_old(t, p) - s_old(t_nb, p_nb)), each node moved along its radial
+// direction by minus its stroke change (it follows its actuator nearly one to one). The
+// old change carries the fine structure of the step (elastic part, released nodes), the
+// new neighbour the model change. A node whose old status differs between the two
+// entries takes the old entry's status (a stress-held one starts tracking: the active
+// set finds its cable). The calibrator adds the geometric stroke change S_G(entry) -
+// S_G(nb) and its radial motion to a warm start (CalibrationOptions::geometric_predictor):
+// that part is subtracted here so that the start it solves from is this prediction.
+CalibrationResult PredictFromOld(const models::ReflectorModel& model, const CalibrationOptions& co, const CalibrationResult& nb,
+                                 const Vec3& axis, const database::Database& old, int t_nb, int p_nb, int t, int p) {
+  const int na = model.num_nodes();
+  const fem::Structure& st = model.structure();
+  CalibrationResult start = nb;
+  start.report = CalibrationReport();
+  const double* s_old = old.Strokes(t, p);
+  const double* s_old_nb = old.Strokes(t_nb, p_nb);
+  const std::int8_t* st_old = old.actuator_status.data() + (static_cast<size_t>(t) * old.num_points + p) * na;
+  const std::int8_t* st_old_nb = old.actuator_status.data() + (static_cast<size_t>(t_nb) * old.num_points + p_nb) * na;
+  const bool cables = start.stress_cable.size() == static_cast<size_t>(na) && start.stress_follows.size() == static_cast<size_t>(na);
+  for (int a = 0; a < na; ++a) {
+    if (st_old[a] == st_old_nb[a] || static_cast<NodeStatus>(st_old[a]) == NodeStatus::kMaxMainStress) continue;
+    start.status[a] = static_cast<NodeStatus>(st_old[a]);
+    if (cables) start.stress_cable[a] = -1, start.stress_follows[a] = 0;
+  }
+  Eigen::VectorXd dsg = Eigen::VectorXd::Zero(na);
+  if (co.geometric_predictor) {
+    const models::ModelConfig& cfg = model.config();
+    const TargetSurface to(Paraboloid(models::ParaboloidOf(cfg), axis), model.geometry().nodes_m, co.aperture_from_current_direction);
+    const TargetSurface from(Paraboloid(models::ParaboloidOf(cfg), nb.axis), model.geometry().nodes_m, co.aperture_from_current_direction);
+    dsg = to.GeometricStrokes() - from.GeometricStrokes();
+  }
+  const fem::State nb_state = nb.state;
+  for (int a = 0; a < na; ++a) {
+    const bool held = start.status[a] == NodeStatus::kMinStroke || start.status[a] == NodeStatus::kMaxStroke;
+    const double move = (s_old[a] - s_old_nb[a]) - (held ? 0.0 : dsg[a]);
+    if (move == 0) continue;
+    start.strokes_m[a] += move;
+    const Vec3 radial = nb_state.Position(st, a).normalized();
+    for (int k = 0; k < 3; ++k) start.state.u[st.Dof(a, k)] -= move * radial[k];
+  }
+  return start;
+}
+
 std::string NowUtc() {
   const std::time_t t = std::time(nullptr);
   char buf[32];
@@ -330,12 +387,9 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   char host[256] = {0};
   ::gethostname(host, sizeof host - 1);
   h.host = host;
-  // Merge compares this text up to its "shard" field, which must stay last.
-  h.build_options_json = fmt::format("{{\"calibration\": \"{}\", \"retry\": \"{}\", \"order\": \"{}\", \"shard\": \"{}\"}}",
-                                     CalibrationOptionsText(o.calibration), CalibrationOptionsText(o.retry), kBuildOrder, h.shard);
-  const std::string identity = BuildIdentity(h.model_sha256, h.layout_sha256, o);
   // The warm-start database: the same layout, temperatures and actuators.
   std::unique_ptr<database::Database> old;
+  std::string warm_sha256;
   if (!o.warm_start_path.empty()) {
     old = std::make_unique<database::Database>(database::ReadDatabase(o.warm_start_path, true));
     if (old->header.layout_sha256 != h.layout_sha256)
@@ -346,7 +400,14 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     if (old->num_actuators != na || old->header.actuator_ids != h.actuator_ids)
       throw std::invalid_argument(
           fmt::format("--warm-start {}: its {} actuators are not this model's {}", o.warm_start_path, old->num_actuators, na));
+    warm_sha256 = util::Sha256FileHex(o.warm_start_path);
   }
+  // Merge compares this text up to its "shard" field, which must stay last.
+  h.build_options_json =
+      fmt::format("{{\"calibration\": \"{}\", \"retry\": \"{}\", \"order\": \"{}\", {}\"shard\": \"{}\"}}",
+                  CalibrationOptionsText(o.calibration), CalibrationOptionsText(o.retry), old ? kWarmBuildOrder : kBuildOrder,
+                  old ? fmt::format("\"warm_start_sha256\": \"{}\", ", warm_sha256) : std::string(), h.shard);
+  const std::string identity = BuildIdentity(h.model_sha256, h.layout_sha256, o, warm_sha256);
 
   // --resume of a build that already completed (no journal, OUT is this build's complete
   // database): nothing to do, and say so.
@@ -451,46 +512,41 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         if (!slot) slot = std::make_unique<VirtualCalibrator>(model, o.calibration);
         VirtualCalibrator& cal = *slot;
         cal.Reset();
-        // The warm start of the chain: the parent's lowest-temperature entry, its state
-        // recomputed by a forward solve from the base state.
+        // The chain's neighbour: the parent's lowest-temperature entry (its state
+        // recomputed by a forward solve from the base state), then the entry before.
         CalibrationResult warm;
         bool have_warm = false;
+        int warm_t = 0, warm_p = parent[p];
         if (parent[p] >= 0) {
           database::EntryRecord pe;
           {
             std::lock_guard<std::mutex> lock(mu);
             pe = entries[static_cast<size_t>(0) * np + parent[p]];
           }
-          if (pe.status == database::EntryStatus::kConverged) {
-            warm.axis = layout.points[parent[p]].direction;
-            warm.temperature_c = temps[0];
-            warm.strokes_m = Eigen::Map<const Eigen::VectorXd>(pe.strokes_m.data(), na);
-            warm.status.resize(na);
-            for (int a = 0; a < na; ++a) warm.status[a] = static_cast<NodeStatus>(pe.actuator_status[a]);
-            fem::EquilibriumSolver fwd(model.structure());
-            const auto fs_sum = fwd.Solve(model.BaseLoadCase(), model.MakeLoadCase(warm.strokes_m, temps[0]), &warm.state);
-            have_warm = fs_sum.converged;
-          }
+          if (pe.status == database::EntryStatus::kConverged)
+            have_warm =
+                StartFromStored(model, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(), pe.actuator_status.data(), &warm);
         }
+        auto old_converged = [&](int t, int q) {
+          return old && old->status[static_cast<size_t>(t) * np + q] == database::EntryStatus::kConverged;
+        };
         for (int j = 0; j < nt; ++j) {
           const auto t0 = std::chrono::steady_clock::now();
-          if (old && old->status[static_cast<size_t>(j) * np + p] == database::EntryStatus::kConverged) {
-            // The old database's entry at this apex and temperature.
-            cal.Reset();
-            CalibrationResult ow;
-            ow.axis = axis;
-            ow.temperature_c = temps[j];
-            ow.strokes_m = Eigen::Map<const Eigen::VectorXd>(old->Strokes(j, p), na);
-            ow.status.resize(na);
-            const std::int8_t* st = old->actuator_status.data() + (static_cast<size_t>(j) * np + p) * na;
-            for (int a = 0; a < na; ++a) ow.status[a] = static_cast<NodeStatus>(st[a]);
-            fem::EquilibriumSolver fwd(model.structure());
-            if (fwd.Solve(model.BaseLoadCase(), model.MakeLoadCase(ow.strokes_m, temps[j]), &ow.state).converged) {
-              warm = std::move(ow);
-              have_warm = true;
+          // Warm start (issue 16): the neighbour moved by the old database's change; with
+          // no neighbour, the old entry itself (its state by a forward solve); an old
+          // entry that failed: the cold build's start.
+          const CalibrationResult* start = have_warm ? &warm : nullptr;
+          CalibrationResult predicted;
+          if (old_converged(j, p)) {
+            if (have_warm && old_converged(warm_t, warm_p)) {
+              predicted = PredictFromOld(model, o.calibration, warm, axis, *old, warm_t, warm_p, j, p);
+              start = &predicted;
+            } else if (!have_warm && StartFromStored(model, axis, temps[j], old->Strokes(j, p),
+                                                     old->actuator_status.data() + (static_cast<size_t>(j) * np + p) * na, &predicted)) {
+              start = &predicted;
             }
           }
-          CalibrationResult r = cal.Calibrate(axis, temps[j], have_warm ? &warm : nullptr);
+          CalibrationResult r = cal.Calibrate(axis, temps[j], start);
           int attempts = 1;
           if (!r.report.converged) {
             // Retry with more robust settings: a cold start with a finer continuation.
@@ -503,6 +559,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
           if (r.report.converged) {
             warm = std::move(r);
             have_warm = true;
+            warm_t = j, warm_p = p;
           } else {
             failed++;
           }

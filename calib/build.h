@@ -53,11 +53,15 @@ struct BuildOptions {
   CalibrationOptions calibration;        // first attempt
   CalibrationOptions retry;              // retry of a failed entry (cold start, finer continuation)
   std::string software_version;          // stored in the database; a journal of another version is refused
-  // Warm start (issue 16): every entry starts from the entry of this old database at the
-  // same apex and temperature (its strokes and released set, the state by a forward solve
-  // of the new model); an old entry that failed falls back to the usual chain start. The
-  // old database must have the same layout and temperature list (layout_sha256) and the
-  // same actuators; in the identity as "warm_start" = the old file's sha256 ("" = cold).
+  // Warm start (issue 16): regenerate from this old database (after a model update). The
+  // chains are the cold build's; each entry starts from its chain neighbour's NEW solution
+  // plus the old database's change between the two entries (docs/measurements.md,
+  // "Regenerating the database"), on the chain's calibrator as the cold build does; an
+  // entry without a new neighbour (the root, or a parent that failed) starts from its old
+  // entry (the new model's state at those strokes by a forward solve); an entry whose old
+  // entry (or its neighbour's) failed starts as in the cold build. The old database must
+  // have the same layout and temperature list (layout_sha256) and the same actuators. In
+  // the identity: "warm_start" = the old file's sha256, and the "order" says warm.
   std::string warm_start_path;
   // False (and why, naming the field) for an empty out_path, threads < 0, a shard not
   // k/N, snapshot_interval_s <= 0 or not finite, or bad write/calibration/retry options.
@@ -66,7 +70,9 @@ struct BuildOptions {
 
 // The build's identity: one (key, value) per input that changes a stored number or byte
 // -- "model" and "layout" (sha256 of the model, and of the layout with the temperature
-// list), "shard", "order" (the build order), "software_version" and every field of
+// list), "shard", "order" (the build order), "software_version", for a warm-started build
+// "warm_start" (`warm_start_sha256`, the sha256 of options.warm_start_path's bytes: given
+// iff that path is set, else std::invalid_argument), and every field of
 // `calibration` and `retry` ("calibration.max_newton_iterations",
 // "retry.verification.cholesky.ordering", ...) -- with doubles written exactly (17
 // significant digits). The journal stores it as "key=value" lines and a resume with any
@@ -75,9 +81,11 @@ struct BuildOptions {
 // written whole from the journal's records with the resuming run's write options, so
 // it equals an uninterrupted build's with those options).
 std::vector<std::pair<std::string, std::string>> BuildIdentityFields(const std::string& model_sha256, const std::string& layout_sha256,
-                                                                     const BuildOptions& options);
+                                                                     const BuildOptions& options,
+                                                                     const std::string& warm_start_sha256 = "");
 // The fields as the journal stores them: "key=value\n" each.
-std::string BuildIdentity(const std::string& model_sha256, const std::string& layout_sha256, const BuildOptions& options);
+std::string BuildIdentity(const std::string& model_sha256, const std::string& layout_sha256, const BuildOptions& options,
+                          const std::string& warm_start_sha256 = "");
 // Every result-changing field of a CalibrationOptions as "name=value" separated by
 // spaces (the text recorded in the database's /provenance build_options).
 std::string CalibrationOptionsText(const CalibrationOptions& options);

@@ -178,6 +178,26 @@ TEST_F(CalibBuildIdentity, ValuesAreExactAndOneLineEach) {
   EXPECT_EQ(BuildIdentityFields("M", "L", a).size(), 5u + 2u * 36u);
 }
 
+// A warm-started build (issue 16): the old file's sha256 and the warm order are in the
+// identity, so a resume continues only the same warm-started build; the sha256 must be
+// given with the path, and only then.
+TEST_F(CalibBuildIdentity, AWarmStartIsInTheIdentity) {
+  const std::string cold = BuildIdentity("M", "L", Base());
+  BuildOptions w = Base();
+  w.warm_start_path = "old.h5";
+  const std::string a = BuildIdentity("M", "L", w, "aaaa"), b = BuildIdentity("M", "L", w, "bbbb");
+  EXPECT_NE(a.find("\nwarm_start=aaaa\n"), std::string::npos) << a;
+  EXPECT_NE(a.find("warm start: the neighbour's new entry"), std::string::npos) << a;
+  EXPECT_EQ(cold.find("warm"), std::string::npos) << cold;
+  EXPECT_EQ(database::IdentityDifference(a, b), "warm_start (journal: aaaa, this build: bbbb)");
+  EXPECT_EQ(BuildIdentityFields("M", "L", w, "aaaa").size(), 6u + 2u * 36u);
+  // Where the old file is does not matter, what it holds does.
+  w.warm_start_path = "/elsewhere/old.h5";
+  EXPECT_EQ(BuildIdentity("M", "L", w, "aaaa"), a);
+  EXPECT_THROW(BuildIdentity("M", "L", w), std::invalid_argument);
+  EXPECT_THROW(BuildIdentity("M", "L", Base(), "aaaa"), std::invalid_argument);
+}
+
 TEST_F(CalibBuildIdentity, BuildOptionsCheckNamesTheField) {
   auto why_of = [](const std::function<void(BuildOptions*)>& f) {
     BuildOptions o = Base();

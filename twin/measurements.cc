@@ -74,13 +74,7 @@ int Survey::num_nodes() const {
 
 int Survey::num_references() const { return static_cast<int>(rows.size()) - num_nodes(); }
 
-std::string FileSha256(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(fmt::format("{}: cannot open file", path));
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return util::Sha256Hex(ss.str());
-}
+std::string FileSha256(const std::string& path) { return util::Sha256FileHex(path); }
 
 Survey ReadSurvey(const std::string& path, const models::ReflectorModel& model, const std::string& strokes_path) {
   std::ifstream in(path, std::ios::binary);

@@ -12,5 +12,9 @@ void WriteFileAtomically(const std::string& path, const std::string& content);
 
 // sha256 of a byte string, lower-case hex (64 characters).
 std::string Sha256Hex(const std::string& bytes);
+// sha256 of a file's bytes, lower-case hex, read in 1 MiB blocks (constant memory: a
+// 0.8 GB database is hashed without being held). Throws std::runtime_error naming the
+// path if it cannot be opened or read.
+std::string Sha256FileHex(const std::string& path);
 
 }  // namespace fastcal::util
