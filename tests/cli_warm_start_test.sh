@@ -2,9 +2,11 @@
 # `fastcal build --warm-start OLD.h5` (issue 16): on a one-ring patch, a build warm-started
 # from the cold database of the same model equals it to the calibration's shape tolerance
 # (1e-7 m), is the same table for 1 and 2 threads, and an old database of another
-# temperature list is refused with both identities. Usage: cli_warm_start_test.sh FASTCAL PYTHON
+# temperature list is refused with both identities; a warm build killed with -9 resumes to
+# the same table bit for bit, and a resume with another old database is refused. Usage:
+# cli_warm_start_test.sh FASTCAL PYTHON SOURCE_DIR
 set -u
-fastcal=$1 py=$2
+fastcal=$1 py=$2 src=$3
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 fail=0
@@ -26,11 +28,26 @@ sys.exit(0 if d < 1e-7 and (a['cold'] == a['warm2']).all() and np.array_equal(s[
 "$fastcal" -q build --layout small --small-rings 1 --temperatures-c 10,20 --threads 2 --warm-start "$work/cold.h5" --out "$work/bad.h5" 2>"$work/err"
 check "another temperature list is refused with both identities" \
   "[ $? -ne 0 ] && grep -q 'warm-start .*cold.h5: its layout and temperature list (layout sha256 .*19 apexes x 1 temperatures) differ from this build.s (layout sha256 .*19 apexes x 2 temperatures)' '$work/err' && [ ! -e '$work/bad.h5' ]"
+# kill -9 in the middle of the warm build, then resume: the same table bit for bit.
+"$fastcal" -q build $patch --threads 2 --warm-start "$work/cold.h5" --out "$work/k.h5" & pid=$!
+for i in $(seq 1 1200); do
+  if [ -e "$work/k.h5.journal" ] && [ "$(stat -c %s "$work/k.h5.journal")" -gt 100000 ]; then break; fi; sleep 0.05
+done
+kill -9 $pid; wait $pid 2>/dev/null
+check "the killed warm build left its journal" "[ -e '$work/k.h5.journal' ]"
+"$fastcal" -q build $patch --threads 2 --warm-start "$work/warm1.h5" --out "$work/k.h5" --resume --overwrite 2>"$work/err"
+check "a resume with another old database is refused (warm_start in the identity)" \
+  "[ $? -ne 0 ] && grep -q 'refusing to resume' '$work/err' && grep -q 'warm_start' '$work/err'"
+"$fastcal" -q build $patch --threads 1 --warm-start "$work/cold.h5" --out "$work/k.h5" --resume --overwrite
+check "the resumed warm build completes and equals the uninterrupted one bit for bit" \
+  "[ $? -eq 0 ] && [ ! -e '$work/k.h5.journal' ] && '$py' '$src/scripts/compare_databases.py' '$work/warm2.h5' '$work/k.h5'"
 # fastcal diff: cold against warm, nothing but rounding; the maps are written.
 "$fastcal" -q diff "$work/cold.h5" "$work/warm2.h5" --out-dir "$work/d" --python "$py"
 check "diff: 19 entries compared, largest change below 1e-7 m, no status change, PNG maps" "[ $? -eq 0 ] && [ -s '$work/d/cap.png' ] && [ -s '$work/d/net.png' ] && '$py' -c \"
 import json, sys; j = json.load(open('$work/d/diff.json')); e = j['entries']
-sys.exit(0 if e['compared'] == 19 and j['stroke_change_m']['max'] < 1e-7 and e['became_failed'] == 0 and e['became_unsafe'] == 0 and j['header_differences'] == [] else 1)\""
+h = j['header_differences']
+sys.exit(0 if e['compared'] == 19 and j['stroke_change_m']['max'] < 1e-7 and e['became_failed'] == 0 and e['became_unsafe'] == 0
+  and len(h) == 1 and h[0].startswith('build_options:') and 'warm_start_sha256' in h[0] else 1)\""
 "$fastcal" -q build --layout small --small-rings 1 --temperatures-c 10,20 --threads 2 --out "$work/two.h5" >/dev/null 2>&1
 "$fastcal" -q diff "$work/cold.h5" "$work/two.h5" --out-dir "$work/d2" --no-plot 2>"$work/err"
 check "diff refuses databases of other temperature lists" "[ $? -ne 0 ] && grep -q 'different layouts or temperature lists' '$work/err'"
