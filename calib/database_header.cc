@@ -34,6 +34,9 @@ database::DatabaseHeader MakeDatabaseHeader(const models::ReflectorModel& model,
   h.aperture_diameter_m = para.aperture_diameter_m;
   h.stroke_min_m = mc.stroke_min_m;
   h.stroke_max_m = mc.stroke_max_m;
+  h.down_min_tension_n = mc.down_min_tension_n;
+  h.down_max_tension_n = mc.down_max_tension_n;
+  h.main_allowable_stress_pa = mc.main_allowable_stress_pa;
   return h;
 }
 

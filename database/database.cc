@@ -2,9 +2,11 @@
 
 #include "database/hdf5_exit.h"
 #include "database/temperature_list.h"
+#include "geometry/paraboloid.h"
 #include "util/file.h"
 
 #include <hdf5.h>
+#include <hdf5_hl.h>
 #include <signal.h>
 #include <sys/mman.h>
 #include <unistd.h>
@@ -29,11 +31,14 @@ namespace fastcal::database {
 
 namespace {
 
-// Version 2 (issue 17): every dataset chunked with HDF5's Fletcher-32 checksum filter
-// (the stroke and status tables per chunk, the small datasets as one chunk), object
-// headers with metadata checksums (file format of HDF5 1.8), the actuator stroke range
-// as /base attributes. Version 1 (no checksums) still opens.
-constexpr int kFormatVersion = 2;
+// Version 3 (issue 13): HDF5 dimension scales on the tables, units "1" for every
+// dimensionless dataset, the limits as /limits attributes, the derived paraboloid
+// numbers and the interpolation scheme as structured attributes, every actuator status
+// code in the description. Version 2 (issue 17): every dataset chunked with HDF5's
+// Fletcher-32 checksum filter (the stroke and status tables per chunk, the small
+// datasets as one chunk), object headers with metadata checksums (file format of HDF5
+// 1.8), the actuator stroke range as /base attributes. Version 1 (no checksums) still
+// opens; so does version 2.
 constexpr int kOldestFormatVersion = 1;
 constexpr const char* kFormatName = "fastcal-database";
 // A stored stroke may exceed the actuator range by the calibration's own tolerance.
@@ -153,6 +158,31 @@ void WriteDataset(const Ctx& c, hid_t loc, const char* name, hid_t mem_type, hid
   SetStringAttr(c, ds, "description", description);
 }
 
+// Makes the datasets `scales` (paths, with their scale names) HDF5 dimension scales and
+// attaches them to the dimensions of every dataset of `targets`: dims[d] lists the
+// scales of dimension d of a target (several per dimension are allowed), labels[d] its
+// label (H5DS of the HDF5 high-level library).
+struct ScaleSpec {
+  const char* path;
+  const char* name;
+};
+void AttachScales(const Ctx& c, hid_t file, const std::vector<std::string>& targets, const std::vector<std::vector<ScaleSpec>>& dims,
+                  const std::vector<const char*>& labels) {
+  for (const std::string& t : targets) {
+    H5 ds(H5Dopen2(file, t.c_str(), H5P_DEFAULT), H5Dclose);
+    c.Check(ds.ok(), fmt::format("open dataset {} for its dimension scales", t));
+    for (size_t d = 0; d < dims.size(); ++d) {
+      for (const ScaleSpec& sc : dims[d]) {
+        H5 scale(H5Dopen2(file, sc.path, H5P_DEFAULT), H5Dclose);
+        c.Check(scale.ok(), fmt::format("open dimension scale {}", sc.path));
+        if (H5DSis_scale(scale) <= 0) c.Check(H5DSset_scale(scale, sc.name) >= 0, fmt::format("H5DSset_scale {}", sc.path));
+        c.Check(H5DSattach_scale(ds, scale, static_cast<unsigned>(d)) >= 0, fmt::format("H5DSattach_scale {} to {}[{}]", sc.path, t, d));
+      }
+      c.Check(H5DSset_label(ds, static_cast<unsigned>(d), labels[d]) >= 0, fmt::format("H5DSset_label {}[{}]", t, d));
+    }
+  }
+}
+
 std::string NowUtc() {
   const std::time_t t = std::time(nullptr);
   char buf[32];
@@ -161,6 +191,12 @@ std::string NowUtc() {
 }
 
 }  // namespace
+
+const std::vector<std::string>& ActuatorStatusCodeNames() {
+  static const std::vector<std::string> names = {"tracking",   "min_down_tension", "max_down_tension",
+                                                 "min_stroke", "max_stroke",       "max_main_stress"};
+  return names;
+}
 
 std::string LayoutHash(const mesh::Layout& layout, const std::vector<double>& temperatures_c) {
   std::string bytes;
@@ -252,9 +288,20 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
         SetDoubleAttr(c, g, "focal_ratio", h.focal_ratio);
         SetDoubleAttr(c, g, "cumcm_focal_fraction", h.cumcm_focal_fraction);
         SetDoubleAttr(c, g, "aperture_diameter_m", h.aperture_diameter_m);
-        if (std::isfinite(h.stroke_min_m) && std::isfinite(h.stroke_max_m)) {
-          SetDoubleAttr(c, g, "stroke_min_m", h.stroke_min_m);
-          SetDoubleAttr(c, g, "stroke_max_m", h.stroke_max_m);
+        {
+          // The convention as a number too, and the paraboloid it fixes (the same for
+          // every pointing): focal length f, vertex offset h, the aperture's half angle.
+          geometry::ParaboloidParams pp;
+          pp.convention = geometry::ParseParaboloidConvention(h.paraboloid_convention);
+          pp.sphere_radius_m = h.sphere_radius_m;
+          pp.focal_ratio = h.focal_ratio;
+          pp.cumcm_focal_fraction = h.cumcm_focal_fraction;
+          pp.aperture_diameter_m = h.aperture_diameter_m;
+          const geometry::Paraboloid para(pp, Eigen::Vector3d(0, 0, -1));
+          SetIntAttr(c, g, "paraboloid_convention_code", static_cast<int>(pp.convention));
+          SetDoubleAttr(c, g, "focal_length_m", para.focal_length_m());
+          SetDoubleAttr(c, g, "vertex_offset_m", para.vertex_offset_m());
+          SetDoubleAttr(c, g, "aperture_half_angle_deg", std::acos(para.rim_cos()) * 180 / M_PI);
         }
         size_t width = 1;
         for (const auto& id : h.actuator_ids) width = std::max(width, id.size());
@@ -263,17 +310,47 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
         H5 st(H5Tcopy(H5T_C_S1), H5Tclose);
         H5Tset_size(st, width);
         H5Tset_strpad(st, H5T_STR_NULLPAD);
-        WriteDataset(c, g, "actuator_ids", st, st, {hsize_t(na)}, ids.data(), "",
+        WriteDataset(c, g, "actuator_ids", st, st, {hsize_t(na)}, ids.data(), "1",
                      "actuator (= node) ids of the CUMCM data, in table order");
+      }
+      {
+        // The limits (NaN: not recorded, the attribute is left out).
+        H5 g(H5Gcreate2(file, "limits", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+        c.Check(g.ok(), "group limits");
+        SetStringAttr(c, g, "description",
+                      "the model's safety limits the calibration held: actuator stroke range [m], down-cable tension bounds [N], "
+                      "main-cable allowable stress [Pa]");
+        const std::pair<const char*, double> limits[] = {{"stroke_min_m", h.stroke_min_m},
+                                                         {"stroke_max_m", h.stroke_max_m},
+                                                         {"down_min_tension_n", h.down_min_tension_n},
+                                                         {"down_max_tension_n", h.down_max_tension_n},
+                                                         {"main_allowable_stress_pa", h.main_allowable_stress_pa}};
+        for (const auto& [name, v] : limits)
+          if (std::isfinite(v)) SetDoubleAttr(c, g, name, v);
+      }
+      {
+        H5 g(H5Gcreate2(file, "interpolation", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
+        c.Check(g.ok(), "group interpolation");
+        const InterpolationScheme& is = h.interpolation;
+        SetStringAttr(c, g, "description",
+                      "how the table is interpolated (docs/interpolation.md): in space by six-node quadratic spherical triangles "
+                      "on gnomonic area coordinates, in temperature by the natural cubic spline; the improved method interpolates "
+                      "S_C = S - S0 - S_G(P_i) and adds S0 + S_G(P)");
+        SetIntAttr(c, g, "spatial_nodes_per_triangle", is.spatial_nodes_per_triangle);
+        SetIntAttr(c, g, "spatial_order", is.spatial_order);
+        SetStringAttr(c, g, "area_coordinates", is.area_coordinates);
+        SetIntAttr(c, g, "temperature_spline_degree", is.temperature_spline_degree);
+        SetDoubleAttr(c, g, "temperature_end_second_derivative", is.temperature_end_second_derivative);
+        SetIntAttr(c, g, "improved_subtracts_geometric", is.improved_subtracts_geometric);
       }
       {
         H5 g(H5Gcreate2(file, "layout", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
         c.Check(g.ok(), "group layout");
         WriteDataset(c, g, "temperatures_c", H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, {hsize_t(nt)}, h.temperatures_c.data(), "degC",
-                     "discrete ambient temperatures (uniform spacing)");
+                     "discrete ambient temperatures, strictly increasing (uniform spacing not required)");
         std::vector<std::int32_t> topo;
         for (const auto& t : h.layout.triangles) topo.insert(topo.end(), t.begin(), t.end());
-        WriteDataset(c, g, "topology", H5T_NATIVE_INT32, H5T_STD_I32LE, {hsize_t(h.layout.triangles.size()), 6}, topo.data(), "",
+        WriteDataset(c, g, "topology", H5T_NATIVE_INT32, H5T_STD_I32LE, {hsize_t(h.layout.triangles.size()), 6}, topo.data(), "1",
                      "six point ids per spherical triangle: vertices 1, 2, 3 (counterclockwise from outside), then the "
                      "midpoints of edges 1-2, 2-3, 3-1");
         std::vector<double> az(np), ze(np), dir(3 * np);
@@ -305,10 +382,18 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
         H5 g(H5Gcreate2(file, "entries", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose);
         c.Check(g.ok(), "group entries");
         const std::int8_t zero8 = 0;
-        WriteDataset(c, g, "actuator_status", H5T_NATIVE_INT8, H5T_STD_I8LE, dims3, nullptr, "",
-                     "per actuator: 0 tracking, 1 released at min down tension, 2 at max down tension, 3 at min stroke, "
-                     "4 at max stroke",
+        WriteDataset(c, g, "actuator_status", H5T_NATIVE_INT8, H5T_STD_I8LE, dims3, nullptr, "1",
+                     "per actuator: 0 tracking, 1 released at the minimum down-cable tension, 2 released at the maximum "
+                     "down-cable tension, 3 released at the minimum stroke, 4 released at the maximum stroke, 5 released for a "
+                     "main cable at the allowable stress (one end holds the stress, the other follows it)",
                      chunk3, &zero8);
+        {
+          std::string codes;
+          for (size_t k = 0; k < ActuatorStatusCodeNames().size(); ++k)
+            codes += fmt::format("{}{}={}", k ? "," : "", k, ActuatorStatusCodeNames()[k]);
+          H5 as_attr(H5Dopen2(g, "actuator_status", H5P_DEFAULT), H5Dclose);
+          SetStringAttr(c, as_attr, "codes", codes);
+        }
         H5 as(H5Dopen2(g, "actuator_status", dapl), H5Dclose);
         H5 fspace(H5Dget_space(ds), H5Sclose);
         H5 aspace(H5Dget_space(as), H5Sclose);
@@ -329,17 +414,17 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
           WriteDataset(c, g, name, mt, ft, {hsize_t(nt), hsize_t(np)}, v.data(), units, desc);
         };
         table(
-            "status", [](const EntryRecord& e) { return static_cast<std::int8_t>(e.status); }, H5T_NATIVE_INT8, H5T_STD_I8LE, "",
+            "status", [](const EntryRecord& e) { return static_cast<std::int8_t>(e.status); }, H5T_NATIVE_INT8, H5T_STD_I8LE, "1",
             "0 pending, 1 converged, 2 failed (never stored as converged)");
         table(
-            "iterations", [](const EntryRecord& e) { return e.iterations; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "", "Newton iterations");
+            "iterations", [](const EntryRecord& e) { return e.iterations; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "1", "Newton iterations");
         table(
-            "attempts", [](const EntryRecord& e) { return e.attempts; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "", "calibration attempts");
+            "attempts", [](const EntryRecord& e) { return e.attempts; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "1", "calibration attempts");
         table(
-            "released_count", [](const EntryRecord& e) { return e.released_count; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "",
+            "released_count", [](const EntryRecord& e) { return e.released_count; }, H5T_NATIVE_INT32, H5T_STD_I32LE, "1",
             "nodes released from tracking (held at a safety limit)");
         table(
-            "safe", [](const EntryRecord& e) { return e.safe; }, H5T_NATIVE_INT8, H5T_STD_I8LE, "", "1 if every safety limit holds");
+            "safe", [](const EntryRecord& e) { return e.safe; }, H5T_NATIVE_INT8, H5T_STD_I8LE, "1", "1 if every safety limit holds");
         const struct {
           const char* name;
           double EntryRecord::*field;
@@ -371,6 +456,22 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
         SetStringAttr(c, g, "model_text", h.model_text);
         SetStringAttr(c, g, "build_options", h.build_options_json);
         SetStringAttr(c, g, "host", h.host);
+      }
+      {
+        // Dimension scales: temperature, paraboloid (azimuth and zenith), actuator.
+        const ScaleSpec temp{"layout/temperatures_c", "temperature_c"}, az{"layout/azimuth_deg", "azimuth_deg"},
+            zen{"layout/zenith_deg", "zenith_deg"}, act{"base/actuator_ids", "actuator_id"};
+        AttachScales(c, file, {"strokes_m", "entries/actuator_status"}, {{temp}, {az, zen}, {act}},
+                     {"temperature", "paraboloid", "actuator"});
+        std::vector<std::string> tables = {"entries/status", "entries/iterations", "entries/attempts", "entries/released_count",
+                                           "entries/safe"};
+        for (const char* f :
+             {"shape_rms_m", "shape_rms_tracking_m", "max_shape_error_m", "equilibrium_residual_n", "min_down_tension_n",
+              "max_down_tension_n", "min_main_stress_pa", "max_main_stress_pa", "min_stroke_m", "max_stroke_m", "verification_m", "time_s"})
+          tables.push_back(std::string("entries/") + f);
+        AttachScales(c, file, tables, {{temp}, {az, zen}}, {"temperature", "paraboloid"});
+        AttachScales(c, file, {"base/s0_m", "base/node_positions_m"}, {{act}}, {"actuator"});
+        AttachScales(c, file, {"layout/direction"}, {{az, zen}}, {"paraboloid"});
       }
       c.Check(H5Fflush(file, H5F_SCOPE_GLOBAL) >= 0, "flush");
     } catch (...) {
@@ -504,7 +605,7 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
     h.focal_ratio = r.DoubleAttr(g, "focal_ratio");
     h.cumcm_focal_fraction = r.DoubleAttr(g, "cumcm_focal_fraction");
     h.aperture_diameter_m = r.DoubleAttr(g, "aperture_diameter_m");
-    if (H5Aexists(g, "stroke_min_m") > 0) {
+    if (db.format_version == 2 && H5Aexists(g, "stroke_min_m") > 0) {
       h.stroke_min_m = r.DoubleAttr(g, "stroke_min_m");
       h.stroke_max_m = r.DoubleAttr(g, "stroke_max_m");
       if (!(h.stroke_min_m < h.stroke_max_m)) r.Fail(fmt::format("base: stroke range [{}, {}] m is empty", h.stroke_min_m, h.stroke_max_m));
@@ -516,6 +617,29 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
     if (r.Dims("base/actuator_ids") != std::vector<hsize_t>{na} || H5Dread(ds, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, ids.data()) < 0)
       r.Fail("base/actuator_ids unreadable");
     for (hsize_t i = 0; i < na; ++i) h.actuator_ids.emplace_back(std::string(ids.data() + i * width, width).c_str());
+  }
+  if (db.format_version >= 3) {
+    // The limits (an attribute left out: not recorded) and the interpolation scheme.
+    H5 g(H5Gopen2(file, "limits", H5P_DEFAULT), H5Gclose);
+    if (!g.ok()) r.Fail("group 'limits' missing");
+    for (const auto& [name, v] : {std::pair<const char*, double*>{"stroke_min_m", &h.stroke_min_m},
+                                  {"stroke_max_m", &h.stroke_max_m},
+                                  {"down_min_tension_n", &h.down_min_tension_n},
+                                  {"down_max_tension_n", &h.down_max_tension_n},
+                                  {"main_allowable_stress_pa", &h.main_allowable_stress_pa}})
+      if (H5Aexists(g, name) > 0) *v = r.DoubleAttr(g, name);
+    if (std::isfinite(h.stroke_min_m) != std::isfinite(h.stroke_max_m) ||
+        (std::isfinite(h.stroke_min_m) && !(h.stroke_min_m < h.stroke_max_m)))
+      r.Fail(fmt::format("limits: stroke range [{}, {}] m is empty or half given", h.stroke_min_m, h.stroke_max_m));
+    H5 gi(H5Gopen2(file, "interpolation", H5P_DEFAULT), H5Gclose);
+    if (!gi.ok()) r.Fail("group 'interpolation' missing");
+    InterpolationScheme& is = h.interpolation;
+    is.spatial_nodes_per_triangle = r.IntAttr(gi, "spatial_nodes_per_triangle");
+    is.spatial_order = r.IntAttr(gi, "spatial_order");
+    is.area_coordinates = r.StringAttr(gi, "area_coordinates");
+    is.temperature_spline_degree = r.IntAttr(gi, "temperature_spline_degree");
+    is.temperature_end_second_derivative = r.DoubleAttr(gi, "temperature_end_second_derivative");
+    is.improved_subtracts_geometric = r.IntAttr(gi, "improved_subtracts_geometric");
   }
   h.node_positions_m = r.Read<double>("base/node_positions_m", H5T_NATIVE_DOUBLE, {na, 3});
   h.temperatures_c = r.Read<double>("layout/temperatures_c", H5T_NATIVE_DOUBLE, {nt});

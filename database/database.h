@@ -1,16 +1,24 @@
-// The open-loop control database (paper section 3.5; docs/database.md) as one
-// self-describing HDF5 file, readable with h5py, MATLAB and h5dump:
+// The open-loop control database (paper section 3.5; docs/database.md, docs/formats.md)
+// as one self-describing HDF5 file, readable with h5py, MATLAB and h5dump:
 //
-//   /                         attrs: format = "fastcal-database", format_version = 2
-//                             (1 still read: the same without checksums and stroke range),
-//                             software_version, model_name, model_sha256, layout_sha256,
-//                             created_utc, finished_utc, complete (0/1), shard
+//   /                         attrs: format = "fastcal-database", format_version = 3
+//                             (1 and 2 still read), software_version, model_name,
+//                             model_sha256, layout_sha256, created_utc, finished_utc,
+//                             complete (0/1), shard, description
 //   /base/s0_m                [A] base-sphere strokes S0 (m); attr t0_c
 //   /base/actuator_ids        [A] fixed-length strings, the actuator (node) ids
 //   /base/node_positions_m    [A][3] base-sphere node positions (for S_G of eq. 12-13);
-//                             attrs sphere_radius_m, paraboloid_convention, focal_ratio,
-//                             cumcm_focal_fraction, aperture_diameter_m; on /base
-//                             stroke_min_m, stroke_max_m (the model's actuator range)
+//                             on /base the paraboloid convention: sphere_radius_m,
+//                             paraboloid_convention (text) and paraboloid_convention_code
+//                             (0 fast, 1 cumcm), focal_ratio, cumcm_focal_fraction,
+//                             aperture_diameter_m, and (version 3) the derived
+//                             focal_length_m, vertex_offset_m, aperture_half_angle_deg
+//   /limits                   attrs (version 3): stroke_min_m, stroke_max_m,
+//                             down_min_tension_n, down_max_tension_n,
+//                             main_allowable_stress_pa (version 2: the stroke range as
+//                             /base attrs; version 1: none)
+//   /interpolation            attrs (version 3): the scheme the table is made for
+//                             (InterpolationScheme below), numeric and text
 //   /layout/temperatures_c    [T] discrete temperatures (degC), strictly increasing
 //                             (database/temperature_list.h; uniform not required)
 //   /layout/topology          [N_tri][6] int32: v1 v2 v3 m12 m23 m31 (point ids)
@@ -25,11 +33,14 @@
 //                             equilibrium_residual_n, min/max_down_tension_n,
 //                             min/max_main_stress_pa, min/max_stroke_m,
 //                             verification_m, time_s (float64); safe (int8)
-//   /entries/actuator_status  [T][P][A] int8: calib::NodeStatus of every actuator
-//   /provenance               attrs: model_text, build_options (JSON), host, notes
-// Units and meanings are attributes of every dataset. Integrity (version 2): every
-// dataset is chunked with a Fletcher-32 checksum per chunk, and the object headers carry
-// HDF5's metadata checksums.
+//   /entries/actuator_status  [T][P][A] int8: the codes of ActuatorStatusCodeNames()
+//   /provenance               attrs: model_text, build_options (JSON), host
+// Every dataset has `units` ("1" for every dimensionless one) and `description`
+// attributes. Version 3: HDF5 dimension scales (H5DS) — /layout/temperatures_c,
+// /layout/azimuth_deg and /layout/zenith_deg, /base/actuator_ids — attached to the
+// dimensions of /strokes_m, /entries/* and /base/s0_m, /base/node_positions_m. Integrity
+// (version 2 on): every dataset is chunked with a Fletcher-32 checksum per chunk, and the
+// object headers carry HDF5's metadata checksums.
 #pragma once
 
 #include "mesh/layout.h"
@@ -43,6 +54,37 @@
 namespace fastcal::database {
 
 enum class EntryStatus : std::int8_t { kPending = 0, kConverged = 1, kFailed = 2 };
+
+// The database format version this library writes (it reads 1 to this).
+constexpr int kFormatVersion = 3;
+
+// The codes of /entries/actuator_status, index = code: the values and names of
+// calib::NodeStatus (checked against it by tests/calib_build_identity_test.cc): 0
+// "tracking", 1 "min_down_tension", 2 "max_down_tension", 3 "min_stroke", 4
+// "max_stroke", 5 "max_main_stress" (released for a main cable at the allowable
+// stress). Stored in the dataset's `codes` attribute ("0=tracking,1=...") and its
+// description.
+const std::vector<std::string>& ActuatorStatusCodeNames();
+
+// How the stroke table is meant to be interpolated (the scheme of interp::Interpolator,
+// docs/interpolation.md): stored as /interpolation attributes (version 3), read back,
+// and checked by the query on open (a file that asks for another scheme is refused).
+struct InterpolationScheme {
+  int spatial_nodes_per_triangle = 6;            // six-node (quadratic) spherical triangles
+  int spatial_order = 2;                         // polynomial order of the shape functions
+  std::string area_coordinates = "gnomonic";     // the triangle's area coordinates (docs/interpolation.md)
+  int temperature_spline_degree = 3;             // natural cubic spline in temperature (eq. 7-11)
+  double temperature_end_second_derivative = 0;  // natural: S'' = 0 at the first and last knot
+  // Improved method (eq. 12-13): S_C = S - S0 - S_G(P_i) is interpolated and S0 + S_G(P)
+  // added back (1); 0 would mean the table is interpolated as it is.
+  int improved_subtracts_geometric = 1;
+  bool operator==(const InterpolationScheme& o) const {
+    return spatial_nodes_per_triangle == o.spatial_nodes_per_triangle && spatial_order == o.spatial_order &&
+           area_coordinates == o.area_coordinates && temperature_spline_degree == o.temperature_spline_degree &&
+           temperature_end_second_derivative == o.temperature_end_second_derivative &&
+           improved_subtracts_geometric == o.improved_subtracts_geometric;
+  }
+};
 
 // One calibrated (temperature, paraboloid) entry.
 struct EntryRecord {
@@ -69,6 +111,11 @@ struct DatabaseHeader {
   std::string paraboloid_convention = "fast";
   // The model's actuator stroke range [m]; NaN: not recorded (no range check on open).
   double stroke_min_m = std::numeric_limits<double>::quiet_NaN(), stroke_max_m = std::numeric_limits<double>::quiet_NaN();
+  // The model's other safety limits (version 3; NaN: not recorded): down-cable tension
+  // bounds [N] and the main cables' allowable stress [Pa].
+  double down_min_tension_n = std::numeric_limits<double>::quiet_NaN(), down_max_tension_n = std::numeric_limits<double>::quiet_NaN();
+  double main_allowable_stress_pa = std::numeric_limits<double>::quiet_NaN();
+  InterpolationScheme interpolation;
   std::vector<double> temperatures_c;
   mesh::Layout layout;
 };

@@ -115,6 +115,14 @@ void Interpolator::Init() {
   na_ = db_.num_actuators;
   if (nt_ < 1 || np_ < 1 || na_ < 1) throw std::runtime_error("interpolator: the database has an empty table");
   if (h.node_positions_m.size() != static_cast<size_t>(3 * na_)) throw std::runtime_error("interpolator: node positions missing");
+  // The scheme the file declares (version 3; older files carry the default) must be this one.
+  if (const database::InterpolationScheme& is = h.interpolation; !(is == database::InterpolationScheme{}))
+    throw std::runtime_error(
+        fmt::format("interpolator: the database asks for another interpolation scheme than this query implements (/interpolation: "
+                    "{} nodes per triangle of order {}, {} area coordinates, temperature spline of degree {} with end S'' = {}, "
+                    "improved_subtracts_geometric = {}; this query: 6, 2, gnomonic, 3, 0, 1)",
+                    is.spatial_nodes_per_triangle, is.spatial_order, is.area_coordinates, is.temperature_spline_degree,
+                    is.temperature_end_second_derivative, is.improved_subtracts_geometric));
   para_.sphere_radius_m = h.sphere_radius_m;
   para_.convention = h.paraboloid_convention == "cumcm" ? geometry::ParaboloidConvention::kCumcm : geometry::ParaboloidConvention::kFast;
   para_.focal_ratio = h.focal_ratio;

@@ -124,7 +124,7 @@ TEST_F(DatabaseIntegrity, WrittenWithChecksumsAndStrokeRange) {
     w.strokes_deflate_level = level;
     WriteDatabase(path, s.header, s.entries, w);
     const Database db = ReadDatabase(path, false);
-    EXPECT_EQ(db.format_version, 2);
+    EXPECT_EQ(db.format_version, kFormatVersion);
     EXPECT_EQ(db.header.stroke_min_m, -0.6);
     EXPECT_EQ(db.header.stroke_max_m, 0.6);
     std::vector<double> strokes(static_cast<size_t>(db.num_temperatures) * db.num_points * db.num_actuators);
