@@ -37,23 +37,6 @@ void AddLayoutOptions(CLI::App* cmd, LayoutArgs* a) {
       ->capture_default_str();
 }
 
-std::vector<double> ParseTemperatures(const std::string& s) {
-  std::vector<double> t;
-  if (std::count(s.begin(), s.end(), ':') == 2) {
-    const auto a = s.find(':'), b = s.rfind(':');
-    mesh::TemperatureGridOptions o;
-    o.first_c = util::ParseDouble("--temperatures-c", s.substr(0, a), s);
-    o.step_c = util::ParseDouble("--temperatures-c", s.substr(a + 1, b - a - 1), s);
-    o.last_c = util::ParseDouble("--temperatures-c", s.substr(b + 1), s);
-    std::string why;
-    if (!o.Check(&why)) throw std::runtime_error(fmt::format("--temperatures-c '{}': {}", s, why));
-    t = mesh::MakeTemperatureGrid(o);
-  } else {
-    t = util::ParseDoubleList("--temperatures-c", s);
-  }
-  return t;
-}
-
 mesh::Layout MakeLayout(const LayoutArgs& a) {
   mesh::Layout layout;
   mesh::LayoutValidationOptions vo;
@@ -139,7 +122,7 @@ void RunBuildCommand(const BuildArgs& a) {
   o.retry.cold_start_step = 0.1;
   o.retry.max_continuation_halvings = 10;
   o.retry.max_newton_iterations = 60;
-  const std::vector<double> temps = ParseTemperatures(a.layout.temperatures);
+  const std::vector<double> temps = database::ParseTemperatureList("--temperatures-c", a.layout.temperatures);
   const mesh::Layout layout = MakeLayout(a.layout);
   models::ModelConfig cfg = models::LoadModelConfig(a.model);
   if (std::string why; !database::CheckTemperatureList(temps, cfg.min_temperature_c, cfg.max_temperature_c, &why))
@@ -185,6 +168,47 @@ void RunInfo(const InfoArgs& a) {
     for (int a = 0; a < db.num_actuators; ++a)
       if (const int st = db.actuator_status[k * db.num_actuators + a]; st != 0) by_limit[st]++;
   }
+  if (a.json) {
+    nlohmann::json j = {{"format", "fastcal-database-info"}, {"format_version", 1}};
+    j["database"] = DatabaseIdentityJson(path, h);
+    j["database_format_version"] = db.format_version;
+    j["complete"] = db.complete;
+    j["num_paraboloids"] = db.num_points;
+    j["num_triangles"] = h.layout.triangles.size();
+    j["num_actuators"] = db.num_actuators;
+    j["temperatures_c"] = h.temperatures_c;
+    j["t0_c"] = h.t0_c;
+    j["cap_zenith_deg"] = h.layout.cap_zenith_deg;
+    j["paraboloid"] = {{"convention", h.paraboloid_convention},
+                       {"sphere_radius_m", h.sphere_radius_m},
+                       {"focal_ratio", h.focal_ratio},
+                       {"cumcm_focal_fraction", h.cumcm_focal_fraction},
+                       {"aperture_diameter_m", h.aperture_diameter_m}};
+    auto num = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };  // null: not recorded
+    j["limits"] = {{"stroke_min_m", num(h.stroke_min_m)},
+                   {"stroke_max_m", num(h.stroke_max_m)},
+                   {"down_min_tension_n", num(h.down_min_tension_n)},
+                   {"down_max_tension_n", num(h.down_max_tension_n)},
+                   {"main_allowable_stress_pa", num(h.main_allowable_stress_pa)}};
+    j["entries"] = {
+        {"converged", n_conv}, {"failed", n_fail}, {"pending", n_pend}, {"unsafe", unsafe}, {"with_released", released_entries}};
+    if (n_conv > 0)
+      j["ranges"] = {{"shape_rms_max_m", rms_max},      {"shape_rms_tracking_max_m", rms_tr_max},
+                     {"down_tension_n", {tmin, tmax}},  {"main_stress_pa", {smin, smax}},
+                     {"node_releases", released_total}, {"node_releases_max_per_entry", released_max}};
+    nlohmann::json by = nlohmann::json::object();
+    for (const auto& [st, n] : by_limit)
+      by[st >= 0 && st < static_cast<int>(database::ActuatorStatusCodeNames().size()) ? database::ActuatorStatusCodeNames()[st]
+                                                                                      : "code " + std::to_string(st)] = n;
+    j["released_by_limit"] = by;
+    nlohmann::json failed = nlohmann::json::array();
+    for (size_t k = 0; k < db.status.size(); ++k)
+      if (db.status[k] == database::EntryStatus::kFailed)
+        failed.push_back({{"temperature_c", h.temperatures_c[k / db.num_points]}, {"paraboloid", k % db.num_points}});
+    j["failed_entries"] = failed;
+    fmt::print("{}\n", j.dump(1));
+    return;
+  }
   fmt::print("database     {}\n", path);
   fmt::print("format       fastcal-database v{}, software {}, shard {}\n", db.format_version, h.software_version, h.shard);
   fmt::print("model        {} (sha256 {})\n", h.model_name, h.model_sha256);
@@ -224,7 +248,7 @@ void AddBuildOptions(CLI::App* cmd, BuildArgs* a) {
   AddModelOption(cmd, &a->model);
   AddLayoutOptions(cmd, &a->layout);
   cmd->add_option("--out", a->out, "Database (HDF5); its journal is OUT.journal")->capture_default_str();
-  cmd->add_option("--threads", a->threads, "OpenMP threads (0: all cores) [1]")->capture_default_str();
+  AddThreadsOption(cmd, &a->threads, "the build (OpenMP)");
   cmd->add_option("--warm-start", a->warm_start,
                   "Start every entry from this old database's entry at the same apex and temperature (same layout and temperatures)");
   cmd->add_flag("--resume", a->resume, "Continue an interrupted build from OUT.journal");
@@ -238,7 +262,11 @@ void AddBuildOptions(CLI::App* cmd, BuildArgs* a) {
 }
 
 void AddMergeOptions(CLI::App* cmd, MergeArgs* a) {
-  cmd->add_option("inputs", a->inputs, "Shard databases (HDF5)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--db", a->inputs, "A shard database (HDF5); repeat for every shard")->check(CLI::ExistingFile);
+  cmd->add_option("inputs", a->inputs, "Shard databases (the old positional spelling)")->check(CLI::ExistingFile)->group("");
+  cmd->parse_complete_callback([a] {
+    if (a->inputs.empty()) throw CLI::RequiredError("merge: --db FILE (a shard database, once per shard)");
+  });
   cmd->add_option("--out", a->out, "Merged database (HDF5)")->required();
   cmd->add_flag("--overwrite", a->overwrite, "Replace an existing output");
   cmd->add_flag("--allow-incomplete", a->allow_incomplete, "Write the merge even if entries stay pending (a shard missing or unfinished)");
@@ -248,9 +276,12 @@ void AddMergeOptions(CLI::App* cmd, MergeArgs* a) {
       ->check(CLI::Range(0, 9));
 }
 
-void AddInfoOptions(CLI::App* cmd, InfoArgs* a) { cmd->add_option("db", a->db, "Database (HDF5)")->required(); }
+void AddInfoOptions(CLI::App* cmd, InfoArgs* a) {
+  AddDatabaseOption(cmd, &a->db, "Database (HDF5)", true, /*positional_alias=*/true);
+  cmd->add_flag("--json", a->json, "Print the summary as JSON (format fastcal-database-info, docs/formats.md)");
+}
 
-void AddVerifyOptions(CLI::App* cmd, VerifyArgs* a) { cmd->add_option("db", a->db, "Database (HDF5)")->required(); }
+void AddVerifyOptions(CLI::App* cmd, VerifyArgs* a) { AddDatabaseOption(cmd, &a->db, "Database (HDF5)", true, /*positional_alias=*/true); }
 
 void RunVerify(const VerifyArgs& a) {
   const database::Database db = database::ReadDatabase(a.db, /*load_tables=*/true);

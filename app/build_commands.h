@@ -43,6 +43,7 @@ void RunMerge(const MergeArgs& a);
 
 struct InfoArgs {
   std::string db;
+  bool json = false;  // --json: the summary as JSON
 };
 void AddInfoOptions(CLI::App* cmd, InfoArgs* a);
 void RunInfo(const InfoArgs& a);

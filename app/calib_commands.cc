@@ -87,6 +87,7 @@ void RunCalibrate(const CalibrateArgs& a) {
   spdlog::info("{}", r.report.BriefReport());
   json j;
   j["format"] = "fastcal-calibration-report";
+  j["format_version"] = 1;
   j["version"] = 1;
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);

@@ -9,6 +9,7 @@
 #include <cstring>
 #include <filesystem>
 #include <stdexcept>
+#include <thread>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -19,6 +20,31 @@ void AddModelOption(CLI::App* cmd, std::string* model_path) {
   *model_path = models::DefaultModelPath();
   cmd->add_option("--model", *model_path, "Model file (TOML); default: the bundled FAST model")->capture_default_str();
 }
+
+void ExitWith(int code, const std::string& message) {
+  spdlog::error("{}", message);
+  throw CLI::RuntimeError(code);
+}
+
+void AddDatabaseOption(CLI::App* cmd, std::string* db, const std::string& description, bool required, bool positional_alias) {
+  CLI::Option* opt = cmd->add_option("--db", *db, description);
+  if (positional_alias) {
+    CLI::Option* pos = cmd->add_option("db", *db, description)->group("");  // hidden: the old spelling
+    opt->excludes(pos);
+  }
+  if (required)
+    cmd->parse_complete_callback([db, cmd] {
+      if (db->empty()) throw CLI::RequiredError(fmt::format("{}: --db FILE (the database)", cmd->get_name()));
+    });
+}
+
+void AddThreadsOption(CLI::App* cmd, int* threads, const std::string& what) {
+  cmd->add_option("--threads", *threads, fmt::format("Threads of {} (0: all cores)", what))
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+}
+
+int ResolveThreads(int threads) { return threads > 0 ? threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency())); }
 
 models::ReflectorModel LoadModel(const std::string& path, bool fixed_ear_plates) {
   spdlog::info("loading model {} (form-finding the base state)", path);
@@ -61,6 +87,17 @@ void CheckOutputPath(const std::string& flag, const std::string& path, const std
 
 nlohmann::json ModelJson(const models::ReflectorModel& m) {
   return {{"path", m.config().path}, {"name", m.config().name}, {"sha256", m.hash()}};
+}
+
+nlohmann::json DatabaseIdentityJson(const std::string& path, const database::DatabaseHeader& h) {
+  return {{"path", path},
+          {"model_name", h.model_name},
+          {"model_sha256", h.model_sha256},
+          {"layout_sha256", h.layout_sha256},
+          {"software_version", h.software_version},
+          {"created_utc", h.created_utc},
+          {"finished_utc", h.finished_utc},
+          {"shard", h.shard}};
 }
 
 std::string SoftwareVersion() { return FASTCAL_VERSION; }

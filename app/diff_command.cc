@@ -56,6 +56,7 @@ void RunDiff(const DiffArgs& a) {
   }
   json j;
   j["format"] = "fastcal-diff";
+  j["format_version"] = 1;
   j["software"] = SoftwareVersion();
   j["old"] = {{"path", a.old_db}, {"model_sha256", old_db.header.model_sha256}, {"model_name", old_db.header.model_name}};
   j["new"] = {{"path", a.new_db}, {"model_sha256", h.model_sha256}, {"model_name", h.model_name}};
@@ -105,8 +106,21 @@ void RunDiff(const DiffArgs& a) {
 }
 
 void AddDiffOptions(CLI::App* cmd, DiffArgs* a) {
-  cmd->add_option("old", a->old_db, "The old database (HDF5)")->required();
-  cmd->add_option("new", a->new_db, "The new database (HDF5), same layout and temperatures")->required();
+  // --db OLD --db NEW (the one spelling of a database); the positional OLD NEW of the
+  // first version is still accepted, hidden.
+  cmd->add_option("--db", a->dbs, "Twice: the old database, then the new one (HDF5; same layout and temperatures)");
+  cmd->add_option("old", a->old_db, "The old database (HDF5)")->group("");
+  cmd->add_option("new", a->new_db, "The new database (HDF5)")->group("");
+  cmd->parse_complete_callback([a] {
+    if (!a->dbs.empty()) {
+      if (a->dbs.size() != 2 || !a->old_db.empty())
+        throw CLI::ValidationError("--db", fmt::format("give --db twice, the old database and then the new one (got {} databases)",
+                                                       a->dbs.size() + (a->old_db.empty() ? 0 : 1) + (a->new_db.empty() ? 0 : 1)));
+      a->old_db = a->dbs[0];
+      a->new_db = a->dbs[1];
+    }
+    if (a->old_db.empty() || a->new_db.empty()) throw CLI::RequiredError("diff: --db OLD --db NEW (the two databases)");
+  });
   cmd->add_option("--out-dir", a->out_dir, "Output folder: diff.json, cap.csv, net.csv, cap.png, net.png")->capture_default_str();
   cmd->add_option("--temperature-c", a->temperature_c, "Net map: the entry at this temperature (nearest) with the largest change")
       ->capture_default_str();

@@ -5,12 +5,14 @@
 #include <CLI/CLI.hpp>
 
 #include <string>
+#include <vector>
 
 namespace fastcal::app {
 
 struct DiffArgs {
   std::string old_db, new_db, out_dir = "diff";
-  double temperature_c = 20;  // the net map's entry: this temperature, the apex of the largest change there
+  std::vector<std::string> dbs;  // --db OLD --db NEW
+  double temperature_c = 20;     // the net map's entry: this temperature, the apex of the largest change there
   bool no_plot = false;
   std::string python = "/usr/bin/python3", plot_script;
 };

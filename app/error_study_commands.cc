@@ -2,6 +2,7 @@
 
 #include "app/common.h"
 #include "calib/build.h"
+#include "database/temperature_list.h"
 #include "geometry/paraboloid.h"
 #include "interp/interpolator.h"
 #include "mesh/layout.h"
@@ -114,7 +115,9 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   const std::vector<double>& ratios = totals.ratios;
   const int ok_rows = totals.converged_rows;
   const double median = totals.median_ratio();
-  nlohmann::json meta = {{"database", db_path},
+  nlohmann::json meta = {{"format", "fastcal-error-map"},
+                         {"format_version", 1},
+                         {"database", db_path},
                          {"database_temperatures_c", knots},
                          {"temperature_c", a.temperature_c},
                          {"apexes", a.map_apexes},
@@ -260,7 +263,9 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
         line += fmt::format(" {:>9s} [{}]", fmt::format("{:.2f}", o.order_fit), studies::PairwiseOrdersText(o.orders_pairwise));
     fmt::print("{} (improved)\n", line);
   }
-  nlohmann::json meta = {{"azimuth_deg", az0},
+  nlohmann::json meta = {{"format", "fastcal-error-convergence"},
+                         {"format_version", 1},
+                         {"azimuth_deg", az0},
                          {"zenith_deg", zen0},
                          {"triangle_of_small_layout", a.convergence_triangle},
                          {"temperature_c", a.temperature_c},
@@ -344,7 +349,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
     const std::string work = a.work_dir.empty() ? (fs::path(a.out_dir) / "work").string() : a.work_dir;
     fs::create_directories(work);
     db_path = (fs::path(work) / "error_study_small.h5").string();
-    const std::vector<double> temps = ParseDoubleList("--small-temperatures-c", a.small_temperatures);
+    const std::vector<double> temps = database::ParseTemperatureList("--small-temperatures-c", a.small_temperatures);
     const mesh::Layout layout = mesh::SmallLayout(az0, zen0, a.small_edge_m, a.small_rings);
     spdlog::info(
         "building the study's small database {}: {} paraboloids (SmallLayout at az {} zen {} deg, edge {} m, {} ring(s)) x {} temperatures",
@@ -374,7 +379,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   if (a.between == "auto") {
     so.between_knots_c = studies::KnotMidpointsAround(knots, a.temperature_c);
   } else if (a.between != "none") {
-    so.between_knots_c = ParseDoubleList("--between-knots-c", a.between);
+    so.between_knots_c = database::ParseTemperatureList("--between-knots-c", a.between);
     for (double t : so.between_knots_c)
       if (t < knots.front() || t > knots.back())
         throw std::runtime_error(
@@ -399,7 +404,9 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
     max_ratio = std::max(max_ratio, r.errors.ratio());
     min_ratio = std::min(min_ratio, r.errors.ratio());
   }
-  nlohmann::json meta = {{"database", db_path},
+  nlohmann::json meta = {{"format", "fastcal-error-study"},
+                         {"format_version", 1},
+                         {"database", db_path},
                          {"database_temperatures_c", knots},
                          {"triangle", triangle},
                          {"temperature_c", a.temperature_c},
@@ -428,23 +435,25 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
 
 void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
   a->plot_script = util::DataDir() + "/scripts/plot_error_study.py";  // <prefix>/share/fastcal/scripts
-  cmd->add_option("--db", a->db, "Database (HDF5); default: build a small one (SmallLayout around the apex) into --work-dir");
+  AddDatabaseOption(cmd, &a->db, "Database (HDF5); default: build a small one (SmallLayout around the apex) into --work-dir",
+                    /*required=*/false);
   cmd->add_option("--work-dir", a->work_dir, "Where the built-in database is built [default: OUT_DIR/work]");
   cmd->add_option("--triangle", a->triangle, "Triangle id of the database's layout");
   cmd->add_option("--azimuth-deg", a->azimuth_deg, "An apex inside the triangle of interest: source azimuth [deg] (default 30)");
   cmd->add_option("--zenith-deg", a->zenith_deg, "... and zenith angle [deg] (default 15)");
   cmd->add_option("--temperature-c", a->temperature_c, "Temperature of the spatial study [degC]")->capture_default_str();
-  cmd->add_option("--between-knots-c", a->between,
-                  "Temperature part: comma list [degC], 'auto' (midpoints of the knot intervals next to --temperature-c) or 'none'")
+  cmd->add_option(
+         "--between-knots-c", a->between,
+         "Temperature part: FIRST:STEP:LAST or a comma list [degC], 'auto' (midpoints of the knot intervals next to --temperature-c) or 'none'")
       ->capture_default_str();
   cmd->add_option("--temperature-apexes", a->temperature_apexes, "Temperature part: apexes (centroid, halfway to v0, node v0), 0..3")
       ->capture_default_str();
-  cmd->add_option("--small-temperatures-c", a->small_temperatures, "Built-in database: temperatures, comma list [degC]")
+  cmd->add_option("--small-temperatures-c", a->small_temperatures,
+                  "Built-in database: temperatures, FIRST:STEP:LAST or a comma list [degC]")
       ->capture_default_str();
   cmd->add_option("--small-edge-m", a->small_edge_m, "Built-in database: edge length [m]")->capture_default_str();
   cmd->add_option("--small-rings", a->small_rings, "Built-in database: rings of triangles [1]")->capture_default_str();
-  cmd->add_option("--threads", a->threads, "Threads of the built-in database builds and of the map's FE truths (0: all cores)")
-      ->capture_default_str();
+  AddThreadsOption(cmd, &a->threads, "the built-in database builds and of the map's FE truths");
   cmd->add_option("--out-dir", a->out_dir, "Output directory (CSV, JSON, PNG)")->capture_default_str();
   cmd->add_option("--python", a->python, "Python with matplotlib and numpy for the plots")->capture_default_str();
   cmd->add_option("--plot-script", a->plot_script, "The plotting script")->capture_default_str();

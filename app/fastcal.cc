@@ -70,7 +70,9 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", SoftwareVersion());
   bool quiet = false;
-  app.add_flag("-q,--quiet", quiet, "Only warnings and errors on the terminal");
+  app.add_flag("-q,--quiet", quiet, "Only warnings and errors on the terminal (before or after the subcommand)");
+  // Options a subcommand does not know (-q after it) go to the program.
+  app.fallthrough();
   app.parse_complete_callback([&] {
     if (quiet) spdlog::set_level(spdlog::level::warn);
   });
@@ -121,13 +123,18 @@ int main(int argc, char** argv) {
              "Model updating on its own: site-calibrate the base sphere and the given paraboloids on the twin, "
              "estimate the model parameters with Ceres, compare with the twin's truth",
              &a.update_model, AddUpdateModelOptions, RunUpdateModel);
+  // Exit codes (app/common.h, docs/formats.md): 0 done, 1 error, 2 limits exceeded,
+  // 3 refused, 64 a wrong command line.
   try {
     app.parse(argc, argv);
+  } catch (const CLI::RuntimeError& e) {
+    return e.get_exit_code();  // a command's own code (ExitWith); its message is logged
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    const int code = app.exit(e);  // prints the message (or the help / version, code 0)
+    return code == 0 ? kExitOk : kExitUsage;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "fastcal: error: %s\n", e.what());
-    return 1;
+    return kExitError;
   }
-  return 0;
+  return kExitOk;
 }

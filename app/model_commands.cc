@@ -77,6 +77,7 @@ void RunFormFind(const FormFindArgs& a) {
   const auto& ff = m.form_finding_summary();
   json j;
   j["format"] = "fastcal-base-state";
+  j["format_version"] = 1;
   j["version"] = 1;
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
@@ -143,6 +144,7 @@ void RunSolve(const SolveArgs& a) {
 
   json j;
   j["format"] = "fastcal-solve-results";
+  j["format_version"] = 1;
   j["version"] = 1;
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
@@ -202,7 +204,9 @@ void RunModelInfo(const ModelInfoArgs& a) {
   const double cable_weight = m.total_weight_n() - m.panel_weight_n() - disc;
   const auto ranges = CableRanges(m, m.base_tensions());
   double s0_lo = m.base_strokes().minCoeff(), s0_hi = m.base_strokes().maxCoeff();
-  json j = {{"model", ModelJson(m)},
+  json j = {{"format", "fastcal-model-info"},
+            {"format_version", 1},
+            {"model", ModelJson(m)},
             {"nodes", m.num_nodes()},
             {"main_cables", m.main_end() - m.main_begin()},
             {"boundary_cables", m.boundary_end() - m.boundary_begin()},

@@ -63,17 +63,18 @@ void RunQuery(const QueryArgs& a) {
   }
   if (!a.out.empty())
     CheckOutputPath("--out", a.out, {a.db, a.batch},
-                    {{"id,stroke_m", "azimuth_deg,zenith_deg,temperature_c,status"}, "\"temperature_weights\""}, a.overwrite);
+                    {{"id,stroke_m", "azimuth_deg,zenith_deg,temperature_c,status"}, "\"format\": \"fastcal-query"}, a.overwrite);
   const auto ip = interp::Interpolator::Open(a.db);
   const auto& ids = ip->header().actuator_ids;
   std::string out;
   json all = json::array();
   int refused = 0;
+  std::string first_refusal;
   if (a.format == "csv") {
     if (a.batch.empty()) {
       out = "id,stroke_m\n";
     } else {
-      out = "azimuth_deg,zenith_deg,temperature_c,status,any_released,any_unsafe";
+      out = "azimuth_deg,zenith_deg,temperature_c,status,reason,any_released,any_unsafe";
       for (const auto& id : ids) out += "," + id;
       out += "\n";
     }
@@ -86,7 +87,7 @@ void RunQuery(const QueryArgs& a) {
           fmt::format("triangle {} uses entries that break a safety limit (stored safe = 0); refused (--refuse-unsafe)", r.triangle);
     }
     if (!r.ok()) {
-      ++refused;
+      if (++refused == 1) first_refusal = fmt::format("{}: {}", interp::QueryStatusName(r.status), r.message);
       spdlog::error("query (az {}, zen {}, T {}): {}: {}", q.az, q.zen, q.t, interp::QueryStatusName(r.status), r.message);
     } else if (r.any_unsafe) {
       spdlog::warn("query (az {}, zen {}, T {}): ok_unsafe: entries that break a safety limit contribute (--refuse-unsafe refuses)", q.az,
@@ -100,24 +101,43 @@ void RunQuery(const QueryArgs& a) {
       if (r.ok())
         for (size_t i = 0; i < ids.size(); ++i) out += ids[i] + "," + models::ExactDouble(r.strokes_m[static_cast<int>(i)]) + "\n";
     } else {
-      out += fmt::format("{},{},{},{},{},{}", models::ExactDouble(q.az), models::ExactDouble(q.zen), models::ExactDouble(q.t),
-                         r.ok() ? (r.any_unsafe ? "ok_unsafe" : "ok") : "refused", r.any_released ? 1 : 0, r.any_unsafe ? 1 : 0);
+      // reason: the status name of a refusal (no commas), empty for ok and ok_unsafe.
+      out += fmt::format("{},{},{},{},{},{},{}", models::ExactDouble(q.az), models::ExactDouble(q.zen), models::ExactDouble(q.t),
+                         r.ok() ? (r.any_unsafe ? "ok_unsafe" : "ok") : "refused", r.ok() ? "" : interp::QueryStatusName(r.status),
+                         r.any_released ? 1 : 0, r.any_unsafe ? 1 : 0);
       for (size_t i = 0; i < ids.size(); ++i)
         out += "," + (r.ok() ? models::ExactDouble(r.strokes_m[static_cast<int>(i)]) : std::string("nan"));
       out += "\n";
     }
   }
-  if (a.format == "json") out = (a.batch.empty() ? all[0] : all).dump(1) + "\n";
-  if (refused > 0 && a.batch.empty()) throw std::runtime_error("the query was refused (see above); nothing written");
+  if (a.format == "json") {
+    // One query: its result object with the header fields; a batch: the header and
+    // "results", one object per row (docs/formats.md).
+    json doc = a.batch.empty() ? all[0] : json::object();
+    doc["format"] = a.batch.empty() ? "fastcal-query" : "fastcal-query-batch";
+    doc["format_version"] = 1;
+    doc["database"] = DatabaseIdentityJson(a.db, ip->header());
+    doc["method"] = a.method;
+    if (!a.batch.empty()) {
+      doc["refused"] = refused;
+      doc["results"] = std::move(all);
+    }
+    out = doc.dump(1) + "\n";
+  }
+  // A refused single query writes nothing; a batch writes every row (refused rows
+  // marked). Either way the exit code is kExitRefused (3), apart from errors (1).
+  if (refused > 0 && a.batch.empty()) ExitWith(kExitRefused, "the query was refused (" + first_refusal + "); nothing written");
   if (a.out.empty())
     fmt::print("{}", out);
   else
     WriteFileAtomically(a.out, out);
-  if (refused > 0) throw std::runtime_error(fmt::format("{} of {} queries were refused (marked 'refused')", refused, qs.size()));
+  if (refused > 0)
+    ExitWith(kExitRefused,
+             fmt::format("{} of {} queries were refused (marked 'refused'; the first: {})", refused, qs.size(), first_refusal));
 }
 
 void AddQueryOptions(CLI::App* cmd, QueryArgs* a) {
-  cmd->add_option("--db", a->db, "Database (HDF5)")->required();
+  AddDatabaseOption(cmd, &a->db, "Database (HDF5)");
   cmd->add_option("--azimuth-deg", a->azimuth_deg, "Source azimuth, from +x toward +y [deg]");
   cmd->add_option("--zenith-deg", a->zenith_deg, "Source zenith angle [deg]");
   cmd->add_option("--temperature-c", a->temperature_c, "Ambient temperature [degC]");

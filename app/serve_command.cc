@@ -21,12 +21,16 @@ void RunServe(const ServeArgs& a) {
 
 void AddServeOptions(CLI::App* cmd, ServeArgs* a) {
   service::ServerOptions& o = a->options;
-  cmd->add_option("--db", o.db_path, "Database to serve (HDF5)")->required();
+  AddDatabaseOption(cmd, &o.db_path, "Database to serve (HDF5)");
   cmd->add_option("--db-dir", o.db_dir, "Directory whose files POST /v1/reload and SIGHUP may load (default: reload disabled)");
   cmd->add_option("--listen", o.listen_address, "Address to listen on (other than loopback only with --token-file)")->capture_default_str();
   cmd->add_option("--port", o.port, "TCP port (0: any free port, logged)")->capture_default_str();
   cmd->add_option("--token-file", o.token_file, "File holding the bearer token every request must carry");
-  cmd->add_option("--threads", o.threads, "HTTP worker threads (one connection each at a time)")->capture_default_str();
+  // Not --threads (the compute threads of the other commands, default all cores): the
+  // number of HTTP workers; --threads is its old spelling, hidden.
+  CLI::Option* http =
+      cmd->add_option("--http-threads", o.threads, "HTTP worker threads (one connection each at a time)")->capture_default_str();
+  cmd->add_option("--threads", o.threads, "old spelling of --http-threads")->group("")->excludes(http);
   cmd->add_option("--max-body-bytes", o.max_body_bytes, "Request body limit [bytes]")->capture_default_str();
   cmd->add_option("--max-header-bytes", o.max_header_bytes, "Request header limit [bytes]")->capture_default_str();
   cmd->add_option("--max-batch", o.max_batch, "Queries per batch")->capture_default_str();

@@ -23,13 +23,12 @@ using nlohmann::json;
 
 namespace {
 
-// Exit codes (docs/tracking.md): 0 all within limits, 1 error (message on stderr),
-// 2 a speed or stroke limit exceeded, 3 steps refused (outside the cap or the
-// database's temperature range).
-constexpr int kExitLimit = 2, kExitRefused = 3;
+// Exit codes (app/common.h; docs/tracking.md, docs/formats.md): 0 all within limits, 1
+// error (message on stderr), 2 (kExitLimits) a speed or stroke limit exceeded, 3
+// (kExitRefused) steps refused (outside the cap or the database's temperature range).
 
 void AddCommon(CLI::App* cmd, TrackCommonArgs* a) {
-  cmd->add_option("--db", a->db, "Database (HDF5)")->required();
+  AddDatabaseOption(cmd, &a->db, "Database (HDF5)");
   cmd->add_option("--model", a->model, "Model file for the site and limits (default: the database's stored model text)");
   cmd->add_option("--dut1-s", a->dut1_s, "UT1-UTC [s] (IERS Bulletin A)")->capture_default_str();
   cmd->add_option("--xp-arcsec", a->xp_arcsec, "Polar motion x [arcsec]")->capture_default_str();
@@ -254,7 +253,7 @@ void RunTrack(const TrackArgs& a) {
   }
   if (s.speed_limit_steps > 0 || s.stroke_limit_steps > 0) {
     spdlog::error("limits exceeded: speed at {} steps, stroke at {} steps", s.speed_limit_steps, s.stroke_limit_steps);
-    throw CLI::RuntimeError(kExitLimit);
+    throw CLI::RuntimeError(kExitLimits);
   }
 }
 

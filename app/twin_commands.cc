@@ -1,6 +1,7 @@
 #include "app/twin_commands.h"
 
 #include "app/common.h"
+#include "database/temperature_list.h"
 #include "models/csv.h"
 #include "studies/twin_study.h"
 #include "twin/measurements.h"
@@ -95,6 +96,7 @@ void RunTwin(const TwinCommandArgs& args) {
   const Eigen::VectorXd g = twin::ShapeErrors(m, nullptr, rest.positions_m);
   json j = TwinJson(twin, m);
   j["format"] = "fastcal-twin";
+  j["format_version"] = 1;
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["rest_state_radial_error_m"] = Stats(g);
@@ -137,6 +139,7 @@ void RunSiteRound(const SiteArgs& a) {
   spdlog::info("{}", r.BriefReport());
   json j;
   j["format"] = "fastcal-site-calibration-round";
+  j["format_version"] = 1;
   j["software"] = SoftwareVersion();
   j["model"] = {{"path", m.config().path}, {"name", m.config().name}};
   j["survey"] = {{"path", survey.path},
@@ -202,6 +205,7 @@ void RunSiteCalibrate(const SiteArgs& a) {
   spdlog::info("base sphere at {} degC: {}", tb, r.BriefReport());
   json j;
   j["format"] = "fastcal-site-calibration";
+  j["format_version"] = 1;
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
@@ -329,7 +333,7 @@ json UpdateAndReport(const models::ReflectorModel& m, twin::Twin* twin, const st
 
 void RunTwinStudy(const StudyArgs& a) {
   // Check the extra states and the temperatures before any work.
-  const std::vector<double> e2e_temperatures = ParseDoubleList("--temperatures-c", a.temperatures);
+  const std::vector<double> e2e_temperatures = database::ParseTemperatureList("--temperatures-c", a.temperatures);
   if (a.patch_rings < 1 || a.patch_rings > 4) throw std::runtime_error(fmt::format("--patch-rings {} is outside 1..4", a.patch_rings));
   const twin::TwinConfig tc = LoadTwin(a.twin);
   const models::ReflectorModel m = LoadModel(a.twin.model);
@@ -340,6 +344,7 @@ void RunTwinStudy(const StudyArgs& a) {
   const auto log = [](const std::string& s) { spdlog::info("{}", s); };
   json j;
   j["format"] = "fastcal-twin-study";
+  j["format_version"] = 1;
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
@@ -374,7 +379,7 @@ void RunTwinStudy(const StudyArgs& a) {
   if (a.skip_update) return;
   // Model update.
   twin::ModelUpdateOptions uo;
-  uo.num_threads = a.threads;
+  uo.num_threads = ResolveThreads(a.threads);
   uo.max_iterations = a.update_iterations;
   std::vector<twin::ObservedState> obs = studies::Section4Observations(s4, twin, so);
   // Extra site-calibrated paraboloids (other apexes and temperatures) for the update.
@@ -391,7 +396,7 @@ void RunTwinStudy(const StudyArgs& a) {
   eo.samples = a.samples;
   eo.rings = a.patch_rings;
   eo.seed = a.sample_seed;
-  eo.threads = a.threads;
+  eo.threads = ResolveThreads(a.threads);
   eo.work_dir = a.out_dir;
   eo.temperatures_c = e2e_temperatures;
   const studies::EndToEndResult e2e = studies::RunEndToEnd(m, updated, &twin, s4.base.strokes_m, eo, log);
@@ -433,7 +438,8 @@ std::string ReadBytes(const std::string& path) {
 // The model update on survey files: a complete model folder in a.out (docs/measurements.md).
 void RunUpdateFromSurveys(const UpdateArgs& a) {
   if (a.out.empty()) throw std::runtime_error("--measurements needs --out DIR (the updated model's folder)");
-  if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
+  if (a.threads < 0 || a.update_iterations < 1)
+    throw std::runtime_error("--threads must be >= 0 (0: all cores) and --update-iterations >= 1");
   if (!(a.huber_k > 0) || a.robust_rounds < 1) throw std::runtime_error("--huber-k must be > 0 and --robust-rounds >= 1");
   const models::ReflectorModel m = LoadModel(a.twin.model);
   if (m.config().has_update)
@@ -469,7 +475,7 @@ void RunUpdateFromSurveys(const UpdateArgs& a) {
     fits.push_back(fit);
   }
   twin::ModelUpdateOptions uo;
-  uo.num_threads = a.threads;
+  uo.num_threads = ResolveThreads(a.threads);
   uo.max_iterations = a.update_iterations;
   uo.compute_covariance = !a.no_covariance;
   for (int i = 0; i < n; ++i)
@@ -557,7 +563,8 @@ void RunUpdateFromSurveys(const UpdateArgs& a) {
 void RunUpdateModel(const UpdateArgs& a) {
   if (!a.measurements.empty()) return RunUpdateFromSurveys(a);
   RequireFinite("--base-temperature-c", a.base_temperature_c);
-  if (a.threads < 1 || a.update_iterations < 1) throw std::runtime_error("--threads and --update-iterations must be >= 1");
+  if (a.threads < 0 || a.update_iterations < 1)
+    throw std::runtime_error("--threads must be >= 0 (0: all cores) and --update-iterations >= 1");
   const models::ReflectorModel m = LoadModel(a.twin.model);
   const auto& cfg = m.config();
   if (std::string why; !models::CheckTemperature(cfg, a.base_temperature_c, &why)) throw std::runtime_error("--base-temperature-c " + why);
@@ -572,6 +579,7 @@ void RunUpdateModel(const UpdateArgs& a) {
   if (!base.converged) throw std::runtime_error("the base-sphere site calibration did not reach epsilon: " + base.message);
   json j;
   j["format"] = "fastcal-model-update";
+  j["format_version"] = 1;
   j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
@@ -585,7 +593,7 @@ void RunUpdateModel(const UpdateArgs& a) {
     obs.push_back(
         SiteCalibratedState(m, &twin, "state " + a.states[k], states[k], base.strokes_m - m.base_strokes(), so.paraboloid, &j["states"]));
   twin::ModelUpdateOptions uo;
-  uo.num_threads = a.threads;
+  uo.num_threads = ResolveThreads(a.threads);
   uo.max_iterations = a.update_iterations;
   twin::ModelUpdateResult up;
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
@@ -682,8 +690,9 @@ void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a) {
   cmd->add_option("--patch-rings", a->patch_rings, "End to end: rings of triangles of the patch around (269.29, 26.41), 1..4")
       ->capture_default_str();
   cmd->add_option("--sample-seed", a->sample_seed, "End to end: seed of the samples")->capture_default_str();
-  cmd->add_option("--temperatures-c", a->temperatures, "End to end: database temperatures, comma list [degC]")->capture_default_str();
-  cmd->add_option("--threads", a->threads, "Threads (database builds, model-update states)")->capture_default_str();
+  cmd->add_option("--temperatures-c", a->temperatures, "End to end: database temperatures, FIRST:STEP:LAST or a comma list [degC]")
+      ->capture_default_str();
+  AddThreadsOption(cmd, &a->threads, "the database builds and the model-update states");
   cmd->add_option("--update-iterations", a->update_iterations, "Model update: Ceres iterations")->capture_default_str();
   cmd->add_option("--extra-state", a->extra_states,
                   "Model update: another site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' (repeatable)");
@@ -695,7 +704,7 @@ void AddUpdateModelOptions(CLI::App* cmd, UpdateArgs* a) {
                   "A site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' [deg, deg, degC] (repeatable)");
   cmd->add_option("--base-temperature-c", a->base_temperature_c, "Temperature of the base-sphere calibration [degC]")
       ->capture_default_str();
-  cmd->add_option("--threads", a->threads, "Threads (model-update states)")->capture_default_str();
+  AddThreadsOption(cmd, &a->threads, "the model-update states");
   cmd->add_option("--update-iterations", a->update_iterations, "Ceres iterations")->capture_default_str();
   cmd->add_option("--out-dir", a->out_dir, "Output folder: update.json, update_down_cables.csv")->capture_default_str();
   cmd->add_option("--measurements", a->measurements,

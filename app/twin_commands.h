@@ -53,7 +53,7 @@ struct StudyArgs {
   TwinArgs twin;
   std::string out_dir = "twin-study";
   bool skip_update = false, skip_end_to_end = false;
-  int samples = 20, threads = 2, update_iterations = 10, patch_rings = 1;
+  int samples = 20, threads = 0, update_iterations = 10, patch_rings = 1;
   std::uint64_t sample_seed = 1;
   std::string temperatures = "0,10,20,30";
   std::vector<std::string> extra_states;  // "azimuth_deg,zenith_deg,temperature_c"
@@ -66,7 +66,7 @@ struct UpdateArgs {
   TwinArgs twin;
   std::vector<std::string> states;  // "azimuth_deg,zenith_deg,temperature_c"
   double base_temperature_c = 20;
-  int threads = 2, update_iterations = 10;
+  int threads = 0, update_iterations = 10;
   std::string out_dir = "model-update";
   // On survey files (issue 16): --measurements S1.csv ... --out DIR.
   std::vector<std::string> measurements;

@@ -1,6 +1,11 @@
 #include "database/temperature_list.h"
 
+#include "mesh/temperature_grid.h"
+#include "util/parse.h"
+
+#include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 #include <fmt/format.h>
 
@@ -26,6 +31,21 @@ bool CheckTemperatureList(const std::vector<double>& t, double min_c, double max
                       i, t[i], i - 1, t[i - 1]));
   }
   return true;
+}
+
+std::vector<double> ParseTemperatureList(const std::string& flag, const std::string& text) {
+  const auto colons = std::count(text.begin(), text.end(), ':');
+  if (colons == 0) return util::ParseDoubleList(flag, text);
+  if (colons != 2 || text.find(',') != std::string::npos)
+    throw std::runtime_error(fmt::format("{} '{}': give FIRST:STEP:LAST or a comma list of temperatures [degC]", flag, text));
+  const auto a = text.find(':'), b = text.rfind(':');
+  mesh::TemperatureGridOptions o;
+  o.first_c = util::ParseDouble(flag, text.substr(0, a), text);
+  o.step_c = util::ParseDouble(flag, text.substr(a + 1, b - a - 1), text);
+  o.last_c = util::ParseDouble(flag, text.substr(b + 1), text);
+  std::string why;
+  if (!o.Check(&why)) throw std::runtime_error(fmt::format("{} '{}': {}", flag, text, why));
+  return mesh::MakeTemperatureGrid(o);
 }
 
 }  // namespace fastcal::database

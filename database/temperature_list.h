@@ -20,4 +20,12 @@ constexpr int kMaxTemperatures = 2000;
 // temperatures_c[1] = 15 degC (the list must be strictly increasing)".
 bool CheckTemperatureList(const std::vector<double>& temperatures_c, double min_c, double max_c, std::string* why);
 
+// The one syntax of a temperature list on the command line (every command that takes
+// one): FIRST:STEP:LAST (FIRST, FIRST + STEP, ..., LAST; mesh::TemperatureGridOptions:
+// STEP > 0, LAST - FIRST a multiple of STEP) or a comma list ("-10,0,5.5"). Throws
+// std::runtime_error naming `flag` and the text on a malformed one ("10:5", "a,b",
+// "10:0:20"). The values are not checked against a model's range here
+// (CheckTemperatureList does that).
+std::vector<double> ParseTemperatureList(const std::string& flag, const std::string& text);
+
 }  // namespace fastcal::database

@@ -245,8 +245,14 @@ size_t Interpolator::table_bytes() const {
 void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out) const {
   const geometry::Paraboloid para(para_, axis);
   const double cos_rim = para.rim_cos();
-  const Eigen::VectorXd c = node_dirs_ * para.axis();
-  for (int a = 0; a < na_; ++a) out[a] = c[a] >= cos_rim ? -para.Deviation(c[a]) : 0.0;
+  // c = node_dirs_ * axis without a temporary (no allocation per query), summed in the
+  // order of Eigen's product, (x0 a0 + x1 a1) + x2 a2: the same bits.
+  const Eigen::Vector3d& n = para.axis();
+  const double* d = node_dirs_.data();
+  for (int a = 0; a < na_; ++a, d += 3) {
+    const double c = (d[0] * n[0] + d[1] * n[1]) + d[2] * n[2];
+    out[a] = c >= cos_rim ? -para.Deviation(c) : 0.0;
+  }
 }
 
 QueryResult Interpolator::Query(double azimuth_deg, double zenith_deg, double temperature_c, Method method) const {

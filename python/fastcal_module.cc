@@ -5,7 +5,13 @@
 //   db.temperatures_c, db.actuator_ids, db.s0_m, db.node_positions_m, db.identity,
 //   db.layout_azimuth_deg, db.layout_zenith_deg, db.layout_triangles, db.entry_qa
 //   strokes, flags = db.query(az_deg, zen_deg, t_c, method="improved")
-//   strokes, status = db.query_batch(az[N], zen[N], t[N], method="improved")
+//   strokes, status = db.query_batch(az[N], zen[N], t[N], method="improved", out=None)
+//
+// query_batch releases the GIL for the whole batch (tests/python: a second Python thread
+// runs while it works) and allocates nothing per point; `out` (a writable C-contiguous
+// float64 [N][A] array) is written in place of a new result, so repeated batches reuse
+// one buffer. A new result's pages are mapped in one call before the loop
+// (database::PrefaultForWrite), not faulted one by one by the queries.
 //
 // The answers are the C++ Interpolator's, bit for bit (the same calls). Bad input
 // raises: TypeError for a wrong dtype (float64 required, no silent casts), ValueError
@@ -152,7 +158,7 @@ py::tuple QueryOne(const PyDatabase& d, double az, double zen, double t, const s
 }
 
 py::tuple QueryBatch(const PyDatabase& d, const py::object& az_o, const py::object& zen_o, const py::object& t_o,
-                     const std::string& method) {
+                     const std::string& method, const py::object& out_o) {
   const py::array_t<double> az = RequireVector("azimuth_deg", az_o), zen = RequireVector("zenith_deg", zen_o),
                             t = RequireVector("temperature_c", t_o);
   const py::ssize_t n = az.shape(0);
@@ -169,12 +175,29 @@ py::tuple QueryBatch(const PyDatabase& d, const py::object& az_o, const py::obje
           fmt::format("row {}: azimuth_deg, zenith_deg and temperature_c must be finite (got {}, {}, {})", i, a_az(i), a_zen(i), a_t(i)));
   }
   const int na = d.ip().num_actuators();
-  py::array_t<double> strokes({n, static_cast<py::ssize_t>(na)});
+  py::array_t<double> strokes;
+  bool fresh = true;
+  if (out_o.is_none()) {
+    strokes = py::array_t<double>({n, static_cast<py::ssize_t>(na)});
+  } else {
+    if (!py::isinstance<py::array>(out_o))
+      throw py::type_error(fmt::format("out: expected a numpy float64 array, got {}", std::string(py::str(out_o.get_type()))));
+    py::array o = out_o.cast<py::array>();
+    if (!o.dtype().is(py::dtype::of<double>()))
+      throw py::type_error(fmt::format("out: expected dtype float64, got {}", std::string(py::str(o.dtype()))));
+    if (o.ndim() != 2 || o.shape(0) != n || o.shape(1) != na)
+      throw py::value_error(fmt::format("out: expected shape ({}, {}), got {}", n, na, std::string(py::str(o.attr("shape")))));
+    if (!(o.flags() & py::array::c_style) || !o.writeable())
+      throw py::value_error("out: expected a writable C-contiguous array");
+    strokes = py::array_t<double>::ensure(o);
+    fresh = false;
+  }
   py::array_t<std::int8_t> status(n);
   double* s = strokes.mutable_data();
   std::int8_t* st = status.mutable_data();
   {
     py::gil_scoped_release release;
+    if (fresh) fastcal::database::PrefaultForWrite(s, static_cast<size_t>(n) * na * sizeof(double));
     QueryResult r;
     for (py::ssize_t i = 0; i < n; ++i) {
       // As Interpolator::Query (finite input checked above): the same calls, the same bits.
@@ -255,8 +278,9 @@ PYBIND11_MODULE(fastcal, mod) {
       .def("query", &QueryOne, py::arg("azimuth_deg"), py::arg("zenith_deg"), py::arg("temperature_c"), py::arg("method") = "improved",
            "The strokes [A] (NaN if refused) and a dict of flags (ok, status, message, triangle, ...)")
       .def("query_batch", &QueryBatch, py::arg("azimuth_deg"), py::arg("zenith_deg"), py::arg("temperature_c"),
-           py::arg("method") = "improved",
-           "[N] float64 arrays in: strokes [N][A] (NaN rows where refused) and status codes [N] (STATUS_NAMES)");
+           py::arg("method") = "improved", py::arg("out") = py::none(),
+           "[N] float64 arrays in: strokes [N][A] (NaN rows where refused; written into `out` if given, a float64 [N][A] "
+           "C-contiguous array, and returned) and status codes [N] (STATUS_NAMES); releases the GIL");
 
   mod.def(
       "open", [](const std::string& path, int threads) { return std::make_unique<PyDatabase>(path, threads); }, py::arg("path"),

@@ -11,4 +11,4 @@ build/app/fastcal model-info
 build/app/fastcal solve --temperature-c -10 --out out/solve_minus10.json
 /usr/bin/python3 scripts/check_equilibrium.py out/solve_minus10.json
 build/app/fastcal build --layout small --temperatures-c 10:10:30 --out out/small.h5 --overwrite
-build/app/fastcal info out/small.h5
+build/app/fastcal info --db out/small.h5

@@ -16,9 +16,9 @@ for k in $(seq 1 "$FASTCAL_SHARDS"); do
   f=$FASTCAL_OUT_DIR/shard_${k}_of_${FASTCAL_SHARDS}.h5
   [ -e "$f" ] || { echo "merge: shard $k/$FASTCAL_SHARDS is missing ($f)" >&2; exit 1; }
   [ ! -e "$f.journal" ] || { echo "merge: shard $k/$FASTCAL_SHARDS is unfinished ($f.journal exists)" >&2; exit 1; }
-  inputs+=("$f")
+  inputs+=(--db "$f")
 done
 "$fastcal" merge "${inputs[@]}" --out "$merged"
-"$fastcal" info "$merged" | tee "$merged.info"
+"$fastcal" info --db "$merged" | tee "$merged.info"
 grep -q "^entries .*(complete)$" "$merged.info" || { echo "merge: $merged is not complete" >&2; exit 1; }
 echo "merged $FASTCAL_SHARDS shards into $merged"

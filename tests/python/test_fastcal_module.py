@@ -133,3 +133,56 @@ def test_open_errors_carry_the_cpp_message(tmp_path):
     bad.write_text("not a database")
     with pytest.raises(RuntimeError, match="bad.h5"):
         fastcal.open(str(bad))
+
+
+def test_batch_into_out_reuses_the_callers_array(db):
+    rng = np.random.default_rng(11)
+    n = 50
+    az, zen, t = rng.uniform(24, 36, n), rng.uniform(13, 17.5, n), rng.uniform(10, 30, n)
+    expected, status = db.query_batch(az, zen, t)
+    out = np.full((n, db.num_actuators), 7.0)
+    got, status2 = db.query_batch(az, zen, t, out=out)
+    assert np.shares_memory(got, out), "out= must be written in place, not copied"
+    assert out.tobytes() == expected.tobytes() and (status2 == status).all()
+    with pytest.raises(ValueError, match=r"out: expected shape \(50, 2226\)"):
+        db.query_batch(az, zen, t, out=np.zeros((n, 3)))
+    with pytest.raises(TypeError, match="out: expected dtype float64, got float32"):
+        db.query_batch(az, zen, t, out=np.zeros((n, db.num_actuators), dtype=np.float32))
+    with pytest.raises(ValueError, match="out: expected a writable C-contiguous array"):
+        db.query_batch(az, zen, t, out=np.zeros((db.num_actuators, n)).T)
+
+
+def test_query_batch_releases_the_gil(db):
+    """While one thread is inside query_batch, another Python thread executes bytecode.
+
+    The main thread stamps perf_counter() in a loop while a worker runs one long batch.
+    If query_batch held the GIL, no Python bytecode could run between the worker's entry
+    into the call and its return, so no stamp could fall in the middle half of that
+    interval (the GIL is only handed over between bytecodes, never inside a C call
+    that keeps it). With the GIL released there are thousands. The count does not depend
+    on the machine's speed or load beyond the batch lasting a few switch intervals
+    (0.005 s): it is checked to last at least 0.1 s.
+    """
+    import threading
+    import time
+    rng = np.random.default_rng(5)
+    n = 20000
+    az, zen, t = rng.uniform(24, 36, n), rng.uniform(13, 17.5, n), rng.uniform(10, 30, n)
+    span = {}
+
+    def worker():
+        span["start"] = time.perf_counter()
+        db.query_batch(az, zen, t)
+        span["end"] = time.perf_counter()
+
+    th = threading.Thread(target=worker)
+    stamps = []
+    th.start()
+    while th.is_alive():
+        stamps.append(time.perf_counter())
+    th.join()
+    duration = span["end"] - span["start"]
+    assert duration > 0.1, f"the batch took {duration:.3f} s: too short to tell"
+    lo, hi = span["start"] + 0.25 * duration, span["end"] - 0.25 * duration
+    inside = sum(1 for s in stamps if lo < s < hi)
+    assert inside > 100, f"only {inside} Python steps of another thread during the middle of a {duration:.2f} s batch: the GIL is held"
