@@ -93,6 +93,7 @@ fastcal_cli_test(cli_warm_start 600 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_error_map 300 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_hardening 120 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
 set_tests_properties(app/cli_hardening PROPERTIES LABELS "cli;reliability")
+fastcal_cli_test(cli_contract 300 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
 # The lean query target linked alone (its link closure and its answers)
 add_subdirectory(query_consumer)
 # The stroke service (issue 14): servers on loopback ports chosen by the kernel, started

@@ -18,7 +18,7 @@ check "the database opens in h5py with the documented layout" "'$py' - <<'PY'
 import h5py, numpy as np, sys
 f = h5py.File('a.h5', 'r')
 assert f.attrs['format'] in (b'fastcal-database', 'fastcal-database'), f.attrs['format']
-assert int(f.attrs['format_version']) == 2 and int(f.attrs['complete']) == 1
+assert int(f.attrs['format_version']) == 3 and int(f.attrs['complete']) == 1
 s = f['strokes_m']; nt, npnt, na = s.shape
 assert na == 2226 and nt == 2 and npnt == f['layout/azimuth_deg'].shape[0] == f['layout/zenith_deg'].shape[0]
 assert f['layout/topology'].shape[1] == 6 and f['layout/temperatures_c'][:].tolist() == [10.0, 20.0]

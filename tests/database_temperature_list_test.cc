@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -59,6 +60,31 @@ TEST(DatabaseTemperatureList, RefusesWhatTheSplineRefuses) {
     EXPECT_THROW(interp::NaturalCubicSpline{t}, std::invalid_argument);
     EXPECT_FALSE(CheckTemperatureList(t, -100, 100, nullptr));
   }
+}
+
+// The one command-line syntax: FIRST:STEP:LAST or a comma list; malformed text is an
+// error naming the flag and the text.
+TEST(DatabaseTemperatureList, ParsesBothSyntaxes) {
+  EXPECT_EQ(ParseTemperatureList("--t", "-10:5:40"), (std::vector<double>{-10, -5, 0, 5, 10, 15, 20, 25, 30, 35, 40}));
+  EXPECT_EQ(ParseTemperatureList("--t", "10:10:30"), (std::vector<double>{10, 20, 30}));
+  EXPECT_EQ(ParseTemperatureList("--t", "-10, 0,5.5"), (std::vector<double>{-10, 0, 5.5}));
+  EXPECT_EQ(ParseTemperatureList("--t", "20"), (std::vector<double>{20}));
+  auto message = [](const std::string& text) {
+    try {
+      ParseTemperatureList("--temperatures-c", text);
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("(no error)");
+  };
+  EXPECT_NE(message("10:5").find("--temperatures-c '10:5': give FIRST:STEP:LAST or a comma list"), std::string::npos) << message("10:5");
+  EXPECT_NE(message("1:2:3:4").find("give FIRST:STEP:LAST"), std::string::npos);
+  EXPECT_NE(message("0:1:2,3").find("give FIRST:STEP:LAST"), std::string::npos);
+  EXPECT_NE(message("10:0:20").find("--temperatures-c '10:0:20'"), std::string::npos) << message("10:0:20");
+  EXPECT_NE(message("10:3:20").find("--temperatures-c '10:3:20'"), std::string::npos) << message("10:3:20");
+  EXPECT_NE(message("a:1:2").find("--temperatures-c"), std::string::npos) << message("a:1:2");
+  EXPECT_NE(message("1,,2").find("--temperatures-c"), std::string::npos) << message("1,,2");
+  EXPECT_NE(message("").find("--temperatures-c"), std::string::npos) << message("");
 }
 
 }  // namespace

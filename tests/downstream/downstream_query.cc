@@ -1,6 +1,6 @@
 // A controller's program built against an installed fastcal (fastcal::query): opens a
 // database and prints the strokes of one query as `fastcal query` writes them (CSV
-// `id,stroke_m`, 17 significant digits). Exit 0 on an answer, 2 on a refusal, 1 on an
+// `id,stroke_m`, 17 significant digits). Exit 0 on an answer, 3 on a refusal (as `fastcal query`), 1 on an
 // error (message on stderr).
 //
 // Usage: downstream_query DB AZIMUTH_DEG ZENITH_DEG TEMPERATURE_C
@@ -21,7 +21,7 @@ int main(int argc, char** argv) {
         ip->Query(std::stod(argv[2]), std::stod(argv[3]), std::stod(argv[4]), fastcal::interp::Method::kImproved);
     if (!r.ok()) {
       std::fprintf(stderr, "refused: %s: %s\n", fastcal::interp::QueryStatusName(r.status), r.message.c_str());
-      return 2;
+      return 3;
     }
     const auto& ids = ip->header().actuator_ids;
     std::printf("id,stroke_m\n");

@@ -1,7 +1,8 @@
 // A controller's program built against the lean query target alone (fastcal_query):
 // opens a database and prints the strokes of one query as CSV (`id,stroke_m`, 17
 // significant digits), the same table `fastcal query` writes. Exit 0 on an answer with
-// status ok, 2 on a refusal, 1 on an error (message on stderr).
+// status ok, 3 on a refusal, 1 on an error (message on stderr): the codes of `fastcal query`
+// (docs/formats.md).
 //
 // Usage: query_consumer DB AZIMUTH_DEG ZENITH_DEG TEMPERATURE_C
 #include "interp/interpolator.h"
@@ -22,7 +23,7 @@ int main(int argc, char** argv) {
         ip->Query(std::stod(argv[2]), std::stod(argv[3]), std::stod(argv[4]), fastcal::interp::Method::kImproved);
     if (!r.ok()) {
       std::fprintf(stderr, "refused: %s: %s\n", fastcal::interp::QueryStatusName(r.status), r.message.c_str());
-      return 2;
+      return 3;
     }
     const auto& ids = ip->header().actuator_ids;
     std::printf("id,stroke_m\n");

@@ -24,7 +24,7 @@ done
 # A refusal is a refusal (outside the 40 deg cap and the layout), an error is an error.
 set +e
 "$consumer" "$work/small.h5" 0 60 20 > /dev/null 2> "$work/err"; rc=$?
-[ $rc -eq 2 ] || fail "a point outside the cap gave exit $rc, expected 2: $(cat "$work/err")"
+[ $rc -eq 3 ] || fail "a point outside the cap gave exit $rc, expected 3: $(cat "$work/err")"
 echo "not a database" > "$work/bad.h5"
 "$consumer" "$work/bad.h5" 30 15 20 > /dev/null 2> "$work/err"; rc=$?
 [ $rc -eq 1 ] && grep -q "bad.h5" "$work/err" || fail "a corrupt file gave exit $rc: $(cat "$work/err")"
