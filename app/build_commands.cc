@@ -262,8 +262,8 @@ void AddBuildOptions(CLI::App* cmd, BuildArgs* a) {
 }
 
 void AddMergeOptions(CLI::App* cmd, MergeArgs* a) {
-  cmd->add_option("--db", a->inputs, "A shard database (HDF5); repeat for every shard")->check(CLI::ExistingFile);
-  cmd->add_option("inputs", a->inputs, "Shard databases (the old positional spelling)")->check(CLI::ExistingFile)->group("");
+  CLI::Option* db = cmd->add_option("--db", a->inputs, "A shard database (HDF5); repeat for every shard")->check(CLI::ExistingFile);
+  cmd->add_option("inputs", a->inputs, "Shard databases (the old positional spelling)")->check(CLI::ExistingFile)->group("")->excludes(db);
   cmd->parse_complete_callback([a] {
     if (a->inputs.empty()) throw CLI::RequiredError("merge: --db FILE (a shard database, once per shard)");
   });

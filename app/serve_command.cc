@@ -1,5 +1,7 @@
 #include "app/serve_command.h"
 
+#include "app/common.h"
+
 #include "service/server.h"
 
 #include <spdlog/spdlog.h>

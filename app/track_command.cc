@@ -1,5 +1,7 @@
 #include "app/track_command.h"
 
+#include "app/common.h"
+
 #include "tracking/astrometry.h"
 #include "tracking/pointing.h"
 #include "tracking/site.h"
