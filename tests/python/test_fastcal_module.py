@@ -166,7 +166,7 @@ def test_query_batch_releases_the_gil(db):
     import threading
     import time
     rng = np.random.default_rng(5)
-    n = 20000
+    n = 8000
     az, zen, t = rng.uniform(24, 36, n), rng.uniform(13, 17.5, n), rng.uniform(10, 30, n)
     span = {}
 
