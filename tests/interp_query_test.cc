@@ -131,7 +131,7 @@ TEST(InterpQuery, CorruptOrForeignFilesAreClearErrors) {
     H5Adelete(f, "format_version");
     const hid_t sp = H5Screate(H5S_SCALAR);
     const hid_t at = H5Acreate2(f, "format_version", H5T_NATIVE_INT, sp, H5P_DEFAULT, H5P_DEFAULT);
-    const int v = 3;  // versions 1 and 2 are read
+    const int v = database::kFormatVersion + 1;  // versions 1 to kFormatVersion are read
     H5Awrite(at, H5T_NATIVE_INT, &v);
     H5Aclose(at);
     H5Sclose(sp);
@@ -141,7 +141,9 @@ TEST(InterpQuery, CorruptOrForeignFilesAreClearErrors) {
     Interpolator::Open(s.path);
     FAIL() << "no error";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("format version 3 is not supported"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("format version " + std::to_string(database::kFormatVersion + 1) + " is not supported"),
+              std::string::npos)
+        << e.what();
   }
   // Truncated file.
   fs::resize_file(s.path, fs::file_size(s.path) / 2);
