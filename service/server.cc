@@ -1,5 +1,7 @@
 #include "service/server.h"
 
+#include "service/guarded_http.h"
+
 #include "database/database.h"
 #include "geometry/paraboloid.h"
 #include "interp/interpolator.h"
@@ -315,6 +317,8 @@ const char* ReasonText(int status) {
       return "request timeout";
     case 409:
       return "conflict";
+    case 411:
+      return "length required";
     case 413:
       return "payload too large";
     case 414:
@@ -713,6 +717,12 @@ struct Server::Impl {
   }
 
   // ---- around every request
+  // The answer refuses a request whose rest was not read: close the connection after it.
+  static void Refuse(httplib::Response& res) {
+    if (!res.has_header("Connection")) res.set_header("Connection", "close");
+    if (RequestGuard* g = CurrentRequestGuard()) g->close_after = true;
+  }
+
   httplib::Server::HandlerResponse PreRouting(const httplib::Request& req, httplib::Response& res) {
     tl_request.active = true;
     tl_request.start = Clock::now();
@@ -720,13 +730,53 @@ struct Server::Impl {
     const std::string given = req.get_header_value("X-Request-Id");
     tl_request.id = ValidRequestId(given) ? given : fmt::format("{}-{}", request_prefix, next_request.fetch_add(1));
     res.set_header("X-Request-Id", tl_request.id);
+    // A refusal here comes before the body is read: the connection is closed after it
+    // (Refuse), so that an unread body is never taken for the next request.
+    const ServerOptions& o = server->options_;
     size_t header_bytes = 0;
-    for (const auto& [k, v] : req.headers) header_bytes += k.size() + v.size() + 4;
-    // A refusal here comes before the body is read: close the connection after it, so
-    // that an unread body is never taken for the next request.
-    if (header_bytes > server->options_.max_header_bytes) {
-      res.set_header("Connection", "close");
-      Error(res, 431, fmt::format("the request's headers have {} bytes; the limit is {}", header_bytes, server->options_.max_header_bytes));
+    for (const auto& [k, v] : req.headers)
+      if (k != "REMOTE_ADDR" && k != "REMOTE_PORT" && k != "LOCAL_ADDR" && k != "LOCAL_PORT") header_bytes += k.size() + v.size() + 4;
+    if (header_bytes > o.max_header_bytes) {
+      Refuse(res);
+      Error(res, 431, fmt::format("the request's headers have {} bytes; the limit is {}", header_bytes, o.max_header_bytes));
+      return httplib::Server::HandlerResponse::Handled;
+    }
+    // The body's framing: only a Content-Length (decimal, at most max_body_bytes), no
+    // transfer or content coding (cpp-httplib would read chunked or compressed bodies
+    // without a size limit).
+    const bool takes_body = req.method == "POST" || req.method == "PUT" || req.method == "PATCH" || req.method == "DELETE";
+    const size_t n_length = req.headers.count("Content-Length");
+    const std::string length = req.get_header_value("Content-Length");
+    const std::string coding = req.get_header_value("Content-Encoding");
+    std::string refusal;
+    int refusal_status = 0;
+    if (req.has_header("Transfer-Encoding")) {
+      refusal_status = 411;
+      refusal = fmt::format("Transfer-Encoding '{}' is not accepted: send the body with a Content-Length",
+                            req.get_header_value("Transfer-Encoding").substr(0, 32));
+    } else if (n_length > 1) {
+      refusal_status = 400;
+      refusal = "more than one Content-Length header";
+    } else if (n_length == 1 && (length.empty() || length.find_first_not_of("0123456789") != std::string::npos)) {
+      refusal_status = 400;
+      refusal = fmt::format("Content-Length '{}' is not a decimal number of bytes", length.substr(0, 32));
+    } else if (n_length == 1 && (length.size() > 18 || std::stoull(length) > o.max_body_bytes)) {
+      refusal_status = 413;
+      refusal = fmt::format("the body of {} bytes exceeds max_body_bytes = {}", length.substr(0, 32), o.max_body_bytes);
+    } else if (!coding.empty() && coding != "identity") {
+      refusal_status = 415;
+      refusal = fmt::format("Content-Encoding '{}' is not accepted: send the body uncompressed", coding.substr(0, 32));
+    }
+    if (!refusal_status && n_length == 0 && takes_body) {
+      // RFC 9112 section 6.3: a request without Content-Length or Transfer-Encoding has
+      // no body; cpp-httplib 0.11 would read one until the client closes. Saying so in
+      // the headers it reads next makes it read none. (The Request is process_request's
+      // own non-const object; the handler only sees it through a const reference.)
+      const_cast<httplib::Request&>(req).headers.emplace("Content-Length", "0");
+    }
+    if (refusal_status) {
+      Refuse(res);
+      Error(res, refusal_status, refusal);
       return httplib::Server::HandlerResponse::Handled;
     }
     if (!server->token_.empty()) {
@@ -734,7 +784,7 @@ struct Server::Impl {
       const std::string prefix = "Bearer ";
       if (auth.rfind(prefix, 0) != 0 || !ConstantTimeEqual(auth.substr(prefix.size()), server->token_)) {
         res.set_header("WWW-Authenticate", "Bearer realm=\"fastcal\"");
-        res.set_header("Connection", "close");
+        Refuse(res);
         Error(res, 401, auth.empty() ? "this server requires 'Authorization: Bearer <token>'" : "the bearer token is wrong");
         return httplib::Server::HandlerResponse::Handled;
       }
@@ -753,6 +803,31 @@ struct Server::Impl {
     if (res.status == 413) m = fmt::format("the body exceeds max_body_bytes = {}", server->options_.max_body_bytes);
     if (res.status == 414) m = "the request line exceeds 8192 bytes";
     if (res.status == 400) m = "malformed HTTP request";
+    // httplib's own refusals (a broken request line or header, a body it could not
+    // read): what follows on the connection cannot be trusted, so it is closed.
+    if (res.status == 400 || res.status == 413 || res.status == 414) Refuse(res);
+    // What the connection's stream stopped on (the request is partial: close after).
+    if (RequestGuard* g = CurrentRequestGuard()) {
+      const ServerOptions& o = server->options_;
+      if (g->timed_out) {
+        res.status = 408;
+        m = fmt::format("the request was not received within read_timeout_s = {} s of its first byte ({} bytes of its head came)",
+                        o.read_timeout_s, g->head_bytes);
+      } else if (g->request_line_too_long) {
+        res.status = 414;
+        m = "the request line exceeds 8192 bytes";
+      } else if (g->headers_too_large) {
+        res.status = 431;
+        m = fmt::format("the request's header lines exceed max_header_bytes = {}", o.max_header_bytes);
+      } else if (g->control_byte) {
+        res.status = 400;
+        m = fmt::format("malformed HTTP request: a control byte in the request line or headers (after {} bytes)", g->head_bytes);
+      } else if (g->peer_closed && res.status == 400) {
+        m = fmt::format("the client closed its side before the whole request came (Content-Length '{}')",
+                        req.get_header_value("Content-Length").substr(0, 32));
+      }
+      if (g->timed_out || g->request_line_too_long || g->headers_too_large || g->control_byte) Refuse(res);
+    }
     Error(res, res.status, m);
     return httplib::Server::HandlerResponse::Handled;
   }
@@ -807,23 +882,22 @@ Server::Server(ServerOptions options) : options_(std::move(options)), started_(C
   impl_ = std::make_unique<Impl>(this);
   std::random_device rd;
   impl_->request_prefix = fmt::format("{:08x}", rd());
-  http_ = std::make_unique<httplib::Server>();
+  // The connection loop is ours (service/guarded_http.h): the time limit per request,
+  // the bounded head, answers to half-closed clients, closes after refusals.
+  GuardLimits limits;
+  limits.request_timeout_s = options_.read_timeout_s;
+  limits.write_timeout_s = options_.write_timeout_s;
+  limits.keep_alive_timeout_s = options_.keep_alive_timeout_s;
+  limits.keep_alive_max_count = static_cast<size_t>(options_.keep_alive_max_count);
+  limits.max_header_bytes = options_.max_header_bytes;
+  http_ = std::make_unique<GuardedHttpServer>(limits);
   httplib::Server& h = *http_;
   const int threads = options_.threads;
   h.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
   h.set_tcp_nodelay(true);
   h.set_payload_max_length(options_.max_body_bytes);
-  auto split = [](double s, time_t* sec, time_t* usec) {
-    *sec = static_cast<time_t>(s);
-    *usec = static_cast<time_t>((s - static_cast<double>(*sec)) * 1e6);
-  };
-  time_t sec = 0, usec = 0;
-  split(options_.read_timeout_s, &sec, &usec);
-  h.set_read_timeout(sec, usec);
-  split(options_.write_timeout_s, &sec, &usec);
-  h.set_write_timeout(sec, usec);
+  h.set_keep_alive_timeout(static_cast<time_t>(std::ceil(options_.keep_alive_timeout_s)));  // advertised in Keep-Alive headers
   h.set_keep_alive_max_count(options_.keep_alive_max_count);
-  h.set_keep_alive_timeout(static_cast<time_t>(std::ceil(options_.keep_alive_timeout_s)));
   Impl* impl = impl_.get();
   h.set_pre_routing_handler([impl](const httplib::Request& req, httplib::Response& res) { return impl->PreRouting(req, res); });
   h.set_error_handler(httplib::Server::HandlerWithResponse(
@@ -964,10 +1038,13 @@ ReloadSummary Server::DoReload(const ReloadRequest& request) {
     if (real.parent_path() != dir) throw ReloadError(403, fmt::format("'{}' resolves outside the database directory; refused", name));
     if (!fs::is_regular_file(real, ec)) throw ReloadError(422, fmt::format("'{}' is not a regular file", name));
     const int generation = generation_.load() + 1;
+    if (options_.on_reload_stage) options_.on_reload_stage("started");
     std::shared_ptr<const Loaded> fresh = OpenVerified(real.string(), name, old.get(), request.force, request.allow_failed,
                                                        options_.reload_threads, options_.limits, generation, &s.open_s, &s.verify_s);
+    if (options_.on_reload_stage) options_.on_reload_stage("opened");
     generation_.store(generation);
     std::atomic_store(&current_, fresh);
+    if (options_.on_reload_stage) options_.on_reload_stage("swapped");
     s.ok = true;
     s.http_status = 200;
     s.identity = fresh->identity;

@@ -16,6 +16,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -39,7 +40,7 @@ struct ServerOptions {
   size_t max_body_bytes = 1 << 20;           // request body limit (413 beyond)
   size_t max_header_bytes = 8192;            // sum of the request's header lines (431 beyond); the request line <= 8 KiB (414)
   int max_batch = 256;                       // queries per batch (400 beyond)
-  double read_timeout_s = 5;                 // longest wait for the next bytes of a request (slow clients)
+  double read_timeout_s = 5;                 // longest time to receive one request, from its first byte to its last (408 beyond)
   double write_timeout_s = 5;                // longest wait to send the next bytes of an answer
   double max_request_s = 2;                  // handler time limit of a batch (503 beyond)
   int keep_alive_max_count = 10000;          // requests per connection
@@ -49,6 +50,10 @@ struct ServerOptions {
   int reload_threads = 1;                    // workers of a reload's open (1: leaves the other cores to the queries)
   bool allow_failed_entries = false;         // accept a database with failed entries at start
   LimitDefaults limits;                      // for limits the database's model text lacks
+  // Called on the reload thread at each stage of a reload that passed the file checks:
+  // "started" (before the open), "opened" (verified, not yet in service), "swapped".
+  // It may block: the reload waits, queries do not. Empty: none.
+  std::function<void(const std::string& stage)> on_reload_stage;
   // True if the options are usable; otherwise `why` names the field and its value.
   // Refuses a non-loopback listen_address without token_file.
   bool Check(std::string* why) const;
