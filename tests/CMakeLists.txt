@@ -97,7 +97,7 @@ add_subdirectory(query_consumer)
 # and stopped by the tests themselves, bounded in time.
 # The limits and endpoints are unit tests; the malformed-request storm, the reload under
 # load and the memory test are load and fault tests (label verification).
-foreach(entry service_limits_test:unit service_endpoints_test:unit service_malformed_test:verification
+foreach(entry service_limits_test:unit service_endpoints_test:unit service_guard_test:unit service_malformed_test:verification
               service_reload_test:verification)
   string(REPLACE ":" ";" parts ${entry})
   list(GET parts 0 name)
