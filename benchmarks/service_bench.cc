@@ -1,20 +1,34 @@
-// The stroke service on loopback (issue 14), on a full-size synthetic database
-// (benchmarks/synthetic_full_database.h): the round trip of one query (median, p99)
-// with JSON and binary answers against the in-process query in the same run; the
-// throughput with 2 and 8 client threads; the time of a reload of the full database
-// and the longest query during it (against the longest in as long a window before).
+// The stroke service on loopback (issue 14, docs/service.md), server and clients in one
+// process (cpp-httplib clients, keep-alive, TCP_NODELAY), on a database given by --db
+// (the full default one for the recorded figures; written first as the full-size
+// synthetic database of benchmarks/synthetic_full_database.h if the file is missing).
+// Prints every figure of issue 14's targets beside its target:
+//  1. the round trip of one query, median and p99, JSON and binary answers, against the
+//     in-process query of the same probes in the same run (interleaved: in-process,
+//     JSON, binary, in rounds of 500 queries, so that a change of the machine's load
+//     falls on all three alike);
+//  2. the throughput with 2 and 8 client threads (closed loop), binary and JSON;
+//  3. a reload of the same file while 2 clients query at a steady rate (the controller
+//     asks ~2 queries/s; --reload-rate per client, 0: as fast as they can): the reload's
+//     time and the longest round trip during it, against the longest in a window of the
+//     same length just before it.
 //
-// Usage: service_bench [--db PATH] [--queries N] [--seconds S] [--keep]
-//   --db: the database (written first if missing; removed at the end unless --keep).
+// Usage: service_bench [--db PATH] [--queries N] [--seconds S] [--keep] [--sections LIST]
+//                      [--reload-rate Q] [--workers N]
+//   --sections: comma-separated of latency, throughput, reload (default all three).
+//   A --db file that exists is never removed; one written by the bench is removed unless --keep.
 #include "benchmarks/bench_util.h"
 #include "benchmarks/synthetic_full_database.h"
 #include "geometry/paraboloid.h"
 #include "interp/interpolator.h"
 #include "service/server.h"
 
+#include <fmt/format.h>
 #include <httplib.h>
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
+
+#include <malloc.h>
 
 #include <algorithm>
 #include <atomic>
@@ -23,6 +37,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <mutex>
 #include <random>
 #include <string>
@@ -46,6 +61,7 @@ struct Stats {
   double median = 0, p99 = 0, max = 0;
 };
 Stats Summarise(std::vector<double> v) {
+  if (v.empty()) return {};
   std::sort(v.begin(), v.end());
   return {v[v.size() / 2], v[static_cast<size_t>(0.99 * (v.size() - 1))], v.back()};
 }
@@ -54,17 +70,28 @@ std::unique_ptr<httplib::Client> MakeClient(int port) {
   auto c = std::make_unique<httplib::Client>("127.0.0.1", port);
   c->set_tcp_nodelay(true);
   c->set_keep_alive(true);
-  c->set_read_timeout(30, 0);
+  c->set_read_timeout(300, 0);
   return c;
 }
+
+std::string CpuModel() {
+  std::ifstream in("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown";
+}
+
+const char* Verdict(bool met) { return met ? "met" : "NOT MET"; }
 
 }  // namespace
 
 int main(int argc, char** argv) {
   std::string path = (std::filesystem::temp_directory_path() / "fastcal_service_bench.h5").string();
-  int queries = 5000;
-  double seconds = 3;
+  int queries = 5000, workers = 16;
+  double seconds = 3, reload_rate = 500;
   bool keep = false;
+  std::string sections = "latency,throughput,reload";
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--db") && i + 1 < argc)
       path = argv[++i];
@@ -72,31 +99,48 @@ int main(int argc, char** argv) {
       queries = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--seconds") && i + 1 < argc)
       seconds = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--sections") && i + 1 < argc)
+      sections = argv[++i];
+    else if (!std::strcmp(argv[i], "--reload-rate") && i + 1 < argc)
+      reload_rate = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--workers") && i + 1 < argc)
+      workers = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--keep"))
       keep = true;
     else {
-      std::fprintf(stderr, "usage: service_bench [--db PATH] [--queries N] [--seconds S] [--keep]\n");
+      std::fprintf(stderr,
+                   "usage: service_bench [--db PATH] [--queries N] [--seconds S] [--keep] [--sections latency,throughput,reload] "
+                   "[--reload-rate Q] [--workers N]\n");
       return 2;
     }
   }
+  if (queries < 500 || seconds <= 0 || reload_rate < 0 || workers < 1) {
+    std::fprintf(stderr, "service_bench: --queries must be >= 500, --seconds > 0, --reload-rate >= 0, --workers >= 1\n");
+    return 2;
+  }
+  auto has = [&](const char* s) { return sections.find(s) != std::string::npos; };
   spdlog::set_level(spdlog::level::warn);
-  std::printf("service_bench: load average %.2f, %u hardware threads\n", bench::LoadAverage(), std::thread::hardware_concurrency());
+  mallopt(M_ARENA_MAX, workers + 16);  // as service::Serve (fastcal serve) does
+  std::printf("service_bench: CPU %s, %u hardware threads, load average %.2f at the start\n", CpuModel().c_str(),
+              std::thread::hardware_concurrency(), bench::LoadAverage());
+  bool wrote = false;
   if (!std::filesystem::exists(path)) {
     const auto t0 = Clock::now();
     bench::WriteFullSizeSyntheticDatabase(path);
+    wrote = true;
     std::printf("wrote %s (%.0f MB) in %.1f s\n", path.c_str(), std::filesystem::file_size(path) / 1048576.0, Us(t0, Clock::now()) * 1e-6);
   }
   service::ServerOptions o;
   o.db_path = path;
   o.db_dir = std::filesystem::path(path).parent_path().string();
   o.port = 0;
-  o.threads = 16;
+  o.threads = workers;
   auto t_open = Clock::now();
   service::Server server(o);
   server.Start();
-  std::printf("server: opened the database in %.2f s, listening on port %d (%d workers)\n", Us(t_open, Clock::now()) * 1e-6, server.port(),
-              o.threads);
-  const auto direct = interp::Interpolator::Open(path);
+  std::printf("database %s (%.0f MB); server opened it in %.2f s, listening on port %d (%d workers)\n", path.c_str(),
+              std::filesystem::file_size(path) / 1048576.0, Us(t_open, Clock::now()) * 1e-6, server.port(), o.threads);
+  const auto direct = has("latency") ? interp::Interpolator::Open(path) : nullptr;
 
   // Tracking-like probes: a slow path over the cap (as query_bench's tracking case).
   std::vector<Probe> probes(queries);
@@ -105,67 +149,74 @@ int main(int argc, char** argv) {
     p.zen = 2.0 + 36.0 * k / queries, p.az = 20.0 + 0.005 * k, p.t = 5.0 + 10.0 * k / queries;
     p.body = json{{"azimuth_deg", p.az}, {"zenith_deg", p.zen}, {"temperature_c", p.t}}.dump();
   }
-  // 1. In-process.
-  {
-    interp::QueryResult r;
-    std::vector<double> lat(queries);
-    for (int k = 0; k < queries; ++k) {
-      const auto t0 = Clock::now();
-      direct->QueryAxisInto(geometry::AxisFromPointing(probes[k].az, probes[k].zen), probes[k].t, interp::Method::kImproved, &r);
-      lat[k] = Us(t0, Clock::now());
-    }
-    const Stats s = Summarise(lat);
-    std::printf("in-process query:            median %7.1f us, p99 %7.1f us, max %8.1f us (%d queries)\n", s.median, s.p99, s.max, queries);
-  }
-  // 2. Round trips, one client, keep-alive.
-  for (const bool binary : {false, true}) {
-    auto c = MakeClient(server.port());
-    httplib::Headers h;
-    if (binary) h.emplace("Accept", "application/octet-stream");
-    for (int k = 0; k < 200; ++k) c->Post("/v1/query", h, probes[k].body, "application/json");  // warm-up
-    std::vector<double> lat(queries);
+  // 1. Round trips against the in-process query, interleaved in rounds.
+  if (has("latency")) {
+    auto cj = MakeClient(server.port()), cb = MakeClient(server.port());
+    const httplib::Headers hj, hb{{"Accept", "application/octet-stream"}};
+    for (int k = 0; k < 200; ++k) cj->Post("/v1/query", hj, probes[k].body, "application/json"), cb->Post("/v1/query", hb, probes[k].body, "application/json");
+    std::vector<double> lat_direct, lat_json, lat_bin;
     int bad = 0;
-    size_t bytes = 0;
-    for (int k = 0; k < queries; ++k) {
-      const auto t0 = Clock::now();
-      auto r = c->Post("/v1/query", h, probes[k].body, "application/json");
-      lat[k] = Us(t0, Clock::now());
-      bad += !r || r->status != 200;
-      if (r) bytes = r->body.size();
+    size_t bytes_json = 0, bytes_bin = 0;
+    interp::QueryResult r;
+    for (int r0 = 0; r0 < queries; r0 += 500) {
+      const int r1 = std::min(queries, r0 + 500);
+      for (int k = r0; k < r1; ++k) {
+        const auto t0 = Clock::now();
+        direct->QueryAxisInto(geometry::AxisFromPointing(probes[k].az, probes[k].zen), probes[k].t, interp::Method::kImproved, &r);
+        lat_direct.push_back(Us(t0, Clock::now()));
+        bad += !r.ok();
+      }
+      for (int pass = 0; pass < 2; ++pass)
+        for (int k = r0; k < r1; ++k) {
+          const auto t0 = Clock::now();
+          auto a = (pass ? cb : cj)->Post("/v1/query", pass ? hb : hj, probes[k].body, "application/json");
+          (pass ? lat_bin : lat_json).push_back(Us(t0, Clock::now()));
+          bad += !a || a->status != 200;
+          if (a) (pass ? bytes_bin : bytes_json) = a->body.size();
+        }
     }
-    const Stats s = Summarise(lat);
-    std::printf("round trip, %-6s answers:   median %7.1f us, p99 %7.1f us, max %8.1f us (%d queries, %zu-byte body, %d failed)\n",
-                binary ? "binary" : "JSON", s.median, s.p99, s.max, queries, bytes, bad);
+    const Stats d = Summarise(lat_direct), j = Summarise(lat_json), b = Summarise(lat_bin);
+    std::printf("in-process query (same probes, same run):  median %7.1f us, p99 %7.1f us, max %8.1f us (%d queries)\n", d.median, d.p99,
+                d.max, queries);
+    std::printf("round trip, JSON answer (%zu bytes):     median %7.1f us, p99 %7.1f us, max %8.1f us\n", bytes_json, j.median, j.p99,
+                j.max);
+    std::printf("round trip, binary answer (%zu bytes):   median %7.1f us, p99 %7.1f us, max %8.1f us (%d failed)\n", bytes_bin,
+                b.median, b.p99, b.max, bad);
+    std::printf("TARGET JSON round trip median <= 200 us: %.1f us, %s\n", j.median, Verdict(j.median <= 200));
+    std::printf("TARGET JSON round trip p99 <= 1000 us: %.1f us, %s\n", j.p99, Verdict(j.p99 <= 1000));
+    std::printf("TARGET binary round trip median <= 100 us: %.1f us, %s\n", b.median, Verdict(b.median <= 100));
   }
-  // 3. Throughput.
-  for (const bool binary : {true, false})
-    for (const int clients : {2, 8}) {
-      std::atomic<bool> stop{false};
-      std::atomic<long> done{0}, bad{0};
-      std::vector<std::thread> ts;
-      for (int w = 0; w < clients; ++w)
-        ts.emplace_back([&, w] {
-          auto c = MakeClient(server.port());
-          httplib::Headers h;
-          if (binary) h.emplace("Accept", "application/octet-stream");
-          long n = 0;
-          for (int k = w * 97; !stop; k = (k + 1) % queries, ++n) {
-            auto r = c->Post("/v1/query", h, probes[k].body, "application/json");
-            if (!r || r->status != 200) ++bad;
-          }
-          done += n;
-        });
-      const auto t0 = Clock::now();
-      std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
-      stop = true;
-      for (auto& t : ts) t.join();
-      const double s = Us(t0, Clock::now()) * 1e-6;
-      std::printf("throughput, %d clients, %-6s: %8.0f queries/s (%ld in %.1f s, %ld failed)\n", clients, binary ? "binary" : "JSON",
-                  done / s, done.load(), s, bad.load());
-    }
-  // 4. Reload of the full database while two clients query: the longest query during
-  // the reload against the longest in a window of the same length before it.
-  {
+  // 2. Throughput, closed loop.
+  if (has("throughput"))
+    for (const bool binary : {true, false})
+      for (const int clients : {2, 8}) {
+        std::atomic<bool> stop{false};
+        std::atomic<long> done{0}, bad{0};
+        std::vector<std::thread> ts;
+        for (int w = 0; w < clients; ++w)
+          ts.emplace_back([&, w] {
+            auto c = MakeClient(server.port());
+            httplib::Headers h;
+            if (binary) h.emplace("Accept", "application/octet-stream");
+            long n = 0;
+            for (int k = w * 97; !stop; k = (k + 1) % queries, ++n) {
+              auto r = c->Post("/v1/query", h, probes[k].body, "application/json");
+              if (!r || r->status != 200) ++bad;
+            }
+            done += n;
+          });
+        const auto t0 = Clock::now();
+        std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
+        stop = true;
+        for (auto& t : ts) t.join();
+        const double s = Us(t0, Clock::now()) * 1e-6, qps = done / s;
+        std::printf("throughput, %d clients, %-6s: %8.0f queries/s (%ld in %.1f s, %ld failed)\n", clients, binary ? "binary" : "JSON", qps,
+                    done.load(), s, bad.load());
+        std::printf("TARGET throughput >= 10000 queries/s, %d clients, %s: %.0f, %s\n", clients, binary ? "binary" : "JSON", qps,
+                    Verdict(qps >= 10000));
+      }
+  // 3. A reload of the database while two clients query at a steady rate.
+  if (has("reload")) {
     std::atomic<bool> stop{false};
     std::mutex m;
     std::vector<std::pair<Clock::time_point, double>> lat;  // (start, us)
@@ -176,7 +227,14 @@ int main(int argc, char** argv) {
         auto c = MakeClient(server.port());
         httplib::Headers h{{"Accept", "application/octet-stream"}};
         std::vector<std::pair<Clock::time_point, double>> mine;
+        auto next = Clock::now();
+        const auto period = reload_rate > 0 ? std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1.0 / reload_rate))
+                                            : Clock::duration::zero();
         for (int k = w * 131; !stop; k = (k + 1) % queries) {
+          if (reload_rate > 0) {
+            next += period;
+            std::this_thread::sleep_until(next);
+          }
           const auto t0 = Clock::now();
           auto r = c->Post("/v1/query", h, probes[k].body, "application/json");
           mine.emplace_back(t0, Us(t0, Clock::now()));
@@ -185,9 +243,10 @@ int main(int argc, char** argv) {
         std::lock_guard<std::mutex> l(m);
         lat.insert(lat.end(), mine.begin(), mine.end());
       });
-    std::this_thread::sleep_for(std::chrono::seconds(3));
+    // The baseline window before the reload: at least 10 s (the reload's own length is
+    // not known yet; the comparison below uses the last reload-length stretch of it).
+    std::this_thread::sleep_for(std::chrono::seconds(10));
     auto admin = MakeClient(server.port());
-    admin->set_read_timeout(300, 0);
     const auto r0 = Clock::now();
     auto r = admin->Post("/v1/reload", json{{"file", std::filesystem::path(path).filename().string()}}.dump(), "application/json");
     const auto r1 = Clock::now();
@@ -195,29 +254,34 @@ int main(int argc, char** argv) {
     stop = true;
     for (auto& t : ts) t.join();
     const double reload_s = Us(r0, r1) * 1e-6;
-    double during = 0, before = 0;
-    long n_during = 0, n_before = 0;
-    std::vector<double> during_lat;
+    const auto window = std::min<Clock::duration>(r1 - r0, std::chrono::seconds(10));
+    std::vector<double> during, before;
+    long over_during = 0, over_before = 0;
     for (const auto& [t0, us] : lat) {
       if (t0 >= r0 && t0 <= r1)
-        during = std::max(during, us), ++n_during, during_lat.push_back(us);
-      else if (t0 < r0 && t0 >= r0 - (r1 - r0))
-        before = std::max(before, us), ++n_before;
+        during.push_back(us), over_during += us > 5000;
+      else if (t0 < r0 && t0 >= r0 - window)
+        before.push_back(us), over_before += us > 5000;
     }
-    const Stats sd = during_lat.empty() ? Stats{} : Summarise(during_lat);
-    std::printf("reload of the full database: HTTP %d in %.2f s (%s)\n", r ? r->status : 0, reload_s,
+    const Stats sd = Summarise(during), sb = Summarise(before);
+    std::printf("reload of the database: HTTP %d in %.2f s (%s)\n", r ? r->status : 0, reload_s,
                 r ? json::parse(r->body).value("message", r->body).c_str() : "no answer");
     if (r && r->status == 200) {
       const json j = json::parse(r->body);
-      std::printf("  verify %.2f s, open %.2f s\n", j["verify_s"].get<double>(), j["open_s"].get<double>());
+      std::printf("  verify %.2f s, open %.2f s (reload_threads %d)\n", j["verify_s"].get<double>(), j["open_s"].get<double>(),
+                  o.reload_threads);
     }
-    std::printf(
-        "  queries during the reload (2 clients, binary): %ld, median %.1f us, p99 %.1f us, longest %.1f us; "
-        "longest in the %.2f s before: %.1f us (%ld queries); %ld failed\n",
-        n_during, sd.median, sd.p99, during, reload_s, before, n_before, bad.load());
+    std::printf("  2 clients at %s, binary answers, %ld failed\n",
+                reload_rate > 0 ? fmt::format("{:.0f} queries/s each", reload_rate).c_str() : "full speed", bad.load());
+    std::printf("  during the reload: %zu queries, median %.1f us, p99 %.1f us, longest %.1f us, %ld over 5 ms\n", during.size(), sd.median,
+                sd.p99, sd.max, over_during);
+    std::printf("  in the %.2f s before: %zu queries, median %.1f us, p99 %.1f us, longest %.1f us, %ld over 5 ms\n",
+                std::chrono::duration<double>(window).count(), before.size(), sb.median, sb.p99, sb.max, over_before);
+    std::printf("TARGET no query paused > 5 ms during a reload: longest %.2f ms (%ld over 5 ms; before it: longest %.2f ms), %s\n",
+                sd.max / 1000, over_during, sb.max / 1000, Verdict(sd.max <= 5000));
   }
-  std::printf("load average after: %.2f\n", bench::LoadAverage());
+  std::printf("load average at the end: %.2f\n", bench::LoadAverage());
   server.Stop();
-  if (!keep) std::filesystem::remove(path);
+  if (wrote && !keep) std::filesystem::remove(path);
   return 0;
 }

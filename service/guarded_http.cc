@@ -121,7 +121,7 @@ class GuardedStream final : public httplib::Stream {
       // The head: one byte at a time, checked.
       if (off_ == len_) {
         const ssize_t n = Fill();
-        if (n <= 0) return n;
+        if (n <= 0) return stopped_ ? read(ptr, size) : n;  // stopped: ends the line
       }
       const char c = buf_[off_];
       if (!AcceptHeadByte(static_cast<unsigned char>(c))) return read(ptr, size);  // stopped: ends the line
@@ -147,11 +147,14 @@ class GuardedStream final : public httplib::Stream {
   }
 
   ssize_t write(const char* ptr, size_t size) override {
-    if (!is_writable()) return -1;
-    for (;;) {
-      const ssize_t n = ::send(fd_, ptr, size, MSG_NOSIGNAL);
+    // Without waiting first: the socket buffer has room for most answers (one system
+    // call instead of two); only when it is full, wait up to the write timeout.
+    for (bool waited = false;; ) {
+      const ssize_t n = ::send(fd_, ptr, size, MSG_NOSIGNAL | MSG_DONTWAIT);
       if (n < 0 && errno == EINTR) continue;
-      return n;
+      if (n >= 0 || (errno != EAGAIN && errno != EWOULDBLOCK) || waited) return n;
+      if (!is_writable()) return -1;
+      waited = true;
     }
   }
 
@@ -180,8 +183,16 @@ class GuardedStream final : public httplib::Stream {
   // stream, < 0 an error.
   ssize_t Fill() {
     off_ = len_ = 0;
-    if (!WaitReadable()) return stopped_ ? 0 : -1;
-    const ssize_t n = Recv(buf_, sizeof buf_);
+    if (guard_ && Clock::now() >= deadline_) {  // also when the bytes keep coming
+      Stop(&RequestGuard::timed_out);
+      return 0;
+    }
+    // What is there already, without a poll first (the request usually is).
+    ssize_t n = ::recv(fd_, buf_, sizeof buf_, MSG_DONTWAIT);
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) {
+      if (!WaitReadable()) return stopped_ ? 0 : -1;
+      n = Recv(buf_, sizeof buf_);
+    }
     if (n > 0) len_ = static_cast<size_t>(n);
     if (n == 0 && guard_) guard_->peer_closed = true;
     return n;

@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include <arpa/inet.h>
+#include <malloc.h>
 #include <pthread.h>
 #include <signal.h>
 #include <sys/resource.h>
@@ -897,6 +898,17 @@ Server::Server(ServerOptions options) : options_(std::move(options)), started_(C
   h.set_tcp_nodelay(true);
   h.set_payload_max_length(options_.max_body_bytes);
   h.set_keep_alive_timeout(static_cast<time_t>(std::ceil(options_.keep_alive_timeout_s)));  // advertised in Keep-Alive headers
+  // httplib sets these as SO_RCVTIMEO / SO_SNDTIMEO of accepted sockets (a backstop:
+  // the stream waits with poll() against the request's deadline and the write timeout).
+  const auto split = [](double s, time_t* sec, time_t* usec) {
+    *sec = static_cast<time_t>(s);
+    *usec = static_cast<time_t>((s - static_cast<double>(*sec)) * 1e6);
+  };
+  time_t sec = 0, usec = 0;
+  split(options_.read_timeout_s, &sec, &usec);
+  h.set_read_timeout(sec, usec);
+  split(options_.write_timeout_s, &sec, &usec);
+  h.set_write_timeout(sec, usec);
   h.set_keep_alive_max_count(options_.keep_alive_max_count);
   Impl* impl = impl_.get();
   h.set_pre_routing_handler([impl](const httplib::Request& req, httplib::Response& res) { return impl->PreRouting(req, res); });
@@ -1070,6 +1082,9 @@ ReloadSummary Server::DoReload(const ReloadRequest& request) {
 // ---------------------------------------------------------------------------------
 
 void Serve(const ServerOptions& options) {
+  // One malloc arena per thread (glibc shares 8 per core beyond that): a reload's open,
+  // at low priority, then never holds an arena lock that an HTTP worker waits for.
+  mallopt(M_ARENA_MAX, options.threads + 16);
   sigset_t set;
   sigemptyset(&set);
   sigaddset(&set, SIGTERM);
