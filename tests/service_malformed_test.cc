@@ -1,8 +1,8 @@
 // Malformed requests (>= 1000, generated): bad JSON, wrong types, NaN and huge numbers,
 // unknown fields, oversized and truncated bodies, broken HTTP, oversized headers, slow
-// and stalled clients. Each gets a 4xx with a message (or, where no answer can be
-// sent, a closed connection) and never a 2xx or 5xx, while valid queries interleaved
-// with them keep succeeding with the right strokes.
+// and stalled clients. Each gets a 4xx with a message, never a 2xx, a 5xx or a silent
+// close, while valid queries interleaved with them keep succeeding with the right
+// strokes.
 #include "tests/service_test_util.h"
 
 #include <gtest/gtest.h>
@@ -125,7 +125,7 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
   for (int rep = 0; rep < 10; ++rep) expect("accept", c->Post("/v1/query", {{"Accept", "text/html"}}, valid, "application/json"), {406});
   for (const char* route : {"/v1/queries", "/v1", "/", "/v1/query/", "/v1/../v1/info", "/v1/info/x"})
     for (int rep = 0; rep < 3; ++rep) expect("unknown route", c->Get(route), {400, 404});
-  for (int rep = 0; rep < 10; ++rep) expect("wrong method", c->Delete("/v1/query"), {400, 404, 405});
+  for (int rep = 0; rep < 10; ++rep) expect("wrong method", c->Delete("/v1/query"), {404, 405});
   for (int rep = 0; rep < 10; ++rep) expect("wrong method", c->Put("/v1/info", valid, "application/json"), {400, 404, 405});
   // 7. Oversized bodies and headers.
   for (int rep = 0; rep < 10; ++rep) {
@@ -138,42 +138,44 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
     expect("oversized headers", c->Post("/v1/query", h, valid, "application/json"), {431});
   }
   c = Client(server.port());  // fresh connection after the closed ones
-  // 8. Broken HTTP on raw sockets: answered 4xx, or closed when nothing can be answered.
-  int raw_sent = 0, raw_4xx = 0, raw_closed = 0;
-  auto raw = [&](const std::string& bytes, bool answer_expected, bool half_close = false) {
+  // 8. Broken HTTP on raw sockets: every kind answered with its 4xx and a message
+  // (service/guarded_http.h: half-closed clients are answered too).
+  int raw_sent = 0, raw_4xx = 0;
+  std::map<std::string, int> raw_codes;
+  auto raw = [&](const std::string& kind, const std::string& bytes, int want, bool half_close = false) {
     const std::string got = RawExchange(server.port(), bytes, 3, 0, half_close);
     const int st = RawStatus(got);
     ++raw_sent;
     ++tally.total;
-    if (st >= 400 && st < 500) {
-      ++raw_4xx;
-    } else if (st == 0) {
-      ++raw_closed;
-    }
-    EXPECT_TRUE(st == 0 || (st >= 400 && st < 500)) << "raw: HTTP " << st << " for " << bytes.substr(0, 80);
-    if (answer_expected) {
-      EXPECT_TRUE(st >= 400 && st < 500) << "raw: no 4xx for " << bytes.substr(0, 80);
-    }
+    raw_4xx += st >= 400 && st < 500;
+    ++raw_codes[kind + " " + std::to_string(st)];
+    EXPECT_EQ(st, want) << kind << ": " << got.substr(0, 300);
+    const size_t body = got.find("\r\n\r\n");
+    const json e = body == std::string::npos ? json() : json::parse(got.substr(body + 4), nullptr, false);
+    EXPECT_TRUE(e.is_object() && e.contains("error") && !e["error"]["message"].get<std::string>().empty()) << kind << ": " << got;
     if (raw_sent % 5 == 0) check_valid();
   };
   const std::string head = "POST /v1/query HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n";
   for (int rep = 0; rep < 10; ++rep) {
-    raw("GARBAGE\r\n\r\n", true);
-    raw("GET\r\n\r\n", true);
-    raw("GET /v1/info HTTP/9.9\r\n\r\n", false);
-    raw("FOO /v1/info HTTP/1.1\r\nHost: x\r\n\r\n", true);
-    raw(head + "Content-Length: abc\r\n\r\n" + valid, false);
-    raw(head + "Content-Length: 99999999999999999999\r\n\r\n" + valid, false);
-    // Truncated bodies of a client that then vanishes (its side shut): nobody to answer.
-    raw(head + "Content-Length: " + std::to_string(valid.size() + 50) + "\r\n\r\n" + valid, false, true);
-    raw(head + "Content-Length: " + std::to_string(valid.size()) + "\r\n\r\n" + valid.substr(0, 10), false, true);
-    raw("GET /v1/query?" + std::string(9000, 'a') + " HTTP/1.1\r\nHost: x\r\n\r\n", true);  // URI too long
-    raw(head + "Content-Length: 5\r\nNo-Colon-Header\r\n\r\n{...}", false);
-    raw(std::string(2000, '\0'), false);
-    raw(head + "Transfer-Encoding: chunked\r\n\r\nZZ\r\n" + valid + "\r\n0\r\n\r\n", false);
+    raw("garbage request line", "GARBAGE\r\n\r\n", 400);
+    raw("method only", "GET\r\n\r\n", 400);
+    raw("unknown version", "GET /v1/info HTTP/9.9\r\n\r\n", 400);
+    raw("unknown method", "FOO /v1/info HTTP/1.1\r\nHost: x\r\n\r\n", 400);
+    raw("non-numeric Content-Length", head + "Content-Length: abc\r\n\r\n" + valid, 400);
+    raw("huge Content-Length", head + "Content-Length: 99999999999999999999\r\n\r\n" + valid, 413);
+    // Truncated bodies of a client that then shuts its sending side: still answered.
+    raw("body shorter than its length, half-closed", head + "Content-Length: " + std::to_string(valid.size() + 50) + "\r\n\r\n" + valid,
+        400, true);
+    raw("body cut, half-closed", head + "Content-Length: " + std::to_string(valid.size()) + "\r\n\r\n" + valid.substr(0, 10), 400, true);
+    raw("URI too long", "GET /v1/query?" + std::string(9000, 'a') + " HTTP/1.1\r\nHost: x\r\n\r\n", 414);
+    raw("header line without colon", head + "Content-Length: 5\r\nNo-Colon-Header\r\n\r\n{...}", 400);
+    raw("NUL bytes", std::string(2000, '\0'), 400);
+    raw("chunked body", head + "Transfer-Encoding: chunked\r\n\r\nZZ\r\n" + valid + "\r\n0\r\n\r\n", 411);
+    raw("compressed body", head + "Content-Encoding: gzip\r\nContent-Length: " + std::to_string(valid.size()) + "\r\n\r\n" + valid, 415);
+    raw("two Content-Lengths", head + "Content-Length: 5\r\nContent-Length: 6\r\n\r\n{...}", 400);
   }
-  // 9. Slow clients: a pause shorter than the read timeout is served; a stalled client
-  // (no bytes for longer) is cut off. Meanwhile other connections are served.
+  // 9. Slow clients: a request received within read_timeout_s (with a pause) is served;
+  // a stalled one is cut at read_timeout_s with 408. Meanwhile other connections are served.
   {
     const std::string full = head + "Content-Length: " + std::to_string(valid.size()) + "\r\n\r\n" + valid;
     std::atomic<int> slow_ok{0};
@@ -186,7 +188,7 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
         const auto t0 = std::chrono::steady_clock::now();
         const std::string got = RawExchange(server.port(), head + "Content-Length: 100\r\n\r\n{\"az", 4);
         const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        stalled_cut += (RawStatus(got) == 0 || RawStatus(got) >= 400) && s < 3.5;
+        stalled_cut += RawStatus(got) == 408 && s < 3.5;  // cut at read_timeout_s = 1 s with 408
       });
     auto c2 = Client(server.port());
     int during = 0;
@@ -202,8 +204,9 @@ TEST(ServiceMalformed, ThousandsOfBadRequestsGet4xxWhileValidQueriesSucceed) {
     tally.total += 7;
   }
   for (int k = 0; k < 20; ++k) check_valid();
-  std::printf("%d malformed requests (%d on raw sockets: %d answered 4xx, %d closed); %d of %d valid queries ok\n", tally.total, raw_sent,
-              raw_4xx, raw_closed, valid_ok, valid_sent);
+  std::printf("%d malformed requests (%d on raw sockets, %d answered 4xx); %d of %d valid queries ok\n", tally.total, raw_sent, raw_4xx,
+              valid_ok, valid_sent);
+  EXPECT_EQ(raw_4xx, raw_sent);
   for (const auto& [code, n] : codes) std::printf("  HTTP %d: %d\n", code, n);
   EXPECT_GE(tally.total, 1000);
   EXPECT_EQ(valid_ok, valid_sent);
