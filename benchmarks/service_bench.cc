@@ -153,7 +153,8 @@ int main(int argc, char** argv) {
   if (has("latency")) {
     auto cj = MakeClient(server.port()), cb = MakeClient(server.port());
     const httplib::Headers hj, hb{{"Accept", "application/octet-stream"}};
-    for (int k = 0; k < 200; ++k) cj->Post("/v1/query", hj, probes[k].body, "application/json"), cb->Post("/v1/query", hb, probes[k].body, "application/json");
+    for (int k = 0; k < 200; ++k)
+      cj->Post("/v1/query", hj, probes[k].body, "application/json"), cb->Post("/v1/query", hb, probes[k].body, "application/json");
     std::vector<double> lat_direct, lat_json, lat_bin;
     int bad = 0;
     size_t bytes_json = 0, bytes_bin = 0;
@@ -180,8 +181,8 @@ int main(int argc, char** argv) {
                 d.max, queries);
     std::printf("round trip, JSON answer (%zu bytes):     median %7.1f us, p99 %7.1f us, max %8.1f us\n", bytes_json, j.median, j.p99,
                 j.max);
-    std::printf("round trip, binary answer (%zu bytes):   median %7.1f us, p99 %7.1f us, max %8.1f us (%d failed)\n", bytes_bin,
-                b.median, b.p99, b.max, bad);
+    std::printf("round trip, binary answer (%zu bytes):   median %7.1f us, p99 %7.1f us, max %8.1f us (%d failed)\n", bytes_bin, b.median,
+                b.p99, b.max, bad);
     std::printf("TARGET JSON round trip median <= 200 us: %.1f us, %s\n", j.median, Verdict(j.median <= 200));
     std::printf("TARGET JSON round trip p99 <= 1000 us: %.1f us, %s\n", j.p99, Verdict(j.p99 <= 1000));
     std::printf("TARGET binary round trip median <= 100 us: %.1f us, %s\n", b.median, Verdict(b.median <= 100));

@@ -6,7 +6,7 @@
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 find_package(Threads REQUIRED)
-add_library(fastcal_service safety_limits.cc metrics.cc request.cc guarded_http.cc server.cc)
+add_library(fastcal_service safety_limits.cc metrics.cc request.cc guarded_http.cc json_number.cc server.cc)
 target_include_directories(fastcal_service PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/fastcal>)
 target_link_libraries(fastcal_service PUBLIC fastcal_query nlohmann_json::nlohmann_json
   PRIVATE PkgConfig::HTTPLIB tomlplusplus::tomlplusplus spdlog::spdlog fmt::fmt Threads::Threads)

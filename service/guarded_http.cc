@@ -30,9 +30,7 @@ int MsUntil(Clock::time_point t) {
   return static_cast<int>(std::min<long long>((d + 999) / 1000, INT_MAX));
 }
 
-Clock::duration SecondsToDuration(double s) {
-  return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s));
-}
+Clock::duration SecondsToDuration(double s) { return std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(s)); }
 
 // poll() for `events` until `deadline`; > 0 ready, 0 timed out, < 0 error.
 int PollUntil(int fd, short events, Clock::time_point deadline) {
@@ -149,7 +147,7 @@ class GuardedStream final : public httplib::Stream {
   ssize_t write(const char* ptr, size_t size) override {
     // Without waiting first: the socket buffer has room for most answers (one system
     // call instead of two); only when it is full, wait up to the write timeout.
-    for (bool waited = false;; ) {
+    for (bool waited = false;;) {
       const ssize_t n = ::send(fd_, ptr, size, MSG_NOSIGNAL | MSG_DONTWAIT);
       if (n < 0 && errno == EINTR) continue;
       if (n >= 0 || (errno != EAGAIN && errno != EWOULDBLOCK) || waited) return n;

@@ -28,10 +28,10 @@
 namespace fastcal::service {
 
 struct GuardLimits {
-  double request_timeout_s = 5;      // first byte of a request to its last (408 beyond)
-  double write_timeout_s = 5;        // longest wait to send the next bytes of an answer
-  double keep_alive_timeout_s = 5;   // idle time between two requests of a connection
-  size_t keep_alive_max_count = 10000;  // requests per connection
+  double request_timeout_s = 5;          // first byte of a request to its last (408 beyond)
+  double write_timeout_s = 5;            // longest wait to send the next bytes of an answer
+  double keep_alive_timeout_s = 5;       // idle time between two requests of a connection
+  size_t keep_alive_max_count = 10000;   // requests per connection
   size_t max_request_line_bytes = 8192;  // the request line with its CRLF (414 beyond; httplib's limit)
   size_t max_header_bytes = 8192;        // the header lines with their CRLFs, without the blank line (431 beyond)
   double linger_s = 0.5;                 // lingering close: how long unread input is drained after a refusal
@@ -40,7 +40,7 @@ struct GuardLimits {
 
 // What the stream saw of the request being received on this worker thread.
 struct RequestGuard {
-  bool timed_out = false;          // the request's time limit passed before it was received (408)
+  bool timed_out = false;  // the request's time limit passed before it was received (408)
   bool request_line_too_long = false;
   bool headers_too_large = false;  // the header lines passed max_header_bytes (431)
   bool control_byte = false;       // a byte < 0x20 (but HT, CR, LF) or 0x7F in the request head (400)

@@ -43,7 +43,8 @@ class Metrics {
 
  private:
   // HTTP status codes counted separately; anything else goes to the last slot.
-  static constexpr std::array<int, 19> kCodes = {200, 400, 401, 403, 404, 405, 406, 408, 409, 411, 413, 414, 415, 422, 429, 431, 500, 503, 0};
+  static constexpr std::array<int, 19> kCodes = {200, 400, 401, 403, 404, 405, 406, 408, 409, 411,
+                                                 413, 414, 415, 422, 429, 431, 500, 503, 0};
   static int CodeIndex(int http_status);
   std::array<std::array<std::atomic<std::uint64_t>, kCodes.size()>, kNumRoutes> requests_{};
   std::array<std::atomic<std::uint64_t>, kNumAnswerStatuses> answers_{};

@@ -1,6 +1,7 @@
 #include "service/server.h"
 
 #include "service/guarded_http.h"
+#include "service/json_number.h"
 
 #include "database/database.h"
 #include "geometry/paraboloid.h"
@@ -278,6 +279,21 @@ struct Evaluated {
 void AppendJsonString(fmt::memory_buffer* b, const std::string& s) {
   const std::string d = json(s).dump(-1, ' ', false, json::error_handler_t::replace);
   b->append(d.data(), d.data() + d.size());
+}
+
+// Doubles: exact, fast (service/json_number.h), written straight into the buffer.
+void AppendNumbers(fmt::memory_buffer* b, const double* begin, const double* end) {
+  const size_t at = b->size();
+  b->resize(at + 2 + static_cast<size_t>(end - begin) * (kMaxJsonNumberChars + 1));
+  char* const start = b->data() + at;
+  char* p = start;
+  *p++ = '[';
+  for (const double* it = begin; it != end; ++it) {
+    if (it != begin) *p++ = ',';
+    p = WriteJsonNumber(p, *it);
+  }
+  *p++ = ']';
+  b->resize(at + static_cast<size_t>(p - start));
 }
 
 template <typename It>

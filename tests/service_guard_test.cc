@@ -49,7 +49,8 @@ struct RawConnection {
     const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wait_s));
     for (;;) {
       pollfd p{fd, POLLIN, 0};
-      const int ms = static_cast<int>(std::max<long long>(0, std::chrono::duration_cast<std::chrono::milliseconds>(end - Clock::now()).count()));
+      const int ms =
+          static_cast<int>(std::max<long long>(0, std::chrono::duration_cast<std::chrono::milliseconds>(end - Clock::now()).count()));
       if (::poll(&p, 1, ms) <= 0) break;
       char buf[65536];
       const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
@@ -75,8 +76,9 @@ struct Served {
   TempDir dir{"svc_guard"};
   std::string path = WriteDb(dir.path, "a.h5");
   std::string valid = QueryBody(30, 15, 10).dump();
-  std::string request = "POST /v1/query HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: " +
-                        std::to_string(valid.size()) + "\r\n\r\n" + valid;
+  std::string request =
+      "POST /v1/query HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nContent-Length: " + std::to_string(valid.size()) +
+      "\r\n\r\n" + valid;
 };
 
 TEST(ServiceGuard, ADribblingClientIsCutAtTheRequestTimeLimitWith408) {

@@ -1,11 +1,16 @@
 // The service's limits from a database's model text and its strict request parsing.
+#include "service/json_number.h"
 #include "service/request.h"
 #include "service/safety_limits.h"
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
+#include <random>
 
 namespace fastcal::service {
 namespace {
@@ -122,6 +127,74 @@ TEST(ServiceRequest, QueryStringsBatchesAndReloadNames) {
     EXPECT_FALSE(ParseReload(json{{"file", name}}, &r, &why)) << name;
   EXPECT_TRUE(IsPlainFileName("fast-2024.h5"));
   EXPECT_FALSE(IsPlainFileName(std::string(256, 'a')));
+}
+
+// The JSON numbers of the answers read back to the same float64, bit for bit, over the
+// whole range (the fixed-point path, 1e-5 <= |x| < 1e5, and fmt's beyond), at the
+// edges of the path and at powers of ten, where the digit count is corrected.
+TEST(ServiceLimits, JsonNumbersReadBackExactly) {
+  std::mt19937_64 rng(14);
+  std::uniform_real_distribution<double> exponent(-9, 9);
+  std::vector<double> xs = {0.0,
+                            -0.0,
+                            1e-5,
+                            -1e-5,
+                            std::nextafter(1e-5, 0.0),
+                            std::nextafter(1e5, 0.0),
+                            1e5,
+                            0.1,
+                            0.5,
+                            1,
+                            3,
+                            -0.25,
+                            0.6,
+                            -0.6,
+                            1.0 / 3,
+                            123.456,
+                            99999.999999999985,
+                            9.9999999999999995e-6,
+                            5e-324,
+                            1.7976931348623157e308};
+  for (int p = -8; p <= 8; ++p)
+    for (const double f : {1.0, 1.0 + 1e-15, 1.0 - 1e-16})
+      for (const int sign : {1, -1}) {
+        xs.push_back(sign * f * std::pow(10.0, p));
+        xs.push_back(std::nextafter(xs.back(), 0.0));
+        xs.push_back(std::nextafter(xs.back(), 1e300));
+      }
+  for (int k = 0; k < 300000; ++k) {
+    const double x = std::pow(10.0, exponent(rng)) * (rng() % 2 ? 1 : -1);
+    xs.push_back(x);
+  }
+  for (int k = 0; k < 100000; ++k) {  // random bit patterns in the fixed-point path's binades
+    std::uint64_t bits =
+        (rng() & ((std::uint64_t{1} << 52) - 1)) | (std::uint64_t{1006 + rng() % 34} << 52) | (rng() % 2 ? std::uint64_t{1} << 63 : 0);
+    double x;
+    std::memcpy(&x, &bits, sizeof x);
+    xs.push_back(x);
+  }
+  char buf[kMaxJsonNumberChars + 1];
+  int bad = 0;
+  for (const double x : xs) {
+    char* end = WriteJsonNumber(buf, x);
+    ASSERT_LE(end - buf, kMaxJsonNumberChars);
+    *end = 0;
+    const double back = std::strtod(buf, nullptr);
+    if (std::memcmp(&back, &x, sizeof x) != 0 && !(x == 0 && back == 0)) {
+      if (++bad < 10) ADD_FAILURE() << fmt::format("{} written as '{}' reads back as {}", x, buf, back);
+    }
+    const json j = json::parse(buf, nullptr, false);  // a JSON number, the same value
+    if (!j.is_number() || j.get<double>() != x) {
+      if (++bad < 10) ADD_FAILURE() << "'" << buf << "' is not the JSON number " << x;
+    }
+  }
+  EXPECT_EQ(bad, 0) << "of " << xs.size();
+  auto text = [&](double x) { return std::string(buf, WriteJsonNumber(buf, x)); };
+  EXPECT_EQ(text(3.0), "3");
+  EXPECT_EQ(text(-0.25), "-0.25");
+  EXPECT_EQ(text(0.1), "0.10000000000000001");
+  EXPECT_EQ(text(-0.6), "-0.59999999999999998");
+  EXPECT_EQ(text(0.0), "0");
 }
 
 }  // namespace
