@@ -30,7 +30,8 @@ void AddServeOptions(CLI::App* cmd, ServeArgs* a) {
   cmd->add_option("--max-body-bytes", o.max_body_bytes, "Request body limit [bytes]")->capture_default_str();
   cmd->add_option("--max-header-bytes", o.max_header_bytes, "Request header limit [bytes]")->capture_default_str();
   cmd->add_option("--max-batch", o.max_batch, "Queries per batch")->capture_default_str();
-  cmd->add_option("--read-timeout-s", o.read_timeout_s, "Longest wait for a client's next bytes [s]")->capture_default_str();
+  cmd->add_option("--read-timeout-s", o.read_timeout_s, "Longest time to receive one request, first byte to last (408 beyond) [s]")
+      ->capture_default_str();
   cmd->add_option("--max-request-s", o.max_request_s, "Handler time limit of a batch [s]")->capture_default_str();
   cmd->add_option("--reload-threads", o.reload_threads, "Workers of a reload's open (0: all cores)")->capture_default_str();
   cmd->add_flag("--allow-failed", o.allow_failed_entries, "Serve a database with failed entries (their triangles are refused)");
