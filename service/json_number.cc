@@ -66,8 +66,11 @@ char* WriteJsonNumber(char* out, double x) {
   const std::uint64_t m = (bits & ((std::uint64_t{1} << 52) - 1)) | (std::uint64_t{1} << 52);  // normal: ax >= 1e-5
   const int shift = 1075 - static_cast<int>(bits >> 52);                                       // ax = m / 2^shift, shift in [36, 70]
   // n = round(ax * 10^k) with 17 digits, k = 16 - d, d = floor(log10 ax) (the estimate
-  // from log10 is corrected by the digit count).
-  int d = static_cast<int>(std::floor(std::log10(ax)));
+  // is corrected by the digit count).
+  // floor(log10 ax) from the binary exponent: floor(e2 * log10(2)), e2 = floor(log2 ax)
+  // (78913 / 2^18 = 0.30103): equal to it or one below; the loop corrects it.
+  const int e2 = static_cast<int>(bits >> 52) - 1023;
+  int d = (e2 * 78913) >> 18;
   std::uint64_t n = 0;
   for (int guard = 0; guard < 4; ++guard) {
     const int k = 16 - d;  // in [11, 22]: m * 10^k < 2^53 * 2^74 fits in 128 bits
