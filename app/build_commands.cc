@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <map>
 
 #include <fmt/format.h>
@@ -65,6 +66,8 @@ mesh::Layout MakeLayout(const LayoutArgs& a) {
   if (!(std::isfinite(a.small_edge_m) && a.small_edge_m > 0))
     throw std::runtime_error(fmt::format("--small-edge-m {} must be a positive length [m]", a.small_edge_m));
   if (a.small_rings < 1) throw std::runtime_error(fmt::format("--small-rings {} must be a positive count", a.small_rings));
+  // The apex domain of the model (ModelConfig::max_zenith_deg, FAST's 40 deg cap).
+  const double cap_deg = models::ModelConfig().max_zenith_deg;
   if (a.layout == "default") {
     mesh::CapLayoutOptions o;
     o.num_vertices = a.num_vertices;
@@ -78,7 +81,23 @@ mesh::Layout MakeLayout(const LayoutArgs& a) {
     spdlog::info("generating the cap layout ({} vertices, {} on the rim)", o.num_vertices, o.num_rim_vertices);
     layout = mesh::GenerateCapLayout(o);
   } else if (a.layout == "small") {
+    RequireFinite("--small-azimuth-deg", a.small_azimuth_deg);
+    if (!(a.small_zenith_deg >= 0 && a.small_zenith_deg <= cap_deg))
+      throw std::runtime_error(fmt::format("--small-zenith-deg {} is outside [0, {}] deg (the cap of calibrated apexes; a zenith angle "
+                                           "is never negative)",
+                                           a.small_zenith_deg, cap_deg));
+    const double width_deg = a.small_rings * a.small_edge_m / mesh::Layout().trajectory_radius_m * 180 / M_PI;
+    if (width_deg > 60)
+      throw std::runtime_error(fmt::format("--small-edge-m {} with --small-rings {}: the patch would be {:.1f} deg wide (at most 60 deg)",
+                                           a.small_edge_m, a.small_rings, width_deg));
     layout = mesh::SmallLayout(a.small_azimuth_deg, a.small_zenith_deg, a.small_edge_m, a.small_rings);
+    double max_zen = 0;
+    for (const auto& p : layout.points) max_zen = std::max(max_zen, p.zenith_deg);
+    if (max_zen > cap_deg + 1e-9)
+      throw std::runtime_error(
+          fmt::format("--small-zenith-deg {}, --small-rings {}, --small-edge-m {}: the patch reaches zenith {:.3f} deg, past the {} deg "
+                      "cap of calibrated apexes (move the centre in or make the patch smaller)",
+                      a.small_zenith_deg, a.small_rings, a.small_edge_m, max_zen, cap_deg));
     vo.require_cap_coverage = false;
   } else {
     if (a.coordinates.empty() || a.topology.empty()) throw std::runtime_error("--layout files needs --coordinates and --topology");
@@ -105,8 +124,14 @@ mesh::Layout MakeLayout(const LayoutArgs& a) {
       layout.triangles.push_back(tri);
     }
     double max_zen = 0;
-    for (const auto& p : layout.points) max_zen = std::max(max_zen, p.zenith_deg);
-    vo.require_cap_coverage = max_zen > 40.0 - 1e-6;
+    for (size_t k = 0; k < layout.points.size(); ++k) {
+      const double z = layout.points[k].zenith_deg;
+      if (!(z >= 0 && z <= cap_deg + 1e-9))
+        throw std::runtime_error(fmt::format("--coordinates {}: point {} has zenith {} deg, outside [0, {}] deg (the cap of calibrated apexes)",
+                                             a.coordinates, k, z, cap_deg));
+      max_zen = std::max(max_zen, z);
+    }
+    vo.require_cap_coverage = max_zen > cap_deg - 1e-6;
   }
   const mesh::LayoutValidationSummary v = mesh::ValidateLayout(layout, vo);
   if (!v.ok) throw std::runtime_error("layout: " + v.BriefReport());
@@ -119,6 +144,22 @@ mesh::Layout MakeLayout(const LayoutArgs& a) {
 }  // namespace
 
 void RunBuildCommand(const BuildArgs& a) {
+  // Every flag checked here with its own name, before the model is form-found (the
+  // library's BuildOptions::Check names its fields, not the flags).
+  if (a.threads < 0) throw std::runtime_error(fmt::format("--threads {} must be >= 0 (0: all cores)", a.threads));
+  if (!(std::isfinite(a.snapshot_s) && a.snapshot_s > 0))
+    throw std::runtime_error(fmt::format("--snapshot-interval-s {} must be a positive number of seconds", a.snapshot_s));
+  if (a.out.empty()) throw std::runtime_error("--out is empty: give a database file name");
+  {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    if (fs::is_directory(a.out, ec)) throw std::runtime_error(fmt::format("--out {} is a directory: give a database file name", a.out));
+    if (fs::exists(a.out, ec) && !a.resume && !a.overwrite)
+      throw std::runtime_error(fmt::format("--out {}: the database exists; use --overwrite to replace it (or --resume)", a.out));
+    const fs::path parent = fs::absolute(a.out, ec).parent_path();
+    if (!fs::is_directory(parent, ec))
+      throw std::runtime_error(fmt::format("--out {}: the directory {} does not exist", a.out, parent.string()));
+  }
   calib::BuildOptions o;
   o.out_path = a.out;
   o.resume = a.resume;
@@ -144,7 +185,7 @@ void RunBuildCommand(const BuildArgs& a) {
   models::ModelConfig cfg = models::LoadModelConfig(a.model);
   if (std::string why; !database::CheckTemperatureList(temps, cfg.min_temperature_c, cfg.max_temperature_c, &why))
     throw std::runtime_error(fmt::format("--temperatures-c '{}': {} (model {})", a.layout.temperatures, why, cfg.path));
-  const models::ReflectorModel m = LoadModel(a.model);
+  const models::ReflectorModel m = LoadModel(a.model, a.fixed_ear_plates);
   spdlog::info("building {} ({} temperatures x {} paraboloids, shard {}){}", a.out, temps.size(), layout.points.size(), a.shard,
                a.resume ? ", resuming" : "");
   const calib::BuildSummary s = calib::RunBuild(m, layout, temps, o, [](const calib::BuildProgress& p) {
@@ -193,8 +234,11 @@ void RunInfo(const InfoArgs& a) {
   for (double t : h.temperatures_c) temps += fmt::format("{}{:g}", temps.empty() ? "" : ", ", t);
   fmt::print("temperatures {} ({} values) degC; T0 = {} degC\n", temps, h.temperatures_c.size(), h.t0_c);
   fmt::print("actuators    {}\n", db.num_actuators);
+  // The build's words: complete = every entry has a result; failed entries said apart.
   fmt::print("entries      {} converged, {} failed, {} pending of {} ({})\n", n_conv, n_fail, n_pend, db.status.size(),
-             db.complete ? "complete" : "INCOMPLETE");
+             !db.complete ? fmt::format("INCOMPLETE: {} pending", n_pend)
+             : n_fail > 0 ? fmt::format("complete; {} entries FAILED", n_fail)
+                          : std::string("complete"));
   fmt::print("built        {} .. {}\n", h.created_utc, h.finished_utc.empty() ? "(not finished)" : h.finished_utc);
   if (n_conv > 0) {
     fmt::print("shape RMS    up to {:.3g} m over the aperture, {:.3g} m over tracking nodes\n", rms_max, rms_tr_max);
@@ -216,7 +260,8 @@ void RunInfo(const InfoArgs& a) {
 }
 
 void RunMerge(const MergeArgs& a) {
-  calib::MergeDatabases(a.inputs, a.out, a.overwrite, a.write, a.allow_incomplete);
+  for (const std::string& f : calib::MergeDatabases(a.inputs, a.out, a.overwrite, a.write, a.allow_incomplete))
+    spdlog::info("removed {}, the temporary file of a killed run", f);
   spdlog::info("merged {} databases into {}", a.inputs.size(), a.out);
 }
 
@@ -227,6 +272,8 @@ void AddBuildOptions(CLI::App* cmd, BuildArgs* a) {
   cmd->add_option("--threads", a->threads, "OpenMP threads (0: all cores) [1]")->capture_default_str();
   cmd->add_option("--warm-start", a->warm_start,
                   "Start every entry from this old database's entry at the same apex and temperature (same layout and temperatures)");
+  cmd->add_flag("--fixed-ear-plates", a->fixed_ear_plates,
+                "Hold the ear plates fixed instead of the ring-girder frame (the model's hash, and so the database's identity, changes)");
   cmd->add_flag("--resume", a->resume, "Continue an interrupted build from OUT.journal");
   cmd->add_flag("--overwrite", a->overwrite, "Replace an existing database");
   cmd->add_option("--shard", a->shard, "Build shard k of N (k/N), for cluster array jobs; join with fastcal merge")->capture_default_str();

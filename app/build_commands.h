@@ -26,6 +26,7 @@ struct BuildArgs {
   LayoutArgs layout;
   int threads = 0;
   bool resume = false, overwrite = false;
+  bool fixed_ear_plates = false;  // --fixed-ear-plates: ring-girder model "fixed" (a model of another hash)
   double snapshot_s = 600;
   int strokes_deflate = 0;
 };

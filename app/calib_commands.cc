@@ -76,6 +76,7 @@ void RunCalibrate(const CalibrateArgs& a) {
     else
       throw std::runtime_error(fmt::format("--convention '{}' is unknown (fast or cumcm)", a.convention));
   }
+  if (a.fixed_ear_plates) config.ring = models::RingModel::kFixed;
   if (std::string why; !models::CheckTemperature(config, a.temperature_c, &why)) throw std::runtime_error("--temperature-c " + why);
   spdlog::info("loading model {} (form-finding the base state)", a.model);
   const models::ReflectorModel m = models::ReflectorModel::FromConfig(std::move(config));
@@ -118,6 +119,7 @@ void AddCalibrateOptions(CLI::App* cmd, CalibrateArgs* a) {
   cmd->add_option("--out", a->out, "Strokes (CSV id,stroke_m [m], positive toward the centre)")->capture_default_str();
   cmd->add_option("--report", a->report, "Calibration report (JSON)")->capture_default_str();
   cmd->add_flag("--overwrite", a->overwrite, "Replace an existing --out or --report that is not a calibration output");
+  cmd->add_flag("--fixed-ear-plates", a->fixed_ear_plates, "Hold the ear plates fixed instead of the ring-girder frame");
 }
 
 }  // namespace fastcal::app

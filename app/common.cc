@@ -29,6 +29,18 @@ models::ReflectorModel LoadModel(const std::string& path, bool fixed_ear_plates)
   return m;
 }
 
+CLI::Validator NonNegativeInteger() {
+  return CLI::Validator(
+      [](std::string& s) -> std::string {
+        const size_t k = s.find_first_not_of(" \t");
+        if (k != std::string::npos && s[k] == '-') return "'" + s + "' is negative: give an integer >= 0";
+        if (s.find_first_not_of("0123456789", k == std::string::npos ? 0 : k) != std::string::npos || k == std::string::npos)
+          return "'" + s + "' is not an integer >= 0";
+        return std::string();
+      },
+      "UINT>=0");
+}
+
 double RequireFinite(const std::string& option, double value) {
   if (!std::isfinite(value)) throw std::runtime_error(fmt::format("{} must be a finite number (got {})", option, value));
   return value;

@@ -23,6 +23,10 @@ void AddModelOption(CLI::App* cmd, std::string* model_path);
 // Loads the model with a log line and its form-finding summary.
 models::ReflectorModel LoadModel(const std::string& path, bool fixed_ear_plates = false);
 
+// A CLI11 check for an unsigned integer option (a seed): refuses a negative value, which
+// CLI11 would otherwise wrap to 2^64 - k.
+CLI::Validator NonNegativeInteger();
+
 // Checks that a number from the command line is finite; throws naming the option.
 double RequireFinite(const std::string& option, double value);
 

@@ -454,7 +454,7 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
                 "errors split by actuator class (map.csv, map_classes.csv, map_profile.csv, map.png)");
   cmd->add_option("--map-apexes", a->map_apexes, "--map: 'centroids' (one per triangle) or 'random'")->capture_default_str();
   cmd->add_option("--map-count", a->map_count, "--map-apexes random: how many")->capture_default_str();
-  cmd->add_option("--map-seed", a->map_seed, "--map-apexes random: seed")->capture_default_str();
+  cmd->add_option("--map-seed", a->map_seed, "--map-apexes random: seed")->capture_default_str()->check(NonNegativeInteger());
   cmd->add_option("--map-triangles", a->map_triangles, "--map: only the centroids of these triangles (comma list of ids)");
   cmd->add_option("--map-max-apexes", a->map_max_apexes, "--map: evenly thin the apexes to at most this many (0: all)")
       ->capture_default_str();

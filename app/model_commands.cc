@@ -251,6 +251,9 @@ void RunExportCcx(const ExportCcxArgs& a) {
   const std::string& out = a.out;
   const double tolerance = a.ccx_tolerance;
   RequireFinite("--temperature-c", temperature_c);
+  // The flag's name, not CcxDeckOptions::residual_tolerance's, and before form-finding.
+  if (!(tolerance > 0 && tolerance < 1))
+    throw std::runtime_error(fmt::format("--ccx-tolerance {} must be in (0, 1) (relative to ccx's mean nodal force)", tolerance));
   const models::ReflectorModel m = LoadModel(model_path, /*fixed_ear_plates=*/true);
   const Eigen::VectorXd strokes = strokes_path.empty() ? m.base_strokes() : models::ReadStrokes(strokes_path, m);
   ccx::CcxDeckOptions o;

@@ -31,7 +31,9 @@ namespace {
 void AddTwinArgs(CLI::App* cmd, TwinArgs* a) {
   AddModelOption(cmd, &a->model);
   cmd->add_option("--twin", a->twin_file, "Twin deviations file (TOML) [default: models/fast/twin.toml]");
-  cmd->add_option("--seed", a->seed, "Seed of the twin (deviations, reference error, measurement noise)")->capture_default_str();
+  cmd->add_option("--seed", a->seed, "Seed of the twin (deviations, reference error, measurement noise)")
+      ->capture_default_str()
+      ->check(NonNegativeInteger());
 }
 
 twin::TwinConfig LoadTwin(const TwinArgs& a) {
@@ -681,7 +683,7 @@ void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a) {
   cmd->add_option("--samples", a->samples, "End to end: random (apex, temperature) samples")->capture_default_str();
   cmd->add_option("--patch-rings", a->patch_rings, "End to end: rings of triangles of the patch around (269.29, 26.41), 1..4")
       ->capture_default_str();
-  cmd->add_option("--sample-seed", a->sample_seed, "End to end: seed of the samples")->capture_default_str();
+  cmd->add_option("--sample-seed", a->sample_seed, "End to end: seed of the samples")->capture_default_str()->check(NonNegativeInteger());
   cmd->add_option("--temperatures-c", a->temperatures, "End to end: database temperatures, comma list [degC]")->capture_default_str();
   cmd->add_option("--threads", a->threads, "Threads (database builds, model-update states)")->capture_default_str();
   cmd->add_option("--update-iterations", a->update_iterations, "Model update: Ceres iterations")->capture_default_str();

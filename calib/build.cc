@@ -178,8 +178,10 @@ std::string BuildIdentity(const std::string& model_sha256, const std::string& la
 }
 
 std::string BuildSummary::BriefReport() const {
-  return fmt::format("build: {} ({}): {} entries in this shard, {} computed, {} resumed, {} failed, {:.1f} s",
-                     ok ? "complete" : "INCOMPLETE", message, entries_total, entries_done, entries_resumed, entries_failed, time_s);
+  // "complete" as `fastcal info` says it: every entry has a result (converged or failed).
+  return fmt::format("build: complete, {} ({}): {} entries in this shard, {} computed, {} resumed, {} failed, {:.1f} s",
+                     ok ? "every entry converged" : fmt::format("{} entries FAILED", entries_failed), message, entries_total,
+                     entries_done, entries_resumed, entries_failed, time_s);
 }
 
 void LayoutTree(const mesh::Layout& layout, std::vector<int>* parent, std::vector<int>* depth) {
@@ -548,10 +550,15 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
                                            layout.points[p].azimuth_deg, layout.points[p].zenith_deg, e.message));
     }
   auto keep_note = [&](const std::string& what) {
+    // The entries the journal holds (resumed or appended by this run): not `done`, which
+    // also counts the entries of chains in flight that never reached the journal.
+    int kept = 0;
+    for (int p : mine)
+      for (int j = 0; j < nt; ++j) kept += have[static_cast<size_t>(j) * np + p] ? 1 : 0;
     return fmt::format(
         "{}\n  the {} entries computed so far are safe in {}.journal: fix the cause and run the same "
         "command with --resume",
-        what, sum.entries_resumed + done.load(), o.out_path);
+        what, kept, o.out_path);
   };
   if (!first_error.empty()) {
     try {

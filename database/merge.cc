@@ -37,10 +37,14 @@ std::string OptionDifference(const std::string& a, const std::string& b) {
 
 }  // namespace
 
-void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite, const WriteOptions& write,
-                    bool allow_incomplete) {
+std::vector<std::string> MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite,
+                                        const WriteOptions& write, bool allow_incomplete) {
   if (inputs.empty()) throw std::invalid_argument("merge: no input databases");
   if (std::string why; !write.Check(&why)) throw std::invalid_argument("merge: WriteOptions: " + why);
+  if (fs::is_directory(out_path)) throw std::runtime_error(fmt::format("--out {} is a directory: give a database file name", out_path));
+  for (const std::string& in : inputs)
+    if (std::error_code ec; fs::exists(out_path) && fs::equivalent(in, out_path, ec))
+      throw std::runtime_error(fmt::format("--out {} is one of the inputs: refusing to write over it", out_path));
   if (fs::exists(out_path) && !overwrite) throw std::runtime_error(fmt::format("{}: exists; use --overwrite to replace it", out_path));
   Database first = ReadDatabase(inputs[0]);
   const int nt = first.num_temperatures, np = first.num_points, na = first.num_actuators;
@@ -107,7 +111,9 @@ void MergeDatabases(const std::vector<std::string>& inputs, const std::string& o
   h.shard = "1/1";
   h.build_options_json = shard_free(h.build_options_json) + "\"shard\": \"1/1\", \"merged_from\": " + std::to_string(inputs.size()) + "}";
   h.finished_utc.clear();
+  std::vector<std::string> stale = RemoveStaleTemporaries(out_path);
   WriteDatabase(out_path, h, list, write);
+  return stale;
 }
 
 }  // namespace fastcal::database

@@ -18,7 +18,9 @@ namespace fastcal::database {
 // still pending after the merge (a shard missing or unfinished), naming the count and
 // the shards k/N that are not among the inputs. The result's shard is "1/1" and its
 // build_options_json records how many inputs were merged.
-void MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite, const WriteOptions& write = {},
-                    bool allow_incomplete = false);
+// Before writing, removes the temporary files of killed writes of out_path
+// (RemoveStaleTemporaries) and returns their paths (empty: none).
+std::vector<std::string> MergeDatabases(const std::vector<std::string>& inputs, const std::string& out_path, bool overwrite,
+                                        const WriteOptions& write = {}, bool allow_incomplete = false);
 
 }  // namespace fastcal::database

@@ -248,6 +248,13 @@ QueryResult Interpolator::Query(double azimuth_deg, double zenith_deg, double te
     r.message = fmt::format("apex ({}, {}) deg is not finite", azimuth_deg, zenith_deg);
     return r;
   }
+  if (zenith_deg < 0 || zenith_deg > 180) {
+    // Not reinterpreted as the direction (azimuth + 180, -zenith): that is another apex.
+    QueryResult r;
+    r.status = QueryStatus::kInvalidInput;
+    r.message = fmt::format("zenith {} deg is outside [0, 180] deg (a zenith angle is never negative)", zenith_deg);
+    return r;
+  }
   return QueryAxis(geometry::AxisFromPointing(azimuth_deg, zenith_deg), temperature_c, method);
 }
 

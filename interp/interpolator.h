@@ -94,7 +94,8 @@ class Interpolator {
   // From an already read database (tests, the error study).
   explicit Interpolator(database::Database db);
 
-  // Angles in degrees (source azimuth from +x toward +y, zenith angle), T in degC.
+  // Angles in degrees (source azimuth from +x toward +y, zenith angle), T in degC. A
+  // non-finite angle or a zenith outside [0, 180] deg (never reinterpreted) is kInvalidInput.
   QueryResult Query(double azimuth_deg, double zenith_deg, double temperature_c, Method method = Method::kImproved) const;
   // The same for a paraboloid axis (unit vector, from the centre away from the source).
   QueryResult QueryAxis(const Eigen::Vector3d& axis, double temperature_c, Method method = Method::kImproved) const;

@@ -2,14 +2,92 @@
 #include "models/reflector_model.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
 #include <set>
 #include <stdexcept>
+#include <string>
+#include <vector>
 
 #include <fmt/format.h>
 
 namespace fastcal::models {
+
+namespace {
+
+// The net must be a disc: its boundary edges (those of one panel) form one closed loop,
+// every boundary node on exactly two of them, and the loop goes once around the
+// sphere's axis with the azimuth (so that the ear plates, one per boundary node in the
+// order of azimuth, follow the rim). A hole (a missing interior panel) is a second loop.
+void CheckBoundaryIsRim(const Geometry& g, const std::map<std::array<int, 2>, int>& edge_count, const std::string& path) {
+  std::map<int, std::vector<int>> next;
+  for (const auto& [e, count] : edge_count)
+    if (count == 1) {
+      next[e[0]].push_back(e[1]);
+      next[e[1]].push_back(e[0]);
+    }
+  for (const auto& [node, nb] : next)
+    if (nb.size() != 2)
+      throw std::runtime_error(fmt::format(
+          "{}: node '{}' is on {} boundary edges (panel edges of one panel); the net's boundary must be one simple loop at the rim, "
+          "every boundary node on two boundary edges",
+          path, g.ids[node], nb.size()));
+  // The loops, each with its node count and its mean distance from the axis.
+  std::set<int> left;
+  for (const auto& [node, nb] : next) left.insert(node);
+  struct Loop {
+    std::vector<int> nodes;
+    double mean_axis_distance_m = 0;
+  };
+  std::vector<Loop> loops;
+  while (!left.empty()) {
+    Loop loop;
+    int prev = -1, cur = *left.begin();
+    while (left.erase(cur)) {
+      loop.nodes.push_back(cur);
+      const std::vector<int>& nb = next.at(cur);
+      const int n = nb[0] != prev ? nb[0] : nb[1];
+      prev = cur;
+      cur = n;
+    }
+    for (int i : loop.nodes) loop.mean_axis_distance_m += std::hypot(g.nodes_m[i].x(), g.nodes_m[i].y()) / loop.nodes.size();
+    loops.push_back(std::move(loop));
+  }
+  if (loops.size() > 1) {
+    std::sort(loops.begin(), loops.end(), [](const Loop& a, const Loop& b) { return a.mean_axis_distance_m > b.mean_axis_distance_m; });
+    const Loop& hole = loops[1];
+    std::string ids;
+    for (size_t k = 0; k < hole.nodes.size() && k < 6; ++k) ids += (k ? ", " : "") + g.ids[hole.nodes[k]];
+    if (hole.nodes.size() > 6) ids += ", ...";
+    throw std::runtime_error(
+        fmt::format("{}: the net's boundary is {} loops, not one: besides the rim ({} nodes, {:.1f} m from the axis) a loop of {} "
+                    "nodes ({}) {:.1f} m from the axis is a hole in the panel mesh (a missing panel?); the boundary must be one loop at "
+                    "the rim",
+                    path, loops.size(), loops[0].nodes.size(), loops[0].mean_axis_distance_m, hole.nodes.size(), ids,
+                    hole.mean_axis_distance_m));
+  }
+  // One loop: it must wind once around the axis, in azimuth order.
+  const std::vector<int>& loop = loops[0].nodes;
+  double turn = 0;
+  std::vector<double> steps(loop.size());
+  for (size_t k = 0; k < loop.size(); ++k) {
+    const Vec3& a = g.nodes_m[loop[k]];
+    const Vec3& b = g.nodes_m[loop[(k + 1) % loop.size()]];
+    turn += steps[k] = std::atan2(a.x() * b.y() - a.y() * b.x(), a.x() * b.x() + a.y() * b.y());
+  }
+  if (std::abs(std::abs(turn) - 2 * M_PI) > 1e-6)
+    throw std::runtime_error(fmt::format("{}: the net's boundary loop ({} nodes) does not go once around the axis (it turns {:.1f} deg): "
+                                         "the boundary must be one loop at the rim",
+                                         path, loop.size(), turn * 180 / M_PI));
+  for (size_t k = 0; k < loop.size(); ++k)
+    if (!(steps[k] * turn > 0))
+      throw std::runtime_error(fmt::format("{}: the net's boundary turns back in azimuth at node '{}' (the ear plates follow the "
+                                           "boundary nodes in the order of azimuth): the boundary must be one loop at the rim",
+                                           path, g.ids[loop[(k + 1) % loop.size()]]));
+}
+
+}  // namespace
 
 Geometry LoadGeometry(const ModelConfig& c) {
   Geometry g;
@@ -106,6 +184,7 @@ Geometry LoadGeometry(const ModelConfig& c) {
   auto azimuth = [&g](int i) { return std::atan2(g.nodes_m[i].y(), g.nodes_m[i].x()); };
   std::sort(g.boundary_nodes.begin(), g.boundary_nodes.end(), [&](int a, int b) { return azimuth(a) < azimuth(b); });
   if (g.boundary_nodes.size() < 3) throw std::runtime_error(fmt::format("{}: the net has no boundary", c.panels_path));
+  CheckBoundaryIsRim(g, edge_count, c.panels_path);
   return g;
 }
 

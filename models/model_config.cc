@@ -15,6 +15,12 @@ namespace fastcal::models {
 namespace fs = std::filesystem;
 
 ModelConfig LoadModelConfig(const std::string& path) {
+  if (std::error_code ec; fs::is_directory(path, ec)) {
+    // (An ifstream opens a directory and reads nothing: every key would be "missing".)
+    const fs::path inside = fs::path(path) / "model.toml";
+    throw std::runtime_error(fmt::format("{}: is a directory, not a model file{}", path,
+                                         fs::exists(inside, ec) ? fmt::format(" (did you mean {}?)", inside.string()) : ""));
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     if (path == DefaultModelPath()) throw std::runtime_error(fmt::format("{}: cannot open model file ({})", path, DefaultModelLookup()));
@@ -81,6 +87,7 @@ ModelConfig LoadModelConfig(const std::string& path) {
   c.site.speed_tracking_max_m_s = r.Get("actuator.speed_tracking_max", D::kSpeed, 1e-6, 1.0);
   c.site.speed_slewing_max_m_s = r.Get("actuator.speed_slewing_max", D::kSpeed, 1e-6, 1.0);
   c.ring = r.GetString("ring_girder.model", {"frame", "fixed"}) == "frame" ? RingModel::kFrame : RingModel::kFixed;
+  c.ring_in_file = c.ring;
   c.ear_plate_radius_m = r.Get("ring_girder.ear_plate_radius", D::kLength, 1.0, 1e4);
   if (!(c.ear_plate_radius_m < c.sphere_radius_m))
     throw std::runtime_error(fmt::format("{}: ring_girder.ear_plate_radius must be below geometry.sphere_radius", path));
@@ -109,6 +116,13 @@ ModelConfig LoadModelConfig(const std::string& path) {
   c.parameters = r.records();
   if (const toml::table* u = root["update"].as_table()) {
     c.has_update = true;
+    // Read: ea_scale, down_length_corrections; the others are the provenance that
+    // `fastcal update-model` writes (app/twin_commands.cc), hashed with the text.
+    for (const char* k : {"ea_scale", "down_length_corrections", "parent_sha256", "parent_name", "software", "ea_scale_sigma",
+                          "down_length_uncertainty", "non_identifiable", "frame_offset_m", "ceres_summary", "summary", "robust_loss",
+                          "outliers", "outlier_list", "covariance"})
+      r.Accept(std::string("update.") + k);
+    r.AcceptTree("update.surveys");
     if (const auto* v = u->get("ea_scale")) {
       const std::optional<double> x = v->value<double>();
       if (!x || !(*x > 0.5 && *x < 2)) throw std::runtime_error(fmt::format("{}: update.ea_scale must be a number in (0.5, 2)", path));
@@ -120,6 +134,7 @@ ModelConfig LoadModelConfig(const std::string& path) {
       c.update_down_length_path = rel(*x);
     }
   }
+  r.CheckNoUnknownKeys();
   return c;
 }
 

@@ -43,6 +43,9 @@ struct ModelConfig {
   DownLength down_length = DownLength::kData;
   double stroke_min_m = 0, stroke_max_m = 0;
   RingModel ring = RingModel::kFrame;
+  // ring_girder.model as the file says; a caller that sets `ring` to another value (the
+  // CLI's --fixed-ear-plates) makes a model of another hash (ReflectorModel::hash()).
+  RingModel ring_in_file = RingModel::kFrame;
   double ear_plate_radius_m = 0, ring_area_m2 = 0, ring_i_vertical_m4 = 0, ring_i_lateral_m4 = 0, ring_torsion_m4 = 0, ring_e_pa = 0,
          ring_g_pa = 0;
   int pillar_count = 50;

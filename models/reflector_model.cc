@@ -80,6 +80,9 @@ ReflectorModel ReflectorModel::FromConfig(ModelConfig config, const LoadOptions&
   std::string bytes = m.config_.text + "\n--nodes--\n" + ReadFile(m.config_.nodes_path) + "\n--actuators--\n" +
                       ReadFile(m.config_.actuators_path) + "\n--panels--\n" + ReadFile(m.config_.panels_path);
   if (!m.config_.update_down_length_path.empty()) bytes += "\n--down_length_corrections--\n" + ReadFile(m.config_.update_down_length_path);
+  // A ring model other than the file's (--fixed-ear-plates) is another model: another hash.
+  if (m.config_.ring != m.config_.ring_in_file)
+    bytes += std::string("\n--ring_girder.model override--\n") + (m.config_.ring == RingModel::kFixed ? "fixed" : "frame");
   m.hash_ = util::Sha256Hex(bytes);
   m.Build();
   if (options.form_find) {
@@ -273,7 +276,22 @@ void ReflectorModel::FormFind(const fem::FormFindingOptions& ff) {
       s0_[i] = stroke;
     }
   }
-  if (change > 1e-9) throw std::runtime_error(fmt::format("{}: base strokes did not settle (change {:.3g} m)", c.path, change));
+  if (!(change <= 1e-9)) {
+    // Name the cause: the down cables' elastic stretch that the actuators must take up.
+    double max_strain = 0, max_s0 = 0;
+    int worst = 0;
+    for (size_t k = 0; k < nc; ++k)
+      if (s.cables[k].kind == fem::CableKind::kDown) max_strain = std::max(max_strain, base_tensions_[k] / s.cables[k].ea_n);
+    for (int i = 0; i < n; ++i)
+      if (!(std::abs(s0_[i]) <= max_s0)) max_s0 = std::abs(s0_[i]), worst = i;
+    throw std::runtime_error(fmt::format(
+        "{}: the base strokes S0 (the actuators taking up the down cables' elastic stretch at the form-found tensions) did not "
+        "settle in {} rounds (last change {:.3g} m; largest |S0| {:.3g} m at node '{}', actuator range [{}, {}] m): the down cables "
+        "stretch up to {:.3g} % (EA = down_cable.area x steel.youngs_modulus = {:.4g} N): the cables are too soft to hold the "
+        "sphere with these tensions (stiffer cables, lower down_cable tensions, or down_cable.unstressed_length = \"tension\")",
+        c.path, max_rounds, change, max_s0, geometry_.ids[worst], c.stroke_min_m, c.stroke_max_m, 100 * max_strain,
+        c.down_area_m2 * c.e_pa));
+  }
   for (int i = 0; i < n; ++i)
     if (s0_[i] < c.stroke_min_m || s0_[i] > c.stroke_max_m)
       throw std::runtime_error(

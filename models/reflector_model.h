@@ -92,7 +92,8 @@ class ReflectorModel {
     RequireBaseState("form_finding_summary");
     return ff_summary_;
   }
-  // sha256 of the model file's text and the three tables (hex); for a model from
+  // sha256 of the model file's text and the three tables (hex), and of the ring model
+  // when config().ring differs from the file's (ring_in_file); for a model from
   // WithCableProperties, of the parent's hash, the tag and the new properties.
   const std::string& hash() const { return hash_; }
 

@@ -167,6 +167,8 @@ py::tuple QueryBatch(const PyDatabase& d, const py::object& az_o, const py::obje
     if (!std::isfinite(a_az(i)) || !std::isfinite(a_zen(i)) || !std::isfinite(a_t(i)))
       throw py::value_error(
           fmt::format("row {}: azimuth_deg, zenith_deg and temperature_c must be finite (got {}, {}, {})", i, a_az(i), a_zen(i), a_t(i)));
+    if (a_zen(i) < 0 || a_zen(i) > 180)
+      throw py::value_error(fmt::format("row {}: zenith_deg {} is outside [0, 180] deg (a zenith angle is never negative)", i, a_zen(i)));
   }
   const int na = d.ip().num_actuators();
   py::array_t<double> strokes({n, static_cast<py::ssize_t>(na)});

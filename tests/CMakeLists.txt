@@ -91,6 +91,10 @@ fastcal_cli_test(cli_warm_start 600 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_error_map 300 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_hardening 120 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
 set_tests_properties(app/cli_hardening PROPERTIES LABELS "cli;reliability")
+# kill -9 at 20 random (seeded, printed) moments of a small build and of a merge, the
+# killed --overwrite rebuild, snapshots on time, disk full during build (issue 17).
+fastcal_cli_test(cli_kill 600 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
+set_tests_properties(app/cli_kill PROPERTIES LABELS "cli;reliability")
 # The lean query target linked alone (its link closure and its answers)
 add_subdirectory(query_consumer)
 # The stroke service (issue 14): servers on loopback ports chosen by the kernel, started

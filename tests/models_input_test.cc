@@ -7,6 +7,7 @@
 #include <fstream>
 #include <functional>
 #include <regex>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 
@@ -194,6 +195,115 @@ TEST_F(ModelsInput, StrokeTableErrors) {
   expect(std::regex_replace(good, std::regex("\nC1,[^\n]*"), ""), "no stroke for actuator 'C1'");
   expect(std::regex_replace(good, std::regex("\nC1,[^\n]*"), "\nC1,0.9"), "outside the actuator range");
   expect(std::regex_replace(good, std::regex("\nC1,[^\n]*"), "\nC1,inf"), "not a finite number");
+}
+
+// Issue 17, defect 6: one interior panel removed from panels.csv leaves a hole whose
+// three edges were counted as boundary (before: "153 ear plates, 153 boundary
+// cables", exit 0). The boundary must be one loop at the rim.
+TEST_F(ModelsInput, PanelHoleIsRefused) {
+  const Geometry g = LoadGeometry(LoadModelConfig((dir_ / "model.toml").string()));
+  std::set<int> rim(g.boundary_nodes.begin(), g.boundary_nodes.end());
+  // The first panel none of whose nodes (nor any neighbour panel's) is on the rim.
+  std::set<int> near_rim = rim;
+  for (const auto& p : g.panels)
+    if (rim.count(p[0]) || rim.count(p[1]) || rim.count(p[2])) near_rim.insert(p.begin(), p.end());
+  size_t victim = g.panels.size();
+  for (size_t k = 0; k < g.panels.size() && victim == g.panels.size(); ++k)
+    if (!near_rim.count(g.panels[k][0]) && !near_rim.count(g.panels[k][1]) && !near_rim.count(g.panels[k][2])) victim = k;
+  ASSERT_LT(victim, g.panels.size());
+  Edit("panels.csv", [&](std::string s) {
+    std::istringstream in(s);
+    std::string line, out;
+    for (size_t row = 0; std::getline(in, line); ++row)
+      if (row != victim + 1) out += line + "\n";  // row 0 is the header
+    return out;
+  });
+  ExpectError({"panels.csv", "boundary is 2 loops", "a loop of 3 nodes", g.ids[g.panels[victim][0]], "hole",
+               "one loop at the rim"});
+}
+
+// A panel mesh whose boundary is one loop but passes a node twice (two panels meeting
+// at a vertex only) is refused too.
+TEST_F(ModelsInput, PanelBoundaryThroughANodeTwiceIsRefused) {
+  const Geometry g = LoadGeometry(LoadModelConfig((dir_ / "model.toml").string()));
+  // Remove every panel around one interior node but two opposite ones: the boundary
+  // there passes the node on four boundary edges.
+  const int node = g.panels[0][0];  // A0, the centre
+  std::vector<size_t> around;
+  for (size_t k = 0; k < g.panels.size(); ++k)
+    if (g.panels[k][0] == node || g.panels[k][1] == node || g.panels[k][2] == node) around.push_back(k);
+  ASSERT_GE(around.size(), 5u);
+  // Keep around[0] and a panel sharing no edge with it.
+  std::set<size_t> drop(around.begin(), around.end());
+  drop.erase(around[0]);
+  for (size_t k : around) {
+    int shared = 0;
+    for (int a : g.panels[k])
+      for (int b : g.panels[around[0]]) shared += a == b;
+    if (shared == 1) {
+      drop.erase(k);
+      break;
+    }
+  }
+  Edit("panels.csv", [&](std::string s) {
+    std::istringstream in(s);
+    std::string line, out;
+    for (size_t row = 0; std::getline(in, line); ++row)
+      if (row == 0 || !drop.count(row - 1)) out += line + "\n";
+    return out;
+  });
+  ExpectError({"panels.csv", "'" + g.ids[node] + "' is on 4 boundary edges", "one simple loop at the rim"});
+}
+
+// Issue 17, defect 16: unknown keys of the model file are errors naming the key, its
+// table and the nearest known key (before: ignored, a misspelt key silently default).
+TEST_F(ModelsInput, UnknownKeyIsRefusedWithTheNearestKnownKey) {
+  // A misspelt optional key ([update] ea_scale would silently stay 1).
+  Spit(dir_ / "corr.csv", "id,down_length_correction_m\n");
+  Edit("model.toml", [](std::string s) { return s + "\n[update]\nea_scal = 1.01\n"; });
+  ExpectError({"model.toml", "unknown key 'update.ea_scal' in table [update]", "did you mean update.ea_scale?"});
+}
+
+TEST_F(ModelsInput, ExtraKeyInATableIsRefused) {
+  Edit("model.toml", [](std::string s) { return Replace(s, "project_nodes_to_sphere = true", "project_nodes_to_sphere = true\nproject_node_to_sphere = false"); });
+  ExpectError({"model.toml", "unknown key 'geometry.project_node_to_sphere' in table [geometry]",
+               "did you mean geometry.project_nodes_to_sphere?"});
+}
+
+TEST_F(ModelsInput, MisspeltRequiredKeyNamesTheUnknownOne) {
+  Edit("model.toml", [](std::string s) { return Replace(s, "thermal_expansion = {", "thermal_expanson = {"); });
+  ExpectError({"model.toml", "steel.thermal_expansion: missing", "unknown key 'steel.thermal_expanson': misspelt?"});
+}
+
+TEST_F(ModelsInput, UnknownTableIsRefused) {
+  Edit("model.toml", [](std::string s) { return s + "\n[pilars]\ncount = 50\n"; });
+  ExpectError({"model.toml", "unknown table 'pilars' at the top level", "did you mean [pillars]?"});
+}
+
+TEST_F(ModelsInput, UnknownParameterFieldIsRefused) {
+  Edit("model.toml", [](std::string s) { return Replace(s, "note = \"cable modulus 190 +- 10 GPa\"", "nte = \"cable modulus\""); });
+  ExpectError({"model.toml", "steel.youngs_modulus", "unknown field 'nte'", "did you mean note?"});
+}
+
+// An updated model's [update] provenance keys (written by update-model) are known.
+TEST_F(ModelsInput, UpdateProvenanceKeysAreKnown) {
+  Spit(dir_ / "corr.csv", "id,down_length_correction_m\n");
+  Edit("model.toml", [](std::string s) {
+    return s +
+           "\n[update]\nparent_sha256 = \"x\"\nea_scale = 1.001\nea_scale_sigma = 0.001\ndown_length_corrections = \"corr.csv\"\n"
+           "summary = \"s\"\n[[update.surveys]]\nfile = \"a.csv\"\nsha256 = \"y\"\n";
+  });
+  const ModelConfig c = LoadModelConfig((dir_ / "model.toml").string());
+  EXPECT_TRUE(c.has_update);
+  EXPECT_EQ(c.update_ea_scale, 1.001);
+}
+
+TEST(ModelsEditDistance, Levenshtein) {
+  EXPECT_EQ(EditDistance("", ""), 0u);
+  EXPECT_EQ(EditDistance("kitten", "sitting"), 3u);
+  EXPECT_EQ(EditDistance("ea_scal", "ea_scale"), 1u);
+  EXPECT_EQ(EditDistance("abc", ""), 3u);
+  EXPECT_EQ(EditDistance("flaw", "lawn"), 2u);
 }
 
 }  // namespace

@@ -41,6 +41,7 @@ TwinConfig LoadTwinConfig(const std::string& path) {
   c.reference_offset_sigma_m = r.Get("measurement.reference_offset_sigma", D::kLength, 0.0, 0.1);
   c.reference_rotation_sigma_rad = r.Get("measurement.reference_rotation_sigma", D::kAngle, 0.0, 0.1) * M_PI / 180;
   c.parameters = r.records();
+  r.CheckNoUnknownKeys();
   return c;
 }
 

@@ -20,5 +20,5 @@ for k in $(seq 1 "$FASTCAL_SHARDS"); do
 done
 "$fastcal" merge "${inputs[@]}" --out "$merged"
 "$fastcal" info "$merged" | tee "$merged.info"
-grep -q "^entries .*(complete)$" "$merged.info" || { echo "merge: $merged is not complete" >&2; exit 1; }
+grep -q "^entries .*(complete[;)]" "$merged.info" || { echo "merge: $merged is not complete" >&2; exit 1; }
 echo "merged $FASTCAL_SHARDS shards into $merged"
