@@ -396,7 +396,15 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
       step = std::min(1.0, 2 * step);
     } else if (++halvings > options_.max_continuation_halvings) {
       ok = false;
-      rep.message = fmt::format("continuation stalled at {:.4f} of the path: {}", lambda, rep.message);
+      // Name the active set at the failing step (often a stress-held main cable).
+      std::string held;
+      int n_held = 0;
+      for (int i = 0; i < m; ++i)
+        if (as.status[i] != NodeStatus::kTracking && ++n_held <= 4)
+          held += fmt::format("{}{} {}", held.empty() ? "" : ", ", mdl.geometry().ids[i],
+                              as.status[i] == NodeStatus::kMaxMainStress && as.partner[i] ? "follows" : NodeStatusName(as.status[i]));
+      rep.message = fmt::format("continuation stalled at {:.4f} of the path: {}; released at the last point reached: {}", lambda,
+                                rep.message, n_held == 0 ? std::string("none") : held + (n_held > 4 ? ", ..." : ""));
       break;
     } else {
       step *= 0.5;

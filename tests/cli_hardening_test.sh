@@ -76,6 +76,51 @@ check "--edge-length-m -3 is refused, naming the flag" "[ \$? -ne 0 ] && grep -q
 "$fastcal" -q build --num-vertices 0 --out "$work/e.h5" 2>"$work/err"
 check "--num-vertices 0 is refused, naming the flag" "[ \$? -ne 0 ] && grep -q -- '--num-vertices 0 must be a positive count' '$work/err'"
 
+# Defect 16: messages that misled, each with the flag's or file's own name now.
+mkdir -p "$work/dir.h5" "$work/modeldir"
+cp "$src/models/fast/model.toml" "$work/modeldir/model.toml"
+"$fastcal" build --layout small --out "$work/dir.h5" --overwrite >"$work/out" 2>"$work/err"
+check "a directory as build --out is refused up front, even with --overwrite (was: 'the database exists', or a failure after the build)" \
+  "[ \$? -ne 0 ] && grep -q -- '--out $work/dir.h5 is a directory' '$work/err' && ! grep -q 'loading model' '$work/out' '$work/err'"
+"$fastcal" -q merge "$v1" --out "$work/dir.h5" 2>"$work/err"
+check "a directory as merge --out is refused" "[ \$? -ne 0 ] && grep -q 'is a directory' '$work/err'"
+"$fastcal" -q model-info --model "$work/modeldir" 2>"$work/err"
+check "a directory as --model is named so (was: 'format_version: missing')" \
+  "[ \$? -ne 0 ] && grep -q 'is a directory, not a model file (did you mean $work/modeldir/model.toml?)' '$work/err'"
+"$fastcal" -q build --layout small --threads -1 --out "$work/t.h5" 2>"$work/err"
+check "--threads -1 names the flag (was: 'BuildOptions: threads')" "[ \$? -ne 0 ] && grep -q -- '--threads -1 must be >= 0' '$work/err' && ! grep -q BuildOptions '$work/err'"
+"$fastcal" -q build --layout small --snapshot-interval-s 0 --out "$work/t.h5" 2>"$work/err"
+check "--snapshot-interval-s 0 names the flag" "[ \$? -ne 0 ] && grep -q -- '--snapshot-interval-s 0 must be a positive' '$work/err'"
+"$fastcal" -q build --layout small --small-edge-m 400 --small-rings 3 --out "$work/t.h5" 2>"$work/err"
+check "a too wide small patch names --small-edge-m (was: 'SmallLayout: edge_length_m')" \
+  "[ \$? -ne 0 ] && grep -q -- '--small-edge-m 400 with --small-rings 3' '$work/err' && ! grep -q SmallLayout '$work/err'"
+"$fastcal" -q build --layout small --small-zenith-deg 39 --small-rings 2 --out "$work/t.h5" 2>"$work/err"
+check "a small layout reaching past the 40 deg cap is refused with its flags" \
+  "[ \$? -ne 0 ] && grep -q 'past the 40 deg cap' '$work/err' && grep -q -- '--small-zenith-deg 39' '$work/err' && [ ! -e '$work/t.h5' ]"
+"$fastcal" -q build --layout small --small-zenith-deg -5 --out "$work/t.h5" 2>"$work/err"
+check "a negative --small-zenith-deg is refused (was: the mirrored apex)" "[ \$? -ne 0 ] && grep -q -- '--small-zenith-deg -5 is outside \\[0, 40\\]' '$work/err'"
+"$fastcal" -q query --db "$work/v2.h5" --azimuth-deg 30 --zenith-deg -5 --temperature-c 10 >"$work/out" 2>"$work/err"
+check "a negative query zenith is refused (was: answered for azimuth + 180)" \
+  "[ \$? -ne 0 ] && grep -q 'zenith -5 deg is outside \\[0, 180\\]' '$work/err' && [ ! -s '$work/out' ]"
+"$fastcal" -q export-ccx --ccx-tolerance 2 --out "$work/d.inp" 2>"$work/err"
+check "--ccx-tolerance 2 names the flag (was: 'CcxDeckOptions')" "[ \$? -ne 0 ] && grep -q -- '--ccx-tolerance 2 must be in (0, 1)' '$work/err' && ! grep -q CcxDeckOptions '$work/err'"
+"$fastcal" -q twin --seed -1 --out-dir "$work/tw" 2>"$work/err"
+check "--seed -1 is refused (was: wrapped to 2^64-1)" "[ \$? -ne 0 ] && grep -q -- '--seed' '$work/err' && grep -q 'negative' '$work/err' && [ ! -e '$work/tw' ]"
+# A database with a failed entry: info says complete (every entry has a result) and
+# names the failures, as the build does (was: "(complete)" beside a build's "INCOMPLETE").
+cp "$v1" "$work/failed.h5"
+"$py" -c "import h5py,numpy as np,sys; f=h5py.File(sys.argv[1],'r+'); s=f['entries/status']; a=s[...]; a.flat[0]=2; s[...]=a; st=f['strokes_m']; b=st[0,0,:]; st[0,0,:]=np.nan; f.close()" "$work/failed.h5"
+"$fastcal" -q info "$work/failed.h5" >"$work/out" 2>"$work/err"
+check "info of a database with a failed entry says 'complete; 1 entries FAILED'" "[ \$? -eq 0 ] && grep -q '1 failed, 0 pending of .* (complete; 1 entries FAILED)' '$work/out'"
+# Too soft cables: the base strokes cannot settle; the message says why.
+sed -e 's|youngs_modulus = { value = 1.95e11, unit = "Pa"|youngs_modulus = { value = 2e9, unit = "Pa"|' \
+    -e "s|= \"nodes.csv\"|= \"$src/models/fast/nodes.csv\"|; s|= \"actuators.csv\"|= \"$src/models/fast/actuators.csv\"|; s|= \"panels.csv\"|= \"$src/models/fast/panels.csv\"|" \
+    "$src/models/fast/model.toml" >"$work/soft.toml"
+"$fastcal" -q model-info --model "$work/soft.toml" 2>"$work/err"
+check "too soft cables: the message names the cause (was: 'base strokes did not settle')" \
+  "[ \$? -ne 0 ] && grep -q 'too soft' '$work/err'"
+cat "$work/err"
+
 # A full disk (a 16 KB tmpfs; the database is ~40 KB): a clean error, exit code 1 (not
 # a crash, 139), no temporary file left behind.
 mkdir -p "$work/tiny"
