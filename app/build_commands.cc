@@ -83,9 +83,10 @@ mesh::Layout MakeLayout(const LayoutArgs& a) {
   } else if (a.layout == "small") {
     RequireFinite("--small-azimuth-deg", a.small_azimuth_deg);
     if (!(a.small_zenith_deg >= 0 && a.small_zenith_deg <= cap_deg))
-      throw std::runtime_error(fmt::format("--small-zenith-deg {} is outside [0, {}] deg (the cap of calibrated apexes; a zenith angle "
-                                           "is never negative)",
-                                           a.small_zenith_deg, cap_deg));
+      throw std::runtime_error(
+          fmt::format("--small-zenith-deg {} is outside [0, {}] deg (the cap of calibrated apexes; a zenith angle "
+                      "is never negative)",
+                      a.small_zenith_deg, cap_deg));
     const double width_deg = a.small_rings * a.small_edge_m / mesh::Layout().trajectory_radius_m * 180 / M_PI;
     if (width_deg > 60)
       throw std::runtime_error(fmt::format("--small-edge-m {} with --small-rings {}: the patch would be {:.1f} deg wide (at most 60 deg)",
@@ -127,8 +128,9 @@ mesh::Layout MakeLayout(const LayoutArgs& a) {
     for (size_t k = 0; k < layout.points.size(); ++k) {
       const double z = layout.points[k].zenith_deg;
       if (!(z >= 0 && z <= cap_deg + 1e-9))
-        throw std::runtime_error(fmt::format("--coordinates {}: point {} has zenith {} deg, outside [0, {}] deg (the cap of calibrated apexes)",
-                                             a.coordinates, k, z, cap_deg));
+        throw std::runtime_error(
+            fmt::format("--coordinates {}: point {} has zenith {} deg, outside [0, {}] deg (the cap of calibrated apexes)", a.coordinates,
+                        k, z, cap_deg));
       max_zen = std::max(max_zen, z);
     }
     vo.require_cap_coverage = max_zen > cap_deg - 1e-6;

@@ -180,8 +180,8 @@ std::string BuildIdentity(const std::string& model_sha256, const std::string& la
 std::string BuildSummary::BriefReport() const {
   // "complete" as `fastcal info` says it: every entry has a result (converged or failed).
   return fmt::format("build: complete, {} ({}): {} entries in this shard, {} computed, {} resumed, {} failed, {:.1f} s",
-                     ok ? "every entry converged" : fmt::format("{} entries FAILED", entries_failed), message, entries_total,
-                     entries_done, entries_resumed, entries_failed, time_s);
+                     ok ? "every entry converged" : fmt::format("{} entries FAILED", entries_failed), message, entries_total, entries_done,
+                     entries_resumed, entries_failed, time_s);
 }
 
 void LayoutTree(const mesh::Layout& layout, std::vector<int>* parent, std::vector<int>* depth) {

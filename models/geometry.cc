@@ -60,12 +60,11 @@ void CheckBoundaryIsRim(const Geometry& g, const std::map<std::array<int, 2>, in
     std::string ids;
     for (size_t k = 0; k < hole.nodes.size() && k < 6; ++k) ids += (k ? ", " : "") + g.ids[hole.nodes[k]];
     if (hole.nodes.size() > 6) ids += ", ...";
-    throw std::runtime_error(
-        fmt::format("{}: the net's boundary is {} loops, not one: besides the rim ({} nodes, {:.1f} m from the axis) a loop of {} "
-                    "nodes ({}) {:.1f} m from the axis is a hole in the panel mesh (a missing panel?); the boundary must be one loop at "
-                    "the rim",
-                    path, loops.size(), loops[0].nodes.size(), loops[0].mean_axis_distance_m, hole.nodes.size(), ids,
-                    hole.mean_axis_distance_m));
+    throw std::runtime_error(fmt::format(
+        "{}: the net's boundary is {} loops, not one: besides the rim ({} nodes, {:.1f} m from the axis) a loop of {} "
+        "nodes ({}) {:.1f} m from the axis is a hole in the panel mesh (a missing panel?); the boundary must be one loop at "
+        "the rim",
+        path, loops.size(), loops[0].nodes.size(), loops[0].mean_axis_distance_m, hole.nodes.size(), ids, hole.mean_axis_distance_m));
   }
   // One loop: it must wind once around the axis, in azimuth order.
   const std::vector<int>& loop = loops[0].nodes;
@@ -77,14 +76,16 @@ void CheckBoundaryIsRim(const Geometry& g, const std::map<std::array<int, 2>, in
     turn += steps[k] = std::atan2(a.x() * b.y() - a.y() * b.x(), a.x() * b.x() + a.y() * b.y());
   }
   if (std::abs(std::abs(turn) - 2 * M_PI) > 1e-6)
-    throw std::runtime_error(fmt::format("{}: the net's boundary loop ({} nodes) does not go once around the axis (it turns {:.1f} deg): "
-                                         "the boundary must be one loop at the rim",
-                                         path, loop.size(), turn * 180 / M_PI));
+    throw std::runtime_error(
+        fmt::format("{}: the net's boundary loop ({} nodes) does not go once around the axis (it turns {:.1f} deg): "
+                    "the boundary must be one loop at the rim",
+                    path, loop.size(), turn * 180 / M_PI));
   for (size_t k = 0; k < loop.size(); ++k)
     if (!(steps[k] * turn > 0))
-      throw std::runtime_error(fmt::format("{}: the net's boundary turns back in azimuth at node '{}' (the ear plates follow the "
-                                           "boundary nodes in the order of azimuth): the boundary must be one loop at the rim",
-                                           path, g.ids[loop[(k + 1) % loop.size()]]));
+      throw std::runtime_error(
+          fmt::format("{}: the net's boundary turns back in azimuth at node '{}' (the ear plates follow the "
+                      "boundary nodes in the order of azimuth): the boundary must be one loop at the rim",
+                      path, g.ids[loop[(k + 1) % loop.size()]]));
 }
 
 }  // namespace

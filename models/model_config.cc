@@ -118,9 +118,9 @@ ModelConfig LoadModelConfig(const std::string& path) {
     c.has_update = true;
     // Read: ea_scale, down_length_corrections; the others are the provenance that
     // `fastcal update-model` writes (app/twin_commands.cc), hashed with the text.
-    for (const char* k : {"ea_scale", "down_length_corrections", "parent_sha256", "parent_name", "software", "ea_scale_sigma",
-                          "down_length_uncertainty", "non_identifiable", "frame_offset_m", "ceres_summary", "summary", "robust_loss",
-                          "outliers", "outlier_list", "covariance"})
+    for (const char* k :
+         {"ea_scale", "down_length_corrections", "parent_sha256", "parent_name", "software", "ea_scale_sigma", "down_length_uncertainty",
+          "non_identifiable", "frame_offset_m", "ceres_summary", "summary", "robust_loss", "outliers", "outlier_list", "covariance"})
       r.Accept(std::string("update.") + k);
     r.AcceptTree("update.surveys");
     if (const auto* v = u->get("ea_scale")) {

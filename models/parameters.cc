@@ -100,9 +100,10 @@ void ParameterReader::CheckNoUnknownKeys() const {
               size_t best_d = std::string::npos;
               for (const char* f : {"value", "unit", "source", "note"})
                 if (const size_t d = EditDistance(s, f); d < best_d) best_d = d, best = f;
-              throw std::runtime_error(fmt::format("{}: {}: unknown field '{}' in the parameter {} (a parameter holds value, unit, "
-                                                   "source and note; did you mean {}?)",
-                                                   file_, path, s, path, best));
+              throw std::runtime_error(
+                  fmt::format("{}: {}: unknown field '{}' in the parameter {} (a parameter holds value, unit, "
+                              "source and note; did you mean {}?)",
+                              file_, path, s, path, best));
             }
           }
         continue;
@@ -111,8 +112,8 @@ void ParameterReader::CheckNoUnknownKeys() const {
         walk(*sub, path);
         continue;
       }
-      throw std::runtime_error(fmt::format("{}: unknown {} '{}' {}{}", file_, node.is_table() ? "table" : "key", path, where,
-                                           nearest(key, prefix)));
+      throw std::runtime_error(
+          fmt::format("{}: unknown {} '{}' {}{}", file_, node.is_table() ? "table" : "key", path, where, nearest(key, prefix)));
     }
   };
   walk(root_, "");

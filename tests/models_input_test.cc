@@ -218,8 +218,7 @@ TEST_F(ModelsInput, PanelHoleIsRefused) {
       if (row != victim + 1) out += line + "\n";  // row 0 is the header
     return out;
   });
-  ExpectError({"panels.csv", "boundary is 2 loops", "a loop of 3 nodes", g.ids[g.panels[victim][0]], "hole",
-               "one loop at the rim"});
+  ExpectError({"panels.csv", "boundary is 2 loops", "a loop of 3 nodes", g.ids[g.panels[victim][0]], "hole", "one loop at the rim"});
 }
 
 // A panel mesh whose boundary is one loop but passes a node twice (two panels meeting
@@ -265,7 +264,9 @@ TEST_F(ModelsInput, UnknownKeyIsRefusedWithTheNearestKnownKey) {
 }
 
 TEST_F(ModelsInput, ExtraKeyInATableIsRefused) {
-  Edit("model.toml", [](std::string s) { return Replace(s, "project_nodes_to_sphere = true", "project_nodes_to_sphere = true\nproject_node_to_sphere = false"); });
+  Edit("model.toml", [](std::string s) {
+    return Replace(s, "project_nodes_to_sphere = true", "project_nodes_to_sphere = true\nproject_node_to_sphere = false");
+  });
   ExpectError({"model.toml", "unknown key 'geometry.project_node_to_sphere' in table [geometry]",
                "did you mean geometry.project_nodes_to_sphere?"});
 }
