@@ -219,8 +219,13 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
     H5Pset_libver_bounds(fapl, H5F_LIBVER_V18, H5F_LIBVER_V18);
     H5Pset_fclose_degree(fapl, H5F_CLOSE_STRONG);
     H5 file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl), H5Fclose);
-    if (!file.ok())
-      throw std::runtime_error(fmt::format("{}: cannot create the database file here (directory missing or not writable)", path));
+    if (!file.ok()) {
+      // H5Fcreate may have created the file before failing (its superblock write on a
+      // full disk): never leave it behind.
+      ::unlink(tmp.c_str());
+      throw std::runtime_error(
+          fmt::format("{}: cannot create the database file here (directory missing, not writable or disk full?)", path));
+    }
     try {
       std::vector<bool> have(static_cast<size_t>(nt) * np, false);
       for (const auto& e : entries) have[static_cast<size_t>(e.t_index) * np + e.p_index] = true;

@@ -42,14 +42,16 @@ t_all=$("$py" -c "print($(now) - $t0)")
 t_load=${t_load:-1}
 check "the reference build completes" "[ $rc -eq 0 ] && [ -s ref.h5 ]"
 echo "reference build: ${t_all} s, of which ${t_load} s before the journal appears"
-# Kill delays: uniform in [0, 2 (load + 1/10 of the computing)), so that about half the
-# kills land after the load and the 20 kills walk through the whole build.
-max_delay=$("$py" -c "print(2 * ($t_load + ($t_all - $t_load) / 10))")
+# Kill delays: uniform in [load / 2, load + 1/8 of the computing), so that most kills
+# land after the load, each run advances the build by 1/16 of it on average, and the
+# 20 kills walk through most of the build (the last resume finishes it).
+min_delay=$("$py" -c "print($t_load / 2)")
+max_delay=$("$py" -c "print($t_load + ($t_all - $t_load) / 8)")
 
 kills=0 finished_early=0
 moments=""
 for i in $(seq 1 20); do
-  d=$(delay "$max_delay")
+  d=$("$py" -c "print(f'{$min_delay + $(delay 1) * ($max_delay - $min_delay):.3f}')")
   "$fastcal" -q build "${small[@]}" --out k.h5 --resume --snapshot-interval-s 0.5 2>>kill_runs.err & pid=$!
   sleep "$d"
   if kill -9 $pid 2>/dev/null; then kills=$((kills + 1)); else finished_early=$((finished_early + 1)); fi
@@ -118,10 +120,14 @@ for size in 256k 1m; do
       "[ $rc -eq 1 ] && grep -q 'disk full' err.txt && grep -q 'with --resume' err.txt"
     check "... no temporary file left and no database at OUT" \
       "[ -z \"\$(ls -A 'tiny$size' | grep -E '^\\.' || true)\" ] && [ ! -e 'tiny$size/x.h5' ]"
+    n_safe=$(grep -o 'the [0-9]* entries computed so far are safe' err.txt | grep -o '[0-9]*')
     cp "tiny$size/x.h5.journal" "big$size.h5.journal"
     umount "tiny$size"
-    "$fastcal" -q build "${small[@]}" --out "big$size.h5" --resume 2>err.txt
+    "$fastcal" build "${small[@]}" --out "big$size.h5" --resume >res.txt 2>&1
     check "... and its journal resumes elsewhere to the reference bit for bit" "[ \$? -eq 0 ] && compare ref.h5 big$size.h5"
+    n_res=$(grep -o '[0-9]* resumed, [0-9]* failed' res.txt | tail -1 | grep -o '^[0-9]*')
+    check "... the message's count of entries kept ($n_safe) is the count the resume takes from the journal ($n_res)" \
+      "[ -n '$n_safe' ] && [ '$n_safe' = '$n_res' ]"
   else
     echo "SKIP - cannot mount a tmpfs here (mount needs root): the full-disk build is not exercised"
   fi
