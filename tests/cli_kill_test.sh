@@ -61,6 +61,11 @@ for i in $(seq 1 20); do
 done
 echo "build kill moments [s after start]:$moments ($kills killed, $finished_early finished first)"
 journal_before=$( [ -e k.h5.journal ] && stat -c %s k.h5.journal || echo 0)
+if [ -e k.h5.journal ]; then
+  # --fixed-ear-plates is another model (another hash): it never continues a frame build.
+  "$fastcal" -q build "${small[@]}" --out k.h5 --resume --fixed-ear-plates 2>err.txt; rc=$?
+  check "build --fixed-ear-plates refuses to resume the frame model's journal" "[ $rc -ne 0 ] && grep -q 'refusing to resume' err.txt && grep -q model err.txt"
+fi
 "$fastcal" -q build "${small[@]}" --out k.h5 --resume 2>final.err; rc=$?
 check "the last resume completes (journal of $journal_before bytes)" "[ $rc -eq 0 ] && [ -s k.h5 ] && [ ! -e k.h5.journal ]"
 check "after $kills kills -9 the resumed build equals the uninterrupted one bit for bit" "compare ref.h5 k.h5"
