@@ -42,21 +42,29 @@ t_all=$("$py" -c "print($(now) - $t0)")
 t_load=${t_load:-1}
 check "the reference build completes" "[ $rc -eq 0 ] && [ -s ref.h5 ]"
 echo "reference build: ${t_all} s, of which ${t_load} s before the journal appears"
-# Kill delays: uniform in [load / 2, load + 1/8 of the computing), so that most kills
-# land after the load, each run advances the build by 1/16 of it on average, and the
-# 20 kills walk through most of the build (the last resume finishes it).
-min_delay=$("$py" -c "print($t_load / 2)")
-max_delay=$("$py" -c "print($t_load + ($t_all - $t_load) / 8)")
-
+# Kill moments: every 4th kill at a random moment of the first 2 s of the run (the
+# model load, before the journal is opened); the others at a random moment in the
+# first 1/8 of the computing after the run has opened its journal (its PID in
+# OUT.journal.lock), so that each run advances the build by 1/16 of it on average
+# whatever the load of the machine, and the kills walk through most of the build.
+compute_s=$("$py" -c "print(max(1.0, ($t_all - $t_load) / 8))")
 kills=0 finished_early=0
 moments=""
 for i in $(seq 1 20); do
-  d=$("$py" -c "print(f'{$min_delay + $(delay 1) * ($max_delay - $min_delay):.3f}')")
   "$fastcal" -q build "${small[@]}" --out k.h5 --resume --snapshot-interval-s 0.5 2>>kill_runs.err & pid=$!
+  if [ $((i % 4)) -eq 0 ]; then
+    d=$(delay 2); where="load"
+  else
+    for w in $(seq 1 3000); do
+      if [ "$(cat k.h5.journal.lock 2>/dev/null)" = "$pid" ] || ! kill -0 $pid 2>/dev/null; then break; fi
+      sleep 0.02
+    done
+    d=$(delay "$compute_s"); where="journal+"
+  fi
   sleep "$d"
   if kill -9 $pid 2>/dev/null; then kills=$((kills + 1)); else finished_early=$((finished_early + 1)); fi
   wait $pid 2>/dev/null
-  moments="$moments $d"
+  moments="$moments $where$d"
   if [ -e k.h5 ] && [ ! -e k.h5.journal ]; then break; fi  # the build completed before this kill
 done
 echo "build kill moments [s after start]:$moments ($kills killed, $finished_early finished first)"
