@@ -45,9 +45,9 @@ json ResultJson(const interp::QueryResult& r, const std::vector<std::string>& id
 
 void RunQuery(const QueryArgs& a) {
   if (a.format != "csv" && a.format != "json") throw std::runtime_error(fmt::format("--format '{}' is unknown (csv or json)", a.format));
-  if (a.method != "improved" && a.method != "initial")
-    throw std::runtime_error(fmt::format("--method '{}' is unknown (improved or initial)", a.method));
-  const interp::Method method = a.method == "improved" ? interp::Method::kImproved : interp::Method::kInitial;
+  interp::Method method = interp::Method::kImproved;
+  if (!interp::ParseMethod(a.method, &method))
+    throw std::runtime_error(fmt::format("--method '{}' is unknown (improved, initial or edge-model)", a.method));
   struct Q {
     double az, zen, t;
   };
@@ -122,7 +122,10 @@ void AddQueryOptions(CLI::App* cmd, QueryArgs* a) {
   cmd->add_option("--zenith-deg", a->zenith_deg, "Source zenith angle [deg]");
   cmd->add_option("--temperature-c", a->temperature_c, "Ambient temperature [degC]");
   cmd->add_option("--batch", a->batch, "CSV of queries: azimuth_deg,zenith_deg,temperature_c [deg, deg, degC]");
-  cmd->add_option("--method", a->method, "improved (interpolate S_C, eq. 13) or initial (interpolate S)")->capture_default_str();
+  cmd->add_option(
+         "--method", a->method,
+         "improved (interpolate S_C, eq. 13), initial (interpolate S) or edge-model (carries the aperture edge: per-actuator gain and step fitted at open, docs/interpolation.md)")
+      ->capture_default_str();
   cmd->add_option("--format", a->format, "Output: csv (id,stroke_m [m]; batch: one row per query) or json")->capture_default_str();
   cmd->add_option("--out", a->out, "Output file (default: standard output); never one of the inputs");
   cmd->add_flag("--overwrite", a->overwrite, "Replace an existing --out that is not a query output");

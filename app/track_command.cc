@@ -86,9 +86,10 @@ tracking::AstrometryOptions Astrometry(const TrackCommonArgs& c) {
 }
 
 interp::Method ParseMethod(const std::string& m) {
-  if (m == "improved") return interp::Method::kImproved;
-  if (m == "initial") return interp::Method::kInitial;
-  throw std::runtime_error(fmt::format("--method '{}' is unknown (improved or initial)", m));
+  interp::Method method = interp::Method::kImproved;
+  if (!interp::ParseMethod(m, &method))
+    throw std::runtime_error(fmt::format("--method '{}' is unknown (improved, initial or edge-model)", m));
+  return method;
 }
 
 json IntervalsJson(const std::vector<tracking::Interval>& v, const tracking::UtcTime& start) {

@@ -186,7 +186,7 @@ components:
                   message: {type: string}
                   request_id: {type: string}
   schemas:
-    Method: {type: string, enum: [improved, initial], default: improved}
+    Method: {type: string, enum: [improved, initial, edge-model], default: improved}
     Motion: {type: string, enum: [tracking, slewing], default: tracking}
     StreamId: {type: string, pattern: '^[A-Za-z0-9._-]{1,64}$'}
     Status:

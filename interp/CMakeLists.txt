@@ -8,6 +8,7 @@ add_library(fastcal_query
   spatial_weights.cc
   triangle_locator.cc
   temperature_spline.cc
+  edge_model.cc
   interpolator.cc)
 target_include_directories(fastcal_query PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/fastcal>)
 target_link_libraries(fastcal_query PUBLIC fastcal_database fastcal_mesh fastcal_geometry Eigen3::Eigen fmt::fmt)

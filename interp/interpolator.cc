@@ -35,6 +35,35 @@ const char* QueryStatusName(QueryStatus s) {
   return "?";
 }
 
+const char* MethodName(Method m) {
+  switch (m) {
+    case Method::kInitial:
+      return "initial";
+    case Method::kImproved:
+      return "improved";
+    case Method::kEdgeModel:
+      return "edge-model";
+  }
+  return "?";
+}
+
+bool ParseMethod(const std::string& name, Method* m) {
+  for (const Method c : {Method::kInitial, Method::kImproved, Method::kEdgeModel})
+    if (name == MethodName(c)) {
+      *m = c;
+      return true;
+    }
+  return false;
+}
+
+bool OpenOptions::Check(std::string* why) const {
+  if (threads < 0) {
+    if (why) *why = "OpenOptions.threads must be >= 0";
+    return false;
+  }
+  return edge_model.Check(why);
+}
+
 namespace {
 
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
@@ -52,7 +81,8 @@ std::string OpenSummary::BriefReport() const {
 }
 
 std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const OpenOptions& options, OpenSummary* summary) {
-  if (!options.Check()) throw std::invalid_argument("OpenOptions: threads must be >= 0");
+  std::string why;
+  if (!options.Check(&why)) throw std::invalid_argument(why);
   using Clock = std::chrono::steady_clock;
   const auto t_start = Clock::now();
   OpenSummary sum;
@@ -87,12 +117,16 @@ std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const 
   const auto& tk = ip->db_.header.temperatures_c;
   ip->spline_ = std::make_unique<NaturalCubicSpline>(tk.size() >= 2 ? tk : std::vector<double>{tk[0], tk[0] + 1});
   sum.finish_s = SecondsSince(t0);
+  ip->FitEdge(options.edge_model, max_threads);
+  sum.edge_model = ip->edge_.summary;
   sum.total_s = SecondsSince(t_start);
   if (summary) *summary = sum;
   return ip;
 }
 
-Interpolator::Interpolator(database::Database db) : db_(std::move(db)) {
+Interpolator::Interpolator(database::Database db, const EdgeModelOptions& edge_model) : db_(std::move(db)) {
+  std::string why;
+  if (!edge_model.Check(&why)) throw std::invalid_argument(why);
   const size_t n = static_cast<size_t>(db_.num_temperatures) * db_.num_points * db_.num_actuators;
   if (db_.strokes_m.size() != n || db_.actuator_status.size() != n)
     throw std::runtime_error("interpolator: the database was read without its stroke table");
@@ -106,6 +140,33 @@ Interpolator::Interpolator(database::Database db) : db_(std::move(db)) {
   locator_ = std::make_unique<TriangleLocator>(db_.header.layout);
   const auto& tk = db_.header.temperatures_c;
   spline_ = std::make_unique<NaturalCubicSpline>(tk.size() >= 2 ? tk : std::vector<double>{tk[0], tk[0] + 1});
+  FitEdge(edge_model, static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+}
+
+void Interpolator::FitEdge(const EdgeModelOptions& options, int threads) {
+  // The temperature knot nearest the middle of the range.
+  const auto& tk = db_.header.temperatures_c;
+  const double mid = 0.5 * (tk.front() + tk.back());
+  int t_ref = 0;
+  for (int t = 1; t < nt_; ++t)
+    if (std::abs(tk[t] - mid) < std::abs(tk[t_ref] - mid)) t_ref = t;
+  EdgeModelInput in;
+  in.layout = &db_.header.layout;
+  in.node_dirs = &node_dirs_;
+  in.paraboloid = para_;
+  in.sg = sg_.get();
+  in.inside = inside_.get();
+  in.num_points = np_;
+  in.num_actuators = na_;
+  in.t_index = t_ref;
+  in.sc = [&](int p) { return sc_.get() + (static_cast<size_t>(t_ref) * np_ + p) * na_; };
+  in.excluded = [&](int p, int a) {
+    const size_t e = static_cast<size_t>(t_ref) * np_ + p;
+    if (db_.status[e] != database::EntryStatus::kConverged) return true;
+    const std::vector<int>& r = released_actuators_[e];
+    return std::binary_search(r.begin(), r.end(), a);
+  };
+  edge_ = FitEdgeModel(in, options, std::max(1, threads));
 }
 
 void Interpolator::Init() {
@@ -120,6 +181,7 @@ void Interpolator::Init() {
   para_.focal_ratio = h.focal_ratio;
   para_.cumcm_focal_fraction = h.cumcm_focal_fraction;
   para_.aperture_diameter_m = h.aperture_diameter_m;
+  rim_cos_ = geometry::Paraboloid(para_, Eigen::Vector3d(0, 0, -1)).rim_cos();
   node_dirs_.resize(na_, 3);
   for (int a = 0; a < na_; ++a) {
     const Eigen::Vector3d x(h.node_positions_m[3 * a], h.node_positions_m[3 * a + 1], h.node_positions_m[3 * a + 2]);
@@ -149,6 +211,7 @@ void Interpolator::Init() {
   sc_.reset(new double[table_size_]);
   moments_.reset(new float[table_size_]);
   sg_.reset(new double[static_cast<size_t>(np_) * na_]);
+  inside_.reset(new std::uint8_t[static_cast<size_t>(np_) * na_]);
   entry_released_.assign(static_cast<size_t>(nt_) * np_, 0);
   entry_unsafe_.assign(static_cast<size_t>(nt_) * np_, 0);
   if (db_.reports.size() == entry_unsafe_.size())
@@ -166,7 +229,9 @@ void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_
     database::PrefaultForWrite(moments_.get() + t * slab + static_cast<size_t>(p0) * na_,
                                static_cast<size_t>(p1 - p0) * na_ * sizeof(float));
   // S_G of the block's standard paraboloids, and S_C = S - S0 - S_G in place of S.
-  for (int p = p0; p < p1; ++p) GeometricStrokes(h.layout.points[p].direction, sg_.get() + static_cast<size_t>(p) * na_);
+  for (int p = p0; p < p1; ++p)
+    GeometricStrokes(h.layout.points[p].direction, sg_.get() + static_cast<size_t>(p) * na_, nullptr,
+                     inside_.get() + static_cast<size_t>(p) * na_);
   for (int t = 0; t < nt_; ++t)
     for (int p = p0; p < p1; ++p) {
       const size_t e = static_cast<size_t>(t) * np_ + p;
@@ -231,14 +296,39 @@ const std::vector<int>& Interpolator::ReleasedActuators(int t_index, int point) 
 }
 
 size_t Interpolator::table_bytes() const {
-  return (table_size_ + static_cast<size_t>(np_) * na_) * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size();
+  const size_t pa = static_cast<size_t>(np_) * na_;
+  return (table_size_ + pa) * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size() + pa /* inside_ */ +
+         edge_.step_m.size() * sizeof(float) + edge_.kappa.size() * sizeof(double);
 }
 
-void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out) const {
+void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out) const { GeometricStrokes(axis, out, nullptr, nullptr); }
+
+void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out, double* cos_out, std::uint8_t* inside_out) const {
   const geometry::Paraboloid para(para_, axis);
   const double cos_rim = para.rim_cos();
   const Eigen::VectorXd c = node_dirs_ * para.axis();
   for (int a = 0; a < na_; ++a) out[a] = c[a] >= cos_rim ? -para.Deviation(c[a]) : 0.0;
+  if (cos_out) std::copy(c.data(), c.data() + na_, cos_out);
+  if (inside_out)
+    for (int a = 0; a < na_; ++a) inside_out[a] = c[a] >= cos_rim;
+}
+
+void Interpolator::AddEdgeSteps(const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p, double* out) const {
+  const double lo = edge_.band_cos_low, hi = edge_.band_cos_high, cos_rim = rim_cos_;
+  const float* st[6];
+  const std::uint8_t* in[6];
+  for (int k = 0; k < 6; ++k) {
+    st[k] = edge_.step_m.data() + static_cast<size_t>(ids[k]) * na_;
+    in[k] = inside_.get() + static_cast<size_t>(ids[k]) * na_;
+  }
+  for (int a = 0; a < na_; ++a) {
+    const double c = cos_p[a];
+    if (c < lo || c > hi) continue;
+    const int hp = c >= cos_rim;
+    double acc = 0;
+    for (int k = 0; k < 6; ++k) acc += w[k] * (hp - in[k][a]) * st[k][a];
+    out[a] += acc;
+  }
 }
 
 QueryResult Interpolator::Query(double azimuth_deg, double zenith_deg, double temperature_c, Method method) const {
@@ -312,9 +402,23 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
   double* s = r->strokes_m.data();
   // S0 + (improved: S_G(P); initial: sum_k w_k S_G(P_k)) + sum_t sum_k w_t w_k S_C.
   const std::vector<double>& s0 = db_.header.s0_m;
+  thread_local std::vector<double> cos_buf;
   if (method == Method::kImproved) {
     GeometricStrokes(axis.normalized(), s);
     for (int a = 0; a < na_; ++a) s[a] += s0[a];
+  } else if (method == Method::kEdgeModel) {
+    // S0 + k_a S_G(P) - kappa_a sum_k w_k S_G(P_k) + sum_k w_k (H(P) - H_k) s_k + (below) sum_k w_k S_C,k.
+    cos_buf.resize(na_);
+    GeometricStrokes(axis.normalized(), s, cos_buf.data(), nullptr);
+    const double* kappa = edge_.kappa.data();
+    for (int a = 0; a < na_; ++a) s[a] = s0[a] + (1.0 + kappa[a]) * s[a];
+    for (int k = 0; k < 6; ++k) {
+      const double w = r->spatial_weights[k];
+      if (w == 0.0) continue;
+      const double* g = sg_.get() + static_cast<size_t>(r->point_ids[k]) * na_;
+      for (int a = 0; a < na_; ++a) s[a] -= w * kappa[a] * g[a];
+    }
+    AddEdgeSteps(r->point_ids, r->spatial_weights, cos_buf.data(), s);
   } else {
     for (int a = 0; a < na_; ++a) s[a] = s0[a];
     for (int k = 0; k < 6; ++k) {
@@ -399,16 +503,23 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
     if (method == Method::kInitial) {
       const double* g = sg_.get() + off;
       for (int a = 0; a < na_; ++a) v[a] += dw[k] * g[a];
+    } else if (method == Method::kEdgeModel) {
+      const double* g = sg_.get() + off;
+      const double* kappa = edge_.kappa.data();
+      for (int a = 0; a < na_; ++a) v[a] -= dw[k] * kappa[a] * g[a];
     }
   }
-  if (method == Method::kImproved) {
-    // S_G = -(rho(c) - R) inside the aperture, c = node_dir . n: dS_G = -rho'(c) node_dir . dn.
+  if (method == Method::kImproved || method == Method::kEdgeModel) {
+    // S_G = -(rho(c) - R) inside the aperture, c = node_dir . n: dS_G = -rho'(c) node_dir . dn;
+    // the edge model has k_a dS_G, and its steps' weights move with dw.
     const geometry::Paraboloid para(para_, n);
     const double cos_rim = para.rim_cos();
     const Eigen::VectorXd cs = node_dirs_ * para.axis();
     const Eigen::VectorXd dc = node_dirs_ * dn;
+    const bool edge = method == Method::kEdgeModel;
     for (int a = 0; a < na_; ++a)
-      if (cs[a] >= cos_rim) v[a] -= para.RhoPrime(cs[a]) * dc[a];
+      if (cs[a] >= cos_rim) v[a] -= (edge ? 1.0 + edge_.kappa[a] : 1.0) * para.RhoPrime(cs[a]) * dc[a];
+    if (edge) AddEdgeSteps(r->point_ids, dw, cs.data(), v);
   }
 }
 

@@ -15,6 +15,15 @@
 // Methods: kInitial interpolates the stored strokes S; kImproved (default) interpolates
 // S_C = S - S0 - S_G(P_i) and adds S0 + S_G(P) for the query apex P (eq. 12-13), with
 // S_G = -d(theta) for the aperture nodes (strokes positive toward the centre).
+// kEdgeModel (beyond the paper; interp/edge_model.h, docs/interpolation.md) interpolates
+// S - S0 - G(P_i) and adds S0 + G(P), with the per-actuator edge model
+// G_a(P) = k_a S_G,a(P) + H_a(P) s_a(P) fitted once at open from the stored strokes:
+// the gain k_a carries the stroke's kink at the aperture edge, the step s_a the jump of
+// the stroke where the edge passes the node's base direction (the database's membership
+// rule H_a). It reads S_G(P_i) of the six nodes too (like kInitial), and the step table
+// only for the actuators whose edge is within a band of the apex. Stored strokes are
+// reproduced at every standard paraboloid, the result is continuous across triangle
+// edges (it jumps, like the FE strokes, only where an actuator's edge passes the apex).
 //
 // An Interpolator is immutable once opened: Query() is const and thread-safe.
 // Refusals are statuses, never silent extrapolation: an apex outside the calibrated
@@ -26,6 +35,7 @@
 
 #include "database/database.h"
 #include "geometry/paraboloid.h"
+#include "interp/edge_model.h"
 #include "interp/temperature_spline.h"
 #include "interp/triangle_locator.h"
 
@@ -38,7 +48,11 @@
 
 namespace fastcal::interp {
 
-enum class Method { kInitial, kImproved };
+enum class Method { kInitial, kImproved, kEdgeModel };
+// "initial", "improved", "edge-model" (the names of the CLI, the service and Python).
+const char* MethodName(Method m);
+// Parses a name; false for an unknown one.
+bool ParseMethod(const std::string& name, Method* m);
 
 // kUnsafeEntries is never returned by Query (which flags any_unsafe); callers that refuse
 // unsafe answers (the CLI's --refuse-unsafe) set it.
@@ -65,8 +79,9 @@ struct QueryResult {
 };
 
 struct OpenOptions {
-  int threads = 0;  // worker threads of the open (joined before Open returns; none stay behind); 0: all cores
-  bool Check() const { return threads >= 0; }
+  int threads = 0;              // worker threads of the open (joined before Open returns; none stay behind); 0: all cores
+  EdgeModelOptions edge_model;  // the fit of the edge-model method (done at every open)
+  bool Check(std::string* why = nullptr) const;
 };
 
 // What an open did and where its time went.
@@ -76,9 +91,10 @@ struct OpenSummary {
   double allocate_s = 0;              // Init: node directions, spline factors, table allocations (pages first touched by the workers)
   double tables_s = 0;                // wall time of the fused pass below, on all workers
   // Summed over the workers (CPU-side; > tables_s when the workers overlap):
-  double read_s = 0;     // raw chunk reads + inflate + unshuffle (or HDF5 reads)
-  double convert_s = 0;  // S_G of the block's points, S_C = S - S0 - S_G, released flags, spline moments
-  double finish_s = 0;   // locator and spline
+  double read_s = 0;            // raw chunk reads + inflate + unshuffle (or HDF5 reads)
+  double convert_s = 0;         // S_G of the block's points, S_C = S - S0 - S_G, released flags, spline moments
+  double finish_s = 0;          // locator and spline
+  EdgeModelSummary edge_model;  // the edge-model fit (its time_s is part of total_s)
   double total_s = 0;
   std::string BriefReport() const;
 };
@@ -92,7 +108,7 @@ class Interpolator {
   // and its spline moments computed while it is in cache.
   static std::unique_ptr<Interpolator> Open(const std::string& path, const OpenOptions& options = {}, OpenSummary* summary = nullptr);
   // From an already read database (tests, the error study).
-  explicit Interpolator(database::Database db);
+  explicit Interpolator(database::Database db, const EdgeModelOptions& edge_model = {});
 
   // Angles in degrees (source azimuth from +x toward +y, zenith angle), T in degC.
   QueryResult Query(double azimuth_deg, double zenith_deg, double temperature_c, Method method = Method::kImproved) const;
@@ -117,8 +133,10 @@ class Interpolator {
   // The actuators released (status other than tracking) in entry (temperature index,
   // point), ascending; empty for most entries. Throws std::out_of_range for a bad index.
   const std::vector<int>& ReleasedActuators(int t_index, int point) const;
-  // Memory held by the tables [bytes].
+  // Memory held by the tables [bytes] (with the edge model's).
   size_t table_bytes() const;
+  // The edge model fitted at open (gains, steps, band).
+  const EdgeModel& edge_model() const { return edge_; }
 
  private:
   Interpolator() = default;
@@ -129,6 +147,14 @@ class Interpolator {
   // actuator status of (t, p0 + i, a) at status[t * status_t_stride + i * A + a]) and
   // the spline moments of those points. Blocks are independent.
   void ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride);
+  // out[a] += sum_k w[k] (H_a(P) - H_a(P_k)) s_a(P_k) for the actuators in the step band
+  // of the apex (cos_p: the nodes' cosines to the apex axis); zero for the others.
+  void AddEdgeSteps(const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p, double* out) const;
+  // Fits edge_ from the converted tables (after every block).
+  void FitEdge(const EdgeModelOptions& options, int threads);
+  // S_G of an axis and, if non-null, the cosines of every node to the axis and the
+  // aperture membership (one evaluation, so that S_G, c and H agree bit for bit).
+  void GeometricStrokes(const Eigen::Vector3d& axis, double* out, double* cos_out, std::uint8_t* inside_out) const;
 
   database::Database db_;
   int nt_ = 0, np_ = 0, na_ = 0;
@@ -136,6 +162,8 @@ class Interpolator {
   std::unique_ptr<double[]> sc_;                      // S_C [T][P][A]
   std::unique_ptr<float[]> moments_;                  // natural-spline second derivatives of S_C in T [T][P][A] (1/K^2 * m)
   std::unique_ptr<double[]> sg_;                      // S_G(P_i) [P][A]
+  std::unique_ptr<std::uint8_t[]> inside_;            // H_a(P_i) [P][A]: aperture membership (base rule)
+  EdgeModel edge_;                                    // kEdgeModel's gains and steps
   std::vector<double> thomas_cprime_, thomas_denom_;  // the spline system's LU factors (interior knots)
   std::vector<std::uint8_t> entry_released_;          // [T][P]
   std::vector<std::uint8_t> entry_unsafe_;            // [T][P]: converged with safe = 0
@@ -144,6 +172,7 @@ class Interpolator {
   std::unique_ptr<TriangleLocator> locator_;
   std::unique_ptr<NaturalCubicSpline> spline_;
   geometry::ParaboloidParams para_;  // the database's paraboloid convention
+  double rim_cos_ = 0;               // cos of the aperture's rim angle (the same for every axis)
 };
 
 }  // namespace fastcal::interp

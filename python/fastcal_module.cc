@@ -40,9 +40,10 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 Method ParseMethod(const std::string& m) {
-  if (m == "improved") return Method::kImproved;
-  if (m == "initial") return Method::kInitial;
-  throw py::value_error(fmt::format("method: expected 'improved' or 'initial', got '{}'", m));
+  Method method = Method::kImproved;
+  if (!fastcal::interp::ParseMethod(m, &method))
+    throw py::value_error(fmt::format("method: expected 'improved', 'initial' or 'edge-model', got '{}'", m));
+  return method;
 }
 
 void RequireFinite(const char* name, double v) {

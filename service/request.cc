@@ -39,12 +39,8 @@ bool Bool(const json& j, const char* key, bool* out, std::string* why) {
 }
 
 bool ParseMethod(const std::string& s, interp::Method* m, std::string* why) {
-  if (s == "improved")
-    *m = interp::Method::kImproved;
-  else if (s == "initial")
-    *m = interp::Method::kInitial;
-  else
-    return Fail(why, fmt::format("'method' = '{}' is not 'improved' or 'initial'", s.substr(0, 64)));
+  if (!interp::ParseMethod(s, m))
+    return Fail(why, fmt::format("'method' = '{}' is not 'improved', 'initial' or 'edge-model'", s.substr(0, 64)));
   return true;
 }
 

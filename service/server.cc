@@ -464,7 +464,7 @@ struct Server::Impl {
     fmt::format_to(out, "{{\"status\":\"{}\",\"ok\":{},\"message\":", AnswerStatusName(e.status), ok);
     AppendJsonString(b, e.message);
     fmt::format_to(out, ",\"query\":{{\"azimuth_deg\":{},\"zenith_deg\":{},\"temperature_c\":{},\"method\":\"{}\"}}", q.azimuth_deg,
-                   q.zenith_deg, q.temperature_c, q.method == interp::Method::kImproved ? "improved" : "initial");
+                   q.zenith_deg, q.temperature_c, interp::MethodName(q.method));
     fmt::format_to(out,
                    ",\"flags\":{{\"any_released\":{},\"any_failed\":{},\"rim_sliver\":{},\"stroke_out_of_range\":{},"
                    "\"speed_above_tracking\":{},\"speed_above_slewing\":{}}}",
