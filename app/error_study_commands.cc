@@ -58,6 +58,7 @@ int StudyThreads(int threads) {
 // --map: the whole cap (or whatever the database's layout covers).
 void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model, const std::string& db_path) {
   const auto ip = interp::Interpolator::Open(db_path);
+  spdlog::info("{}", ip->edge_model().summary.BriefReport());
   const auto& h = ip->header();
   const auto& knots = h.temperatures_c;
   if (a.temperature_c < knots.front() || a.temperature_c > knots.back())
@@ -104,9 +105,10 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
     const double el = std::chrono::duration<double>(now - t_start).count();
     const double eta = done > 0 ? el / done * (total - done) : 0;
     spdlog::info(
-        "map: {}/{} apexes, {:.0f} s, ETA {:.0f} s; last {} (az {:.2f}, zen {:.2f}): initial {:.3f} mm, improved {:.3f} mm [FE {:.2f} s]",
+        "map: {}/{} apexes, {:.0f} s, ETA {:.0f} s; last {} (az {:.2f}, zen {:.2f}): initial {:.3f} mm, improved {:.3f} mm, "
+        "edge-model {:.3f} mm [FE {:.2f} s]",
         done, total, el, eta, r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, 1e3 * r.detail.errors.rms_initial_m,
-        1e3 * r.detail.errors.rms_improved_m, r.truth_time_s);
+        1e3 * r.detail.errors.rms_improved_m, 1e3 * r.detail.errors.rms_edge_m, r.truth_time_s);
   });
 
   const studies::MapClassTotals totals = studies::AggregateMapByClass(res.rows);
@@ -127,7 +129,13 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
                          {"points", h.layout.points.size()},
                          {"rms_all_initial_mm", 1e3 * all.rms_initial_m()},
                          {"rms_all_improved_mm", 1e3 * all.rms_improved_m()},
+                         {"rms_all_edge_mm", 1e3 * all.rms_edge_m()},
+                         {"max_initial_mm", 1e3 * all.max_initial_m},
+                         {"max_improved_mm", 1e3 * all.max_improved_m},
+                         {"max_edge_mm", 1e3 * all.max_edge_m},
                          {"median_ratio", median},
+                         {"median_ratio_edge", totals.median_ratio_edge()},
+                         {"edge_model", ip->edge_model().summary.BriefReport()},
                          {"model", ModelJson(model)},
                          {"map_time_s", res.time_s},
                          {"software_version", SoftwareVersion()}};
@@ -142,6 +150,10 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
       "improved / initial per apex: median {:.1f} %, range {:.1f}-{:.1f} % (paper, one triangle: 10-15 %)\n",
       res.rows.size(), res.failed, res.time_s, 1e3 * all.rms_initial_m(), 1e3 * all.rms_improved_m(), 100 * median,
       ratios.empty() ? NAN : 100 * ratios.front(), ratios.empty() ? NAN : 100 * ratios.back());
+  fmt::print(
+      "edge-model method: RMS {:.3f} mm over all apexes and actuators, edge-model / initial per apex median {:.1f} %; largest "
+      "single-actuator error: initial {:.2f} mm, improved {:.2f} mm, edge-model {:.2f} mm\n",
+      1e3 * all.rms_edge_m(), 100 * totals.median_ratio_edge(), 1e3 * all.max_initial_m, 1e3 * all.max_improved_m, 1e3 * all.max_edge_m);
   fmt::print("wrote {}/{{map.csv, map_classes.csv, map_profile.csv, map.json}}\n", a.out_dir);
   std::fflush(stdout);
   if (res.failed > 0) spdlog::warn("{} FE truths failed (rows with converged = 0 in map.csv)", res.failed);
@@ -197,6 +209,10 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
     if (!(e > 0)) throw std::runtime_error(fmt::format("--convergence-edges-m: {} m is not a positive edge length", e));
   if (a.convergence_triangle < 0 || a.convergence_triangle > 5)
     throw std::runtime_error(fmt::format("--convergence-triangle {}: a one-ring SmallLayout has triangles 0..5", a.convergence_triangle));
+  if (a.convergence_rings < 0 || a.convergence_rings > 8)
+    throw std::runtime_error(fmt::format("--convergence-rings {}: give 0 (the triangle alone) to 8", a.convergence_rings));
+  if (a.convergence_rings > 0 && a.displaced_sg)
+    throw std::runtime_error("--displaced-sg-experiment needs the six-paraboloid patches (--convergence-rings 0)");
   const std::string work = a.work_dir.empty() ? (fs::path(a.out_dir) / "work").string() : a.work_dir;
   fs::create_directories(work);
   studies::ErrorMapOptions mo;
@@ -210,15 +226,29 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
   for (double e : edges) {
     studies::ConvergenceLevel lv;
     lv.edge_nominal_m = e;
-    const mesh::Layout layout = mesh::SubLayout(mesh::SmallLayout(az0, zen0, e, 1), {a.convergence_triangle});
-    lv.edge_mean_m = mesh::ComputeLayoutStats(layout).edge_mean_m;
-    const std::string path = (fs::path(work) / fmt::format("convergence_e{:g}.h5", e)).string();
+    const mesh::Layout one_ring = mesh::SmallLayout(az0, zen0, e, 1);
+    // With rings, the whole patch is built (the edge model fits on the paraboloids around
+    // the triangle) and the study's triangle is the one holding the one-ring triangle's centroid.
+    const mesh::Layout layout = a.convergence_rings > 0 ? mesh::SmallLayout(az0, zen0, e, a.convergence_rings)
+                                                        : mesh::SubLayout(one_ring, {a.convergence_triangle});
+    const mesh::Layout tri_only = mesh::SubLayout(one_ring, {a.convergence_triangle});
+    lv.edge_mean_m = mesh::ComputeLayoutStats(tri_only).edge_mean_m;
+    const std::string path = (fs::path(work) / (a.convergence_rings > 0 ? fmt::format("convergence_e{:g}_r{}.h5", e, a.convergence_rings)
+                                                                        : fmt::format("convergence_e{:g}.h5", e)))
+                                 .string();
     spdlog::info(
-        "convergence: edge {} m (mean {:.4f} m): building {} (triangle {} of SmallLayout at az {} zen {} deg, 6 paraboloids, {} degC)", e,
-        lv.edge_mean_m, path, a.convergence_triangle, az0, zen0, a.temperature_c);
+        "convergence: edge {} m (mean {:.4f} m): building {} (triangle {} of SmallLayout at az {} zen {} deg, {} paraboloids, {} degC)", e,
+        lv.edge_mean_m, path, a.convergence_triangle, az0, zen0, layout.points.size(), a.temperature_c);
     BuildStudyDatabase(model, layout, {a.temperature_c}, path, a.threads, &mo.calibration);
     const auto ip = interp::Interpolator::Open(path);
-    lv.result = studies::RunErrorMap(model, *ip, studies::TriangleInteriorApexes(layout, 0), mo);
+    spdlog::info("convergence: {}", ip->edge_model().summary.BriefReport());
+    int tri = 0;
+    if (a.convergence_rings > 0) {
+      const std::vector<studies::StudyApex> c = studies::TriangleInteriorApexes(tri_only, 0);
+      tri = ip->QueryAxis(c[0].axis, a.temperature_c).triangle;
+      if (tri < 0) throw std::runtime_error("--convergence-rings: the triangle's centroid is not in the patch");
+    }
+    lv.result = studies::RunErrorMap(model, *ip, studies::TriangleInteriorApexes(layout, tri), mo);
     if (lv.result.failed > 0) throw std::runtime_error(fmt::format("convergence: {} FE truths failed at edge {} m", lv.result.failed, e));
     if (a.displaced_sg) {
       const studies::DisplacedSgTotals dt = studies::AggregateDisplacedSg(studies::RunDisplacedSgExperiment(
@@ -234,13 +264,15 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
           e, 1e3 * ai.rms_initial_m(), 1e3 * cr.rms_initial_m(), 1e3 * ai.rms_improved_m(), 1e3 * cr.rms_improved_m(),
           1e3 * at.rms_improved_m(), 1e3 * ct.rms_improved_m());
     }
-    double sum_initial = 0, sum_improved = 0;
+    double sum_initial = 0, sum_improved = 0, sum_edge = 0;
     for (const auto& r : lv.result.rows) {
       sum_initial += r.detail.errors.rms_initial_m;
       sum_improved += r.detail.errors.rms_improved_m;
+      sum_edge += r.detail.errors.rms_edge_m;
     }
-    spdlog::info("convergence: edge {} m: mean RMS initial {:.4f} mm, improved {:.4f} mm", e, 1e3 * sum_initial / lv.result.rows.size(),
-                 1e3 * sum_improved / lv.result.rows.size());
+    spdlog::info("convergence: edge {} m: mean RMS initial {:.4f} mm, improved {:.4f} mm, edge-model {:.4f} mm", e,
+                 1e3 * sum_initial / lv.result.rows.size(), 1e3 * sum_improved / lv.result.rows.size(),
+                 1e3 * sum_edge / lv.result.rows.size());
     levels.push_back(std::move(lv));
   }
   // Per level and class over the seven apexes, and the observed orders.
@@ -253,13 +285,14 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
   const std::vector<studies::ObservedOrder> orders = studies::ObservedOrders(hs, totals);
   fmt::print("observed convergence orders (e ~ h^p, least squares over {} edge lengths; pairwise in brackets):\n", levels.size());
   fmt::print("  {:13s} {:>22s} {:>22s} {:>22s}\n", "class", "RMS in class", "contribution to RMS", "max |difference|");
-  for (int c = 0; c <= studies::kNumActuatorClasses; ++c) {
-    std::string line = fmt::format("  {:13s}", studies::ClassOrAllName(c));
-    for (const auto& o : orders)
-      if (o.class_index == c && o.method == "improved")
-        line += fmt::format(" {:>9s} [{}]", fmt::format("{:.2f}", o.order_fit), studies::PairwiseOrdersText(o.orders_pairwise));
-    fmt::print("{} (improved)\n", line);
-  }
+  for (const char* method : {"improved", "edge-model"})
+    for (int c = 0; c <= studies::kNumActuatorClasses; ++c) {
+      std::string line = fmt::format("  {:13s}", studies::ClassOrAllName(c));
+      for (const auto& o : orders)
+        if (o.class_index == c && o.method == method)
+          line += fmt::format(" {:>9s} [{}]", fmt::format("{:.2f}", o.order_fit), studies::PairwiseOrdersText(o.orders_pairwise));
+      fmt::print("{} ({})\n", line, method);
+    }
   nlohmann::json meta = {{"azimuth_deg", az0},
                          {"zenith_deg", zen0},
                          {"triangle_of_small_layout", a.convergence_triangle},
@@ -387,17 +420,22 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   const studies::ErrorStudyResult res = studies::RunErrorStudy(model, *ip, so, [](const studies::StudyRow& r) {
     spdlog::info(
-        "  {:9s} az {:8.4f} zen {:7.4f} T {:5.2f}: RMS initial {:.4f} mm, improved {:.4f} mm ({:.1f} %); aperture {:.4f} / {:.4f} mm  [FE {:.1f} s]",
+        "  {:9s} az {:8.4f} zen {:7.4f} T {:5.2f}: RMS initial {:.4f} mm, improved {:.4f} mm ({:.1f} %), edge-model {:.4f} mm ({:.1f} %); "
+        "aperture {:.4f} / {:.4f} / {:.4f} mm  [FE {:.1f} s]",
         r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, r.temperature_c, 1e3 * r.errors.rms_initial_m, 1e3 * r.errors.rms_improved_m,
-        100 * r.errors.ratio(), 1e3 * r.errors.rms_aperture_initial_m, 1e3 * r.errors.rms_aperture_improved_m, r.truth_time_s);
+        100 * r.errors.ratio(), 1e3 * r.errors.rms_edge_m, 100 * r.errors.ratio_edge(), 1e3 * r.errors.rms_aperture_initial_m,
+        1e3 * r.errors.rms_aperture_improved_m, 1e3 * r.errors.rms_aperture_edge_m, r.truth_time_s);
   });
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  double sum_ratio = 0, max_ratio = 0, min_ratio = 1e300;
+  double sum_ratio = 0, max_ratio = 0, min_ratio = 1e300, sum_ratio_edge = 0, max_ratio_edge = 0, min_ratio_edge = 1e300;
   for (const auto& r : res.spatial) {
     sum_ratio += r.errors.ratio();
     max_ratio = std::max(max_ratio, r.errors.ratio());
     min_ratio = std::min(min_ratio, r.errors.ratio());
+    sum_ratio_edge += r.errors.ratio_edge();
+    max_ratio_edge = std::max(max_ratio_edge, r.errors.ratio_edge());
+    min_ratio_edge = std::min(min_ratio_edge, r.errors.ratio_edge());
   }
   nlohmann::json meta = {{"database", db_path},
                          {"database_temperatures_c", knots},
@@ -409,6 +447,10 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
                          {"mean_ratio", sum_ratio / res.spatial.size()},
                          {"min_ratio", min_ratio},
                          {"max_ratio", max_ratio},
+                         {"mean_ratio_edge", sum_ratio_edge / res.spatial.size()},
+                         {"min_ratio_edge", min_ratio_edge},
+                         {"max_ratio_edge", max_ratio_edge},
+                         {"edge_model", ip->edge_model().summary.BriefReport()},
                          {"study_time_s", elapsed},
                          {"software_version", SoftwareVersion()}};
   const fs::path out(a.out_dir);
@@ -419,6 +461,8 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
   fmt::print(
       "triangle {}: improved / initial RMS error over {} interior apexes at {} degC: mean {:.1f} %, range {:.1f}-{:.1f} % (paper: 10-15 %)\n",
       triangle, res.spatial.size(), a.temperature_c, 100 * sum_ratio / res.spatial.size(), 100 * min_ratio, 100 * max_ratio);
+  fmt::print("triangle {}: edge-model / initial: mean {:.1f} %, range {:.1f}-{:.1f} % ({})\n", triangle,
+             100 * sum_ratio_edge / res.spatial.size(), 100 * min_ratio_edge, 100 * max_ratio_edge, ip->edge_model().summary.BriefReport());
   fmt::print("wrote {}/{{fig7.csv, temperature.csv, triangle.csv, study.json}}\n", a.out_dir);
   std::fflush(stdout);
   if (a.no_plot) return;
@@ -487,6 +531,10 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
   cmd->add_option("--edge-epsilons-deg", a->edge_epsilons, "--edge-probe: angles inside/outside the rim, comma list [deg]")
       ->capture_default_str();
   cmd->add_option("--convergence-triangle", a->convergence_triangle, "--convergence: triangle of the one-ring SmallLayout (0..5)")
+      ->capture_default_str();
+  cmd->add_option("--convergence-rings", a->convergence_rings,
+                  "--convergence: 0 (default) builds the triangle alone (six paraboloids); N builds the N-ring patch around it, so "
+                  "that the edge-model method has neighbours to fit on (0..8)")
       ->capture_default_str();
   AddModelOption(cmd, &a->model);
 }

@@ -27,6 +27,7 @@ struct ErrorStudyArgs {
   bool convergence = false;
   std::string convergence_edges = "24.8,12.4,6.2,3.1";
   int convergence_triangle = 4;
+  int convergence_rings = 0;       // 0: the triangle alone (six paraboloids); N: the whole N-ring SmallLayout around it
   double shape_tolerance_m = 0;    // 0: the calibration's default
   bool continuous_target = false;  // experiment: aperture membership from the current direction
   bool displaced_sg = false;       // experiment: S_G at the nodes' displaced directions

@@ -23,6 +23,9 @@
 #include <fstream>
 #include <random>
 #include <string>
+#include <vector>
+
+#include <fmt/format.h>
 
 using namespace fastcal;
 using Clock = std::chrono::steady_clock;
@@ -113,46 +116,60 @@ int main(int argc, char** argv) {
     axes[k] = geometry::AxisFromPointing(uaz(rng), zen);
     temps[k] = ut(rng);
   }
+  // The three methods, interleaved: rounds of blocks of queries, one block per method
+  // in turn, so that the load of the shared machine hits all three alike; per method the
+  // median and p99 latency, and the user-space instructions per query (perf counter:
+  // independent of the load; "n/a" where perf events are not allowed).
+  const std::vector<interp::Method> methods = {interp::Method::kImproved, interp::Method::kEdgeModel, interp::Method::kInitial};
+  const int rounds = 10, block = std::max(1, queries / rounds);
   // Tracking: consecutive queries along a slow path across the cap (the controller's
   // case: the apex moves ~0.004 deg per 0.5 s cycle; here 0.005 deg per query, so the
   // path crosses many triangles), the temperature drifting slowly: the triangle's data
-  // stay in cache between cycles.
-  {
-    interp::QueryResult r;
-    std::vector<double> lat(queries);
-    int refused = 0, changes = 0, last = -1;
-    for (int k = 0; k < queries; ++k) {
-      const double zen = 2.0 + 36.0 * k / queries, az = 20.0 + 0.005 * k;
-      const Eigen::Vector3d axis = geometry::AxisFromPointing(az, zen);
-      const auto t0 = Clock::now();
-      ip->QueryAxisInto(axis, 5.0 + 10.0 * k / queries, interp::Method::kImproved, &r);
-      lat[k] = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
-      refused += r.ok() ? 0 : 1;
-      changes += r.triangle != last;
-      last = r.triangle;
+  // stay in cache between cycles. Random: apexes over the cap and temperatures inside
+  // the range (cold cache).
+  for (const bool tracking : {true, false}) {
+    std::vector<std::vector<double>> lat(methods.size());
+    std::vector<double> instr(methods.size(), 0.0);
+    std::vector<int> refused(methods.size(), 0);
+    bool counted = true;
+    for (int round = 0; round < rounds; ++round)
+      for (size_t m = 0; m < methods.size(); ++m) {
+        interp::QueryResult r;
+        fastcal::bench::InstructionCounter ic;
+        for (int i = 0; i < block; ++i) {
+          const int k = round * block + i;
+          Eigen::Vector3d axis;
+          double t_c;
+          if (tracking) {
+            axis = geometry::AxisFromPointing(20.0 + 0.005 * k, 2.0 + 36.0 * k / (rounds * block));
+            t_c = 5.0 + 10.0 * k / (rounds * block);
+          } else {
+            axis = axes[k % queries];
+            t_c = temps[k % queries];
+          }
+          const auto t0 = Clock::now();
+          ip->QueryAxisInto(axis, t_c, methods[m], &r);
+          lat[m].push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+          refused[m] += r.ok() ? 0 : 1;
+        }
+        const double n = ic.Read();
+        if (n < 0) counted = false;
+        instr[m] += n;
+      }
+    std::vector<double> median(methods.size());
+    for (size_t m = 0; m < methods.size(); ++m) {
+      std::sort(lat[m].begin(), lat[m].end());
+      const size_t n = lat[m].size();
+      median[m] = lat[m][n / 2];
+      std::printf(
+          "%-10s %s, single thread: median %.1f us, p99 %.1f us, max %.1f us over %zu queries (%d refused); instructions/query %s "
+          "(incl. timing)\n",
+          interp::MethodName(methods[m]), tracking ? "tracking (warm cache)" : "random apexes (cold cache)", median[m],
+          lat[m][static_cast<size_t>(0.99 * n)], lat[m].back(), n, refused[m],
+          counted ? fmt::format("{:.0f}", instr[m] / n).c_str() : "n/a");
     }
-    std::sort(lat.begin(), lat.end());
-    std::printf(
-        "improved tracking (warm cache), single thread: median %.1f us, p99 %.1f us, max %.1f us over %d queries "
-        "crossing %d triangles (%d refused)\n",
-        lat[queries / 2], lat[static_cast<size_t>(0.99 * queries)], lat.back(), queries, changes, refused);
-  }
-  for (const interp::Method method : {interp::Method::kImproved, interp::Method::kInitial}) {
-    interp::QueryResult r;
-    for (int k = 0; k < 1000; ++k) ip->QueryAxisInto(axes[k % queries], temps[k % queries], method, &r);  // warm-up
-    std::vector<double> lat(queries);
-    int refused = 0;
-    for (int k = 0; k < queries; ++k) {
-      const auto t0 = Clock::now();
-      ip->QueryAxisInto(axes[k], temps[k], method, &r);
-      lat[k] = std::chrono::duration<double, std::micro>(Clock::now() - t0).count();
-      refused += r.ok() ? 0 : 1;
-    }
-    std::sort(lat.begin(), lat.end());
-    const char* name = method == interp::Method::kImproved ? "improved" : "initial";
-    std::printf(
-        "%-8s random apexes (cold cache), single thread: median %.1f us, p99 %.1f us, max %.1f us over %d random queries (%d refused)\n",
-        name, lat[queries / 2], lat[static_cast<size_t>(0.99 * queries)], lat.back(), queries, refused);
+    std::printf("  %s: edge-model / improved: median latency %.3f, instructions %s\n", tracking ? "tracking" : "random",
+                median[1] / median[0], counted ? fmt::format("{:.3f}", instr[1] / instr[0]).c_str() : "n/a");
   }
   for (int threads : {1, 2}) {
     const auto t0 = Clock::now();

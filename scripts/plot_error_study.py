@@ -177,17 +177,33 @@ def map_plot(d):
     az, zen = f("azimuth_deg"), f("zenith_deg")
     ei, em, ratio = f("rms_initial_mm"), f("rms_improved_mm"), 100 * f("ratio")
     rel = f("truth_released")
+    has_edge = "rms_edge_mm" in rows[0]
     size = max(4.0, min(40.0, 30000.0 / len(rows)))
-    fig = plt.figure(figsize=(13, 11.5), constrained_layout=True)
-    polar_panel(fig, 221, az, zen, ei, "(a) initial method (interpolating S)\nmedian %.2f mm, max %.2f mm" % (np.median(ei), ei.max()),
+    grid = (2, 3) if has_edge else (2, 2)
+    fig = plt.figure(figsize=(19, 11.5) if has_edge else (13, 11.5), constrained_layout=True)
+    pos = lambda k: grid[0] * 100 + grid[1] * 10 + k
+    polar_panel(fig, pos(1), az, zen, ei, "(a) initial method (interpolating S)\nmedian %.2f mm, max %.2f mm" % (np.median(ei), ei.max()),
                 "RMS stroke error over all actuators [mm]", 0, np.percentile(ei, 99), extend="max", size=size)
-    polar_panel(fig, 222, az, zen, em, "(b) improved method (interpolating S_C, eq. 13)\nmedian %.3f mm, max %.3f mm" % (np.median(em), em.max()),
+    polar_panel(fig, pos(2), az, zen, em, "(b) improved method (interpolating S_C, eq. 13)\nmedian %.3f mm, max %.3f mm" % (np.median(em), em.max()),
                 "RMS stroke error over all actuators [mm]", 0, np.percentile(em, 99), extend="max", size=size)
-    polar_panel(fig, 223, az, zen, ratio, "(c) improved / initial\nmedian %.1f %%, 5-95 %% range %.1f-%.1f %% (paper: 10-15 %%)"
-                % (np.median(ratio), np.percentile(ratio, 5), np.percentile(ratio, 95)), "ratio of the RMS errors [%]",
+    k = 3
+    if has_edge:
+        ee = f("rms_edge_mm")
+        polar_panel(fig, pos(3), az, zen, ee, "(c) edge-model method (gain and step of the aperture edge)\nmedian %.3f mm, max %.3f mm"
+                    % (np.median(ee), ee.max()), "RMS stroke error over all actuators [mm]", 0, np.percentile(em, 99), extend="max", size=size)
+        k = 4
+    polar_panel(fig, pos(k), az, zen, ratio, "(%s) improved / initial\nmedian %.1f %%, 5-95 %% range %.1f-%.1f %% (paper: 10-15 %%)"
+                % ("d" if has_edge else "c", np.median(ratio), np.percentile(ratio, 5), np.percentile(ratio, 95)), "ratio of the RMS errors [%]",
                 0, min(100, np.percentile(ratio, 99)), cmap="magma", extend="max", size=size)
-    polar_panel(fig, 224, az, zen, rel, "(d) released nodes in the FE truth\n(tension or stroke limit; %d of %d apexes have some)"
-                % (int((rel > 0).sum()), len(rows)), "released nodes [count]", 0, max(1, rel.max()), cmap="cividis", size=size)
+    k += 1
+    if has_edge:
+        re = 100 * f("ratio_edge")
+        polar_panel(fig, pos(k), az, zen, re, "(e) edge-model / initial\nmedian %.1f %%, 5-95 %% range %.1f-%.1f %%"
+                    % (np.median(re), np.percentile(re, 5), np.percentile(re, 95)), "ratio of the RMS errors [%]",
+                    0, min(100, np.percentile(ratio, 99)), cmap="magma", extend="max", size=size)
+        k += 1
+    polar_panel(fig, pos(k), az, zen, rel, "(%s) released nodes in the FE truth\n(tension or stroke limit; %d of %d apexes have some)"
+                % ("f" if has_edge else "d", int((rel > 0).sum()), len(rows)), "released nodes [count]", 0, max(1, rel.max()), cmap="cividis", size=size)
     fig.suptitle("Interpolation error over the cap vs FE truth at %d apexes (%s), %s degC; polar angle = source azimuth, "
                  "radius = zenith angle [deg]" % (len(rows), meta.get("apexes", "?"), meta.get("temperature_c", "?")), fontsize=11)
     out = os.path.join(d, "map.png")
@@ -198,10 +214,15 @@ def map_plot(d):
     fig, axes = plt.subplots(1, 2, figsize=(14, 5.2), constrained_layout=True)
     ax = axes[0]
     off = np.array([float(r["offset_deg"]) for r in prof])
-    for key, lab, c in (("rms_initial_mm", "initial", "tab:orange"), ("rms_improved_mm", "improved", "tab:blue")):
-        v = np.array([float(r[key]) for r in prof])
-        ax.semilogy(off, np.maximum(v, 1e-6), "-", color=c, label="RMS, " + lab)
-    for key, lab, c in (("max_initial_mm", "initial", "tab:orange"), ("max_improved_mm", "improved", "tab:blue")):
+    methods = [("initial", "tab:orange"), ("improved", "tab:blue")]
+    if prof and "rms_edge_mm" in prof[0]:
+        methods.append(("edge", "tab:green"))
+    name = {"initial": "initial", "improved": "improved", "edge": "edge-model"}
+    for m, c in methods:
+        v = np.array([float(r["rms_%s_mm" % m]) for r in prof])
+        ax.semilogy(off, np.maximum(v, 1e-6), "-", color=c, label="RMS, " + name[m])
+    for m, c in methods:
+        key, lab = "max_%s_mm" % m, name[m]
         v = np.array([float(r[key]) for r in prof])
         ax.semilogy(off, np.maximum(v, 1e-6), ":", color=c, label="max |diff|, " + lab)
     ax.axvline(0, color="k", lw=0.8)
@@ -221,6 +242,8 @@ def map_plot(d):
         return np.array([np.sqrt(np.mean(v[band == k] ** 2)) if np.any(band == k) else np.nan for k in range(len(mid))])
     ax.plot(mid, band_rms(ei), "o-", color="tab:orange", label="initial, all actuators")
     ax.plot(mid, band_rms(em), "s-", color="tab:blue", label="improved, all actuators")
+    if has_edge:
+        ax.plot(mid, band_rms(f("rms_edge_mm")), "^-", color="tab:green", label="edge-model, all actuators")
     na = sum(f("n_" + c) for c in classes)
     for c in classes:
         contrib = np.sqrt(f("n_" + c) * f("rms_improved_%s_mm" % c) ** 2 / na)  # its part of the all-actuator RMS

@@ -75,31 +75,37 @@ StrokeErrors CompareWithTruth(const Interpolator& ip, const Eigen::Vector3d& axi
     throw std::runtime_error(fmt::format("FE truth has {} strokes, the database {} actuators", truth.size(), na));
   const QueryResult ri = ip.QueryAxis(axis, temperature_c, Method::kInitial);
   const QueryResult rm = ip.QueryAxis(axis, temperature_c, Method::kImproved);
-  for (const QueryResult* r : {&ri, &rm})
+  const QueryResult re = ip.QueryAxis(axis, temperature_c, Method::kEdgeModel);
+  for (const QueryResult* r : {&ri, &rm, &re})
     if (!r->ok())
       throw std::runtime_error(
           fmt::format("the query at T = {} degC was refused: {}: {}", temperature_c, QueryStatusName(r->status), r->message));
   if (triangle) *triangle = rm.triangle;
   StrokeErrors e;
   e.actuators = na;
-  double si = 0, sm = 0, sai = 0, sam = 0;
+  double si = 0, sm = 0, se = 0, sai = 0, sam = 0, sae = 0;
   for (int a = 0; a < na; ++a) {
-    const double di = ri.strokes_m[a] - truth[a], dm = rm.strokes_m[a] - truth[a];
+    const double di = ri.strokes_m[a] - truth[a], dm = rm.strokes_m[a] - truth[a], de = re.strokes_m[a] - truth[a];
     si += di * di;
     sm += dm * dm;
+    se += de * de;
     e.max_initial_m = std::max(e.max_initial_m, std::abs(di));
     e.max_improved_m = std::max(e.max_improved_m, std::abs(dm));
+    e.max_edge_m = std::max(e.max_edge_m, std::abs(de));
     if (in_aperture[a]) {
       sai += di * di;
       sam += dm * dm;
+      sae += de * de;
       ++e.aperture_actuators;
     }
   }
   e.rms_initial_m = std::sqrt(si / na);
   e.rms_improved_m = std::sqrt(sm / na);
+  e.rms_edge_m = std::sqrt(se / na);
   if (e.aperture_actuators > 0) {
     e.rms_aperture_initial_m = std::sqrt(sai / e.aperture_actuators);
     e.rms_aperture_improved_m = std::sqrt(sam / e.aperture_actuators);
+    e.rms_aperture_edge_m = std::sqrt(sae / e.aperture_actuators);
   }
   return e;
 }
@@ -206,32 +212,37 @@ const char* ActuatorClassName(ActuatorClass c) {
   return "?";
 }
 
-void ClassErrors::Add(double d_initial_m, double d_improved_m) {
+void ClassErrors::Add(double d_initial_m, double d_improved_m, double d_edge_m) {
   ++count;
   sumsq_initial_m2 += d_initial_m * d_initial_m;
   sumsq_improved_m2 += d_improved_m * d_improved_m;
+  sumsq_edge_m2 += d_edge_m * d_edge_m;
   max_initial_m = std::max(max_initial_m, std::abs(d_initial_m));
   max_improved_m = std::max(max_improved_m, std::abs(d_improved_m));
+  max_edge_m = std::max(max_edge_m, std::abs(d_edge_m));
 }
 
 void ClassErrors::Merge(const ClassErrors& o) {
   count += o.count;
   sumsq_initial_m2 += o.sumsq_initial_m2;
   sumsq_improved_m2 += o.sumsq_improved_m2;
+  sumsq_edge_m2 += o.sumsq_edge_m2;
   max_initial_m = std::max(max_initial_m, o.max_initial_m);
   max_improved_m = std::max(max_improved_m, o.max_improved_m);
+  max_edge_m = std::max(max_edge_m, o.max_edge_m);
 }
 
 double ClassErrors::rms_initial_m() const { return count > 0 ? std::sqrt(sumsq_initial_m2 / count) : 0.0; }
 double ClassErrors::rms_improved_m() const { return count > 0 ? std::sqrt(sumsq_improved_m2 / count) : 0.0; }
+double ClassErrors::rms_edge_m() const { return count > 0 ? std::sqrt(sumsq_edge_m2 / count) : 0.0; }
 
 EdgeProfile::EdgeProfile() : bins(static_cast<size_t>(std::lround((max_deg - min_deg) / bin_deg))) {}
 
-void EdgeProfile::Add(double offset_deg, double d_initial_m, double d_improved_m) {
+void EdgeProfile::Add(double offset_deg, double d_initial_m, double d_improved_m, double d_edge_m) {
   // Clamp before the cast (a huge offset must not overflow int).
   const double x = std::clamp(std::floor((offset_deg - min_deg) / bin_deg), 0.0, static_cast<double>(num_bins() - 1));
   const int k = std::isfinite(x) ? static_cast<int>(x) : 0;
-  bins[k].Add(d_initial_m, d_improved_m);
+  bins[k].Add(d_initial_m, d_improved_m, d_edge_m);
 }
 
 void EdgeProfile::Merge(const EdgeProfile& o) {
@@ -307,16 +318,22 @@ ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const In
   d.errors = CompareWithTruth(ip, axis, temperature_c, truth.strokes_m, ApertureMask(model, axis), &d.triangle);
   const QueryResult ri = ip.QueryAxis(axis, temperature_c, Method::kInitial);
   const QueryResult rm = ip.QueryAxis(axis, temperature_c, Method::kImproved);
+  const QueryResult re = ip.QueryAxis(axis, temperature_c, Method::kEdgeModel);
   d.rim_sliver = rm.rim_sliver;
   d.entries_released = rm.any_released;
   std::vector<double> off;
   const std::vector<ActuatorClass> cls = ClassifyActuators(model, ip, rm, axis, truth.status, near_edge_deg, &off);
   const auto& nodes = model.geometry().nodes_m;
-  double wi = -1, wm = -1;
+  double wi = -1, wm = -1, we = -1;
   for (int a = 0; a < ip.num_actuators(); ++a) {
     const double di = ri.strokes_m[a] - truth.strokes_m[a], dm = rm.strokes_m[a] - truth.strokes_m[a];
-    d.by_class[static_cast<int>(cls[a])].Add(di, dm);
-    if (profile && !IsReleased(cls[a])) profile->Add(off[a], di, dm);
+    const double de = re.strokes_m[a] - truth.strokes_m[a];
+    d.by_class[static_cast<int>(cls[a])].Add(di, dm, de);
+    if (profile && !IsReleased(cls[a])) profile->Add(off[a], di, dm, de);
+    if (std::abs(de) > we) {
+      we = std::abs(de);
+      d.worst_edge = a;
+    }
     if (std::abs(di) > wi) {
       wi = std::abs(di);
       d.worst_initial = a;
@@ -333,6 +350,9 @@ ApexDetail CompareWithTruthByClass(const models::ReflectorModel& model, const In
     d.worst_improved_class = cls[d.worst_improved];
     d.worst_improved_offset_deg = off[d.worst_improved];
     d.worst_improved_node_zenith_deg = geometry::ZenithDeg(nodes[d.worst_improved].normalized());
+    d.worst_edge_class = cls[d.worst_edge];
+    d.worst_edge_offset_deg = off[d.worst_edge];
+    d.worst_edge_node_zenith_deg = geometry::ZenithDeg(nodes[d.worst_edge].normalized());
   }
   return d;
 }

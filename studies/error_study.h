@@ -43,15 +43,18 @@ std::vector<StudyApex> TriangleInteriorApexes(const mesh::Layout& layout, int tr
 // The six standard paraboloids (nodes) of triangle t, labelled v0..v2, m3..m5.
 std::vector<StudyApex> TriangleNodes(const mesh::Layout& layout, int triangle);
 
+// The edge-model method (Method::kEdgeModel, beyond the paper) is compared beside the
+// two others: its fields carry "edge".
 struct StrokeErrors {
-  double rms_initial_m = 0, rms_improved_m = 0;                    // over all actuators
-  double rms_aperture_initial_m = 0, rms_aperture_improved_m = 0;  // over the aperture actuators
-  double max_initial_m = 0, max_improved_m = 0;                    // largest |difference|
+  double rms_initial_m = 0, rms_improved_m = 0, rms_edge_m = 0;                             // over all actuators
+  double rms_aperture_initial_m = 0, rms_aperture_improved_m = 0, rms_aperture_edge_m = 0;  // over the aperture actuators
+  double max_initial_m = 0, max_improved_m = 0, max_edge_m = 0;                             // largest |difference|
   int actuators = 0, aperture_actuators = 0;
   double ratio() const { return rms_improved_m / rms_initial_m; }
+  double ratio_edge() const { return rms_edge_m / rms_initial_m; }
 };
 
-// Interpolates at (axis, T) by both methods and compares with `truth` (one stroke per
+// Interpolates at (axis, T) by the three methods and compares with `truth` (one stroke per
 // actuator). Throws std::runtime_error if the interpolator refuses the query.
 StrokeErrors CompareWithTruth(const Interpolator& ip, const Eigen::Vector3d& axis, double temperature_c, const Eigen::VectorXd& truth,
                               const std::vector<bool>& in_aperture, int* triangle = nullptr);
@@ -118,13 +121,14 @@ const char* ActuatorClassName(ActuatorClass c);
 
 struct ClassErrors {
   int count = 0;
-  double sumsq_initial_m2 = 0, sumsq_improved_m2 = 0;  // sums of squared differences
-  double max_initial_m = 0, max_improved_m = 0;
-  void Add(double d_initial_m, double d_improved_m);
+  double sumsq_initial_m2 = 0, sumsq_improved_m2 = 0, sumsq_edge_m2 = 0;  // sums of squared differences
+  double max_initial_m = 0, max_improved_m = 0, max_edge_m = 0;
+  void Add(double d_initial_m, double d_improved_m, double d_edge_m = 0);
   void Merge(const ClassErrors& o);
   // RMS over the class's own actuators (0 if empty).
   double rms_initial_m() const;
   double rms_improved_m() const;
+  double rms_edge_m() const;
 };
 
 // Stroke errors binned by the edge offset at the query axis (released actuators left
@@ -135,7 +139,7 @@ struct EdgeProfile {
   EdgeProfile();
   int num_bins() const { return static_cast<int>(bins.size()); }
   double BinCentreDeg(int k) const { return min_deg + (k + 0.5) * bin_deg; }
-  void Add(double offset_deg, double d_initial_m, double d_improved_m);
+  void Add(double offset_deg, double d_initial_m, double d_improved_m, double d_edge_m = 0);
   void Merge(const EdgeProfile& o);
 };
 
@@ -148,10 +152,11 @@ struct ApexDetail {
   // The actuator with the largest |difference| of each method: index, class, edge
   // offset at the query [deg], and the zenith angle of its base node [deg] (the
   // reflector's own rim is at about 56 deg).
-  int worst_initial = -1, worst_improved = -1;
-  ActuatorClass worst_initial_class = ActuatorClass::kInsideFar, worst_improved_class = ActuatorClass::kInsideFar;
-  double worst_initial_offset_deg = 0, worst_improved_offset_deg = 0;
-  double worst_initial_node_zenith_deg = 0, worst_improved_node_zenith_deg = 0;
+  int worst_initial = -1, worst_improved = -1, worst_edge = -1;
+  ActuatorClass worst_initial_class = ActuatorClass::kInsideFar, worst_improved_class = ActuatorClass::kInsideFar,
+                worst_edge_class = ActuatorClass::kInsideFar;
+  double worst_initial_offset_deg = 0, worst_improved_offset_deg = 0, worst_edge_offset_deg = 0;
+  double worst_initial_node_zenith_deg = 0, worst_improved_node_zenith_deg = 0, worst_edge_node_zenith_deg = 0;
 };
 
 // The classes of all actuators at a query (see above). `query` is the interpolator's

@@ -23,6 +23,10 @@ const std::vector<std::string> kStudyErrorColumns = {"rms_initial_mm",
                                                      "ratio",
                                                      "max_initial_mm",
                                                      "max_improved_mm",
+                                                     "rms_edge_mm",
+                                                     "rms_aperture_edge_mm",
+                                                     "ratio_edge",
+                                                     "max_edge_mm",
                                                      "actuators",
                                                      "aperture_actuators",
                                                      "truth_released"};
@@ -36,6 +40,10 @@ void SetStudyErrors(const StudyRow& r, CsvTable* t) {
       .Set("ratio", fmt::format("{:.6f}", e.ratio()))
       .Set("max_initial_mm", Mm(e.max_initial_m))
       .Set("max_improved_mm", Mm(e.max_improved_m))
+      .Set("rms_edge_mm", Mm(e.rms_edge_m))
+      .Set("rms_aperture_edge_mm", Mm(e.rms_aperture_edge_m))
+      .Set("ratio_edge", fmt::format("{:.6f}", e.ratio_edge()))
+      .Set("max_edge_mm", Mm(e.max_edge_m))
       .Set("actuators", e.actuators)
       .Set("aperture_actuators", e.aperture_actuators)
       .Set("truth_released", r.truth_released);
@@ -64,6 +72,7 @@ std::string Mm(double m) { return fmt::format("{:.6f}", 1e3 * m); }
 // ---------------------------------------------------------------------------------
 
 double MapClassTotals::median_ratio() const { return ratios.empty() ? NAN : ratios[ratios.size() / 2]; }
+double MapClassTotals::median_ratio_edge() const { return ratios_edge.empty() ? NAN : ratios_edge[ratios_edge.size() / 2]; }
 
 MapClassTotals AggregateMapByClass(const std::vector<MapRow>& rows) {
   MapClassTotals t;
@@ -74,9 +83,11 @@ MapClassTotals AggregateMapByClass(const std::vector<MapRow>& rows) {
       t.all.Merge(r.detail.by_class[c]);
     }
     t.ratios.push_back(r.detail.errors.ratio());
+    t.ratios_edge.push_back(r.detail.errors.ratio_edge());
     ++t.converged_rows;
   }
   std::sort(t.ratios.begin(), t.ratios.end());
+  std::sort(t.ratios_edge.begin(), t.ratios_edge.end());
   return t;
 }
 
@@ -98,13 +109,19 @@ CsvTable MapTable(const ErrorMapResult& res) {
                                    "rms_aperture_improved_mm",
                                    "ratio",
                                    "max_initial_mm",
-                                   "max_improved_mm"};
+                                   "max_improved_mm",
+                                   "rms_edge_mm",
+                                   "rms_aperture_edge_mm",
+                                   "ratio_edge",
+                                   "max_edge_mm"};
   for (const auto& c : ActuatorClassNames())
-    for (const char* q : {"n_{}", "rms_initial_{}_mm", "rms_improved_{}_mm", "max_initial_{}_mm", "max_improved_{}_mm"})
+    for (const char* q :
+         {"n_{}", "rms_initial_{}_mm", "rms_improved_{}_mm", "max_initial_{}_mm", "max_improved_{}_mm", "rms_edge_{}_mm", "max_edge_{}_mm"})
       cols.push_back(fmt::format(q, c));
   cols = Concat(cols, {"worst_initial_actuator", "worst_initial_class", "worst_initial_offset_deg", "worst_initial_node_zenith_deg",
                        "worst_improved_actuator", "worst_improved_class", "worst_improved_offset_deg", "worst_improved_node_zenith_deg",
-                       "truth_time_s", "x", "y", "z"});
+                       "worst_edge_actuator", "worst_edge_class", "worst_edge_offset_deg", "worst_edge_node_zenith_deg", "truth_time_s",
+                       "x", "y", "z"});
   CsvTable t(cols);
   for (const auto& r : res.rows) {
     const auto& d = r.detail;
@@ -134,7 +151,11 @@ CsvTable MapTable(const ErrorMapResult& res) {
         .Set("rms_aperture_improved_mm", Mm(e.rms_aperture_improved_m))
         .Set("ratio", fmt::format("{:.6f}", e.ratio()))
         .Set("max_initial_mm", Mm(e.max_initial_m))
-        .Set("max_improved_mm", Mm(e.max_improved_m));
+        .Set("max_improved_mm", Mm(e.max_improved_m))
+        .Set("rms_edge_mm", Mm(e.rms_edge_m))
+        .Set("rms_aperture_edge_mm", Mm(e.rms_aperture_edge_m))
+        .Set("ratio_edge", fmt::format("{:.6f}", e.ratio_edge()))
+        .Set("max_edge_mm", Mm(e.max_edge_m));
     for (int c = 0; c < kNumActuatorClasses; ++c) {
       const auto& ce = d.by_class[c];
       const std::string& n = ActuatorClassNames()[static_cast<size_t>(c)];
@@ -142,7 +163,9 @@ CsvTable MapTable(const ErrorMapResult& res) {
           .Set("rms_initial_" + n + "_mm", Mm(ce.rms_initial_m()))
           .Set("rms_improved_" + n + "_mm", Mm(ce.rms_improved_m()))
           .Set("max_initial_" + n + "_mm", Mm(ce.max_initial_m))
-          .Set("max_improved_" + n + "_mm", Mm(ce.max_improved_m));
+          .Set("max_improved_" + n + "_mm", Mm(ce.max_improved_m))
+          .Set("rms_edge_" + n + "_mm", Mm(ce.rms_edge_m()))
+          .Set("max_edge_" + n + "_mm", Mm(ce.max_edge_m));
     }
     t.Set("worst_initial_actuator", d.worst_initial)
         .Set("worst_initial_class", ActuatorClassName(d.worst_initial_class))
@@ -152,6 +175,10 @@ CsvTable MapTable(const ErrorMapResult& res) {
         .Set("worst_improved_class", ActuatorClassName(d.worst_improved_class))
         .Set("worst_improved_offset_deg", fmt::format("{:.4f}", d.worst_improved_offset_deg))
         .Set("worst_improved_node_zenith_deg", fmt::format("{:.4f}", d.worst_improved_node_zenith_deg))
+        .Set("worst_edge_actuator", d.worst_edge)
+        .Set("worst_edge_class", ActuatorClassName(d.worst_edge_class))
+        .Set("worst_edge_offset_deg", fmt::format("{:.4f}", d.worst_edge_offset_deg))
+        .Set("worst_edge_node_zenith_deg", fmt::format("{:.4f}", d.worst_edge_node_zenith_deg))
         .Set("truth_time_s", fmt::format("{:.4f}", r.truth_time_s));
   }
   return t;
@@ -159,7 +186,7 @@ CsvTable MapTable(const ErrorMapResult& res) {
 
 CsvTable MapClassesTable(const MapClassTotals& totals) {
   CsvTable t({"class", "actuators_per_apex", "rms_initial_mm", "rms_improved_mm", "max_initial_mm", "max_improved_mm",
-              "share_sumsq_initial", "share_sumsq_improved"});
+              "share_sumsq_initial", "share_sumsq_improved", "rms_edge_mm", "max_edge_mm", "share_sumsq_edge"});
   const int n = totals.converged_rows;
   const ClassErrors& all = totals.all;
   for (int c = 0; c <= kNumActuatorClasses; ++c) {
@@ -171,10 +198,13 @@ CsvTable MapClassesTable(const MapClassTotals& totals) {
         .Set("rms_initial_mm", Mm(g.rms_initial_m()))
         .Set("rms_improved_mm", Mm(g.rms_improved_m()))
         .Set("max_initial_mm", Mm(g.max_initial_m))
-        .Set("max_improved_mm", Mm(g.max_improved_m));
+        .Set("max_improved_mm", Mm(g.max_improved_m))
+        .Set("rms_edge_mm", Mm(g.rms_edge_m()))
+        .Set("max_edge_mm", Mm(g.max_edge_m));
     if (is_all) {
-      t.Set("share_sumsq_initial", "1").Set("share_sumsq_improved", "1");
+      t.Set("share_sumsq_initial", "1").Set("share_sumsq_improved", "1").Set("share_sumsq_edge", "1");
     } else {
+      t.Set("share_sumsq_edge", fmt::format("{:.6f}", all.sumsq_edge_m2 > 0 ? g.sumsq_edge_m2 / all.sumsq_edge_m2 : 0.0));
       t.Set("share_sumsq_initial", fmt::format("{:.6f}", all.sumsq_initial_m2 > 0 ? g.sumsq_initial_m2 / all.sumsq_initial_m2 : 0.0))
           .Set("share_sumsq_improved",
                fmt::format("{:.6f}", all.sumsq_improved_m2 > 0 ? g.sumsq_improved_m2 / all.sumsq_improved_m2 : 0.0));
@@ -185,11 +215,12 @@ CsvTable MapClassesTable(const MapClassTotals& totals) {
 
 CsvTable MapProfileTable(const EdgeProfile& p) {
   CsvTable t({"offset_lo_deg", "offset_hi_deg", "offset_deg", "count", "rms_initial_mm", "rms_improved_mm", "max_initial_mm",
-              "max_improved_mm", "share_sumsq_initial", "share_sumsq_improved"});
-  double si = 0, sm = 0;
+              "max_improved_mm", "share_sumsq_initial", "share_sumsq_improved", "rms_edge_mm", "max_edge_mm", "share_sumsq_edge"});
+  double si = 0, sm = 0, se = 0;
   for (const auto& b : p.bins) {
     si += b.sumsq_initial_m2;
     sm += b.sumsq_improved_m2;
+    se += b.sumsq_edge_m2;
   }
   for (int k = 0; k < p.num_bins(); ++k) {
     const auto& b = p.bins[static_cast<size_t>(k)];
@@ -205,26 +236,35 @@ CsvTable MapProfileTable(const EdgeProfile& p) {
         .Set("max_initial_mm", Mm(b.max_initial_m))
         .Set("max_improved_mm", Mm(b.max_improved_m))
         .Set("share_sumsq_initial", fmt::format("{:.6f}", si > 0 ? b.sumsq_initial_m2 / si : 0.0))
-        .Set("share_sumsq_improved", fmt::format("{:.6f}", sm > 0 ? b.sumsq_improved_m2 / sm : 0.0));
+        .Set("share_sumsq_improved", fmt::format("{:.6f}", sm > 0 ? b.sumsq_improved_m2 / sm : 0.0))
+        .Set("rms_edge_mm", Mm(b.rms_edge_m()))
+        .Set("max_edge_mm", Mm(b.max_edge_m))
+        .Set("share_sumsq_edge", fmt::format("{:.6f}", se > 0 ? b.sumsq_edge_m2 / se : 0.0));
   }
   return t;
 }
 
 // ---------------------------------------------------------------------------------
 
-double LevelClassTotals::Rms(int c, bool improved) const {
+namespace {
+double SumSq(const ClassErrors& g, int method) {
+  return method == 2 ? g.sumsq_edge_m2 : method == 1 ? g.sumsq_improved_m2 : g.sumsq_initial_m2;
+}
+}  // namespace
+
+double LevelClassTotals::Rms(int c, int method) const {
   const ClassErrors& g = classes[static_cast<size_t>(c)];
-  return g.count > 0 ? std::sqrt((improved ? g.sumsq_improved_m2 : g.sumsq_initial_m2) / g.count) : 0.0;
+  return g.count > 0 ? std::sqrt(SumSq(g, method) / g.count) : 0.0;
 }
 
-double LevelClassTotals::Contribution(int c, bool improved) const {
+double LevelClassTotals::Contribution(int c, int method) const {
   const ClassErrors& g = classes[static_cast<size_t>(c)];
-  return std::sqrt((improved ? g.sumsq_improved_m2 : g.sumsq_initial_m2) / total_actuators);
+  return std::sqrt(SumSq(g, method) / total_actuators);
 }
 
-double LevelClassTotals::Max(int c, bool improved) const {
+double LevelClassTotals::Max(int c, int method) const {
   const ClassErrors& g = classes[static_cast<size_t>(c)];
-  return improved ? g.max_improved_m : g.max_initial_m;
+  return method == 2 ? g.max_edge_m : method == 1 ? g.max_improved_m : g.max_initial_m;
 }
 
 LevelClassTotals AggregateLevelByClass(const ErrorMapResult& result) {
@@ -242,8 +282,8 @@ LevelClassTotals AggregateLevelByClass(const ErrorMapResult& result) {
 std::vector<ObservedOrder> ObservedOrders(const std::vector<double>& h, const std::vector<LevelClassTotals>& totals) {
   std::vector<ObservedOrder> out;
   for (int c = 0; c <= kNumActuatorClasses; ++c)
-    for (const char* method : {"initial", "improved"}) {
-      const bool imp = std::string(method) == "improved";
+    for (const char* method : {"initial", "improved", "edge-model"}) {
+      const int imp = std::string(method) == "edge-model" ? 2 : std::string(method) == "improved" ? 1 : 0;
       for (const char* q : {"rms", "contribution", "max"}) {
         std::vector<double> e;
         for (const auto& t : totals) {
@@ -264,7 +304,7 @@ std::vector<ObservedOrder> ObservedOrders(const std::vector<double>& h, const st
 
 CsvTable ConvergenceTable(const std::vector<ConvergenceLevel>& levels) {
   CsvTable t({"edge_nominal_m", "edge_mean_m", "label", "azimuth_deg", "zenith_deg", "class", "count", "rms_initial_mm", "rms_improved_mm",
-              "max_initial_mm", "max_improved_mm", "truth_released"});
+              "max_initial_mm", "max_improved_mm", "truth_released", "rms_edge_mm", "max_edge_mm"});
   for (const auto& lv : levels)
     for (const auto& r : lv.result.rows) {
       auto line = [&](const std::string& cname, const ClassErrors& ce) {
@@ -280,7 +320,9 @@ CsvTable ConvergenceTable(const std::vector<ConvergenceLevel>& levels) {
             .Set("rms_improved_mm", Mm(ce.rms_improved_m()))
             .Set("max_initial_mm", Mm(ce.max_initial_m))
             .Set("max_improved_mm", Mm(ce.max_improved_m))
-            .Set("truth_released", r.truth_released);
+            .Set("truth_released", r.truth_released)
+            .Set("rms_edge_mm", Mm(ce.rms_edge_m()))
+            .Set("max_edge_mm", Mm(ce.max_edge_m));
       };
       ClassErrors all;
       for (int c = 0; c < kNumActuatorClasses; ++c) {
@@ -294,7 +336,8 @@ CsvTable ConvergenceTable(const std::vector<ConvergenceLevel>& levels) {
 
 CsvTable ConvergenceSummaryTable(const std::vector<ConvergenceLevel>& levels, const std::vector<LevelClassTotals>& totals) {
   CsvTable t({"edge_nominal_m", "edge_mean_m", "class", "actuators_per_apex", "rms_initial_mm", "rms_improved_mm",
-              "contribution_initial_mm", "contribution_improved_mm", "max_initial_mm", "max_improved_mm"});
+              "contribution_initial_mm", "contribution_improved_mm", "max_initial_mm", "max_improved_mm", "rms_edge_mm",
+              "contribution_edge_mm", "max_edge_mm"});
   for (size_t l = 0; l < levels.size(); ++l)
     for (int c = 0; c <= kNumActuatorClasses; ++c) {
       const LevelClassTotals& a = totals[l];
@@ -309,7 +352,10 @@ CsvTable ConvergenceSummaryTable(const std::vector<ConvergenceLevel>& levels, co
           .Set("contribution_initial_mm", Mm(a.Contribution(c, false)))
           .Set("contribution_improved_mm", Mm(a.Contribution(c, true)))
           .Set("max_initial_mm", Mm(g.max_initial_m))
-          .Set("max_improved_mm", Mm(g.max_improved_m));
+          .Set("max_improved_mm", Mm(g.max_improved_m))
+          .Set("rms_edge_mm", Mm(g.rms_edge_m()))
+          .Set("contribution_edge_mm", Mm(a.Contribution(c, 2)))
+          .Set("max_edge_mm", Mm(g.max_edge_m));
     }
   return t;
 }

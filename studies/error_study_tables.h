@@ -29,8 +29,10 @@ struct MapClassTotals {
   std::array<ClassErrors, kNumActuatorClasses> by_class;
   ClassErrors all;
   int converged_rows = 0;
-  std::vector<double> ratios;   // improved / initial RMS of every converged row, ascending
-  double median_ratio() const;  // ratios[n / 2]; NaN if none
+  std::vector<double> ratios;       // improved / initial RMS of every converged row, ascending
+  std::vector<double> ratios_edge;  // edge-model / initial, ascending
+  double median_ratio() const;      // ratios[n / 2]; NaN if none
+  double median_ratio_edge() const;
 };
 MapClassTotals AggregateMapByClass(const std::vector<MapRow>& rows);
 
@@ -58,14 +60,15 @@ struct LevelClassTotals {
   int apexes = 0;
   // RMS within the class; its contribution to the all-actuator RMS,
   // sqrt(class sum of squares / total_actuators); the largest |difference|.
-  double Rms(int c, bool improved) const;
-  double Contribution(int c, bool improved) const;
-  double Max(int c, bool improved) const;
+  // method: 0 initial, 1 improved, 2 edge model.
+  double Rms(int c, int method) const;
+  double Contribution(int c, int method) const;
+  double Max(int c, int method) const;
 };
 LevelClassTotals AggregateLevelByClass(const ErrorMapResult& result);
 
 // The observed order p of e ~ h^p of one class, quantity ("rms", "contribution",
-// "max") and method ("initial", "improved"): the least-squares fit over all levels
+// "max") and method ("initial", "improved", "edge-model"): the least-squares fit over all levels
 // (FitOrder) and one per pair of neighbouring levels.
 struct ObservedOrder {
   int class_index = 0;  // 0..kNumActuatorClasses (the last: all)
@@ -73,7 +76,7 @@ struct ObservedOrder {
   double order_fit = 0;
   std::vector<double> orders_pairwise;
 };
-// Every class (and all) x method (initial, improved) x quantity (rms, contribution,
+// Every class (and all) x method (initial, improved, edge-model) x quantity (rms, contribution,
 // max), in that nesting. h: the levels' mean edge lengths.
 std::vector<ObservedOrder> ObservedOrders(const std::vector<double>& h, const std::vector<LevelClassTotals>& totals);
 
