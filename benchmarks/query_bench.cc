@@ -103,6 +103,7 @@ int main(int argc, char** argv) {
   std::printf("open: %.2f s, resident memory %.0f MB (tables %.0f MB; %.0f MB before opening); load average %.2f\n", open_s, rss1,
               ip->table_bytes() / 1048576.0, rss0, fastcal::bench::LoadAverage());
   std::printf("  %s\n", open_summary.BriefReport().c_str());
+  std::printf("  %s\n", open_summary.edge_model.BriefReport().c_str());
   std::printf("  threads of the process: %d before the open, %d after\n", threads_before, ThreadCount());
   if (open_only) return 0;
 

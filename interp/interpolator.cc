@@ -167,6 +167,23 @@ void Interpolator::FitEdge(const EdgeModelOptions& options, int threads) {
     return std::binary_search(r.begin(), r.end(), a);
   };
   edge_ = FitEdgeModel(in, options, std::max(1, threads));
+  const size_t pa = static_cast<size_t>(np_) * na_;
+  const auto& L = db_.header.layout;
+  tri_membership_.reset(new std::uint8_t[L.triangles.size() * na_]);
+  for (size_t t = 0; t < L.triangles.size(); ++t) {
+    std::uint8_t* tm = tri_membership_.get() + t * na_;
+    for (int a = 0; a < na_; ++a) {
+      int n_in = 0;
+      for (int k = 0; k < 6; ++k) n_in += inside_[static_cast<size_t>(L.triangles[t][k]) * na_ + a];
+      tm[a] = n_in == 0 ? 0 : n_in == 6 ? 1 : 2;
+    }
+  }
+  gain_sg_.reset(new float[pa]);
+  for (int p = 0; p < np_; ++p) {
+    const double* g = sg_.get() + static_cast<size_t>(p) * na_;
+    float* e = gain_sg_.get() + static_cast<size_t>(p) * na_;
+    for (int a = 0; a < na_; ++a) e[a] = static_cast<float>(edge_.kappa[a] * g[a]);
+  }
 }
 
 void Interpolator::Init() {
@@ -298,7 +315,8 @@ const std::vector<int>& Interpolator::ReleasedActuators(int t_index, int point) 
 size_t Interpolator::table_bytes() const {
   const size_t pa = static_cast<size_t>(np_) * na_;
   return (table_size_ + pa) * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size() + pa /* inside_ */ +
-         edge_.step_m.size() * sizeof(float) + edge_.kappa.size() * sizeof(double);
+         edge_.step_m.size() * sizeof(float) + edge_.kappa.size() * sizeof(double) + pa * sizeof(float) /* gain_sg_ */ +
+         db_.header.layout.triangles.size() * na_ /* tri_membership_ */;
 }
 
 void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out) const { GeometricStrokes(axis, out, nullptr, nullptr); }
@@ -313,8 +331,10 @@ void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out, do
     for (int a = 0; a < na_; ++a) inside_out[a] = c[a] >= cos_rim;
 }
 
-void Interpolator::AddEdgeSteps(const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p, double* out) const {
-  const double lo = edge_.band_cos_low, hi = edge_.band_cos_high, cos_rim = rim_cos_;
+void Interpolator::AddEdgeSteps(int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p,
+                                double* out) const {
+  const double cos_rim = rim_cos_;
+  const std::uint8_t* tm = tri_membership_.get() + static_cast<size_t>(triangle) * na_;
   const float* st[6];
   const std::uint8_t* in[6];
   for (int k = 0; k < 6; ++k) {
@@ -322,9 +342,10 @@ void Interpolator::AddEdgeSteps(const std::array<int, 6>& ids, const std::array<
     in[k] = inside_.get() + static_cast<size_t>(ids[k]) * na_;
   }
   for (int a = 0; a < na_; ++a) {
-    const double c = cos_p[a];
-    if (c < lo || c > hi) continue;
-    const int hp = c >= cos_rim;
+    // tm: 0 (1) if all six nodes are outside (inside), 2 if mixed; nothing to add
+    // where the apex's membership is that of all six nodes.
+    const int hp = cos_p[a] >= cos_rim;
+    if (hp == tm[a]) continue;
     double acc = 0;
     for (int k = 0; k < 6; ++k) acc += w[k] * (hp - in[k][a]) * st[k][a];
     out[a] += acc;
@@ -408,17 +429,14 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
     for (int a = 0; a < na_; ++a) s[a] += s0[a];
   } else if (method == Method::kEdgeModel) {
     // S0 + k_a S_G(P) - kappa_a sum_k w_k S_G(P_k) + sum_k w_k (H(P) - H_k) s_k + (below) sum_k w_k S_C,k.
+    // The gain term kappa_a S_G is rounded to single precision at the query as in the
+    // table gain_sg_ (so that it cancels exactly at the standard paraboloids); its
+    // sum over the nodes is taken in the interpolation loop below.
     cos_buf.resize(na_);
     GeometricStrokes(axis.normalized(), s, cos_buf.data(), nullptr);
     const double* kappa = edge_.kappa.data();
-    for (int a = 0; a < na_; ++a) s[a] = s0[a] + (1.0 + kappa[a]) * s[a];
-    for (int k = 0; k < 6; ++k) {
-      const double w = r->spatial_weights[k];
-      if (w == 0.0) continue;
-      const double* g = sg_.get() + static_cast<size_t>(r->point_ids[k]) * na_;
-      for (int a = 0; a < na_; ++a) s[a] -= w * kappa[a] * g[a];
-    }
-    AddEdgeSteps(r->point_ids, r->spatial_weights, cos_buf.data(), s);
+    for (int a = 0; a < na_; ++a) s[a] = s0[a] + s[a] + static_cast<double>(static_cast<float>(kappa[a] * s[a]));
+    AddEdgeSteps(r->triangle, r->point_ids, r->spatial_weights, cos_buf.data(), s);
   } else {
     for (int a = 0; a < na_; ++a) s[a] = s0[a];
     for (int k = 0; k < 6; ++k) {
@@ -445,7 +463,12 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
     const float* m0 = moments_.get() + j * slab + off;
     const float* m1 = moments_.get() + j1 * slab + off;
     const double wa = w * fa, wb = w * fb, wca = w * ca, wcb = w * cb;
-    for (int a = 0; a < na_; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a];
+    if (method == Method::kEdgeModel) {
+      const float* e = gain_sg_.get() + off;
+      for (int a = 0; a < na_; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a] - w * e[a];
+    } else {
+      for (int a = 0; a < na_; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a];
+    }
   }
   r->status = QueryStatus::kOk;
 }
@@ -504,9 +527,8 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
       const double* g = sg_.get() + off;
       for (int a = 0; a < na_; ++a) v[a] += dw[k] * g[a];
     } else if (method == Method::kEdgeModel) {
-      const double* g = sg_.get() + off;
-      const double* kappa = edge_.kappa.data();
-      for (int a = 0; a < na_; ++a) v[a] -= dw[k] * kappa[a] * g[a];
+      const float* e = gain_sg_.get() + off;
+      for (int a = 0; a < na_; ++a) v[a] -= dw[k] * e[a];
     }
   }
   if (method == Method::kImproved || method == Method::kEdgeModel) {
@@ -519,7 +541,7 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
     const bool edge = method == Method::kEdgeModel;
     for (int a = 0; a < na_; ++a)
       if (cs[a] >= cos_rim) v[a] -= (edge ? 1.0 + edge_.kappa[a] : 1.0) * para.RhoPrime(cs[a]) * dc[a];
-    if (edge) AddEdgeSteps(r->point_ids, dw, cs.data(), v);
+    if (edge) AddEdgeSteps(r->triangle, r->point_ids, dw, cs.data(), v);
   }
 }
 

@@ -20,8 +20,10 @@
 // G_a(P) = k_a S_G,a(P) + H_a(P) s_a(P) fitted once at open from the stored strokes:
 // the gain k_a carries the stroke's kink at the aperture edge, the step s_a the jump of
 // the stroke where the edge passes the node's base direction (the database's membership
-// rule H_a). It reads S_G(P_i) of the six nodes too (like kInitial), and the step table
-// only for the actuators whose edge is within a band of the apex. Stored strokes are
+// rule H_a). It reads a single-precision table of kappa_a S_G(P_i) at the six nodes (the
+// query's own kappa_a S_G(P) is rounded alike, so that the two cancel exactly at the
+// nodes; the result therefore has steps of < 1e-8 m where that rounding changes), and
+// the step table only for the actuators whose edge is within a band of the apex. Stored strokes are
 // reproduced at every standard paraboloid, the result is continuous across triangle
 // edges (it jumps, like the FE strokes, only where an actuator's edge passes the apex).
 //
@@ -147,9 +149,10 @@ class Interpolator {
   // actuator status of (t, p0 + i, a) at status[t * status_t_stride + i * A + a]) and
   // the spline moments of those points. Blocks are independent.
   void ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride);
-  // out[a] += sum_k w[k] (H_a(P) - H_a(P_k)) s_a(P_k) for the actuators in the step band
-  // of the apex (cos_p: the nodes' cosines to the apex axis); zero for the others.
-  void AddEdgeSteps(const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p, double* out) const;
+  // out[a] += sum_k w[k] (H_a(P) - H_a(P_k)) s_a(P_k) over the nodes of `triangle`
+  // (cos_p: the nodes' cosines to the apex axis), evaluated only for the actuators whose
+  // membership at the apex is not that of all six nodes (zero for the others).
+  void AddEdgeSteps(int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p, double* out) const;
   // Fits edge_ from the converted tables (after every block).
   void FitEdge(const EdgeModelOptions& options, int threads);
   // S_G of an axis and, if non-null, the cosines of every node to the axis and the
@@ -164,6 +167,8 @@ class Interpolator {
   std::unique_ptr<double[]> sg_;                      // S_G(P_i) [P][A]
   std::unique_ptr<std::uint8_t[]> inside_;            // H_a(P_i) [P][A]: aperture membership (base rule)
   EdgeModel edge_;                                    // kEdgeModel's gains and steps
+  std::unique_ptr<float[]> gain_sg_;                  // float(kappa_a S_G,a(P_i)) [P][A]
+  std::unique_ptr<std::uint8_t[]> tri_membership_;    // [T][A]: 0 / 1 all six nodes outside / inside, 2 mixed
   std::vector<double> thomas_cprime_, thomas_denom_;  // the spline system's LU factors (interior knots)
   std::vector<std::uint8_t> entry_released_;          // [T][P]
   std::vector<std::uint8_t> entry_unsafe_;            // [T][P]: converged with safe = 0

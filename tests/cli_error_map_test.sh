@@ -70,6 +70,11 @@ cl=['inside_far','inside_near','crossing','outside_near','outside_far','released
 ok=len(rows)==4 and all(r['converged']=='1' and sum(int(r['n_'+c]) for c in cl)==2226 and
    0<float(r['rms_improved_mm'])<float(r['rms_initial_mm']) for r in rows)
 sys.exit(0 if ok else 1)\""
+check "map: on a six-paraboloid database the edge model has no neighbours to fit on, so edge-model = improved" "'$py' -c \"
+import csv,sys
+rows=list(csv.DictReader(open('$work/map/map.csv')))
+ok=len(rows)==4 and all(abs(float(r['rms_edge_mm'])-float(r['rms_improved_mm']))<=1e-6 for r in rows)
+sys.exit(0 if ok else 1)\""
 
 "$fastcal" -q error-study --edge-probe --edge-probes 2 --edge-epsilons-deg 0.0001 --out-dir "$work/probe" > "$work/stdout" 2>"$work/stderr"
 rc=$?
