@@ -77,11 +77,12 @@ TEST(ServiceEndpoints, SingleQueryJsonBinaryAndGetEqualTheDirectQuery) {
   int checked = 0;
   for (int pi = 0; pi < 3; ++pi) {
     for (int pj = 0; pj < 3; ++pj) {
-      for (const std::string method : {"improved", "initial"}) {
+      for (const std::string method : {"improved", "initial", "edge-model"}) {
         const Probe& p = f.probes[3 * pi + pj];
         const double az = p.az, zen = p.zen, t = p.t;
-        const interp::QueryResult d =
-            f.direct->Query(az, zen, t, method == "improved" ? interp::Method::kImproved : interp::Method::kInitial);
+        interp::Method m = interp::Method::kImproved;
+        ASSERT_TRUE(interp::ParseMethod(method, &m));
+        const interp::QueryResult d = f.direct->Query(az, zen, t, m);
         ASSERT_TRUE(d.ok()) << d.message;
         json body = QueryBody(az, zen, t, method);
         body["weights"] = true;
@@ -116,7 +117,7 @@ TEST(ServiceEndpoints, SingleQueryJsonBinaryAndGetEqualTheDirectQuery) {
       }
     }
   }
-  EXPECT_EQ(checked, 18);
+  EXPECT_EQ(checked, 27);
   // A refusal (apex outside the cap) is a 422 with the interpolator's reason, never strokes.
   auto out = c->Post("/v1/query", QueryBody(0, 60, 10).dump(), "application/json");
   ASSERT_TRUE(out);

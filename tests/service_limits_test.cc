@@ -70,6 +70,10 @@ TEST(ServiceRequest, ParsesAValidQueryAndRefusesEachBadField) {
   EXPECT_EQ(q.method, interp::Method::kInitial);
   EXPECT_TRUE(q.weights && q.slewing);
   EXPECT_EQ(*q.time_s, 5);
+  QueryRequest qe;
+  ASSERT_TRUE(ParseQuery(json::parse(R"({"azimuth_deg": 1, "zenith_deg": 1, "temperature_c": 1, "method": "edge-model"})"), 3, &qe, &why))
+      << why;
+  EXPECT_EQ(qe.method, interp::Method::kEdgeModel);
   const std::vector<std::pair<std::string, std::string>> bad = {
       {R"([1, 2])", "JSON object"},
       {R"({"zenith_deg": 1, "temperature_c": 1})", "'azimuth_deg' is missing"},

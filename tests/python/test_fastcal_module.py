@@ -62,7 +62,7 @@ def test_metadata(db, db_path):
     assert db.open_s > 0
 
 
-@pytest.mark.parametrize("method", ["improved", "initial"])
+@pytest.mark.parametrize("method", ["improved", "initial", "edge-model"])
 def test_single_query_equals_cli_bit_for_bit(db, db_path, tmp_path, method):
     for az, zen, t in POINTS:
         ids, expected = cli_query(db_path, tmp_path, az, zen, t, method)
@@ -109,7 +109,7 @@ def test_bad_input_raises(db, tmp_path):
         db.query(math.nan, 15, 20)
     with pytest.raises(ValueError, match="temperature_c must be a finite number"):
         db.query(30, 15, math.inf)
-    with pytest.raises(ValueError, match="method: expected 'improved' or 'initial'"):
+    with pytest.raises(ValueError, match="method: expected 'improved', 'initial' or 'edge-model'"):
         db.query(30, 15, 20, method="cubic")
     v = np.array([30.0, 31.0])
     with pytest.raises(TypeError, match="zenith_deg: expected dtype float64, got int64"):
