@@ -104,6 +104,7 @@ void CalibrationFields(const std::string& prefix, const CalibrationOptions& o, s
   add("verification.force_tolerance_n", Exact(v.force_tolerance_n));
   add("verification.step_tolerance_m", Exact(v.step_tolerance_m));
   add("verification.max_iterations", std::to_string(v.max_iterations));
+  add("verification.min_iterations", std::to_string(v.min_iterations));
   add("verification.max_step_halvings", std::to_string(v.max_step_halvings));
   add("verification.max_line_search_steps", std::to_string(v.max_line_search_steps));
   add("verification.reuse_factorization", Flag(v.reuse_factorization));

@@ -85,6 +85,38 @@ void VirtualCalibrator::Reset() {
 
 VirtualCalibrator::~VirtualCalibrator() = default;
 
+bool VirtualCalibrator::Verify(CalibrationResult* res) {
+  Workspace& w = *ws_;
+  CalibrationReport& rep = res->report;
+  if (res->strokes_m.size() != w.m || res->state.u.size() != w.n)
+    throw std::invalid_argument(
+        fmt::format("VirtualCalibrator::Verify: the result has {} strokes and {} displacements, the model {} and {}", res->strokes_m.size(),
+                    res->state.u.size(), w.m, w.n));
+  // The forward problem with only the strokes, from the calibrated state: Newton with
+  // the verification solver's own tangent factor (never the coupled LU), at least one
+  // step, to equilibrium.
+  const fem::LoadCase lc = model_.MakeLoadCase(res->strokes_m, res->temperature_c);
+  fem::State fwd = res->state;
+  const fem::EquilibriumSummary vs = w.verifier->Solve(lc, lc, &fwd);
+  rep.verification_iterations = vs.iterations;
+  rep.verification_factorizations = vs.factorizations;
+  rep.verification_time_s = vs.time_s;
+  rep.verification_max_diff_m = -1;
+  if (!vs.converged) {
+    rep.message = "independent forward solve did not converge: " + vs.message;
+    return false;
+  }
+  double worst = 0;
+  for (int i = 0; i < static_cast<int>(w.s.nodes.size()); ++i)
+    worst = std::max(worst, (fwd.Position(w.s, i) - res->state.Position(w.s, i)).norm());
+  rep.verification_max_diff_m = worst;
+  if (worst > kVerificationToleranceM) {
+    rep.message = fmt::format("independent forward solve differs by {:.3g} m", worst);
+    return false;
+  }
+  return true;
+}
+
 bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u_io,
                                Eigen::VectorXd* s_io, CalibrationReport* rep) {
   ActiveSet& as = *set;
@@ -462,26 +494,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
     rep.violations.push_back(fmt::format("strokes {:.4f}..{:.4f} m outside the actuator range", rep.min_stroke_m, rep.max_stroke_m));
   rep.safe = rep.violations.empty();
 
-  if (ok && options_.verify) {
-    fem::State fwd;
-    const fem::EquilibriumSummary vs = w.verifier->Solve(mdl.BaseLoadCase(), lc, &fwd);
-    rep.verification_iterations = vs.iterations;
-    rep.verification_factorizations = vs.factorizations;
-    rep.verification_time_s = vs.time_s;
-    if (!vs.converged) {
-      ok = false;
-      rep.message = "independent forward solve did not converge: " + vs.message;
-    } else {
-      double worst = 0;
-      for (int i = 0; i < static_cast<int>(w.s.nodes.size()); ++i)
-        worst = std::max(worst, (fwd.Position(w.s, i) - res.state.Position(w.s, i)).norm());
-      rep.verification_max_diff_m = worst;
-      if (worst > 1e-6) {
-        ok = false;
-        rep.message = fmt::format("independent forward solve differs by {:.3g} m", worst);
-      }
-    }
-  }
+  if (ok && options_.verify && !Verify(&res)) ok = false;
   rep.converged = ok;
   if (ok && rep.message.empty()) rep.message = "shape and equilibrium at tolerance";
   rep.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

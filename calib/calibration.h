@@ -84,10 +84,14 @@ struct CalibrationOptions {
   // membership from its current direction instead of its base direction, which makes
   // the target continuous across the aperture edge. Not used by the database build.
   bool aperture_from_current_direction = false;
-  // The verification solver's options (its inner CG may reuse its own factorisation
-  // across calls: a long CG before refactorising suits its large first steps).
+  // The verification solver's options (its inner CG reuses its own factorisation
+  // across calls, refactorising after max_cg_iterations). min_iterations = 1: the
+  // verification starts from the calibrated state and takes at least one Newton step.
   fem::EquilibriumOptions verification;
-  CalibrationOptions() { verification.max_cg_iterations = 60; }
+  CalibrationOptions() {
+    verification.max_cg_iterations = 60;
+    verification.min_iterations = 1;
+  }
   bool Check(std::string* why) const;
 };
 
@@ -156,6 +160,19 @@ class VirtualCalibrator {
   // every point. Never throws for a failed solve: the
   // report says converged = false and why.
   CalibrationResult Calibrate(const Vec3& axis, double temperature_c, const CalibrationResult* warm = nullptr);
+
+  // The independent verification of a result (run by Calibrate when options().verify):
+  // the forward equilibrium under res->strokes_m alone at res->temperature_c, solved by
+  // the calibrator's own fem::EquilibriumSolver (CHOLMOD factor of the tangent, kept
+  // between calls; never the inverse solve's coupled LU), starting from res->state and
+  // taking at least verification.min_iterations Newton steps. Fills the report's
+  // verification fields; true if it converged and no node of the forward solution is
+  // more than kVerificationToleranceM from res->state (else the report's message says
+  // why). Strokes that do not hold res->state in equilibrium (a wrong calibration, or
+  // a state that is not the strokes' equilibrium) fail it. Throws
+  // std::invalid_argument if the sizes do not match the model.
+  bool Verify(CalibrationResult* res);
+  static constexpr double kVerificationToleranceM = 1e-6;
 
   const models::ReflectorModel& model() const { return model_; }
   const CalibrationOptions& options() const { return options_; }

@@ -16,6 +16,8 @@ bool EquilibriumOptions::Check(std::string* why) const {
   if (!(force_tolerance_n > 0)) return fail(fmt::format("force_tolerance_n must be > 0 (is {})", force_tolerance_n));
   if (!(step_tolerance_m > 0)) return fail(fmt::format("step_tolerance_m must be > 0 (is {})", step_tolerance_m));
   if (max_iterations < 1) return fail(fmt::format("max_iterations must be >= 1 (is {})", max_iterations));
+  if (min_iterations < 0 || min_iterations > max_iterations)
+    return fail(fmt::format("min_iterations must be in [0, max_iterations] (is {})", min_iterations));
   if (max_step_halvings < 0) return fail(fmt::format("max_step_halvings must be >= 0 (is {})", max_step_halvings));
   if (max_line_search_steps < 1) return fail("max_line_search_steps must be >= 1");
   if (max_cg_iterations < 1) return fail(fmt::format("max_cg_iterations must be >= 1 (is {})", max_cg_iterations));
@@ -83,11 +85,12 @@ bool EquilibriumSolver::Newton(const LoadCase& lc, Eigen::VectorXd* u_io, Equili
       sum->message = "non-finite residual";
       return false;
     }
-    if (rmax <= options_.force_tolerance_n) {
+    const bool may_stop = it >= options_.min_iterations;
+    if (may_stop && rmax <= options_.force_tolerance_n) {
       sum->message = "residual below tolerance";
       return true;
     }
-    if (it > 0 && sum->last_step_m <= options_.step_tolerance_m && rmax >= 0.5 * prev_rmax) {
+    if (may_stop && it > 0 && sum->last_step_m <= options_.step_tolerance_m && rmax >= 0.5 * prev_rmax) {
       sum->message = "step below tolerance, residual at round-off";
       return true;
     }

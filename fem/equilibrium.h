@@ -33,6 +33,11 @@ struct EquilibriumOptions {
   double step_tolerance_m = 1e-11;
   // Newton iterations per load step.
   int max_iterations = 40;
+  // Newton steps taken before the convergence tests apply (0: a state that already
+  // satisfies them is returned unchanged). A verification from a given state uses 1:
+  // its first step, solved with this solver's own factor, measures how far that state
+  // is from the equilibrium.
+  int min_iterations = 0;
   // Halvings of the load increment before the solve gives up.
   int max_step_halvings = 8;
   // Backtracking steps of the line search.

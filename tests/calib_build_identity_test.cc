@@ -55,6 +55,7 @@ void AddCalibrationMutations(const std::string& prefix, CalibrationOptions* (*pi
   add("verification.force_tolerance_n", [](CalibrationOptions* c) { c->verification.force_tolerance_n *= 2; });
   add("verification.step_tolerance_m", [](CalibrationOptions* c) { c->verification.step_tolerance_m *= 2; });
   add("verification.max_iterations", [](CalibrationOptions* c) { c->verification.max_iterations += 1; });
+  add("verification.min_iterations", [](CalibrationOptions* c) { c->verification.min_iterations += 1; });
   add("verification.max_step_halvings", [](CalibrationOptions* c) { c->verification.max_step_halvings += 1; });
   add("verification.max_line_search_steps", [](CalibrationOptions* c) { c->verification.max_line_search_steps += 1; });
   add("verification.reuse_factorization",
@@ -119,7 +120,7 @@ TEST_F(CalibBuildIdentity, EveryResultChangingFieldRefusesTheResume) {
   int dropped = 0;
   { database::Journal create(path, base, false, &recovered, &dropped); }
   const auto mutations = ResultChangingMutations();
-  EXPECT_EQ(mutations.size(), 2u + 2u * 36u);
+  EXPECT_EQ(mutations.size(), 2u + 2u * 37u);
   for (const auto& [key, mutate] : mutations) {
     BuildOptions o = Base();
     mutate(&o);
