@@ -11,12 +11,13 @@
 // iterations, factorisations, verification), and extrapolates the database build.
 //
 // Usage: calibration_bench [--model TOML] [--dump FILE] [--compare FILE] [--determinism]
-//                          [--no-reuse] [--no-keep] [--no-predictor] [--forcing ETA] [--verify-cg N]
+//                          [--no-reuse] [--no-keep] [--no-reduced] [--no-predictor] [--forcing ETA] [--verify-cg N]
 //                          [--refactor-after N]
 //   --dump FILE     write every result's strokes (one line per calibration) to FILE;
 //   --compare FILE  report the largest stroke difference to a file written by --dump;
 //   --determinism   redo both warm sequences with a fresh calibrator, report max |dS|;
 //   the others set CalibrationOptions (reuse_factorization, keep_factorization_between_calls,
+//   reduced_preconditioner,
 //   geometric_predictor, max_krylov_forcing, verification.max_cg_iterations,
 //   krylov_refactor_iterations) to compare.
 #include "calib/calibration.h"
@@ -71,6 +72,10 @@ Args Parse(int argc, char** argv) {
     }
     if (k == "--no-keep") {
       a.options.keep_factorization_between_calls = false;
+      continue;
+    }
+    if (k == "--no-reduced") {
+      a.options.reduced_preconditioner = false;
       continue;
     }
     if (k == "--no-predictor") {
@@ -135,11 +140,12 @@ CalibrationResult Timed(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis
 void Print(const Row& row) {
   const auto& p = row.r.report;
   std::printf(
-      "%-5s az %5.1f zen %4.1f T %5.1f: %7.1f ms (cpu %7.1f), %2d it %2d fact %3d krylov %d rounds, %3zu released, verify %6.1f ms "
+      "%-5s az %5.1f zen %4.1f T %5.1f: %7.1f ms (cpu %7.1f), %2d it %2d fact (%d LU) %3d krylov %d rounds, %3zu released, verify %6.1f ms "
       "(%d it %d fact) diff %.1e m, shape %.1e m, eq %.1e N%s\n",
-      row.label.c_str(), row.az, row.zen, row.t, 1e3 * p.time_s, 1e3 * row.cpu_s, p.iterations, p.factorizations, p.krylov_iterations,
-      p.active_set_rounds, p.released.size(), 1e3 * p.verification_time_s, p.verification_iterations, p.verification_factorizations,
-      p.verification_max_diff_m, p.max_shape_error_m, p.equilibrium_residual_n, p.converged ? "" : (" FAILED: " + p.message).c_str());
+      row.label.c_str(), row.az, row.zen, row.t, 1e3 * p.time_s, 1e3 * row.cpu_s, p.iterations, p.factorizations, p.lu_factorizations,
+      p.krylov_iterations, p.active_set_rounds, p.released.size(), 1e3 * p.verification_time_s, p.verification_iterations,
+      p.verification_factorizations, p.verification_max_diff_m, p.max_shape_error_m, p.equilibrium_residual_n,
+      p.converged ? "" : (" FAILED: " + p.message).c_str());
 }
 
 void Summarise(const char* what, const std::vector<Row>& rows) {
@@ -205,10 +211,10 @@ int main(int argc, char** argv) {
   }
   std::printf(
       "OPENBLAS_NUM_THREADS=%s OMP_NUM_THREADS=%s; options: reuse_factorization %d, keep_factorization_between_calls %d, "
-      "geometric_predictor %d, max_krylov_forcing %g, verification.max_cg_iterations %d\n",
+      "reduced_preconditioner %d, geometric_predictor %d, max_krylov_forcing %g, verification.max_cg_iterations %d\n",
       std::getenv("OPENBLAS_NUM_THREADS"), std::getenv("OMP_NUM_THREADS"), args.options.reuse_factorization,
-      args.options.keep_factorization_between_calls, args.options.geometric_predictor, args.options.max_krylov_forcing,
-      args.options.verification.max_cg_iterations);
+      args.options.keep_factorization_between_calls, args.options.reduced_preconditioner, args.options.geometric_predictor,
+      args.options.max_krylov_forcing, args.options.verification.max_cg_iterations);
   std::printf("load average at start: %s\n", LoadAverage().c_str());
   const ReflectorModel m = ReflectorModel::Load(args.model);
   VirtualCalibrator cal(m, args.options);

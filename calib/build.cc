@@ -94,6 +94,7 @@ void CalibrationFields(const std::string& prefix, const CalibrationOptions& o, s
   add("verify", Flag(o.verify));
   add("reuse_factorization", Flag(o.reuse_factorization));
   add("keep_factorization_between_calls", Flag(o.keep_factorization_between_calls));
+  add("reduced_preconditioner", Flag(o.reduced_preconditioner));
   add("max_krylov_iterations", std::to_string(o.max_krylov_iterations));
   add("krylov_refactor_iterations", std::to_string(o.krylov_refactor_iterations));
   add("max_krylov_forcing", Exact(o.max_krylov_forcing));

@@ -1,5 +1,6 @@
 #include "calib/calibration.h"
 
+#include "calib/reduced_preconditioner.h"
 #include "fem/elements.h"
 #include "linalg/gmres.h"
 #include "linalg/sparse_lu.h"
@@ -52,19 +53,27 @@ struct VirtualCalibrator::Workspace {
   CoupledSystem system;
   int n = 0, m = 0;
   linalg::SparseLU lu;
+  ReducedPreconditioner reduced;
+  // Which factorisation is the kept preconditioner.
+  enum class Kept { kNone, kReduced, kLu } kept = Kept::kNone;
   linalg::Gmres gmres;
   const models::ReflectorModel& model;
   const fem::EquilibriumOptions verifier_options;
   std::unique_ptr<fem::EquilibriumSolver> verifier;
 
   // A verification solver prepared at the base state, as on construction.
+  void ClearFactors() {
+    lu.Clear();
+    reduced.Clear();
+    kept = Kept::kNone;
+  }
   void ResetVerifier() {
     verifier = std::make_unique<fem::EquilibriumSolver>(s, verifier_options);
     verifier->Prepare(model.BaseLoadCase(), fem::State{});
   }
 
   Workspace(const models::ReflectorModel& mdl, double shape_weight_n_per_m, const fem::EquilibriumOptions& vo)
-      : s(mdl.structure()), system(mdl, shape_weight_n_per_m), model(mdl), verifier_options(vo) {
+      : s(mdl.structure()), system(mdl, shape_weight_n_per_m), reduced(system), model(mdl), verifier_options(vo) {
     n = system.num_dofs();
     m = system.num_actuators();
     ResetVerifier();
@@ -79,7 +88,7 @@ VirtualCalibrator::VirtualCalibrator(const models::ReflectorModel& model, const 
 }
 
 void VirtualCalibrator::Reset() {
-  ws_->lu.Clear();
+  ws_->ClearFactors();
   ws_->ResetVerifier();
 }
 
@@ -141,7 +150,28 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
   int stalled = 0;
   bool refactor_next = false;
   const linalg::LinearOperator apply_j = [&sys](const Eigen::VectorXd& x, Eigen::VectorXd* y) { sys.Multiply(x, y); };
-  const linalg::LinearOperator apply_lu = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) { w.lu.Solve(x, y); };
+  const linalg::LinearOperator apply_pre = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) {
+    if (w.kept == Workspace::Kept::kReduced)
+      w.reduced.Solve(x, y);
+    else
+      w.lu.Solve(x, y);
+  };
+  // A new factorisation of the current Jacobian as the kept preconditioner: the
+  // reduced one if allowed and applicable, else (or with lu) the coupled LU.
+  auto factorize = [&](bool lu) {
+    rep->factorizations++;
+    w.kept = Workspace::Kept::kNone;
+    if (!lu && options_.reduced_preconditioner && w.reduced.Factorize()) {
+      w.kept = Workspace::Kept::kReduced;
+      return true;
+    }
+    w.reduced.Clear();
+    rep->lu_factorizations++;
+    if (!w.lu.analysed()) w.lu.Analyze(n + m, sys.col_ptr(), sys.row_idx(), sys.values());
+    if (!w.lu.Factorize(sys.values())) return false;
+    w.kept = Workspace::Kept::kLu;
+    return true;
+  };
   Eigen::VectorXd rhs(n + m);
   for (int it = 0; it < options_.max_newton_iterations; ++it) {
     const bool shape_ok = nm.shape <= options_.shape_tolerance_m && nm.lim <= options_.limit_tolerance_n;
@@ -149,7 +179,6 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
         nm.eq <= options_.force_tolerance_n || (last_step <= options_.step_tolerance_m && nm.eq >= 0.5 * prev_eq && nm.eq < 1e-3);
     rep->equilibrium_residual_n = nm.eq;
     if (shape_ok && eq_ok) return true;
-    if (!w.lu.analysed()) w.lu.Analyze(n + m, sys.col_ptr(), sys.row_idx(), sys.values());
     // Inexact Newton: GMRES to a relative tolerance eta (Eisenstat-Walker choice 2,
     // capped), no tighter than a linearised residual of 0.1 force_tolerance_n.
     const double fnorm = std::sqrt(nm.merit);
@@ -162,8 +191,8 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
     go.relative_tolerance = eta;
     rhs = -f;
     bool solved = false;
-    if (options_.reuse_factorization && w.lu.has_factor() && !refactor_next) {
-      const linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_lu, rhs, go, &dz);
+    if (options_.reuse_factorization && w.kept != Workspace::Kept::kNone && !refactor_next) {
+      const linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_pre, rhs, go, &dz);
       rep->krylov_iterations += gs.iterations;
       solved = gs.converged;
       // A slow solve: the kept factor has gone stale (released nodes, a far start);
@@ -172,16 +201,24 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
     }
     if (!solved) {
       refactor_next = false;
-      rep->factorizations++;
-      if (!w.lu.Factorize(sys.values())) {
+      if (!factorize(false)) {
         rep->message = "coupled Jacobian is singular";
         return false;
       }
-      // With the fresh factor GMRES is the direct solve plus a residual check and
-      // correction (the factor's solve has no iterative refinement). Its best iterate
-      // is used even short of the tolerance (as a direct solve would be).
-      const linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_lu, rhs, go, &dz);
+      // With a fresh LU GMRES is the direct solve plus a residual check and correction
+      // (the factor's solve has no iterative refinement); with the reduced factor a few
+      // iterations more. The LU's best iterate is used even short of the tolerance (as
+      // a direct solve would be); the reduced factor's is not: the LU is tried then.
+      linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_pre, rhs, go, &dz);
       rep->krylov_iterations += gs.iterations;
+      if (!gs.converged && w.kept == Workspace::Kept::kReduced) {
+        if (!factorize(true)) {
+          rep->message = "coupled Jacobian is singular";
+          return false;
+        }
+        gs = w.gmres.Solve(apply_j, apply_pre, rhs, go, &dz);
+        rep->krylov_iterations += gs.iterations;
+      }
       if (!dz.allFinite()) {
         rep->message = "coupled linear solve failed (non-finite step)";
         return false;
@@ -360,7 +397,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
   res.axis = axis.normalized();
   res.temperature_c = temperature_c;
   CalibrationReport& rep = res.report;
-  if (!options_.keep_factorization_between_calls) w.lu.Clear();
+  if (!options_.keep_factorization_between_calls) w.ClearFactors();
   const Paraboloid para(models::ParaboloidOf(cfg), axis);
   const TargetSurface target(para, mdl.geometry().nodes_m, options_.aperture_from_current_direction);
   rep.aperture_nodes = target.num_aperture_nodes();

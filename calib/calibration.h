@@ -66,6 +66,12 @@ struct CalibrationOptions {
   // round-off level (strokes ~1e-10 m), but are bit-identical for the same sequence of
   // calls on a fresh (or Reset()) calibrator. false: each call starts without a factor.
   bool keep_factorization_between_calls = true;
+  // The kept preconditioner: the reduced one (calib/reduced_preconditioner.h: a
+  // Cholesky factor with the tangent's sparsity) when it applies -- every held main
+  // cable's end is moved by its stroke mostly along the held direction, and GMRES
+  // converges with it after a fresh factorisation -- else the LU of the whole coupled
+  // Jacobian. false: always the LU.
+  bool reduced_preconditioner = true;
   int max_krylov_iterations = 30;
   // A GMRES solve that converges but needs more than this many iterations marks the
   // kept factor as stale: the next Newton iteration refactorises. 0: never.
@@ -110,6 +116,7 @@ struct CalibrationReport {
   int iterations = 0;  // Newton iterations, all rounds
   int active_set_rounds = 0;
   int factorizations = 0;
+  int lu_factorizations = 0;  // of them, LU factorisations of the whole coupled Jacobian
   int krylov_iterations = 0;  // preconditioned Krylov iterations on the coupled system
   int aperture_nodes = 0;
   double shape_rms_m = 0;           // over all aperture nodes

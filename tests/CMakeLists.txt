@@ -73,6 +73,7 @@ fastcal_test(calib_target_surface_test unit fastcal_calib)
 fastcal_test(calib_coupled_system_test verification fastcal_calib)
 fastcal_test(calib_calibration_test verification fastcal_calib)
 fastcal_test(calib_verification_test verification fastcal_calib)
+fastcal_test(calib_reduced_preconditioner_test verification fastcal_calib fastcal_linalg)
 fastcal_test(calib_build_identity_test unit fastcal_calib)
 # twin/, studies/
 fastcal_test(twin_twin_test verification fastcal_twin)

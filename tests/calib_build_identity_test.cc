@@ -43,6 +43,7 @@ void AddCalibrationMutations(const std::string& prefix, CalibrationOptions* (*pi
   add("limit_tolerance_n", [](CalibrationOptions* c) { c->limit_tolerance_n *= 2; });
   add("verify", [](CalibrationOptions* c) { c->verify = !c->verify; });
   add("reuse_factorization", [](CalibrationOptions* c) { c->reuse_factorization = !c->reuse_factorization; });
+  add("reduced_preconditioner", [](CalibrationOptions* c) { c->reduced_preconditioner = !c->reduced_preconditioner; });
   add("keep_factorization_between_calls",
       [](CalibrationOptions* c) { c->keep_factorization_between_calls = !c->keep_factorization_between_calls; });
   add("max_krylov_iterations", [](CalibrationOptions* c) { c->max_krylov_iterations += 1; });
@@ -120,7 +121,7 @@ TEST_F(CalibBuildIdentity, EveryResultChangingFieldRefusesTheResume) {
   int dropped = 0;
   { database::Journal create(path, base, false, &recovered, &dropped); }
   const auto mutations = ResultChangingMutations();
-  EXPECT_EQ(mutations.size(), 2u + 2u * 37u);
+  EXPECT_EQ(mutations.size(), 2u + 2u * 38u);
   for (const auto& [key, mutate] : mutations) {
     BuildOptions o = Base();
     mutate(&o);
@@ -176,7 +177,7 @@ TEST_F(CalibBuildIdentity, ValuesAreExactAndOneLineEach) {
   const std::string id = BuildIdentity("M", "L", b);
   // The newline is escaped: the value cannot forge a "shard" line.
   EXPECT_EQ(database::IdentityDifference(BuildIdentity("M", "L", a), id), "software_version (journal: test, this build: 1.0\\nshard=9/9)");
-  EXPECT_EQ(BuildIdentityFields("M", "L", a).size(), 5u + 2u * 36u);
+  EXPECT_EQ(BuildIdentityFields("M", "L", a).size(), 5u + 2u * 38u);
 }
 
 TEST_F(CalibBuildIdentity, BuildOptionsCheckNamesTheField) {
