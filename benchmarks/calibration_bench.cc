@@ -240,6 +240,10 @@ int main(int argc, char** argv) {
   Summarise("warm, 20 -> 25 C", at(temp, 25.0));
   Summarise("warm, temperature step", temp);
   Summarise("warm, all", warm);
+  std::vector<Row> rim;  // the entries near the 40 deg rim of the apex domain
+  for (const Row& r : warm)
+    if (r.zen >= 35.0) rim.push_back(r);
+  if (!rim.empty()) Summarise("warm, zenith >= 35 deg", rim);
   int unsafe = 0, released_stress = 0;
   for (const Row& r : warm) {
     unsafe += !r.r.report.safe;
