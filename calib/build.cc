@@ -454,7 +454,8 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         VirtualCalibrator& cal = *slot;
         cal.Reset();
         // The warm start of the chain: the parent's lowest-temperature entry, its state
-        // recomputed by a forward solve from the base state.
+        // recomputed by a forward solve from the base state (by the calibrator's own
+        // forward solver, just reset: the same on any thread).
         CalibrationResult warm;
         bool have_warm = false;
         if (parent[p] >= 0) {
@@ -469,9 +470,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
             warm.strokes_m = Eigen::Map<const Eigen::VectorXd>(pe.strokes_m.data(), na);
             warm.status.resize(na);
             for (int a = 0; a < na; ++a) warm.status[a] = static_cast<NodeStatus>(pe.actuator_status[a]);
-            fem::EquilibriumSolver fwd(model.structure());
-            const auto fs_sum = fwd.Solve(model.BaseLoadCase(), model.MakeLoadCase(warm.strokes_m, temps[0]), &warm.state);
-            have_warm = fs_sum.converged;
+            have_warm = cal.ForwardSolve(warm.strokes_m, temps[0], &warm.state).converged;
           }
         }
         for (int j = 0; j < nt; ++j) {
@@ -486,8 +485,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
             ow.status.resize(na);
             const std::int8_t* st = old->actuator_status.data() + (static_cast<size_t>(j) * np + p) * na;
             for (int a = 0; a < na; ++a) ow.status[a] = static_cast<NodeStatus>(st[a]);
-            fem::EquilibriumSolver fwd(model.structure());
-            if (fwd.Solve(model.BaseLoadCase(), model.MakeLoadCase(ow.strokes_m, temps[j]), &ow.state).converged) {
+            if (cal.ForwardSolve(ow.strokes_m, temps[j], &ow.state).converged) {
               warm = std::move(ow);
               have_warm = true;
             }

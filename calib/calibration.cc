@@ -61,14 +61,16 @@ struct VirtualCalibrator::Workspace {
   const fem::EquilibriumOptions verifier_options;
   std::unique_ptr<fem::EquilibriumSolver> verifier;
 
-  // A verification solver prepared at the base state, as on construction.
+  // Drops the kept preconditioner (keeps the analyses).
   void ClearFactors() {
     lu.Clear();
     reduced.Clear();
     kept = Kept::kNone;
   }
+  // The verification solver prepared at the base state, as on construction (its
+  // symbolic analysis, which depends only on the pattern, is kept).
   void ResetVerifier() {
-    verifier = std::make_unique<fem::EquilibriumSolver>(s, verifier_options);
+    if (!verifier) verifier = std::make_unique<fem::EquilibriumSolver>(s, verifier_options);
     verifier->Prepare(model.BaseLoadCase(), fem::State{});
   }
 
@@ -93,6 +95,14 @@ void VirtualCalibrator::Reset() {
 }
 
 VirtualCalibrator::~VirtualCalibrator() = default;
+
+fem::EquilibriumSummary VirtualCalibrator::ForwardSolve(const Eigen::VectorXd& strokes_m, double temperature_c, fem::State* state) {
+  Workspace& w = *ws_;
+  if (strokes_m.size() != w.m)
+    throw std::invalid_argument(fmt::format("VirtualCalibrator::ForwardSolve: {} strokes, the model has {}", strokes_m.size(), w.m));
+  *state = fem::State{};
+  return w.verifier->Solve(model_.BaseLoadCase(), model_.MakeLoadCase(strokes_m, temperature_c), state);
+}
 
 bool VirtualCalibrator::Verify(CalibrationResult* res) {
   Workspace& w = *ws_;

@@ -7,21 +7,25 @@
 // equilibrium R(u, s) = 0 and one condition per actuator: the node's shape error g_i = 0 (tracking), or, for a
 // released node, its down-cable tension, its stroke, or the stress of one of its main
 // cables held at the violated limit --
-// solved by inexact Newton-Krylov: GMRES on the coupled system, preconditioned by the
-// UMFPACK LU of an earlier Jacobian (symbolic analysis once; the numeric factor is
-// refreshed only when GMRES does not converge in max_krylov_iterations, so a warm start
-// usually needs no factorisation at all). No dense sensitivity matrix is formed. The released set is found by an active-set
-// iteration that terminates (bounded rounds; a node that changes status too often is
-// kept released). A main cable above the allowable stress releases one of its end
-// nodes -- the tracking one farther from the paraboloid axis (the rim side) -- whose
-// condition becomes "this cable's stress = allowable". An independent forward solve with only the final strokes verifies
-// the result.
+// solved by inexact Newton-Krylov: GMRES on the coupled system, preconditioned by a
+// factorisation of an earlier Jacobian -- the reduced preconditioner
+// (calib/reduced_preconditioner.h: a Cholesky factor with the tangent's sparsity), or
+// the UMFPACK LU of the whole coupled Jacobian where that does not apply (a held main
+// cable) -- with its symbolic analysis once; the numeric factor is refreshed only when
+// GMRES does not converge in max_krylov_iterations, so a warm start usually needs no
+// factorisation at all. No dense sensitivity matrix is formed. The released set is
+// found by an active-set iteration that terminates (bounded rounds; a node that
+// changes status too often is kept released). A main cable above the allowable
+// stress releases one of its end nodes -- the tracking one farther from the paraboloid
+// axis (the rim side) -- whose condition becomes "this cable's stress = allowable". An
+// independent forward solve with only the final strokes, from the calibrated state
+// with its own factorisation (Verify), verifies the result.
 //
 // A calibrator owns solver workspaces: use one per thread.
 //
 // Determinism: for given inputs and warm start, a fresh (or Reset()) calibrator gives
 // bit-identical results. With keep_factorization_between_calls (the default) the kept
-// LU preconditioner, and the verification solver's kept factor, depend on earlier
+// preconditioner, and the verification solver's kept factor, depend on earlier
 // calls, so results depend on the call history at round-off level (strokes ~1e-12 m):
 // bit-identical for the same call sequence on one calibrator. A database build should
 // calibrate fixed chains, each on its own calibrator from a fresh or Reset() state, so
@@ -180,6 +184,12 @@ class VirtualCalibrator {
   // std::invalid_argument if the sizes do not match the model.
   bool Verify(CalibrationResult* res);
   static constexpr double kVerificationToleranceM = 1e-6;
+
+  // The forward equilibrium under strokes_m at temperature_c from the base state, by
+  // the verification solver (its kept factor changes with it: part of the call
+  // history, as a Calibrate call). For the state of a warm start known only by its
+  // strokes. Throws std::invalid_argument if the size does not match the model.
+  fem::EquilibriumSummary ForwardSolve(const Eigen::VectorXd& strokes_m, double temperature_c, fem::State* state);
 
   const models::ReflectorModel& model() const { return model_; }
   const CalibrationOptions& options() const { return options_; }
