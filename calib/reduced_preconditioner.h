@@ -17,8 +17,9 @@
 //   A = R^T K R, normal components of normal-type nodes decoupled (identity),
 // plus two products with K. The tangential part of b_i that M leaves out is small
 // (the down cable runs close to the target's normal), so GMRES on J with M converges
-// in a few iterations more than with an LU of J itself. A is positive definite
-// wherever K is on the tangential subspace.
+// in about as many iterations as with an LU of J itself. A is positive definite
+// where K is on the tangential subspace and no row is eliminated; the eliminated rows'
+// symmetrised terms could break that (Factorize then returns false).
 //
 // The factor's pattern is that of K (node blocks), analysed once (nested dissection);
 // the numeric factor is kept in a single-precision copy (linalg/rounded_factor.h) for
