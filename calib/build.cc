@@ -95,6 +95,7 @@ void CalibrationFields(const std::string& prefix, const CalibrationOptions& o, s
   add("verify", Flag(o.verify));
   add("reuse_factorization", Flag(o.reuse_factorization));
   add("keep_factorization_between_calls", Flag(o.keep_factorization_between_calls));
+  add("reduced_preconditioner", Flag(o.reduced_preconditioner));
   add("max_krylov_iterations", std::to_string(o.max_krylov_iterations));
   add("krylov_refactor_iterations", std::to_string(o.krylov_refactor_iterations));
   add("max_krylov_forcing", Exact(o.max_krylov_forcing));
@@ -105,6 +106,7 @@ void CalibrationFields(const std::string& prefix, const CalibrationOptions& o, s
   add("verification.force_tolerance_n", Exact(v.force_tolerance_n));
   add("verification.step_tolerance_m", Exact(v.step_tolerance_m));
   add("verification.max_iterations", std::to_string(v.max_iterations));
+  add("verification.min_iterations", std::to_string(v.min_iterations));
   add("verification.max_step_halvings", std::to_string(v.max_step_halvings));
   add("verification.max_line_search_steps", std::to_string(v.max_line_search_steps));
   add("verification.reuse_factorization", Flag(v.reuse_factorization));
@@ -288,8 +290,11 @@ database::EntryRecord ToRecord(int t, int p, const CalibrationResult& r, int att
 // A solved start read back from a table (a database entry: strokes and actuator
 // statuses, no state): the state of `model` at those strokes by a forward solve from
 // the base state. False if that solve does not converge.
-bool StartFromStored(const models::ReflectorModel& model, const Vec3& axis, double temperature_c, const double* strokes_m,
-                     const std::int8_t* status, CalibrationResult* start) {
+// The forward solve is the calibrator's own when `cal` is given (just reset: the same on
+// any thread), else a fresh solver's (mid-chain, where the calibrator's kept factor
+// must not change).
+bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal, const Vec3& axis, double temperature_c,
+                     const double* strokes_m, const std::int8_t* status, CalibrationResult* start) {
   const int na = model.num_nodes();
   start->axis = axis;
   start->temperature_c = temperature_c;
@@ -298,6 +303,7 @@ bool StartFromStored(const models::ReflectorModel& model, const Vec3& axis, doub
   for (int a = 0; a < na; ++a) start->status[a] = static_cast<NodeStatus>(status[a]);
   start->stress_cable.clear();
   start->stress_follows.clear();
+  if (cal) return cal->ForwardSolve(start->strokes_m, temperature_c, &start->state).converged;
   fem::EquilibriumSolver fwd(model.structure());
   return fwd.Solve(model.BaseLoadCase(), model.MakeLoadCase(start->strokes_m, temperature_c), &start->state).converged;
 }
@@ -515,7 +521,8 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         VirtualCalibrator& cal = *slot;
         cal.Reset();
         // The chain's neighbour: the parent's lowest-temperature entry (its state
-        // recomputed by a forward solve from the base state), then the entry before.
+        // recomputed by a forward solve from the base state, by the calibrator's own
+        // forward solver, just reset: the same on any thread), then the entry before.
         CalibrationResult warm;
         bool have_warm = false;
         int warm_t = 0, warm_p = parent[p];
@@ -526,8 +533,8 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
             pe = entries[static_cast<size_t>(0) * np + parent[p]];
           }
           if (pe.status == database::EntryStatus::kConverged)
-            have_warm =
-                StartFromStored(model, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(), pe.actuator_status.data(), &warm);
+            have_warm = StartFromStored(model, &cal, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(),
+                                        pe.actuator_status.data(), &warm);
         }
         auto old_converged = [&](int t, int q) {
           return old && old->status[static_cast<size_t>(t) * np + q] == database::EntryStatus::kConverged;
@@ -543,7 +550,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
             if (have_warm && old_converged(warm_t, warm_p)) {
               predicted = PredictFromOld(model, o.calibration, warm, axis, *old, warm_t, warm_p, j, p);
               start = &predicted;
-            } else if (!have_warm && StartFromStored(model, axis, temps[j], old->Strokes(j, p),
+            } else if (!have_warm && StartFromStored(model, nullptr, axis, temps[j], old->Strokes(j, p),
                                                      old->actuator_status.data() + (static_cast<size_t>(j) * np + p) * na, &predicted)) {
               start = &predicted;
             }

@@ -1,5 +1,6 @@
 #include "calib/calibration.h"
 
+#include "calib/reduced_preconditioner.h"
 #include "fem/elements.h"
 #include "linalg/gmres.h"
 #include "linalg/sparse_lu.h"
@@ -52,19 +53,29 @@ struct VirtualCalibrator::Workspace {
   CoupledSystem system;
   int n = 0, m = 0;
   linalg::SparseLU lu;
+  ReducedPreconditioner reduced;
+  // Which factorisation is the kept preconditioner.
+  enum class Kept { kNone, kReduced, kLu } kept = Kept::kNone;
   linalg::Gmres gmres;
   const models::ReflectorModel& model;
   const fem::EquilibriumOptions verifier_options;
   std::unique_ptr<fem::EquilibriumSolver> verifier;
 
-  // A verification solver prepared at the base state, as on construction.
+  // Drops the kept preconditioner (keeps the analyses).
+  void ClearFactors() {
+    lu.Clear();
+    reduced.Clear();
+    kept = Kept::kNone;
+  }
+  // The verification solver prepared at the base state, as on construction (its
+  // symbolic analysis, which depends only on the pattern, is kept).
   void ResetVerifier() {
-    verifier = std::make_unique<fem::EquilibriumSolver>(s, verifier_options);
+    if (!verifier) verifier = std::make_unique<fem::EquilibriumSolver>(s, verifier_options);
     verifier->Prepare(model.BaseLoadCase(), fem::State{});
   }
 
   Workspace(const models::ReflectorModel& mdl, double shape_weight_n_per_m, const fem::EquilibriumOptions& vo)
-      : s(mdl.structure()), system(mdl, shape_weight_n_per_m), model(mdl), verifier_options(vo) {
+      : s(mdl.structure()), system(mdl, shape_weight_n_per_m), reduced(system), model(mdl), verifier_options(vo) {
     n = system.num_dofs();
     m = system.num_actuators();
     ResetVerifier();
@@ -79,11 +90,51 @@ VirtualCalibrator::VirtualCalibrator(const models::ReflectorModel& model, const 
 }
 
 void VirtualCalibrator::Reset() {
-  ws_->lu.Clear();
+  ws_->ClearFactors();
   ws_->ResetVerifier();
 }
 
 VirtualCalibrator::~VirtualCalibrator() = default;
+
+fem::EquilibriumSummary VirtualCalibrator::ForwardSolve(const Eigen::VectorXd& strokes_m, double temperature_c, fem::State* state) {
+  Workspace& w = *ws_;
+  if (strokes_m.size() != w.m)
+    throw std::invalid_argument(fmt::format("VirtualCalibrator::ForwardSolve: {} strokes, the model has {}", strokes_m.size(), w.m));
+  *state = fem::State{};
+  return w.verifier->Solve(model_.BaseLoadCase(), model_.MakeLoadCase(strokes_m, temperature_c), state);
+}
+
+bool VirtualCalibrator::Verify(CalibrationResult* res) {
+  Workspace& w = *ws_;
+  CalibrationReport& rep = res->report;
+  if (res->strokes_m.size() != w.m || res->state.u.size() != w.n)
+    throw std::invalid_argument(
+        fmt::format("VirtualCalibrator::Verify: the result has {} strokes and {} displacements, the model {} and {}", res->strokes_m.size(),
+                    res->state.u.size(), w.m, w.n));
+  // The forward problem with only the strokes, from the calibrated state: Newton with
+  // the verification solver's own tangent factor (never the coupled LU), at least one
+  // step, to equilibrium.
+  const fem::LoadCase lc = model_.MakeLoadCase(res->strokes_m, res->temperature_c);
+  fem::State fwd = res->state;
+  const fem::EquilibriumSummary vs = w.verifier->Solve(lc, lc, &fwd);
+  rep.verification_iterations = vs.iterations;
+  rep.verification_factorizations = vs.factorizations;
+  rep.verification_time_s = vs.time_s;
+  rep.verification_max_diff_m = -1;
+  if (!vs.converged) {
+    rep.message = "independent forward solve did not converge: " + vs.message;
+    return false;
+  }
+  double worst = 0;
+  for (int i = 0; i < static_cast<int>(w.s.nodes.size()); ++i)
+    worst = std::max(worst, (fwd.Position(w.s, i) - res->state.Position(w.s, i)).norm());
+  rep.verification_max_diff_m = worst;
+  if (worst > kVerificationToleranceM) {
+    rep.message = fmt::format("independent forward solve differs by {:.3g} m", worst);
+    return false;
+  }
+  return true;
+}
 
 bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c, ActiveSet* set, Eigen::VectorXd* u_io,
                                Eigen::VectorXd* s_io, CalibrationReport* rep) {
@@ -109,7 +160,28 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
   int stalled = 0;
   bool refactor_next = false;
   const linalg::LinearOperator apply_j = [&sys](const Eigen::VectorXd& x, Eigen::VectorXd* y) { sys.Multiply(x, y); };
-  const linalg::LinearOperator apply_lu = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) { w.lu.Solve(x, y); };
+  const linalg::LinearOperator apply_pre = [&w](const Eigen::VectorXd& x, Eigen::VectorXd* y) {
+    if (w.kept == Workspace::Kept::kReduced)
+      w.reduced.Solve(x, y);
+    else
+      w.lu.Solve(x, y);
+  };
+  // A new factorisation of the current Jacobian as the kept preconditioner: the
+  // reduced one if allowed and applicable, else (or with lu) the coupled LU.
+  auto factorize = [&](bool lu) {
+    rep->factorizations++;
+    w.kept = Workspace::Kept::kNone;
+    if (!lu && options_.reduced_preconditioner && w.reduced.Factorize()) {
+      w.kept = Workspace::Kept::kReduced;
+      return true;
+    }
+    w.reduced.Clear();
+    rep->lu_factorizations++;
+    if (!w.lu.analysed()) w.lu.Analyze(n + m, sys.col_ptr(), sys.row_idx(), sys.values());
+    if (!w.lu.Factorize(sys.values())) return false;
+    w.kept = Workspace::Kept::kLu;
+    return true;
+  };
   Eigen::VectorXd rhs(n + m);
   for (int it = 0; it < options_.max_newton_iterations; ++it) {
     const bool shape_ok = nm.shape <= options_.shape_tolerance_m && nm.lim <= options_.limit_tolerance_n;
@@ -117,7 +189,6 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
         nm.eq <= options_.force_tolerance_n || (last_step <= options_.step_tolerance_m && nm.eq >= 0.5 * prev_eq && nm.eq < 1e-3);
     rep->equilibrium_residual_n = nm.eq;
     if (shape_ok && eq_ok) return true;
-    if (!w.lu.analysed()) w.lu.Analyze(n + m, sys.col_ptr(), sys.row_idx(), sys.values());
     // Inexact Newton: GMRES to a relative tolerance eta (Eisenstat-Walker choice 2,
     // capped), no tighter than a linearised residual of 0.1 force_tolerance_n.
     const double fnorm = std::sqrt(nm.merit);
@@ -130,8 +201,8 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
     go.relative_tolerance = eta;
     rhs = -f;
     bool solved = false;
-    if (options_.reuse_factorization && w.lu.has_factor() && !refactor_next) {
-      const linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_lu, rhs, go, &dz);
+    if (options_.reuse_factorization && w.kept != Workspace::Kept::kNone && !refactor_next) {
+      const linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_pre, rhs, go, &dz);
       rep->krylov_iterations += gs.iterations;
       solved = gs.converged;
       // A slow solve: the kept factor has gone stale (released nodes, a far start);
@@ -140,16 +211,24 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
     }
     if (!solved) {
       refactor_next = false;
-      rep->factorizations++;
-      if (!w.lu.Factorize(sys.values())) {
+      if (!factorize(false)) {
         rep->message = "coupled Jacobian is singular";
         return false;
       }
-      // With the fresh factor GMRES is the direct solve plus a residual check and
-      // correction (the factor's solve has no iterative refinement). Its best iterate
-      // is used even short of the tolerance (as a direct solve would be).
-      const linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_lu, rhs, go, &dz);
+      // With a fresh LU GMRES is the direct solve plus a residual check and correction
+      // (the factor's solve has no iterative refinement); with the reduced factor a few
+      // iterations more. The LU's best iterate is used even short of the tolerance (as
+      // a direct solve would be); the reduced factor's is not: the LU is tried then.
+      linalg::GmresSummary gs = w.gmres.Solve(apply_j, apply_pre, rhs, go, &dz);
       rep->krylov_iterations += gs.iterations;
+      if (!gs.converged && w.kept == Workspace::Kept::kReduced) {
+        if (!factorize(true)) {
+          rep->message = "coupled Jacobian is singular";
+          return false;
+        }
+        gs = w.gmres.Solve(apply_j, apply_pre, rhs, go, &dz);
+        rep->krylov_iterations += gs.iterations;
+      }
       if (!dz.allFinite()) {
         rep->message = "coupled linear solve failed (non-finite step)";
         return false;
@@ -328,7 +407,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
   res.axis = axis.normalized();
   res.temperature_c = temperature_c;
   CalibrationReport& rep = res.report;
-  if (!options_.keep_factorization_between_calls) w.lu.Clear();
+  if (!options_.keep_factorization_between_calls) w.ClearFactors();
   const Paraboloid para(models::ParaboloidOf(cfg), axis);
   const TargetSurface target(para, mdl.geometry().nodes_m, options_.aperture_from_current_direction);
   rep.aperture_nodes = target.num_aperture_nodes();
@@ -470,26 +549,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
     rep.violations.push_back(fmt::format("strokes {:.4f}..{:.4f} m outside the actuator range", rep.min_stroke_m, rep.max_stroke_m));
   rep.safe = rep.violations.empty();
 
-  if (ok && options_.verify) {
-    fem::State fwd;
-    const fem::EquilibriumSummary vs = w.verifier->Solve(mdl.BaseLoadCase(), lc, &fwd);
-    rep.verification_iterations = vs.iterations;
-    rep.verification_factorizations = vs.factorizations;
-    rep.verification_time_s = vs.time_s;
-    if (!vs.converged) {
-      ok = false;
-      rep.message = "independent forward solve did not converge: " + vs.message;
-    } else {
-      double worst = 0;
-      for (int i = 0; i < static_cast<int>(w.s.nodes.size()); ++i)
-        worst = std::max(worst, (fwd.Position(w.s, i) - res.state.Position(w.s, i)).norm());
-      rep.verification_max_diff_m = worst;
-      if (worst > 1e-6) {
-        ok = false;
-        rep.message = fmt::format("independent forward solve differs by {:.3g} m", worst);
-      }
-    }
-  }
+  if (ok && options_.verify && !Verify(&res)) ok = false;
   rep.converged = ok;
   if (ok && rep.message.empty()) rep.message = "shape and equilibrium at tolerance";
   rep.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

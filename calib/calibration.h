@@ -7,21 +7,25 @@
 // equilibrium R(u, s) = 0 and one condition per actuator: the node's shape error g_i = 0 (tracking), or, for a
 // released node, its down-cable tension, its stroke, or the stress of one of its main
 // cables held at the violated limit --
-// solved by inexact Newton-Krylov: GMRES on the coupled system, preconditioned by the
-// UMFPACK LU of an earlier Jacobian (symbolic analysis once; the numeric factor is
-// refreshed only when GMRES does not converge in max_krylov_iterations, so a warm start
-// usually needs no factorisation at all). No dense sensitivity matrix is formed. The released set is found by an active-set
-// iteration that terminates (bounded rounds; a node that changes status too often is
-// kept released). A main cable above the allowable stress releases one of its end
-// nodes -- the tracking one farther from the paraboloid axis (the rim side) -- whose
-// condition becomes "this cable's stress = allowable". An independent forward solve with only the final strokes verifies
-// the result.
+// solved by inexact Newton-Krylov: GMRES on the coupled system, preconditioned by a
+// factorisation of an earlier Jacobian -- the reduced preconditioner
+// (calib/reduced_preconditioner.h: a Cholesky factor with the tangent's sparsity), or
+// the UMFPACK LU of the whole coupled Jacobian where that does not apply (a held main
+// cable) -- with its symbolic analysis once; the numeric factor is refreshed only when
+// GMRES does not converge in max_krylov_iterations, so a warm start usually needs no
+// factorisation at all. No dense sensitivity matrix is formed. The released set is
+// found by an active-set iteration that terminates (bounded rounds; a node that
+// changes status too often is kept released). A main cable above the allowable
+// stress releases one of its end nodes -- the tracking one farther from the paraboloid
+// axis (the rim side) -- whose condition becomes "this cable's stress = allowable". An
+// independent forward solve with only the final strokes, from the calibrated state
+// with its own factorisation (Verify), verifies the result.
 //
 // A calibrator owns solver workspaces: use one per thread.
 //
 // Determinism: for given inputs and warm start, a fresh (or Reset()) calibrator gives
 // bit-identical results. With keep_factorization_between_calls (the default) the kept
-// LU preconditioner, and the verification solver's kept factor, depend on earlier
+// preconditioner, and the verification solver's kept factor, depend on earlier
 // calls, so results depend on the call history at round-off level (strokes ~1e-12 m):
 // bit-identical for the same call sequence on one calibrator. A database build should
 // calibrate fixed chains, each on its own calibrator from a fresh or Reset() state, so
@@ -66,6 +70,12 @@ struct CalibrationOptions {
   // round-off level (strokes ~1e-10 m), but are bit-identical for the same sequence of
   // calls on a fresh (or Reset()) calibrator. false: each call starts without a factor.
   bool keep_factorization_between_calls = true;
+  // The kept preconditioner: the reduced one (calib/reduced_preconditioner.h: a
+  // Cholesky factor with the tangent's sparsity) when it applies -- every held main
+  // cable's end is moved by its stroke mostly along the held direction, and GMRES
+  // converges with it after a fresh factorisation -- else the LU of the whole coupled
+  // Jacobian. false: always the LU.
+  bool reduced_preconditioner = true;
   int max_krylov_iterations = 30;
   // A GMRES solve that converges but needs more than this many iterations marks the
   // kept factor as stale: the next Newton iteration refactorises. 0: never.
@@ -84,10 +94,14 @@ struct CalibrationOptions {
   // membership from its current direction instead of its base direction, which makes
   // the target continuous across the aperture edge. Not used by the database build.
   bool aperture_from_current_direction = false;
-  // The verification solver's options (its inner CG may reuse its own factorisation
-  // across calls: a long CG before refactorising suits its large first steps).
+  // The verification solver's options (its inner CG reuses its own factorisation
+  // across calls, refactorising after max_cg_iterations). min_iterations = 1: the
+  // verification starts from the calibrated state and takes at least one Newton step.
   fem::EquilibriumOptions verification;
-  CalibrationOptions() { verification.max_cg_iterations = 60; }
+  CalibrationOptions() {
+    verification.max_cg_iterations = 60;
+    verification.min_iterations = 1;
+  }
   bool Check(std::string* why) const;
 };
 
@@ -106,6 +120,7 @@ struct CalibrationReport {
   int iterations = 0;  // Newton iterations, all rounds
   int active_set_rounds = 0;
   int factorizations = 0;
+  int lu_factorizations = 0;  // of them, LU factorisations of the whole coupled Jacobian
   int krylov_iterations = 0;  // preconditioned Krylov iterations on the coupled system
   int aperture_nodes = 0;
   double shape_rms_m = 0;           // over all aperture nodes
@@ -156,6 +171,25 @@ class VirtualCalibrator {
   // every point. Never throws for a failed solve: the
   // report says converged = false and why.
   CalibrationResult Calibrate(const Vec3& axis, double temperature_c, const CalibrationResult* warm = nullptr);
+
+  // The independent verification of a result (run by Calibrate when options().verify):
+  // the forward equilibrium under res->strokes_m alone at res->temperature_c, solved by
+  // the calibrator's own fem::EquilibriumSolver (CHOLMOD factor of the tangent, kept
+  // between calls; never the inverse solve's coupled LU), starting from res->state and
+  // taking at least verification.min_iterations Newton steps. Fills the report's
+  // verification fields; true if it converged and no node of the forward solution is
+  // more than kVerificationToleranceM from res->state (else the report's message says
+  // why). Strokes that do not hold res->state in equilibrium (a wrong calibration, or
+  // a state that is not the strokes' equilibrium) fail it. Throws
+  // std::invalid_argument if the sizes do not match the model.
+  bool Verify(CalibrationResult* res);
+  static constexpr double kVerificationToleranceM = 1e-6;
+
+  // The forward equilibrium under strokes_m at temperature_c from the base state, by
+  // the verification solver (its kept factor changes with it: part of the call
+  // history, as a Calibrate call). For the state of a warm start known only by its
+  // strokes. Throws std::invalid_argument if the size does not match the model.
+  fem::EquilibriumSummary ForwardSolve(const Eigen::VectorXd& strokes_m, double temperature_c, fem::State* state);
 
   const models::ReflectorModel& model() const { return model_; }
   const CalibrationOptions& options() const { return options_; }

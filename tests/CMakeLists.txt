@@ -75,6 +75,8 @@ fastcal_test(interp_fe_truth_test verification fastcal_studies)
 fastcal_test(calib_target_surface_test unit fastcal_calib)
 fastcal_test(calib_coupled_system_test verification fastcal_calib)
 fastcal_test(calib_calibration_test verification fastcal_calib)
+fastcal_test(calib_verification_test verification fastcal_calib)
+fastcal_test(calib_reduced_preconditioner_test verification fastcal_calib fastcal_linalg)
 fastcal_test(calib_build_identity_test unit fastcal_calib)
 fastcal_test(calib_database_header_test unit fastcal_calib)
 # twin/, studies/
