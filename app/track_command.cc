@@ -111,7 +111,18 @@ void RunTrack(const TrackArgs& a) {
   std::vector<std::string> warnings;
   const tracking::UtcTime start = tracking::ParseUtc(a.c.start, &warnings);
   if (std::isnan(a.duration_s)) throw std::runtime_error("give --duration-s");
-  if (!(a.duration_s > 0)) throw std::runtime_error(fmt::format("--duration-s {} must be > 0", a.duration_s));
+  if (!(a.duration_s > 0 && std::isfinite(a.duration_s)))
+    throw std::runtime_error(fmt::format("--duration-s {} must be > 0 and finite", a.duration_s));
+  {
+    // The whole span must be in ParseUtc's range (UTC and the Earth's orientation).
+    const std::string end = tracking::FormatUtc(tracking::AddSeconds(start, a.duration_s));
+    try {
+      tracking::ParseUtc(end);
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(
+          fmt::format("the track ends at {} (--start {} + --duration-s {}): {}", end, a.c.start, a.duration_s, e.what()));
+    }
+  }
   const int kinds = IsSource(a.src) + IsFixed(a.src) + !a.pointing_csv.empty();
   if (kinds != 1)
     throw std::runtime_error(

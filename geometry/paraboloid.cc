@@ -72,8 +72,6 @@ void Paraboloid::Init(const ParaboloidParams& c) {
   cos_rim_ = std::sqrt(1 - (a / r_) * (a / r_));
 }
 
-double Paraboloid::Rho(double c) const { return 2 * (r_ + h_) / (c + std::sqrt(c * c * (1 - q_) + q_)); }
-
 double Paraboloid::RhoPrime(double c) const {
   const double s = std::sqrt(c * c * (1 - q_) + q_);
   const double den = c + s;

@@ -20,6 +20,8 @@
 
 #include <Eigen/Core>
 
+#include <cmath>
+
 #include <string>
 #include <vector>
 
@@ -64,9 +66,18 @@ class Paraboloid {
   double rim_cos() const { return cos_rim_; }  // cos(theta_rim)
 
   // Polar radius of the paraboloid at angle theta to the axis (c = cos theta) [m].
-  double Rho(double c) const;
+  double Rho(double c) const { return 2 * (r_ + h_) / (c + std::sqrt(c * c * (1 - q_) + q_)); }
   // d rho / d c.
   double RhoPrime(double c) const;
+  // Rho(c) and RhoPrime(c) with one square root (the same values, bit for bit; inline
+  // for the query's vectorised loops). Defined for |c| <= 1 (the root's argument is
+  // >= min(1, q) > 0 there).
+  void RhoAndPrime(double c, double* rho, double* rho_prime) const {
+    const double s = std::sqrt(c * c * (1 - q_) + q_);
+    const double den = c + s;
+    *rho = 2 * (r_ + h_) / den;
+    *rho_prime = -2 * (r_ + h_) * (1 + c * (1 - q_) / s) / (den * den);
+  }
   // Radial deviation d(theta) = rho - R [m].
   double Deviation(double c) const { return Rho(c) - r_; }
   // True if a point in direction x (any length) is inside the illuminated aperture.

@@ -41,6 +41,74 @@ double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+// The query's row kernels, cloned per instruction-set level (AVX-512, AVX2, baseline
+// SSE2; chosen at load time). Every clone does the same IEEE operations in the same
+// order (this file is compiled without FMA contraction, interp/CMakeLists.txt), so the
+// strokes are identical bit for bit on every machine and between QueryAxisInto and
+// QueryRateInto.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define FASTCAL_QUERY_CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default"), flatten))
+#else
+#define FASTCAL_QUERY_CLONES
+#endif
+
+// s += wa y0 + wb y1 + wca m0 + wcb m1 (one node's four rows: S_C at T_j, T_j+1 and their spline moments).
+FASTCAL_QUERY_CLONES
+void AddRows(int n, double wa, double wb, double wca, double wcb, const double* __restrict y0, const double* __restrict y1,
+             const float* __restrict m0, const float* __restrict m1, double* __restrict s) {
+  for (int a = 0; a < n; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a];
+}
+
+// The same for the strokes and, with the coefficients' time derivatives, their rate, in one pass.
+FASTCAL_QUERY_CLONES
+void AddRowsAndRate(int n, const double w[4], const double dw[4], const double* __restrict y0, const double* __restrict y1,
+                    const float* __restrict m0, const float* __restrict m1, double* __restrict s, double* __restrict v) {
+  const double wa = w[0], wb = w[1], wca = w[2], wcb = w[3], a0 = dw[0], a1 = dw[1], b0 = dw[2], b1 = dw[3];
+  for (int a = 0; a < n; ++a) {
+    const double p0 = y0[a], p1 = y1[a];
+    const double q0 = m0[a], q1 = m1[a];
+    s[a] += wa * p0 + wb * p1 + wca * q0 + wcb * q1;
+    v[a] += a0 * p0 + a1 * p1 + b0 * q0 + b1 * q1;
+  }
+}
+
+// The rate only (a node of zero weight: it adds exactly 0 to the strokes).
+FASTCAL_QUERY_CLONES
+void AddRate(int n, const double dw[4], const double* __restrict y0, const double* __restrict y1, const float* __restrict m0,
+             const float* __restrict m1, double* __restrict v) {
+  const double a0 = dw[0], a1 = dw[1], b0 = dw[2], b1 = dw[3];
+  for (int a = 0; a < n; ++a) v[a] += a0 * y0[a] + a1 * y1[a] + b0 * m0[a] + b1 * m1[a];
+}
+
+// s = S0 + S_G(n) and, if v, v = dS_G/dt for unit node directions (x, y, z): S_G =
+// -(rho(c) - R) inside the aperture (c = node . n >= cos_rim), 0 outside; dS_G/dt =
+// -rho'(c) node . dn. Branch-free (rho is defined for every |c| <= 1) so that it
+// vectorises; the values are those of Interpolator::GeometricStrokes plus S0.
+FASTCAL_QUERY_CLONES
+void GeometricKernel(int n, const geometry::Paraboloid& para, const double* __restrict x, const double* __restrict y,
+                     const double* __restrict z, const double* __restrict s0, const double dn[3], double* __restrict s,
+                     double* __restrict v) {
+  const double cos_rim = para.rim_cos(), r = para.sphere_radius_m();
+  const double n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
+  if (v) {
+    const double d0 = dn[0], d1 = dn[1], d2 = dn[2];
+    for (int a = 0; a < n; ++a) {
+      const double c = x[a] * n0 + y[a] * n1 + z[a] * n2, dc = x[a] * d0 + y[a] * d1 + z[a] * d2;
+      double rho, rho_prime;
+      para.RhoAndPrime(c, &rho, &rho_prime);
+      const double g = r - rho, dg = -rho_prime * dc;  // r - rho == -(rho - r) exactly
+      const bool in = c >= cos_rim;
+      s[a] = (in ? g : 0.0) + s0[a];
+      v[a] = in ? dg : 0.0;
+    }
+  } else {
+    for (int a = 0; a < n; ++a) {
+      const double c = x[a] * n0 + y[a] * n1 + z[a] * n2, g = r - para.Rho(c);
+      s[a] = (c >= cos_rim ? g : 0.0) + s0[a];
+    }
+  }
+}
+
 }  // namespace
 
 std::string OpenSummary::BriefReport() const {
@@ -125,6 +193,10 @@ void Interpolator::Init() {
     const Eigen::Vector3d x(h.node_positions_m[3 * a], h.node_positions_m[3 * a + 1], h.node_positions_m[3 * a + 2]);
     node_dirs_.row(a) = x.normalized().transpose();
   }
+  node_x_.resize(na_);
+  node_y_.resize(na_);
+  node_z_.resize(na_);
+  for (int a = 0; a < na_; ++a) node_x_[a] = node_dirs_(a, 0), node_y_[a] = node_dirs_(a, 1), node_z_[a] = node_dirs_(a, 2);
   // Natural-spline moments along T for every (point, actuator), by the Thomas
   // algorithm: for interior knots
   //   h_{j-1} M_{j-1} + 2 (h_{j-1} + h_j) M_j + h_j M_{j+1} = 6 (d_j - d_{j-1}),
@@ -236,9 +308,18 @@ size_t Interpolator::table_bytes() const {
 
 void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out) const {
   const geometry::Paraboloid para(para_, axis);
-  const double cos_rim = para.rim_cos();
-  const Eigen::VectorXd c = node_dirs_ * para.axis();
-  for (int a = 0; a < na_; ++a) out[a] = c[a] >= cos_rim ? -para.Deviation(c[a]) : 0.0;
+  const double cos_rim = para.rim_cos(), n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
+  const double *x = node_x_.data(), *y = node_y_.data(), *z = node_z_.data();
+  for (int a = 0; a < na_; ++a) {
+    const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;
+    out[a] = c >= cos_rim ? -para.Deviation(c) : 0.0;
+  }
+}
+
+void Interpolator::GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const {
+  const geometry::Paraboloid para(para_, n);
+  const double d[3] = {dn.x(), dn.y(), dn.z()};
+  GeometricKernel(na_, para, node_x_.data(), node_y_.data(), node_z_.data(), db_.header.s0_m.data(), d, s, v);
 }
 
 QueryResult Interpolator::Query(double azimuth_deg, double zenith_deg, double temperature_c, Method method) const {
@@ -257,27 +338,27 @@ QueryResult Interpolator::QueryAxis(const Eigen::Vector3d& axis, double temperat
   return r;
 }
 
-void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature_c, Method method, QueryResult* r) const {
+bool Interpolator::Locate(const Eigen::Vector3d& axis, double temperature_c, QueryResult* r) const {
   r->any_released = r->any_failed = r->any_unsafe = r->rim_sliver = false;
   r->triangle = -1;
   r->message.clear();
   if (!std::isfinite(temperature_c) || !axis.allFinite() || axis.norm() == 0) {
     r->status = QueryStatus::kInvalidInput;
     r->message = "non-finite apex or temperature";
-    return;
+    return false;
   }
   if (nt_ >= 2) {
     if (spline_->Weights(temperature_c, &r->temperature_weights) != SplineStatus::kOk) {
       r->status = QueryStatus::kTemperatureOutOfRange;
       r->message = fmt::format("temperature {} degC is outside the database range [{}, {}] degC", temperature_c,
                                db_.header.temperatures_c.front(), db_.header.temperatures_c.back());
-      return;
+      return false;
     }
   } else {
     if (temperature_c != db_.header.temperatures_c[0]) {
       r->status = QueryStatus::kTemperatureOutOfRange;
       r->message = fmt::format("the database holds only {} degC", db_.header.temperatures_c[0]);
-      return;
+      return false;
     }
     r->temperature_weights.assign(1, 1.0);
   }
@@ -288,7 +369,7 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
                 : sw.location.status == LocateStatus::kOutsideLayout ? QueryStatus::kOutsideLayout
                                                                      : QueryStatus::kInvalidInput;
     r->message = fmt::format("apex at zenith {:.6g} deg: {}", sw.location.zenith_deg, LocateStatusName(sw.location.status));
-    return;
+    return false;
   }
   r->rim_sliver = sw.location.status == LocateStatus::kRimSliver;
   r->triangle = sw.location.triangle;
@@ -306,16 +387,35 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
   if (r->any_failed) {
     r->status = QueryStatus::kFailedEntries;
     r->message = fmt::format("triangle {} uses entries that failed or are pending; no strokes", r->triangle);
-    return;
+    return false;
   }
+  return true;
+}
+
+Interpolator::SplineFactors Interpolator::FactorsAt(double temperature_c) const {
+  const auto& tk = db_.header.temperatures_c;
+  SplineFactors f;
+  while (f.j + 2 < nt_ && temperature_c > tk[f.j + 1]) ++f.j;
+  f.j1 = std::min(f.j + 1, nt_ - 1);
+  if (nt_ >= 2) {
+    f.h = tk[f.j1] - tk[f.j];
+    f.fa = (tk[f.j1] - temperature_c) / f.h;
+  }
+  f.fb = 1.0 - f.fa;
+  f.ca = (f.fa * f.fa * f.fa - f.fa) * f.h * f.h / 6;
+  f.cb = (f.fb * f.fb * f.fb - f.fb) * f.h * f.h / 6;
+  return f;
+}
+
+void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature_c, Method method, QueryResult* r) const {
+  if (!Locate(axis, temperature_c, r)) return;
   r->strokes_m.resize(na_);
   double* s = r->strokes_m.data();
   // S0 + (improved: S_G(P); initial: sum_k w_k S_G(P_k)) + sum_t sum_k w_t w_k S_C.
-  const std::vector<double>& s0 = db_.header.s0_m;
   if (method == Method::kImproved) {
-    GeometricStrokes(axis.normalized(), s);
-    for (int a = 0; a < na_; ++a) s[a] += s0[a];
+    GeometricPart(axis.normalized(), Eigen::Vector3d::Zero(), s, nullptr);
   } else {
+    const std::vector<double>& s0 = db_.header.s0_m;
     for (int a = 0; a < na_; ++a) s[a] = s0[a];
     for (int k = 0; k < 6; ++k) {
       const double w = r->spatial_weights[k];
@@ -323,35 +423,25 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
       for (int a = 0; a < na_; ++a) s[a] += w * g[a];
     }
   }
-  // The spline interval and its factors.
-  const auto& tk = db_.header.temperatures_c;
-  int j = 0;
-  while (j + 2 < nt_ && temperature_c > tk[j + 1]) ++j;
-  const int j1 = std::min(j + 1, nt_ - 1);
-  const double h = nt_ >= 2 ? tk[j1] - tk[j] : 1.0;
-  const double fa = nt_ >= 2 ? (tk[j1] - temperature_c) / h : 1.0, fb = 1.0 - fa;
-  const double ca = (fa * fa * fa - fa) * h * h / 6, cb = (fb * fb * fb - fb) * h * h / 6;
+  const SplineFactors f = FactorsAt(temperature_c);
   const size_t slab = static_cast<size_t>(np_) * na_;
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
     if (w == 0.0) continue;
     const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
-    const double* y0 = sc_.get() + j * slab + off;
-    const double* y1 = sc_.get() + j1 * slab + off;
-    const float* m0 = moments_.get() + j * slab + off;
-    const float* m1 = moments_.get() + j1 * slab + off;
-    const double wa = w * fa, wb = w * fb, wca = w * ca, wcb = w * cb;
-    for (int a = 0; a < na_; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a];
+    AddRows(na_, w * f.fa, w * f.fb, w * f.ca, w * f.cb, sc_.get() + f.j * slab + off, sc_.get() + f.j1 * slab + off,
+            moments_.get() + f.j * slab + off, moments_.get() + f.j1 * slab + off, s);
   }
   r->status = QueryStatus::kOk;
 }
 
 void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vector3d& axis_rate, double temperature_c,
                                  double temperature_rate_c_per_s, Method method, QueryResult* r, Eigen::VectorXd* rate) const {
-  QueryAxisInto(axis, temperature_c, method, r);
-  if (!r->ok()) return;
-  rate->setZero(na_);
-  double* v = rate->data();
+  if (!Locate(axis, temperature_c, r)) return;
+  r->strokes_m.resize(na_);
+  rate->resize(na_);
+  double* __restrict s = r->strokes_m.data();
+  double* __restrict v = rate->data();
   // The unit apex and its rate: n = p / |p|, dn = (I - n n^T) dp / |p|.
   const double len = axis.norm();
   const Eigen::Vector3d n = axis / len;
@@ -376,40 +466,42 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
                                     4 * (lam[0] * dlam[1] + lam[1] * dlam[0]),
                                     4 * (lam[1] * dlam[2] + lam[2] * dlam[1]),
                                     4 * (lam[2] * dlam[0] + lam[0] * dlam[2])};
-  // The spline interval and its factors and their T-derivatives.
-  const auto& tk = db_.header.temperatures_c;
-  int j = 0;
-  while (j + 2 < nt_ && temperature_c > tk[j + 1]) ++j;
-  const int j1 = std::min(j + 1, nt_ - 1);
-  const double h = nt_ >= 2 ? tk[j1] - tk[j] : 1.0;
-  const double fa = nt_ >= 2 ? (tk[j1] - temperature_c) / h : 1.0, fb = 1.0 - fa;
-  const double ca = (fa * fa * fa - fa) * h * h / 6, cb = (fb * fb * fb - fb) * h * h / 6;
+  // The first terms: S0 + S_G and dS_G/dt (improved), or S0 + sum_k w_k S_G(P_k) and its
+  // rate (initial), in the order of QueryAxisInto.
+  if (method == Method::kImproved) {
+    GeometricPart(n, dn, s, v);
+  } else {
+    const double* s0 = db_.header.s0_m.data();
+    for (int a = 0; a < na_; ++a) s[a] = s0[a], v[a] = 0.0;
+    for (int k = 0; k < 6; ++k) {
+      const double w = r->spatial_weights[k], dwk = dw[k];
+      const double* __restrict g = sg_.get() + static_cast<size_t>(r->point_ids[k]) * na_;
+      for (int a = 0; a < na_; ++a) s[a] += w * g[a], v[a] += dwk * g[a];
+    }
+  }
+  // The spline interval, its factors and their time derivatives.
+  const SplineFactors f = FactorsAt(temperature_c);
   const double tr = nt_ >= 2 ? temperature_rate_c_per_s : 0.0;
-  const double dfa = -tr / h, dfb = tr / h, dca = -(3 * fa * fa - 1) * h / 6 * tr, dcb = (3 * fb * fb - 1) * h / 6 * tr;
+  const double dfa = -tr / f.h, dfb = tr / f.h, dca = -(3 * f.fa * f.fa - 1) * f.h / 6 * tr, dcb = (3 * f.fb * f.fb - 1) * f.h / 6 * tr;
   const size_t slab = static_cast<size_t>(np_) * na_;
+  // One pass over the four rows of each node for the strokes and their rate. A node of
+  // zero weight adds exactly 0 to the strokes (as QueryAxisInto, which skips it) but
+  // its shape function's derivative need not vanish.
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
     const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
-    const double* y0 = sc_.get() + j * slab + off;
-    const double* y1 = sc_.get() + j1 * slab + off;
-    const float* m0 = moments_.get() + j * slab + off;
-    const float* m1 = moments_.get() + j1 * slab + off;
-    const double a0 = dw[k] * fa + w * dfa, a1 = dw[k] * fb + w * dfb, b0 = dw[k] * ca + w * dca, b1 = dw[k] * cb + w * dcb;
-    for (int a = 0; a < na_; ++a) v[a] += a0 * y0[a] + a1 * y1[a] + b0 * m0[a] + b1 * m1[a];
-    if (method == Method::kInitial) {
-      const double* g = sg_.get() + off;
-      for (int a = 0; a < na_; ++a) v[a] += dw[k] * g[a];
-    }
+    const double* y0 = sc_.get() + f.j * slab + off;
+    const double* y1 = sc_.get() + f.j1 * slab + off;
+    const float* m0 = moments_.get() + f.j * slab + off;
+    const float* m1 = moments_.get() + f.j1 * slab + off;
+    const double ws[4] = {w * f.fa, w * f.fb, w * f.ca, w * f.cb};
+    const double dws[4] = {dw[k] * f.fa + w * dfa, dw[k] * f.fb + w * dfb, dw[k] * f.ca + w * dca, dw[k] * f.cb + w * dcb};
+    if (w == 0.0)
+      AddRate(na_, dws, y0, y1, m0, m1, v);
+    else
+      AddRowsAndRate(na_, ws, dws, y0, y1, m0, m1, s, v);
   }
-  if (method == Method::kImproved) {
-    // S_G = -(rho(c) - R) inside the aperture, c = node_dir . n: dS_G = -rho'(c) node_dir . dn.
-    const geometry::Paraboloid para(para_, n);
-    const double cos_rim = para.rim_cos();
-    const Eigen::VectorXd cs = node_dirs_ * para.axis();
-    const Eigen::VectorXd dc = node_dirs_ * dn;
-    for (int a = 0; a < na_; ++a)
-      if (cs[a] >= cos_rim) v[a] -= para.RhoPrime(cs[a]) * dc[a];
-  }
+  r->status = QueryStatus::kOk;
 }
 
 }  // namespace fastcal::interp

@@ -107,6 +107,9 @@ class Interpolator {
   // functions of the triangle located, and (kImproved) S_G(axis) = -d(theta). The
   // interpolant is C0 across triangle edges: on an edge the derivative is the one of
   // the triangle the locator returns. rate_m_per_s is resized to A (valid if ok()).
+  // One triangle lookup and one pass over the table rows for both: result->strokes_m
+  // is bit-identical to QueryAxisInto's. No allocation once `result` and
+  // `rate_m_per_s` have their size.
   void QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vector3d& axis_rate, double temperature_c, double temperature_rate_c_per_s,
                      Method method, QueryResult* result, Eigen::VectorXd* rate_m_per_s) const;
 
@@ -129,6 +132,19 @@ class Interpolator {
   // actuator status of (t, p0 + i, a) at status[t * status_t_stride + i * A + a]) and
   // the spline moments of those points. Blocks are independent.
   void ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride);
+  // The part of a query before the table: input checks, the temperature range, the
+  // triangle and its spatial weights, the entry flags. False if refused (status and
+  // message set in r); true with r's triangle, weights and flags set.
+  bool Locate(const Eigen::Vector3d& axis, double temperature_c, QueryResult* r) const;
+  // The natural spline's interval [T_j, T_j1] holding T and its factors (class comment).
+  struct SplineFactors {
+    int j = 0, j1 = 0;
+    double h = 1, fa = 1, fb = 0, ca = 0, cb = 0;
+  };
+  SplineFactors FactorsAt(double temperature_c) const;
+  // S0 + S_G(n) into s for the unit axis n (kImproved's first term), and, if v is not
+  // null, dS_G/dt = -rho'(c) node_dir . dn into v (sizes A).
+  void GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const;
 
   database::Database db_;
   int nt_ = 0, np_ = 0, na_ = 0;
@@ -141,6 +157,7 @@ class Interpolator {
   std::vector<std::uint8_t> entry_unsafe_;            // [T][P]: converged with safe = 0
   std::vector<std::vector<int>> released_actuators_;  // [T][P]: released actuator indices
   Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> node_dirs_;  // unit base-node directions
+  std::vector<double> node_x_, node_y_, node_z_;                         // the same, by component (vectorised loops)
   std::unique_ptr<TriangleLocator> locator_;
   std::unique_ptr<NaturalCubicSpline> spline_;
   geometry::ParaboloidParams para_;  // the database's paraboloid convention

@@ -170,5 +170,40 @@ TEST(InterpQuery, ConcurrentQueriesAgreeWithSerialOnes) {
   fs::remove(s.path);
 }
 
+// QueryRateInto shares QueryAxisInto's triangle, weights and row kernels: the same
+// strokes bit for bit (both methods, apexes over the patch, temperatures between and at
+// the knots), and it reuses its buffers (no reallocation after the first call).
+TEST(InterpQuery, RateQueryGivesTheSameStrokesBitForBitWithoutReallocating) {
+  const SyntheticDb s = MakeSynthetic("q_rate_same");
+  const auto ip = Interpolator::Open(s.path);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> az(20, 40), zen(10, 20), temp(-10, 40);
+  QueryResult ra, rr;
+  Eigen::VectorXd rate;
+  const double* strokes_buffer = nullptr;
+  const double* rate_buffer = nullptr;
+  int compared = 0;
+  for (int k = 0; k < 400; ++k) {
+    const Eigen::Vector3d axis = geometry::AxisFromPointing(az(rng), zen(rng));
+    const Eigen::Vector3d axis_rate(1e-5 * (k % 7 - 3), 2e-5, -1e-5);
+    const double t = k % 5 == 0 ? s.header.temperatures_c[k % s.header.temperatures_c.size()] : temp(rng);
+    for (const Method m : {Method::kImproved, Method::kInitial}) {
+      ip->QueryAxisInto(axis, t, m, &ra);
+      ip->QueryRateInto(axis, axis_rate, t, 0.01, m, &rr, &rate);
+      ASSERT_EQ(ra.status, rr.status);
+      if (!ra.ok()) continue;
+      ASSERT_EQ(ra.triangle, rr.triangle);
+      for (int a = 0; a < 2226; ++a) ASSERT_EQ(ra.strokes_m[a], rr.strokes_m[a]) << "actuator " << a << " query " << k;
+      ASSERT_TRUE(rate.allFinite());
+      if (!strokes_buffer) strokes_buffer = rr.strokes_m.data(), rate_buffer = rate.data();
+      EXPECT_EQ(rr.strokes_m.data(), strokes_buffer);
+      EXPECT_EQ(rate.data(), rate_buffer);
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 300);
+  fs::remove(s.path);
+}
+
 }  // namespace
 }  // namespace fastcal::interp

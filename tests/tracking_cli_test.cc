@@ -131,12 +131,47 @@ TEST_F(TrackingCli, BadInputGivesAClearError) {
       {" --start 2026-01-15T16:00:00Z --duration-s 60 --azimuth-deg 100 --zenith-deg 12 --temperature-csv " + (dir_ / "temp.csv").string(),
        "the temperature table covers 0.000 .. 30.000 s after the start, the track needs 0.000 .. 60.000 s"},
       {" --start 2026-01-15T16:00:00Z --duration-s 60 --azimuth-deg 100 --zenith-deg 12", "exactly one of --temperature-c"},
+      // More of issue 15's bad-input list: other time formats, a span ending after 2200,
+      // a northern declination never in the cap, a temperature table starting late, a
+      // negative step, a pointing table not covering the span, too many steps.
+      {" --start 2026-01-15 --duration-s 60" + fixed, "unknown format"},
+      {" --start 2026-01-15T16:00:00+08:00 --duration-s 60" + fixed, "unknown format"},
+      {" --start 2026-01-15T16:00:00Z --duration-s 60 --step-s 0.5 --ra-deg 10 --dec-deg 70 --temperature-c 10",
+       "its smallest zenith angle is 44.347 deg > 40 deg"},
+      {" --start 2200-12-31T23:59:00Z --duration-s 120" + fixed, "the track ends at 2201-01-01T00:01:00.000Z"},
+      {" --start 2026-01-15T15:59:50Z --duration-s 30 --azimuth-deg 100 --zenith-deg 12 --temperature-csv " + (dir_ / "temp.csv").string(),
+       "the temperature table covers 10.000 .. 40.000 s after the start, the track needs 0.000 .. 30.000 s"},
+      {" --start 2026-01-15T16:00:00Z --duration-s 60 --step-s -0.5" + fixed, "--step-s -0.5 must be > 0"},
+      {" --start 2026-01-15T16:00:00Z --duration-s 120 --temperature-c 10 --pointing-csv " + (dir_ / "short.csv").string(),
+       "is outside the table"},
+      {" --start 2026-01-15T16:00:00Z --duration-s 14400 --step-s 0.0001" + fixed, "is more than 2e7"},
   };
+  Write("short.csv", "utc,azimuth_deg,zenith_deg\n2026-01-15T16:00:00Z,30,5\n2026-01-15T16:01:00Z,30,6\n");
   for (const auto& [args, message] : cases) {
     std::string err;
     EXPECT_EQ(Run("track" + Db() + Out("bad") + args, &err), 1) << args;
     EXPECT_NE(err.find(message), std::string::npos) << args << "\n" << err;
   }
+}
+
+// ERFA's "dubious year" (UTC-TAI unknown beyond its leap-second table) is not an error
+// but is surfaced: in the summary's warnings and on stderr.
+TEST_F(TrackingCli, ErfaDubiousYearIsSurfacedAsAWarning) {
+  std::string err;
+  const int rc = Run("track" + Db() + Out("y2150") +
+                         " --ra-deg 83.633221 --dec-deg 22.014461 --start 2150-01-15T15:50:00Z --duration-s 60 --step-s 1 "
+                         "--temperature-c 10",
+                     &err);
+  EXPECT_TRUE(rc == 0 || rc == 3) << rc << "\n" << err;  // the Crab may or may not be in the coarse cap then; not an error
+  const auto j = Json("y2150");
+  bool parse = false, context = false;
+  for (const auto& w : j["warnings"]) {
+    parse = parse || w.get<std::string>().find("'2150-01-15T15:50:00Z': ERFA: dubious year") != std::string::npos;
+    context = context || w.get<std::string>().find("ERFA: dubious year (UTC-TAI extrapolated") != std::string::npos;
+  }
+  EXPECT_TRUE(parse) << j["warnings"].dump();
+  EXPECT_TRUE(context) << j["warnings"].dump();
+  EXPECT_NE(err.find("dubious year"), std::string::npos) << err;
 }
 
 TEST_F(TrackingCli, SlewBetweenTwoPointingsKeepsTheSlewingLimit) {

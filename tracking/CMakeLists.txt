@@ -9,3 +9,6 @@ add_library(fastcal_tracking site.cc astrometry.cc pointing.cc trajectory.cc tra
 target_include_directories(fastcal_tracking PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/fastcal> ${ERFA_INCLUDE_DIR})
 target_link_libraries(fastcal_tracking PUBLIC fastcal_query ${ERFA_LIBRARY} Eigen3::Eigen fmt::fmt tomlplusplus::tomlplusplus
   PRIVATE HDF5::HDF5 ${HDF5_HL_LIBRARY})
+# The per-step loops over the 2226 actuators (aperture test, stroke range, speeds)
+# vectorised; value-preserving flags, as interp/interpolator.cc.
+set_source_files_properties(trajectory.cc PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno;-fno-trapping-math")

@@ -7,7 +7,6 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <set>
 #include <stdexcept>
 #include <thread>
 
@@ -40,6 +39,16 @@ std::vector<Interval> Runs(const std::vector<TrackStep>& steps, Pred pred, Reaso
     }
   }
   return out;
+}
+
+// The largest |x[a]| and the first index where it is reached (as Eigen's maxCoeff(&i)):
+// a vectorised reduction, then a scan that stops at the index.
+double MaxAbs(const double* x, int n, int* arg) {
+  const double m = Eigen::Map<const Eigen::ArrayXd>(x, n).abs().maxCoeff();
+  int a = 0;
+  while (a < n && std::abs(x[a]) != m) ++a;
+  *arg = a < n ? a : -1;
+  return m;
 }
 
 std::string IntervalsText(const std::vector<Interval>& v) {
@@ -102,13 +111,19 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
   pp.cumcm_focal_fraction = hd.cumcm_focal_fraction;
   pp.aperture_diameter_m = hd.aperture_diameter_m;
   const double cos_rim = geometry::Paraboloid(pp, Eigen::Vector3d(0, 0, -1)).rim_cos();
-  Eigen::Matrix<double, Eigen::Dynamic, 3> node_dirs(na, 3);
-  for (int a = 0; a < na; ++a)
-    node_dirs.row(a) =
+  // Unit node directions by component (the per-step aperture test is a vectorised loop).
+  std::vector<double> nx(na), ny(na), nz(na);
+  for (int a = 0; a < na; ++a) {
+    const Eigen::Vector3d d =
         Eigen::Vector3d(hd.node_positions_m[3 * a], hd.node_positions_m[3 * a + 1], hd.node_positions_m[3 * a + 2]).normalized();
-  Eigen::Array<bool, Eigen::Dynamic, 1> prev_in(na), cur_in(na);
+    nx[a] = d.x(), ny[a] = d.y(), nz[a] = d.z();
+  }
+  // Every buffer is allocated here, once: the steps allocate nothing (the slots' query
+  // results and rates keep their size; strokes and rates move by swapping).
+  // Cosine of each node's angle to the paraboloid axis: the node is in the aperture iff >= cos_rim.
+  std::vector<double> prev_cos(na, 2.0), cur_cos(na, 2.0);
   Eigen::VectorXd prev_s = Eigen::VectorXd::Constant(na, NAN), prev_v = prev_s, cur_s(na), cur_v(na), fd(na);
-  Eigen::ArrayXd diff(na);
+  Eigen::ArrayXd diff_within(na), diff_rim(na);
   TrackSummary sum;
   sum.steps = n;
   sum.step_s = o.step_s;
@@ -124,30 +139,54 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
     Eigen::Vector3d axis, axis_rate;
     interp::QueryResult r;
     Eigen::VectorXd rate;
-    Eigen::Array<bool, Eigen::Dynamic, 1> in;
+    std::vector<double> node_cos;  // cosine of each node's angle to the axis
   };
   const int chunk = 128;
   const int workers = std::max(1, std::min<int>(o.threads > 0 ? o.threads : static_cast<int>(std::thread::hardware_concurrency()), 16));
   std::vector<Slot> slots(chunk);
-  auto query = [&](int k0, int i0, int i1) {
+  for (Slot& sl : slots) {
+    sl.r.strokes_m.resize(na);
+    sl.rate.resize(na);
+    sl.node_cos.assign(na, 2.0);
+  }
+  // The released actuators depend on the triangle only (all temperatures contribute to
+  // the spline): counted once per triangle, per worker.
+  struct ReleasedCache {
+    int triangle = -1, count = 0;
+    std::vector<std::uint8_t> mark;
+  };
+  std::vector<ReleasedCache> released_cache(workers);
+  const int nt = static_cast<int>(hd.temperatures_c.size());
+  auto query = [&](int k0, int i0, int i1, ReleasedCache* rc) {
     for (int i = i0; i < i1; ++i) {
       Slot& sl = slots[i];
       TrackStep& st = steps[k0 + i];
       ip.QueryRateInto(sl.axis, sl.axis_rate, st.temperature_c, st.temperature_rate_c_per_s, o.method, &sl.r, &sl.rate);
-      sl.in = (node_dirs * sl.axis.normalized()).array() >= cos_rim;
+      const Eigen::Vector3d u = sl.axis.normalized();
+      const double u0 = u.x(), u1 = u.y(), u2 = u.z();
+      const int n_act = na;
+      const double* __restrict x = nx.data(), * __restrict y = ny.data(), * __restrict z = nz.data();
+      double* __restrict cs = sl.node_cos.data();
+      for (int a = 0; a < n_act; ++a) cs[a] = x[a] * u0 + y[a] * u1 + z[a] * u2;
       if (!sl.r.ok()) continue;
+      // Stroke range and the largest analytic speed (vectorised reductions).
       st.min_stroke_m = sl.r.strokes_m.minCoeff();
       st.max_stroke_m = sl.r.strokes_m.maxCoeff();
-      Eigen::Index a;
-      st.analytic_max_speed_m_s = sl.rate.cwiseAbs().maxCoeff(&a);
-      st.analytic_max_actuator = static_cast<int>(a);
+      st.analytic_max_speed_m_s = MaxAbs(sl.rate.data(), n_act, &st.analytic_max_actuator);
       if (sl.r.any_released) {
-        std::set<int> rel;
-        const int nt = static_cast<int>(ip.header().temperatures_c.size());
-        for (int t = 0; t < nt; ++t)
-          for (int p : sl.r.point_ids)
-            for (int act : ip.ReleasedActuators(t, p)) rel.insert(act);
-        st.released_count = static_cast<int>(rel.size());
+        if (rc->triangle != sl.r.triangle) {
+          rc->mark.assign(na, 0);
+          rc->count = 0;
+          for (int t = 0; t < nt; ++t)
+            for (int p : sl.r.point_ids)
+              for (int act : ip.ReleasedActuators(t, p))
+                if (!rc->mark[act]) {
+                  rc->mark[act] = 1;
+                  ++rc->count;
+                }
+          rc->triangle = sl.r.triangle;
+        }
+        st.released_count = rc->count;
       }
     }
   };
@@ -170,8 +209,8 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
     }
     const int w = std::min(workers, m);
     std::vector<std::thread> pool;
-    for (int t = 1; t < w; ++t) pool.emplace_back(query, k0, m * t / w, m * (t + 1) / w);
-    query(k0, 0, m / w);
+    for (int t = 1; t < w; ++t) pool.emplace_back(query, k0, m * t / w, m * (t + 1) / w, &released_cache[t]);
+    query(k0, 0, m / w, &released_cache[0]);
     for (auto& th : pool) th.join();
     for (int i = 0; i < m; ++i) {
       const int k = k0 + i;
@@ -179,7 +218,7 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
       Slot& sl = slots[i];
       st.status = sl.r.status;
       st.triangle = sl.r.triangle;
-      cur_in.swap(sl.in);
+      cur_cos.swap(sl.node_cos);
       if (st.zenith_deg > o.full_aperture_zenith_deg) st.flags |= kFlagOutsideFullAperture;
       if (!sl.r.ok()) {
         st.flags |= kFlagRefused;
@@ -196,16 +235,32 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
       if (k > 0) {
         TrackStep& pv = steps[k - 1];
         if (!(pv.flags & kFlagRefused) && !(st.flags & kFlagRefused)) {
-          fd = (cur_s - prev_s) / o.step_s;
-          Eigen::Index a;
-          pv.fd_max_speed_m_s = fd.cwiseAbs().maxCoeff(&a);
-          pv.fd_max_actuator = static_cast<int>(a);
-          diff = (fd - 0.5 * (prev_v + cur_v)).array().abs();
-          const auto crossed = prev_in != cur_in;
-          pv.fd_vs_analytic_m_s = crossed.select(0.0, diff).maxCoeff();
-          if (crossed.any()) {
+          // One pass: the FD speeds, their largest, and FD vs the trapezoid of the
+          // analytic speeds, apart for the actuators crossing the aperture rim.
+          const double* __restrict s1 = cur_s.data();
+          const double* __restrict s0 = prev_s.data();
+          const double* __restrict v1 = cur_v.data();
+          const double* __restrict v0 = prev_v.data();
+          const double* __restrict c1 = cur_cos.data();
+          const double* __restrict c0 = prev_cos.data();
+          double* __restrict f = fd.data();
+          double* __restrict dw = diff_within.data();
+          double* __restrict dr = diff_rim.data();
+          const double step = o.step_s;
+          const int n_act = na;
+          for (int a = 0; a < n_act; ++a) {
+            f[a] = (s1[a] - s0[a]) / step;
+            const double diff = std::abs(f[a] - 0.5 * (v0[a] + v1[a]));
+            const bool crossed = (c0[a] >= cos_rim) != (c1[a] >= cos_rim);
+            dw[a] = crossed ? 0.0 : diff;
+            dr[a] = crossed ? diff : -1.0;  // -1: not crossing
+          }
+          pv.fd_max_speed_m_s = MaxAbs(f, n_act, &pv.fd_max_actuator);
+          pv.fd_vs_analytic_m_s = diff_within.maxCoeff();
+          const double rim = diff_rim.maxCoeff();
+          if (rim >= 0) {
             pv.flags |= kFlagApertureRimCrossing;
-            pv.fd_vs_analytic_rim_m_s = crossed.select(diff, 0.0).maxCoeff();
+            pv.fd_vs_analytic_rim_m_s = rim;
           }
           if (pv.fd_max_speed_m_s > o.speed_limit_m_s) pv.flags |= kFlagSpeedLimit;
           if (pv.triangle != st.triangle) pv.flags |= kFlagTriangleChange;
@@ -214,7 +269,7 @@ TrackSummary Track(const interp::Interpolator& ip, PointingPath& path, const Tem
       }
       prev_s.swap(cur_s);
       prev_v.swap(cur_v);
-      prev_in.swap(cur_in);
+      prev_cos.swap(cur_cos);
     }
   }
   emit(n - 1);

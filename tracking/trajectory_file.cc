@@ -15,7 +15,10 @@ namespace fastcal::tracking {
 
 namespace {
 
-constexpr hsize_t kChunkRows = 64;
+// Rows of strokes per chunk: 256 x 2226 float64 = 4.6 MB (2.3 MB float32). Whole chunks
+// are written directly (H5Dwrite_chunk: no chunk cache, no type conversion or filter
+// pass in the library), so a 4-hour track at 0.5 s is 113 writes.
+constexpr hsize_t kChunkRows = 256;
 
 void Check(bool ok, const std::string& path, const std::string& what) {
   if (!ok) throw std::runtime_error(fmt::format("{}: HDF5 {} failed (disk full or not writable?)", path, what));
@@ -42,23 +45,26 @@ struct TrajectoryWriter::Impl {
   hid_t file = -1, strokes = -1;
   int n = 0, na = 0;
   bool float32 = false;
-  std::vector<double> buffer;  // kChunkRows x A
+  hsize_t chunk_rows = 0;
+  std::vector<double> buffer;   // chunk_rows x A, the chunk being filled (float64 files)
+  std::vector<float> buffer32;  // the same for float32 files
   int buffered_from = 0, buffered = 0;
   std::vector<std::string> ids;
 
+  // Writes the buffered rows as one whole chunk (rows past the last step are NaN, outside
+  // the dataset's extent: HDF5 stores edge chunks whole and ignores them).
   void Flush() {
     if (buffered == 0) return;
-    const hid_t fs = H5Dget_space(strokes);
-    const hsize_t start[2] = {static_cast<hsize_t>(buffered_from), 0},
-                  count[2] = {static_cast<hsize_t>(buffered), static_cast<hsize_t>(na)};
-    H5Sselect_hyperslab(fs, H5S_SELECT_SET, start, nullptr, count, nullptr);
-    const hid_t ms = H5Screate_simple(2, count, nullptr);
-    const bool ok = H5Dwrite(strokes, H5T_NATIVE_DOUBLE, ms, fs, H5P_DEFAULT, buffer.data()) >= 0;
-    H5Sclose(ms);
-    H5Sclose(fs);
-    Check(ok, tmp, "write /strokes_m");
+    const hsize_t offset[2] = {static_cast<hsize_t>(buffered_from), 0};
+    const size_t bytes = float32 ? buffer32.size() * sizeof(float) : buffer.size() * sizeof(double);
+    const void* data = float32 ? static_cast<const void*>(buffer32.data()) : static_cast<const void*>(buffer.data());
+    Check(H5Dwrite_chunk(strokes, H5P_DEFAULT, 0, offset, bytes, data) >= 0, tmp, "write /strokes_m");
     buffered_from += buffered;
     buffered = 0;
+    if (float32)
+      std::fill(buffer32.begin(), buffer32.end(), NAN);
+    else
+      std::fill(buffer.begin(), buffer.end(), NAN);
   }
 
   void Dataset1(const char* name, hid_t mem, hid_t file_type, const void* data, const char* units, const char* desc, hid_t scale) {
@@ -92,14 +98,22 @@ TrajectoryWriter::TrajectoryWriter(const std::string& path, int num_steps, const
   H5Pset_chunk(dcpl, 2, chunk);
   const double nan = NAN;
   H5Pset_fill_value(dcpl, H5T_NATIVE_DOUBLE, &nan);
-  m.strokes = H5Dcreate2(m.file, "strokes_m", float32 ? H5T_IEEE_F32LE : H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
+  // Whole chunks are written directly: no chunk cache.
+  const hid_t dapl = H5Pcreate(H5P_DATASET_ACCESS);
+  H5Pset_chunk_cache(dapl, 0, 0, 1.0);
+  m.strokes = H5Dcreate2(m.file, "strokes_m", float32 ? H5T_IEEE_F32LE : H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, dapl);
+  H5Pclose(dapl);
   H5Pclose(dcpl);
   H5Sclose(space);
   Check(m.strokes >= 0, m.tmp, "create /strokes_m");
   StringAttr(m.strokes, "units", "m", m.tmp);
   StringAttr(m.strokes, "description", "actuator strokes per step (positive toward the sphere centre), NaN where the step was refused",
              m.tmp);
-  m.buffer.assign(static_cast<size_t>(chunk[0]) * m.na, NAN);
+  m.chunk_rows = chunk[0];
+  if (float32)
+    m.buffer32.assign(static_cast<size_t>(chunk[0]) * m.na, NAN);
+  else
+    m.buffer.assign(static_cast<size_t>(chunk[0]) * m.na, NAN);
 }
 
 TrajectoryWriter::~TrajectoryWriter() {
@@ -114,8 +128,12 @@ void TrajectoryWriter::Append(int k, const Eigen::VectorXd& s) {
   Impl& m = *impl_;
   if (k != m.buffered_from + m.buffered || s.size() != m.na || k >= m.n)
     throw std::logic_error(fmt::format("TrajectoryWriter::Append: step {} out of order or of wrong size", k));
-  std::copy(s.data(), s.data() + m.na, m.buffer.data() + static_cast<size_t>(m.buffered) * m.na);
-  if (++m.buffered == static_cast<int>(m.buffer.size() / m.na)) m.Flush();
+  const size_t row = static_cast<size_t>(m.buffered) * m.na;
+  if (m.float32)
+    for (int a = 0; a < m.na; ++a) m.buffer32[row + a] = static_cast<float>(s[a]);
+  else
+    std::copy(s.data(), s.data() + m.na, m.buffer.data() + row);
+  if (++m.buffered == static_cast<int>(m.chunk_rows)) m.Flush();
 }
 
 void TrajectoryWriter::Finish(const std::vector<TrackStep>& steps, const std::string& start_utc, const std::string& database,

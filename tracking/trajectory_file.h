@@ -10,7 +10,7 @@
 //   /status [N] int8 (interp::QueryStatus, 0 ok), /flags [N] uint32 (tracking::StepFlag bits)
 //   /actuator_ids               [A] fixed-length strings (dimension scale of dim 1 of strokes_m)
 //   /strokes_m                  [N][A] float64 (or float32), NaN for a refused step;
-//                               chunks [64][A], shuffle + deflate(1)
+//                               chunks [256][A], no filters (written whole, directly)
 //
 // The file is written to a temporary name beside `path` and renamed by Finish, so an
 // interrupted run leaves no partial trajectory.
