@@ -41,7 +41,7 @@ void AddDatabaseOption(CLI::App* cmd, std::string* db, const std::string& descri
 void AddThreadsOption(CLI::App* cmd, int* threads, const std::string& what) {
   cmd->add_option("--threads", *threads, fmt::format("Threads of {} (0: all cores)", what))
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeInteger());
 }
 
 int ResolveThreads(int threads) { return threads > 0 ? threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency())); }

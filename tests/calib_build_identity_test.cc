@@ -192,7 +192,7 @@ TEST_F(CalibBuildIdentity, AWarmStartIsInTheIdentity) {
   EXPECT_NE(a.find("warm start: the neighbour's new entry"), std::string::npos) << a;
   EXPECT_EQ(cold.find("warm"), std::string::npos) << cold;
   EXPECT_EQ(database::IdentityDifference(a, b), "warm_start (journal: aaaa, this build: bbbb)");
-  EXPECT_EQ(BuildIdentityFields("M", "L", w, "aaaa").size(), 6u + 2u * 36u);
+  EXPECT_EQ(BuildIdentityFields("M", "L", w, "aaaa").size(), 6u + 2u * 38u);
   // Where the old file is does not matter, what it holds does.
   w.warm_start_path = "/elsewhere/old.h5";
   EXPECT_EQ(BuildIdentity("M", "L", w, "aaaa"), a);

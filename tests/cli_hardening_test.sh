@@ -88,7 +88,7 @@ check "a directory as merge --out is refused" "[ \$? -ne 0 ] && grep -q 'is a di
 check "a directory as --model is named so (was: 'format_version: missing')" \
   "[ \$? -ne 0 ] && grep -q 'is a directory, not a model file (did you mean $work/modeldir/model.toml?)' '$work/err'"
 "$fastcal" -q build --layout small --threads -1 --out "$work/t.h5" 2>"$work/err"
-check "--threads -1 names the flag (was: 'BuildOptions: threads')" "[ \$? -ne 0 ] && grep -q -- '--threads -1 must be >= 0' '$work/err' && ! grep -q BuildOptions '$work/err'"
+check "--threads -1 names the flag (was: 'BuildOptions: threads')" "[ \$? -ne 0 ] && grep -q -- \"--threads: '-1' is negative: give an integer >= 0\" '$work/err' && ! grep -q BuildOptions '$work/err'"
 "$fastcal" -q build --layout small --snapshot-interval-s 0 --out "$work/t.h5" 2>"$work/err"
 check "--snapshot-interval-s 0 names the flag" "[ \$? -ne 0 ] && grep -q -- '--snapshot-interval-s 0 must be a positive' '$work/err'"
 "$fastcal" -q build --layout small --small-edge-m 400 --small-rings 3 --out "$work/t.h5" 2>"$work/err"

@@ -44,10 +44,12 @@ check "the reference build completes" "[ $rc -eq 0 ] && [ -s ref.h5 ]"
 echo "reference build: ${t_all} s, of which ${t_load} s before the journal appears"
 # Kill moments: every 4th kill at a random moment of the first 2 s of the run (the
 # model load, before the journal is opened); the others at a random moment in the
-# first 1/8 of the computing after the run has opened its journal (its PID in
-# OUT.journal.lock), so that each run advances the build by 1/16 of it on average
-# whatever the load of the machine, and the kills walk through most of the build.
-compute_s=$("$py" -c "print(max(1.0, ($t_all - $t_load) / 8))")
+# first 1/20 of the computing after the run has opened its journal (its PID in
+# OUT.journal.lock), so that each run advances the build by at most 1/40 of it on
+# average whatever the speed and the load of the machine (no floor in seconds: on a
+# quiet machine the small build computes for ~2 s), and the 15 such kills walk through
+# about a third of the build before the last resumes finish it.
+compute_s=$("$py" -c "print(max(0.02, ($t_all - $t_load) / 20))")
 kills=0 finished_early=0
 moments=""
 for i in $(seq 1 20); do

@@ -20,16 +20,17 @@ std::vector<std::string> Lines(const std::string& text) {
   return v;
 }
 
-// A level whose class c has `n` actuators with error e_c(h) each, for both methods
-// (initial = 2 x improved); `total` actuators in all.
+// A level whose class c has `n` actuators with error e_c(h) each, for the three methods
+// (initial = 2 x improved = 4 x edge model); `total` actuators in all.
 LevelClassTotals SyntheticLevel(double h) {
   LevelClassTotals t;
   t.apexes = 7;
   // class 0: RMS ~ h^2, max ~ h; class 1: RMS ~ h^1.5; all the others empty.
-  for (int k = 0; k < 10; ++k) t.classes[0].Add(2 * 0.3 * h * h, 0.3 * h * h);
+  for (int k = 0; k < 10; ++k) t.classes[0].Add(2 * 0.3 * h * h, 0.3 * h * h, 0.15 * h * h);
   t.classes[0].max_initial_m = 2 * h;
   t.classes[0].max_improved_m = h;
-  for (int k = 0; k < 5; ++k) t.classes[1].Add(std::pow(h, 1.5), 0.5 * std::pow(h, 1.5));
+  t.classes[0].max_edge_m = 0.5 * h;
+  for (int k = 0; k < 5; ++k) t.classes[1].Add(std::pow(h, 1.5), 0.5 * std::pow(h, 1.5), 0.25 * std::pow(h, 1.5));
   t.classes[kNumActuatorClasses].Merge(t.classes[0]);
   t.classes[kNumActuatorClasses].Merge(t.classes[1]);
   t.total_actuators = 15;
@@ -40,7 +41,7 @@ TEST(StudiesErrorStudyTables, ObservedOrdersOfClosedFormErrors) {
   const std::vector<double> h = {0.04, 0.02, 0.01};
   const std::vector<LevelClassTotals> totals = {SyntheticLevel(h[0]), SyntheticLevel(h[1]), SyntheticLevel(h[2])};
   const std::vector<ObservedOrder> orders = ObservedOrders(h, totals);
-  ASSERT_EQ(orders.size(), static_cast<size_t>((kNumActuatorClasses + 1) * 2 * 3));
+  ASSERT_EQ(orders.size(), static_cast<size_t>((kNumActuatorClasses + 1) * 3 * 3));  // classes + all, 3 methods, 3 quantities
   auto find = [&](int c, const std::string& q, const std::string& m) {
     for (const auto& o : orders)
       if (o.class_index == c && o.quantity == q && o.method == m) return o;
@@ -48,7 +49,7 @@ TEST(StudiesErrorStudyTables, ObservedOrdersOfClosedFormErrors) {
     return ObservedOrder{};
   };
   const double tol = 1e-10;
-  for (const char* m : {"initial", "improved"}) {
+  for (const char* m : {"initial", "improved", "edge-model"}) {
     const ObservedOrder rms0 = find(0, "rms", m);
     EXPECT_NEAR(rms0.order_fit, 2.0, tol);
     ASSERT_EQ(rms0.orders_pairwise.size(), 2u);
@@ -108,10 +109,11 @@ TEST(StudiesErrorStudyTables, AggregatesConvergedMapRowsByClass) {
   ASSERT_EQ(cls.size(), static_cast<size_t>(1 + kNumActuatorClasses + 1));
   EXPECT_EQ(cls[0],
             "class,actuators_per_apex,rms_initial_mm,rms_improved_mm,max_initial_mm,max_improved_mm,share_sumsq_initial,"
-            "share_sumsq_improved");
-  EXPECT_EQ(cls[2], "inside_near,0.000,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000");
+            "share_sumsq_improved,rms_edge_mm,max_edge_mm,share_sumsq_edge");
+  EXPECT_EQ(cls[2], "inside_near,0.000,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000");
   EXPECT_EQ(cls.back().substr(0, 10), "all,3.000,");
-  EXPECT_EQ(cls.back().substr(cls.back().size() - 4), ",1,1");
+  EXPECT_NE(cls.back().find(",1,1,"), std::string::npos) << cls.back();  // the shares of "all": 1 for every method
+  EXPECT_EQ(cls.back().substr(cls.back().size() - 2), ",1");
 }
 
 TEST(StudiesErrorStudyTables, MapTableHasEveryColumnInEveryRow) {
@@ -119,13 +121,16 @@ TEST(StudiesErrorStudyTables, MapTableHasEveryColumnInEveryRow) {
   res.rows = {Row(0, true, 1e-3, 1e-4), Row(1, false, 0, 0)};
   const std::vector<std::string> lines = Lines(MapTable(res).Text());
   ASSERT_EQ(lines.size(), 3u);
-  const int columns = 11 + 7 + 5 * kNumActuatorClasses + 8 + 4;
+  // 11 apex columns + 4 of the edge model's; 7 totals; per class n, rms and max of the
+  // initial and improved methods and rms and max of the edge model; 8 + 4 worst-actuator
+  // columns (improved, edge model); the FE time and x, y, z.
+  const int columns = 11 + 4 + 7 + 7 * kNumActuatorClasses + 8 + 4 + 4;
   EXPECT_EQ(Fields(lines[0]), columns);
   EXPECT_EQ(Fields(lines[1]), columns);
   EXPECT_EQ(Fields(lines[2]), columns);  // a failed FE truth: the error cells empty, not missing
   EXPECT_EQ(lines[0].rfind("order,chain,label,azimuth_deg,zenith_deg,triangle,converged,", 0), 0u) << lines[0];
   EXPECT_NE(lines[0].find(",n_inside_far,rms_initial_inside_far_mm,rms_improved_inside_far_mm,max_initial_inside_far_mm,"
-                          "max_improved_inside_far_mm,n_inside_near,"),
+                          "max_improved_inside_far_mm,rms_edge_inside_far_mm,max_edge_inside_far_mm,n_inside_near,"),
             std::string::npos);
   EXPECT_EQ(lines[0].substr(lines[0].size() - 19), ",truth_time_s,x,y,z");
   // Converged: mm with 6 decimals, the ratio with 6, the FE time with 4.
@@ -154,7 +159,7 @@ TEST(StudiesErrorStudyTables, LevelTotalsAndSummary) {
   EXPECT_EQ(sum[1].rfind("12.4,12.123457,inside_far,1.000,2.236068,", 0), 0u) << sum[1];
   const std::vector<std::string> rows = Lines(ConvergenceTable({lv}).Text());
   EXPECT_EQ(rows.size(), static_cast<size_t>(1 + 2 * (kNumActuatorClasses + 1)));
-  EXPECT_EQ(Fields(rows[0]), 12);
+  EXPECT_EQ(Fields(rows[0]), 14);  // 12 + rms and max of the edge model
 }
 
 TEST(StudiesErrorStudySetUp, KnotMidpointsAroundATemperature) {

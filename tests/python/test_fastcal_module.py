@@ -155,25 +155,29 @@ def test_batch_into_out_reuses_the_callers_array(db):
 def test_query_batch_releases_the_gil(db):
     """While one thread is inside query_batch, another Python thread executes bytecode.
 
-    The main thread stamps perf_counter() in a loop while a worker runs one long batch.
-    If query_batch held the GIL, no Python bytecode could run between the worker's entry
-    into the call and its return, so no stamp could fall in the middle half of that
-    interval (the GIL is only handed over between bytecodes, never inside a C call
-    that keeps it). With the GIL released there are thousands. The count does not depend
-    on the machine's speed or load beyond the batch lasting a few switch intervals
-    (0.005 s): it is checked to last at least 0.1 s.
+    The main thread stamps perf_counter() in a loop while a worker runs six batches into
+    one result array allocated and written beforehand (so that no call faults in fresh
+    pages: the kernel's page population of a new 140 MB result holds the process's
+    memory-map lock, which stalls the stamping thread's own allocations whatever the
+    GIL does). If query_batch held the GIL, no Python bytecode could run between the
+    worker's entry into a call and its return, so no stamp could fall in the middle half
+    of any call (the GIL is only handed over between bytecodes, never inside a C call
+    that keeps it). With the GIL released there are thousands. The batches together are
+    checked to last at least 0.1 s (20 switch intervals of 0.005 s).
     """
     import threading
     import time
     rng = np.random.default_rng(5)
     n = 8000
     az, zen, t = rng.uniform(24, 36, n), rng.uniform(13, 17.5, n), rng.uniform(10, 30, n)
-    span = {}
+    out = np.zeros((n, db.num_actuators))
+    spans = []
 
     def worker():
-        span["start"] = time.perf_counter()
-        db.query_batch(az, zen, t)
-        span["end"] = time.perf_counter()
+        for _ in range(6):
+            start = time.perf_counter()
+            db.query_batch(az, zen, t, out=out)
+            spans.append((start, time.perf_counter()))
 
     th = threading.Thread(target=worker)
     stamps = []
@@ -181,8 +185,12 @@ def test_query_batch_releases_the_gil(db):
     while th.is_alive():
         stamps.append(time.perf_counter())
     th.join()
-    duration = span["end"] - span["start"]
-    assert duration > 0.1, f"the batch took {duration:.3f} s: too short to tell"
-    lo, hi = span["start"] + 0.25 * duration, span["end"] - 0.25 * duration
-    inside = sum(1 for s in stamps if lo < s < hi)
-    assert inside > 100, f"only {inside} Python steps of another thread during the middle of a {duration:.2f} s batch: the GIL is held"
+    total = sum(end - start for start, end in spans)
+    assert total > 0.1, f"the batches took {total:.3f} s: too short to tell"
+    stamps = np.array(stamps)
+    inside = []
+    for start, end in spans:
+        lo, hi = start + 0.25 * (end - start), end - 0.25 * (end - start)
+        inside.append(int(np.count_nonzero((stamps > lo) & (stamps < hi))))
+    assert sum(inside) > 100 and min(inside) > 0, (
+        f"Python steps of another thread during the middle halves of six batches ({total:.2f} s in all): {inside}: the GIL is held")
