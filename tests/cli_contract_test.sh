@@ -128,7 +128,7 @@ check "diff with one --db: exit 64, saying twice" "[ $rc -eq 64 ] && grep -q 'tw
 check "build --temperatures-c 10:5 is refused, naming the syntax" "[ $rc -eq 1 ] && grep -q 'give FIRST:STEP:LAST or a comma list' '$work/err' && [ ! -e '$work/x.h5' ]"
 for c in build error-study twin-study update-model; do
   "$fastcal" $c --help >"$work/help.txt"
-  check "$c --threads defaults to 0 (all cores)" "grep -- '--threads' '$work/help.txt' | grep -q '0: all cores' && grep -- '--threads' '$work/help.txt' | grep -q 'NONNEGATIVE=0'"
+  check "$c --threads defaults to 0 (all cores)" "grep -- '--threads' '$work/help.txt' | grep -q '0: all cores' && grep -- '--threads' '$work/help.txt' | grep -Eq -- '--threads +[^ ]*=0( |\$)'"
 done
 "$fastcal" serve --help >"$work/help.txt"
 check "serve's HTTP workers are --http-threads (its --threads hidden)" "grep -q -- '--http-threads' '$work/help.txt' && ! grep -q -- ' --threads' '$work/help.txt'"
