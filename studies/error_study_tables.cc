@@ -15,24 +15,21 @@ namespace {
 
 std::string Exact(double x) { return models::ExactDouble(x); }
 
-// The columns of the error-against-truth part of fig7.csv and temperature.csv.
-const std::vector<std::string> kStudyErrorColumns = {"rms_initial_mm",
-                                                     "rms_improved_mm",
-                                                     "rms_aperture_initial_mm",
-                                                     "rms_aperture_improved_mm",
-                                                     "ratio",
-                                                     "max_initial_mm",
-                                                     "max_improved_mm",
-                                                     "rms_edge_mm",
-                                                     "rms_aperture_edge_mm",
-                                                     "ratio_edge",
-                                                     "max_edge_mm",
-                                                     "actuators",
-                                                     "aperture_actuators",
-                                                     "truth_released"};
+// The error-against-truth cells of one apex (StrokeErrors), in map.csv, fig7.csv and
+// temperature.csv alike.
+const std::vector<std::string> kErrorColumns = {"rms_initial_mm",
+                                                "rms_improved_mm",
+                                                "rms_aperture_initial_mm",
+                                                "rms_aperture_improved_mm",
+                                                "ratio",
+                                                "max_initial_mm",
+                                                "max_improved_mm",
+                                                "rms_edge_mm",
+                                                "rms_aperture_edge_mm",
+                                                "ratio_edge",
+                                                "max_edge_mm"};
 
-void SetStudyErrors(const StudyRow& r, CsvTable* t) {
-  const auto& e = r.errors;
+void SetErrors(const StrokeErrors& e, CsvTable* t) {
   t->Set("rms_initial_mm", Mm(e.rms_initial_m))
       .Set("rms_improved_mm", Mm(e.rms_improved_m))
       .Set("rms_aperture_initial_mm", Mm(e.rms_aperture_initial_m))
@@ -43,16 +40,22 @@ void SetStudyErrors(const StudyRow& r, CsvTable* t) {
       .Set("rms_edge_mm", Mm(e.rms_edge_m))
       .Set("rms_aperture_edge_mm", Mm(e.rms_aperture_edge_m))
       .Set("ratio_edge", fmt::format("{:.6f}", e.ratio_edge()))
-      .Set("max_edge_mm", Mm(e.max_edge_m))
-      .Set("actuators", e.actuators)
-      .Set("aperture_actuators", e.aperture_actuators)
-      .Set("truth_released", r.truth_released);
+      .Set("max_edge_mm", Mm(e.max_edge_m));
+}
+
+void SetStudyErrors(const StudyRow& r, CsvTable* t) {
+  const auto& e = r.errors;
+  SetErrors(e, t);
+  t->Set("actuators", e.actuators).Set("aperture_actuators", e.aperture_actuators).Set("truth_released", r.truth_released);
 }
 
 std::vector<std::string> Concat(std::vector<std::string> a, const std::vector<std::string>& b) {
   a.insert(a.end(), b.begin(), b.end());
   return a;
 }
+
+// The columns of the error-against-truth part of fig7.csv and temperature.csv.
+const std::vector<std::string> kStudyErrorColumns = Concat(kErrorColumns, {"actuators", "aperture_actuators", "truth_released"});
 
 }  // namespace
 
@@ -92,28 +95,9 @@ MapClassTotals AggregateMapByClass(const std::vector<MapRow>& rows) {
 }
 
 CsvTable MapTable(const ErrorMapResult& res) {
-  std::vector<std::string> cols = {"order",
-                                   "chain",
-                                   "label",
-                                   "azimuth_deg",
-                                   "zenith_deg",
-                                   "triangle",
-                                   "converged",
-                                   "cold_start",
-                                   "rim_sliver",
-                                   "entries_released",
-                                   "truth_released",
-                                   "rms_initial_mm",
-                                   "rms_improved_mm",
-                                   "rms_aperture_initial_mm",
-                                   "rms_aperture_improved_mm",
-                                   "ratio",
-                                   "max_initial_mm",
-                                   "max_improved_mm",
-                                   "rms_edge_mm",
-                                   "rms_aperture_edge_mm",
-                                   "ratio_edge",
-                                   "max_edge_mm"};
+  std::vector<std::string> cols = {"order",     "chain",      "label",      "azimuth_deg",      "zenith_deg",    "triangle",
+                                   "converged", "cold_start", "rim_sliver", "entries_released", "truth_released"};
+  cols = Concat(cols, kErrorColumns);
   for (const auto& c : ActuatorClassNames())
     for (const char* q :
          {"n_{}", "rms_initial_{}_mm", "rms_improved_{}_mm", "max_initial_{}_mm", "max_improved_{}_mm", "rms_edge_{}_mm", "max_edge_{}_mm"})
@@ -145,17 +129,7 @@ CsvTable MapTable(const ErrorMapResult& res) {
       t.Set("truth_time_s", fmt::format("{}", r.truth_time_s));
       continue;
     }
-    t.Set("rms_initial_mm", Mm(e.rms_initial_m))
-        .Set("rms_improved_mm", Mm(e.rms_improved_m))
-        .Set("rms_aperture_initial_mm", Mm(e.rms_aperture_initial_m))
-        .Set("rms_aperture_improved_mm", Mm(e.rms_aperture_improved_m))
-        .Set("ratio", fmt::format("{:.6f}", e.ratio()))
-        .Set("max_initial_mm", Mm(e.max_initial_m))
-        .Set("max_improved_mm", Mm(e.max_improved_m))
-        .Set("rms_edge_mm", Mm(e.rms_edge_m))
-        .Set("rms_aperture_edge_mm", Mm(e.rms_aperture_edge_m))
-        .Set("ratio_edge", fmt::format("{:.6f}", e.ratio_edge()))
-        .Set("max_edge_mm", Mm(e.max_edge_m));
+    SetErrors(e, &t);
     for (int c = 0; c < kNumActuatorClasses; ++c) {
       const auto& ce = d.by_class[c];
       const std::string& n = ActuatorClassNames()[static_cast<size_t>(c)];
