@@ -12,7 +12,13 @@
 //
 // Usage: calibration_bench [--model TOML] [--dump FILE] [--compare FILE] [--determinism]
 //                          [--no-reuse] [--no-keep] [--no-reduced] [--no-predictor] [--forcing ETA] [--verify-cg N]
-//                          [--refactor-after N]
+//                          [--refactor-after N] [--samples LIST]
+//   --samples LIST  only these of the 24 sample apexes (comma-separated indices 0-23;
+//                   sample 4 r + j is ring r (zenith 5, 12, 19, 26, 33, 39 deg), azimuth j),
+//                   e.g. for a profile under callgrind: `--samples 1,10,22`. Each kind of
+//                   calibration runs inside its own function (ColdCalibration,
+//                   WarmApexCalibration, WarmTemperatureCalibration) so that
+//                   `valgrind --tool=callgrind --toggle-collect=<that name>` profiles one kind;
 //   --dump FILE     write every result's strokes (one line per calibration) to FILE;
 //   --compare FILE  report the largest stroke difference to a file written by --dump;
 //   --determinism   redo both warm sequences with a fresh calibrator, report max |dS|;
@@ -46,13 +52,15 @@ struct Args {
   std::string model = std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml";
   std::string dump, compare;
   bool determinism = false;
+  std::vector<int> samples;  // empty: all 24
   fastcal::calib::CalibrationOptions options;
 };
 
 [[noreturn]] void Usage(const char* why) {
   std::fprintf(stderr,
                "calibration_bench: %s\nusage: calibration_bench [--model TOML] [--dump FILE] [--compare FILE] "
-               "[--determinism]\n",
+               "[--determinism] [--no-reuse] [--no-keep] [--no-reduced] [--no-predictor] [--forcing ETA] [--verify-cg N] "
+               "[--refactor-after N] [--samples LIST]\n",
                why);
   std::exit(2);
 }
@@ -96,7 +104,17 @@ Args Parse(int argc, char** argv) {
       a.options.verification.max_cg_iterations = std::stoi(v);
     else if (k == "--refactor-after")
       a.options.krylov_refactor_iterations = std::stoi(v);
-    else
+    else if (k == "--samples") {
+      std::stringstream ss(v);
+      std::string item;
+      while (std::getline(ss, item, ',')) {
+        char* end = nullptr;
+        const long x = std::strtol(item.c_str(), &end, 10);
+        if (item.empty() || *end != '\0' || x < 0 || x > 23) Usage(("--samples: '" + item + "' is not a sample index 0-23").c_str());
+        a.samples.push_back(static_cast<int>(x));
+      }
+      if (a.samples.empty()) Usage("--samples: empty list");
+    }    else
       Usage(("unknown option " + k).c_str());
   }
   return a;
@@ -136,6 +154,19 @@ CalibrationResult Timed(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis
   *cpu_s = ThreadCpuSeconds() - c0;
   return r;
 }
+// One function per kind of calibration, so that callgrind can profile one kind
+// (--toggle-collect=ColdCalibration etc.).
+__attribute__((noinline)) CalibrationResult ColdCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t, double* cpu_s) {
+  return Timed(cal, axis, t, nullptr, cpu_s);
+}
+__attribute__((noinline)) CalibrationResult WarmApexCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t,
+                                                                const CalibrationResult& warm, double* cpu_s) {
+  return Timed(cal, axis, t, &warm, cpu_s);
+}
+__attribute__((noinline)) CalibrationResult WarmTemperatureCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t,
+                                                                       const CalibrationResult& warm, double* cpu_s) {
+  return Timed(cal, axis, t, &warm, cpu_s);
+}
 
 void Print(const Row& row) {
   const auto& p = row.r.report;
@@ -149,6 +180,7 @@ void Print(const Row& row) {
 }
 
 void Summarise(const char* what, const std::vector<Row>& rows) {
+  if (rows.empty()) return;
   std::vector<double> t, cpu, it, fa, kr, vt;
   for (const Row& r : rows) {
     t.push_back(r.r.report.time_s);
@@ -173,23 +205,25 @@ void Summarise(const char* what, const std::vector<Row>& rows) {
 
 // The benchmark's sequence on `cal`: for every sample apex and base temperature, the
 // neighbour cold, the apex warm from it, the apex 5 C warmer warm from that.
-void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, std::vector<Row>* cold, std::vector<Row>* apex, std::vector<Row>* temp) {
+void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, const std::vector<int>& only, std::vector<Row>* cold, std::vector<Row>* apex,
+               std::vector<Row>* temp) {
   constexpr double kStepDeg = 11.0 / 300.0 * 180.0 / M_PI;  // 11 m on the 300 m sphere
   const double zeniths[] = {5, 12, 19, 26, 33, 39};
   int sample = 0;
   for (int ring = 0; ring < 6; ++ring)
     for (int j = 0; j < 4; ++j, ++sample) {
+      if (!only.empty() && std::find(only.begin(), only.end(), sample) == only.end()) continue;
       const double az = 90.0 * j + 22.5 * ring, zen = zeniths[ring];
       const bool radial = sample % 2 == 0;
       const double qaz = radial ? az : az + kStepDeg / std::sin(zen * M_PI / 180.0);
       const double qzen = radial ? zen - kStepDeg : zen;
       for (const double t0 : {-10.0, 20.0}) {
         Row q{"cold", qaz, qzen, t0, {}};
-        q.r = Timed(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), qaz, qzen).axis(), t0, nullptr, &q.cpu_s);
+        q.r = ColdCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), qaz, qzen).axis(), t0, &q.cpu_s);
         Row p{"apex", az, zen, t0, {}};
-        p.r = Timed(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0, &q.r, &p.cpu_s);
+        p.r = WarmApexCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0, q.r, &p.cpu_s);
         Row pt{"temp", az, zen, t0 + 5.0, {}};
-        pt.r = Timed(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0 + 5.0, &p.r, &pt.cpu_s);
+        pt.r = WarmTemperatureCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0 + 5.0, p.r, &pt.cpu_s);
         cold->push_back(std::move(q));
         apex->push_back(std::move(p));
         temp->push_back(std::move(pt));
@@ -220,7 +254,7 @@ int main(int argc, char** argv) {
   VirtualCalibrator cal(m, args.options);
 
   std::vector<Row> cold, apex, temp;
-  Sequences(cal, m, &cold, &apex, &temp);
+  Sequences(cal, m, args.samples, &cold, &apex, &temp);
   for (size_t k = 0; k < cold.size(); ++k) Print(cold[k]), Print(apex[k]), Print(temp[k]);
 
   std::vector<Row> warm(apex);
@@ -302,7 +336,7 @@ int main(int argc, char** argv) {
   if (args.determinism) {
     VirtualCalibrator cal2(m, args.options);
     std::vector<Row> cold2, apex2, temp2;
-    Sequences(cal2, m, &cold2, &apex2, &temp2);
+    Sequences(cal2, m, args.samples, &cold2, &apex2, &temp2);
     double worst = 0;
     for (size_t k = 0; k < cold.size(); ++k) {
       worst = std::max(worst, (cold2[k].r.strokes_m - cold[k].r.strokes_m).lpNorm<Eigen::Infinity>());
