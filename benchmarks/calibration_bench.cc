@@ -12,7 +12,13 @@
 //
 // Usage: calibration_bench [--model TOML] [--dump FILE] [--compare FILE] [--determinism]
 //                          [--no-reuse] [--no-keep] [--no-reduced] [--no-predictor] [--forcing ETA] [--verify-cg N]
-//                          [--refactor-after N] [--samples LIST]
+//                          [--refactor-after N] [--samples LIST] [--chain K] [--temperature-predictor D]
+//   --chain K       after the temperature step, K more steps of 5 C along the apex's
+//                   temperature chain (T0 + 10, ..., T0 + 5 (K + 1)), each warm from the
+//                   one before ("chain" rows), as a database build's chain continues;
+//   --temperature-predictor D  start each chain step from the polynomial of degree D
+//                   (0: none, the entry before; 1: linear; 2: quadratic) through the
+//                   apex's entries before it (calib/chain_predictor.h; fewer at the chain's start);
 //   --samples LIST  only these of the 24 sample apexes (comma-separated indices 0-23;
 //                   sample 4 r + j is ring r (zenith 5, 12, 19, 26, 33, 39 deg), azimuth j),
 //                   e.g. for a profile under callgrind: `--samples 1,10,22`. Each kind of
@@ -27,6 +33,7 @@
 //   geometric_predictor, max_krylov_forcing, verification.max_cg_iterations,
 //   krylov_refactor_iterations) to compare.
 #include "calib/calibration.h"
+#include "calib/chain_predictor.h"
 
 #include <algorithm>
 #include <chrono>
@@ -53,6 +60,7 @@ struct Args {
   std::string dump, compare;
   bool determinism = false;
   std::vector<int> samples;  // empty: all 24
+  int chain = 0, predictor_degree = 0;
   fastcal::calib::CalibrationOptions options;
 };
 
@@ -60,7 +68,7 @@ struct Args {
   std::fprintf(stderr,
                "calibration_bench: %s\nusage: calibration_bench [--model TOML] [--dump FILE] [--compare FILE] "
                "[--determinism] [--no-reuse] [--no-keep] [--no-reduced] [--no-predictor] [--forcing ETA] [--verify-cg N] "
-               "[--refactor-after N] [--samples LIST]\n",
+               "[--refactor-after N] [--samples LIST] [--chain K] [--temperature-predictor D]\n",
                why);
   std::exit(2);
 }
@@ -104,7 +112,13 @@ Args Parse(int argc, char** argv) {
       a.options.verification.max_cg_iterations = std::stoi(v);
     else if (k == "--refactor-after")
       a.options.krylov_refactor_iterations = std::stoi(v);
-    else if (k == "--samples") {
+    else if (k == "--chain") {
+      a.chain = std::stoi(v);
+      if (a.chain < 0) Usage("--chain: must be >= 0");
+    } else if (k == "--temperature-predictor") {
+      a.predictor_degree = std::stoi(v);
+      if (a.predictor_degree < 0 || a.predictor_degree > 2) Usage("--temperature-predictor: must be 0, 1 or 2");
+    } else if (k == "--samples") {
       std::stringstream ss(v);
       std::string item;
       while (std::getline(ss, item, ',')) {
@@ -205,8 +219,9 @@ void Summarise(const char* what, const std::vector<Row>& rows) {
 
 // The benchmark's sequence on `cal`: for every sample apex and base temperature, the
 // neighbour cold, the apex warm from it, the apex 5 C warmer warm from that.
-void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, const std::vector<int>& only, std::vector<Row>* cold, std::vector<Row>* apex,
-               std::vector<Row>* temp) {
+void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, const Args& args, std::vector<Row>* cold, std::vector<Row>* apex,
+               std::vector<Row>* temp, std::vector<Row>* chain) {
+  const std::vector<int>& only = args.samples;
   constexpr double kStepDeg = 11.0 / 300.0 * 180.0 / M_PI;  // 11 m on the 300 m sphere
   const double zeniths[] = {5, 12, 19, 26, 33, 39};
   int sample = 0;
@@ -224,6 +239,18 @@ void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, const std::vecto
         p.r = WarmApexCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0, q.r, &p.cpu_s);
         Row pt{"temp", az, zen, t0 + 5.0, {}};
         pt.r = WarmTemperatureCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0 + 5.0, p.r, &pt.cpu_s);
+        std::vector<CalibrationResult> along = {p.r, pt.r};
+        for (int c = 0; c < args.chain; ++c) {
+          const double t = t0 + 5.0 * (c + 2);
+          std::vector<const CalibrationResult*> prev;
+          for (size_t b = along.size() - std::min<size_t>(along.size(), args.predictor_degree + 1); b < along.size(); ++b)
+            prev.push_back(&along[b]);
+          const CalibrationResult start = fastcal::calib::ExtrapolateAlongTemperature(m.structure(), prev, t);
+          Row pc{"chain", az, zen, t, {}};
+          pc.r = WarmTemperatureCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t, start, &pc.cpu_s);
+          along.push_back(pc.r);
+          chain->push_back(std::move(pc));
+        }
         cold->push_back(std::move(q));
         apex->push_back(std::move(p));
         temp->push_back(std::move(pt));
@@ -253,9 +280,12 @@ int main(int argc, char** argv) {
   const ReflectorModel m = ReflectorModel::Load(args.model);
   VirtualCalibrator cal(m, args.options);
 
-  std::vector<Row> cold, apex, temp;
-  Sequences(cal, m, args.samples, &cold, &apex, &temp);
-  for (size_t k = 0; k < cold.size(); ++k) Print(cold[k]), Print(apex[k]), Print(temp[k]);
+  std::vector<Row> cold, apex, temp, chain;
+  Sequences(cal, m, args, &cold, &apex, &temp, &chain);
+  for (size_t k = 0; k < cold.size(); ++k) {
+    Print(cold[k]), Print(apex[k]), Print(temp[k]);
+    for (int c = 0; c < args.chain; ++c) Print(chain[k * args.chain + c]);
+  }
 
   std::vector<Row> warm(apex);
   warm.insert(warm.end(), temp.begin(), temp.end());
@@ -278,6 +308,19 @@ int main(int argc, char** argv) {
   for (const Row& r : warm)
     if (r.zen >= 35.0) rim.push_back(r);
   if (!rim.empty()) Summarise("warm, zenith >= 35 deg", rim);
+  if (!chain.empty()) {
+    Summarise("chain steps", chain);
+    std::vector<Row> chain_rim;
+    for (const Row& r : chain)
+      if (r.zen >= 35.0) chain_rim.push_back(r);
+    Summarise("chain steps, zenith >= 35", chain_rim);
+    std::vector<double> rounds;
+    for (const Row& r : chain) rounds.push_back(r.r.report.active_set_rounds);
+    double total_cpu = 0, total_it = 0, total_kr = 0;
+    for (const Row& r : chain) total_cpu += r.cpu_s, total_it += r.r.report.iterations, total_kr += r.r.report.krylov_iterations;
+    std::printf("chain steps (predictor degree %d): %zu calibrations, cpu total %.1f ms, Newton it total %.0f, Krylov it total %.0f, rounds median %.1f\n",
+                args.predictor_degree, chain.size(), 1e3 * total_cpu, total_it, total_kr, Median(rounds));
+  }
   int unsafe = 0, released_stress = 0;
   for (const Row& r : warm) {
     unsafe += !r.r.report.safe;
@@ -287,12 +330,15 @@ int main(int argc, char** argv) {
   int failed = 0;
   for (const Row& r : cold) failed += !r.r.report.converged;
   for (const Row& r : warm) failed += !r.r.report.converged;
+  for (const Row& r : chain) failed += !r.r.report.converged;
   double worst_shape = 0, worst_verify = 0;
-  for (const Row& r : warm) {
+  std::vector<Row> checked(warm);
+  checked.insert(checked.end(), chain.begin(), chain.end());
+  for (const Row& r : checked) {
     worst_shape = std::max(worst_shape, r.r.report.max_shape_error_m);
     worst_verify = std::max(worst_verify, r.r.report.verification_max_diff_m);
   }
-  std::printf("warm: %d failed, worst tracking shape error %.2e m, worst verification diff %.2e m\n", failed, worst_shape, worst_verify);
+  std::printf("warm and chain: %d failed (cold included), worst tracking shape error %.2e m, worst verification diff %.2e m\n", failed, worst_shape, worst_verify);
   std::vector<double> tw, cw;
   for (const Row& r : warm) tw.push_back(r.r.report.time_s), cw.push_back(r.cpu_s);
   const double entries = 4101.0 * 11.0;
@@ -303,7 +349,7 @@ int main(int argc, char** argv) {
       entries, 1e3 * Median(tw), 1e3 * Median(cw), entries * Median(tw) / 2.0 / 60.0, entries * Median(cw) / 2.0 / 60.0);
 
   std::vector<const Row*> all;
-  for (const auto* rows : {&cold, &apex, &temp})
+  for (const auto* rows : {&cold, &apex, &temp, &chain})
     for (const Row& r : *rows) all.push_back(&r);
   if (!args.dump.empty()) {
     std::ofstream out(args.dump);
@@ -335,14 +381,16 @@ int main(int argc, char** argv) {
   }
   if (args.determinism) {
     VirtualCalibrator cal2(m, args.options);
-    std::vector<Row> cold2, apex2, temp2;
-    Sequences(cal2, m, args.samples, &cold2, &apex2, &temp2);
+    std::vector<Row> cold2, apex2, temp2, chain2;
+    Sequences(cal2, m, args, &cold2, &apex2, &temp2, &chain2);
     double worst = 0;
     for (size_t k = 0; k < cold.size(); ++k) {
       worst = std::max(worst, (cold2[k].r.strokes_m - cold[k].r.strokes_m).lpNorm<Eigen::Infinity>());
       worst = std::max(worst, (apex2[k].r.strokes_m - apex[k].r.strokes_m).lpNorm<Eigen::Infinity>());
       worst = std::max(worst, (temp2[k].r.strokes_m - temp[k].r.strokes_m).lpNorm<Eigen::Infinity>());
     }
+    for (size_t k = 0; k < chain.size(); ++k)
+      worst = std::max(worst, (chain2[k].r.strokes_m - chain[k].r.strokes_m).lpNorm<Eigen::Infinity>());
     std::printf("determinism: same sequence on a fresh calibrator, max |dS| = %.3e m (%s)\n", worst,
                 worst == 0 ? "bit-identical" : "DIFFERS");
   }
