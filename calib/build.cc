@@ -1,4 +1,5 @@
 #include "calib/build.h"
+#include "calib/chain_predictor.h"
 
 #include "calib/database_header.h"
 #include "calib/target_surface.h"
@@ -123,7 +124,13 @@ void CalibrationFields(const std::string& prefix, const CalibrationOptions& o, s
   add("verification.cholesky.serial", Flag(v.cholesky.serial));
 }
 
-constexpr const char* kBuildOrder = "breadth-first tree from the zenith point; chains over increasing temperature";
+// The cold build's starts: an apex's first entry from its parent's first, the second
+// from the first, the others from the polynomial through the apex's last (up to
+// kChainPredictorEntries) entries, extrapolated in temperature (calib/chain_predictor.h).
+constexpr size_t kChainPredictorEntries = 3;
+constexpr const char* kBuildOrder =
+    "breadth-first tree from the zenith point; chains over increasing temperature; each entry from the apex's last three entries "
+    "extrapolated in temperature";
 // A warm-started build's order: the same chains; each entry starts from the chain
 // neighbour's new solution plus the old database's change between the two entries.
 constexpr const char* kWarmBuildOrder =
@@ -539,6 +546,10 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         auto old_converged = [&](int t, int q) {
           return old && old->status[static_cast<size_t>(t) * np + q] == database::EntryStatus::kConverged;
         };
+        // This apex's last entries along the chain (at most kChainPredictorEntries,
+        // consecutive, converged): the cold build starts each entry from their
+        // extrapolation in temperature (issue 18, calib/chain_predictor.h).
+        std::vector<CalibrationResult> along;
         for (int j = 0; j < nt; ++j) {
           const auto t0 = std::chrono::steady_clock::now();
           // Warm start (issue 16): the neighbour moved by the old database's change; with
@@ -546,6 +557,12 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
           // entry that failed: the cold build's start.
           const CalibrationResult* start = have_warm ? &warm : nullptr;
           CalibrationResult predicted;
+          if (!old && along.size() >= 2) {
+            std::vector<const CalibrationResult*> prev;
+            for (const CalibrationResult& a : along) prev.push_back(&a);
+            predicted = ExtrapolateAlongTemperature(model.structure(), prev, temps[j]);
+            start = &predicted;
+          }
           if (old_converged(j, p)) {
             if (have_warm && old_converged(warm_t, warm_p)) {
               predicted = PredictFromOld(model, o.calibration, warm, axis, *old, warm_t, warm_p, j, p);
@@ -566,10 +583,17 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
           database::EntryRecord e = ToRecord(j, p, r, attempts, na);
           const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           if (r.report.converged) {
+            if (attempts == 1) {
+              along.push_back(r);
+              if (along.size() > kChainPredictorEntries) along.erase(along.begin());
+            } else {
+              along.clear();  // a retried entry's solution may lie on another branch of the active set
+            }
             warm = std::move(r);
             have_warm = true;
             warm_t = j, warm_p = p;
           } else {
+            along.clear();
             failed++;
           }
           e.time_s = wall;  // informational; not part of the deterministic table

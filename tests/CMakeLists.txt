@@ -77,6 +77,7 @@ fastcal_test(calib_coupled_system_test verification fastcal_calib)
 fastcal_test(calib_calibration_test verification fastcal_calib)
 fastcal_test(calib_verification_test verification fastcal_calib)
 fastcal_test(calib_reduced_preconditioner_test verification fastcal_calib fastcal_linalg)
+fastcal_test(calib_chain_predictor_test verification fastcal_calib)
 fastcal_test(calib_build_identity_test unit fastcal_calib)
 fastcal_test(calib_database_header_test unit fastcal_calib)
 # twin/, studies/
