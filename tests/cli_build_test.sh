@@ -10,7 +10,10 @@ trap 'kill $(jobs -p) 2>/dev/null; rm -rf "$work"' EXIT
 cd "$work"
 fail=0
 check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
-small=(--layout small --small-rings 1 --small-zenith-deg 12 --temperatures-c 10:10:20)
+# Four temperatures: each chain's third and fourth entries start from the linear and the
+# quadratic extrapolation of the entries before (calib/chain_predictor.h), so the
+# thread-count, shard and resume identities below cover the temperature predictor.
+small=(--layout small --small-rings 1 --small-zenith-deg 12 --temperatures-c 10:5:25)
 
 "$fastcal" -q build "${small[@]}" --threads 2 --out a.h5
 check "build with 2 threads exits 0" "[ $? -eq 0 ] && [ -s a.h5 ] && [ ! -e a.h5.journal ]"
@@ -20,8 +23,8 @@ f = h5py.File('a.h5', 'r')
 assert f.attrs['format'] in (b'fastcal-database', 'fastcal-database'), f.attrs['format']
 assert int(f.attrs['format_version']) == 3 and int(f.attrs['complete']) == 1
 s = f['strokes_m']; nt, npnt, na = s.shape
-assert na == 2226 and nt == 2 and npnt == f['layout/azimuth_deg'].shape[0] == f['layout/zenith_deg'].shape[0]
-assert f['layout/topology'].shape[1] == 6 and f['layout/temperatures_c'][:].tolist() == [10.0, 20.0]
+assert na == 2226 and nt == 4 and npnt == f['layout/azimuth_deg'].shape[0] == f['layout/zenith_deg'].shape[0]
+assert f['layout/topology'].shape[1] == 6 and f['layout/temperatures_c'][:].tolist() == [10.0, 15.0, 20.0, 25.0]
 assert s.chunks[0] == 1 and s.chunks[2] == 2226 and s.compression is None and s.fletcher32 and s.attrs['units'] in (b'm', 'm')
 assert f['entries/actuator_status'].compression == 'gzip'
 assert (f['entries/status'][:] == 1).all() and np.isfinite(s[:]).all()
