@@ -168,16 +168,17 @@ CalibrationResult Timed(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis
   *cpu_s = ThreadCpuSeconds() - c0;
   return r;
 }
-// One function per kind of calibration, so that callgrind can profile one kind
+// One function per kind of calibration, so that callgrind can profile one kind (noipa:
+// never inlined, and never folded into one by identical-code folding)
 // (--toggle-collect=ColdCalibration etc.).
-__attribute__((noinline)) CalibrationResult ColdCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t, double* cpu_s) {
+__attribute__((noipa)) CalibrationResult ColdCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t, double* cpu_s) {
   return Timed(cal, axis, t, nullptr, cpu_s);
 }
-__attribute__((noinline)) CalibrationResult WarmApexCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t,
+__attribute__((noipa)) CalibrationResult WarmApexCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t,
                                                                 const CalibrationResult& warm, double* cpu_s) {
   return Timed(cal, axis, t, &warm, cpu_s);
 }
-__attribute__((noinline)) CalibrationResult WarmTemperatureCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t,
+__attribute__((noipa)) CalibrationResult WarmTemperatureCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t,
                                                                        const CalibrationResult& warm, double* cpu_s) {
   return Timed(cal, axis, t, &warm, cpu_s);
 }
