@@ -1,6 +1,6 @@
 #include "calib/build.h"
-#include "calib/chain_predictor.h"
 
+#include "calib/chain_predictor.h"
 #include "calib/database_header.h"
 #include "calib/target_surface.h"
 #include "database/journal.h"
