@@ -12,7 +12,19 @@
 //
 // Usage: calibration_bench [--model TOML] [--dump FILE] [--compare FILE] [--determinism]
 //                          [--no-reuse] [--no-keep] [--no-reduced] [--no-predictor] [--forcing ETA] [--verify-cg N]
-//                          [--refactor-after N]
+//                          [--refactor-after N] [--samples LIST] [--chain K] [--temperature-predictor D]
+//   --chain K       after the temperature step, K more steps of 5 C along the apex's
+//                   temperature chain (T0 + 10, ..., T0 + 5 (K + 1)), each warm from the
+//                   one before ("chain" rows), as a database build's chain continues;
+//   --temperature-predictor D  start each chain step from the polynomial of degree D
+//                   (0: none, the entry before; 1: linear; 2: quadratic) through the
+//                   apex's entries before it (calib/chain_predictor.h; fewer at the chain's start);
+//   --samples LIST  only these of the 24 sample apexes (comma-separated indices 0-23;
+//                   sample 4 r + j is ring r (zenith 5, 12, 19, 26, 33, 39 deg), azimuth j),
+//                   e.g. for a profile under callgrind: `--samples 1,10,22`. Each kind of
+//                   calibration runs inside its own function (ColdCalibration,
+//                   WarmApexCalibration, WarmTemperatureCalibration) so that
+//                   `valgrind --tool=callgrind --toggle-collect=<that name>` profiles one kind;
 //   --dump FILE     write every result's strokes (one line per calibration) to FILE;
 //   --compare FILE  report the largest stroke difference to a file written by --dump;
 //   --determinism   redo both warm sequences with a fresh calibrator, report max |dS|;
@@ -21,6 +33,7 @@
 //   geometric_predictor, max_krylov_forcing, verification.max_cg_iterations,
 //   krylov_refactor_iterations) to compare.
 #include "calib/calibration.h"
+#include "calib/chain_predictor.h"
 
 #include <algorithm>
 #include <chrono>
@@ -46,13 +59,16 @@ struct Args {
   std::string model = std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml";
   std::string dump, compare;
   bool determinism = false;
+  std::vector<int> samples;  // empty: all 24
+  int chain = 0, predictor_degree = 0;
   fastcal::calib::CalibrationOptions options;
 };
 
 [[noreturn]] void Usage(const char* why) {
   std::fprintf(stderr,
                "calibration_bench: %s\nusage: calibration_bench [--model TOML] [--dump FILE] [--compare FILE] "
-               "[--determinism]\n",
+               "[--determinism] [--no-reuse] [--no-keep] [--no-reduced] [--no-predictor] [--forcing ETA] [--verify-cg N] "
+               "[--refactor-after N] [--samples LIST] [--chain K] [--temperature-predictor D]\n",
                why);
   std::exit(2);
 }
@@ -96,7 +112,23 @@ Args Parse(int argc, char** argv) {
       a.options.verification.max_cg_iterations = std::stoi(v);
     else if (k == "--refactor-after")
       a.options.krylov_refactor_iterations = std::stoi(v);
-    else
+    else if (k == "--chain") {
+      a.chain = std::stoi(v);
+      if (a.chain < 0) Usage("--chain: must be >= 0");
+    } else if (k == "--temperature-predictor") {
+      a.predictor_degree = std::stoi(v);
+      if (a.predictor_degree < 0 || a.predictor_degree > 2) Usage("--temperature-predictor: must be 0, 1 or 2");
+    } else if (k == "--samples") {
+      std::stringstream ss(v);
+      std::string item;
+      while (std::getline(ss, item, ',')) {
+        char* end = nullptr;
+        const long x = std::strtol(item.c_str(), &end, 10);
+        if (item.empty() || *end != '\0' || x < 0 || x > 23) Usage(("--samples: '" + item + "' is not a sample index 0-23").c_str());
+        a.samples.push_back(static_cast<int>(x));
+      }
+      if (a.samples.empty()) Usage("--samples: empty list");
+    }    else
       Usage(("unknown option " + k).c_str());
   }
   return a;
@@ -136,6 +168,20 @@ CalibrationResult Timed(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis
   *cpu_s = ThreadCpuSeconds() - c0;
   return r;
 }
+// One function per kind of calibration, so that callgrind can profile one kind (noipa:
+// never inlined, and never folded into one by identical-code folding)
+// (--toggle-collect=ColdCalibration etc.).
+__attribute__((noipa)) CalibrationResult ColdCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t, double* cpu_s) {
+  return Timed(cal, axis, t, nullptr, cpu_s);
+}
+__attribute__((noipa)) CalibrationResult WarmApexCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t,
+                                                                const CalibrationResult& warm, double* cpu_s) {
+  return Timed(cal, axis, t, &warm, cpu_s);
+}
+__attribute__((noipa)) CalibrationResult WarmTemperatureCalibration(VirtualCalibrator& cal, const fastcal::calib::Vec3& axis, double t,
+                                                                       const CalibrationResult& warm, double* cpu_s) {
+  return Timed(cal, axis, t, &warm, cpu_s);
+}
 
 void Print(const Row& row) {
   const auto& p = row.r.report;
@@ -149,6 +195,7 @@ void Print(const Row& row) {
 }
 
 void Summarise(const char* what, const std::vector<Row>& rows) {
+  if (rows.empty()) return;
   std::vector<double> t, cpu, it, fa, kr, vt;
   for (const Row& r : rows) {
     t.push_back(r.r.report.time_s);
@@ -173,23 +220,38 @@ void Summarise(const char* what, const std::vector<Row>& rows) {
 
 // The benchmark's sequence on `cal`: for every sample apex and base temperature, the
 // neighbour cold, the apex warm from it, the apex 5 C warmer warm from that.
-void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, std::vector<Row>* cold, std::vector<Row>* apex, std::vector<Row>* temp) {
+void Sequences(VirtualCalibrator& cal, const ReflectorModel& m, const Args& args, std::vector<Row>* cold, std::vector<Row>* apex,
+               std::vector<Row>* temp, std::vector<Row>* chain) {
+  const std::vector<int>& only = args.samples;
   constexpr double kStepDeg = 11.0 / 300.0 * 180.0 / M_PI;  // 11 m on the 300 m sphere
   const double zeniths[] = {5, 12, 19, 26, 33, 39};
   int sample = 0;
   for (int ring = 0; ring < 6; ++ring)
     for (int j = 0; j < 4; ++j, ++sample) {
+      if (!only.empty() && std::find(only.begin(), only.end(), sample) == only.end()) continue;
       const double az = 90.0 * j + 22.5 * ring, zen = zeniths[ring];
       const bool radial = sample % 2 == 0;
       const double qaz = radial ? az : az + kStepDeg / std::sin(zen * M_PI / 180.0);
       const double qzen = radial ? zen - kStepDeg : zen;
       for (const double t0 : {-10.0, 20.0}) {
         Row q{"cold", qaz, qzen, t0, {}};
-        q.r = Timed(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), qaz, qzen).axis(), t0, nullptr, &q.cpu_s);
+        q.r = ColdCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), qaz, qzen).axis(), t0, &q.cpu_s);
         Row p{"apex", az, zen, t0, {}};
-        p.r = Timed(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0, &q.r, &p.cpu_s);
+        p.r = WarmApexCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0, q.r, &p.cpu_s);
         Row pt{"temp", az, zen, t0 + 5.0, {}};
-        pt.r = Timed(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0 + 5.0, &p.r, &pt.cpu_s);
+        pt.r = WarmTemperatureCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t0 + 5.0, p.r, &pt.cpu_s);
+        std::vector<CalibrationResult> along = {p.r, pt.r};
+        for (int c = 0; c < args.chain; ++c) {
+          const double t = t0 + 5.0 * (c + 2);
+          std::vector<const CalibrationResult*> prev;
+          for (size_t b = along.size() - std::min<size_t>(along.size(), args.predictor_degree + 1); b < along.size(); ++b)
+            prev.push_back(&along[b]);
+          const CalibrationResult start = fastcal::calib::ExtrapolateAlongTemperature(m.structure(), prev, t);
+          Row pc{"chain", az, zen, t, {}};
+          pc.r = WarmTemperatureCalibration(cal, Paraboloid(fastcal::models::ParaboloidOf(m.config()), az, zen).axis(), t, start, &pc.cpu_s);
+          along.push_back(pc.r);
+          chain->push_back(std::move(pc));
+        }
         cold->push_back(std::move(q));
         apex->push_back(std::move(p));
         temp->push_back(std::move(pt));
@@ -219,9 +281,12 @@ int main(int argc, char** argv) {
   const ReflectorModel m = ReflectorModel::Load(args.model);
   VirtualCalibrator cal(m, args.options);
 
-  std::vector<Row> cold, apex, temp;
-  Sequences(cal, m, &cold, &apex, &temp);
-  for (size_t k = 0; k < cold.size(); ++k) Print(cold[k]), Print(apex[k]), Print(temp[k]);
+  std::vector<Row> cold, apex, temp, chain;
+  Sequences(cal, m, args, &cold, &apex, &temp, &chain);
+  for (size_t k = 0; k < cold.size(); ++k) {
+    Print(cold[k]), Print(apex[k]), Print(temp[k]);
+    for (int c = 0; c < args.chain; ++c) Print(chain[k * args.chain + c]);
+  }
 
   std::vector<Row> warm(apex);
   warm.insert(warm.end(), temp.begin(), temp.end());
@@ -244,6 +309,19 @@ int main(int argc, char** argv) {
   for (const Row& r : warm)
     if (r.zen >= 35.0) rim.push_back(r);
   if (!rim.empty()) Summarise("warm, zenith >= 35 deg", rim);
+  if (!chain.empty()) {
+    Summarise("chain steps", chain);
+    std::vector<Row> chain_rim;
+    for (const Row& r : chain)
+      if (r.zen >= 35.0) chain_rim.push_back(r);
+    Summarise("chain steps, zenith >= 35", chain_rim);
+    std::vector<double> rounds;
+    for (const Row& r : chain) rounds.push_back(r.r.report.active_set_rounds);
+    double total_cpu = 0, total_it = 0, total_kr = 0;
+    for (const Row& r : chain) total_cpu += r.cpu_s, total_it += r.r.report.iterations, total_kr += r.r.report.krylov_iterations;
+    std::printf("chain steps (predictor degree %d): %zu calibrations, cpu total %.1f ms, Newton it total %.0f, Krylov it total %.0f, rounds median %.1f\n",
+                args.predictor_degree, chain.size(), 1e3 * total_cpu, total_it, total_kr, Median(rounds));
+  }
   int unsafe = 0, released_stress = 0;
   for (const Row& r : warm) {
     unsafe += !r.r.report.safe;
@@ -253,12 +331,15 @@ int main(int argc, char** argv) {
   int failed = 0;
   for (const Row& r : cold) failed += !r.r.report.converged;
   for (const Row& r : warm) failed += !r.r.report.converged;
+  for (const Row& r : chain) failed += !r.r.report.converged;
   double worst_shape = 0, worst_verify = 0;
-  for (const Row& r : warm) {
+  std::vector<Row> checked(warm);
+  checked.insert(checked.end(), chain.begin(), chain.end());
+  for (const Row& r : checked) {
     worst_shape = std::max(worst_shape, r.r.report.max_shape_error_m);
     worst_verify = std::max(worst_verify, r.r.report.verification_max_diff_m);
   }
-  std::printf("warm: %d failed, worst tracking shape error %.2e m, worst verification diff %.2e m\n", failed, worst_shape, worst_verify);
+  std::printf("warm and chain: %d failed (cold included), worst tracking shape error %.2e m, worst verification diff %.2e m\n", failed, worst_shape, worst_verify);
   std::vector<double> tw, cw;
   for (const Row& r : warm) tw.push_back(r.r.report.time_s), cw.push_back(r.cpu_s);
   const double entries = 4101.0 * 11.0;
@@ -269,7 +350,7 @@ int main(int argc, char** argv) {
       entries, 1e3 * Median(tw), 1e3 * Median(cw), entries * Median(tw) / 2.0 / 60.0, entries * Median(cw) / 2.0 / 60.0);
 
   std::vector<const Row*> all;
-  for (const auto* rows : {&cold, &apex, &temp})
+  for (const auto* rows : {&cold, &apex, &temp, &chain})
     for (const Row& r : *rows) all.push_back(&r);
   if (!args.dump.empty()) {
     std::ofstream out(args.dump);
@@ -301,14 +382,16 @@ int main(int argc, char** argv) {
   }
   if (args.determinism) {
     VirtualCalibrator cal2(m, args.options);
-    std::vector<Row> cold2, apex2, temp2;
-    Sequences(cal2, m, &cold2, &apex2, &temp2);
+    std::vector<Row> cold2, apex2, temp2, chain2;
+    Sequences(cal2, m, args, &cold2, &apex2, &temp2, &chain2);
     double worst = 0;
     for (size_t k = 0; k < cold.size(); ++k) {
       worst = std::max(worst, (cold2[k].r.strokes_m - cold[k].r.strokes_m).lpNorm<Eigen::Infinity>());
       worst = std::max(worst, (apex2[k].r.strokes_m - apex[k].r.strokes_m).lpNorm<Eigen::Infinity>());
       worst = std::max(worst, (temp2[k].r.strokes_m - temp[k].r.strokes_m).lpNorm<Eigen::Infinity>());
     }
+    for (size_t k = 0; k < chain.size(); ++k)
+      worst = std::max(worst, (chain2[k].r.strokes_m - chain[k].r.strokes_m).lpNorm<Eigen::Infinity>());
     std::printf("determinism: same sequence on a fresh calibrator, max |dS| = %.3e m (%s)\n", worst,
                 worst == 0 ? "bit-identical" : "DIFFERS");
   }
