@@ -286,6 +286,21 @@ bool VirtualCalibrator::Newton(const BlendedTarget& target, double temperature_c
     if (it == 0) continue;
     int released = 0;
     for (int i = 0; i < m; ++i) {
+      // An end of a held main cable whose down cable drops below the minimum tension
+      // (its stroke has moved it inward as far as a taut down cable allows; beyond, the
+      // cable goes slack and Newton stalls on the kink, docs/reliability.md "Defect
+      // 15"): it is held at the minimum tension instead, and the holding passes to the
+      // other end if that one followed.
+      if (status[i] == NodeStatus::kMaxMainStress && tension[i] < cfg.down_min_tension_n - options_.limit_tolerance_n) {
+        const int c = as.cable[i];
+        const fem::Cable& mc = w.s.cables[c];
+        const int o = mc.end_a == i ? mc.end_b : mc.end_a;
+        if (!as.partner[i] && status[o] == NodeStatus::kMaxMainStress && as.cable[o] == c && as.partner[o])
+          as.Change(cfg, o, NodeStatus::kMaxMainStress, c, false);
+        as.Change(cfg, i, NodeStatus::kMinTension);
+        ++released;
+        continue;
+      }
       if (status[i] != NodeStatus::kTracking) continue;
       NodeStatus next = NodeStatus::kTracking;
       if (tension[i] < cfg.down_min_tension_n - options_.limit_tolerance_n)
@@ -314,12 +329,29 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
   const int m = w.m;
   const double tol = options_.limit_tolerance_n;
   const Vec3& axis = target.to->paraboloid().axis();
+  std::vector<char> stressed_end(m);
   for (int round = 0; round < options_.max_active_set_rounds; ++round) {
     rep->active_set_rounds++;
     if (!Newton(target, temperature_c, set, u, s, rep)) return false;
     fem::State st;
     st.u = *u;
     const fem::LoadCase lc = model_.MakeLoadCase(*s, temperature_c);
+    // The ends of main cables that are held or above the allowable stress: such an end
+    // at the minimum down tension does not track again (tracking would move it
+    // outward, lengthening the cable).
+    std::fill(stressed_end.begin(), stressed_end.end(), 0);
+    for (int i = 0; i < m; ++i)
+      if (status[i] == NodeStatus::kMinTension)
+        for (int c = model_.main_begin(); c < model_.main_end(); ++c) {
+          const fem::Cable& mc = w.s.cables[c];
+          if (mc.end_a != i && mc.end_b != i) continue;
+          const int o = mc.end_a == i ? mc.end_b : mc.end_a;
+          const double t = fem::EvaluateCable(st.Position(w.s, i), st.Position(w.s, o), mc.ea_n,
+                                              fem::UnstressedLengthAt(mc, temperature_c, cfg.reference_temperature_c))
+                               .tension_n;
+          if ((status[o] == NodeStatus::kMaxMainStress && as.cable[o] == c) || t > mc.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa + tol)
+            stressed_end[i] = 1;
+        }
     int changed = 0;
     for (int i = 0; i < m; ++i) {
       const fem::Cable& dc = w.s.cables[model_.down_begin() + i];
@@ -346,7 +378,7 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
         // |grad g|^2 (its neighbours are on theirs), would shorten the cable.
         Vec3 grad;
         const double g = target.ShapeError(i, x, &grad);
-        bool back = (status[i] == NodeStatus::kMinTension && g < 0) || (status[i] == NodeStatus::kMaxTension && g > 0) ||
+        bool back = (status[i] == NodeStatus::kMinTension && g < 0 && !stressed_end[i]) || (status[i] == NodeStatus::kMaxTension && g > 0) ||
                     (status[i] == NodeStatus::kMinStroke && g > 0) || (status[i] == NodeStatus::kMaxStroke && g < 0);
         if (status[i] == NodeStatus::kMaxMainStress) {
           const fem::Cable& mc = w.s.cables[as.cable[i]];
@@ -520,6 +552,7 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
   rep.max_down_tension_n = rep.max_main_stress_pa = rep.max_stroke_m = -INFINITY;
   rep.slack_cables = 0;
   int over_stressed = 0;  // main cables above the allowable by more than limit_tolerance_n (in tension)
+  int worst_cable = -1;   // the most stressed of them
   for (size_t k = 0; k < cr.size(); ++k) {
     rep.slack_cables += cr[k].slack;
     const fem::Cable& c = w.s.cables[k];
@@ -530,7 +563,10 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
       const double sigma = cr[k].tension_n / (c.ea_n / cfg.e_pa);
       rep.min_main_stress_pa = std::min(rep.min_main_stress_pa, sigma);
       rep.max_main_stress_pa = std::max(rep.max_main_stress_pa, sigma);
-      over_stressed += cr[k].tension_n > c.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa + options_.limit_tolerance_n;
+      if (cr[k].tension_n > c.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa + options_.limit_tolerance_n) {
+        if (worst_cable < 0 || sigma > cr[worst_cable].tension_n / (w.s.cables[worst_cable].ea_n / cfg.e_pa)) worst_cable = static_cast<int>(k);
+        ++over_stressed;
+      }
     }
   }
   rep.min_stroke_m = s.minCoeff();
@@ -542,9 +578,24 @@ CalibrationResult VirtualCalibrator::Calibrate(const Vec3& axis, double temperat
     rep.violations.push_back(fmt::format("down-cable tension {:.1f} N above {:.1f} N", rep.max_down_tension_n, cfg.down_max_tension_n));
   if (!(rep.min_main_stress_pa > 0))
     rep.violations.push_back(fmt::format("a main cable is slack (stress {:.3g} MPa)", rep.min_main_stress_pa * 1e-6));
-  if (over_stressed > 0)
-    rep.violations.push_back(fmt::format("main-cable stress {:.1f} MPa above the allowable {:.1f} MPa ({} cables)",
-                                         rep.max_main_stress_pa * 1e-6, cfg.main_allowable_stress_pa * 1e-6, over_stressed));
+  if (over_stressed > 0) {
+    // Name the most stressed cable and why its ends do not hold it (an end held at the
+    // minimum down tension has moved inward as far as a taut down cable allows).
+    const fem::Cable& c = w.s.cables[worst_cable];
+    const auto& ids = mdl.geometry().ids;
+    std::string why;
+    if (status[c.end_a] != NodeStatus::kTracking && status[c.end_b] != NodeStatus::kTracking) {
+      why = status[c.end_a] == NodeStatus::kMinTension && status[c.end_b] == NodeStatus::kMinTension
+                ? fmt::format("; both its ends are held at the minimum down tension {:.0f} N: their strokes cannot lower it further, "
+                              "so the limit cannot be held by releasing the cable's ends",
+                              cfg.down_min_tension_n)
+                : fmt::format("; its ends are released ({} {}, {} {})", ids[c.end_a], NodeStatusName(status[c.end_a]), ids[c.end_b],
+                              NodeStatusName(status[c.end_b]));
+    }
+    rep.violations.push_back(fmt::format("main-cable stress {:.1f} MPa above the allowable {:.1f} MPa ({} cables; the largest in {}-{}{})",
+                                         rep.max_main_stress_pa * 1e-6, cfg.main_allowable_stress_pa * 1e-6, over_stressed,
+                                         ids[c.end_a], ids[c.end_b], why));
+  }
   if (rep.min_stroke_m < cfg.stroke_min_m - 1e-9 || rep.max_stroke_m > cfg.stroke_max_m + 1e-9)
     rep.violations.push_back(fmt::format("strokes {:.4f}..{:.4f} m outside the actuator range", rep.min_stroke_m, rep.max_stroke_m));
   rep.safe = rep.violations.empty();
