@@ -15,10 +15,14 @@
 //    (finite difference against -2|F|^2). At the last iterate: the smallest singular
 //    values of J (inverse subspace iteration with the LU, Rayleigh-Ritz on J V), the
 //    largest (power iteration), and the unknowns / equations that carry the smallest
-//    singular vectors.
+//    singular vectors. Then two variants of the held cable's ends (the holder at the
+//    minimum down tension and the other end holding; both at the minimum down tension)
+//    continued to lambda = 1 by exact Newton.
+// 4. --sweep: instead, cold calibrations on a 5 x 5 grid of apexes around the given one,
+//    one line each.
 //
 // Usage: stall_probe [--model TOML] [--fixed] [--azimuth-deg A] [--zenith-deg Z]
-//                    [--temperature-c T] [--no-stress-limit] [--probe] [--newton N]
+//                    [--temperature-c T] [--no-stress-limit] [--probe] [--newton N] [--sweep]
 #include "calib/calibration.h"
 #include "fem/elements.h"
 #include "geometry/paraboloid.h"
@@ -49,7 +53,7 @@ namespace fem = fastcal::fem;
 
 struct Args {
   std::string model = std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml";
-  bool fixed = false, no_limit = false, probe = false;
+  bool fixed = false, no_limit = false, probe = false, sweep = false;
   double az = 222, zen = 23.6, t = -10;
   int newton = 12;
 };
@@ -68,6 +72,7 @@ Args Parse(int argc, char** argv) {
     if (k == "--fixed") a.fixed = true;
     else if (k == "--no-stress-limit") a.no_limit = true;
     else if (k == "--probe") a.probe = true;
+    else if (k == "--sweep") a.sweep = true;
     else if (k == "--model") a.model = val();
     else if (k == "--azimuth-deg") a.az = std::stod(val());
     else if (k == "--zenith-deg") a.zen = std::stod(val());
@@ -76,7 +81,7 @@ Args Parse(int argc, char** argv) {
     else {
       std::fprintf(stderr,
                    "stall_probe: unknown argument %s\nusage: stall_probe [--model TOML] [--fixed] [--azimuth-deg A] "
-                   "[--zenith-deg Z] [--temperature-c T] [--no-stress-limit] [--probe] [--newton N]\n",
+                   "[--zenith-deg Z] [--temperature-c T] [--no-stress-limit] [--probe] [--newton N] [--sweep]\n",
                    k.c_str());
       std::exit(2);
     }
@@ -277,6 +282,22 @@ int main(int argc, char** argv) {
   if (a.fixed) cfg.ring = fastcal::models::RingModel::kFixed;
   const ReflectorModel mdl = ReflectorModel::FromConfig(cfg);
   std::printf("stall_probe: apex (%.2f, %.2f) deg, %.1f degC, ear plates %s\n", a.az, a.zen, a.t, a.fixed ? "fixed" : "frame");
+  if (a.sweep) {
+    // Cold calibrations on a grid around the apex (azimuth +-4 deg, zenith -1.6..+1.4 deg).
+    for (double daz : {-4.0, -2.0, 0.0, 2.0, 4.0})
+      for (double dzen : {-1.6, -0.6, 0.0, 0.4, 1.4}) {
+        VirtualCalibrator c(mdl);
+        const CalibrationResult r = c.Calibrate(fastcal::geometry::AxisFromPointing(a.az + daz, a.zen + dzen), a.t);
+        std::string rel;
+        for (const auto& rn : r.report.released)
+          rel += " " + mdl.geometry().ids[rn.node] + ":" + NodeStatusName(rn.limit) + (rn.follows ? "(f)" : "");
+        std::printf("sweep %.1f %.1f %s %s it %d rounds %d max stress %.2f MPa cpu-wall %.2f s |%s\n", a.az + daz, a.zen + dzen,
+                    r.report.converged ? "converged" : "FAILED", r.report.safe ? "safe" : "UNSAFE", r.report.iterations,
+                    r.report.active_set_rounds, r.report.max_main_stress_pa * 1e-6, r.report.time_s, rel.c_str());
+        if (!r.report.converged) std::printf("  %s\n", r.report.message.c_str());
+      }
+    return 0;
+  }
   const Vec3 axis = fastcal::geometry::AxisFromPointing(a.az, a.zen);
   VirtualCalibrator cal(mdl);
   const CalibrationResult r = cal.Calibrate(axis, a.t);
@@ -315,8 +336,23 @@ int main(int argc, char** argv) {
       held = as.cable[i];
       (as.partner[i] ? follower : holder) = i;
     }
-  if (held >= 0 && holder >= 0 && follower >= 0) {
-    for (int variant = 0; variant < 2; ++variant) {
+  if (held < 0 || holder < 0 || follower < 0) {
+    // No held cable in the result (e.g. both ends at the minimum down tension): the most
+    // stressed main cable, held by its end farther from the axis.
+    const fem::Structure& st = mdl.structure();
+    const auto cr = fem::CableResponses(st, mdl.MakeLoadCase(r.strokes_m, a.t), r.state);
+    held = mdl.main_begin();
+    for (int c = mdl.main_begin(); c < mdl.main_end(); ++c)
+      if (cr[c].tension_n / st.cables[c].ea_n > cr[held].tension_n / st.cables[held].ea_n) held = c;
+    const int ea = st.cables[held].end_a, eb = st.cables[held].end_b;
+    const bool a_out = r.state.Position(st, ea).normalized().dot(axis) < r.state.Position(st, eb).normalized().dot(axis);
+    holder = a_out ? ea : eb;
+    follower = a_out ? eb : ea;
+    as.Change(cfg, holder, NodeStatus::kMaxMainStress, held, false);
+    as.Change(cfg, follower, NodeStatus::kMaxMainStress, held, true);
+  }
+  {
+    for (int variant = 0; variant < 3; ++variant) {
       ActiveSet v = as;
       v.Change(cfg, holder, NodeStatus::kMinTension);
       if (variant == 0)
@@ -325,6 +361,18 @@ int main(int argc, char** argv) {
         v.Change(cfg, follower, NodeStatus::kMinTension);
       std::printf(" variant %d: %s min_down_tension, %s %s\n", variant, mdl.geometry().ids[holder].c_str(),
                   mdl.geometry().ids[follower].c_str(), variant == 0 ? "holds the cable" : "min_down_tension");
+      if (variant == 2) {
+        // Also the tracking main-cable neighbours of both ends outside the aperture.
+        for (int e : {holder, follower})
+          for (int c = mdl.main_begin(); c < mdl.main_end(); ++c) {
+            const fem::Cable& mc = mdl.structure().cables[c];
+            if (mc.end_a != e && mc.end_b != e) continue;
+            const int o = mc.end_a == e ? mc.end_b : mc.end_a;
+            if (v.status[o] != NodeStatus::kTracking || target.in_aperture(o)) continue;
+            v.Change(cfg, o, NodeStatus::kMinTension);
+            std::printf("   and %s min_down_tension\n", mdl.geometry().ids[o].c_str());
+          }
+      }
       Eigen::VectorXd u = r.state.u, s = r.strokes_m;
       bool ok = true;
       for (int k = 0; k <= 16 && ok; ++k) {
