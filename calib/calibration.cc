@@ -340,18 +340,19 @@ bool VirtualCalibrator::SolveActiveSet(const BlendedTarget& target, double tempe
     // at the minimum down tension does not track again (tracking would move it
     // outward, lengthening the cable).
     std::fill(stressed_end.begin(), stressed_end.end(), 0);
-    for (int i = 0; i < m; ++i)
-      if (status[i] == NodeStatus::kMinTension)
-        for (int c = model_.main_begin(); c < model_.main_end(); ++c) {
-          const fem::Cable& mc = w.s.cables[c];
-          if (mc.end_a != i && mc.end_b != i) continue;
-          const int o = mc.end_a == i ? mc.end_b : mc.end_a;
-          const double t = fem::EvaluateCable(st.Position(w.s, i), st.Position(w.s, o), mc.ea_n,
-                                              fem::UnstressedLengthAt(mc, temperature_c, cfg.reference_temperature_c))
-                               .tension_n;
-          if ((status[o] == NodeStatus::kMaxMainStress && as.cable[o] == c) || t > mc.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa + tol)
-            stressed_end[i] = 1;
-        }
+    for (int c = model_.main_begin(); c < model_.main_end(); ++c) {
+      const fem::Cable& mc = w.s.cables[c];
+      const int a = mc.end_a, b = mc.end_b;
+      if (status[a] != NodeStatus::kMinTension && status[b] != NodeStatus::kMinTension) continue;
+      const bool held = (status[a] == NodeStatus::kMaxMainStress && as.cable[a] == c) ||
+                        (status[b] == NodeStatus::kMaxMainStress && as.cable[b] == c);
+      const bool over = held || fem::EvaluateCable(st.Position(w.s, a), st.Position(w.s, b), mc.ea_n,
+                                                   fem::UnstressedLengthAt(mc, temperature_c, cfg.reference_temperature_c))
+                                        .tension_n > mc.ea_n / cfg.e_pa * cfg.main_allowable_stress_pa + tol;
+      if (!over) continue;
+      if (status[a] == NodeStatus::kMinTension) stressed_end[a] = 1;
+      if (status[b] == NodeStatus::kMinTension) stressed_end[b] = 1;
+    }
     int changed = 0;
     for (int i = 0; i < m; ++i) {
       const fem::Cable& dc = w.s.cables[model_.down_begin() + i];
