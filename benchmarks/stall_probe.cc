@@ -19,10 +19,11 @@
 //    minimum down tension and the other end holding; both at the minimum down tension)
 //    continued to lambda = 1 by exact Newton.
 // 4. --sweep: instead, cold calibrations on a 5 x 5 grid of apexes around the given one,
-//    one line each.
+//    one line each. --chain: instead, the temperature chain of a build at the apex (cold
+//    at T, then warm in 5 K steps up to T + 35 K on one calibrator), one line each.
 //
 // Usage: stall_probe [--model TOML] [--fixed] [--azimuth-deg A] [--zenith-deg Z]
-//                    [--temperature-c T] [--no-stress-limit] [--probe] [--newton N] [--sweep]
+//                    [--temperature-c T] [--no-stress-limit] [--probe] [--newton N] [--sweep] [--chain]
 #include "calib/calibration.h"
 #include "fem/elements.h"
 #include "geometry/paraboloid.h"
@@ -53,7 +54,7 @@ namespace fem = fastcal::fem;
 
 struct Args {
   std::string model = std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml";
-  bool fixed = false, no_limit = false, probe = false, sweep = false;
+  bool fixed = false, no_limit = false, probe = false, sweep = false, chain = false;
   double az = 222, zen = 23.6, t = -10;
   int newton = 12;
 };
@@ -73,6 +74,7 @@ Args Parse(int argc, char** argv) {
     else if (k == "--no-stress-limit") a.no_limit = true;
     else if (k == "--probe") a.probe = true;
     else if (k == "--sweep") a.sweep = true;
+    else if (k == "--chain") a.chain = true;
     else if (k == "--model") a.model = val();
     else if (k == "--azimuth-deg") a.az = std::stod(val());
     else if (k == "--zenith-deg") a.zen = std::stod(val());
@@ -81,7 +83,7 @@ Args Parse(int argc, char** argv) {
     else {
       std::fprintf(stderr,
                    "stall_probe: unknown argument %s\nusage: stall_probe [--model TOML] [--fixed] [--azimuth-deg A] "
-                   "[--zenith-deg Z] [--temperature-c T] [--no-stress-limit] [--probe] [--newton N] [--sweep]\n",
+                   "[--zenith-deg Z] [--temperature-c T] [--no-stress-limit] [--probe] [--newton N] [--sweep] [--chain]\n",
                    k.c_str());
       std::exit(2);
     }
@@ -296,6 +298,27 @@ int main(int argc, char** argv) {
                     r.report.active_set_rounds, r.report.max_main_stress_pa * 1e-6, r.report.time_s, rel.c_str());
         if (!r.report.converged) std::printf("  %s\n", r.report.message.c_str());
       }
+    return 0;
+  }
+  if (a.chain) {
+    VirtualCalibrator c(mdl);
+    const Vec3 ax = fastcal::geometry::AxisFromPointing(a.az, a.zen);
+    CalibrationResult prev;
+    for (int k = 0; k <= 7; ++k) {
+      const double tc = a.t + 5.0 * k;
+      const CalibrationResult r = c.Calibrate(ax, tc, k == 0 ? nullptr : &prev);
+      std::string rel;
+      for (const auto& rn : r.report.released)
+        rel += " " + mdl.geometry().ids[rn.node] + ":" + NodeStatusName(rn.limit) + (rn.follows ? "(f)" : "");
+      std::printf("chain %.1f degC %s %s %s it %d rounds %d max stress %.2f MPa |%s\n", tc, k == 0 ? "cold" : "warm",
+                  r.report.converged ? "converged" : "FAILED", r.report.safe ? "safe" : "UNSAFE", r.report.iterations,
+                  r.report.active_set_rounds, r.report.max_main_stress_pa * 1e-6, rel.c_str());
+      if (!r.report.converged) {
+        std::printf("  %s\n", r.report.message.c_str());
+        break;
+      }
+      prev = r;
+    }
     return 0;
   }
   const Vec3 axis = fastcal::geometry::AxisFromPointing(a.az, a.zen);
