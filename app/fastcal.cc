@@ -51,6 +51,7 @@ struct CommandArgs {
   fastcal::app::TwinCommandArgs twin;
   fastcal::app::SiteArgs site_calibrate;
   fastcal::app::TwinSurveyArgs twin_survey;
+  fastcal::app::TwinOpenLoopArgs twin_open_loop;
   fastcal::app::DiffArgs diff;
   fastcal::app::StudyArgs twin_study;
   fastcal::app::UpdateArgs update_model;
@@ -117,6 +118,9 @@ int main(int argc, char** argv) {
              AddSiteCalibrateOptions, RunSiteCalibrate);
   AddCommand(&app, "twin-survey", "A simulated survey of the twin at given strokes, written as a measurement file (docs/measurements.md)",
              &a.twin_survey, AddTwinSurveyOptions, RunTwinSurvey);
+  AddCommand(&app, "twin-open-loop",
+             "A database's interpolated strokes sent to the twin at random apexes and temperatures: the true aperture RMS (JSON)",
+             &a.twin_open_loop, AddTwinOpenLoopOptions, RunTwinOpenLoop);
   AddCommand(&app, "twin-study", "Paper section 4 on the twin, the model update (Ceres) and the open-loop error end to end", &a.twin_study,
              AddTwinStudyOptions, RunTwinStudy);
   AddCommand(&app, "update-model",

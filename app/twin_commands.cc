@@ -2,6 +2,7 @@
 
 #include "app/common.h"
 #include "database/temperature_list.h"
+#include "interp/interpolator.h"
 #include "models/csv.h"
 #include "studies/twin_study.h"
 #include "twin/measurements.h"
@@ -331,6 +332,35 @@ json UpdateAndReport(const models::ReflectorModel& m, twin::Twin* twin, const st
   return j;
 }
 
+// The model update's observed states as survey files in `dir` (docs/measurements.md):
+// state_K.csv (identity frame, every node target) and its commanded strokes
+// state_K_strokes.csv, K = 0 the base sphere, 1-6 the section-4 paraboloids, then the
+// extra states; surveys.txt lists the surveys in that order (the update's order).
+void WriteStudySurveys(const models::ReflectorModel& m, const studies::Section4Result& s4, const std::vector<std::vector<double>>& extra,
+                       const std::vector<twin::ObservedState>& obs, const std::string& dir) {
+  fs::create_directories(dir);
+  std::string list;
+  for (size_t k = 0; k < obs.size(); ++k) {
+    twin::SurveyState st;
+    if (k > 0) {
+      st.paraboloid = true;
+      const bool s4p = k <= s4.paraboloids.size();
+      st.apex_azimuth_deg = s4p ? s4.paraboloids[k - 1].azimuth_deg : extra[k - 1 - s4.paraboloids.size()][0];
+      st.apex_zenith_deg = s4p ? s4.paraboloids[k - 1].zenith_deg : extra[k - 1 - s4.paraboloids.size()][1];
+    }
+    const std::string strokes = (fs::path(dir) / fmt::format("state_{}_strokes.csv", k)).string();
+    WriteFileAtomically(strokes, models::StrokesCsv(obs[k].strokes_m, m));
+    st.strokes_file = fs::path(strokes).filename().string();
+    st.strokes_sha256 = twin::FileSha256(strokes);
+    const std::string survey = (fs::path(dir) / fmt::format("state_{}.csv", k)).string();
+    WriteFileAtomically(survey, twin::SurveyCsv(twin::SurveyOfObservation(obs[k], m, st), m));
+    twin::ReadSurvey(survey, m, strokes);  // as the update will read it
+    list += fs::path(survey).filename().string() + "\n";
+  }
+  WriteFileAtomically((fs::path(dir) / "surveys.txt").string(), list);
+  spdlog::info("wrote the {} states of the model update as surveys in {} (surveys.txt lists them in order)", obs.size(), dir);
+}
+
 }  // namespace
 
 void RunTwinStudy(const StudyArgs& a) {
@@ -388,6 +418,7 @@ void RunTwinStudy(const StudyArgs& a) {
   for (size_t k = 0; k < extra.size(); ++k)
     obs.push_back(SiteCalibratedState(m, &twin, "extra " + a.extra_states[k], extra[k], s4.base.strokes_m - m.base_strokes(), so.paraboloid,
                                       &j["extra_states"]));
+  if (!a.surveys_dir.empty()) WriteStudySurveys(m, s4, extra, obs, a.surveys_dir);
   twin::ModelUpdateResult up;
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("study.json"), j.dump(1));
@@ -468,9 +499,12 @@ void RunUpdateFromSurveys(const UpdateArgs& a) {
     st.temperature_c = s.state.temperature_c;
     st.measured_m = nodes.position_m;
     st.nodes = nodes.nodes;
-    double ss = 0;
-    for (const int i : nodes.nodes) ss += nodes.sigma_m[i] * nodes.sigma_m[i], any[i] = true;
-    st.sigma_m = std::sqrt(ss / nodes.nodes.size());
+    // The RMS of the rows' sigmas (exactly the common value when they are all equal, as
+    // in the twin's surveys: a survey of an observation gives back its sigma bit for bit).
+    double ss = 0, lo = INFINITY, hi = -INFINITY;
+    for (const int i : nodes.nodes)
+      ss += nodes.sigma_m[i] * nodes.sigma_m[i], any[i] = true, lo = std::min(lo, nodes.sigma_m[i]), hi = std::max(hi, nodes.sigma_m[i]);
+    st.sigma_m = lo == hi ? lo : std::sqrt(ss / nodes.nodes.size());
     residuals += static_cast<long>(nodes.nodes.size());
     obs.push_back(std::move(st));
     surveys.push_back(s);
@@ -698,6 +732,81 @@ void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a) {
   cmd->add_option("--update-iterations", a->update_iterations, "Model update: Ceres iterations")->capture_default_str();
   cmd->add_option("--extra-state", a->extra_states,
                   "Model update: another site-calibrated paraboloid 'azimuth_deg,zenith_deg,temperature_c' (repeatable)");
+  cmd->add_option("--surveys-dir", a->surveys_dir,
+                  "Model update: also write its states as survey files (state_K.csv, their strokes, surveys.txt) for update-model "
+                  "--measurements");
+}
+
+void RunTwinOpenLoop(const TwinOpenLoopArgs& a) {
+  if (a.db.empty()) throw std::runtime_error("--db (the database whose strokes the twin takes) is required");
+  if (a.samples < 1) throw std::runtime_error(fmt::format("--samples {} must be >= 1", a.samples));
+  const twin::TwinConfig c = LoadTwin(a.twin);
+  const models::ReflectorModel m = LoadModel(a.twin.model);
+  spdlog::info("opening {}", a.db);
+  const std::unique_ptr<interp::Interpolator> db = interp::Interpolator::Open(a.db);
+  const database::DatabaseHeader& h = db->header();
+  if (h.actuator_ids != m.geometry().ids)
+    throw std::runtime_error(fmt::format("--db {}: its {} actuators are not the model's ({} actuators, {}): other ids or order", a.db,
+                                         h.actuator_ids.size(), m.num_nodes(), m.config().path));
+  Eigen::VectorXd offset;
+  if (!a.site_base_strokes.empty()) {
+    offset = models::ReadStrokes(a.site_base_strokes, m) - Eigen::Map<const Eigen::VectorXd>(h.s0_m.data(), static_cast<Eigen::Index>(h.s0_m.size()));
+  }
+  twin::Twin twin(m, c, a.twin.seed);
+  const std::vector<studies::OpenLoopArm> arms = {
+      {db.get(), a.site_base_strokes.empty() ? nullptr : &offset, a.site_base_strokes.empty() ? "database" : "database + site S0"}};
+  studies::OpenLoopOptions o;
+  o.samples = a.samples;
+  o.seed = a.sample_seed;
+  const studies::OpenLoopSummary r = studies::RunOpenLoop(&twin, arms, o, [](const studies::OpenLoopSample& s, int k) {
+    spdlog::info("sample {:2d}: apex ({:.2f}, {:.2f}) {:5.1f} degC: true aperture RMS {:.2f} mm", k, s.azimuth_deg, s.zenith_deg,
+                 s.temperature_c, s.true_rms_m[0] * 1e3);
+  });
+  json j;
+  j["format"] = "fastcal-twin-open-loop";
+  j["format_version"] = 1;
+  j["software"] = SoftwareVersion();
+  j["model"] = ModelJson(m);
+  j["twin"] = TwinJson(twin, m);
+  j["database"] = {{"path", a.db},
+                   {"model_name", h.model_name},
+                   {"model_sha256", h.model_sha256},
+                   {"layout_sha256", h.layout_sha256},
+                   {"apexes", h.layout.points.size()},
+                   {"temperatures_c", h.temperatures_c},
+                   {"build_options", h.build_options_json}};
+  j["options"] = {{"samples", a.samples},
+                  {"sample_seed", a.sample_seed},
+                  {"method", "improved"},
+                  {"site_base_strokes", a.site_base_strokes.empty() ? json(nullptr) : json(a.site_base_strokes)},
+                  {"site_base_strokes_sha256", a.site_base_strokes.empty() ? json(nullptr) : json(twin::FileSha256(a.site_base_strokes))}};
+  j["samples"] = json::array();
+  for (const auto& s : r.samples)
+    j["samples"].push_back({{"azimuth_deg", s.azimuth_deg},
+                            {"zenith_deg", s.zenith_deg},
+                            {"temperature_c", s.temperature_c},
+                            {"aperture_nodes", s.scored_nodes},
+                            {"true_rms_m", s.true_rms_m[0]},
+                            {"unsafe", s.unsafe[0]}});
+  j["true_rms_m"] = {{"mean", r.mean_rms_m[0]}, {"median", r.median_rms_m[0]}, {"max", r.max_rms_m[0]}};
+  j["time_s"] = r.time_s;
+  WriteFileAtomically(a.out, j.dump(1));
+  spdlog::info("{}", r.BriefReport(arms));
+  spdlog::info("open loop over {} samples: true aperture RMS {:.2f} mm mean ({:.2f} max); wrote {}", r.samples.size(),
+               r.mean_rms_m[0] * 1e3, r.max_rms_m[0] * 1e3, a.out);
+}
+
+void AddTwinOpenLoopOptions(CLI::App* cmd, TwinOpenLoopArgs* a) {
+  AddTwinArgs(cmd, &a->twin);
+  cmd->add_option("--db", a->db, "Database (HDF5) whose interpolated strokes the twin takes")->required();
+  cmd->add_option("--samples", a->samples, "Random (apex, temperature) samples in the database's layout and temperature range")
+      ->capture_default_str();
+  cmd->add_option("--sample-seed", a->sample_seed, "Seed of the samples (twin-study's --sample-seed)")
+      ->capture_default_str()
+      ->check(NonNegativeInteger());
+  cmd->add_option("--site-base-strokes", a->site_base_strokes,
+                  "Site-calibrated base sphere (CSV id,stroke_m): add S_site - S0 of the database to every query (a nominal database)");
+  cmd->add_option("--out", a->out, "Report (JSON, format fastcal-twin-open-loop)")->capture_default_str();
 }
 
 void AddUpdateModelOptions(CLI::App* cmd, UpdateArgs* a) {

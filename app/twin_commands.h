@@ -57,10 +57,25 @@ struct StudyArgs {
   std::uint64_t sample_seed = 1;
   std::string temperatures = "0,10,20,30";
   std::vector<std::string> extra_states;  // "azimuth_deg,zenith_deg,temperature_c"
+  std::string surveys_dir;                // the model update's states written as survey files (issue 16)
 };
 
 void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a);
 void RunTwinStudy(const StudyArgs& a);
+
+// The open loop of a database on the twin (issue 16): random apexes in the database's
+// layout at random temperatures in its range, its queried strokes sent to the twin, the
+// true aperture shape RMS per sample (studies::RunOpenLoop, the code of twin-study's end
+// to end), written as a JSON report.
+struct TwinOpenLoopArgs {
+  TwinArgs twin;
+  std::string db, out = "open_loop.json";
+  std::string site_base_strokes;  // optional: add S_site - S0_db (the paper's site baseline)
+  int samples = 20;
+  std::uint64_t sample_seed = 1;
+};
+void AddTwinOpenLoopOptions(CLI::App* cmd, TwinOpenLoopArgs* a);
+void RunTwinOpenLoop(const TwinOpenLoopArgs& a);
 
 struct UpdateArgs {
   TwinArgs twin;

@@ -3,6 +3,7 @@
 #include "calib/database_header.h"
 #include "database/temperature_list.h"
 
+#include <algorithm>
 #include <limits>
 
 #include "calib/build.h"
@@ -251,36 +252,24 @@ EndToEndResult RunEndToEnd(const models::ReflectorModel& nominal, const models::
   EndToEndResult res;
   res.build_time_s = Seconds(t0);
   const Eigen::VectorXd s0_correction = base_site_strokes_m - nominal.base_strokes();
-  twin::SeededRandom rng(o.seed, 11);
-  const models::ReflectorModel& m = nominal;
-  for (int k = 0; k < o.samples; ++k) {
-    // A random point of a random triangle of the patch (uniform in its area coordinates).
-    const auto& tr = patch.triangles[static_cast<size_t>(rng.Uniform() * patch.triangles.size()) % patch.triangles.size()];
-    double a = rng.Uniform(), b = rng.Uniform();
-    if (a + b > 1) a = 1 - a, b = 1 - b;
-    const Eigen::Vector3d dir =
-        ((1 - a - b) * patch.points[tr[0]].direction + a * patch.points[tr[1]].direction + b * patch.points[tr[2]].direction).normalized();
-    const mesh::ApexPoint p = mesh::Layout::PointFromDirection(dir);
-    const double t = rng.Uniform(o.temperatures_c.front(), o.temperatures_c.back());
-    const QueryResult qa = db[0]->QueryAxis(dir, t), qb = db[1]->QueryAxis(dir, t);
-    if (!qa.ok() || !qb.ok()) throw std::runtime_error("patch query refused: " + qa.message + " " + qb.message);
-    const geometry::Paraboloid para(models::ParaboloidOf(m.config()), dir);
-    const calib::TargetSurface target(para, m.geometry().nodes_m);
-    std::vector<bool> scored(m.num_nodes());
-    for (int i = 0; i < m.num_nodes(); ++i) scored[i] = target.in_aperture(i);
-    EndToEndSample s;
-    s.azimuth_deg = p.azimuth_deg, s.zenith_deg = p.zenith_deg, s.temperature_c = t;
-    auto true_rms = [&](const Eigen::VectorXd& strokes) {
-      const twin::TwinResponse r = twin->Apply(strokes, t);
-      return twin::MaskedRms(twin::ShapeErrors(m, &target, r.positions_m), scored);
-    };
-    s.rms_nominal_uncorrected_m = true_rms(qa.strokes_m);
-    s.rms_nominal_m = true_rms(qa.strokes_m + s0_correction);
-    s.rms_updated_m = true_rms(qb.strokes_m);
+  // The arms in the order the twin takes them for every sample.
+  const std::vector<OpenLoopArm> arms = {
+      {db[0].get(), nullptr, "nominal uncorrected"}, {db[0].get(), &s0_correction, "nominal + site S0"}, {db[1].get(), nullptr, "updated"}};
+  OpenLoopOptions lo;
+  lo.samples = o.samples;
+  lo.seed = o.seed;
+  const OpenLoopSummary ol = RunOpenLoop(twin, arms, lo, [&](const OpenLoopSample& s, int k) {
     say(
         fmt::format("sample {:2d}: apex ({:.2f}, {:.2f}) {:5.1f} degC: true aperture RMS nominal {:.2f} mm (uncorrected {:.1f} "
                     "mm), updated {:.2f} mm",
-                    k, s.azimuth_deg, s.zenith_deg, t, s.rms_nominal_m * 1e3, s.rms_nominal_uncorrected_m * 1e3, s.rms_updated_m * 1e3));
+                    k, s.azimuth_deg, s.zenith_deg, s.temperature_c, s.true_rms_m[1] * 1e3, s.true_rms_m[0] * 1e3, s.true_rms_m[2] * 1e3));
+  });
+  for (const OpenLoopSample& q : ol.samples) {
+    EndToEndSample s;
+    s.azimuth_deg = q.azimuth_deg, s.zenith_deg = q.zenith_deg, s.temperature_c = q.temperature_c;
+    s.rms_nominal_uncorrected_m = q.true_rms_m[0];
+    s.rms_nominal_m = q.true_rms_m[1];
+    s.rms_updated_m = q.true_rms_m[2];
     res.samples.push_back(s);
   }
   for (const auto& s : res.samples) {
@@ -289,6 +278,95 @@ EndToEndResult RunEndToEnd(const models::ReflectorModel& nominal, const models::
     res.mean_rms_nominal_uncorrected_m += s.rms_nominal_uncorrected_m / res.samples.size();
     res.max_rms_nominal_m = std::max(res.max_rms_nominal_m, s.rms_nominal_m);
     res.max_rms_updated_m = std::max(res.max_rms_updated_m, s.rms_updated_m);
+  }
+  res.time_s = Seconds(t0);
+  return res;
+}
+
+bool OpenLoopOptions::Check(std::string* why) const {
+  if (samples >= 1) return true;
+  if (why) *why = fmt::format("samples must be >= 1 (is {})", samples);
+  return false;
+}
+
+std::string OpenLoopSummary::BriefReport(const std::vector<OpenLoopArm>& arms) const {
+  std::string s = fmt::format("{} samples", samples.size());
+  for (size_t k = 0; k < arms.size() && k < mean_rms_m.size(); ++k)
+    s += fmt::format("; {}: true aperture RMS {:.3f} mm mean, {:.3f} median, {:.3f} max", arms[k].label, mean_rms_m[k] * 1e3,
+                     median_rms_m[k] * 1e3, max_rms_m[k] * 1e3);
+  return s + fmt::format(" ({:.1f} s)", time_s);
+}
+
+OpenLoopSummary RunOpenLoop(twin::Twin* twin, const std::vector<OpenLoopArm>& arms, const OpenLoopOptions& o,
+                            const std::function<void(const OpenLoopSample&, int)>& on_sample) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string why;
+  if (!o.Check(&why)) throw std::invalid_argument("OpenLoopOptions: " + why);
+  if (!twin) throw std::invalid_argument("RunOpenLoop: no twin");
+  if (arms.empty()) throw std::invalid_argument("RunOpenLoop: no database");
+  const models::ReflectorModel& m = twin->nominal();
+  for (const OpenLoopArm& a : arms) {
+    if (!a.db) throw std::invalid_argument("RunOpenLoop: arm '" + a.label + "' has no database");
+    const database::DatabaseHeader& h = a.db->header();
+    if (h.layout_sha256 != arms.front().db->header().layout_sha256)
+      throw std::invalid_argument(fmt::format("RunOpenLoop: arm '{}' has another layout or temperature list (layout sha256 {} against {})",
+                                              a.label, h.layout_sha256, arms.front().db->header().layout_sha256));
+    if (h.actuator_ids != m.geometry().ids)
+      throw std::invalid_argument(fmt::format("RunOpenLoop: the database of arm '{}' ({} actuators) is not of the twin's model's actuators "
+                                              "({} actuators, {}): other ids or order",
+                                              a.label, h.actuator_ids.size(), m.num_nodes(), m.config().path));
+    if (a.stroke_offset_m && a.stroke_offset_m->size() != m.num_nodes())
+      throw std::invalid_argument("RunOpenLoop: arm '" + a.label + "': stroke offset of the wrong size");
+  }
+  const database::DatabaseHeader& h = arms.front().db->header();
+  const mesh::Layout& patch = h.layout;
+  if (patch.triangles.empty() || h.temperatures_c.empty()) throw std::invalid_argument("RunOpenLoop: the database has no triangle");
+  const double t_lo = h.temperatures_c.front(), t_hi = h.temperatures_c.back();
+  twin::SeededRandom rng(o.seed, 11);
+  OpenLoopSummary res;
+  const size_t na = arms.size();
+  for (int k = 0; k < o.samples; ++k) {
+    // A random point of a random triangle of the layout (uniform in its area coordinates).
+    const auto& tr = patch.triangles[static_cast<size_t>(rng.Uniform() * patch.triangles.size()) % patch.triangles.size()];
+    double a = rng.Uniform(), b = rng.Uniform();
+    if (a + b > 1) a = 1 - a, b = 1 - b;
+    const Eigen::Vector3d dir =
+        ((1 - a - b) * patch.points[tr[0]].direction + a * patch.points[tr[1]].direction + b * patch.points[tr[2]].direction).normalized();
+    const mesh::ApexPoint p = mesh::Layout::PointFromDirection(dir);
+    const double t = rng.Uniform(t_lo, t_hi);
+    OpenLoopSample s;
+    s.azimuth_deg = p.azimuth_deg, s.zenith_deg = p.zenith_deg, s.temperature_c = t;
+    s.axis = dir;
+    const geometry::Paraboloid para(models::ParaboloidOf(m.config()), dir);
+    const calib::TargetSurface target(para, m.geometry().nodes_m);
+    std::vector<bool> scored(m.num_nodes());
+    for (int i = 0; i < m.num_nodes(); ++i) scored[i] = target.in_aperture(i);
+    s.scored_nodes = static_cast<int>(std::count(scored.begin(), scored.end(), true));
+    for (const OpenLoopArm& arm : arms) {
+      const QueryResult q = arm.db->QueryAxis(dir, t);
+      if (!q.ok())
+        throw std::runtime_error(fmt::format("sample {} (apex ({:.4f}, {:.4f}) deg, {:.3f} degC): the query of '{}' was refused: {}", k,
+                                             s.azimuth_deg, s.zenith_deg, t, arm.label, q.message));
+      const twin::TwinResponse r = twin->Apply(arm.stroke_offset_m ? Eigen::VectorXd(q.strokes_m + *arm.stroke_offset_m) : q.strokes_m, t);
+      s.true_rms_m.push_back(twin::MaskedRms(twin::ShapeErrors(m, &target, r.positions_m), scored));
+      s.unsafe.push_back(q.any_unsafe);
+    }
+    if (on_sample) on_sample(s, k);
+    res.samples.push_back(std::move(s));
+  }
+  res.mean_rms_m.assign(na, 0);
+  res.max_rms_m.assign(na, 0);
+  res.median_rms_m.assign(na, 0);
+  for (size_t j = 0; j < na; ++j) {
+    std::vector<double> v;
+    for (const OpenLoopSample& s : res.samples) {
+      res.mean_rms_m[j] += s.true_rms_m[j] / res.samples.size();
+      res.max_rms_m[j] = std::max(res.max_rms_m[j], s.true_rms_m[j]);
+      v.push_back(s.true_rms_m[j]);
+    }
+    std::sort(v.begin(), v.end());
+    const size_t n = v.size();
+    res.median_rms_m[j] = n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
   }
   res.time_s = Seconds(t0);
   return res;

@@ -28,6 +28,7 @@
 #pragma once
 
 #include "calib/calibration.h"
+#include "interp/interpolator.h"
 #include "mesh/layout.h"
 #include "twin/model_update.h"
 #include "twin/site_calibration.h"
@@ -118,9 +119,55 @@ struct EndToEndResult {
 };
 
 // Builds the two patch databases (work_dir/patch_nominal.h5, patch_updated.h5,
-// overwritten) and runs the samples. `base_site_strokes_m` is the site-calibrated base sphere.
+// overwritten) and runs the samples (RunOpenLoop, arms: nominal uncorrected, nominal +
+// the base-sphere correction, updated). `base_site_strokes_m` is the site-calibrated base sphere.
 EndToEndResult RunEndToEnd(const models::ReflectorModel& nominal, const models::ReflectorModel& updated, twin::Twin* twin,
                            const Eigen::VectorXd& base_site_strokes_m, const EndToEndOptions& options,
                            const std::function<void(const std::string&)>& log = nullptr);
+
+// The open loop of a database on the twin (issue 16; the same code for `twin-study`'s
+// end to end in memory and `fastcal twin-open-loop` on a database file).
+//
+// Samples: `samples` apexes, each uniform (in its area coordinates) in a random triangle
+// of the database's layout, at a temperature uniform between the database's first and
+// last temperatures, drawn from util::SeededRandom(seed, 11) in the order triangle, a,
+// b, temperature. For every sample and every arm in turn: the arm's database queried at
+// the sample's axis (Interpolator::QueryAxis, the improved method: what the controller
+// gets), plus the arm's stroke offset, sent to the twin (twin->Apply) at the sample's
+// temperature; the TRUE aperture shape RMS (the twin's own node positions against the
+// sample's paraboloid, over the illuminated aperture's nodes) [m].
+struct OpenLoopOptions {
+  int samples = 20;
+  std::uint64_t seed = 1;  // of the samples
+  bool Check(std::string* why) const;
+};
+
+struct OpenLoopArm {
+  const interp::Interpolator* db = nullptr;
+  const Eigen::VectorXd* stroke_offset_m = nullptr;  // added to the queried strokes (null: none)
+  std::string label;
+};
+
+struct OpenLoopSample {
+  double azimuth_deg = 0, zenith_deg = 0, temperature_c = 0;
+  Eigen::Vector3d axis = Eigen::Vector3d::Zero();
+  int scored_nodes = 0;           // nodes in the aperture
+  std::vector<double> true_rms_m;  // per arm
+  std::vector<bool> unsafe;        // per arm: the query's any_unsafe
+};
+
+struct OpenLoopSummary {
+  std::vector<OpenLoopSample> samples;
+  std::vector<double> mean_rms_m, median_rms_m, max_rms_m;  // per arm, over the samples
+  double time_s = 0;
+  std::string BriefReport(const std::vector<OpenLoopArm>& arms) const;
+};
+
+// Throws std::invalid_argument on bad options, no arm, a null database, arms of
+// different layouts or temperature lists, or a database whose actuators are not the
+// twin's model's (ids in order); std::runtime_error if a query is refused (naming the
+// sample and the arm) or the twin does not converge.
+OpenLoopSummary RunOpenLoop(twin::Twin* twin, const std::vector<OpenLoopArm>& arms, const OpenLoopOptions& options,
+                            const std::function<void(const OpenLoopSample&, int index)>& on_sample = nullptr);
 
 }  // namespace fastcal::studies

@@ -1,5 +1,7 @@
 #include "twin/measurements.h"
 
+#include "twin/model_update.h"
+
 #include "models/csv.h"
 #include "twin/site_calibration.h"
 #include "util/file.h"
@@ -323,6 +325,33 @@ Survey TwinSurvey(Twin* twin, const std::vector<Vec3>& x, const SurveyState& sta
   };
   for (int i = 0; i < n; ++i) row(false, i, y[i]);
   for (size_t k = 0; k < refs.size(); ++k) row(true, refs[k], y[n + k]);
+  return s;
+}
+
+Survey SurveyOfObservation(const ObservedState& obs, const models::ReflectorModel& m, SurveyState state, const std::string& epoch_utc,
+                           const std::string& station) {
+  const int n = m.num_nodes();
+  if (static_cast<int>(obs.measured_m.size()) != n)
+    throw std::invalid_argument(fmt::format("survey of '{}': {} positions for {} nodes", obs.label, obs.measured_m.size(), n));
+  state.frame = SurveyFrame::kIdentity;
+  state.temperature_c = obs.temperature_c;
+  Survey s;
+  s.state = state;
+  auto row = [&](int i) {
+    if (i < 0 || i >= n) throw std::invalid_argument(fmt::format("survey of '{}': node index {} out of range", obs.label, i));
+    SurveyRow r;
+    r.index = i;
+    r.position_m = obs.measured_m[static_cast<size_t>(i)];
+    r.sigma_m = obs.sigma_m;
+    r.epoch_utc = epoch_utc;
+    r.ambient_temperature_c = obs.temperature_c;
+    r.station = station;
+    s.rows.push_back(r);
+  };
+  if (obs.nodes.empty())
+    for (int i = 0; i < n; ++i) row(i);
+  else
+    for (const int i : obs.nodes) row(i);
   return s;
 }
 

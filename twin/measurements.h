@@ -23,6 +23,8 @@ namespace fastcal::twin {
 
 using Vec3 = Eigen::Vector3d;
 
+struct ObservedState;  // twin/model_update.h
+
 // The format version ReadSurvey reads and SurveyCsv writes.
 constexpr int kSurveyFormatVersion = 1;
 
@@ -111,6 +113,15 @@ ModelFrameNodes NodesInModelFrame(const Survey& survey, const SurveyFrameFit& fi
 // std::invalid_argument for a wrong number of positions, repeats < 1 or a negative stride.
 Survey TwinSurvey(Twin* twin, const std::vector<Vec3>& true_positions_m, const SurveyState& state, int repeats, int reference_stride,
                   const std::string& epoch_utc = "2026-01-01T00:00:00Z", const std::string& station = "twin");
+
+// An observed state (already measured, in the measurement frame) as a survey of its
+// node targets: one row per node of `observation.nodes` (empty: every node), position
+// measured_m, sigma_m the observation's sigma, frame identity, no reference targets.
+// The state's temperature is the observation's. Read back (ReadSurvey, NodesInModelFrame)
+// it gives the same positions and sigma bit for bit. Throws std::invalid_argument for a
+// wrong number of positions.
+Survey SurveyOfObservation(const ObservedState& observation, const models::ReflectorModel& model, SurveyState state,
+                           const std::string& epoch_utc = "2026-01-01T00:00:00Z", const std::string& station = "twin");
 
 // Reads a file's bytes and returns their sha256 (throws naming the path if unreadable).
 std::string FileSha256(const std::string& path);
