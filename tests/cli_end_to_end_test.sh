@@ -25,6 +25,8 @@ fail=0
 check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
 export OPENBLAS_NUM_THREADS=1
 temps="--temperatures-c 10,20"
+# twin-study's patch (studies::EndToEndOptions): mesh::SmallLayout around (269.29, 26.41), edge 12.4 m, one ring
+patch="--layout small --small-azimuth-deg 269.29 --small-zenith-deg 26.41 --small-edge-m 12.4 --small-rings 1"
 n=4
 cd "$work" || exit 1
 "$fastcal" -q twin --seed 1 --out-dir twin
@@ -35,10 +37,16 @@ check "twin-study (in memory) with the update's states written as surveys" \
 "$fastcal" -q update-model --measurements $(sed 's|^|surveys/|' surveys/surveys.txt) --out model --update-iterations 1 \
   --robust-rounds 1 --no-covariance --threads 2
 check "update-model on the seven survey files writes a model folder" "[ $? -eq 0 ] && [ -s model/model.toml ] && [ -s model/down_length_corrections.csv ]"
-"$fastcal" -q build --layout small --small-rings 1 $temps --threads 2 --out nominal.h5
+"$fastcal" -q build $patch $temps --threads 2 --out nominal.h5
 check "the nominal patch database" "[ $? -eq 0 ]"
-"$fastcal" -q build --layout small --small-rings 1 $temps --threads 2 --model model/model.toml --warm-start nominal.h5 --out regen.h5
+"$fastcal" -q build $patch $temps --threads 2 --model model/model.toml --warm-start nominal.h5 --out regen.h5
 check "the updated model's patch database, warm-started from the nominal one" "[ $? -eq 0 ]"
+check "the patch databases through files: the nominal one equals twin-study's bit for bit, the regenerated one its updated one to 1e-7 m" "'$py' -c \"
+import sys, h5py, numpy as np
+t = lambda p: (h5py.File(p, 'r')['strokes_m'][()], h5py.File(p, 'r')['entries/actuator_status'][()])
+a, b, c, d = t('nominal.h5'), t('study/patch_nominal.h5'), t('regen.h5'), t('study/patch_updated.h5')
+print('regenerated - in-memory updated: largest', np.abs(c[0] - d[0]).max(), 'm')
+sys.exit(0 if np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and np.abs(c[0] - d[0]).max() < 1e-7 and np.array_equal(c[1], d[1]) else 1)\""
 "$fastcal" -q diff nominal.h5 regen.h5 --out-dir diff --no-plot
 check "diff: every entry compared, the model changed, strokes by millimetres, no status lost" "[ $? -eq 0 ] && '$py' -c \"
 import json, sys; j = json.load(open('diff/diff.json')); e = j['entries']; c = j['stroke_change_m']
