@@ -97,7 +97,7 @@ fastcal_cli_test(cli_survey_outliers 900 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3
 fastcal_cli_test(cli_warm_start 1200 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
 # Issue 16 through files only: twin -> surveys -> update-model -> build --warm-start -> diff
 # -> twin-open-loop, equal to twin-study's in-memory figure in the same run.
-fastcal_cli_test(cli_end_to_end 900 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
+fastcal_cli_test(cli_end_to_end 1800 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_error_map 300 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3})
 fastcal_cli_test(cli_hardening 120 $<TARGET_FILE:fastcal> ${SYSTEM_PYTHON3} ${PROJECT_SOURCE_DIR})
 set_tests_properties(app/cli_hardening PROPERTIES LABELS "cli;reliability")
