@@ -2,6 +2,7 @@
 // user error a clear message naming the file and line, and the survey-frame
 // transformation recovered from known rotation, shift and scale to the noise.
 #include "twin/measurements.h"
+#include "twin/model_update.h"
 #include "twin/site_calibration.h"
 
 #include "util/file.h"
@@ -78,6 +79,46 @@ TEST(TwinMeasurements, RoundTripIsBitForBit) {
     EXPECT_EQ(r.rows[k].reference, s.rows[k].reference);
   }
   EXPECT_EQ(SurveyCsv(r, m), text);
+}
+
+// twin-study --surveys-dir: an observed state written as a survey and read back gives
+// the update the same positions and sigma bit for bit (the end to end through files).
+TEST(TwinMeasurements, ObservationSurveyReadsBackBitForBit) {
+  const auto& m = Model();
+  const int n = m.num_nodes();
+  util::SeededRandom rng(3, 2);
+  ObservedState obs;
+  obs.label = "v1";
+  obs.temperature_c = 6;
+  obs.sigma_m = 1.0 / 3.0 * 1e-3;  // not a short decimal
+  obs.strokes_m = Eigen::VectorXd::Zero(n);
+  for (int i = 0; i < n; ++i) obs.measured_m.push_back(m.geometry().nodes_m[i] + Vec3(rng.Normal(), rng.Normal(), rng.Normal()) * 1e-3);
+  const std::string strokes = Write("obs_strokes.csv", models::StrokesCsv(obs.strokes_m, m));
+  SurveyState st;
+  st.paraboloid = true;
+  st.apex_azimuth_deg = 270.37, st.apex_zenith_deg = 24.28;
+  st.strokes_file = "obs_strokes.csv";
+  st.strokes_sha256 = FileSha256(strokes);
+  st.frame = SurveyFrame::kRigid;  // overridden: the observation is in the stations' frame as given
+  const std::string path = Write("obs_survey.csv", SurveyCsv(SurveyOfObservation(obs, m, st), m));
+  const Survey back = ReadSurvey(path, m, strokes);
+  EXPECT_EQ(back.state.frame, SurveyFrame::kIdentity);
+  EXPECT_EQ(back.state.temperature_c, 6);
+  EXPECT_EQ(back.num_nodes(), n);
+  EXPECT_EQ(back.num_references(), 0);
+  const ModelFrameNodes nodes = NodesInModelFrame(back, FitSurveyFrame(back, m), m);
+  ASSERT_EQ(static_cast<int>(nodes.nodes.size()), n);
+  for (int i = 0; i < n; ++i) {
+    ASSERT_EQ(nodes.position_m[i], obs.measured_m[i]) << "node " << i;
+    ASSERT_EQ(nodes.sigma_m[i], obs.sigma_m);
+  }
+  // A subset of targets: only those rows.
+  obs.nodes = {5, 17, 2000};
+  const Survey part = SurveyOfObservation(obs, m, st);
+  ASSERT_EQ(part.rows.size(), 3u);
+  EXPECT_EQ(part.rows[2].index, 2000);
+  obs.measured_m.pop_back();
+  EXPECT_THROW(SurveyOfObservation(obs, m, st), std::invalid_argument);
 }
 
 TEST(TwinMeasurements, FrameRecoveredFromKnownRotationShiftAndScale) {
