@@ -408,7 +408,8 @@ void RunTwinStudy(const StudyArgs& a) {
     WriteFileAtomically(out("section4_paraboloids.csv"), pc);
   }
   WriteFileAtomically(out("study.json"), j.dump(1));
-  if (a.skip_update) return;
+  // (--skip-update with --surveys-dir: the update's states written, the update not run.)
+  if (a.skip_update && a.surveys_dir.empty()) return;
   // Model update.
   twin::ModelUpdateOptions uo;
   uo.num_threads = ResolveThreads(a.threads);
@@ -419,6 +420,10 @@ void RunTwinStudy(const StudyArgs& a) {
     obs.push_back(SiteCalibratedState(m, &twin, "extra " + a.extra_states[k], extra[k], s4.base.strokes_m - m.base_strokes(), so.paraboloid,
                                       &j["extra_states"]));
   if (!a.surveys_dir.empty()) WriteStudySurveys(m, s4, extra, obs, a.surveys_dir);
+  if (a.skip_update) {
+    WriteFileAtomically(out("study.json"), j.dump(1));
+    return;
+  }
   twin::ModelUpdateResult up;
   j["update"] = UpdateAndReport(m, &twin, obs, uo, out, &up);
   WriteFileAtomically(out("study.json"), j.dump(1));
@@ -720,7 +725,7 @@ void AddTwinSurveyOptions(CLI::App* cmd, TwinSurveyArgs* a) {
 void AddTwinStudyOptions(CLI::App* cmd, StudyArgs* a) {
   AddTwinArgs(cmd, &a->twin);
   cmd->add_option("--out-dir", a->out_dir, "Output folder (CSV, JSON, the two patch databases)")->capture_default_str();
-  cmd->add_flag("--skip-update", a->skip_update, "Stop after section 4");
+  cmd->add_flag("--skip-update", a->skip_update, "Stop after section 4 (with --surveys-dir: after writing the update's states)");
   cmd->add_flag("--skip-end-to-end", a->skip_end_to_end, "Stop after the model update");
   cmd->add_option("--samples", a->samples, "End to end: random (apex, temperature) samples")->capture_default_str();
   cmd->add_option("--patch-rings", a->patch_rings, "End to end: rings of triangles of the patch around (269.29, 26.41), 1..4")
