@@ -103,9 +103,15 @@ int main(int argc, char** argv) {
   std::printf("open: %.2f s, resident memory %.0f MB (tables %.0f MB; %.0f MB before opening); load average %.2f\n", open_s, rss1,
               ip->table_bytes() / 1048576.0, rss0, fastcal::bench::LoadAverage());
   std::printf("  %s\n", open_summary.BriefReport().c_str());
-  std::printf("  %s\n", open_summary.edge_model.BriefReport().c_str());
   std::printf("  threads of the process: %d before the open, %d after\n", threads_before, ThreadCount());
   if (open_only) return 0;
+  // The edge model is fitted on its first use (not by the open): fitted here, before the
+  // timed queries, so that no query sample holds the fit.
+  const auto t_fit = Clock::now();
+  ip->FitEdgeModelNow();
+  std::printf("  edge-model fit (on first use, not part of the open): %.2f s, tables now %.0f MB, resident memory %.0f MB\n  %s\n",
+              std::chrono::duration<double>(Clock::now() - t_fit).count(), ip->table_bytes() / 1048576.0, RssMb(),
+              ip->edge_model().summary.BriefReport().c_str());
 
   // Random apexes over the cap and random temperatures inside the range.
   std::mt19937 rng(7);

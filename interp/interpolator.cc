@@ -143,9 +143,10 @@ void GeometricKernel(int n, const geometry::Paraboloid& para, const double* __re
 std::string OpenSummary::BriefReport() const {
   return fmt::format(
       "open {:.2f} s: header {:.2f} s, allocate {:.2f} s, tables {:.2f} s on {} thread{} ({} blocks of {} points, {}, {}; "
-      "summed over the workers: read+decode {:.2f} s, S_G+S_C+moments {:.2f} s), locator+spline {:.3f} s",
+      "summed over the workers: read+decode {:.2f} s, S_G+S_C+moments {:.2f} s), locator+spline {:.3f} s, {}",
       total_s, header_s, allocate_s, tables_s, tables.threads, tables.threads == 1 ? "" : "s", tables.blocks, tables.block_points,
-      tables.filters, tables.raw_chunks ? "raw chunks decoded in the workers" : "HDF5 reads", read_s, convert_s, finish_s);
+      tables.filters, tables.raw_chunks ? "raw chunks decoded in the workers" : "HDF5 reads", read_s, convert_s, finish_s,
+      edge_model_fitted ? fmt::format("edge-model fit {:.2f} s", edge_model.time_s) : std::string("edge model not fitted (on first use)"));
 }
 
 std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const OpenOptions& options, OpenSummary* summary) {
@@ -185,8 +186,12 @@ std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const 
   const auto& tk = ip->db_.header.temperatures_c;
   ip->spline_ = std::make_unique<NaturalCubicSpline>(tk.size() >= 2 ? tk : std::vector<double>{tk[0], tk[0] + 1});
   sum.finish_s = SecondsSince(t0);
-  ip->FitEdge(options.edge_model, max_threads);
-  sum.edge_model = ip->edge_.summary;
+  ip->edge_options_ = options.edge_model;
+  ip->edge_threads_ = max_threads;
+  if (options.fit_edge_model) {
+    sum.edge_model = ip->edge_model().summary;
+    sum.edge_model_fitted = true;
+  }
   sum.total_s = SecondsSince(t_start);
   if (summary) *summary = sum;
   return ip;
@@ -208,10 +213,31 @@ Interpolator::Interpolator(database::Database db, const EdgeModelOptions& edge_m
   locator_ = std::make_unique<TriangleLocator>(db_.header.layout);
   const auto& tk = db_.header.temperatures_c;
   spline_ = std::make_unique<NaturalCubicSpline>(tk.size() >= 2 ? tk : std::vector<double>{tk[0], tk[0] + 1});
-  FitEdge(edge_model, static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
+  edge_options_ = edge_model;
+  edge_threads_ = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
 }
 
-void Interpolator::FitEdge(const EdgeModelOptions& options, int threads) {
+const Interpolator::EdgeState& Interpolator::Edge() const {
+  if (const EdgeState* e = edge_ready_.load(std::memory_order_acquire)) return *e;
+  std::lock_guard<std::mutex> lock(edge_mutex_);
+  if (const EdgeState* e = edge_ready_.load(std::memory_order_relaxed)) return *e;  // fitted by another thread meanwhile
+  edge_state_ = FitEdge();  // a throw leaves nothing stored
+  edge_ready_.store(edge_state_.get(), std::memory_order_release);
+  return *edge_state_;
+}
+
+bool Interpolator::FitEdgeModelNow() const {
+  if (edge_model_fitted()) return false;
+  std::lock_guard<std::mutex> lock(edge_mutex_);
+  if (edge_ready_.load(std::memory_order_relaxed)) return false;
+  edge_state_ = FitEdge();
+  edge_ready_.store(edge_state_.get(), std::memory_order_release);
+  return true;
+}
+
+std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
+  const EdgeModelOptions& options = edge_options_;
+  const int threads = edge_threads_;
   // The temperature knot nearest the middle of the range.
   const auto& tk = db_.header.temperatures_c;
   const double mid = 0.5 * (tk.front() + tk.back());
@@ -234,24 +260,27 @@ void Interpolator::FitEdge(const EdgeModelOptions& options, int threads) {
     const std::vector<int>& r = released_actuators_[e];
     return std::binary_search(r.begin(), r.end(), a);
   };
-  edge_ = FitEdgeModel(in, options, std::max(1, threads));
+  auto state = std::make_unique<EdgeState>();
+  state->model = FitEdgeModel(in, options, std::max(1, threads));
   const size_t pa = static_cast<size_t>(np_) * na_;
   const auto& L = db_.header.layout;
-  tri_membership_.reset(new std::uint8_t[L.triangles.size() * na_]);
+  state->tri_membership.reset(new std::uint8_t[L.triangles.size() * na_]);
   for (size_t t = 0; t < L.triangles.size(); ++t) {
-    std::uint8_t* tm = tri_membership_.get() + t * na_;
+    std::uint8_t* tm = state->tri_membership.get() + t * na_;
     for (int a = 0; a < na_; ++a) {
       int n_in = 0;
       for (int k = 0; k < 6; ++k) n_in += inside_[static_cast<size_t>(L.triangles[t][k]) * na_ + a];
       tm[a] = n_in == 0 ? 0 : n_in == 6 ? 1 : 2;
     }
   }
-  gain_sg_.reset(new float[pa]);
+  state->gain_sg.reset(new float[pa]);
+  const std::vector<double>& kappa = state->model.kappa;
   for (int p = 0; p < np_; ++p) {
     const double* g = sg_.get() + static_cast<size_t>(p) * na_;
-    float* e = gain_sg_.get() + static_cast<size_t>(p) * na_;
-    for (int a = 0; a < na_; ++a) e[a] = static_cast<float>(edge_.kappa[a] * g[a]);
+    float* e = state->gain_sg.get() + static_cast<size_t>(p) * na_;
+    for (int a = 0; a < na_; ++a) e[a] = static_cast<float>(kappa[a] * g[a]);
   }
+  return state;
 }
 
 void Interpolator::Init() {
@@ -394,9 +423,11 @@ const std::vector<int>& Interpolator::ReleasedActuators(int t_index, int point) 
 
 size_t Interpolator::table_bytes() const {
   const size_t pa = static_cast<size_t>(np_) * na_;
-  return (table_size_ + pa) * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size() + pa /* inside_ */ +
-         edge_.step_m.size() * sizeof(float) + edge_.kappa.size() * sizeof(double) + pa * sizeof(float) /* gain_sg_ */ +
-         db_.header.layout.triangles.size() * na_ /* tri_membership_ */;
+  size_t bytes = (table_size_ + pa) * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size() + pa /* inside_ */;
+  if (const EdgeState* e = edge_ready_.load(std::memory_order_acquire))
+    bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) + pa * sizeof(float) /* gain_sg */ +
+             db_.header.layout.triangles.size() * na_ /* tri_membership */;
+  return bytes;
 }
 
 void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out) const { GeometricStrokes(axis, out, nullptr, nullptr); }
@@ -413,14 +444,14 @@ void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out, do
   }
 }
 
-void Interpolator::AddEdgeSteps(int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p,
-                                double* out) const {
+void Interpolator::AddEdgeSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w,
+                                const double* cos_p, double* out) const {
   const double cos_rim = rim_cos_;
-  const std::uint8_t* tm = tri_membership_.get() + static_cast<size_t>(triangle) * na_;
+  const std::uint8_t* tm = edge.tri_membership.get() + static_cast<size_t>(triangle) * na_;
   const float* st[6];
   const std::uint8_t* in[6];
   for (int k = 0; k < 6; ++k) {
-    st[k] = edge_.step_m.data() + static_cast<size_t>(ids[k]) * na_;
+    st[k] = edge.model.step_m.data() + static_cast<size_t>(ids[k]) * na_;
     in[k] = inside_.get() + static_cast<size_t>(ids[k]) * na_;
   }
   for (int a = 0; a < na_; ++a) {
@@ -434,16 +465,16 @@ void Interpolator::AddEdgeSteps(int triangle, const std::array<int, 6>& ids, con
   }
 }
 
-void Interpolator::EdgeModelPart(const Eigen::Vector3d& n, const QueryResult& r, double* s, double* cos_out) const {
+void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const QueryResult& r, double* s, double* cos_out) const {
   // S0 + k_a S_G(P) - kappa_a sum_k w_k S_G(P_k) + sum_k w_k (H(P) - H_k) s_k + (the
   // caller's loop) sum_k w_k S_C,k. The gain term kappa_a S_G is rounded to single
-  // precision as in the table gain_sg_ (so that it cancels exactly at the standard
+  // precision as in the table gain_sg (so that it cancels exactly at the standard
   // paraboloids); its sum over the nodes is taken in the caller's interpolation loop.
   GeometricStrokes(n, s, cos_out, nullptr);
   const double* s0 = db_.header.s0_m.data();
-  const double* kappa = edge_.kappa.data();
+  const double* kappa = edge.model.kappa.data();
   for (int a = 0; a < na_; ++a) s[a] = s0[a] + s[a] + static_cast<double>(static_cast<float>(kappa[a] * s[a]));
-  AddEdgeSteps(r.triangle, r.point_ids, r.spatial_weights, cos_out, s);
+  AddEdgeSteps(edge, r.triangle, r.point_ids, r.spatial_weights, cos_out, s);
 }
 
 void Interpolator::GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const {
@@ -550,11 +581,12 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
   double* s = r->strokes_m.data();
   // S0 + (improved: S_G(P); initial: sum_k w_k S_G(P_k)) + sum_t sum_k w_t w_k S_C.
   thread_local std::vector<double> cos_buf;
+  const EdgeState* edge = method == Method::kEdgeModel ? &Edge() : nullptr;
   if (method == Method::kImproved) {
     GeometricPart(axis.normalized(), Eigen::Vector3d::Zero(), s, nullptr);
   } else if (method == Method::kEdgeModel) {
     cos_buf.resize(na_);
-    EdgeModelPart(axis.normalized(), *r, s, cos_buf.data());
+    EdgeModelPart(*edge, axis.normalized(), *r, s, cos_buf.data());
   } else {
     const std::vector<double>& s0 = db_.header.s0_m;
     for (int a = 0; a < na_; ++a) s[a] = s0[a];
@@ -576,7 +608,7 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
       const float* m0 = moments_.get() + f.j * slab + off;
       const float* m1 = moments_.get() + f.j1 * slab + off;
       const double wa = w * f.fa, wb = w * f.fb, wca = w * f.ca, wcb = w * f.cb;
-      const float* e = gain_sg_.get() + off;
+      const float* e = edge->gain_sg.get() + off;
       for (int a = 0; a < na_; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a] - w * e[a];
     } else {
       AddRows(na_, w * f.fa, w * f.fb, w * f.ca, w * f.cb, sc_.get() + f.j * slab + off, sc_.get() + f.j1 * slab + off,
@@ -619,6 +651,7 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
                                     4 * (lam[2] * dlam[0] + lam[0] * dlam[2])};
   // The first terms: S0 + S_G and dS_G/dt (improved), or S0 + sum_k w_k S_G(P_k) and its
   // rate (initial), in the order of QueryAxisInto.
+  const EdgeState* edge = method == Method::kEdgeModel ? &Edge() : nullptr;
   if (method == Method::kImproved) {
     GeometricPart(n, dn, s, v);
   } else if (method == Method::kEdgeModel) {
@@ -626,15 +659,15 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
     // rho'(c) node_dir . dn inside the aperture, and the steps' weights move with dw.
     thread_local std::vector<double> cos_buf;
     cos_buf.resize(na_);
-    EdgeModelPart(n, *r, s, cos_buf.data());
+    EdgeModelPart(*edge, n, *r, s, cos_buf.data());
     const geometry::Paraboloid para(para_, n);
     const double cos_rim = para.rim_cos();
     for (int a = 0; a < na_; ++a) {
       const double c = cos_buf[a];
-      v[a] = c >= cos_rim ? -(1.0 + edge_.kappa[a]) * para.RhoPrime(c) * (node_x_[a] * dn.x() + node_y_[a] * dn.y() + node_z_[a] * dn.z())
+      v[a] = c >= cos_rim ? -(1.0 + edge->model.kappa[a]) * para.RhoPrime(c) * (node_x_[a] * dn.x() + node_y_[a] * dn.y() + node_z_[a] * dn.z())
                           : 0.0;
     }
-    AddEdgeSteps(r->triangle, r->point_ids, dw, cos_buf.data(), v);
+    AddEdgeSteps(*edge, r->triangle, r->point_ids, dw, cos_buf.data(), v);
   } else {
     const double* s0 = db_.header.s0_m.data();
     for (int a = 0; a < na_; ++a) s[a] = s0[a], v[a] = 0.0;
@@ -663,7 +696,7 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
     const double dws[4] = {dw[k] * f.fa + w * dfa, dw[k] * f.fb + w * dfb, dw[k] * f.ca + w * dca, dw[k] * f.cb + w * dcb};
     if (method == Method::kEdgeModel) {
       // As QueryAxisInto's edge-model loop (the same bits for the strokes), and its rate.
-      const float* e = gain_sg_.get() + off;
+      const float* e = edge->gain_sg.get() + off;
       if (w != 0.0)
         for (int a = 0; a < na_; ++a) s[a] += ws[0] * y0[a] + ws[1] * y1[a] + ws[2] * m0[a] + ws[3] * m1[a] - w * e[a];
       for (int a = 0; a < na_; ++a) v[a] += dws[0] * y0[a] + dws[1] * y1[a] + dws[2] * m0[a] + dws[3] * m1[a] - dw[k] * e[a];

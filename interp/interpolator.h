@@ -17,7 +17,8 @@
 // S_G = -d(theta) for the aperture nodes (strokes positive toward the centre).
 // kEdgeModel (beyond the paper; interp/edge_model.h, docs/interpolation.md) interpolates
 // S - S0 - G(P_i) and adds S0 + G(P), with the per-actuator edge model
-// G_a(P) = k_a S_G,a(P) + H_a(P) s_a(P) fitted once at open from the stored strokes:
+// G_a(P) = k_a S_G,a(P) + H_a(P) s_a(P) fitted once from the stored strokes, on first
+// use of the method (or at open with OpenOptions::fit_edge_model; never per query):
 // the gain k_a carries the stroke's kink at the aperture edge, the step s_a the jump of
 // the stroke where the edge passes the node's base direction (the database's membership
 // rule H_a). It reads a single-precision table of kappa_a S_G(P_i) at the six nodes (the
@@ -27,7 +28,9 @@
 // reproduced at every standard paraboloid, the result is continuous across triangle
 // edges (it jumps, like the FE strokes, only where an actuator's edge passes the apex).
 //
-// An Interpolator is immutable once opened: Query() is const and thread-safe.
+// An Interpolator is immutable once opened: Query() is const and thread-safe (the
+// edge model's one-time fit included: concurrent first edge-model queries fit it once,
+// the others wait for it).
 // Refusals are statuses, never silent extrapolation: an apex outside the calibrated
 // cap (or the layout), a temperature outside the database's range, non-finite input.
 // Entries that failed in the triangle used give kFailedEntries (no strokes); entries
@@ -44,7 +47,9 @@
 #include <Eigen/Core>
 
 #include <array>
+#include <atomic>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -81,8 +86,12 @@ struct QueryResult {
 };
 
 struct OpenOptions {
-  int threads = 0;              // worker threads of the open (joined before Open returns; none stay behind); 0: all cores
-  EdgeModelOptions edge_model;  // the fit of the edge-model method (done at every open)
+  int threads = 0;              // worker threads of the open and of the edge-model fit (joined before returning; none stay behind); 0: all cores
+  EdgeModelOptions edge_model;  // the fit of the edge-model method (on its first use, or at open below)
+  // Fit the edge model during the open (~0.45 s and 84 MB on the full database) instead
+  // of on the first edge-model query: for a caller that must not pause on that query
+  // (the service's loader). False: the improved and initial methods never pay for it.
+  bool fit_edge_model = false;
   bool Check(std::string* why = nullptr) const;
 };
 
@@ -96,7 +105,8 @@ struct OpenSummary {
   double read_s = 0;            // raw chunk reads + inflate + unshuffle (or HDF5 reads)
   double convert_s = 0;         // S_G of the block's points, S_C = S - S0 - S_G, released flags, spline moments
   double finish_s = 0;          // locator and spline
-  EdgeModelSummary edge_model;  // the edge-model fit (its time_s is part of total_s)
+  EdgeModelSummary edge_model;  // the edge-model fit if done at open (fit_edge_model; its time_s is part of total_s), else empty
+  bool edge_model_fitted = false;
   double total_s = 0;
   std::string BriefReport() const;
 };
@@ -139,10 +149,17 @@ class Interpolator {
   // The actuators released (status other than tracking) in entry (temperature index,
   // point), ascending; empty for most entries. Throws std::out_of_range for a bad index.
   const std::vector<int>& ReleasedActuators(int t_index, int point) const;
-  // Memory held by the tables [bytes] (with the edge model's).
+  // Memory held by the tables [bytes] (with the edge model's once it is fitted).
   size_t table_bytes() const;
-  // The edge model fitted at open (gains, steps, band).
-  const EdgeModel& edge_model() const { return edge_; }
+  // The edge model (gains, steps, band): fitted now if it was not yet (thread-safe, at
+  // most once per Interpolator). Throws std::invalid_argument if the fit refuses the
+  // database (then nothing is stored and the next use tries again).
+  const EdgeModel& edge_model() const { return Edge().model; }
+  // Fits the edge model if it is not yet (the same as edge_model(), for a caller that
+  // wants the pause now); true if it was fitted by this call.
+  bool FitEdgeModelNow() const;
+  // True once the edge model is fitted (it is not by Open unless fit_edge_model).
+  bool edge_model_fitted() const { return edge_ready_.load(std::memory_order_acquire) != nullptr; }
 
  private:
   Interpolator() = default;
@@ -153,12 +170,23 @@ class Interpolator {
   // actuator status of (t, p0 + i, a) at status[t * status_t_stride + i * A + a]) and
   // the spline moments of those points. Blocks are independent.
   void ConvertBlock(int p0, int p1, const std::int8_t* status, size_t status_t_stride);
+  // The edge-model method's state: fitted at most once, published through edge_ready_.
+  struct EdgeState {
+    EdgeModel model;                                  // gains and steps
+    std::unique_ptr<float[]> gain_sg;                 // float(kappa_a S_G,a(P_i)) [P][A]
+    std::unique_ptr<std::uint8_t[]> tri_membership;   // [triangle][A]: 0 / 1 all six nodes outside / inside, 2 mixed
+  };
+  // The fitted state: fitted here on first use (under edge_mutex_; the other threads
+  // wait), afterwards one acquire load.
+  const EdgeState& Edge() const;
   // out[a] += sum_k w[k] (H_a(P) - H_a(P_k)) s_a(P_k) over the nodes of `triangle`
   // (cos_p: the nodes' cosines to the apex axis), evaluated only for the actuators whose
   // membership at the apex is not that of all six nodes (zero for the others).
-  void AddEdgeSteps(int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p, double* out) const;
-  // Fits edge_ from the converted tables (after every block).
-  void FitEdge(const EdgeModelOptions& options, int threads);
+  void AddEdgeSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p,
+                    double* out) const;
+  // Fits the edge state from the converted tables (after every block), with
+  // edge_options_ on edge_threads_ threads.
+  std::unique_ptr<EdgeState> FitEdge() const;
   // S_G of an axis and, if non-null, the cosines of every node to the axis and the
   // aperture membership (one evaluation, so that S_G, c and H agree bit for bit).
   void GeometricStrokes(const Eigen::Vector3d& axis, double* out, double* cos_out, std::uint8_t* inside_out) const;
@@ -178,7 +206,7 @@ class Interpolator {
   // The edge model's first terms for the unit axis n into s: S0 + k_a S_G(n) and the
   // aperture-edge steps of r's triangle (r: a located query); the node cosines into
   // cos_out (size A).
-  void EdgeModelPart(const Eigen::Vector3d& n, const QueryResult& r, double* s, double* cos_out) const;
+  void EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const QueryResult& r, double* s, double* cos_out) const;
 
   database::Database db_;
   int nt_ = 0, np_ = 0, na_ = 0;
@@ -187,9 +215,11 @@ class Interpolator {
   std::unique_ptr<float[]> moments_;                  // natural-spline second derivatives of S_C in T [T][P][A] (1/K^2 * m)
   std::unique_ptr<double[]> sg_;                      // S_G(P_i) [P][A]
   std::unique_ptr<std::uint8_t[]> inside_;            // H_a(P_i) [P][A]: aperture membership (base rule)
-  EdgeModel edge_;                                    // kEdgeModel's gains and steps
-  std::unique_ptr<float[]> gain_sg_;                  // float(kappa_a S_G,a(P_i)) [P][A]
-  std::unique_ptr<std::uint8_t[]> tri_membership_;    // [T][A]: 0 / 1 all six nodes outside / inside, 2 mixed
+  EdgeModelOptions edge_options_;                     // the edge model's fit (checked when the Interpolator is made)
+  int edge_threads_ = 1;                              // its worker threads
+  mutable std::mutex edge_mutex_;                     // held by the one fit
+  mutable std::unique_ptr<const EdgeState> edge_state_;     // written once, under edge_mutex_
+  mutable std::atomic<const EdgeState*> edge_ready_{nullptr};  // edge_state_ once complete (release/acquire)
   std::vector<double> thomas_cprime_, thomas_denom_;  // the spline system's LU factors (interior knots)
   std::vector<std::uint8_t> entry_released_;          // [T][P]
   std::vector<std::uint8_t> entry_unsafe_;            // [T][P]: converged with safe = 0

@@ -1,7 +1,7 @@
 // The `fastcal` Python module (docs/python.md): the controller's query on a database,
 // bound with pybind11 on the lean query library (fastcal_query: no FE stack).
 //
-//   db = fastcal.open(path, threads=0)          # RuntimeError with the C++ message
+//   db = fastcal.open(path, threads=0, edge_model=False)  # RuntimeError with the C++ message
 //   db.temperatures_c, db.actuator_ids, db.s0_m, db.node_positions_m, db.identity,
 //   db.layout_azimuth_deg, db.layout_zenith_deg, db.layout_triangles, db.entry_qa
 //   strokes, flags = db.query(az_deg, zen_deg, t_c, method="improved")
@@ -18,6 +18,10 @@
 // for a wrong shape, a non-finite value or an unknown method, each naming the argument.
 // A refusal (outside the cap or layout, temperature out of range, failed entries) is
 // not an exception: strokes are NaN and the flags / status say why.
+//
+// The edge-model method's model is fitted once, on the first edge-model query (a pause
+// of ~0.45 s on the full database, with the GIL released), or during the open with
+// edge_model=True; the other methods never pay for it.
 #include "database/database.h"
 #include "geometry/paraboloid.h"
 #include "interp/interpolator.h"
@@ -76,9 +80,10 @@ py::array_t<T> Copy(const std::vector<T>& v) {
 
 class PyDatabase {
  public:
-  PyDatabase(const std::string& path, int threads) : path_(path) {
+  PyDatabase(const std::string& path, int threads, bool edge_model) : path_(path) {
     fastcal::interp::OpenOptions o;
     o.threads = threads;
+    o.fit_edge_model = edge_model;
     if (!o.Check()) throw py::value_error(fmt::format("threads must be >= 0 (got {})", threads));
     ip_ = Interpolator::Open(path, o, &summary_);
   }
@@ -228,6 +233,9 @@ PYBIND11_MODULE(fastcal, mod) {
   py::class_<PyDatabase>(mod, "Database")
       .def_property_readonly("path", &PyDatabase::path)
       .def_property_readonly("open_s", &PyDatabase::open_s, "Wall time of the open [s]")
+      .def_property_readonly(
+          "edge_model_fitted", [](const PyDatabase& d) { return d.ip().edge_model_fitted(); },
+          "True once the edge-model method's model is fitted (at open with edge_model=True, else on its first query)")
       .def_property_readonly("num_actuators", [](const PyDatabase& d) { return d.ip().num_actuators(); })
       .def_property_readonly("temperatures_c", [](const PyDatabase& d) { return Copy(d.ip().header().temperatures_c); })
       .def_property_readonly("actuator_ids", [](const PyDatabase& d) { return d.ip().header().actuator_ids; })
@@ -286,6 +294,12 @@ PYBIND11_MODULE(fastcal, mod) {
            "C-contiguous array, and returned) and status codes [N] (STATUS_NAMES); releases the GIL");
 
   mod.def(
-      "open", [](const std::string& path, int threads) { return std::make_unique<PyDatabase>(path, threads); }, py::arg("path"),
-      py::arg("threads") = 0, "Opens a database (RuntimeError naming the file on a missing, corrupt or incompatible one)");
+      "open",
+      [](const std::string& path, int threads, bool edge_model) {
+        py::gil_scoped_release release;
+        return std::make_unique<PyDatabase>(path, threads, edge_model);
+      },
+      py::arg("path"), py::arg("threads") = 0, py::arg("edge_model") = false,
+      "Opens a database (RuntimeError naming the file on a missing, corrupt or incompatible one); edge_model=True fits the "
+      "edge-model method's model now instead of on its first query");
 }

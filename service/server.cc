@@ -170,6 +170,9 @@ std::shared_ptr<const Server::Loaded> OpenVerified(const std::string& path, cons
   try {
     interp::OpenOptions oo;
     oo.threads = threads;
+    // The edge model is fitted here, in the loader (the background reload thread or
+    // the start), so that the first edge-model request does not pay for it.
+    oo.fit_edge_model = true;
     out->interp = interp::Interpolator::Open(path, oo);
   } catch (const std::exception& e) {
     throw ReloadError(422, e.what());
