@@ -1,5 +1,7 @@
 #include "database/database.h"
 
+#include "database/fletcher32.h"
+
 #include "database/hdf5_exit.h"
 #include "database/temperature_list.h"
 #include "geometry/paraboloid.h"
@@ -760,38 +762,26 @@ void PrefaultForWrite(void* p, size_t bytes) {
 
 namespace {
 
-// HDF5's Fletcher-32 (H5_checksum_fletcher32: 16-bit big-endian words, sums folded
-// every 360 words; an odd last byte is the high byte of a word).
-std::uint32_t Fletcher32(const unsigned char* data, size_t bytes) {
-  std::uint32_t sum1 = 0, sum2 = 0;
-  size_t words = bytes / 2;
-  while (words) {
-    size_t n = words > 360 ? 360 : words;
-    words -= n;
-    do {
-      sum1 += (static_cast<std::uint32_t>(data[0]) << 8) | data[1];
-      data += 2;
-      sum2 += sum1;
-    } while (--n);
-    sum1 = (sum1 & 0xffff) + (sum1 >> 16);
-    sum2 = (sum2 & 0xffff) + (sum2 >> 16);
+// Reads all of [buf, buf + n) at file offset `offset`; false on an error or end of file.
+bool PreadFull(int fd, void* buf, size_t n, off_t offset) {
+  auto* p = static_cast<char*>(buf);
+  while (n > 0) {
+    const ssize_t got = ::pread(fd, p, n, offset);
+    if (got < 0 && errno == EINTR) continue;
+    if (got <= 0) return false;
+    p += got, n -= static_cast<size_t>(got), offset += got;
   }
-  if (bytes % 2) {
-    sum1 += static_cast<std::uint32_t>(*data) << 8;
-    sum2 += sum1;
-    sum1 = (sum1 & 0xffff) + (sum1 >> 16);
-    sum2 = (sum2 & 0xffff) + (sum2 >> 16);
-  }
-  sum1 = (sum1 & 0xffff) + (sum1 >> 16);
-  sum2 = (sum2 & 0xffff) + (sum2 >> 16);
-  return (sum2 << 16) | sum1;
+  return true;
 }
 
 // One of the two [T][P][A] tables, read block by block (a block: points [p0, p1) at
 // every temperature). Fast path: the chunks are [1][c][A] rows, the file type is the
-// native one and the filters are shuffle and/or deflate: the chunk's bytes are read raw
-// (H5Dread_chunk, under the HDF5 lock) and decoded by the calling worker. Otherwise
-// H5Dread of the block's hyperslab (HDF5 decodes, serialised).
+// native one and the filters are shuffle, deflate and/or Fletcher-32: the chunk's bytes
+// are read raw and decoded by the calling worker. A chunk with no filter but the
+// checksum (the default database) is read straight into its final place by pread on the
+// file's descriptor, outside the HDF5 lock (only its index lookup is under the lock),
+// and its checksum verified there; other raw chunks by H5Dread_chunk under the lock.
+// Otherwise H5Dread of the block's hyperslab (HDF5 decodes, serialised).
 class TableReader {
  public:
   TableReader(const std::string& path, hid_t file, const char* name, hid_t native, int nt, int np, int na)
@@ -830,8 +820,11 @@ class TableReader {
     }
     if (filter_names_.empty()) filter_names_ = "none";
     raw_ = raw;
+    fletcher_only_ = filters_.size() == 1 && filters_[0] == H5Z_FILTER_FLETCHER32;
+    if (raw_ && (filters_.empty() || fletcher_only_) && np >= chunk_points_) SetUpDirectReads(file);
   }
   bool raw() const { return raw_; }
+  bool direct() const { return fd_ >= 0; }
   int chunk_points() const { return chunk_points_; }
   const std::string& filters() const { return filter_names_; }
   // The block's rows for every temperature into dst[t * t_stride + i * A] (i < p1 - p0).
@@ -859,6 +852,33 @@ class TableReader {
       const hsize_t offset[3] = {hsize_t(t), hsize_t(p0), 0};
       hsize_t nbytes = 0;
       uint32_t mask = 0;
+      if (fd_ >= 0 && row_bytes == chunk_bytes) {
+        // Straight into the destination: the index lookup under the lock, the read and
+        // the checksum outside it (pread does not move a shared file position).
+        unsigned info_mask = 0;
+        haddr_t addr = HADDR_UNDEF;
+        {
+          std::lock_guard<std::mutex> lock(h5_lock);
+          if (H5Dget_chunk_info_by_coord(ds_, offset, &info_mask, &addr, &nbytes) < 0)
+            Fail(ChunkWhat(t, p0, "has an unreadable index entry (truncated file?)"));
+        }
+        if (addr == HADDR_UNDEF || nbytes == 0) {  // never written: the fill value
+          for (size_t k = 0; k < row_bytes; k += esize_) std::memcpy(row + k, fill_.data(), esize_);
+          continue;
+        }
+        const bool summed = fletcher_only_ && !(info_mask & 1u);  // bit 0 set: the checksum was skipped
+        if (nbytes != chunk_bytes + (summed ? 4 : 0)) Fail(ChunkWhat(t, p0, "has the wrong size"));
+        unsigned char tail[4];
+        const off_t at = static_cast<off_t>(base_ + addr);
+        if (!PreadFull(fd_, row, chunk_bytes, at) || (summed && !PreadFull(fd_, tail, 4, at + static_cast<off_t>(chunk_bytes))))
+          Fail(ChunkWhat(t, p0, "unreadable (truncated file?)"));
+        if (summed) {
+          const std::uint32_t stored = static_cast<std::uint32_t>(tail[0]) | static_cast<std::uint32_t>(tail[1]) << 8 |
+                                       static_cast<std::uint32_t>(tail[2]) << 16 | static_cast<std::uint32_t>(tail[3]) << 24;
+          if (stored != Fletcher32(row, chunk_bytes)) Fail(ChunkWhat(t, p0, "fails its Fletcher-32 checksum"));
+        }
+        continue;
+      }
       {
         std::lock_guard<std::mutex> lock(h5_lock);
         // Success with an undefined address: a chunk never written (a partial file).
@@ -933,6 +953,30 @@ class TableReader {
   }
 
  private:
+  // The file's descriptor and base address for direct reads (the sec2 driver: HDF5's
+  // addresses are relative to the base, the user block's size), checked on the first
+  // chunk against H5Dread_chunk; left off (fd_ = -1) if anything differs.
+  void SetUpDirectReads(hid_t file) {
+    H5 fapl(H5Fget_access_plist(file), H5Pclose);
+    if (!fapl.ok() || H5Pget_driver(fapl) != H5FD_SEC2) return;
+    void* handle = nullptr;
+    if (H5Fget_vfd_handle(file, H5P_DEFAULT, &handle) < 0 || !handle) return;
+    const int fd = *static_cast<int*>(handle);
+    H5 fcpl(H5Fget_create_plist(file), H5Pclose);
+    hsize_t userblock = 0;
+    if (!fcpl.ok() || H5Pget_userblock(fcpl, &userblock) < 0) return;
+    const hsize_t offset[3] = {0, 0, 0};
+    unsigned info_mask = 0;
+    haddr_t addr = HADDR_UNDEF;
+    hsize_t nbytes = 0;
+    if (H5Dget_chunk_info_by_coord(ds_, offset, &info_mask, &addr, &nbytes) < 0 || addr == HADDR_UNDEF || nbytes == 0) return;
+    std::vector<unsigned char> a(nbytes), b(nbytes);
+    uint32_t mask = 0;
+    if (H5Dread_chunk(ds_, H5P_DEFAULT, offset, &mask, a.data()) < 0) return;
+    if (!PreadFull(fd, b.data(), nbytes, static_cast<off_t>(userblock + addr)) || a != b) return;
+    fd_ = fd;
+    base_ = userblock;
+  }
   std::string ChunkWhat(int t, int p0, const std::string& what) const {
     return fmt::format("the chunk of temperature {}, points {}..{} {}", t, p0, std::min(p0 + chunk_points_, np_) - 1, what);
   }
@@ -956,8 +1000,10 @@ class TableReader {
   H5 ds_;
   size_t esize_ = 0;
   std::vector<char> fill_;
-  bool raw_ = false;
+  bool raw_ = false, fletcher_only_ = false;
   int chunk_points_ = 0;
+  int fd_ = -1;         // the file's descriptor for direct reads (-1: none; owned by HDF5)
+  hsize_t base_ = 0;    // HDF5's base address in the file
   std::vector<H5Z_filter_t> filters_;
   std::string filter_names_;
 };
@@ -978,6 +1024,7 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
   const TableReader status(path, file, "entries/actuator_status", H5T_NATIVE_INT8, nt, np, na);
   TableReadSummary sum;
   sum.raw_chunks = strokes.raw();
+  sum.direct_reads = strokes.direct();
   sum.filters = strokes.filters();
   sum.block_points = strokes.raw() ? strokes.chunk_points() : 16;
   const int bp = sum.block_points;

@@ -195,6 +195,8 @@ struct TableBlock {
 struct TableReadSummary {
   bool raw_chunks = false;  // chunks read raw and decoded (inflate, unshuffle) by the workers;
                             // false: HDF5 reads block by block (another layout or type)
+  bool direct_reads = false;  // stroke chunks read by pread straight into the table, outside the HDF5 lock
+                              // (no filter but Fletcher-32, the sec2 driver)
   std::string filters;      // the stroke table's filter pipeline, e.g. "shuffle+deflate(4)" or "none"
   int threads = 0, block_points = 0, blocks = 0;
   double wall_s = 0;

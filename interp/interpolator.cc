@@ -145,7 +145,9 @@ std::string OpenSummary::BriefReport() const {
       "open {:.2f} s: header {:.2f} s, allocate {:.2f} s, tables {:.2f} s on {} thread{} ({} blocks of {} points, {}, {}; "
       "summed over the workers: read+decode {:.2f} s, S_G+S_C+moments {:.2f} s), locator+spline {:.3f} s, {}",
       total_s, header_s, allocate_s, tables_s, tables.threads, tables.threads == 1 ? "" : "s", tables.blocks, tables.block_points,
-      tables.filters, tables.raw_chunks ? "raw chunks decoded in the workers" : "HDF5 reads", read_s, convert_s, finish_s,
+      tables.filters, tables.direct_reads ? "chunks read straight into the table by the workers"
+      : tables.raw_chunks  ? "raw chunks decoded in the workers"
+                           : "HDF5 reads", read_s, convert_s, finish_s,
       edge_model_fitted ? fmt::format("edge-model fit {:.2f} s", edge_model.time_s) : std::string("edge model not fitted (on first use)"));
 }
 
