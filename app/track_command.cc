@@ -135,7 +135,9 @@ void RunTrack(const TrackArgs& a) {
     throw std::runtime_error(fmt::format("--pointing-frame '{}' is unknown (compass or model)", a.pointing_frame));
   const interp::Method method = ParseMethod(a.c.method);
   const tracking::AstrometryOptions astro = Astrometry(a.c);
-  const auto ip = interp::Interpolator::Open(a.c.db);
+  interp::OpenOptions oo;
+  oo.fit_edge_model = method == interp::Method::kEdgeModel;  // the edge model's fit in the open, not in the first command
+  const auto ip = interp::Interpolator::Open(a.c.db, oo);
   const double open_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_open).count();
   const tracking::SiteConfig site = LoadSite(a.c, *ip);
   const double cap = ip->header().layout.cap_zenith_deg;
@@ -307,7 +309,9 @@ void RunSlew(const SlewArgs& args) {
   const bool timed = !a.c.start.empty();
   if (timed) start = tracking::ParseUtc(a.c.start, &warnings);
   const tracking::AstrometryOptions astro = Astrometry(a.c);
-  const auto ip = interp::Interpolator::Open(a.c.db);
+  interp::OpenOptions oo;
+  oo.fit_edge_model = ParseMethod(a.c.method) == interp::Method::kEdgeModel;  // in the open, not in the first command
+  const auto ip = interp::Interpolator::Open(a.c.db, oo);
   const tracking::SiteConfig site = LoadSite(a.c, *ip);
   tracking::SlewOptions o;
   o.temperature_c = a.temperature_c;

@@ -14,3 +14,5 @@ target_link_libraries(service_bench PRIVATE fastcal_service fastcal_calib PkgCon
 add_executable(tracking_bench tracking_bench.cc)
 target_link_libraries(tracking_bench PRIVATE fastcal_tracking fastcal_calib)
 target_compile_definitions(tracking_bench PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(open_bench open_bench.cc)
+target_link_libraries(open_bench PRIVATE fastcal_query fmt::fmt)

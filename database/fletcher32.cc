@@ -17,7 +17,13 @@ FASTCAL_FLETCHER_CLONES
 void BlockSums(const unsigned char* __restrict d, int n, std::uint32_t* s1_out, std::uint32_t* s2_out) {
   std::uint32_t s1 = 0, s2 = 0;
   for (int k = 0; k < n; ++k) {
-    const std::uint32_t w = (static_cast<std::uint32_t>(d[2 * k]) << 8) | d[2 * k + 1];
+    std::uint16_t v;
+    __builtin_memcpy(&v, d + 2 * k, 2);
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
+    const std::uint32_t w = v;
+#else
+    const std::uint32_t w = __builtin_bswap16(v);  // the word is big-endian
+#endif
     s1 += w;
     s2 += static_cast<std::uint32_t>(n - k) * w;
   }
