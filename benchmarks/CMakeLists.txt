@@ -17,3 +17,5 @@ target_compile_definitions(tracking_bench PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_
 add_executable(stall_probe stall_probe.cc)
 target_link_libraries(stall_probe PRIVATE fastcal_calib)
 target_compile_definitions(stall_probe PRIVATE FASTCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_executable(open_bench open_bench.cc)
+target_link_libraries(open_bench PRIVATE fastcal_query fmt::fmt)
