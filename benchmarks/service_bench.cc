@@ -84,6 +84,35 @@ std::string CpuModel() {
 
 const char* Verdict(bool met) { return met ? "met" : "NOT MET"; }
 
+// The cumulative handler-time histogram of route "query" from /metrics: (le, count).
+using Histogram = std::vector<std::pair<std::string, long>>;
+Histogram HandlerHistogram(httplib::Client& c) {
+  Histogram h;
+  auto r = c.Get("/metrics");
+  if (!r || r->status != 200) return h;
+  const std::string key = "fastcal_query_duration_seconds_bucket{route=\"query\",le=\"";
+  size_t at = 0;
+  while ((at = r->body.find(key, at)) != std::string::npos) {
+    const size_t q = r->body.find('"', at + key.size());
+    const std::string le = r->body.substr(at + key.size(), q - at - key.size());
+    h.emplace_back(le, std::atol(r->body.c_str() + r->body.find('}', q) + 2));
+    at = q;
+  }
+  return h;
+}
+// Counts between two snapshots per bucket ("<= le: n"), the empty buckets left out.
+std::string HistogramText(const Histogram& a, const Histogram& b) {
+  if (a.size() != b.size() || a.empty()) return "(not available)";
+  std::string out;
+  long prev = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const long cum = b[i].second - a[i].second, n = cum - prev;
+    prev = cum;
+    if (n > 0) out += fmt::format("{}<= {} s: {}", out.empty() ? "" : ", ", a[i].first, n);
+  }
+  return out.empty() ? "(no queries)" : out;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -135,6 +164,13 @@ int main(int argc, char** argv) {
   o.db_dir = std::filesystem::path(path).parent_path().string();
   o.port = 0;
   o.threads = workers;
+  // The reload's stages, timestamped on the reload thread (split of the pauses below).
+  std::mutex stage_mutex;
+  std::vector<std::pair<std::string, Clock::time_point>> stages;
+  o.on_reload_stage = [&](const std::string& stage) {
+    std::lock_guard<std::mutex> l(stage_mutex);
+    stages.emplace_back(stage, Clock::now());
+  };
   auto t_open = Clock::now();
   service::Server server(o);
   server.Start();
@@ -246,11 +282,15 @@ int main(int argc, char** argv) {
       });
     // The baseline window before the reload: at least 10 s (the reload's own length is
     // not known yet; the comparison below uses the last reload-length stretch of it).
-    std::this_thread::sleep_for(std::chrono::seconds(10));
     auto admin = MakeClient(server.port());
+    std::this_thread::sleep_for(std::chrono::seconds(5));
+    const Histogram h0 = HandlerHistogram(*admin);
+    std::this_thread::sleep_for(std::chrono::seconds(5));
+    const Histogram h1 = HandlerHistogram(*admin);
     const auto r0 = Clock::now();
     auto r = admin->Post("/v1/reload", json{{"file", std::filesystem::path(path).filename().string()}}.dump(), "application/json");
     const auto r1 = Clock::now();
+    const Histogram h2 = HandlerHistogram(*admin);
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
     stop = true;
     for (auto& t : ts) t.join();
@@ -278,6 +318,47 @@ int main(int argc, char** argv) {
                 sd.p99, sd.max, over_during);
     std::printf("  in the %.2f s before: %zu queries, median %.1f us, p99 %.1f us, longest %.1f us, %ld over 5 ms\n",
                 std::chrono::duration<double>(window).count(), before.size(), sb.median, sb.p99, sb.max, over_before);
+    // The longest round trip overlapping each stage of the reload (a query counts for
+    // every stage its [start, end] overlaps).
+    {
+      std::vector<std::pair<std::string, Clock::time_point>> st;
+      {
+        std::lock_guard<std::mutex> l(stage_mutex);
+        st = stages;
+      }
+      struct Window {
+        const char* name;
+        Clock::time_point a, b;
+      };
+      auto at = [&](const char* name, Clock::time_point fallback) {
+        for (const auto& [n, t] : st)
+          if (n == name && t >= r0) return t;
+        return fallback;
+      };
+      const auto t_start = at("started", r0), t_opened = at("opened", r1), t_swapped = at("swapped", r1),
+                 t_freed = std::min(at("freed", r1), at("released", r1));
+      const Window windows[] = {{"checks + open + verify", r0, t_opened},
+                                {"swap", t_opened, t_swapped},
+                                {"wait + free of the old tables", t_swapped, t_freed},
+                                {"reply", t_freed, r1}};
+      std::printf("  (reload request to 'started' %.3f s)\n", Us(r0, t_start) * 1e-6);
+      for (const Window& w : windows) {
+        double longest = 0;
+        long n = 0, over = 0;
+        for (const auto& [t0, us] : lat) {
+          const auto t1 = t0 + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double, std::micro>(us));
+          if (t1 < w.a || t0 > w.b) continue;
+          ++n, over += us > 5000, longest = std::max(longest, us);
+        }
+        std::printf("  stage %-30s %8.3f s: %6ld queries, longest %8.1f us, %ld over 5 ms\n", w.name, Us(w.a, w.b) * 1e-6, n, longest,
+                    over);
+      }
+    }
+    // The server's own handler time (its /metrics histogram) in the same windows: a round
+    // trip much longer than every handler time waited outside the handler (scheduling,
+    // the loopback, the client).
+    std::printf("  server handler time of /v1/query, in the 5 s before it:  %s\n", HistogramText(h0, h1).c_str());
+    std::printf("  server handler time of /v1/query, during the reload:      %s\n", HistogramText(h1, h2).c_str());
     std::printf("TARGET no query paused > 5 ms during a reload: longest %.2f ms (%ld over 5 ms; before it: longest %.2f ms), %s\n",
                 sd.max / 1000, over_during, sb.max / 1000, Verdict(sd.max <= 5000));
   }

@@ -395,13 +395,21 @@ struct Server::Impl {
     if (!r.ok()) return;
     const SafetyLimits& lim = db.limits;
     const int na = static_cast<int>(r.strokes_m.size());
+    // The range check: a branch-free pass (vectorised) first; the strokes are walked
+    // one by one only if some stroke is out of range or not a number.
+    bool all_in_range = true;
     for (int a = 0; a < na; ++a) {
       const double s = r.strokes_m[a];
-      if (!(s >= lim.stroke_min_m && s <= lim.stroke_max_m)) {
-        if (e->out_of_range < 16) e->out_of_range_first.push_back(a);
-        ++e->out_of_range;
-      }
+      all_in_range &= (s >= lim.stroke_min_m) & (s <= lim.stroke_max_m);
     }
+    if (!all_in_range)
+      for (int a = 0; a < na; ++a) {
+        const double s = r.strokes_m[a];
+        if (!(s >= lim.stroke_min_m && s <= lim.stroke_max_m)) {
+          if (e->out_of_range < 16) e->out_of_range_first.push_back(a);
+          ++e->out_of_range;
+        }
+      }
     // The previous command: given, or the stream's.
     std::vector<double> prev_local;
     const std::vector<double>* prev = nullptr;
@@ -1048,7 +1056,7 @@ void Server::ReloadInBackground(const ReloadRequest& request) {
 ReloadSummary Server::DoReload(const ReloadRequest& request) {
   const auto t0 = Clock::now();
   ReloadSummary s;
-  const std::shared_ptr<const Loaded> old = std::atomic_load(&current_);
+  std::shared_ptr<const Loaded> old = std::atomic_load(&current_);
   s.identity = old->identity;
   const std::string name = request.file.empty() ? old->identity.file : request.file;
   try {
@@ -1091,6 +1099,9 @@ ReloadSummary Server::DoReload(const ReloadRequest& request) {
   if (s.ok) {
     const auto deadline = Clock::now() + std::chrono::seconds(10);
     while (old.use_count() > 1 && Clock::now() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    const bool last = old.use_count() == 1;
+    old.reset();  // frees the old tables unless a query still holds them (then that query's thread does)
+    if (options_.on_reload_stage) options_.on_reload_stage(last ? "freed" : "released");
   }
   return s;
 }

@@ -51,8 +51,11 @@ struct ServerOptions {
   bool allow_failed_entries = false;         // accept a database with failed entries at start
   LimitDefaults limits;                      // for limits the database's model text lacks
   // Called on the reload thread at each stage of a reload that passed the file checks:
-  // "started" (before the open), "opened" (verified, not yet in service), "swapped".
-  // It may block: the reload waits, queries do not. Empty: none.
+  // "started" (before the open), "opened" (verified, not yet in service), "swapped",
+  // then, once the queries in flight on the old database have finished (at most 10 s),
+  // "freed" (the old tables were freed on the reload thread) or "released" (a query
+  // still held them after 10 s: its thread frees them). It may block: the reload waits,
+  // queries do not. Empty: none.
   std::function<void(const std::string& stage)> on_reload_stage;
   // True if the options are usable; otherwise `why` names the field and its value.
   // Refuses a non-loopback listen_address without token_file.

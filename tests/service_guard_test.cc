@@ -13,8 +13,11 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstring>
+#include <fstream>
 #include <future>
 #include <mutex>
+#include <string>
+#include <vector>
 
 namespace fastcal::service {
 namespace {
@@ -255,6 +258,46 @@ TEST(ServiceGuard, ASecondReloadWhileOneRunsIs409) {
   }
   cv.notify_all();
   EXPECT_EQ(first.get(), 200);
+  EXPECT_EQ(server.identity().file, "b.h5");
+  server.Stop();
+}
+
+TEST(ServiceGuard, ReloadStagesComeInOrderAndARefusalStopsAfterStarted) {
+  TempDir dir("svc_guard_stages");
+  const std::string a = WriteDb(dir.path, "a.h5");
+  DbVariant regenerated;
+  regenerated.stroke_offset_m = 0.001;
+  WriteDb(dir.path, "b.h5", regenerated);
+  {
+    std::ofstream junk(dir.path / "junk.h5", std::ios::binary);
+    junk << "not an HDF5 file";
+  }
+  ServerOptions o = TestOptions(a, dir.path.string());
+  std::mutex m;
+  std::vector<std::string> stages;
+  o.on_reload_stage = [&](const std::string& stage) {
+    std::lock_guard<std::mutex> lock(m);
+    stages.push_back(stage);
+  };
+  Server server(o);
+  server.Start();
+  auto c = Client(server.port(), 30);
+  auto ok = c->Post("/v1/reload", R"({"file": "b.h5"})", "application/json");
+  ASSERT_TRUE(ok);
+  EXPECT_EQ(ok->status, 200) << ok->body;
+  {
+    std::lock_guard<std::mutex> lock(m);
+    // No query holds the old database: it is freed on the reload thread, before the reply.
+    EXPECT_EQ(stages, (std::vector<std::string>{"started", "opened", "swapped", "freed"}));
+    stages.clear();
+  }
+  auto refused = c->Post("/v1/reload", R"({"file": "junk.h5"})", "application/json");
+  ASSERT_TRUE(refused);
+  EXPECT_EQ(refused->status, 422) << refused->body;
+  {
+    std::lock_guard<std::mutex> lock(m);
+    EXPECT_EQ(stages, std::vector<std::string>{"started"});
+  }
   EXPECT_EQ(server.identity().file, "b.h5");
   server.Stop();
 }
