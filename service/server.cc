@@ -395,13 +395,10 @@ struct Server::Impl {
     if (!r.ok()) return;
     const SafetyLimits& lim = db.limits;
     const int na = static_cast<int>(r.strokes_m.size());
-    // The range check: a branch-free pass (vectorised) first; the strokes are walked
-    // one by one only if some stroke is out of range or not a number.
-    bool all_in_range = true;
-    for (int a = 0; a < na; ++a) {
-      const double s = r.strokes_m[a];
-      all_in_range &= (s >= lim.stroke_min_m) & (s <= lim.stroke_max_m);
-    }
+    // The range check: vectorised reductions first (a NaN or infinity makes the sum
+    // non-finite); the strokes are walked one by one only if one may be out of range.
+    const bool all_in_range = na > 0 && std::isfinite(r.strokes_m.sum()) && r.strokes_m.minCoeff() >= lim.stroke_min_m &&
+                              r.strokes_m.maxCoeff() <= lim.stroke_max_m;
     if (!all_in_range)
       for (int a = 0; a < na; ++a) {
         const double s = r.strokes_m[a];
