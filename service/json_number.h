@@ -1,7 +1,7 @@
 // Writing float64 values as JSON numbers fast and exactly (the strokes of an answer:
 // 2226 numbers per query). fmt's shortest round-trip formatting costs ~520 instructions
 // a number (3.4 times the interpolation of the whole answer); values in the strokes'
-// range take a fixed-point path of ~310 (docs/benchmarks.md, callgrind).
+// range take a fixed-point path of ~185 (docs/benchmarks.md, callgrind).
 #pragma once
 
 namespace fastcal::service {
