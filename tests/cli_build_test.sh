@@ -5,11 +5,8 @@
 # Usage: cli_build_test.sh FASTCAL PYTHON SOURCE_DIR
 set -u
 fastcal=$1 py=$2 src=$3
-work=$(mktemp -d)
-trap 'kill $(jobs -p) 2>/dev/null; rm -rf "$work"' EXIT
+. "$(dirname "$0")/cli_lib.sh"
 cd "$work"
-fail=0
-check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
 small=(--layout small --small-rings 1 --small-zenith-deg 12 --temperatures-c 10:10:20)
 
 "$fastcal" -q build "${small[@]}" --threads 2 --out a.h5

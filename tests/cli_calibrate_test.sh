@@ -3,10 +3,7 @@
 # clear error and writes nothing. Usage: cli_calibrate_test.sh FASTCAL PYTHON
 set -u
 fastcal=$1 py=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+. "$(dirname "$0")/cli_lib.sh"
 run_bad() {  # name, expected message, args...
   local name=$1 msg=$2; shift 2
   "$fastcal" -q calibrate "$@" --out "$work/bad.csv" --report "$work/bad.json" 2>"$work/err"; local rc=$?

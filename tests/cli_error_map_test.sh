@@ -13,10 +13,7 @@
 # Usage: cli_error_map_test.sh FASTCAL PYTHON
 set -u
 fastcal=$1 py=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+. "$(dirname "$0")/cli_lib.sh"
 export OMP_NUM_THREADS=2 OPENBLAS_NUM_THREADS=1
 
 # Refusals, before any work.

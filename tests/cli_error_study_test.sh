@@ -5,10 +5,7 @@
 # one at every interior apex. Usage: cli_error_study_test.sh FASTCAL PYTHON
 set -u
 fastcal=$1 py=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+. "$(dirname "$0")/cli_lib.sh"
 
 # Bad input fails before any work.
 "$fastcal" -q error-study --azimuth-deg 30 --out-dir "$work/bad" 2>"$work/err"

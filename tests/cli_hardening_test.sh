@@ -9,10 +9,7 @@
 # Usage: cli_hardening_test.sh FASTCAL PYTHON SOURCE_DIR
 set -u
 fastcal=$1 py=$2 src=$3
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+. "$(dirname "$0")/cli_lib.sh"
 export OMP_NUM_THREADS=2
 v1=$work/v1.h5
 cp "$src/tests/data/format_v1_small.h5" "$v1"

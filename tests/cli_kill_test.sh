@@ -13,11 +13,9 @@
 # Usage: cli_kill_test.sh FASTCAL PYTHON SOURCE_DIR
 set -u
 fastcal=$1 py=$2 src=$3
-work=$(mktemp -d)
-trap 'kill -9 $(jobs -p) 2>/dev/null; rm -rf "$work"' EXIT
+cli_kill_signal=KILL
+. "$(dirname "$0")/cli_lib.sh"
 cd "$work"
-fail=0
-check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
 export OMP_NUM_THREADS=2
 seed=${KILL_SEED:-$(date +%s)}
 echo "kill seed $seed (rerun with KILL_SEED=$seed)"

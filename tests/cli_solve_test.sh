@@ -4,10 +4,7 @@
 # Usage: cli_solve_test.sh FASTCAL PYTHON SOURCE_DIR
 set -u
 fastcal=$1 py=$2 src=$3
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+. "$(dirname "$0")/cli_lib.sh"
 
 "$fastcal" -q solve --temperature-c -10 --out "$work/cold.json" 2>"$work/err"
 check "solve at -10 degC exits 0" "[ $? -eq 0 ]"

@@ -7,10 +7,7 @@
 # cli_warm_start_test.sh FASTCAL PYTHON SOURCE_DIR
 set -u
 fastcal=$1 py=$2 src=$3
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+. "$(dirname "$0")/cli_lib.sh"
 export OPENBLAS_NUM_THREADS=1
 patch="--layout small --small-rings 1 --temperatures-c 20"
 "$fastcal" -q build $patch --threads 2 --out "$work/cold.h5"

@@ -14,10 +14,8 @@
 #     naming what is missing, and write nothing.
 set -euo pipefail
 src=$(cd "$1" && pwd) build=$(cd "$2" && pwd)
-work=$(mktemp -d)
 # KEEP_WORK=1 keeps the work directory (debugging).
-trap '[ -n "${KEEP_WORK:-}" ] || rm -rf "$work"' EXIT
-fail() { echo "FAIL: $*" >&2; exit 1; }
+. "$(dirname "$0")/../cli_lib.sh"
 unset FASTCAL_MODEL FASTCAL_MODEL_DIR
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
 

@@ -2,9 +2,7 @@
 # Usage: query_consumer_test.sh FASTCAL QUERY_CONSUMER LINK_TXT
 set -euo pipefail
 fastcal=$1 consumer=$2 link_txt=$3
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail() { echo "FAIL: $*" >&2; exit 1; }
+. "$(dirname "$0")/../cli_lib.sh"
 
 # 1. The link closure: nothing of the FE stack on the link line, in ldd, or in the symbols.
 forbidden='ceres|cholmod|umfpack|suitesparse|gomp|omp\b|fopenmp|openblas|blas|lapack|glog|gflags|metis|camd|ccolamd'
