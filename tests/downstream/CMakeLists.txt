@@ -8,7 +8,8 @@ set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 
 find_package(fastcal 0.1 REQUIRED COMPONENTS query)
-add_executable(downstream_query downstream_query.cc)
+# The same program as the fastcal build's own lean-query consumer (one source).
+add_executable(downstream_query ${CMAKE_CURRENT_SOURCE_DIR}/../query_consumer/query_consumer.cc)
 target_link_libraries(downstream_query PRIVATE fastcal::query)
 
 find_package(fastcal 0.1 REQUIRED COMPONENTS toolchain)
