@@ -21,6 +21,7 @@
 #include "database/database.h"
 #include "geometry/paraboloid.h"
 #include "interp/interpolator.h"
+#include "mesh/layout.h"
 
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -32,6 +33,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -56,13 +58,20 @@ void RequireFinite(const char* name, double v) {
   if (!std::isfinite(v)) throw py::value_error(fmt::format("{} must be a finite number (got {})", name, v));
 }
 
-// A 1-D float64 array (no casts: a wrong dtype is the caller's error).
-py::array_t<double> RequireVector(const char* name, const py::object& o) {
+// A numpy float64 array of any shape (no casts: a wrong type or dtype is the caller's
+// error, a TypeError naming the argument).
+py::array RequireFloat64Array(const char* name, const py::object& o) {
   if (!py::isinstance<py::array>(o))
     throw py::type_error(fmt::format("{}: expected a numpy float64 array, got {}", name, std::string(py::str(o.get_type()))));
   py::array a = o.cast<py::array>();
   if (!a.dtype().is(py::dtype::of<double>()))
     throw py::type_error(fmt::format("{}: expected dtype float64, got {}", name, std::string(py::str(a.dtype()))));
+  return a;
+}
+
+// A 1-D float64 array (RequireFloat64Array, then a ValueError for another shape).
+py::array_t<double> RequireVector(const char* name, const py::object& o) {
+  const py::array a = RequireFloat64Array(name, o);
   if (a.ndim() != 1) throw py::value_error(fmt::format("{}: expected a 1-D array of shape (N,), got {} dimensions", name, a.ndim()));
   return py::array_t<double>::ensure(a);
 }
@@ -129,6 +138,13 @@ class PyDatabase {
   std::optional<py::dict> qa_;
 };
 
+// One field of every layout point, in layout order: a new float64 array [P].
+py::array_t<double> LayoutColumn(const PyDatabase& d, double fastcal::mesh::ApexPoint::*field) {
+  std::vector<double> v;
+  for (const auto& p : d.ip().header().layout.points) v.push_back(p.*field);
+  return Copy(v);
+}
+
 py::tuple QueryOne(const PyDatabase& d, double az, double zen, double t, const std::string& method) {
   RequireFinite("azimuth_deg", az);
   RequireFinite("zenith_deg", zen);
@@ -183,11 +199,7 @@ py::tuple QueryBatch(const PyDatabase& d, const py::object& az_o, const py::obje
   if (out_o.is_none()) {
     strokes = py::array_t<double>({n, static_cast<py::ssize_t>(na)});
   } else {
-    if (!py::isinstance<py::array>(out_o))
-      throw py::type_error(fmt::format("out: expected a numpy float64 array, got {}", std::string(py::str(out_o.get_type()))));
-    py::array o = out_o.cast<py::array>();
-    if (!o.dtype().is(py::dtype::of<double>()))
-      throw py::type_error(fmt::format("out: expected dtype float64, got {}", std::string(py::str(o.dtype()))));
+    const py::array o = RequireFloat64Array("out", out_o);
     if (o.ndim() != 2 || o.shape(0) != n || o.shape(1) != na)
       throw py::value_error(fmt::format("out: expected shape ({}, {}), got {}", n, na, std::string(py::str(o.attr("shape")))));
     if (!(o.flags() & py::array::c_style) || !o.writeable())
@@ -240,17 +252,9 @@ PYBIND11_MODULE(fastcal, mod) {
                                return a;
                              })
       .def_property_readonly("layout_azimuth_deg",
-                             [](const PyDatabase& d) {
-                               std::vector<double> v;
-                               for (const auto& p : d.ip().header().layout.points) v.push_back(p.azimuth_deg);
-                               return Copy(v);
-                             })
+                             [](const PyDatabase& d) { return LayoutColumn(d, &fastcal::mesh::ApexPoint::azimuth_deg); })
       .def_property_readonly("layout_zenith_deg",
-                             [](const PyDatabase& d) {
-                               std::vector<double> v;
-                               for (const auto& p : d.ip().header().layout.points) v.push_back(p.zenith_deg);
-                               return Copy(v);
-                             })
+                             [](const PyDatabase& d) { return LayoutColumn(d, &fastcal::mesh::ApexPoint::zenith_deg); })
       .def_property_readonly("layout_triangles",
                              [](const PyDatabase& d) {
                                const auto& tr = d.ip().header().layout.triangles;
