@@ -44,6 +44,23 @@ constexpr const char* kFormatName = "fastcal-database";
 // A stored stroke may exceed the actuator range by the calibration's own tolerance.
 constexpr double kStrokeSlackM = 1e-9;
 
+// The plausibility of a stored stroke (S0 on open, converged strokes in ReadTables): inside
+// the header's actuator range widened by kStrokeSlackM; any stroke but NaN where the file
+// records no range (NaN limits).
+struct StrokePlausibility {
+  explicit StrokePlausibility(const DatabaseHeader& h)
+      : min_m(h.stroke_min_m),
+        max_m(h.stroke_max_m),
+        lo_m(std::isfinite(min_m) ? min_m - kStrokeSlackM : -HUGE_VAL),
+        hi_m(std::isfinite(max_m) ? max_m + kStrokeSlackM : HUGE_VAL) {}
+  bool Plausible(double s_m) const { return s_m >= lo_m && s_m <= hi_m; }  // false for NaN
+  // The end of the message "... is {s_m} m": the range for a finite stroke, nothing else.
+  std::string Outside(double s_m) const {
+    return std::isfinite(s_m) ? fmt::format(", outside the stroke range [{}, {}] m", min_m, max_m) : "";
+  }
+  double min_m, max_m, lo_m, hi_m;
+};
+
 // An HDF5 handle closed on scope exit.
 class H5 {
  public:
@@ -678,11 +695,11 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
     h.host = r.StringAttr(g, "host");
   }
   // Plausibility: the base strokes, the temperature list and the layout's hash.
+  const StrokePlausibility plausibility(h);
   for (hsize_t a = 0; a < na; ++a)
-    if (!std::isfinite(h.s0_m[a]) || h.s0_m[a] < h.stroke_min_m - kStrokeSlackM || h.s0_m[a] > h.stroke_max_m + kStrokeSlackM)
-      r.Fail(fmt::format(
-          "dataset 'base/s0_m' is corrupt: S0 of actuator {} ({}) is {} m{}", a, h.actuator_ids[a], h.s0_m[a],
-          std::isfinite(h.s0_m[a]) ? fmt::format(", outside the stroke range [{}, {}] m", h.stroke_min_m, h.stroke_max_m) : ""));
+    if (!std::isfinite(h.s0_m[a]) || !plausibility.Plausible(h.s0_m[a]))
+      r.Fail(fmt::format("dataset 'base/s0_m' is corrupt: S0 of actuator {} ({}) is {} m{}", a, h.actuator_ids[a], h.s0_m[a],
+                         plausibility.Outside(h.s0_m[a])));
   if (std::string why;
       !CheckTemperatureList(h.temperatures_c, -std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(), &why))
     r.Fail("dataset 'layout/temperatures_c' is corrupt: " + why);
@@ -987,9 +1004,7 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
   const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   sum.threads = std::max(1, std::min(options.threads > 0 ? options.threads : hw, sum.blocks));
   const size_t slab = static_cast<size_t>(np) * na;
-  // The plausible stroke range (the whole real line where the file records none: NaN).
-  const double lo = std::isfinite(db.header.stroke_min_m) ? db.header.stroke_min_m - kStrokeSlackM : -HUGE_VAL;
-  const double hi = std::isfinite(db.header.stroke_max_m) ? db.header.stroke_max_m + kStrokeSlackM : HUGE_VAL;
+  const StrokePlausibility plausibility(db.header);
   std::mutex h5_lock;
   std::atomic<int> next{0};
   std::atomic<bool> abort{false};
@@ -1025,16 +1040,14 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
             if (db.status[e] != EntryStatus::kConverged) continue;
             const double* s = strokes_m + e * na;
             bool plausible = true;
-            for (int a = 0; a < na; ++a) plausible &= s[a] >= lo && s[a] <= hi;  // false for NaN
+            for (int a = 0; a < na; ++a) plausible &= plausibility.Plausible(s[a]);
             if (!plausible) {
               int a = 0;
-              while (s[a] >= lo && s[a] <= hi) ++a;
-              throw std::runtime_error(fmt::format(
-                  "{}: not a valid fastcal database: dataset 'strokes_m' is corrupt: entry {} (temperature {}, point {}) "
-                  "is marked converged but the stroke of actuator {} is {} m{}",
-                  path, e, t, p, a, s[a],
-                  std::isfinite(s[a]) ? fmt::format(", outside the stroke range [{}, {}] m", db.header.stroke_min_m, db.header.stroke_max_m)
-                                      : ""));
+              while (plausibility.Plausible(s[a])) ++a;
+              throw std::runtime_error(
+                  fmt::format("{}: not a valid fastcal database: dataset 'strokes_m' is corrupt: entry {} (temperature {}, point {}) "
+                              "is marked converged but the stroke of actuator {} is {} m{}",
+                              path, e, t, p, a, s[a], plausibility.Outside(s[a])));
             }
           }
         if (on_block) on_block(blk);
