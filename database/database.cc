@@ -44,16 +44,16 @@ constexpr const char* kFormatName = "fastcal-database";
 // A stored stroke may exceed the actuator range by the calibration's own tolerance.
 constexpr double kStrokeSlackM = 1e-9;
 
-// The plausibility of a stored stroke (S0 on open, converged strokes in ReadTables): inside
-// the header's actuator range widened by kStrokeSlackM; any stroke but NaN where the file
-// records no range (NaN limits).
+// The plausibility of a stored stroke (S0 on open, converged strokes in ReadTables): finite
+// and inside the header's actuator range widened by kStrokeSlackM; any finite stroke where
+// the file records no range (NaN limits).
 struct StrokePlausibility {
   explicit StrokePlausibility(const DatabaseHeader& h)
       : min_m(h.stroke_min_m),
         max_m(h.stroke_max_m),
-        lo_m(std::isfinite(min_m) ? min_m - kStrokeSlackM : -HUGE_VAL),
-        hi_m(std::isfinite(max_m) ? max_m + kStrokeSlackM : HUGE_VAL) {}
-  bool Plausible(double s_m) const { return s_m >= lo_m && s_m <= hi_m; }  // false for NaN
+        lo_m(std::isfinite(min_m) ? min_m - kStrokeSlackM : -std::numeric_limits<double>::max()),
+        hi_m(std::isfinite(max_m) ? max_m + kStrokeSlackM : std::numeric_limits<double>::max()) {}
+  bool Plausible(double s_m) const { return s_m >= lo_m && s_m <= hi_m; }  // false for NaN and +-inf
   // The end of the message "... is {s_m} m": the range for a finite stroke, nothing else.
   std::string Outside(double s_m) const {
     return std::isfinite(s_m) ? fmt::format(", outside the stroke range [{}, {}] m", min_m, max_m) : "";
@@ -697,7 +697,7 @@ Database ReadDatabase(const std::string& path, bool load_tables) {
   // Plausibility: the base strokes, the temperature list and the layout's hash.
   const StrokePlausibility plausibility(h);
   for (hsize_t a = 0; a < na; ++a)
-    if (!std::isfinite(h.s0_m[a]) || !plausibility.Plausible(h.s0_m[a]))
+    if (!plausibility.Plausible(h.s0_m[a]))
       r.Fail(fmt::format("dataset 'base/s0_m' is corrupt: S0 of actuator {} ({}) is {} m{}", a, h.actuator_ids[a], h.s0_m[a],
                          plausibility.Outside(h.s0_m[a])));
   if (std::string why;

@@ -178,6 +178,22 @@ TEST_F(DatabaseIntegrity, StrokeOutsideTheActuatorRangeIsAnError) {
   EXPECT_NE(OpenError(path).find("stroke of actuator 2 is nan m"), std::string::npos) << OpenError(path);
 }
 
+// Before: with no stroke range recorded, an infinite converged stroke was served as inf
+// (the open refused NaN only; the contract is finite strokes).
+TEST_F(DatabaseIntegrity, InfiniteStrokeIsAnErrorWithoutARecordedRange) {
+  Small s = MakeSmall();
+  s.header.stroke_min_m = s.header.stroke_max_m = NAN;  // no range recorded
+  const std::string path = Path("norange.h5");
+  WriteDatabase(path, s.header, s.entries);
+  EXPECT_EQ(OpenError(path), "");  // finite strokes open without a range
+  s.entries[19 + 4].strokes_m[2] = -INFINITY;
+  WriteDatabase(path, s.header, s.entries);
+  EXPECT_NE(OpenError(path).find("entry 23 (temperature 1, point 4) is marked converged but the stroke of actuator 2 is -inf m"),
+            std::string::npos)
+      << OpenError(path);
+  EXPECT_EQ(OpenError(path).find("outside the stroke range"), std::string::npos) << OpenError(path);
+}
+
 // Before: a NaN in /base/s0_m was printed as nan with exit 0.
 TEST_F(DatabaseIntegrity, NonFiniteOrOutOfRangeS0IsAnError) {
   Small s = MakeSmall();
