@@ -7,6 +7,7 @@
 
 #include "database/database.h"
 #include "geometry/paraboloid.h"
+#include "tests/interp_query_checks.h"
 #include "tests/synthetic_database.h"
 
 #include <gtest/gtest.h>
@@ -23,13 +24,7 @@ namespace fs = std::filesystem;
 TEST(InterpEdgeModel, ReturnsTheStoredStrokesAtEveryStandardParaboloid) {
   const SyntheticDb s = MakeSynthetic("em_exact");
   const auto ip = Interpolator::Open(s.path);
-  double worst = 0;
-  for (const auto& e : s.entries) {
-    const QueryResult r =
-        ip->QueryAxis(s.header.layout.points[e.p_index].direction, s.header.temperatures_c[e.t_index], Method::kEdgeModel);
-    ASSERT_TRUE(r.ok()) << r.message;
-    for (int a = 0; a < 2226; ++a) worst = std::max(worst, std::abs(r.strokes_m[a] - e.strokes_m[a]));
-  }
+  const double worst = LargestErrorAtStandardParaboloids(*ip, s, Method::kEdgeModel);
   EXPECT_LE(worst, 1e-12);
   EXPECT_GT(ip->edge_model().summary.fitted, 0);
   std::printf("%zu entries: largest |query - stored| %.3g m; %s\n", s.entries.size(), worst,
@@ -40,27 +35,10 @@ TEST(InterpEdgeModel, ReturnsTheStoredStrokesAtEveryStandardParaboloid) {
 TEST(InterpEdgeModel, IsContinuousAcrossTriangleEdges) {
   const SyntheticDb s = MakeSynthetic("em_cont");
   const auto ip = Interpolator::Open(s.path);
-  const auto& L = s.header.layout;
-  std::mt19937 rng(3);
-  std::uniform_real_distribution<double> u(0.05, 0.95);
-  int edges = 0;
-  double worst = 0;
-  for (size_t t = 0; t < L.triangles.size(); ++t)
-    for (int k = 0; k < 3; ++k) {
-      const Eigen::Vector3d a = L.points[L.triangles[t][k]].direction, b = L.points[L.triangles[t][(k + 1) % 3]].direction;
-      const Eigen::Vector3d n = a.cross(b).normalized();
-      for (int rep = 0; rep < 5; ++rep) {
-        const Eigen::Vector3d on = (a + u(rng) * (b - a)).normalized();
-        const QueryResult r1 = ip->QueryAxis((on + 1e-10 * n).normalized(), 13.0, Method::kEdgeModel);
-        const QueryResult r2 = ip->QueryAxis((on - 1e-10 * n).normalized(), 13.0, Method::kEdgeModel);
-        if (!r1.ok() || !r2.ok() || r1.triangle == r2.triangle) continue;  // boundary edge
-        worst = std::max(worst, (r1.strokes_m - r2.strokes_m).lpNorm<Eigen::Infinity>());
-        ++edges;
-      }
-    }
-  EXPECT_GT(edges, 50);
-  EXPECT_LE(worst, 1e-7);  // as the improved method's test: a jump of the interpolant would be ~1e-4 here
-  std::printf("%d points on shared edges: largest difference across the edge %.3g m\n", edges, worst);
+  const EdgeJump jump = LargestJumpAcrossSharedEdges(*ip, s.header.layout, 13.0, Method::kEdgeModel);
+  EXPECT_GT(jump.edge_points, 50);
+  EXPECT_LE(jump.largest_m, 1e-7);  // as the improved method's test: a jump of the interpolant would be ~1e-4 here
+  std::printf("%d points on shared edges: largest difference across the edge %.3g m\n", jump.edge_points, jump.largest_m);
   fs::remove(s.path);
 }
 
