@@ -24,6 +24,7 @@
 #include "tracking/site.h"
 #include "tracking/trajectory.h"
 #include "tracking/trajectory_file.h"
+#include "util/file.h"
 
 #include <algorithm>
 #include <chrono>
@@ -47,19 +48,13 @@ double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 // CPU time of this process [s] (less sensitive than wall time to other jobs on a shared machine).
 double CpuSeconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
-std::string Slurp(const std::string& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 void MakeDatabase(const std::string& path, int num_temperatures) {
   const auto t0 = Clock::now();
   database::DatabaseHeader h;
   h.software_version = "bench";
   h.model_name = "geometric full-size database (tracking_bench)";
-  h.model_text = Slurp(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
+  h.model_text = util::ReadFile(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
   h.layout = mesh::GenerateCapLayout();
   for (int t = 0; t < num_temperatures; ++t) h.temperatures_c.push_back(-10.0 + 50.0 * t / (num_temperatures - 1));
   std::ifstream in(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/nodes.csv");

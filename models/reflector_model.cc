@@ -35,17 +35,6 @@ std::string DefaultModelLookup() {
       program.empty() ? "unknown" : program, util::DataDir());
 }
 
-namespace {
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-}  // namespace
-
 bool LoadOptions::Check(std::string* why) const {
   std::string w;
   if (form_find && !form_finding.Check(&w)) {
@@ -77,9 +66,9 @@ ReflectorModel ReflectorModel::FromConfig(ModelConfig config, const LoadOptions&
   ReflectorModel m;
   m.config_ = std::move(config);
   m.geometry_ = LoadGeometry(m.config_);
-  std::string bytes = m.config_.text + "\n--nodes--\n" + ReadFile(m.config_.nodes_path) + "\n--actuators--\n" +
-                      ReadFile(m.config_.actuators_path) + "\n--panels--\n" + ReadFile(m.config_.panels_path);
-  if (!m.config_.update_down_length_path.empty()) bytes += "\n--down_length_corrections--\n" + ReadFile(m.config_.update_down_length_path);
+  std::string bytes = m.config_.text + "\n--nodes--\n" + util::ReadFile(m.config_.nodes_path) + "\n--actuators--\n" +
+                      util::ReadFile(m.config_.actuators_path) + "\n--panels--\n" + util::ReadFile(m.config_.panels_path);
+  if (!m.config_.update_down_length_path.empty()) bytes += "\n--down_length_corrections--\n" + util::ReadFile(m.config_.update_down_length_path);
   // A ring model other than the file's (--fixed-ear-plates) is another model: another hash.
   if (m.config_.ring != m.config_.ring_in_file)
     bytes += std::string("\n--ring_girder.model override--\n") + (m.config_.ring == RingModel::kFixed ? "fixed" : "frame");

@@ -1,5 +1,6 @@
 // Bad model input gets a clear error naming the file, the row or key and the value.
 #include "models/reflector_model.h"
+#include "util/file.h"
 
 #include <gtest/gtest.h>
 
@@ -16,12 +17,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+std::string Slurp(const fs::path& p) { return util::ReadFile(p.string()); }
 
 void Spit(const fs::path& p, const std::string& s) { std::ofstream(p) << s; }
 

@@ -2,6 +2,7 @@
 // implementation, /usr/bin/python3, IERS-B bundled with astropy, no downloads), the
 // Earth-rotation rate against finite differences, the azimuth conventions, time input.
 #include "tracking/astrometry.h"
+#include "util/file.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -182,10 +183,7 @@ TEST(TrackingAstrometry, TimeInputIsCheckedWithClearMessages) {
 }
 
 TEST(TrackingAstrometry, SiteIsReadFromTheModelTextWithClearErrors) {
-  std::ifstream in(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string text = ss.str();
+  const std::string text = util::ReadFile(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/model.toml");
   const SiteConfig s = SiteFromModelText(text, "model.toml");
   EXPECT_NEAR(s.longitude_deg, 106.856667, 1e-9);
   EXPECT_NEAR(s.latitude_deg, 25.652944, 1e-9);

@@ -2,6 +2,7 @@
 // (0 ok, 1 error, 2 limit exceeded, 3 refused) and the messages of bad input.
 #include "tests/tracking_geometric_db.h"
 #include "tracking/astrometry.h"
+#include "util/file.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -17,12 +18,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+std::string Slurp(const fs::path& p) { return util::ReadFile(p.string()); }
 
 class TrackingCli : public ::testing::Test {
  protected:

@@ -36,3 +36,21 @@ TEST(UtilFile, Sha256FileHexNamesAnUnreadablePath) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/fastcal/x.h5: cannot open file"), std::string::npos) << e.what();
   }
 }
+
+TEST(UtilFile, ReadFileReturnsTheBytesWritten) {
+  const fs::path dir = fs::temp_directory_path() / ("fastcal_util_read_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  std::string bytes(100000, '\0');
+  for (size_t i = 0; i < bytes.size(); ++i) bytes[i] = static_cast<char>((i * 2654435761u) >> 13);  // NULs and CR/LF among them
+  util::WriteFileAtomically((dir / "bin").string(), bytes);
+  EXPECT_EQ(util::ReadFile((dir / "bin").string()), bytes);
+  util::WriteFileAtomically((dir / "empty").string(), "");
+  EXPECT_EQ(util::ReadFile((dir / "empty").string()), "");
+  fs::remove_all(dir);
+  try {
+    util::ReadFile((dir / "bin").string());
+    FAIL() << "no exception";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find((dir / "bin").string() + ": cannot open file"), std::string::npos) << e.what();
+  }
+}

@@ -10,6 +10,10 @@ namespace fastcal::util {
 // directory, full disk) the target is untouched and std::runtime_error names the path.
 void WriteFileAtomically(const std::string& path, const std::string& content);
 
+// The whole content of the file `path`, byte for byte (binary mode). Throws
+// std::runtime_error naming the path if it cannot be opened or read.
+std::string ReadFile(const std::string& path);
+
 // sha256 of a byte string, lower-case hex (64 characters).
 std::string Sha256Hex(const std::string& bytes);
 // sha256 of a file's bytes, lower-case hex, read in 1 MiB blocks (constant memory: a
