@@ -67,6 +67,22 @@ Eigen::VectorXd Apply(const Assembler& a, const std::vector<double>& v, const Ei
   return y;
 }
 
+// The tangent's prediction of a tiny step h v from u (h = 1e-11 m; the step as represented,
+// du = (u + h v) - u, is exact where h v is not): |K(u) du| and the mismatch
+// |r(u + du) - r(u) - K(u) du| (max norms, N).
+struct StepPrediction {
+  double predicted_n = 0, mismatch_n = 0;
+};
+StepPrediction PredictTinyStep(const Assembler& a, const LoadCase& lc, const Eigen::VectorXd& u, const Eigen::VectorXd& v) {
+  Eigen::VectorXd r, rp;
+  std::vector<double> k;
+  a.Evaluate(lc, u, &r, &k);
+  const Eigen::VectorXd up = u + 1e-11 * v, du = up - u;  // [m]
+  a.Evaluate(lc, up, &rp, nullptr);
+  const Eigen::VectorXd kv = Apply(a, k, du);
+  return {kv.lpNorm<Eigen::Infinity>(), (rp - r - kv).lpNorm<Eigen::Infinity>()};
+}
+
 TEST(FemAssembler, ResidualIsEnergyGradientAndTangentIsItsDerivative) {
   const Structure s = SmallStructure();
   const Assembler a(s);
@@ -152,14 +168,8 @@ TEST(FemAssembler, ResidualRoundOffIsAtTheScaleOfTheChordsNotOfThePositions) {
   std::normal_distribution<double> g(0, 1);
   Eigen::VectorXd u(n), v(n);
   for (int i = 0; i < n; ++i) u[i] = 1e-3 * g(rng), v[i] = g(rng);
-  Eigen::VectorXd r, rp;
-  std::vector<double> k;
-  a.Evaluate(lc, u, &r, &k);
-  // The step as represented: (u + h v) - u is exact, h v is not.
-  const Eigen::VectorXd up = u + 1e-11 * v, du = up - u;  // [m]
-  a.Evaluate(lc, up, &rp, nullptr);
-  const Eigen::VectorXd kv = Apply(a, k, du);
-  EXPECT_LE((rp - r - kv).lpNorm<Eigen::Infinity>(), 3e-4 * kv.lpNorm<Eigen::Infinity>()) << kv.lpNorm<Eigen::Infinity>();
+  const StepPrediction p = PredictTinyStep(a, lc, u, v);
+  EXPECT_LE(p.mismatch_n, 3e-4 * p.predicted_n) << p.predicted_n;
 }
 
 // The same for frames: a ring that moves as a whole by centimetres (FAST's ring girder
@@ -195,14 +205,8 @@ TEST(FemAssembler, FrameRoundOffIsAtTheScaleOfTheDeformationNotOfTheTranslation)
   for (int i = 0; i < n; ++i) u[i] = 1e-5 * g(rng), v[i] = g(rng);
   for (int i = 0; i < 3; ++i)
     for (int k = 0; k < 3; ++k) u[s.Dof(i, k)] += 0.9 * (k + 1);  // the whole ring moves (metres: plainly)
-  Eigen::VectorXd r, rp;
-  std::vector<double> k;
-  a.Evaluate(lc, u, &r, &k);
-  // The step as represented: (u + h v) - u is exact, h v is not.
-  const Eigen::VectorXd up = u + 1e-11 * v, du = up - u;  // [m]
-  a.Evaluate(lc, up, &rp, nullptr);
-  const Eigen::VectorXd kv = Apply(a, k, du);
-  EXPECT_LE((rp - r - kv).lpNorm<Eigen::Infinity>(), 1e-6 * kv.lpNorm<Eigen::Infinity>()) << kv.lpNorm<Eigen::Infinity>();
+  const StepPrediction p = PredictTinyStep(a, lc, u, v);
+  EXPECT_LE(p.mismatch_n, 1e-6 * p.predicted_n) << p.predicted_n;
 }
 
 }  // namespace
