@@ -19,10 +19,7 @@
 # (the full-size figures: docs/digital-twin.md). Usage: cli_end_to_end_test.sh FASTCAL PYTHON
 set -u
 fastcal=$1 py=$2
-work=$(mktemp -d)
-trap 'rm -rf "$work"' EXIT
-fail=0
-check() { if eval "$2"; then echo "ok   - $1"; else echo "FAIL - $1"; fail=1; fi; }
+. "$(dirname "$0")/cli_lib.sh"
 export OPENBLAS_NUM_THREADS=1
 temps="--temperatures-c 10,20"
 # twin-study's patch (studies::EndToEndOptions): mesh::SmallLayout around (269.29, 26.41), edge 12.4 m, one ring
