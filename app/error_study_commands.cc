@@ -10,6 +10,7 @@
 #include "models/csv.h"
 #include "studies/error_study.h"
 #include "studies/error_study_tables.h"
+#include "studies/map_truths.h"
 #include "util/install_dirs.h"
 
 #include <unistd.h>
@@ -66,7 +67,17 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
     throw std::runtime_error(
         fmt::format("--temperature-c {} is outside the database's range [{}, {}] degC", a.temperature_c, knots.front(), knots.back()));
   std::vector<studies::StudyApex> apexes;
-  if (!a.map_triangles.empty()) {
+  studies::MapTruthFile truth_file;
+  if (!a.map_truths_in.empty()) {
+    truth_file = studies::ReadMapTruths(a.map_truths_in);
+    if (truth_file.num_actuators != ip->num_actuators())
+      throw std::runtime_error(fmt::format("--map-truths-in {}: {} actuators, the database {} has {}", a.map_truths_in,
+                                           truth_file.num_actuators, db_path, ip->num_actuators()));
+    if (truth_file.temperature_c != a.temperature_c)
+      throw std::runtime_error(fmt::format("--map-truths-in {}: truths at {} degC, not --temperature-c {}", a.map_truths_in,
+                                           truth_file.temperature_c, a.temperature_c));
+    spdlog::info("{} FE truths read from {}", truth_file.truths.size(), a.map_truths_in);
+  } else if (!a.map_triangles.empty()) {
     if (a.map_apexes != "centroids")
       throw std::runtime_error("--map-triangles takes the listed triangles' centroids; not with --map-apexes random");
     const std::vector<studies::StudyApex> all = studies::TriangleCentroidApexes(h.layout);
@@ -93,11 +104,12 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   mo.temperature_c = a.temperature_c;
   mo.threads = StudyThreads(a.threads);
   mo.near_edge_deg = a.near_edge_deg;
+  mo.keep_truths = !a.map_truths_out.empty() || a.map_actuators;
   spdlog::info("error map: {} apexes ({}) of {} ({} triangles), T = {} degC, {} chains, zenith bands {:.2f} deg", ordered.size(),
                a.map_apexes, db_path, h.layout.triangles.size(), a.temperature_c, mo.threads, band_deg);
   auto last_log = std::chrono::steady_clock::now();
   const auto t_start = last_log;
-  const studies::ErrorMapResult res = studies::RunErrorMap(model, *ip, ordered, mo, [&](const studies::MapRow& r, int done, int total) {
+  auto progress = [&](const studies::MapRow& r, int done, int total) {
     const auto now = std::chrono::steady_clock::now();
     if (!r.converged)
       spdlog::warn("FE truth at {} (az {:.3f}, zen {:.3f} deg) failed: {}", r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, r.message);
@@ -110,7 +122,14 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
         "edge-model {:.3f} mm [FE {:.2f} s]",
         done, total, el, eta, r.apex.label, r.apex.azimuth_deg, r.apex.zenith_deg, 1e3 * r.detail.errors.rms_initial_m,
         1e3 * r.detail.errors.rms_improved_m, 1e3 * r.detail.errors.rms_edge_m, r.truth_time_s);
-  });
+  };
+  studies::ErrorMapResult res = a.map_truths_in.empty() ? studies::RunErrorMap(model, *ip, ordered, mo, progress)
+                                                        : studies::ReplayErrorMap(model, *ip, truth_file.truths, mo);
+  const std::vector<studies::MapTruth>& truths = a.map_truths_in.empty() ? res.truths : truth_file.truths;
+  if (!a.map_truths_out.empty()) {
+    studies::WriteMapTruths(a.map_truths_out, res.truths, ip->num_actuators(), a.temperature_c);
+    fmt::print("wrote the {} FE truths to {}\n", res.truths.size(), a.map_truths_out);
+  }
 
   const studies::MapClassTotals totals = studies::AggregateMapByClass(res.rows);
   const studies::ClassErrors& all = totals.all;
@@ -148,6 +167,9 @@ void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model,
   WriteFileAtomically((out / "map_classes.csv").string(), studies::MapClassesTable(totals).Text());
   WriteFileAtomically((out / "map_profile.csv").string(), studies::MapProfileTable(res.profile).Text());
   WriteFileAtomically((out / "map.json").string(), meta.dump(1) + "\n");
+  if (a.map_actuators)
+    WriteFileAtomically((out / "map_actuators.csv").string(),
+                        studies::MapActuatorsTable(model, truths, studies::ActuatorErrors(model, *ip, truths, mo, 1e-4)).Text());
   fmt::print(
       "error map: {} apexes ({} failed) in {:.0f} s; RMS over all apexes and actuators: initial {:.3f} mm, improved {:.3f} mm; "
       "improved / initial per apex: median {:.1f} %, range {:.1f}-{:.1f} % (paper, one triangle: 10-15 %)\n",
@@ -359,6 +381,10 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
           "--azimuth-deg/--zenith-deg with --map and --db: the map covers the database's whole layout "
           "(without --db they place the built-in database)");
     if (a.map_count < 1) throw std::runtime_error(fmt::format("--map-count {} must be >= 1", a.map_count));
+    if (!a.map_truths_in.empty() && (!a.map_triangles.empty() || a.map_apexes != "centroids" || a.map_max_apexes != 0))
+      throw std::runtime_error("--map-truths-in takes the apexes from the file: not with --map-triangles, --map-apexes or --map-max-apexes");
+    if (!a.map_truths_in.empty() && !a.map_truths_out.empty())
+      throw std::runtime_error("--map-truths-in and --map-truths-out: the truths are read, not computed; give one of them");
     if (a.map_max_apexes < 0) throw std::runtime_error(fmt::format("--map-max-apexes {} must be >= 0 (0: all)", a.map_max_apexes));
   }
   if (a.convergence && !a.db.empty())
@@ -509,6 +535,12 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
   cmd->add_option("--map-count", a->map_count, "--map-apexes random: how many")->capture_default_str();
   cmd->add_option("--map-seed", a->map_seed, "--map-apexes random: seed")->capture_default_str()->check(NonNegativeInteger());
   cmd->add_option("--map-triangles", a->map_triangles, "--map: only the centroids of these triangles (comma list of ids)");
+  cmd->add_option("--map-truths-out", a->map_truths_out, "--map: also write the FE truths to this file (for --map-truths-in)");
+  cmd->add_option("--map-truths-in", a->map_truths_in,
+                  "--map: the apexes and FE truths from this file (written by --map-truths-out at the same --temperature-c; no FE)");
+  cmd->add_flag("--map-actuators", a->map_actuators,
+                "--map: also map_actuators.csv: every actuator near the aperture edge or released, or with an edge-model error "
+                "above 0.1 mm, at every apex (class, released counts of the entries, the three errors)");
   cmd->add_option("--map-max-apexes", a->map_max_apexes, "--map: evenly thin the apexes to at most this many (0: all)")
       ->capture_default_str();
   cmd->add_option("--near-edge-deg", a->near_edge_deg,

@@ -22,6 +22,8 @@ struct ErrorStudyArgs {
   int map_count = 300, map_max_apexes = 0;
   std::uint64_t map_seed = 1;
   std::string map_triangles;  // comma list: only these triangles' centroids
+  std::string map_truths_out, map_truths_in;  // the FE truths of the map (studies/map_truths.h)
+  bool map_actuators = false;                 // also map_actuators.csv (per apex and actuator near the edge)
   double near_edge_deg = 2.0;
   // --convergence
   bool convergence = false;

@@ -433,6 +433,7 @@ ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolat
   const int n = static_cast<int>(apexes.size());
   ErrorMapResult res;
   res.rows.resize(n);
+  if (options.keep_truths) res.truths.resize(n);
   res.chains = std::max(1, std::min(options.threads, n));
   std::vector<EdgeProfile> profiles(res.chains);
   std::vector<std::exception_ptr> errors(res.chains);
@@ -460,6 +461,22 @@ ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolat
         }
         row.truth_time_s = time_s;
         row.converged = truth.report.converged;
+        if (options.keep_truths) {
+          MapTruth& kt = res.truths[i];
+          kt.apex = row.apex;
+          kt.chain = c;
+          kt.converged = row.converged;
+          kt.cold_start = row.cold_start;
+          kt.time_s = time_s;
+          if (row.converged) {
+            kt.shape_rms_m = truth.report.shape_rms_m;
+            kt.released = static_cast<int>(truth.report.released.size());
+            kt.strokes_m = truth.strokes_m;
+            kt.status = truth.status;
+          } else {
+            kt.message = truth.report.BriefReport();
+          }
+        }
         if (row.converged) {
           row.truth_released = static_cast<int>(truth.report.released.size());
           row.truth_shape_rms_m = truth.report.shape_rms_m;
@@ -491,6 +508,120 @@ ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolat
     if (!r.converged) ++res.failed;
   res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
+}
+
+namespace {
+
+void CheckTruths(const models::ReflectorModel& model, const Interpolator& ip, const std::vector<MapTruth>& truths,
+                 const ErrorMapOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw std::invalid_argument("ErrorMapOptions: " + why);
+  if (ip.header().actuator_ids != model.geometry().ids)
+    throw std::runtime_error(fmt::format("the database's {} actuators are not the model's {} nodes (model {})",
+                                         ip.header().actuator_ids.size(), model.num_nodes(), model.config().name));
+  for (size_t i = 0; i < truths.size(); ++i)
+    if (truths[i].converged && (truths[i].strokes_m.size() != ip.num_actuators() ||
+                                static_cast<int>(truths[i].status.size()) != ip.num_actuators()))
+      throw std::invalid_argument(fmt::format("map truth {} ({}) has {} strokes and {} statuses, the database {} actuators", i,
+                                              truths[i].apex.label, truths[i].strokes_m.size(), truths[i].status.size(),
+                                              ip.num_actuators()));
+}
+
+calib::CalibrationResult AsCalibration(const MapTruth& t, double temperature_c) {
+  calib::CalibrationResult r;
+  r.axis = t.apex.axis;
+  r.temperature_c = temperature_c;
+  r.strokes_m = t.strokes_m;
+  r.status = t.status;
+  return r;
+}
+
+}  // namespace
+
+ErrorMapResult ReplayErrorMap(const models::ReflectorModel& model, const Interpolator& ip, const std::vector<MapTruth>& truths,
+                              const ErrorMapOptions& options) {
+  CheckTruths(model, ip, truths, options);
+  const auto t0 = std::chrono::steady_clock::now();
+  ErrorMapResult res;
+  res.rows.resize(truths.size());
+  for (size_t i = 0; i < truths.size(); ++i) {
+    const MapTruth& t = truths[i];
+    MapRow& row = res.rows[i];
+    row.index = static_cast<int>(i);
+    row.chain = t.chain;
+    row.apex = t.apex;
+    row.converged = t.converged;
+    row.cold_start = t.cold_start;
+    row.message = t.message;
+    row.truth_time_s = t.time_s;
+    res.chains = std::max(res.chains, t.chain + 1);
+    if (!t.converged) {
+      ++res.failed;
+      continue;
+    }
+    row.truth_released = t.released;
+    row.truth_shape_rms_m = t.shape_rms_m;
+    row.detail = CompareWithTruthByClass(model, ip, t.apex.axis, options.temperature_c, AsCalibration(t, options.temperature_c),
+                                         options.near_edge_deg, &res.profile);
+  }
+  res.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+std::vector<ActuatorErrorRow> ActuatorErrors(const models::ReflectorModel& model, const Interpolator& ip, const std::vector<MapTruth>& truths,
+                                             const ErrorMapOptions& options, double min_abs_edge_error_m) {
+  CheckTruths(model, ip, truths, options);
+  const int na = ip.num_actuators();
+  const auto& nodes = model.geometry().nodes_m;
+  const double cos_rim = geometry::Paraboloid(models::ParaboloidOf(model.config()), Eigen::Vector3d(0, 0, -1)).rim_cos();
+  std::vector<ActuatorErrorRow> out;
+  for (size_t i = 0; i < truths.size(); ++i) {
+    const MapTruth& t = truths[i];
+    if (!t.converged) continue;
+    const Eigen::Vector3d axis = t.apex.axis.normalized();
+    const QueryResult ri = ip.QueryAxis(axis, options.temperature_c, Method::kInitial);
+    const QueryResult rm = ip.QueryAxis(axis, options.temperature_c, Method::kImproved);
+    const QueryResult re = ip.QueryAxis(axis, options.temperature_c, Method::kEdgeModel);
+    if (!ri.ok() || !rm.ok() || !re.ok())
+      throw std::runtime_error(fmt::format("map truth {} ({}): the query is refused: {}", i, t.apex.label, rm.message));
+    std::vector<double> off;
+    const std::vector<ActuatorClass> cls = ClassifyActuators(model, ip, rm, axis, t.status, options.near_edge_deg, &off);
+    // Released counts of the contributing entries, per actuator.
+    std::vector<int> vrel(na, 0), nrel(na, 0);
+    for (size_t tk = 0; tk < rm.temperature_weights.size(); ++tk) {
+      if (std::abs(rm.temperature_weights[tk]) <= 1e-12) continue;
+      for (int k = 0; k < 6; ++k)
+        for (int a : ip.ReleasedActuators(static_cast<int>(tk), rm.point_ids[k])) {
+          ++nrel[a];
+          if (k < 3) ++vrel[a];
+        }
+    }
+    const auto& layout = ip.header().layout;
+    for (int a = 0; a < na; ++a) {
+      const double de = re.strokes_m[a] - t.strokes_m[a];
+      if ((cls[a] == ActuatorClass::kInsideFar || cls[a] == ActuatorClass::kOutsideFar) && !(std::abs(de) > min_abs_edge_error_m)) continue;
+      ActuatorErrorRow r;
+      r.row = static_cast<int>(i);
+      r.triangle = rm.triangle;
+      r.actuator = a;
+      r.cls = cls[a];
+      r.edge_offset_deg = off[a];
+      const Eigen::Vector3d n = nodes[a].normalized();
+      r.node_zenith_deg = geometry::ZenithDeg(n);
+      r.apex_zenith_deg = t.apex.zenith_deg;
+      r.truth_status = t.status[a];
+      r.vertices_released = vrel[a];
+      r.nodes_released = nrel[a];
+      for (int k = 0; k < 6; ++k) r.nodes_inside += n.dot(layout.points[static_cast<size_t>(rm.point_ids[k])].direction) >= cos_rim;
+      r.query_inside = n.dot(axis) >= cos_rim;
+      r.truth_m = t.strokes_m[a];
+      r.err_initial_m = ri.strokes_m[a] - t.strokes_m[a];
+      r.err_improved_m = rm.strokes_m[a] - t.strokes_m[a];
+      r.err_edge_m = de;
+      out.push_back(r);
+    }
+  }
+  return out;
 }
 
 double FitOrder(const std::vector<double>& h, const std::vector<double>& e) {

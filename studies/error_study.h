@@ -192,6 +192,7 @@ struct ErrorMapOptions {
   int threads = 1;             // chains run in parallel; the ordered list is cut into this many
   double near_edge_deg = 2.0;  // ClassifyActuators
   calib::CalibrationOptions calibration;
+  bool keep_truths = false;  // RunErrorMap: keep every FE truth in ErrorMapResult.truths
   bool Check(std::string* why) const;
 };
 
@@ -207,11 +208,26 @@ struct MapRow {
   ApexDetail detail;  // valid if converged
 };
 
+// The FE truth of one map apex, kept so that the map can be evaluated again without
+// the FE (another interpolation, another database of the same layout): RunErrorMap
+// with keep_truths, ReplayErrorMap, and the truth files of studies/map_truths.h.
+struct MapTruth {
+  StudyApex apex;
+  int chain = 0;
+  bool converged = false, cold_start = false;
+  std::string message;  // why it failed (converged = false)
+  double time_s = 0, shape_rms_m = 0;
+  int released = 0;
+  Eigen::VectorXd strokes_m;              // [A] (empty if not converged)
+  std::vector<calib::NodeStatus> status;  // [A] (empty if not converged)
+};
+
 struct ErrorMapResult {
   std::vector<MapRow> rows;  // in evaluation order
   EdgeProfile profile;       // over all converged rows
   int chains = 0, failed = 0;
   double time_s = 0;
+  std::vector<MapTruth> truths;  // in row order, if ErrorMapOptions.keep_truths (else empty)
 };
 
 // FE truth and both interpolations at every apex, in the given order: the list is
@@ -224,6 +240,29 @@ struct ErrorMapResult {
 // layout, temperature outside the database).
 ErrorMapResult RunErrorMap(const models::ReflectorModel& model, const Interpolator& ip, const std::vector<StudyApex>& apexes,
                            const ErrorMapOptions& options, const std::function<void(const MapRow&, int, int)>& progress = nullptr);
+
+// The map again from kept FE truths (no FE: the rows' FE fields are the truths'):
+// options.temperature_c and near_edge_deg are used (the truths must have been computed
+// at that temperature), threads and calibration not. Throws as RunErrorMap, and
+// std::invalid_argument if a converged truth's size is not the database's.
+ErrorMapResult ReplayErrorMap(const models::ReflectorModel& model, const Interpolator& ip, const std::vector<MapTruth>& truths,
+                              const ErrorMapOptions& options);
+
+// Per (apex, actuator), for the error decomposition (docs/error-study.md, the edge-model
+// sections): every actuator of a converged truth whose class is not inside_far /
+// outside_far, or whose edge-model error exceeds min_abs_edge_error_m.
+struct ActuatorErrorRow {
+  int row = 0, triangle = 0, actuator = 0;
+  ActuatorClass cls = ActuatorClass::kInsideFar;
+  double edge_offset_deg = 0, node_zenith_deg = 0, apex_zenith_deg = 0;
+  calib::NodeStatus truth_status = calib::NodeStatus::kTracking;
+  int vertices_released = 0, nodes_released = 0;  // of the 3 vertices / 6 nodes' entries (at the knots used)
+  int nodes_inside = 0;                           // of the 6 nodes: the actuator inside their apertures
+  bool query_inside = false;
+  double truth_m = 0, err_initial_m = 0, err_improved_m = 0, err_edge_m = 0;
+};
+std::vector<ActuatorErrorRow> ActuatorErrors(const models::ReflectorModel& model, const Interpolator& ip, const std::vector<MapTruth>& truths,
+                                             const ErrorMapOptions& options, double min_abs_edge_error_m);
 
 // Least-squares slope of log(e) against log(h) (the observed order of e ~ h^p);
 // pairs with e <= 0 or h <= 0 are skipped; NaN with fewer than two pairs.

@@ -475,4 +475,33 @@ CsvTable TemperatureTable(const std::vector<StudyRow>& temperature, const std::v
   return t;
 }
 
+util::CsvTable MapActuatorsTable(const models::ReflectorModel& model, const std::vector<MapTruth>& truths,
+                                 const std::vector<ActuatorErrorRow>& rows) {
+  util::CsvTable t({"row", "label", "apex_zenith_deg", "triangle", "actuator", "actuator_id", "class", "edge_offset_deg", "node_zenith_deg",
+                    "truth_status", "vertices_released", "nodes_released", "nodes_inside", "query_inside", "truth_mm", "err_initial_mm",
+                    "err_improved_mm", "err_edge_mm"});
+  for (const ActuatorErrorRow& r : rows) {
+    t.NewRow()
+        .Set("row", r.row)
+        .Set("label", truths.at(static_cast<size_t>(r.row)).apex.label)
+        .Set("apex_zenith_deg", fmt::format("{:.4f}", r.apex_zenith_deg))
+        .Set("triangle", r.triangle)
+        .Set("actuator", r.actuator)
+        .Set("actuator_id", model.geometry().ids.at(static_cast<size_t>(r.actuator)))
+        .Set("class", ActuatorClassName(r.cls))
+        .Set("edge_offset_deg", fmt::format("{:.4f}", r.edge_offset_deg))
+        .Set("node_zenith_deg", fmt::format("{:.4f}", r.node_zenith_deg))
+        .Set("truth_status", calib::NodeStatusName(r.truth_status))
+        .Set("vertices_released", r.vertices_released)
+        .Set("nodes_released", r.nodes_released)
+        .Set("nodes_inside", r.nodes_inside)
+        .Set("query_inside", r.query_inside ? 1 : 0)
+        .Set("truth_mm", Mm(r.truth_m))
+        .Set("err_initial_mm", Mm(r.err_initial_m))
+        .Set("err_improved_mm", Mm(r.err_improved_m))
+        .Set("err_edge_mm", Mm(r.err_edge_m));
+  }
+  return t;
+}
+
 }  // namespace fastcal::studies

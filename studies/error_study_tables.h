@@ -44,6 +44,10 @@ util::CsvTable MapTable(const ErrorMapResult& result);
 util::CsvTable MapClassesTable(const MapClassTotals& totals);
 // map_profile.csv: the non-empty bins of the edge-offset profile.
 util::CsvTable MapProfileTable(const EdgeProfile& profile);
+// map_actuators.csv: the rows of ActuatorErrors (apex label from `truths`, actuator ids
+// from `model`), lengths in mm.
+util::CsvTable MapActuatorsTable(const models::ReflectorModel& model, const std::vector<MapTruth>& truths,
+                                 const std::vector<ActuatorErrorRow>& rows);
 
 // ---------------------------------------------------------------------------------
 // The convergence study: one map of a triangle's seven interior apexes per edge length.
