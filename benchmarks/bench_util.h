@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <cstring>
 #include <fstream>
+#include <string>
 
 namespace fastcal::bench {
 
@@ -19,6 +20,15 @@ inline double LoadAverage() {
   double l = -1;
   in >> l;
   return in ? l : -1;
+}
+
+// This process's resident memory [MB] (VmRSS of /proc/self/status), or -1 if unreadable.
+inline double RssMb() {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
+  return -1;
 }
 
 // Counts the user-space instructions retired by this thread from construction to Read()

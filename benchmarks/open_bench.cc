@@ -45,14 +45,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double RssMb() {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
-  return -1;
-}
-
 std::string CpuModel() {
   std::ifstream in("/proc/cpuinfo");
   std::string line;
@@ -69,14 +61,15 @@ int RunChild(const std::string& db, int threads) {
   const auto t0 = Clock::now();
   const auto ip = interp::Interpolator::Open(db, o, &s);
   const double open_s = std::chrono::duration<double>(Clock::now() - t0).count();
-  const double rss_open = RssMb(), tables_open = ip->table_bytes() / 1048576.0;
+  const double rss_open = bench::RssMb(), tables_open = ip->table_bytes() / 1048576.0;
   const auto t1 = Clock::now();
   ip->FitEdgeModelNow();
   const double fit_s = std::chrono::duration<double>(Clock::now() - t1).count();
-  std::printf("stages open_s=%.4f header_s=%.4f allocate_s=%.4f tables_s=%.4f read_sum_s=%.4f convert_sum_s=%.4f locator_spline_s=%.4f "
-              "rss_after_open_mb=%.1f tables_mb=%.1f edge_fit_s=%.4f rss_after_edge_fit_mb=%.1f tables_with_edge_mb=%.1f\n",
-              open_s, s.header_s, s.allocate_s, s.tables_s, s.read_s, s.convert_s, s.finish_s, rss_open, tables_open, fit_s, RssMb(),
-              ip->table_bytes() / 1048576.0);
+  std::printf(
+      "stages open_s=%.4f header_s=%.4f allocate_s=%.4f tables_s=%.4f read_sum_s=%.4f convert_sum_s=%.4f locator_spline_s=%.4f "
+      "rss_after_open_mb=%.1f tables_mb=%.1f edge_fit_s=%.4f rss_after_edge_fit_mb=%.1f tables_with_edge_mb=%.1f\n",
+      open_s, s.header_s, s.allocate_s, s.tables_s, s.read_s, s.convert_s, s.finish_s, rss_open, tables_open, fit_s, bench::RssMb(),
+      ip->table_bytes() / 1048576.0);
   std::printf("report %s\n", s.BriefReport().c_str());
   return 0;
 }
@@ -224,7 +217,8 @@ int main(int argc, char** argv) {
     std::printf("%-34s wall %.2f s [%s]  user %.2f s  sys %.2f s  peak RSS %.0f MB%s\n", v.name.c_str(), Median(wall),
                 Series(wall, "{:.2f}").c_str(), Median(user), Median(sys), Median(rss),
                 failed ? fmt::format("  ({} runs FAILED)", failed).c_str() : "");
-    for (const auto& [key, values] : v.stages) std::printf("    %-26s %.3f  [%s]\n", key.c_str(), Median(values), Series(values, "{:.3f}").c_str());
+    for (const auto& [key, values] : v.stages)
+      std::printf("    %-26s %.3f  [%s]\n", key.c_str(), Median(values), Series(values, "{:.3f}").c_str());
   }
   return 0;
 }

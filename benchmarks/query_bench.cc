@@ -32,14 +32,6 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-double RssMb() {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
-  return -1;
-}
-
 // Threads of this process (/proc/self/status), to show the open leaves none behind.
 int ThreadCount() {
   std::ifstream in("/proc/self/status");
@@ -91,7 +83,7 @@ int main(int argc, char** argv) {
     std::perror("execv");
     return 1;
   }
-  const double rss0 = RssMb();
+  const double rss0 = bench::RssMb();
   const int threads_before = ThreadCount();
   const auto t_open = Clock::now();
   interp::OpenSummary open_summary;
@@ -99,7 +91,7 @@ int main(int argc, char** argv) {
   open_options.threads = open_threads;
   const auto ip = interp::Interpolator::Open(path, open_options, &open_summary);
   const double open_s = std::chrono::duration<double>(Clock::now() - t_open).count();
-  const double rss1 = RssMb();
+  const double rss1 = bench::RssMb();
   std::printf("open: %.2f s, resident memory %.0f MB (tables %.0f MB; %.0f MB before opening); load average %.2f\n", open_s, rss1,
               ip->table_bytes() / 1048576.0, rss0, fastcal::bench::LoadAverage());
   std::printf("  %s\n", open_summary.BriefReport().c_str());
@@ -110,7 +102,7 @@ int main(int argc, char** argv) {
   const auto t_fit = Clock::now();
   ip->FitEdgeModelNow();
   std::printf("  edge-model fit (on first use, not part of the open): %.2f s, tables now %.0f MB, resident memory %.0f MB\n  %s\n",
-              std::chrono::duration<double>(Clock::now() - t_fit).count(), ip->table_bytes() / 1048576.0, RssMb(),
+              std::chrono::duration<double>(Clock::now() - t_fit).count(), ip->table_bytes() / 1048576.0, bench::RssMb(),
               ip->edge_model().summary.BriefReport().c_str());
 
   // Random apexes over the cap and random temperatures inside the range.
