@@ -86,11 +86,8 @@ void RunCalibrate(const CalibrateArgs& a) {
   const geometry::Paraboloid para(models::ParaboloidOf(m.config()), az, a.zenith_deg);
   const calib::CalibrationResult r = cal.Calibrate(para.axis(), a.temperature_c);
   spdlog::info("{}", r.report.BriefReport());
-  json j;
-  j["format"] = "fastcal-calibration-report";
-  j["format_version"] = 1;
+  json j = ReportHeader("fastcal-calibration-report");
   j["version"] = 1;
-  j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["apex"] = {{"azimuth_deg", az}, {"zenith_deg", a.zenith_deg}, {"axis", {para.axis().x(), para.axis().y(), para.axis().z()}}};
   j["temperature_c"] = a.temperature_c;

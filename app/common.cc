@@ -114,4 +114,8 @@ nlohmann::json DatabaseIdentityJson(const std::string& path, const database::Dat
 
 std::string SoftwareVersion() { return FASTCAL_VERSION; }
 
+nlohmann::json ReportHeader(const std::string& format) {
+  return {{"format", format}, {"format_version", 1}, {"software", SoftwareVersion()}};
+}
+
 }  // namespace fastcal::app

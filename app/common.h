@@ -63,6 +63,11 @@ nlohmann::json DatabaseIdentityJson(const std::string& path, const database::Dat
 
 std::string SoftwareVersion();
 
+// The head every JSON report of a command starts with (docs/formats.md): {"format":
+// format, "format_version": 1, "software": SoftwareVersion()}. Merged into a report
+// that starts from another object with json::update.
+nlohmann::json ReportHeader(const std::string& format);
+
 // What an output file of a command looks like: an existing file at the output path that
 // does not look like one (first line not starting with csv_header, or a JSON text
 // without json_marker) is "foreign".

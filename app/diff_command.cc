@@ -54,10 +54,7 @@ void RunDiff(const DiffArgs& a) {
                          h.node_positions_m[3 * i + 2], sb[i] - sa[i]);
     WriteFileAtomically(out("net.csv"), net);
   }
-  json j;
-  j["format"] = "fastcal-diff";
-  j["format_version"] = 1;
-  j["software"] = SoftwareVersion();
+  json j = ReportHeader("fastcal-diff");
   j["old"] = {{"path", a.old_db}, {"model_sha256", old_db.header.model_sha256}, {"model_name", old_db.header.model_name}};
   j["new"] = {{"path", a.new_db}, {"model_sha256", h.model_sha256}, {"model_name", h.model_name}};
   j["header_differences"] = d.header_differences;

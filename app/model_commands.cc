@@ -75,11 +75,8 @@ void RunFormFind(const FormFindArgs& a) {
   const models::ReflectorModel m = LoadModel(model_path);
   const auto& s = m.structure();
   const auto& ff = m.form_finding_summary();
-  json j;
-  j["format"] = "fastcal-base-state";
-  j["format_version"] = 1;
+  json j = ReportHeader("fastcal-base-state");
   j["version"] = 1;
-  j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["reference_temperature_c"] = m.config().reference_temperature_c;
   j["form_finding"] = {{"converged", ff.converged},
@@ -142,11 +139,8 @@ void RunSolve(const SolveArgs& a) {
   std::vector<double> tension(cr.size());
   for (size_t k = 0; k < cr.size(); ++k) tension[k] = cr[k].tension_n;
 
-  json j;
-  j["format"] = "fastcal-solve-results";
-  j["format_version"] = 1;
+  json j = ReportHeader("fastcal-solve-results");
   j["version"] = 1;
-  j["software"] = SoftwareVersion();
   j["model"] = ModelJson(m);
   j["ring_girder"] = c.ring == models::RingModel::kFrame ? "frame" : "fixed";
   j["temperature_c"] = temperature_c;

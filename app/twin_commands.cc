@@ -97,10 +97,8 @@ void RunTwin(const TwinCommandArgs& args) {
   WriteFileAtomically((fs::path(out_dir) / "twin_truth.csv").string(), csv);
   const twin::TwinResponse rest = twin.Apply(m.base_strokes(), m.config().reference_temperature_c);
   const Eigen::VectorXd g = twin::ShapeErrors(m, nullptr, rest.positions_m);
-  json j = TwinJson(twin, m);
-  j["format"] = "fastcal-twin";
-  j["format_version"] = 1;
-  j["software"] = SoftwareVersion();
+  json j = ReportHeader("fastcal-twin");
+  j.update(TwinJson(twin, m));
   j["model"] = ModelJson(m);
   j["rest_state_radial_error_m"] = Stats(g);
   WriteFileAtomically((fs::path(out_dir) / "twin.json").string(), j.dump(1));
@@ -140,10 +138,7 @@ void RunSiteRound(const SiteArgs& a) {
   }
   const twin::SiteRoundResult r = twin::SiteCalibrationRound(m, target.get(), nodes, commanded, o);
   spdlog::info("{}", r.BriefReport());
-  json j;
-  j["format"] = "fastcal-site-calibration-round";
-  j["format_version"] = 1;
-  j["software"] = SoftwareVersion();
+  json j = ReportHeader("fastcal-site-calibration-round");
   j["model"] = {{"path", m.config().path}, {"name", m.config().name}};
   j["survey"] = {{"path", survey.path},
                  {"sha256", survey.sha256},
@@ -206,10 +201,7 @@ void RunSiteCalibrate(const SiteArgs& a) {
   const double tb = a.base_sphere ? a.temperature_c : m.config().reference_temperature_c;
   twin::SiteCalibrationResult r = twin::SiteCalibrate(&twin, nullptr, tb, m.base_strokes(), all, all, base);
   spdlog::info("base sphere at {} degC: {}", tb, r.BriefReport());
-  json j;
-  j["format"] = "fastcal-site-calibration";
-  j["format_version"] = 1;
-  j["software"] = SoftwareVersion();
+  json j = ReportHeader("fastcal-site-calibration");
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
   auto rj = [](const twin::SiteCalibrationResult& s) {
@@ -374,10 +366,7 @@ void RunTwinStudy(const StudyArgs& a) {
   fs::create_directories(a.out_dir);
   auto out = [&](const std::string& f) { return (fs::path(a.out_dir) / f).string(); };
   const auto log = [](const std::string& s) { spdlog::info("{}", s); };
-  json j;
-  j["format"] = "fastcal-twin-study";
-  j["format_version"] = 1;
-  j["software"] = SoftwareVersion();
+  json j = ReportHeader("fastcal-twin-study");
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
   // Section 4.
@@ -618,10 +607,7 @@ void RunUpdateModel(const UpdateArgs& a) {
   const twin::SiteCalibrationResult base = twin::SiteCalibrate(&twin, nullptr, a.base_temperature_c, m.base_strokes(), all, all, so.base);
   spdlog::info("base sphere at {} degC: {}", a.base_temperature_c, base.BriefReport());
   if (!base.converged) throw std::runtime_error("the base-sphere site calibration did not reach epsilon: " + base.message);
-  json j;
-  j["format"] = "fastcal-model-update";
-  j["format_version"] = 1;
-  j["software"] = SoftwareVersion();
+  json j = ReportHeader("fastcal-model-update");
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
   j["base_sphere"] = {{"temperature_c", a.base_temperature_c},
@@ -767,10 +753,7 @@ void RunTwinOpenLoop(const TwinOpenLoopArgs& a) {
     spdlog::info("sample {:2d}: apex ({:.2f}, {:.2f}) {:5.1f} degC: true aperture RMS {:.2f} mm", k, s.azimuth_deg, s.zenith_deg,
                  s.temperature_c, s.true_rms_m[0] * 1e3);
   });
-  json j;
-  j["format"] = "fastcal-twin-open-loop";
-  j["format_version"] = 1;
-  j["software"] = SoftwareVersion();
+  json j = ReportHeader("fastcal-twin-open-loop");
   j["model"] = ModelJson(m);
   j["twin"] = TwinJson(twin, m);
   j["database"] = {{"path", a.db},
