@@ -4,6 +4,8 @@
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
+#include <sys/time.h>
+#include <sys/uio.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -72,17 +74,28 @@ class GuardedStream final : public httplib::Stream {
  public:
   GuardedStream(int fd, const GuardLimits& limits) : fd_(fd), limits_(limits) {}
 
-  // Waits until the first byte of a request is at hand (buffered, or readable on the
-  // socket: data or the peer's close), for at most the keep-alive timeout; false if
-  // none came or the server stopped.
+  // Waits until the first bytes of a request are at hand (buffered, or received into
+  // the buffer), for at most the keep-alive timeout; false if none came, the peer closed
+  // or the server stopped. One blocking recv() per request (the socket's receive
+  // timeout is the 50 ms slice in which a server stop is noticed), no poll() first.
   bool WaitForRequest(const std::atomic<socket_t>& server_socket) {
+    if (!Flush()) return false;
     if (off_ < len_) return true;
+    if (!receive_timeout_set_) {
+      const timeval slice{0, 50000};
+      ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &slice, sizeof slice);
+      receive_timeout_set_ = true;
+    }
     const auto idle_end = Clock::now() + SecondsToDuration(limits_.keep_alive_timeout_s);
+    off_ = len_ = 0;
     while (server_socket != INVALID_SOCKET) {
-      const auto slice = std::min(idle_end, Clock::now() + std::chrono::milliseconds(50));
-      const int r = PollUntil(fd_, POLLIN, slice);
-      if (r < 0) return false;
-      if (r > 0) return true;
+      const ssize_t n = ::recv(fd_, buf_, sizeof buf_, 0);
+      if (n > 0) {
+        len_ = static_cast<size_t>(n);
+        return true;
+      }
+      if (n == 0) return false;
+      if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) return false;
       if (Clock::now() >= idle_end) return false;
     }
     return false;
@@ -144,28 +157,74 @@ class GuardedStream final : public httplib::Stream {
     return read(ptr, size);
   }
 
+  // The answer is gathered: writes are kept in the connection's output buffer (reused
+  // across requests) and sent with the next large write in one sendmsg (head and body
+  // together: one system call and one segment on loopback), or by Flush() once the
+  // answer is complete (end of the request, or before waiting for input). A write
+  // reports its whole size when kept; a failure to send surfaces at the next send.
   ssize_t write(const char* ptr, size_t size) override {
-    // Without waiting first: the socket buffer has room for most answers (one system
-    // call instead of two); only when it is full, wait up to the write timeout.
-    for (bool waited = false;;) {
-      const ssize_t n = ::send(fd_, ptr, size, MSG_NOSIGNAL | MSG_DONTWAIT);
-      if (n < 0 && errno == EINTR) continue;
-      if (n >= 0 || (errno != EAGAIN && errno != EWOULDBLOCK) || waited) return n;
-      if (!is_writable()) return -1;
-      waited = true;
+    if (size == 0) return 0;
+    if (out_.size() + size <= kGatherBytes) {
+      out_.append(ptr, size);
+      return static_cast<ssize_t>(size);
     }
+    return SendAll(ptr, size) ? static_cast<ssize_t>(size) : -1;
   }
 
-  void get_remote_ip_and_port(std::string& ip, int& port) const override { AddressOf(fd_, true, &ip, &port); }
-  void get_local_ip_and_port(std::string& ip, int& port) const override { AddressOf(fd_, false, &ip, &port); }
+  // Sends what the output buffer holds; false if it could not be sent within the write
+  // timeout (or the peer is gone).
+  bool Flush() { return out_.empty() || SendAll(nullptr, 0); }
+
+  // The addresses do not change during a connection: asked once (two system calls per
+  // connection instead of per request; httplib asks for both on every request).
+  void get_remote_ip_and_port(std::string& ip, int& port) const override {
+    if (!remote_known_) AddressOf(fd_, true, &remote_ip_, &remote_port_), remote_known_ = true;
+    ip = remote_ip_, port = remote_port_;
+  }
+  void get_local_ip_and_port(std::string& ip, int& port) const override {
+    if (!local_known_) AddressOf(fd_, false, &local_ip_, &local_port_), local_known_ = true;
+    ip = local_ip_, port = local_port_;
+  }
   socket_t socket() const override { return fd_; }
 
  private:
   enum class Phase { kRequestLine, kHeaders, kBody };
+  static constexpr size_t kGatherBytes = 16384;  // writes up to this (with what is kept) are gathered
 
+  // Sends the output buffer, then [ptr, ptr + size), as one sendmsg where the socket
+  // takes it (without waiting first: the socket buffer has room for most answers);
+  // waits up to the write timeout only when it is full. Empties the output buffer.
+  bool SendAll(const char* ptr, size_t size) {
+    iovec v[2] = {{out_.data(), out_.size()}, {const_cast<char*>(ptr), size}};
+    int first = out_.empty() ? 1 : 0;
+    const int count = size ? 2 : 1;
+    bool ok = true;
+    while (first < count) {
+      msghdr m{};
+      m.msg_iov = v + first;
+      m.msg_iovlen = static_cast<size_t>(count - first);
+      const ssize_t n = ::sendmsg(fd_, &m, MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n <= 0) {
+        if (n < 0 && errno == EINTR) continue;
+        if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK) && is_writable()) continue;
+        ok = false;
+        break;
+      }
+      // Skip what went: whole iovecs, then the front of a partly sent one.
+      size_t left = static_cast<size_t>(n);
+      while (first < count && left >= v[first].iov_len) left -= v[first++].iov_len;
+      if (first < count) {
+        v[first].iov_base = static_cast<char*>(v[first].iov_base) + left;
+        v[first].iov_len -= left;
+      }
+    }
+    out_.clear();
+    return ok;
+  }
   // Waits for input until the request's deadline; false (and the guard's timed_out) if
   // it passed, false on a poll error.
   bool WaitReadable() {
+    if (!Flush()) return false;  // an answer kept in the buffer (e.g. 100 Continue) goes before waiting
     const int r = PollUntil(fd_, POLLIN, deadline_);
     if (r == 0 && guard_) Stop(&RequestGuard::timed_out);
     return r > 0;
@@ -241,6 +300,11 @@ class GuardedStream final : public httplib::Stream {
   bool stopped_ = false, end_line_ = false;
   char buf_[16384];
   size_t off_ = 0, len_ = 0;
+  bool receive_timeout_set_ = false;
+  std::string out_;  // the answer being gathered (its capacity kept across requests)
+  mutable std::string remote_ip_, local_ip_;
+  mutable int remote_port_ = 0, local_port_ = 0;
+  mutable bool remote_known_ = false, local_known_ = false;
 };
 
 // After a refusal whose input was not read: stop sending (FIN after the answer), then
@@ -283,6 +347,7 @@ bool GuardedHttpServer::process_and_close_socket(socket_t sock) {
     bool connection_closed = false;
     ret = process_request(strm, count == 1, connection_closed, nullptr);
     tl_guard = nullptr;
+    if (!strm.Flush()) break;  // the answer, in one send where it was gathered
     refused = guard.close_after || strm.stopped();
     if (!ret || connection_closed || refused) break;
   }

@@ -14,7 +14,13 @@
 //    next request), with a lingering close (the unread input is drained for a moment)
 //    so that the refusal is not lost to a TCP reset;
 //  - pipelined requests kept (the read buffer belongs to the connection, not to one
-//    request), and a server stop noticed between requests within 50 ms.
+//    request), and a server stop noticed between requests within 50 ms;
+//  - few system calls per kept-alive request (each is costly on a VM): the wait for the
+//    next request is one blocking recv() into the connection's buffer (its receive
+//    timeout is the 50 ms slice), the answer's head and body go out gathered in one
+//    sendmsg() (an interim answer such as 100 Continue is flushed before any wait for
+//    input), and the peer's and the local address are asked once per connection.
+//    A request that arrives in one segment and its answer cost one recv and one send.
 //
 // Threads: every worker serves one connection at a time; the state of the request it
 // is receiving is thread-local (CurrentRequestGuard), read by the service's handlers.

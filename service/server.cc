@@ -609,7 +609,8 @@ struct Server::Impl {
       res.set_content(reinterpret_cast<const char*>(r.strokes_m.data()), sizeof(double) * r.strokes_m.size(), "application/octet-stream");
       return;
     }
-    fmt::memory_buffer b;
+    thread_local fmt::memory_buffer b;  // reused: no allocation of the ~50 kB answer per request
+    b.clear();
     b.reserve(static_cast<size_t>(r.strokes_m.size()) * 24 + 1024);
     AppendAnswer(&b, *db, q, r, e);
     b.resize(b.size() - 1);  // reopen the object for the identity

@@ -213,6 +213,72 @@ TEST(ServiceGuard, HalfClosedClientsPipelinesAndClosesAfterRefusals) {
   server.Stop();
 }
 
+// The answer is gathered and sent in one go (service/guarded_http.cc): an interim
+// "100 Continue" must still go out before the server waits for the body, and an answer
+// larger than the socket buffers, to a client that reads slowly, must arrive whole and
+// byte-identical to the same answer read at once (the partial sends and the wait for
+// room are the path of the gathered send that a fast client never takes).
+TEST(ServiceGuard, GatheredAnswersGoOutBeforeWaitsAndWholeToSlowReaders) {
+  Served s;
+  Server server(TestOptions(s.path));
+  server.Start();
+  {
+    RawConnection c(server.port());
+    ASSERT_TRUE(c.Send("POST /v1/query HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\nExpect: 100-continue\r\nContent-Length: " +
+                       std::to_string(s.valid.size()) + "\r\n\r\n"));
+    const std::string interim = c.Receive(1.0);
+    EXPECT_EQ(interim.rfind("HTTP/1.1 100", 0), 0u) << interim;
+    ASSERT_TRUE(c.Send(s.valid));
+    std::string got;
+    for (int k = 0; k < 30 && Statuses(got).empty(); ++k) got += c.Receive(0.1);
+    EXPECT_EQ(Statuses(got), std::vector<int>{200}) << got.substr(0, 300);
+  }
+  // A batch of 200 answers (~10 MB of JSON: more than the server's largest socket send
+  // buffer, 4 MiB on Linux by default, and the client's 64 KiB receive buffer), fixed
+  // request id so that the bodies compare.
+  const auto direct = interp::Interpolator::Open(s.path);
+  const std::vector<Probe> probes = ValidProbes(*direct, 200);
+  json batch = {{"queries", json::array()}};
+  for (const Probe& p : probes) batch["queries"].push_back(QueryBody(p.az, p.zen, p.t));
+  const std::string body = batch.dump();
+  const std::string request = "POST /v1/query/batch HTTP/1.1\r\nHost: x\r\nX-Request-Id: same\r\nContent-Type: application/json\r\nContent-Length: " +
+                              std::to_string(body.size()) + "\r\n\r\n" + body;
+  auto answer_body = [](const std::string& raw) {
+    const size_t end = raw.find("\r\n\r\n");
+    return end == std::string::npos ? std::string() : raw.substr(end + 4);
+  };
+  const std::string fast = RawExchange(server.port(), request, 30);
+  ASSERT_EQ(RawStatus(fast), 200) << fast.substr(0, 300);
+  const std::string expected = answer_body(fast);
+  ASSERT_GT(expected.size(), size_t{8} << 20);
+  {
+    RawConnection c(server.port());
+    const int small = 65536;
+    ::setsockopt(c.fd, SOL_SOCKET, SO_RCVBUF, &small, sizeof small);
+    ASSERT_TRUE(c.Send(request));
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the server's sends fill both buffers and wait
+    std::string got;
+    char chunk[2048];  // small reads: the server keeps waiting for room
+    const auto end = Clock::now() + std::chrono::seconds(20);
+    while (Clock::now() < end) {
+      const size_t head = got.find("\r\n\r\n");
+      if (head != std::string::npos && got.size() >= head + 4 + expected.size()) break;
+      pollfd p{c.fd, POLLIN, 0};
+      if (::poll(&p, 1, 1000) <= 0) break;
+      const ssize_t n = ::recv(c.fd, chunk, sizeof chunk, 0);
+      if (n <= 0) break;
+      got.append(chunk, static_cast<size_t>(n));
+    }
+    EXPECT_EQ(RawStatus(got), 200);
+    const std::string slow = answer_body(got);
+    ASSERT_EQ(slow.size(), expected.size());
+    size_t first_difference = 0;
+    while (first_difference < slow.size() && slow[first_difference] == expected[first_difference]) ++first_difference;
+    EXPECT_EQ(first_difference, expected.size()) << "the slowly read answer differs from byte " << first_difference;
+  }
+  server.Stop();
+}
+
 TEST(ServiceGuard, ASecondReloadWhileOneRunsIs409) {
   TempDir dir("svc_guard_reload");
   const std::string a = WriteDb(dir.path, "a.h5");
