@@ -1,10 +1,12 @@
 #!/bin/bash
 # System calls and context switches per request of the stroke service (issue 14;
 # load-independent, docs/benchmarks.md): starts `fastcal serve` on DB, attaches
-# `strace -f -c` to it, runs SERVICE_BENCH's clients (--connect, one client thread,
-# --sections latency) under `strace -f -c` too, and reads the server's context switches
-# (voluntary + involuntary, summed over its threads, /proc/PID/task/*/status) before and
-# after. Per request = count / requests sent (the bench's 200 warm-up + N).
+# runs SERVICE_BENCH's clients against it (--connect, one client thread, --sections
+# latency) twice: first plain, reading the server's context switches (voluntary +
+# involuntary, summed over its threads, /proc/PID/task/*/status) before and after (the
+# bench prints its client thread's own), then with `strace -f -c` attached to the server
+# and running the client: the system calls. Per request = count / requests sent (the
+# bench's 200 warm-up + N).
 #
 # Usage: benchmarks/service_syscalls.sh FASTCAL SERVICE_BENCH DB OUT_DIR [json|binary] [lean|httplib] [N] [PROBES]
 #   PROBES: patch (default; the small test database of tests/service_make_test_db) or cap.
@@ -30,20 +32,30 @@ PY
 switches() {  # voluntary + involuntary context switches of all threads of $1
   cat /proc/"$1"/task/*/status 2>/dev/null | awk '/ctxt_switches/ {s += $2} END {print s}'
 }
+run_client() {
+  "$@" "$bench" --connect "$port" --sections latency --clients "$client" --answers "$kind" --queries "$n" --probes "$probes"
+}
+# 1. Without strace (ptrace stops would add context switches): the context switches.
+perf stat -e context-switches,cpu-migrations,page-faults -x, -o "$out/server.perf" -p "$srv" 2>/dev/null &
+pf=$!
+sleep 0.5
+s0=$(switches "$srv")
+run_client >"$out/client_plain.txt"
+s1=$(switches "$srv")
+kill -INT $pf; wait $pf || true
+# 2. Under strace: the system calls.
 strace -f -c -o "$out/server.strace" -p "$srv" 2>/dev/null &
 st=$!
 sleep 1
-s0=$(switches "$srv")
-strace -f -c -o "$out/client.strace" "$bench" --connect "$port" --sections latency --clients "$client" --answers "$kind" \
-  --queries "$n" --probes "$probes" >"$out/client.txt"
-s1=$(switches "$srv")
+run_client strace -f -c -o "$out/client.strace" >"$out/client.txt"
 kill -INT $st; wait $st || true
 kill -TERM $srv; wait $srv || true
 trap - EXIT
 req=$((n + 200))
 echo "$kind answers, $client client, $req requests (load $(cut -d' ' -f1 /proc/loadavg))"
-grep "round trip" "$out/client.txt" || true
+grep "round trip" "$out/client_plain.txt" || true
 awk -v a="$s0" -v b="$s1" -v r=$req 'BEGIN { printf "server context switches per request (all threads, /proc): %.2f\n", (b - a) / r }'
+awk -F, -v r=$req '$1 ~ /^[0-9]+$/ { printf "server %s per request (perf stat, all threads): %.2f\n", $3, $1 / r }' "$out/server.perf"
 for side in server client; do
   echo "$side system calls per request (strace -f -c; the $side's total includes its idle threads' timeouts):"
   awk -v r=$req 'NR > 2 && $1 !~ /^-/ && NF >= 5 { printf "  %-16s %8.2f\n", $NF, $4 / r }' \

@@ -82,7 +82,7 @@ class GuardedStream final : public httplib::Stream {
     if (!Flush()) return false;
     if (off_ < len_) return true;
     if (!receive_timeout_set_) {
-      const timeval slice{0, 50000};
+      const timeval slice{0, static_cast<suseconds_t>(std::chrono::duration_cast<std::chrono::microseconds>(kReceiveSlice).count())};
       ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &slice, sizeof slice);
       receive_timeout_set_ = true;
     }
@@ -147,8 +147,8 @@ class GuardedStream final : public httplib::Stream {
       return static_cast<ssize_t>(n);
     }
     if (size >= sizeof buf_) {
-      if (!WaitReadable()) return stopped_ ? 0 : -1;
-      const ssize_t n = Recv(ptr, size);
+      const ssize_t n = RecvUntilDeadline(ptr, size);
+      if (stopped_) return 0;
       if (n == 0 && guard_) guard_->peer_closed = true;
       return n;
     }
@@ -190,6 +190,7 @@ class GuardedStream final : public httplib::Stream {
  private:
   enum class Phase { kRequestLine, kHeaders, kBody };
   static constexpr size_t kGatherBytes = 16384;  // writes up to this (with what is kept) are gathered
+  static constexpr std::chrono::milliseconds kReceiveSlice{50};  // the socket's receive timeout (a server stop is seen within it)
 
   // Sends the output buffer, then [ptr, ptr + size), as one sendmsg where the socket
   // takes it (without waiting first: the socket buffer has room for most answers);
@@ -229,6 +230,21 @@ class GuardedStream final : public httplib::Stream {
     if (r == 0 && guard_) Stop(&RequestGuard::timed_out);
     return r > 0;
   }
+  // Receives what comes before the request's deadline (> 0 bytes, 0 the peer closed,
+  // < 0 an error; at the deadline 0 with the stream stopped, timed_out). One blocking
+  // recv() (a client that sends its head and body in two sends costs one more, not a
+  // poll and two): the socket's receive timeout is the 50 ms slice, and the last slice
+  // before the deadline is waited by poll(), so that the limit holds to the millisecond.
+  ssize_t RecvUntilDeadline(char* p, size_t n) {
+    if (!Flush()) return -1;  // an answer kept in the buffer (e.g. 100 Continue) goes before waiting
+    while (receive_timeout_set_ && deadline_ - Clock::now() > kReceiveSlice) {
+      const ssize_t k = ::recv(fd_, p, n, 0);
+      if (k >= 0) return k;
+      if (errno != EINTR && errno != EAGAIN && errno != EWOULDBLOCK) return -1;
+    }
+    if (!WaitReadable()) return -1;
+    return Recv(p, n);
+  }
   ssize_t Recv(char* p, size_t n) {
     for (;;) {
       const ssize_t k = ::recv(fd_, p, n, 0);
@@ -244,12 +260,8 @@ class GuardedStream final : public httplib::Stream {
       Stop(&RequestGuard::timed_out);
       return 0;
     }
-    // What is there already, without a poll first (the request usually is).
-    ssize_t n = ::recv(fd_, buf_, sizeof buf_, MSG_DONTWAIT);
-    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) {
-      if (!WaitReadable()) return stopped_ ? 0 : -1;
-      n = Recv(buf_, sizeof buf_);
-    }
+    const ssize_t n = RecvUntilDeadline(buf_, sizeof buf_);
+    if (stopped_) return 0;
     if (n > 0) len_ = static_cast<size_t>(n);
     if (n == 0 && guard_) guard_->peer_closed = true;
     return n;
