@@ -95,8 +95,9 @@ std::unique_ptr<httplib::Client> MakeClient(int port) {
 // A lean HTTP/1.1 client, as a controller written against docs/service.md would have:
 // one blocking keep-alive socket (TCP_NODELAY), the request (head and body) in one
 // send, the answer received into a buffer reused across requests (the head, then the
-// rest of Content-Length; typically one or two recv calls). Handles only what this
-// server sends (Content-Length framing, no chunked bodies).
+// rest of Content-Length; typically one recv call), a new connection after an answer
+// with "Connection: close" (e.g. the server's keep-alive count reached). Handles only
+// what this server sends (Content-Length framing, no chunked bodies).
 class LeanClient {
  public:
   explicit LeanClient(int port) : port_(port) {}
@@ -139,9 +140,11 @@ class LeanClient {
     if (head.size() < 12 || head.substr(0, 9) != "HTTP/1.1 ") return Fail();
     a.status = std::atoi(buf_.data() + 9);
     size_t length = 0;
+    bool close_after = false;  // the server ends the connection after this answer (keep-alive count reached, refusal)
     for (size_t at = head.find("\r\n"); at != std::string_view::npos; at = head.find("\r\n", at + 2)) {
       const std::string_view line = head.substr(at + 2, head.find("\r\n", at + 2) - at - 2);
       if (line.size() > 15 && strncasecmp(line.data(), "Content-Length:", 15) == 0) length = std::strtoull(line.data() + 15, nullptr, 10);
+      if (line.size() >= 17 && strncasecmp(line.data(), "Connection: close", 17) == 0) close_after = true;
     }
     const size_t total = head_end + 4 + length;
     if (buf_.size() < total) buf_.resize(total);
@@ -152,6 +155,7 @@ class LeanClient {
     }
     if (have != total) return Fail();  // more than one answer: not from a keep-alive request/answer pair
     a.body_bytes = length;
+    if (close_after) Fail();  // the next request opens a new connection
     return a;
   }
 
