@@ -42,13 +42,13 @@ sleep 0.5
 s0=$(switches "$srv")
 run_client >"$out/client_plain.txt"
 s1=$(switches "$srv")
-kill -INT $pf; wait $pf || true
+kill -INT $pf 2>/dev/null || true; wait $pf 2>/dev/null || true
 # 2. Under strace: the system calls.
 strace -f -c -o "$out/server.strace" -p "$srv" 2>/dev/null &
 st=$!
 sleep 1
 run_client strace -f -c -o "$out/client.strace" >"$out/client.txt"
-kill -INT $st; wait $st || true
+kill -INT $st 2>/dev/null || true; wait $st 2>/dev/null || true
 kill -TERM $srv; wait $srv || true
 trap - EXIT
 req=$((n + 200))
