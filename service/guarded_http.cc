@@ -230,8 +230,9 @@ class GuardedStream final : public httplib::Stream {
     if (r == 0 && guard_) Stop(&RequestGuard::timed_out);
     return r > 0;
   }
-  // Receives what comes before the request's deadline (> 0 bytes, 0 the peer closed,
-  // < 0 an error; at the deadline 0 with the stream stopped, timed_out). One blocking
+  // Receives what comes before the request's deadline: > 0 bytes, 0 the peer closed,
+  // < 0 an error or the deadline (then the stream is stopped with timed_out: callers
+  // check stopped() first). One blocking
   // recv() (a client that sends its head and body in two sends costs one more, not a
   // poll and two): the socket's receive timeout is the 50 ms slice, and the last slice
   // before the deadline is waited by poll(), so that the limit holds to the millisecond.
