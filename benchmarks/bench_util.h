@@ -31,6 +31,16 @@ inline double RssMb() {
   return -1;
 }
 
+// A field of /proc/self/status in MB (e.g. "RssAnon", "RssFile", "VmHWM"), or -1.
+inline double StatusMb(const char* field) {
+  std::ifstream in("/proc/self/status");
+  const std::string key = std::string(field) + ":";
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind(key, 0) == 0) return std::stod(line.substr(key.size())) / 1024.0;
+  return -1;
+}
+
 // Counts the user-space instructions retired by this thread from construction to Read()
 // (Linux perf events; unlike wall time, independent of the machine's load). Read()
 // returns -1 where perf events are not available (a container without them, or

@@ -14,6 +14,8 @@
 //                    again; with a pause every run starts as a controller would, from
 //                    reclaimed memory; --pause-s 0 measures back-to-back runs
 //     --threads K    worker threads of the open (default 0: all cores)
+//     --no-map       this build's open with OpenOptions::map_file = false (the owned copy)
+//     --with-copy    run that too, as one more interleaved program (mapped vs copy)
 //     --compare NAME=COMMAND   a program run through /bin/sh (its whole process is timed);
 //                    {db} in COMMAND is replaced by PATH; repeatable
 // The figures of a run come from wait4 (wall from fork to exit, user and system CPU,
@@ -54,22 +56,35 @@ std::string CpuModel() {
 }
 
 // The child: one open with its stages as key=value on one line, then the edge-model fit.
-int RunChild(const std::string& db, int threads) {
+int RunChild(const std::string& db, int threads, bool map_file) {
   interp::OpenOptions o;
   o.threads = threads;
+  o.map_file = map_file;
   interp::OpenSummary s;
+  const double anon0 = bench::StatusMb("RssAnon"), file0 = bench::StatusMb("RssFile");
+  rusage ru0{}, ru1{};
+  getrusage(RUSAGE_SELF, &ru0);
   const auto t0 = Clock::now();
   const auto ip = interp::Interpolator::Open(db, o, &s);
   const double open_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  getrusage(RUSAGE_SELF, &ru1);
   const double rss_open = bench::RssMb(), tables_open = ip->table_bytes() / 1048576.0;
+  // Load-independent: the fresh anonymous memory the open touched (RssAnon grown), the
+  // file-backed pages it mapped (RssFile grown), and its page faults.
+  const double anon_open = bench::StatusMb("RssAnon"), file_open = bench::StatusMb("RssFile");
+  std::printf("memory mapped=%d rss_anon_mb=%.1f rss_file_mb=%.1f fresh_anon_touched_mb=%.1f file_pages_mapped_mb=%.1f "
+              "minor_faults=%ld major_faults=%ld mapped_table_mb=%.1f\n",
+              ip->stroke_table_mapped() ? 1 : 0, anon_open, file_open, anon_open - anon0, file_open - file0, ru1.ru_minflt - ru0.ru_minflt,
+              ru1.ru_majflt - ru0.ru_majflt, ip->mapped_table_bytes() / 1048576.0);
   const auto t1 = Clock::now();
   ip->FitEdgeModelNow();
   const double fit_s = std::chrono::duration<double>(Clock::now() - t1).count();
   std::printf(
       "stages open_s=%.4f header_s=%.4f allocate_s=%.4f tables_s=%.4f read_sum_s=%.4f convert_sum_s=%.4f locator_spline_s=%.4f "
-      "rss_after_open_mb=%.1f tables_mb=%.1f edge_fit_s=%.4f rss_after_edge_fit_mb=%.1f tables_with_edge_mb=%.1f\n",
+      "rss_after_open_mb=%.1f tables_mb=%.1f edge_fit_s=%.4f rss_after_edge_fit_mb=%.1f tables_with_edge_mb=%.1f "
+      "rss_anon_mb=%.1f rss_file_mb=%.1f fresh_anon_touched_mb=%.1f file_pages_mapped_mb=%.1f minor_faults=%ld\n",
       open_s, s.header_s, s.allocate_s, s.tables_s, s.read_s, s.convert_s, s.finish_s, rss_open, tables_open, fit_s, bench::RssMb(),
-      ip->table_bytes() / 1048576.0);
+      ip->table_bytes() / 1048576.0, anon_open, file_open, anon_open - anon0, file_open - file0, ru1.ru_minflt - ru0.ru_minflt);
   std::printf("report %s\n", s.BriefReport().c_str());
   return 0;
 }
@@ -131,10 +146,10 @@ int main(int argc, char** argv) {
   std::string db;
   int repeat = 5, threads = 0;
   double pause_s = 3;
-  bool child = false;
+  bool child = false, no_map = false, with_copy = false;
   std::vector<std::pair<std::string, std::string>> compare;
   auto usage = [] {
-    std::fprintf(stderr, "usage: open_bench --db PATH [--repeat N] [--pause-s S] [--threads K] [--compare NAME=COMMAND]...\n");
+    std::fprintf(stderr, "usage: open_bench --db PATH [--repeat N] [--pause-s S] [--threads K] [--no-map] [--with-copy] [--compare NAME=COMMAND]...\n");
     return 2;
   };
   for (int i = 1; i < argc; ++i) {
@@ -150,6 +165,10 @@ int main(int argc, char** argv) {
       threads = std::atoi(argv[++i]);
     else if (a == "--child")
       child = true;
+    else if (a == "--no-map")
+      no_map = true;
+    else if (a == "--with-copy")
+      with_copy = true;
     else if (a == "--compare" && has) {
       const std::string c = argv[++i];
       const size_t eq = c.find('=');
@@ -162,7 +181,7 @@ int main(int argc, char** argv) {
       return usage();
   }
   if (db.empty() || repeat < 1 || threads < 0 || !(pause_s >= 0)) return usage();
-  if (child) return RunChild(db, threads);
+  if (child) return RunChild(db, threads, !no_map);
 
   std::printf("open_bench: %s; CPU %s, %u hardware threads; load average %.2f; %d rounds, %.1f s pause before each run\n", db.c_str(),
               CpuModel().c_str(), std::thread::hardware_concurrency(), bench::LoadAverage(), repeat, pause_s);
@@ -177,7 +196,13 @@ int main(int argc, char** argv) {
   const ssize_t n = readlink("/proc/self/exe", self, sizeof self - 1);
   if (n <= 0) return 1;
   self[n] = 0;
-  variants.push_back({"this build (Interpolator::Open)", {self, "--child", "--db", db, "--threads", std::to_string(threads)}, {}, {}});
+  variants.push_back({no_map ? "this build, Open, copy (no map)" : "this build (Interpolator::Open)",
+                      no_map ? std::vector<std::string>{self, "--child", "--no-map", "--db", db, "--threads", std::to_string(threads)}
+                             : std::vector<std::string>{self, "--child", "--db", db, "--threads", std::to_string(threads)},
+                      {},
+                      {}});
+  if (with_copy && !no_map)
+    variants.push_back({"this build, Open, copy (no map)", {self, "--child", "--no-map", "--db", db, "--threads", std::to_string(threads)}, {}, {}});
   for (const auto& [name, cmd] : compare) {
     std::string c = cmd;
     for (size_t p; (p = c.find("{db}")) != std::string::npos;) c.replace(p, 4, db);
@@ -198,8 +223,10 @@ int main(int argc, char** argv) {
           for (std::string item; kv >> item;)
             if (const size_t eq = item.find('='); eq != std::string::npos)
               v.stages[item.substr(0, eq)].push_back(std::atof(item.c_str() + eq + 1));
-        } else if (line.rfind("report ", 0) == 0 && r == 0) {
+        } else if ((line.rfind("report ", 0) == 0 && r == 0)) {
           std::printf("  %s\n", line.c_str() + 7);
+        } else if (line.rfind("memory ", 0) == 0) {
+          std::printf("  %s\n", line.c_str());
         }
       }
       std::fflush(stdout);

@@ -14,7 +14,8 @@
 //     same length just before it.
 //
 // Usage: service_bench [--db PATH] [--queries N] [--seconds S] [--keep] [--sections LIST]
-//                      [--reload-rate Q] [--workers N]
+//                      [--reload-rate Q] [--workers N] [--reload-idle]
+//   --reload-idle: the reload thread under SCHED_IDLE (ServerOptions::reload_sched_idle) instead of nice +10.
 //   --sections: comma-separated of latency, throughput, reload (default all three).
 //   A --db file that exists is never removed; one written by the bench is removed unless --keep.
 #include "benchmarks/bench_util.h"
@@ -119,7 +120,7 @@ int main(int argc, char** argv) {
   std::string path = (std::filesystem::temp_directory_path() / "fastcal_service_bench.h5").string();
   int queries = 5000, workers = 16;
   double seconds = 3, reload_rate = 500;
-  bool keep = false;
+  bool keep = false, reload_idle = false;
   std::string sections = "latency,throughput,reload";
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--db") && i + 1 < argc)
@@ -134,12 +135,14 @@ int main(int argc, char** argv) {
       reload_rate = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--workers") && i + 1 < argc)
       workers = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--reload-idle"))
+      reload_idle = true;
     else if (!std::strcmp(argv[i], "--keep"))
       keep = true;
     else {
       std::fprintf(stderr,
                    "usage: service_bench [--db PATH] [--queries N] [--seconds S] [--keep] [--sections latency,throughput,reload] "
-                   "[--reload-rate Q] [--workers N]\n");
+                   "[--reload-rate Q] [--workers N] [--reload-idle]\n");
       return 2;
     }
   }
@@ -164,6 +167,7 @@ int main(int argc, char** argv) {
   o.db_dir = std::filesystem::path(path).parent_path().string();
   o.port = 0;
   o.threads = workers;
+  o.reload_sched_idle = reload_idle;
   // The reload's stages, timestamped on the reload thread (split of the pauses below).
   std::mutex stage_mutex;
   std::vector<std::pair<std::string, Clock::time_point>> stages;
@@ -309,8 +313,8 @@ int main(int argc, char** argv) {
                 r ? json::parse(r->body).value("message", r->body).c_str() : "no answer");
     if (r && r->status == 200) {
       const json j = json::parse(r->body);
-      std::printf("  verify %.2f s, open %.2f s (reload_threads %d)\n", j["verify_s"].get<double>(), j["open_s"].get<double>(),
-                  o.reload_threads);
+      std::printf("  verify %.2f s, open %.2f s (reload_threads %d, reload thread %s)\n", j["verify_s"].get<double>(), j["open_s"].get<double>(),
+                  o.reload_threads, o.reload_sched_idle ? "SCHED_IDLE" : "nice +10");
     }
     std::printf("  2 clients at %s, binary answers, %ld failed\n",
                 reload_rate > 0 ? fmt::format("{:.0f} queries/s each", reload_rate).c_str() : "full speed", bad.load());

@@ -1,6 +1,7 @@
 #include "database/database.h"
 
 #include "database/fletcher32.h"
+#include "database/mapped_memory.h"
 
 #include "database/hdf5_exit.h"
 #include "database/temperature_list.h"
@@ -779,6 +780,19 @@ void PrefaultForWrite(void* p, size_t bytes) {
 
 namespace {
 
+// Maps the file pages of [p, p + bytes) (already in the page cache: minor faults) in one
+// call (MADV_POPULATE_READ, Linux 5.14+) instead of a fault per fault-around window; a
+// no-op where unsupported or if it fails (the reads then fault as usual).
+void PrefaultForRead(const void* p, size_t bytes) {
+#ifdef MADV_POPULATE_READ
+  const uintptr_t page = 4096, a = reinterpret_cast<uintptr_t>(p) & ~(page - 1);
+  const uintptr_t b = (reinterpret_cast<uintptr_t>(p) + bytes + page - 1) & ~(page - 1);
+  ::madvise(reinterpret_cast<void*>(a), b - a, MADV_POPULATE_READ);
+#else
+  (void)p, (void)bytes;
+#endif
+}
+
 // Reads all of [buf, buf + n) at file offset `offset`; false on an error or end of file.
 bool PreadFull(int fd, void* buf, size_t n, off_t offset) {
   auto* p = static_cast<char*>(buf);
@@ -842,6 +856,47 @@ class TableReader {
   }
   bool raw() const { return raw_; }
   bool direct() const { return fd_ >= 0; }
+  int fd() const { return fd_; }
+  // The dataset's fill value as one element (native type).
+  const std::vector<char>& fill() const { return fill_; }
+  // Mapped reading (only if direct()): the block's rows of every temperature as
+  // pointers into `map` (the file mapped whole) at (*rows)[t * P + p], each chunk's
+  // Fletcher-32 verified in place with ReadBlock's checks and messages; the rows of a
+  // chunk never written point to fill_row.
+  void MapBlock(int p0, int p1, const FileMapping& map, std::vector<const unsigned char*>* rows, const double* fill_row,
+                std::mutex& h5_lock) const {
+    const size_t row_bytes = static_cast<size_t>(na_) * esize_, chunk_bytes = static_cast<size_t>(chunk_points_) * row_bytes;
+    for (int t = 0; t < nt_; ++t) {
+      const auto* fill = reinterpret_cast<const unsigned char*>(fill_row);
+      const unsigned char** out = rows->data() + static_cast<size_t>(t) * np_ + p0;
+      const hsize_t offset[3] = {hsize_t(t), hsize_t(p0), 0};
+      unsigned info_mask = 0;
+      haddr_t addr = HADDR_UNDEF;
+      hsize_t nbytes = 0;
+      {
+        std::lock_guard<std::mutex> lock(h5_lock);
+        if (H5Dget_chunk_info_by_coord(ds_, offset, &info_mask, &addr, &nbytes) < 0)
+          Fail(ChunkWhat(t, p0, "has an unreadable index entry (truncated file?)"));
+      }
+      if (addr == HADDR_UNDEF || nbytes == 0) {  // never written: the fill value
+        for (int i = 0; i < p1 - p0; ++i) out[i] = fill;
+        continue;
+      }
+      const bool summed = fletcher_only_ && !(info_mask & 1u);  // bit 0 set: the checksum was skipped
+      if (nbytes != chunk_bytes + (summed ? 4 : 0)) Fail(ChunkWhat(t, p0, "has the wrong size"));
+      const hsize_t at = base_ + addr;
+      if (at > map.size() || nbytes > map.size() - at) Fail(ChunkWhat(t, p0, "unreadable (truncated file?)"));
+      const unsigned char* c = map.data() + at;
+      PrefaultForRead(c, nbytes);
+      if (summed) {
+        const unsigned char* tail = c + chunk_bytes;
+        const std::uint32_t stored = static_cast<std::uint32_t>(tail[0]) | static_cast<std::uint32_t>(tail[1]) << 8 |
+                                     static_cast<std::uint32_t>(tail[2]) << 16 | static_cast<std::uint32_t>(tail[3]) << 24;
+        if (stored != Fletcher32(c, chunk_bytes)) Fail(ChunkWhat(t, p0, "fails its Fletcher-32 checksum"));
+      }
+      for (int i = 0; i < p1 - p0; ++i) out[i] = c + static_cast<size_t>(i) * row_bytes;
+    }
+  }
   int chunk_points() const { return chunk_points_; }
   const std::string& filters() const { return filter_names_; }
   // The block's rows for every temperature into dst[t * t_stride + i * A] (i < p1 - p0).
@@ -1027,8 +1082,13 @@ class TableReader {
 
 }  // namespace
 
-TableReadSummary ReadTables(const std::string& path, const Database& db, double* strokes_m, std::int8_t* actuator_status,
-                            const std::function<void(const TableBlock&)>& on_block, const TableReadOptions& options) {
+namespace {
+
+// ReadTables and ReadStrokeTable: strokes_m the destination of a copy, or (table non-null)
+// the stroke table's rows, mapped if `map` and the file allows, else read into table->owned.
+TableReadSummary ReadTablesImpl(const std::string& path, const Database& db, double* strokes_m, StrokeTable* table, bool map,
+                                std::int8_t* actuator_status, const std::function<void(const TableBlock&)>& on_block,
+                                const TableReadOptions& options) {
   if (std::string why; !options.Check(&why)) throw std::invalid_argument("ReadTables: TableReadOptions: " + why);
   const auto t_start = std::chrono::steady_clock::now();
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
@@ -1043,6 +1103,27 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
   sum.raw_chunks = strokes.raw();
   sum.direct_reads = strokes.direct();
   sum.filters = strokes.filters();
+  const size_t num_entries = static_cast<size_t>(nt) * np;
+  const bool mapped = table && map && strokes.direct();
+  if (table) {
+    table->rows.assign(num_entries, nullptr);
+    table->mapping.reset();
+    table->owned = PageBuffer();
+    table->owned_vector = {};
+    table->fill_row.clear();
+    if (mapped) {
+      table->mapping = FileMapping::Map(strokes.fd(), path);
+      double fill = 0;
+      std::memcpy(&fill, strokes.fill().data(), sizeof fill);
+      table->fill_row.assign(na, fill);
+      sum.direct_reads = false;  // mapped instead
+    } else {
+      table->owned = PageBuffer(num_entries * na * sizeof(double));
+      strokes_m = table->owned.as<double>();
+      for (size_t e = 0; e < num_entries; ++e) table->rows[e] = reinterpret_cast<const unsigned char*>(strokes_m + e * na);
+    }
+  }
+  sum.mapped = mapped;
   sum.block_points = strokes.raw() ? strokes.chunk_points() : 16;
   const int bp = sum.block_points;
   // The status table is read raw only if its chunks line up with the blocks.
@@ -1067,7 +1148,10 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
     try {
       for (int b; !abort && (b = next++) < sum.blocks;) {
         const int p0 = b * bp, p1 = std::min(np, p0 + bp);
-        strokes.ReadBlock(p0, p1, strokes_m + static_cast<size_t>(p0) * na, slab, h5_lock, &raw, &tmp, strokes.raw());
+        if (mapped)
+          strokes.MapBlock(p0, p1, *table->mapping, &table->rows, table->fill_row.data(), h5_lock);
+        else
+          strokes.ReadBlock(p0, p1, strokes_m + static_cast<size_t>(p0) * na, slab, h5_lock, &raw, &tmp, strokes.raw());
         TableBlock blk;
         blk.p_begin = p0;
         blk.p_end = p1;
@@ -1085,7 +1169,7 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
           for (int p = p0; p < p1; ++p) {
             const size_t e = static_cast<size_t>(t) * np + p;
             if (db.status[e] != EntryStatus::kConverged) continue;
-            const double* s = strokes_m + e * na;
+            const UnalignedDouble* s = mapped ? table->row(e) : strokes_m + e * na;
             bool plausible = true;
             for (int a = 0; a < na; ++a) plausible &= plausibility.Plausible(s[a]);
             if (!plausible) {
@@ -1115,6 +1199,30 @@ TableReadSummary ReadTables(const std::string& path, const Database& db, double*
   if (error) std::rethrow_exception(error);
   sum.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   return sum;
+}
+
+}  // namespace
+
+TableReadSummary ReadTables(const std::string& path, const Database& db, double* strokes_m, std::int8_t* actuator_status,
+                            const std::function<void(const TableBlock&)>& on_block, const TableReadOptions& options) {
+  return ReadTablesImpl(path, db, strokes_m, nullptr, false, actuator_status, on_block, options);
+}
+
+TableReadSummary ReadStrokeTable(const std::string& path, const Database& db, StrokeTable* table,
+                                 const std::function<void(const TableBlock&)>& on_block, const TableReadOptions& options, bool map) {
+  if (!table) throw std::invalid_argument("ReadStrokeTable: table is null");
+  return ReadTablesImpl(path, db, nullptr, table, map, nullptr, on_block, options);
+}
+
+StrokeTable StrokeTable::FromVector(std::vector<double> strokes_m, int nt, int np, int na) {
+  const size_t n = static_cast<size_t>(nt) * np;
+  if (nt < 0 || np < 0 || na < 0 || strokes_m.size() != n * na)
+    throw std::invalid_argument(fmt::format("StrokeTable::FromVector: {} strokes for a table of {} x {} x {}", strokes_m.size(), nt, np, na));
+  StrokeTable t;
+  t.owned_vector = std::move(strokes_m);
+  t.rows.resize(n);
+  for (size_t e = 0; e < n; ++e) t.rows[e] = reinterpret_cast<const unsigned char*>(t.owned_vector.data() + e * na);
+  return t;
 }
 
 }  // namespace fastcal::database

@@ -43,11 +43,13 @@
 // object headers carry HDF5's metadata checksums.
 #pragma once
 
+#include "database/mapped_memory.h"
 #include "mesh/layout.h"
 
 #include <cstdint>
 #include <functional>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -197,6 +199,7 @@ struct TableReadSummary {
                             // false: HDF5 reads block by block (another layout or type)
   bool direct_reads = false;  // stroke chunks read by pread straight into the table, outside the HDF5 lock
                               // (no filter but Fletcher-32, the sec2 driver)
+  bool mapped = false;      // the stroke table mapped from the file, verified in place (ReadStrokeTable)
   std::string filters;      // the stroke table's filter pipeline, e.g. "shuffle+deflate(4)" or "none"
   int threads = 0, block_points = 0, blocks = 0;
   double wall_s = 0;
@@ -214,5 +217,51 @@ struct TableReadSummary {
 // dataset and the chunk on corrupt data, or rethrows the first exception of on_block.
 TableReadSummary ReadTables(const std::string& path, const Database& db, double* strokes_m, std::int8_t* actuator_status,
                             const std::function<void(const TableBlock&)>& on_block, const TableReadOptions& options = {});
+
+// A double that may sit at any byte address: the rows of a mapped stroke table start
+// where HDF5 put each chunk, which is not 8-byte aligned in general (the vectoriser
+// then emits unaligned loads, and no code may assume more alignment through it).
+#if defined(__GNUC__)
+typedef double __attribute__((aligned(1))) UnalignedDouble;
+#else
+#error "UnalignedDouble needs GCC's or Clang's aligned attribute"
+#endif
+
+// The stroke table /strokes_m as one row pointer per entry: row (t, p) is the A strokes
+// [m] at row(t * P + p). Where the file allows (chunks [1][c][A] of float64 little-endian,
+// no filter but Fletcher-32 or none, the sec2 driver: the default database), the rows
+// point into a read-only mapping of the file (`mapping`); otherwise into `owned` (a copy
+// read as ReadTables does) or, for a table already in memory, into `owned_vector`. Rows
+// of chunks never written point to `fill_row` (the dataset's fill value). The rows stay
+// valid as long as the StrokeTable lives (it is movable; moving keeps the pointers).
+// A mapped table requires that the file is not truncated or rewritten in place while
+// it is open (a read of a page past a truncated end is SIGBUS): every fastcal writer
+// replaces a database by rename, which keeps a mapped file's pages.
+struct StrokeTable {
+  // [T*P]: the first byte of each row (bytes, so that no code reads them as aligned
+  // doubles by mistake: read a row through row(e)).
+  std::vector<const unsigned char*> rows;
+  const UnalignedDouble* row(size_t e) const { return reinterpret_cast<const UnalignedDouble*>(rows[e]); }
+  std::unique_ptr<FileMapping> mapping;      // the mapped file (null: not mapped)
+  PageBuffer owned;                          // the table read into memory (when not mapped)
+  std::vector<double> owned_vector;          // a table handed over in memory (StrokeTable::FromVector)
+  std::vector<double> fill_row;              // [A] the fill value (rows of chunks never written)
+  bool mapped() const { return mapping != nullptr; }
+  // Bytes of the table in this process's own (anonymous) memory, and in the mapping.
+  size_t owned_bytes() const { return owned.bytes() + owned_vector.size() * sizeof(double) + fill_row.size() * sizeof(double); }
+  size_t mapped_bytes() const { return mapping ? mapping->size() : 0; }
+  // Takes a table [T*P*A] already in memory.
+  static StrokeTable FromVector(std::vector<double> strokes_m, int nt, int np, int na);
+};
+
+// ReadTables for the stroke table as rows (above): maps it where the file allows,
+// verifying in place, in the same one pass on the workers, every chunk's Fletcher-32
+// and every converged stroke's plausibility exactly as ReadTables does (a corrupt file
+// is refused with the same messages); else reads it into table->owned as ReadTables.
+// on_block runs once the block's rows are set. `map` false: never map (the owned copy).
+// summary.mapped tells which.
+TableReadSummary ReadStrokeTable(const std::string& path, const Database& db, StrokeTable* table,
+                                 const std::function<void(const TableBlock&)>& on_block, const TableReadOptions& options = {},
+                                 bool map = true);
 
 }  // namespace fastcal::database

@@ -81,20 +81,33 @@ double SecondsSince(std::chrono::steady_clock::time_point t0) {
 #define FASTCAL_QUERY_CLONES
 #endif
 
-// s += wa y0 + wb y1 + wca m0 + wcb m1 (one node's four rows: S_C at T_j, T_j+1 and their spline moments).
+using database::UnalignedDouble;
+
+// The kernels read the stored strokes S (rows y0, y1 at T_j, T_j+1: possibly unaligned,
+// in the file's mapping) and form S_C = S - (S0 + S_G(P_k)) on the fly with the same
+// IEEE operations as the table of S_C the open used to store (d = s0 + g, then y - d):
+// the strokes are those of that table bit for bit.
+
+// s += wa S_C0 + wb S_C1 + wca m0 + wcb m1 (one node's four rows: S_C at T_j, T_j+1 and their spline moments).
 FASTCAL_QUERY_CLONES
-void AddRows(int n, double wa, double wb, double wca, double wcb, const double* __restrict y0, const double* __restrict y1,
-             const float* __restrict m0, const float* __restrict m1, double* __restrict s) {
-  for (int a = 0; a < n; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a];
+void AddRows(int n, double wa, double wb, double wca, double wcb, const UnalignedDouble* __restrict y0, const UnalignedDouble* __restrict y1,
+             const float* __restrict m0, const float* __restrict m1, const double* __restrict s0, const double* __restrict g,
+             double* __restrict s) {
+  for (int a = 0; a < n; ++a) {
+    const double d = s0[a] + g[a];
+    s[a] += wa * (y0[a] - d) + wb * (y1[a] - d) + wca * m0[a] + wcb * m1[a];
+  }
 }
 
 // The same for the strokes and, with the coefficients' time derivatives, their rate, in one pass.
 FASTCAL_QUERY_CLONES
-void AddRowsAndRate(int n, const double w[4], const double dw[4], const double* __restrict y0, const double* __restrict y1,
-                    const float* __restrict m0, const float* __restrict m1, double* __restrict s, double* __restrict v) {
+void AddRowsAndRate(int n, const double w[4], const double dw[4], const UnalignedDouble* __restrict y0, const UnalignedDouble* __restrict y1,
+                    const float* __restrict m0, const float* __restrict m1, const double* __restrict s0, const double* __restrict g,
+                    double* __restrict s, double* __restrict v) {
   const double wa = w[0], wb = w[1], wca = w[2], wcb = w[3], a0 = dw[0], a1 = dw[1], b0 = dw[2], b1 = dw[3];
   for (int a = 0; a < n; ++a) {
-    const double p0 = y0[a], p1 = y1[a];
+    const double d = s0[a] + g[a];
+    const double p0 = y0[a] - d, p1 = y1[a] - d;
     const double q0 = m0[a], q1 = m1[a];
     s[a] += wa * p0 + wb * p1 + wca * q0 + wcb * q1;
     v[a] += a0 * p0 + a1 * p1 + b0 * q0 + b1 * q1;
@@ -103,10 +116,35 @@ void AddRowsAndRate(int n, const double w[4], const double dw[4], const double* 
 
 // The rate only (a node of zero weight: it adds exactly 0 to the strokes).
 FASTCAL_QUERY_CLONES
-void AddRate(int n, const double dw[4], const double* __restrict y0, const double* __restrict y1, const float* __restrict m0,
-             const float* __restrict m1, double* __restrict v) {
+void AddRate(int n, const double dw[4], const UnalignedDouble* __restrict y0, const UnalignedDouble* __restrict y1, const float* __restrict m0,
+             const float* __restrict m1, const double* __restrict s0, const double* __restrict g, double* __restrict v) {
   const double a0 = dw[0], a1 = dw[1], b0 = dw[2], b1 = dw[3];
-  for (int a = 0; a < n; ++a) v[a] += a0 * y0[a] + a1 * y1[a] + b0 * m0[a] + b1 * m1[a];
+  for (int a = 0; a < n; ++a) {
+    const double d = s0[a] + g[a];
+    v[a] += a0 * (y0[a] - d) + a1 * (y1[a] - d) + b0 * m0[a] + b1 * m1[a];
+  }
+}
+
+// The edge-model method's rows: s += wa S_C0 + wb S_C1 + wca m0 + wcb m1 - w e (e: the
+// node's float(kappa S_G)), and, if v, v += the same with the rates' coefficients dw
+// and dwk (a node of zero weight w skips the strokes: it adds exactly 0 to them).
+FASTCAL_QUERY_CLONES
+void AddEdgeRows(int n, double w, const double ws[4], double dwk, const double* dws, const UnalignedDouble* __restrict y0,
+                 const UnalignedDouble* __restrict y1, const float* __restrict m0, const float* __restrict m1, const float* __restrict e,
+                 const double* __restrict s0, const double* __restrict g, double* __restrict s, double* __restrict v) {
+  const double wa = ws[0], wb = ws[1], wca = ws[2], wcb = ws[3];
+  if (w != 0.0)
+    for (int a = 0; a < n; ++a) {
+      const double d = s0[a] + g[a];
+      s[a] += wa * (y0[a] - d) + wb * (y1[a] - d) + wca * m0[a] + wcb * m1[a] - w * e[a];
+    }
+  if (v) {
+    const double a0 = dws[0], a1 = dws[1], b0 = dws[2], b1 = dws[3];
+    for (int a = 0; a < n; ++a) {
+      const double d = s0[a] + g[a];
+      v[a] += a0 * (y0[a] - d) + a1 * (y1[a] - d) + b0 * m0[a] + b1 * m1[a] - dwk * e[a];
+    }
+  }
 }
 
 // s = S0 + S_G(n) and, if v, v = dS_G/dt for unit node directions (x, y, z): S_G =
@@ -171,8 +209,8 @@ std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const 
   topt.threads = options.threads;
   // The reader calls back after reading each block; the time since the worker's last
   // callback ended is its reading time.
-  sum.tables = database::ReadTables(
-      path, ip->db_, ip->sc_.get(), nullptr,
+  sum.tables = database::ReadStrokeTable(
+      path, ip->db_, &ip->strokes_,
       [&](const database::TableBlock& b) {
         const auto tc = Clock::now();
         read_s[b.worker] += std::chrono::duration<double>(tc - last[b.worker]).count();
@@ -180,7 +218,7 @@ std::unique_ptr<Interpolator> Interpolator::Open(const std::string& path, const 
         last[b.worker] = Clock::now();
         convert_s[b.worker] += std::chrono::duration<double>(last[b.worker] - tc).count();
       },
-      topt);
+      topt, options.map_file);
   sum.tables_s = SecondsSince(t0);
   for (int w = 0; w < max_threads; ++w) sum.read_s += read_s[w], sum.convert_s += convert_s[w];
   t0 = Clock::now();
@@ -206,7 +244,7 @@ Interpolator::Interpolator(database::Database db, const EdgeModelOptions& edge_m
   if (db_.strokes_m.size() != n || db_.actuator_status.size() != n)
     throw std::runtime_error("interpolator: the database was read without its stroke table");
   Init();
-  std::copy(db_.strokes_m.begin(), db_.strokes_m.end(), sc_.get());
+  strokes_ = database::StrokeTable::FromVector(std::move(db_.strokes_m), nt_, np_, na_);
   db_.strokes_m = {};
   const size_t slab = static_cast<size_t>(np_) * na_;
   for (int p0 = 0; p0 < np_; p0 += 16)
@@ -250,12 +288,15 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
   in.layout = &db_.header.layout;
   in.node_dirs = &node_dirs_;
   in.paraboloid = para_;
-  in.sg = sg_.get();
+  in.sg = sg_.as<double>();
   in.inside = inside_.get();
   in.num_points = np_;
   in.num_actuators = na_;
   in.t_index = t_ref;
-  in.sc = [&](int p) { return sc_.get() + (static_cast<size_t>(t_ref) * np_ + p) * na_; };
+  // S_C of the reference temperature, formed for the fit (freed after it).
+  std::vector<double> sc_ref(static_cast<size_t>(np_) * na_);
+  for (int p = 0; p < np_; ++p) CorrectedStrokes(t_ref, p, sc_ref.data() + static_cast<size_t>(p) * na_);
+  in.sc = [&](int p) { return sc_ref.data() + static_cast<size_t>(p) * na_; };
   in.excluded = [&](int p, int a) {
     const size_t e = static_cast<size_t>(t_ref) * np_ + p;
     if (db_.status[e] != database::EntryStatus::kConverged) return true;
@@ -278,7 +319,7 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
   state->gain_sg.reset(new float[pa]);
   const std::vector<double>& kappa = state->model.kappa;
   for (int p = 0; p < np_; ++p) {
-    const double* g = sg_.get() + static_cast<size_t>(p) * na_;
+    const double* g = sg_.as<double>() + static_cast<size_t>(p) * na_;
     float* e = state->gain_sg.get() + static_cast<size_t>(p) * na_;
     for (int a = 0; a < na_; ++a) e[a] = static_cast<float>(kappa[a] * g[a]);
   }
@@ -336,9 +377,12 @@ void Interpolator::Init() {
   // first touched by the workers, in parallel).
   table_size_ = static_cast<size_t>(nt_) * np_ * na_;
   // (Transparent huge pages were measured slower here: compaction on first touch.)
-  sc_.reset(new double[table_size_]);
-  moments_.reset(new float[table_size_]);
-  sg_.reset(new double[static_cast<size_t>(np_) * na_]);
+  // (The stroke table S is not copied here: Open maps it from the file, or reads it into
+  // strokes_.owned; the constructor from a Database takes its vector. S_C is formed in
+  // the kernels.) The tables below are anonymous mappings of their own, released in
+  // slices (database/mapped_memory.h).
+  moments_ = database::PageBuffer(table_size_ * sizeof(float));
+  sg_ = database::PageBuffer(static_cast<size_t>(np_) * na_ * sizeof(double));
   inside_.reset(new std::uint8_t[static_cast<size_t>(np_) * na_]);
   entry_released_.assign(static_cast<size_t>(nt_) * np_, 0);
   entry_unsafe_.assign(static_cast<size_t>(nt_) * np_, 0);
@@ -352,38 +396,37 @@ void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_
   const database::DatabaseHeader& h = db_.header;
   const size_t slab = static_cast<size_t>(np_) * na_;
   // The block's rows of the moment and S_G tables are first written here.
-  database::PrefaultForWrite(sg_.get() + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(double));
+  database::PrefaultForWrite(sg_.as<double>() + static_cast<size_t>(p0) * na_, static_cast<size_t>(p1 - p0) * na_ * sizeof(double));
   for (int t = 0; t < nt_; ++t)
-    database::PrefaultForWrite(moments_.get() + t * slab + static_cast<size_t>(p0) * na_,
+    database::PrefaultForWrite(moments_.as<float>() + t * slab + static_cast<size_t>(p0) * na_,
                                static_cast<size_t>(p1 - p0) * na_ * sizeof(float));
-  // S_G of the block's standard paraboloids, and S_C = S - S0 - S_G in place of S.
+  // S_G of the block's standard paraboloids, and the released flags.
   for (int p = p0; p < p1; ++p)
-    GeometricStrokes(h.layout.points[p].direction, sg_.get() + static_cast<size_t>(p) * na_, nullptr,
+    GeometricStrokes(h.layout.points[p].direction, sg_.as<double>() + static_cast<size_t>(p) * na_, nullptr,
                      inside_.get() + static_cast<size_t>(p) * na_);
   for (int t = 0; t < nt_; ++t)
     for (int p = p0; p < p1; ++p) {
       const size_t e = static_cast<size_t>(t) * np_ + p;
-      double* s = sc_.get() + e * na_;
-      const double* g = sg_.get() + static_cast<size_t>(p) * na_;
       const std::int8_t* st = status + t * status_t_stride + static_cast<size_t>(p - p0) * na_;
       std::int8_t released = 0;
-      for (int a = 0; a < na_; ++a) {
-        s[a] -= h.s0_m[a] + g[a];
-        released |= st[a];
-      }
+      for (int a = 0; a < na_; ++a) released |= st[a];
       entry_released_[e] = released != 0;
       // (Each worker writes only its own block's entries.)
       if (released)
         for (int a = 0; a < na_; ++a)
           if (st[a] != 0) released_actuators_[e].push_back(a);
     }
-  // Spline moments, point by point (its 11 rows of S_C are in cache).
+  // Spline moments, point by point, from its rows of S_C (formed here, in cache).
   const int n = nt_ - 2;
-  thread_local std::vector<double> m;
+  thread_local std::vector<double> m, sc;
   for (int p = p0; p < p1; ++p) {
     const size_t off = static_cast<size_t>(p) * na_;
-    std::fill_n(moments_.get() + off, na_, 0.0f);
-    std::fill_n(moments_.get() + static_cast<size_t>(nt_ - 1) * slab + off, na_, 0.0f);
+    if (n >= 1) {
+      sc.resize(static_cast<size_t>(nt_) * na_);
+      for (int t = 0; t < nt_; ++t) CorrectedStrokes(t, p, sc.data() + static_cast<size_t>(t) * na_);
+    }
+    std::fill_n(moments_.as<float>() + off, na_, 0.0f);
+    std::fill_n(moments_.as<float>() + static_cast<size_t>(nt_ - 1) * slab + off, na_, 0.0f);
     if (n < 1) continue;
     const auto& tk = h.temperatures_c;
     m.resize(static_cast<size_t>(n) * na_);
@@ -394,9 +437,9 @@ void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_
       // the moments are stored in single precision).
       const double lower = hl, inv_denom = 1.0 / thomas_denom_[k], six_hr = 6.0 / hr, six_hl = 6.0 / hl;
       double* mk = m.data() + static_cast<size_t>(k) * na_;
-      const double* yl = sc_.get() + static_cast<size_t>(j - 1) * slab + off;
-      const double* yc = sc_.get() + static_cast<size_t>(j) * slab + off;
-      const double* yr = sc_.get() + static_cast<size_t>(j + 1) * slab + off;
+      const double* yl = sc.data() + static_cast<size_t>(j - 1) * na_;
+      const double* yc = sc.data() + static_cast<size_t>(j) * na_;
+      const double* yr = sc.data() + static_cast<size_t>(j + 1) * na_;
       if (k == 0) {
         for (int i = 0; i < na_; ++i) mk[i] = ((yr[i] - yc[i]) * six_hr - (yc[i] - yl[i]) * six_hl) * inv_denom;
       } else {
@@ -410,10 +453,22 @@ void Interpolator::ConvertBlock(int p0, int p1, const std::int8_t* status, size_
       for (int i = 0; i < na_; ++i) mk[i] -= thomas_cprime_[k] * next[i];
     }
     for (int k = 0; k < n; ++k) {
-      float* out = moments_.get() + static_cast<size_t>(k + 1) * slab + off;
+      float* out = moments_.as<float>() + static_cast<size_t>(k + 1) * slab + off;
       const double* mk = m.data() + static_cast<size_t>(k) * na_;
       for (int i = 0; i < na_; ++i) out[i] = static_cast<float>(mk[i]);
     }
+  }
+}
+
+void Interpolator::CorrectedStrokes(int t_index, int point, double* out) const {
+  if (t_index < 0 || t_index >= nt_ || point < 0 || point >= np_)
+    throw std::out_of_range(fmt::format("entry (temperature {}, point {}) is not in the database ({} x {})", t_index, point, nt_, np_));
+  const UnalignedDouble* y = Row(t_index, point);
+  const double* s0 = db_.header.s0_m.data();
+  const double* g = sg_.as<double>() + static_cast<size_t>(point) * na_;
+  for (int a = 0; a < na_; ++a) {
+    const double d = s0[a] + g[a];
+    out[a] = y[a] - d;
   }
 }
 
@@ -423,9 +478,12 @@ const std::vector<int>& Interpolator::ReleasedActuators(int t_index, int point) 
   return released_actuators_[static_cast<size_t>(t_index) * np_ + point];
 }
 
+size_t Interpolator::mapped_table_bytes() const { return strokes_.mapped() ? table_size_ * sizeof(double) : 0; }
+
 size_t Interpolator::table_bytes() const {
   const size_t pa = static_cast<size_t>(np_) * na_;
-  size_t bytes = (table_size_ + pa) * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size() + pa /* inside_ */;
+  size_t bytes = strokes_.owned_bytes() + pa * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size() + pa /* inside_ */ +
+                 strokes_.rows.size() * sizeof(void*);
   if (const EdgeState* e = edge_ready_.load(std::memory_order_acquire))
     bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) + pa * sizeof(float) /* gain_sg */ +
              db_.header.layout.triangles.size() * na_ /* tri_membership */;
@@ -594,27 +652,29 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
     for (int a = 0; a < na_; ++a) s[a] = s0[a];
     for (int k = 0; k < 6; ++k) {
       const double w = r->spatial_weights[k];
-      const double* g = sg_.get() + static_cast<size_t>(r->point_ids[k]) * na_;
+      const double* g = sg_.as<double>() + static_cast<size_t>(r->point_ids[k]) * na_;
       for (int a = 0; a < na_; ++a) s[a] += w * g[a];
     }
   }
   const SplineFactors f = FactorsAt(temperature_c);
   const size_t slab = static_cast<size_t>(np_) * na_;
+  const double* s0 = db_.header.s0_m.data();
+  const float* moments = moments_.as<const float>();
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
     if (w == 0.0) continue;
-    const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
+    const int p = r->point_ids[k];
+    const size_t off = static_cast<size_t>(p) * na_;
+    const UnalignedDouble* y0 = Row(f.j, p);
+    const UnalignedDouble* y1 = Row(f.j1, p);
+    const float* m0 = moments + f.j * slab + off;
+    const float* m1 = moments + f.j1 * slab + off;
+    const double* g = sg_.as<const double>() + off;
     if (method == Method::kEdgeModel) {
-      const double* y0 = sc_.get() + f.j * slab + off;
-      const double* y1 = sc_.get() + f.j1 * slab + off;
-      const float* m0 = moments_.get() + f.j * slab + off;
-      const float* m1 = moments_.get() + f.j1 * slab + off;
-      const double wa = w * f.fa, wb = w * f.fb, wca = w * f.ca, wcb = w * f.cb;
-      const float* e = edge->gain_sg.get() + off;
-      for (int a = 0; a < na_; ++a) s[a] += wa * y0[a] + wb * y1[a] + wca * m0[a] + wcb * m1[a] - w * e[a];
+      const double ws[4] = {w * f.fa, w * f.fb, w * f.ca, w * f.cb};
+      AddEdgeRows(na_, w, ws, 0.0, nullptr, y0, y1, m0, m1, edge->gain_sg.get() + off, s0, g, s, nullptr);
     } else {
-      AddRows(na_, w * f.fa, w * f.fb, w * f.ca, w * f.cb, sc_.get() + f.j * slab + off, sc_.get() + f.j1 * slab + off,
-              moments_.get() + f.j * slab + off, moments_.get() + f.j1 * slab + off, s);
+      AddRows(na_, w * f.fa, w * f.fb, w * f.ca, w * f.cb, y0, y1, m0, m1, s0, g, s);
     }
   }
   r->status = QueryStatus::kOk;
@@ -675,7 +735,7 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
     for (int a = 0; a < na_; ++a) s[a] = s0[a], v[a] = 0.0;
     for (int k = 0; k < 6; ++k) {
       const double w = r->spatial_weights[k], dwk = dw[k];
-      const double* __restrict g = sg_.get() + static_cast<size_t>(r->point_ids[k]) * na_;
+      const double* __restrict g = sg_.as<double>() + static_cast<size_t>(r->point_ids[k]) * na_;
       for (int a = 0; a < na_; ++a) s[a] += w * g[a], v[a] += dwk * g[a];
     }
   }
@@ -687,25 +747,26 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
   // One pass over the four rows of each node for the strokes and their rate. A node of
   // zero weight adds exactly 0 to the strokes (as QueryAxisInto, which skips it) but
   // its shape function's derivative need not vanish.
+  const double* s0 = db_.header.s0_m.data();
+  const float* moments = moments_.as<const float>();
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
-    const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
-    const double* y0 = sc_.get() + f.j * slab + off;
-    const double* y1 = sc_.get() + f.j1 * slab + off;
-    const float* m0 = moments_.get() + f.j * slab + off;
-    const float* m1 = moments_.get() + f.j1 * slab + off;
+    const int p = r->point_ids[k];
+    const size_t off = static_cast<size_t>(p) * na_;
+    const UnalignedDouble* y0 = Row(f.j, p);
+    const UnalignedDouble* y1 = Row(f.j1, p);
+    const float* m0 = moments + f.j * slab + off;
+    const float* m1 = moments + f.j1 * slab + off;
+    const double* g = sg_.as<const double>() + off;
     const double ws[4] = {w * f.fa, w * f.fb, w * f.ca, w * f.cb};
     const double dws[4] = {dw[k] * f.fa + w * dfa, dw[k] * f.fb + w * dfb, dw[k] * f.ca + w * dca, dw[k] * f.cb + w * dcb};
     if (method == Method::kEdgeModel) {
       // As QueryAxisInto's edge-model loop (the same bits for the strokes), and its rate.
-      const float* e = edge->gain_sg.get() + off;
-      if (w != 0.0)
-        for (int a = 0; a < na_; ++a) s[a] += ws[0] * y0[a] + ws[1] * y1[a] + ws[2] * m0[a] + ws[3] * m1[a] - w * e[a];
-      for (int a = 0; a < na_; ++a) v[a] += dws[0] * y0[a] + dws[1] * y1[a] + dws[2] * m0[a] + dws[3] * m1[a] - dw[k] * e[a];
+      AddEdgeRows(na_, w, ws, dw[k], dws, y0, y1, m0, m1, edge->gain_sg.get() + off, s0, g, s, v);
     } else if (w == 0.0) {
-      AddRate(na_, dws, y0, y1, m0, m1, v);
+      AddRate(na_, dws, y0, y1, m0, m1, s0, g, v);
     } else {
-      AddRowsAndRate(na_, ws, dws, y0, y1, m0, m1, s, v);
+      AddRowsAndRate(na_, ws, dws, y0, y1, m0, m1, s0, g, s, v);
     }
   }
   r->status = QueryStatus::kOk;

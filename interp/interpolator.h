@@ -12,6 +12,10 @@
 // term (sub-nanometre). temperature_weights in the result are the equivalent
 // spline weights (eq. 7-11), for inspection.
 //
+// Memory (docs/interpolation.md "What is in memory"): the stored strokes S are read
+// through a read-only mapping of the file where it qualifies (Open), S_C is formed in
+// the row kernels; the spline moments and S_G(P_i) are computed at open.
+//
 // Methods: kInitial interpolates the stored strokes S; kImproved (default) interpolates
 // S_C = S - S0 - S_G(P_i) and adds S0 + S_G(P) for the query apex P (eq. 12-13), with
 // S_G = -d(theta) for the aperture nodes (strokes positive toward the centre).
@@ -92,6 +96,11 @@ struct OpenOptions {
   // of on the first edge-model query: for a caller that must not pause on that query
   // (the service's loader). False: the improved and initial methods never pay for it.
   bool fit_edge_model = false;
+  // Map the stroke table from the file where it qualifies (the default database: chunks
+  // [1][c][A] of float64, no filter but Fletcher-32, the sec2 driver) instead of reading
+  // a copy; every integrity check is the same (database::ReadStrokeTable). False: the
+  // copy (e.g. for a file that may be rewritten in place while open; see the class comment).
+  bool map_file = true;
   bool Check(std::string* why = nullptr) const;
 };
 
@@ -113,11 +122,16 @@ struct OpenSummary {
 
 class Interpolator {
  public:
-  // Opens a database (reads it whole; the strokes are kept as S_C). Throws
-  // std::runtime_error naming the file on a missing, corrupt or incompatible one.
-  // One pass over the stroke table, block by block on options.threads workers: each
-  // block (16 points x all temperatures) is read, inflated, checked, converted to S_C
-  // and its spline moments computed while it is in cache.
+  // Opens a database. Throws std::runtime_error naming the file on a missing, corrupt or
+  // incompatible one. One pass over the stroke table, block by block on
+  // options.threads workers: each block (16 points x all temperatures) is mapped (the
+  // default database) or read and inflated, checked (Fletcher-32 of every chunk, the
+  // plausibility of every converged stroke), and its S_G rows and spline moments (of
+  // S_C = S - (S0 + S_G)) computed while it is in cache. The stored strokes S stay in
+  // the file's mapping (or the copy); S_C is formed in the query's row kernels.
+  // Contract of the mapping (options.map_file, the default): the file is not truncated
+  // or rewritten in place while the Interpolator lives (that would be SIGBUS or wrong
+  // strokes); replace a database by rename, as every fastcal writer does.
   static std::unique_ptr<Interpolator> Open(const std::string& path, const OpenOptions& options = {}, OpenSummary* summary = nullptr);
   // From an already read database (tests, the error study).
   explicit Interpolator(database::Database db, const EdgeModelOptions& edge_model = {});
@@ -149,8 +163,18 @@ class Interpolator {
   // The actuators released (status other than tracking) in entry (temperature index,
   // point), ascending; empty for most entries. Throws std::out_of_range for a bad index.
   const std::vector<int>& ReleasedActuators(int t_index, int point) const;
-  // Memory held by the tables [bytes] (with the edge model's once it is fitted).
+  // Memory held by the tables in this process's own (anonymous) memory [bytes] (with the
+  // edge model's once it is fitted); the stroke table counts here only when it is not
+  // mapped.
   size_t table_bytes() const;
+  // The stroke table's bytes read through the file mapping (0 if it is not mapped):
+  // page-cache pages, resident as the process's file-backed memory (RssFile) once read.
+  size_t mapped_table_bytes() const;
+  bool stroke_table_mapped() const { return strokes_.mapped(); }
+  // S_C = S - (S0 + S_G(P)) of entry (temperature index, point) into out[A], with the
+  // operations of the query's kernels (the edge-model fit's input). Throws
+  // std::out_of_range for a bad index.
+  void CorrectedStrokes(int t_index, int point, double* out) const;
   // The edge model (gains, steps, band): fitted now if it was not yet (thread-safe, at
   // most once per Interpolator). Throws std::invalid_argument if the fit refuses the
   // database (then nothing is stored and the next use tries again).
@@ -208,12 +232,15 @@ class Interpolator {
   // cos_out (size A).
   void EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const QueryResult& r, double* s, double* cos_out) const;
 
+  // The stored strokes S of entry (t, p): A values, possibly unaligned (mapped).
+  const database::UnalignedDouble* Row(int t, int p) const { return strokes_.row(static_cast<size_t>(t) * np_ + p); }
+
   database::Database db_;
   int nt_ = 0, np_ = 0, na_ = 0;
   size_t table_size_ = 0;                             // T * P * A
-  std::unique_ptr<double[]> sc_;                      // S_C [T][P][A]
-  std::unique_ptr<float[]> moments_;                  // natural-spline second derivatives of S_C in T [T][P][A] (1/K^2 * m)
-  std::unique_ptr<double[]> sg_;                      // S_G(P_i) [P][A]
+  database::StrokeTable strokes_;                     // S [T][P][A] as rows (mapped from the file, or owned)
+  database::PageBuffer moments_;                      // float: natural-spline second derivatives of S_C in T [T][P][A] (1/K^2 * m)
+  database::PageBuffer sg_;                           // double: S_G(P_i) [P][A]
   std::unique_ptr<std::uint8_t[]> inside_;            // H_a(P_i) [P][A]: aperture membership (base rule)
   EdgeModelOptions edge_options_;                     // the edge model's fit (checked when the Interpolator is made)
   int edge_threads_ = 1;                              // its worker threads

@@ -17,6 +17,7 @@
 #include <malloc.h>
 #include <pthread.h>
 #include <signal.h>
+#include <sched.h>
 #include <sys/resource.h>
 #include <sys/socket.h>
 #include <sys/syscall.h>
@@ -1029,10 +1030,13 @@ ReloadSummary Server::Reload(const ReloadRequest& request) {
     return s;
   }
   ReloadSummary s;
-  // The open on its own thread at lower priority (nice +10, inherited by the open's
-  // workers), so that the HTTP workers keep the cores they need.
+  // The open on its own thread at lower priority (nice +10, or SCHED_IDLE with
+  // reload_sched_idle; inherited by the open's workers), so that the HTTP workers keep
+  // the cores they need.
   std::thread t([&] {
-    setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 10);
+    const pid_t tid = static_cast<pid_t>(syscall(SYS_gettid));
+    sched_param idle{};
+    if (!options_.reload_sched_idle || sched_setscheduler(tid, SCHED_IDLE, &idle) != 0) setpriority(PRIO_PROCESS, static_cast<id_t>(tid), 10);
     s = DoReload(request);
   });
   t.join();

@@ -48,6 +48,9 @@ struct ServerOptions {
   int max_streams = 1024;                    // stream ids kept (the least recently used is dropped beyond)
   int open_threads = 0;                      // workers of the first open (0: all cores)
   int reload_threads = 1;                    // workers of a reload's open (1: leaves the other cores to the queries)
+  // The reload thread's (and its open's workers') priority: false, nice +10; true,
+  // SCHED_IDLE (runs only when no query thread wants the core; docs/benchmarks.md).
+  bool reload_sched_idle = false;
   bool allow_failed_entries = false;         // accept a database with failed entries at start
   LimitDefaults limits;                      // for limits the database's model text lacks
   // Called on the reload thread at each stage of a reload that passed the file checks:

@@ -69,6 +69,7 @@ foreach(name interp_area_test interp_shape_test interp_locator_test interp_splin
 endforeach()
 fastcal_test(interp_query_test unit fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_open_test unit fastcal_query fastcal_calib HDF5::HDF5)
+fastcal_test(interp_mapped_open_test unit fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_edge_model_test unit fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_edge_model_lazy_test unit fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_unsafe_test "unit;reliability" fastcal_query fastcal_calib HDF5::HDF5)
