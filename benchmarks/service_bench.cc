@@ -19,7 +19,8 @@
 //
 // Usage: service_bench [--db PATH] [--queries N] [--seconds S] [--keep] [--sections LIST]
 //                      [--reload-rate Q] [--workers N] [--clients LIST] [--connect PORT]
-//                      [--answers LIST] [--probes cap|patch]
+//                      [--answers LIST] [--probes cap|patch] [--reload-idle]
+//   --reload-idle: the reload thread under SCHED_IDLE (ServerOptions::reload_sched_idle) instead of nice +10.
 //   --sections: comma-separated of latency, throughput, reload (default all three).
 //   --clients: comma-separated of httplib, lean (default both; the targets are judged
 //     on the lean client's figures when it runs).
@@ -245,7 +246,7 @@ int main(int argc, char** argv) {
   int queries = 5000, workers = 16, connect_port = 0;
   std::string client_kinds = "httplib,lean", answer_kinds = "json,binary";
   double seconds = 3, reload_rate = 500;
-  bool keep = false, patch_probes = false;
+  bool keep = false, patch_probes = false, reload_idle = false;
   std::string sections = "latency,throughput,reload";
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--db") && i + 1 < argc)
@@ -268,12 +269,15 @@ int main(int argc, char** argv) {
       patch_probes = !std::strcmp(argv[++i], "patch");
     else if (!std::strcmp(argv[i], "--connect") && i + 1 < argc)
       connect_port = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--reload-idle"))
+      reload_idle = true;
     else if (!std::strcmp(argv[i], "--keep"))
       keep = true;
     else {
       std::fprintf(stderr,
                    "usage: service_bench [--db PATH] [--queries N] [--seconds S] [--keep] [--sections latency,throughput,reload] "
-                   "[--reload-rate Q] [--workers N] [--clients httplib,lean] [--answers json,binary] [--connect PORT] [--probes cap|patch]\n");
+                   "[--reload-rate Q] [--workers N] [--clients httplib,lean] [--answers json,binary] [--connect PORT] [--probes cap|patch] "
+                   "[--reload-idle]\n");
       return 2;
     }
   }
@@ -303,6 +307,7 @@ int main(int argc, char** argv) {
   o.db_dir = std::filesystem::path(path).parent_path().string();
   o.port = 0;
   o.threads = workers;
+  o.reload_sched_idle = reload_idle;
   // The reload's stages, timestamped on the reload thread (split of the pauses below).
   std::mutex stage_mutex;
   std::vector<std::pair<std::string, Clock::time_point>> stages;
@@ -520,8 +525,8 @@ int main(int argc, char** argv) {
                 r ? json::parse(r->body).value("message", r->body).c_str() : "no answer");
     if (r && r->status == 200) {
       const json j = json::parse(r->body);
-      std::printf("  verify %.2f s, open %.2f s (reload_threads %d)\n", j["verify_s"].get<double>(), j["open_s"].get<double>(),
-                  o.reload_threads);
+      std::printf("  verify %.2f s, open %.2f s (reload_threads %d, reload thread %s)\n", j["verify_s"].get<double>(), j["open_s"].get<double>(),
+                  o.reload_threads, o.reload_sched_idle ? "SCHED_IDLE" : "nice +10");
     }
     std::printf("  2 clients at %s, binary answers, %ld failed\n",
                 reload_rate > 0 ? fmt::format("{:.0f} queries/s each", reload_rate).c_str() : "full speed", bad.load());
