@@ -56,10 +56,23 @@ int StudyThreads(int threads) {
   return hc > 0 ? static_cast<int>(hc) : 1;
 }
 
+// The open options with the edge-model fit of the command line (checked by Open).
+interp::OpenOptions EdgeOpenOptions(const ErrorStudyArgs& a) {
+  interp::OpenOptions o;
+  o.edge_model.fit_halfwidth_edges = a.edge_fit_halfwidth_edges;
+  o.edge_model.sector_arc_edges = a.edge_sector_arc_edges;
+  o.edge_model.released_radius_edges = a.edge_released_radius_edges;
+  o.edge_model.gap_radius_edges = a.edge_gap_radius_edges;
+  o.edge_model.gap_quadratic_min_points = a.edge_gap_quadratic_min_points;
+  std::string why;
+  if (!o.edge_model.Check(&why)) throw std::runtime_error("--edge-fit-halfwidth-edges/--edge-sector-arc-edges/--edge-released-radius-edges/--edge-gap-radius-edges: " + why);
+  return o;
+}
+
 // ---------------------------------------------------------------------------------
 // --map: the whole cap (or whatever the database's layout covers).
 void RunMapCommand(const ErrorStudyArgs& a, const models::ReflectorModel& model, const std::string& db_path) {
-  const auto ip = interp::Interpolator::Open(db_path);
+  const auto ip = interp::Interpolator::Open(db_path, EdgeOpenOptions(a));
   spdlog::info("{}", ip->edge_model().summary.BriefReport());
   const auto& h = ip->header();
   const auto& knots = h.temperatures_c;
@@ -265,7 +278,7 @@ void RunConvergenceCommand(const ErrorStudyArgs& a, const models::ReflectorModel
         "convergence: edge {} m (mean {:.4f} m): building {} (triangle {} of SmallLayout at az {} zen {} deg, {} paraboloids, {} degC)", e,
         lv.edge_mean_m, path, a.convergence_triangle, az0, zen0, layout.points.size(), a.temperature_c);
     BuildStudyDatabase(model, layout, {a.temperature_c}, path, a.threads, &mo.calibration);
-    const auto ip = interp::Interpolator::Open(path);
+    const auto ip = interp::Interpolator::Open(path, EdgeOpenOptions(a));
     spdlog::info("convergence: {}", ip->edge_model().summary.BriefReport());
     int tri = 0;
     if (a.convergence_rings > 0) {
@@ -416,7 +429,7 @@ void RunErrorStudyCommand(const ErrorStudyArgs& a) {
     BuildStudyDatabase(model, layout, temps, db_path, a.threads);
   }
   if (a.map) return RunMapCommand(a, model, db_path);
-  const auto ip = interp::Interpolator::Open(db_path);
+  const auto ip = interp::Interpolator::Open(db_path, EdgeOpenOptions(a));
   const auto& h = ip->header();
   int triangle = a.triangle;
   if (triangle < 0) {
@@ -572,6 +585,20 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
   cmd->add_option("--edge-epsilons-deg", a->edge_epsilons, "--edge-probe: angles inside/outside the rim, comma list [deg]")
       ->capture_default_str();
   cmd->add_option("--convergence-triangle", a->convergence_triangle, "--convergence: triangle of the one-ring SmallLayout (0..5)")
+      ->capture_default_str();
+  cmd->add_option("--edge-fit-halfwidth-edges", a->edge_fit_halfwidth_edges,
+                  "Edge-model method: points within this many mean edges of an actuator's edge curve enter its fit")
+      ->capture_default_str();
+  cmd->add_option("--edge-sector-arc-edges", a->edge_sector_arc_edges, "Edge-model method: arc of one sector of the step, in mean edges")
+      ->capture_default_str();
+  cmd->add_option("--edge-released-radius-edges", a->edge_released_radius_edges,
+                  "Edge-model method: the released-node branches are fitted from the entries within this many mean edges (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--edge-gap-radius-edges", a->edge_gap_radius_edges,
+                  "Edge-model method: the local gap refinement fits the other side of the edge within this many mean edges (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--edge-gap-quadratic-min-points", a->edge_gap_quadratic_min_points,
+                  "Edge-model method: the gap refinement fits a quadratic from this many other-side points on, else a plane")
       ->capture_default_str();
   cmd->add_option("--convergence-rings", a->convergence_rings,
                   "--convergence: 0 (default) builds the triangle alone (six paraboloids); N builds the N-ring patch around it, so "

@@ -1,6 +1,8 @@
 // Subcommand of the interpolation error study (paper Fig. 7, docs/error-study.md): error-study.
 #pragma once
 
+#include "interp/edge_model.h"
+
 #include <CLI/CLI.hpp>
 
 #include <cmath>
@@ -25,6 +27,12 @@ struct ErrorStudyArgs {
   std::string map_truths_out, map_truths_in;  // the FE truths of the map (studies/map_truths.h)
   bool map_actuators = false;                 // also map_actuators.csv (per apex and actuator near the edge)
   double near_edge_deg = 2.0;
+  // The edge-model method's fit (interp::EdgeModelOptions; experiments of docs/error-study.md).
+  double edge_fit_halfwidth_edges = interp::EdgeModelOptions{}.fit_halfwidth_edges;
+  double edge_sector_arc_edges = interp::EdgeModelOptions{}.sector_arc_edges;
+  double edge_released_radius_edges = interp::EdgeModelOptions{}.released_radius_edges;
+  double edge_gap_radius_edges = interp::EdgeModelOptions{}.gap_radius_edges;
+  int edge_gap_quadratic_min_points = interp::EdgeModelOptions{}.gap_quadratic_min_points;
   // --convergence
   bool convergence = false;
   std::string convergence_edges = "24.8,12.4,6.2,3.1";

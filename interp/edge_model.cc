@@ -6,8 +6,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <thread>
+#include <tuple>
 
 #include <fmt/format.h>
 
@@ -26,15 +28,23 @@ bool EdgeModelOptions::Check(std::string* why) const {
   if (min_sector_points < 8 || min_sector_points < 2 * min_side_points)
     return fail("EdgeModelOptions.min_sector_points must be >= 8 (7 unknowns per sector) and >= 2 min_side_points");
   if (!(std::isfinite(max_abs_kappa) && max_abs_kappa > 0)) return fail("EdgeModelOptions.max_abs_kappa must be finite and > 0");
+  if (!(std::isfinite(released_radius_edges) && released_radius_edges >= 0 && released_radius_edges <= 10))
+    return fail("EdgeModelOptions.released_radius_edges must be in [0, 10] (0: off)");
+  if (released_min_points < 3) return fail("EdgeModelOptions.released_min_points must be >= 3 (a plane)");
+  if (!(std::isfinite(gap_radius_edges) && gap_radius_edges >= 0 && gap_radius_edges <= 10))
+    return fail("EdgeModelOptions.gap_radius_edges must be in [0, 10] (0: off)");
+  if (gap_min_points < 3) return fail("EdgeModelOptions.gap_min_points must be >= 3 (a plane)");
+  if (gap_quadratic_min_points < 6) return fail("EdgeModelOptions.gap_quadratic_min_points must be >= 6 (a quadratic)");
   return true;
 }
 
 std::string EdgeModelSummary::BriefReport() const {
   return fmt::format(
       "edge model: {} of {} actuators fitted ({} rejected) at temperature index {}; gain - 1 in [{:.3f}, {:.3f}], median {:.3f}; "
-      "|step| median {:.3f} mm, max {:.3f} mm; step band +-{:.2f} deg; {:.2f} s",
+      "|step| median {:.3f} mm, max {:.3f} mm; step band +-{:.2f} deg; {} local gaps (|gap| median {:.3f} mm, max {:.3f} mm); released branches: {} records, {} of {} gaps fitted "
+      "({} of the wrong sign, set to 0) in {:.2f} s; {:.2f} s",
       fitted, actuators, rejected, t_index, kappa_min, kappa_max, kappa_median, 1e3 * step_abs_median_m, 1e3 * step_abs_max_m,
-      band_halfwidth_deg, time_s);
+      band_halfwidth_deg, gaps, 1e3 * gap_abs_median_m, 1e3 * gap_abs_max_m, released_records, released_fitted, released_wanted, released_zeroed, released_time_s, time_s);
 }
 
 namespace {
@@ -67,6 +77,28 @@ double StepAt(const std::vector<Sector>& s, double phi) {
   if (off < 0) off += 2 * kPi;
   const double f = std::clamp(off / span, 0.0, 1.0);
   return (1 - f) * lo.step_m + f * hi.step_m;
+}
+
+// The value at the origin of a local quadratic (>= quadratic_min_points) or plane (>= min_points)
+// fitted by least squares to (x, y, value) in mean edges; NaN with fewer points or a
+// rank-deficient fit.
+double LocalFitAtOrigin(const std::vector<std::array<double, 3>>& pts, int min_points, int quadratic_min_points = 10) {
+  const int n = static_cast<int>(pts.size());
+  if (n < min_points) return std::numeric_limits<double>::quiet_NaN();
+  const int cols = n >= quadratic_min_points ? 6 : 3;
+  Eigen::MatrixXd A(n, cols);
+  Eigen::VectorXd b(n);
+  for (int i = 0; i < n; ++i) {
+    const double x = pts[i][0], y = pts[i][1];
+    if (cols == 6)
+      A.row(i) << 1, x, y, x * x, x * y, y * y;
+    else
+      A.row(i) << 1, x, y;
+    b[i] = pts[i][2];
+  }
+  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(A);
+  if (qr.rank() < cols) return std::numeric_limits<double>::quiet_NaN();
+  return qr.solve(b)[0];
 }
 
 }  // namespace
@@ -105,11 +137,20 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
   const int n_sectors = std::max(1, static_cast<int>(std::ceil(2 * kPi * sin_rim / (options.sector_arc_edges * h))));
   const double dphi = 2 * kPi / n_sectors;
 
-  std::vector<int> fitted(threads, 0), rejected(threads, 0);
-  std::vector<std::vector<double>> steps_abs(threads);
+  // The gap refinement's neighbours: every point's points within gap_radius_edges.
+  std::vector<std::vector<int>> gap_near(options.gap_radius_edges > 0 ? np : 0);
+  if (options.gap_radius_edges > 0) {
+    const double cos_g = std::cos(options.gap_radius_edges * h);
+    for (int p = 0; p < np; ++p)
+      for (int q = 0; q < np; ++q)
+        if (q != p && L.points[q].direction.dot(L.points[p].direction) >= cos_g) gap_near[p].push_back(q);
+  }
+  std::vector<int> fitted(threads, 0), rejected(threads, 0), gaps(threads, 0);
+  std::vector<std::vector<double>> steps_abs(threads), gaps_abs(threads);
   auto work = [&](int worker) {
     std::vector<std::vector<int>> rows(n_sectors);
-    std::vector<double> u(np), phi(np);
+    std::vector<double> u(np), phi(np), res(np);
+    std::vector<std::array<double, 3>> pts;
     for (int a = worker; a < na; a += threads) {
       const Eigen::Vector3d n = in.node_dirs->row(a).transpose();
       const Eigen::Vector3d e1 = n.unitOrthogonal(), e2 = n.cross(e1);
@@ -173,6 +214,38 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
       for (int p = 0; p < np; ++p)
         if (std::abs(u[p]) <= store_w) m.step_m[static_cast<size_t>(p) * na + a] = static_cast<float>(StepAt(sectors, phi[p]));
       ++fitted[worker];
+      if (options.gap_radius_edges > 0) {
+        // The residual R = S_C - kappa S_G - H s near the edge, then at each point of the
+        // query's band its jump across the edge: the own value minus the other side's
+        // local fit, added to the step (the query applies it as the step).
+        std::vector<double>& R = res;
+        for (int p = 0; p < np; ++p) {
+          const size_t pa = static_cast<size_t>(p) * na + a;
+          R[p] = std::abs(u[p]) <= store_w && !in.excluded(p, a)
+                     ? in.sc(p)[a] - kappa * in.sg[pa] - (in.inside[pa] ? static_cast<double>(m.step_m[pa]) : 0.0)
+                     : std::numeric_limits<double>::quiet_NaN();
+        }
+        for (int p = 0; p < np; ++p) {
+          if (std::abs(u[p]) > band || !std::isfinite(R[p])) continue;
+          const size_t pa = static_cast<size_t>(p) * na + a;
+          const bool hp = in.inside[pa] != 0;
+          const Eigen::Vector3d& d = L.points[p].direction;
+          const Eigen::Vector3d f1 = d.unitOrthogonal(), f2 = d.cross(f1);
+          pts.clear();
+          for (int q : gap_near[p]) {
+            const size_t qa = static_cast<size_t>(q) * na + a;
+            if ((in.inside[qa] != 0) == hp || !std::isfinite(R[q])) continue;
+            const Eigen::Vector3d& dq = L.points[q].direction;
+            pts.push_back({dq.dot(f1) / h, dq.dot(f2) / h, R[q]});
+          }
+          const double other = LocalFitAtOrigin(pts, options.gap_min_points, options.gap_quadratic_min_points);
+          if (!std::isfinite(other)) continue;
+          const double gap = hp ? R[p] - other : other - R[p];
+          m.step_m[pa] = static_cast<float>(m.step_m[pa] + gap);
+          ++gaps[worker];
+          gaps_abs[worker].push_back(std::abs(gap));
+        }
+      }
     }
   };
   std::vector<std::thread> pool;
@@ -184,8 +257,10 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
   sum.actuators = na;
   sum.t_index = in.t_index;
   sum.band_halfwidth_deg = band * 180 / kPi;
-  std::vector<double> ks, sa;
+  std::vector<double> ks, sa, ga;
   for (int w = 0; w < threads; ++w) {
+    sum.gaps += gaps[w];
+    ga.insert(ga.end(), gaps_abs[w].begin(), gaps_abs[w].end());
     sum.fitted += fitted[w];
     sum.rejected += rejected[w];
     sa.insert(sa.end(), steps_abs[w].begin(), steps_abs[w].end());
@@ -202,12 +277,217 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
     sum.kappa_max = *std::max_element(ks.begin(), ks.end());
     sum.kappa_median = median(ks);
   }
+  if (!ga.empty()) {
+    sum.gap_abs_median_m = median(ga);
+    sum.gap_abs_max_m = *std::max_element(ga.begin(), ga.end());
+  }
   if (!sa.empty()) {
     sum.step_abs_median_m = median(sa);
     sum.step_abs_max_m = *std::max_element(sa.begin(), sa.end());
   }
   sum.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return m;
+}
+
+void PiecewiseLinearWeights(const Eigen::Vector3d& L, const Eigen::Vector3d& dL, std::array<double, 6>* v, std::array<double, 6>* dv) {
+  // Nodes: 0, 1, 2 vertices; 3 = midpoint 0-1, 4 = 1-2, 5 = 2-0. Corner sub-triangle i
+  // where L_i >= 1/2 (at most one), else the centre one.
+  v->fill(0.0);
+  if (dv) dv->fill(0.0);
+  static constexpr int kMid[3][2] = {{3, 5}, {4, 3}, {5, 4}};  // corner i: its two midpoints (toward i+1, toward i-1)
+  for (int i = 0; i < 3; ++i) {
+    if (!(L[i] >= 0.5)) continue;
+    const int n1 = (i + 1) % 3, n2 = (i + 2) % 3;
+    (*v)[i] = 2 * L[i] - 1;
+    (*v)[kMid[i][0]] = 2 * L[n1];
+    (*v)[kMid[i][1]] = 2 * L[n2];
+    if (dv) {
+      (*dv)[i] = 2 * dL[i];
+      (*dv)[kMid[i][0]] = 2 * dL[n1];
+      (*dv)[kMid[i][1]] = 2 * dL[n2];
+    }
+    return;
+  }
+  // Centre: midpoint 3 (0-1) is opposite vertex 2, so v_3 = 1 - 2 L_2, etc.
+  (*v)[3] = 1 - 2 * L[2];
+  (*v)[4] = 1 - 2 * L[0];
+  (*v)[5] = 1 - 2 * L[1];
+  if (dv) {
+    (*dv)[3] = -2 * dL[2];
+    (*dv)[4] = -2 * dL[0];
+    (*dv)[5] = -2 * dL[1];
+  }
+}
+
+double ReleasedCorrection(const double* d, double sign, const std::array<double, 6>& v, const std::array<double, 6>* dv, double* dc) {
+  // f(x) = sign * max(sign * x, 0).
+  double dsum = 0, fsum = 0, ddsum = 0, dfsum = 0;
+  for (int k = 0; k < 6; ++k) {
+    const double fk = sign * d[k] > 0 ? d[k] : 0.0;
+    dsum += v[k] * d[k];
+    fsum += v[k] * fk;
+    if (dv) ddsum += (*dv)[k] * d[k], dfsum += (*dv)[k] * fk;
+  }
+  const bool on = sign * dsum > 0;
+  if (dc) *dc = (on ? ddsum : 0.0) - dfsum;
+  return (on ? dsum : 0.0) - fsum;
+}
+
+ReleasedBranches FitReleasedBranches(const ReleasedBranchesInput& in, const EdgeModelOptions& options, int threads) {
+  std::string why;
+  if (!options.Check(&why)) throw std::invalid_argument(why);
+  if (!in.layout || !in.sc || !in.converged || !in.released || !in.edge || !in.sg || !in.inside || in.num_temperatures < 1 ||
+      in.num_points < 1 || in.num_actuators < 1 || static_cast<int>(in.layout->points.size()) != in.num_points ||
+      in.edge->kappa.size() != static_cast<size_t>(in.num_actuators) ||
+      in.edge->step_m.size() != static_cast<size_t>(in.num_points) * in.num_actuators)
+    throw std::invalid_argument("FitReleasedBranches: incomplete or inconsistent input");
+  if (threads < 1) throw std::invalid_argument("FitReleasedBranches: threads must be >= 1");
+  const auto t0 = std::chrono::steady_clock::now();
+  const mesh::Layout& L = *in.layout;
+  const int nt = in.num_temperatures, np = in.num_points, na = in.num_actuators, ntri = static_cast<int>(L.triangles.size());
+  ReleasedBranches rb;
+  if (options.released_radius_edges == 0 || ntri == 0) return rb;
+  rb.tri_begin.assign(ntri + 1, 0);
+  auto is_rel = [&](int t, int p, int a) {
+    const std::vector<int>& r = in.released(t, p);
+    return std::binary_search(r.begin(), r.end(), a);
+  };
+  // The entries whose gap is wanted: (actuator, knot, point) of every node of a triangle
+  // whose converged entries at that knot disagree on the actuator's released status.
+  struct Want {
+    int a, t, p;
+    double gap = 0;
+    bool operator<(const Want& o) const { return std::tie(a, t, p) < std::tie(o.a, o.t, o.p); }
+  };
+  std::vector<Want> want;
+  std::vector<int> cand;
+  for (int tri = 0; tri < ntri; ++tri)
+    for (int t = 0; t < nt; ++t) {
+      cand.clear();
+      for (int k = 0; k < 6; ++k)
+        if (in.converged(t, L.triangles[tri][k]))
+          for (int a : in.released(t, L.triangles[tri][k])) cand.push_back(a);
+      std::sort(cand.begin(), cand.end());
+      cand.erase(std::unique(cand.begin(), cand.end()), cand.end());
+      for (int a : cand) {
+        int n_rel = 0, n_conv = 0;
+        for (int k = 0; k < 6; ++k)
+          if (in.converged(t, L.triangles[tri][k])) ++n_conv, n_rel += is_rel(t, L.triangles[tri][k], a);
+        if (n_rel == 0 || n_rel == n_conv) continue;
+        for (int k = 0; k < 6; ++k)
+          if (in.converged(t, L.triangles[tri][k])) want.push_back({a, t, L.triangles[tri][k]});
+      }
+    }
+  std::sort(want.begin(), want.end());
+  want.erase(std::unique(want.begin(), want.end(), [](const Want& x, const Want& y) { return !(x < y) && !(y < x); }), want.end());
+  // Mean vertex edge (angle), the fit radius and each point's neighbours within it.
+  double sum_edge = 0;
+  for (int tri = 0; tri < ntri; ++tri)
+    for (int k = 0; k < 3; ++k) sum_edge += Angle(L.NodeDirection(tri, k), L.NodeDirection(tri, (k + 1) % 3));
+  const double h = sum_edge / (3.0 * ntri), cos_r = std::cos(options.released_radius_edges * h);
+  std::vector<std::vector<int>> near(np);
+  {
+    std::vector<int> need(np, 0);
+    for (const Want& w : want) need[w.p] = 1;
+    for (int p = 0; p < np; ++p) {
+      if (!need[p]) continue;
+      const Eigen::Vector3d& d = L.points[p].direction;
+      for (int q = 0; q < np; ++q)
+        if (q != p && L.points[q].direction.dot(d) >= cos_r) near[p].push_back(q);
+    }
+  }
+  // The smooth residual of the edge model at entry (t, q) for actuator a.
+  auto residual = [&](int t, int q, int a) {
+    const size_t qa = static_cast<size_t>(q) * na + a;
+    return in.sc(t, q)[a] - in.edge->kappa[a] * in.sg[qa] - (in.inside[qa] ? static_cast<double>(in.edge->step_m[qa]) : 0.0);
+  };
+  // The other branch's S_C at entry (t, p) for actuator a; NaN if too few points.
+  auto other_branch = [&](int t, int p, int a, bool want_released) {
+    const Eigen::Vector3d& d = L.points[p].direction;
+    const Eigen::Vector3d e1 = d.unitOrthogonal(), e2 = d.cross(e1);
+    thread_local std::vector<std::array<double, 3>> pts;
+    pts.clear();
+    for (int q : near[p]) {
+      if (!in.converged(t, q) || is_rel(t, q, a) != want_released) continue;
+      const Eigen::Vector3d& dq = L.points[q].direction;
+      pts.push_back({dq.dot(e1) / h, dq.dot(e2) / h, residual(t, q, a)});
+    }
+    const double r0 = LocalFitAtOrigin(pts, options.released_min_points);
+    if (!std::isfinite(r0)) return r0;
+    const size_t pa = static_cast<size_t>(p) * na + a;
+    return r0 + in.edge->kappa[a] * in.sg[pa] + (in.inside[pa] ? static_cast<double>(in.edge->step_m[pa]) : 0.0);
+  };
+  // Raw gaps d = tr - li (NaN: none), on the workers.
+  std::vector<double> raw(want.size(), std::numeric_limits<double>::quiet_NaN());
+  auto work = [&](int worker) {
+    for (size_t i = worker; i < want.size(); i += threads) {
+      const Want& w = want[i];
+      const bool rel = is_rel(w.t, w.p, w.a);
+      const double own = in.sc(w.t, w.p)[w.a], oth = other_branch(w.t, w.p, w.a, !rel);
+      if (std::isfinite(oth)) raw[i] = rel ? oth - own : own - oth;
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
+  work(0);
+  for (auto& t : pool) t.join();
+  // The sign per actuator: the median of li - tr = -d over its released entries.
+  std::vector<double> sign(na, 1.0);
+  {
+    std::vector<double> v;
+    for (size_t i = 0; i < want.size();) {
+      const int a = want[i].a;
+      v.clear();
+      for (; i < want.size() && want[i].a == a; ++i)
+        if (std::isfinite(raw[i]) && is_rel(want[i].t, want[i].p, a)) v.push_back(-raw[i]);
+      if (!v.empty()) {
+        std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+        sign[a] = v[v.size() / 2] >= 0 ? 1.0 : -1.0;
+      }
+    }
+  }
+  // Each entry's own branch must be the chosen one: sign * d <= 0 where held, >= 0 where tracking.
+  for (size_t i = 0; i < want.size(); ++i) {
+    Want& w = want[i];
+    ++rb.wanted;
+    if (!std::isfinite(raw[i])) continue;
+    ++rb.fitted;
+    const bool rel = is_rel(w.t, w.p, w.a);
+    const double sd = sign[w.a] * raw[i];
+    if ((rel && sd > 0) || (!rel && sd < 0)) {
+      ++rb.zeroed;
+      continue;
+    }
+    w.gap = raw[i];
+  }
+  // The records: per triangle, the actuators with a nonzero gap at one of its nodes.
+  auto gap_of = [&](int a, int t, int p) {
+    const auto it = std::lower_bound(want.begin(), want.end(), Want{a, t, p});
+    return it != want.end() && it->a == a && it->t == t && it->p == p ? it->gap : 0.0;
+  };
+  std::vector<std::vector<int>> point_acts(np);
+  for (const Want& w : want)
+    if (w.gap != 0) point_acts[w.p].push_back(w.a);
+  for (auto& v : point_acts) {
+    std::sort(v.begin(), v.end());
+    v.erase(std::unique(v.begin(), v.end()), v.end());
+  }
+  for (int tri = 0; tri < ntri; ++tri) {
+    rb.tri_begin[tri] = rb.records();
+    cand.clear();
+    for (int k = 0; k < 6; ++k) cand.insert(cand.end(), point_acts[L.triangles[tri][k]].begin(), point_acts[L.triangles[tri][k]].end());
+    std::sort(cand.begin(), cand.end());
+    cand.erase(std::unique(cand.begin(), cand.end()), cand.end());
+    for (int a : cand) {
+      rb.actuator.push_back(a);
+      rb.sign.push_back(sign[a]);
+      for (int t = 0; t < nt; ++t)
+        for (int k = 0; k < 6; ++k) rb.gap_m.push_back(gap_of(a, t, L.triangles[tri][k]));
+    }
+  }
+  rb.tri_begin[ntri] = rb.records();
+  rb.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return rb;
 }
 
 }  // namespace fastcal::interp

@@ -27,6 +27,7 @@
 
 #include <Eigen/Core>
 
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -40,6 +41,17 @@ struct EdgeModelOptions {
   int min_sector_points = 14;        // a sector is used with at least this many points ...
   int min_side_points = 4;           // ... of which at least this many on each side of the edge
   double max_abs_kappa = 2.0;        // |k_a - 1| larger than this is taken as a failed fit (kappa = 0, s = 0)
+  // The local gap refinement: at every paraboloid within the query's step band of an
+  // actuator's edge, the jump across the edge of the model's residual R = S_C - kappa S_G
+  // - H s (its own value minus a local fit of the other side's R within this many mean
+  // edges) is added to its step (0: off).
+  double gap_radius_edges = 0;
+  int gap_min_points = 3;             // fewer other-side points: no gap; else a plane ...
+  int gap_quadratic_min_points = 10;  // ... or a quadratic from this many on
+  // The released-node branches (ReleasedBranches below): an entry's other branch is
+  // fitted from the entries of that branch within this many mean edges (0: off).
+  double released_radius_edges = 1.6;
+  int released_min_points = 3;  // fewer such entries: no gap (d = 0); a quadratic from 10 on, else a plane
   // False (and why, naming the field) unless every field is finite and in range.
   bool Check(std::string* why = nullptr) const;
 };
@@ -52,6 +64,12 @@ struct EdgeModelSummary {
   double kappa_min = 0, kappa_median = 0, kappa_max = 0;
   double step_abs_median_m = 0, step_abs_max_m = 0;  // over the fitted sectors
   double band_halfwidth_deg = 0;                     // of the query's step band (the layout's longest edge, padded)
+  int gaps = 0;                                      // local gaps added to the steps (gap_radius_edges)
+  double gap_abs_median_m = 0, gap_abs_max_m = 0;
+  // The released-node branches: (triangle, actuator) records, branch gaps wanted,
+  // fitted, and fitted but of the wrong sign (set to 0), and their time (part of time_s).
+  int released_records = 0, released_wanted = 0, released_fitted = 0, released_zeroed = 0;
+  double released_time_s = 0;
   double time_s = 0;
   std::string BriefReport() const;
 };
@@ -81,6 +99,60 @@ struct EdgeModelInput {
   std::function<const double*(int p)> sc;      // S_C of (t_index, p), [A]
   std::function<bool(int p, int a)> excluded;  // at t_index
 };
+
+// The released-node branches of the edge-model method (docs/interpolation.md "Released
+// nodes"). Where a node is held at a limit (the minimum down-cable tension) in some of a
+// triangle's entries and tracks in others, its stroke is, physically, one of two smooth
+// branches: the tracking stroke tr or the limit-held one li, S = li + f(d) with the gap
+// d = tr - li and f(x) = max(x, 0) (sign +1: the held stroke is the larger one where it
+// holds) or min(x, 0) (sign -1). Each entry knows one branch (its stored S_C); the gap
+// d_k at each node of such a triangle is the other branch fitted at open from the entries
+// of that branch within released_radius_edges (a local quadratic or plane of the edge
+// model's smooth residual S_C - kappa_a S_G - H_a s_a), set to 0 where it has the wrong
+// sign for the entry's own branch (or too few points). The query adds, per knot,
+//   C(P) = f(sum_k v_k(P) d_k) - sum_k v_k(P) f(d_k)
+// with v_k the piecewise-linear hat weights of the triangle's four sub-triangles (>= 0):
+// C = 0 at every node (v = e_k), C = 0 wherever the gaps of the nodes that count share a
+// sign (f is linear there: a triangle whose six entries agree is untouched), C is
+// continuous inside the triangle and across its edges (on an edge only the edge's three
+// nodes count, and a record's gaps are per entry; an edge between a triangle with records
+// and one without has gaps 0 on all its nodes). Linear in T between the two knots.
+struct ReleasedBranches {
+  std::vector<int> tri_begin;  // [triangles + 1]: the records of triangle t are [tri_begin[t], tri_begin[t + 1]); empty if off
+  std::vector<int> actuator;   // [R]
+  std::vector<double> sign;    // [R] +1: S = max(tr, li), -1: min
+  std::vector<double> gap_m;   // [R][T][6] d_k = tr - li at the triangle's nodes (0: none fitted)
+  int wanted = 0, fitted = 0, zeroed = 0;
+  double time_s = 0;
+  int records() const { return static_cast<int>(actuator.size()); }
+  size_t bytes() const {
+    return tri_begin.size() * sizeof(int) + actuator.size() * sizeof(int) + sign.size() * sizeof(double) + gap_m.size() * sizeof(double);
+  }
+};
+
+struct ReleasedBranchesInput {
+  const mesh::Layout* layout = nullptr;
+  int num_temperatures = 0, num_points = 0, num_actuators = 0;
+  std::function<const double*(int t, int p)> sc;                  // S_C of entry (t, p), [A]
+  std::function<bool(int t, int p)> converged;                    // entry (t, p) converged
+  std::function<const std::vector<int>&(int t, int p)> released;  // released actuators of entry (t, p), ascending
+  const EdgeModel* edge = nullptr;                                // kappa and steps (the smooth residual)
+  const double* sg = nullptr;                                     // S_G(P_i) [P][A]
+  const std::uint8_t* inside = nullptr;                           // H_a(P_i) [P][A]
+};
+
+// Empty (tri_begin empty) if options.released_radius_edges is 0. Throws
+// std::invalid_argument for bad options or incomplete input.
+ReleasedBranches FitReleasedBranches(const ReleasedBranchesInput& in, const EdgeModelOptions& options, int threads = 1);
+
+// The piecewise-linear hat weights v (>= 0 inside the triangle, sum 1) of the six nodes
+// (order of Weights6: vertices, midpoints 1-2, 2-3, 3-1) on the four sub-triangles at
+// area coordinates L, and, if dv is not null, their rates for dL.
+void PiecewiseLinearWeights(const Eigen::Vector3d& L, const Eigen::Vector3d& dL, std::array<double, 6>* v, std::array<double, 6>* dv);
+
+// C(P) and its rate dC (if dc is not null, with dv the rates of v) for one record's six
+// gaps d (class comment of ReleasedBranches).
+double ReleasedCorrection(const double* d, double sign, const std::array<double, 6>& v, const std::array<double, 6>* dv, double* dc);
 
 // Fits the model on `threads` worker threads (>= 1; joined before returning). Throws
 // std::invalid_argument for bad options or input.

@@ -275,6 +275,25 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
       tm[a] = n_in == 0 ? 0 : n_in == 6 ? 1 : 2;
     }
   }
+  ReleasedBranchesInput rin;
+  rin.layout = &L;
+  rin.num_temperatures = nt_;
+  rin.num_points = np_;
+  rin.num_actuators = na_;
+  rin.sc = [&](int t, int p) -> const double* { return sc_.get() + (static_cast<size_t>(t) * np_ + p) * na_; };
+  rin.converged = [&](int t, int p) { return db_.status[static_cast<size_t>(t) * np_ + p] == database::EntryStatus::kConverged; };
+  rin.released = [&](int t, int p) -> const std::vector<int>& { return released_actuators_[static_cast<size_t>(t) * np_ + p]; };
+  rin.edge = &state->model;
+  rin.sg = sg_.get();
+  rin.inside = inside_.get();
+  state->released = FitReleasedBranches(rin, options, std::max(1, threads));
+  EdgeModelSummary& es = state->model.summary;
+  es.released_records = state->released.records();
+  es.released_wanted = state->released.wanted;
+  es.released_fitted = state->released.fitted;
+  es.released_zeroed = state->released.zeroed;
+  es.released_time_s = state->released.time_s;
+  es.time_s += state->released.time_s;
   state->gain_sg.reset(new float[pa]);
   const std::vector<double>& kappa = state->model.kappa;
   for (int p = 0; p < np_; ++p) {
@@ -428,7 +447,7 @@ size_t Interpolator::table_bytes() const {
   size_t bytes = (table_size_ + pa) * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size() + pa /* inside_ */;
   if (const EdgeState* e = edge_ready_.load(std::memory_order_acquire))
     bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) + pa * sizeof(float) /* gain_sg */ +
-             db_.header.layout.triangles.size() * na_ /* tri_membership */;
+             db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->released.bytes();
   return bytes;
 }
 
@@ -464,6 +483,24 @@ void Interpolator::AddEdgeSteps(const EdgeState& edge, int triangle, const std::
     double acc = 0;
     for (int k = 0; k < 6; ++k) acc += w[k] * (hp - in[k][a]) * st[k][a];
     out[a] += acc;
+  }
+}
+
+void Interpolator::AddReleasedBranches(const EdgeState& edge, const QueryResult& r, const SplineFactors& f, const Eigen::Vector3d& L,
+                                       const Eigen::Vector3d& dL, double dfa, double dfb, double* s, double* v) const {
+  const ReleasedBranches& rb = edge.released;
+  if (rb.tri_begin.empty() || rb.tri_begin[r.triangle] == rb.tri_begin[r.triangle + 1]) return;
+  std::array<double, 6> pw, dpw;
+  PiecewiseLinearWeights(L, dL, &pw, v ? &dpw : nullptr);
+  for (int rec = rb.tri_begin[r.triangle]; rec < rb.tri_begin[r.triangle + 1]; ++rec) {
+    const int a = rb.actuator[rec];
+    double c0, c1, dc0 = 0, dc1 = 0;
+    const double* g = rb.gap_m.data() + static_cast<size_t>(rec) * nt_ * 6;
+    c0 = ReleasedCorrection(g + f.j * 6, rb.sign[rec], pw, v ? &dpw : nullptr, &dc0);
+    c1 = f.j1 == f.j ? c0 : ReleasedCorrection(g + f.j1 * 6, rb.sign[rec], pw, v ? &dpw : nullptr, &dc1);
+    if (f.j1 == f.j) dc1 = dc0;
+    s[a] += f.fa * c0 + f.fb * c1;
+    if (v) v[a] += f.fa * dc0 + f.fb * dc1 + dfa * c0 + dfb * c1;
   }
 }
 
@@ -617,6 +654,9 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
               moments_.get() + f.j * slab + off, moments_.get() + f.j1 * slab + off, s);
     }
   }
+  if (method == Method::kEdgeModel)
+    AddReleasedBranches(*edge, *r, f, TriangleAreaCoordinates(db_.header.layout, r->triangle, axis), Eigen::Vector3d::Zero(), 0, 0, s,
+                        nullptr);
   r->status = QueryStatus::kOk;
 }
 
@@ -708,6 +748,9 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
       AddRowsAndRate(na_, ws, dws, y0, y1, m0, m1, s, v);
     }
   }
+  // The strokes' area coordinates as QueryAxisInto's (the same bits), their rate dlam.
+  if (method == Method::kEdgeModel)
+    AddReleasedBranches(*edge, *r, f, TriangleAreaCoordinates(L, r->triangle, axis), dlam, dfa, dfb, s, v);
   r->status = QueryStatus::kOk;
 }
 

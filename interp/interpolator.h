@@ -175,6 +175,7 @@ class Interpolator {
     EdgeModel model;                                  // gains and steps
     std::unique_ptr<float[]> gain_sg;                 // float(kappa_a S_G,a(P_i)) [P][A]
     std::unique_ptr<std::uint8_t[]> tri_membership;   // [triangle][A]: 0 / 1 all six nodes outside / inside, 2 mixed
+    ReleasedBranches released;                        // the released-node branches (edge_model.h)
   };
   // The fitted state: fitted here on first use (under edge_mutex_; the other threads
   // wait), afterwards one acquire load.
@@ -184,6 +185,13 @@ class Interpolator {
   // membership at the apex is not that of all six nodes (zero for the others).
   void AddEdgeSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p,
                     double* out) const;
+  // The released-node branches' correction (edge_model.h ReleasedBranches) of r's
+  // triangle added to s, linear in T between the knots f.j, f.j1, at area coordinates L;
+  // if v is not null, its rate (dL: the area coordinates' rates, dfa / dfb: the knot
+  // weights') added to v.
+  struct SplineFactors;
+  void AddReleasedBranches(const EdgeState& edge, const QueryResult& r, const SplineFactors& f, const Eigen::Vector3d& L,
+                           const Eigen::Vector3d& dL, double dfa, double dfb, double* s, double* v) const;
   // Fits the edge state from the converted tables (after every block), with
   // edge_options_ on edge_threads_ threads.
   std::unique_ptr<EdgeState> FitEdge() const;
