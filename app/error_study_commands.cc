@@ -63,6 +63,8 @@ interp::OpenOptions EdgeOpenOptions(const ErrorStudyArgs& a) {
   o.edge_model.sector_arc_edges = a.edge_sector_arc_edges;
   o.edge_model.released_radius_edges = a.edge_released_radius_edges;
   o.edge_model.gap_radius_edges = a.edge_gap_radius_edges;
+  o.edge_model.released_choice = a.edge_released_choice;
+  o.edge_model.released_switch_width = a.edge_released_switch_width;
   o.edge_model.gap_quadratic_min_points = a.edge_gap_quadratic_min_points;
   std::string why;
   if (!o.edge_model.Check(&why)) throw std::runtime_error("--edge-fit-halfwidth-edges/--edge-sector-arc-edges/--edge-released-radius-edges/--edge-gap-radius-edges: " + why);
@@ -593,6 +595,12 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
       ->capture_default_str();
   cmd->add_option("--edge-released-radius-edges", a->edge_released_radius_edges,
                   "Edge-model method: the released-node branches are fitted from the entries within this many mean edges (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--edge-released-choice", a->edge_released_choice,
+                  "Edge-model method: how the released branches' switch is made (interp::EdgeModelOptions::released_choice: 0, 1, 2)")
+      ->capture_default_str();
+  cmd->add_option("--edge-released-switch-width", a->edge_released_switch_width,
+                  "Edge-model method, --edge-released-choice 2: the switch's width relative to the gaps, in [0, 1]")
       ->capture_default_str();
   cmd->add_option("--edge-gap-radius-edges", a->edge_gap_radius_edges,
                   "Edge-model method: the local gap refinement fits the other side of the edge within this many mean edges (0: off)")

@@ -31,6 +31,8 @@ struct ErrorStudyArgs {
   double edge_fit_halfwidth_edges = interp::EdgeModelOptions{}.fit_halfwidth_edges;
   double edge_sector_arc_edges = interp::EdgeModelOptions{}.sector_arc_edges;
   double edge_released_radius_edges = interp::EdgeModelOptions{}.released_radius_edges;
+  int edge_released_choice = interp::EdgeModelOptions{}.released_choice;
+  double edge_released_switch_width = interp::EdgeModelOptions{}.released_switch_width;
   double edge_gap_radius_edges = interp::EdgeModelOptions{}.gap_radius_edges;
   int edge_gap_quadratic_min_points = interp::EdgeModelOptions{}.gap_quadratic_min_points;
   // --convergence

@@ -31,6 +31,9 @@ bool EdgeModelOptions::Check(std::string* why) const {
   if (!(std::isfinite(released_radius_edges) && released_radius_edges >= 0 && released_radius_edges <= 10))
     return fail("EdgeModelOptions.released_radius_edges must be in [0, 10] (0: off)");
   if (released_min_points < 3) return fail("EdgeModelOptions.released_min_points must be >= 3 (a plane)");
+  if (released_choice < 0 || released_choice > 2) return fail("EdgeModelOptions.released_choice must be 0, 1 or 2");
+  if (!(std::isfinite(released_switch_width) && released_switch_width >= 0 && released_switch_width <= 1))
+    return fail("EdgeModelOptions.released_switch_width must be in [0, 1]");
   if (!(std::isfinite(gap_radius_edges) && gap_radius_edges >= 0 && gap_radius_edges <= 10))
     return fail("EdgeModelOptions.gap_radius_edges must be in [0, 10] (0: off)");
   if (gap_min_points < 3) return fail("EdgeModelOptions.gap_min_points must be >= 3 (a plane)");
@@ -319,18 +322,51 @@ void PiecewiseLinearWeights(const Eigen::Vector3d& L, const Eigen::Vector3d& dL,
   }
 }
 
-double ReleasedCorrection(const double* d, double sign, const std::array<double, 6>& v, const std::array<double, 6>* dv, double* dc) {
-  // f(x) = sign * max(sign * x, 0).
-  double dsum = 0, fsum = 0, ddsum = 0, dfsum = 0;
-  for (int k = 0; k < 6; ++k) {
-    const double fk = sign * d[k] > 0 ? d[k] : 0.0;
-    dsum += v[k] * d[k];
-    fsum += v[k] * fk;
-    if (dv) ddsum += (*dv)[k] * d[k], dfsum += (*dv)[k] * fk;
+double ReleasedCorrection(const double* d, double sign, const std::array<double, 6>& v, const std::array<double, 6>& w,
+                          const std::array<double, 6>* dv, const std::array<double, 6>* dw, int choice, double switch_width, double* dc) {
+  // f(x) = x where sign * x > 0, else 0.
+  auto f = [&](double x) { return sign * x > 0 ? x : 0.0; };
+  if (choice == 0 || choice == 1) {
+    const std::array<double, 6>& u = choice == 0 ? v : w;
+    const std::array<double, 6>* du = choice == 0 ? dv : dw;
+    double dsum = 0, fsum = 0, ddsum = 0, dfsum = 0;
+    for (int k = 0; k < 6; ++k) {
+      dsum += u[k] * d[k];
+      fsum += u[k] * f(d[k]);
+      if (dc) ddsum += (*du)[k] * d[k], dfsum += (*du)[k] * f(d[k]);
+    }
+    const bool on = sign * dsum > 0;
+    if (dc) *dc = (on ? ddsum : 0.0) - dfsum;
+    return (on ? dsum : 0.0) - fsum;
   }
-  const bool on = sign * dsum > 0;
-  if (dc) *dc = (on ? ddsum : 0.0) - dfsum;
-  return (on ? dsum : 0.0) - fsum;
+  // choice 2: sigma from the hats, the values from the six-node weights.
+  double a = 0, b = 0, dq = 0, fq = 0, da = 0, db = 0, ddq = 0, dfq = 0;
+  for (int k = 0; k < 6; ++k) {
+    a += v[k] * d[k];
+    b += v[k] * std::abs(d[k]);
+    dq += w[k] * d[k];
+    fq += w[k] * f(d[k]);
+    if (dc) {
+      da += (*dv)[k] * d[k], db += (*dv)[k] * std::abs(d[k]);
+      ddq += (*dw)[k] * d[k], dfq += (*dw)[k] * f(d[k]);
+    }
+  }
+  // Where the hats see no gap (b = 0: the counting nodes' gaps are all 0) the six decide:
+  // the tracking branch if none of them is held-side (then C = 0), else the held one.
+  double sigma = 1, dsigma = 0;
+  for (int k = 0; k < 6; ++k)
+    if (sign * d[k] < 0) sigma = 0;
+  if (b > 0) {
+    if (switch_width <= 0) {
+      sigma = sign * a > 0 ? 1.0 : 0.0;
+    } else {
+      const double x = 0.5 + sign * a / (2 * switch_width * b);
+      sigma = std::clamp(x, 0.0, 1.0);
+      if (dc && x > 0 && x < 1) dsigma = sign / (2 * switch_width) * (da * b - a * db) / (b * b);
+    }
+  }
+  if (dc) *dc = dsigma * dq + sigma * ddq - dfq;
+  return sigma * dq - fq;
 }
 
 ReleasedBranches FitReleasedBranches(const ReleasedBranchesInput& in, const EdgeModelOptions& options, int threads) {

@@ -52,6 +52,14 @@ struct EdgeModelOptions {
   // fitted from the entries of that branch within this many mean edges (0: off).
   double released_radius_edges = 1.6;
   int released_min_points = 3;  // fewer such entries: no gap (d = 0); a quadratic from 10 on, else a plane
+  // How the query's correction chooses the branch (ReleasedBranches; docs/error-study.md):
+  // 0: C = f(sum v d) - sum v f(d), the hats v throughout; 1: the same with the six-node
+  // weights w (an experiment: C = 0 is then not guaranteed where the gaps agree);
+  // 2: the hats choose, the six-node weights carry: C = sigma sum w d - sum w f(d) with
+  // sigma = clamp(1/2 + sign sum v d / (2 released_switch_width sum v |d|), 0, 1) (where
+  // sum v |d| = 0: 1 if no gap of the six is on the held side, else 0).
+  int released_choice = 2;
+  double released_switch_width = 0.25;  // choice 2: in [0, 1] (0: a hard switch, a jump inside the triangle)
   // False (and why, naming the field) unless every field is finite and in range.
   bool Check(std::string* why = nullptr) const;
 };
@@ -150,9 +158,11 @@ ReleasedBranches FitReleasedBranches(const ReleasedBranchesInput& in, const Edge
 // area coordinates L, and, if dv is not null, their rates for dL.
 void PiecewiseLinearWeights(const Eigen::Vector3d& L, const Eigen::Vector3d& dL, std::array<double, 6>* v, std::array<double, 6>* dv);
 
-// C(P) and its rate dC (if dc is not null, with dv the rates of v) for one record's six
-// gaps d (class comment of ReleasedBranches).
-double ReleasedCorrection(const double* d, double sign, const std::array<double, 6>& v, const std::array<double, 6>* dv, double* dc);
+// C(P) and, if dc is not null, its rate dC for one record's six gaps d (class comment of
+// ReleasedBranches and EdgeModelOptions::released_choice): v the hats and w the six-node
+// weights at P, dv / dw their rates (read only if dc is not null).
+double ReleasedCorrection(const double* d, double sign, const std::array<double, 6>& v, const std::array<double, 6>& w,
+                          const std::array<double, 6>* dv, const std::array<double, 6>* dw, int choice, double switch_width, double* dc);
 
 // Fits the model on `threads` worker threads (>= 1; joined before returning). Throws
 // std::invalid_argument for bad options or input.

@@ -492,12 +492,19 @@ void Interpolator::AddReleasedBranches(const EdgeState& edge, const QueryResult&
   if (rb.tri_begin.empty() || rb.tri_begin[r.triangle] == rb.tri_begin[r.triangle + 1]) return;
   std::array<double, 6> pw, dpw;
   PiecewiseLinearWeights(L, dL, &pw, v ? &dpw : nullptr);
+  // The six-node weights' rates (the strokes' own weights are r.spatial_weights).
+  const std::array<double, 6> dqw = {(4 * L[0] - 1) * dL[0], (4 * L[1] - 1) * dL[1], (4 * L[2] - 1) * dL[2],
+                                     4 * (L[0] * dL[1] + L[1] * dL[0]), 4 * (L[1] * dL[2] + L[2] * dL[1]), 4 * (L[2] * dL[0] + L[0] * dL[2])};
+  const int choice = edge_options_.released_choice;
+  const double width = edge_options_.released_switch_width;
   for (int rec = rb.tri_begin[r.triangle]; rec < rb.tri_begin[r.triangle + 1]; ++rec) {
     const int a = rb.actuator[rec];
-    double c0, c1, dc0 = 0, dc1 = 0;
+    double dc0 = 0, dc1 = 0;
     const double* g = rb.gap_m.data() + static_cast<size_t>(rec) * nt_ * 6;
-    c0 = ReleasedCorrection(g + f.j * 6, rb.sign[rec], pw, v ? &dpw : nullptr, &dc0);
-    c1 = f.j1 == f.j ? c0 : ReleasedCorrection(g + f.j1 * 6, rb.sign[rec], pw, v ? &dpw : nullptr, &dc1);
+    const double c0 = ReleasedCorrection(g + f.j * 6, rb.sign[rec], pw, r.spatial_weights, &dpw, &dqw, choice, width, v ? &dc0 : nullptr);
+    const double c1 = f.j1 == f.j ? c0
+                                  : ReleasedCorrection(g + f.j1 * 6, rb.sign[rec], pw, r.spatial_weights, &dpw, &dqw, choice, width,
+                                                       v ? &dc1 : nullptr);
     if (f.j1 == f.j) dc1 = dc0;
     s[a] += f.fa * c0 + f.fb * c1;
     if (v) v[a] += f.fa * dc0 + f.fb * dc1 + dfa * c0 + dfb * c1;

@@ -19,6 +19,8 @@
 #include <filesystem>
 #include <functional>
 #include <random>
+#include <utility>
+#include <vector>
 
 namespace fastcal::interp {
 namespace {
@@ -45,7 +47,10 @@ TEST(InterpReleasedBranches, PiecewiseLinearWeightsAreHats) {
     const Eigen::Vector3d dL = Eigen::Vector3d(0.3, -0.1, -0.2);  // sums to 0, as the area coordinates' rates
     PiecewiseLinearWeights(L, dL, &v, &dv);
     double sum = 0;
-    for (double x : v) EXPECT_GE(x, -1e-15), sum += x;
+    for (double x : v) {
+      EXPECT_GE(x, -1e-15);
+      sum += x;
+    }
     EXPECT_NEAR(sum, 1.0, 1e-14);
     // Rates against central differences (away from the sub-triangles' borders).
     bool near_border = std::abs(L[0] - 0.5) < 1e-5 || std::abs(L[1] - 0.5) < 1e-5 || std::abs(L[2] - 0.5) < 1e-5;
@@ -68,29 +73,40 @@ TEST(InterpReleasedBranches, PiecewiseLinearWeightsAreHats) {
 TEST(InterpReleasedBranches, CorrectionVanishesAtNodesAndWhereTheGapsAgree) {
   std::mt19937 rng(9);
   std::uniform_real_distribution<double> g(-1e-2, 1e-2);
+  const Eigen::Vector3d nodes[6] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {0.5, 0.5, 0}, {0, 0.5, 0.5}, {0.5, 0, 0.5}};
   std::array<double, 6> v;
-  for (double sign : {1.0, -1.0})
-    for (int rep = 0; rep < 200; ++rep) {
-      double d[6], same[6];
-      for (int k = 0; k < 6; ++k) d[k] = g(rng), same[k] = std::abs(d[k]) * (rep % 2 ? 1 : -1);
-      const Eigen::Vector3d nodes[6] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {0.5, 0.5, 0}, {0, 0.5, 0.5}, {0.5, 0, 0.5}};
-      for (int k = 0; k < 6; ++k) {
-        PiecewiseLinearWeights(nodes[k], Eigen::Vector3d::Zero(), &v, nullptr);
-        EXPECT_EQ(ReleasedCorrection(d, sign, v, nullptr, nullptr), 0.0);
+  struct Choice {
+    int choice;
+    double width;
+  };
+  for (const Choice c : {Choice{0, 0.0}, Choice{2, 0.25}, Choice{2, 0.0}, Choice{2, 1.0}})
+    for (double sign : {1.0, -1.0})
+      for (int rep = 0; rep < 200; ++rep) {
+        double d[6], same[6];
+        for (int k = 0; k < 6; ++k) d[k] = g(rng), same[k] = std::abs(d[k]) * (rep % 2 ? 1 : -1);
+        for (int k = 0; k < 6; ++k) {
+          PiecewiseLinearWeights(nodes[k], Eigen::Vector3d::Zero(), &v, nullptr);
+          const std::array<double, 6> w = QuadraticShapeFunctions(nodes[k]);
+          EXPECT_EQ(ReleasedCorrection(d, sign, v, w, nullptr, nullptr, c.choice, c.width, nullptr), 0.0) << c.choice << " node " << k;
+        }
+        const Eigen::Vector3d L = RandomL(&rng);
+        PiecewiseLinearWeights(L, Eigen::Vector3d::Zero(), &v, nullptr);
+        const std::array<double, 6> w = QuadraticShapeFunctions(L);
+        EXPECT_NEAR(ReleasedCorrection(same, sign, v, w, nullptr, nullptr, c.choice, c.width, nullptr), 0.0, 1e-17) << c.choice;
+        // A gap linear in L: C + sum u f(d_k) is f(d(L)) exactly (closed form), u the
+        // weights that carry the values (hats for choice 0, six-node ones for choice 2),
+        // for choice 2 with a hard switch.
+        if (c.choice == 2 && c.width > 0) continue;
+        const Eigen::Vector3d cc(g(rng), g(rng), g(rng));
+        double lin[6];
+        for (int k = 0; k < 6; ++k) lin[k] = cc.dot(nodes[k]);
+        const std::array<double, 6>& u = c.choice == 0 ? v : w;
+        double fsum = 0;
+        for (int k = 0; k < 6; ++k) fsum += u[k] * (sign * lin[k] > 0 ? lin[k] : 0.0);
+        const double dl = cc.dot(L);
+        EXPECT_NEAR(ReleasedCorrection(lin, sign, v, w, nullptr, nullptr, c.choice, c.width, nullptr) + fsum, sign * dl > 0 ? dl : 0.0,
+                    1e-17);
       }
-      const Eigen::Vector3d L = RandomL(&rng);
-      PiecewiseLinearWeights(L, Eigen::Vector3d::Zero(), &v, nullptr);
-      EXPECT_NEAR(ReleasedCorrection(same, sign, v, nullptr, nullptr), 0.0, 1e-18);
-      // A gap linear in L: C + sum v f(d_k) is f(d(L)) exactly (closed form).
-      const Eigen::Vector3d c(g(rng), g(rng), g(rng));
-      double lin[6];
-      const Eigen::Vector3d nodes2[6] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {0.5, 0.5, 0}, {0, 0.5, 0.5}, {0.5, 0, 0.5}};
-      for (int k = 0; k < 6; ++k) lin[k] = c.dot(nodes2[k]);
-      double fsum = 0;
-      for (int k = 0; k < 6; ++k) fsum += v[k] * (sign * lin[k] > 0 ? lin[k] : 0.0);
-      const double dl = c.dot(L);
-      EXPECT_NEAR(ReleasedCorrection(lin, sign, v, nullptr, nullptr) + fsum, sign * dl > 0 ? dl : 0.0, 1e-17);
-    }
 }
 
 // Strokes S = S0 + S_G(P) + li_a(P) + max(d_a(P), 0) for 40 actuators whose gap d_a (the
@@ -118,8 +134,9 @@ BranchDb MakeBranchDb(const std::string& name) {
     const int a = 1000 + 17 * i;
     b.branched.push_back(a);
     const double ang = 0.7 * i;
-    // A gap of 40 mm per radian of apex motion, zero on a line through the patch centre.
-    grad[a] = 0.04 * (std::cos(ang) * centre.unitOrthogonal() + std::sin(ang) * centre.cross(centre.unitOrthogonal()));
+    // A gap of 400 mm per radian of apex motion (17 mm over a mean edge), zero on a line
+    // through the patch centre.
+    grad[a] = 0.4 * (std::cos(ang) * centre.unitOrthogonal() + std::sin(ang) * centre.cross(centre.unitOrthogonal()));
   }
   geometry::ParaboloidParams pp;
   b.truth = [=](const Eigen::Vector3d& axis, double t_c, Eigen::VectorXd* out) {
@@ -163,6 +180,27 @@ TEST(InterpReleasedBranches, KeepTheGuaranteesAndFollowTheBranches) {
   const EdgeJump jump = LargestJumpAcrossSharedEdges(*ip, b.s.header.layout, 13.0, Method::kEdgeModel);
   EXPECT_GT(jump.edge_points, 200);
   EXPECT_LE(jump.largest_m, 1e-7);
+  // The other switches of EdgeModelOptions::released_choice, for the record.
+  for (const auto& [choice, width] : std::vector<std::pair<int, double>>{{0, 0.0}, {1, 0.0}, {2, 0.0}, {2, 0.05}, {2, 0.25}}) {
+    OpenOptions o;
+    o.edge_model.released_choice = choice;
+    o.edge_model.released_switch_width = width;
+    const auto ipv = Interpolator::Open(b.s.path, o);
+    std::mt19937 r2(13);
+    std::uniform_real_distribution<double> da(-5, 5), dz(-5, 5), dtt(0, 30);
+    double ss = 0;
+    int m = 0;
+    for (int k = 0; k < 300; ++k) {
+      const Eigen::Vector3d axis = geometry::AxisFromPointing(30 + da(r2) / std::sin(15 * M_PI / 180), 15 + dz(r2));
+      const double t_c = dtt(r2);
+      const QueryResult q = ipv->QueryAxis(axis, t_c, Method::kEdgeModel);
+      if (!q.ok()) continue;
+      Eigen::VectorXd v;
+      b.truth(axis, t_c, &v);
+      for (int a : b.branched) ss += std::pow(q.strokes_m[a] - v[a], 2), ++m;
+    }
+    std::printf("released_choice %d, switch width %.2f: branched actuators' RMS %.4g mm\n", choice, width, 1e3 * std::sqrt(ss / m));
+  }
   // Without the branches, for comparison.
   OpenOptions off;
   off.edge_model.released_radius_edges = 0;
