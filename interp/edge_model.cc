@@ -134,6 +134,7 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
   EdgeModel m;
   m.kappa.assign(na, 0.0);
   m.step_m.assign(static_cast<size_t>(np) * na, 0.0f);
+  if (options.gap_radius_edges > 0) m.gap_m.assign(static_cast<size_t>(np) * na, 0.0f);
   m.band_cos_low = std::cos(std::min(kPi, theta_rim + band));
   m.band_cos_high = std::cos(std::max(0.0, theta_rim - band));
   const double fit_w = options.fit_halfwidth_edges * h, store_w = 2 * band + 1e-6;
@@ -244,7 +245,7 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
           const double other = LocalFitAtOrigin(pts, options.gap_min_points, options.gap_quadratic_min_points);
           if (!std::isfinite(other)) continue;
           const double gap = hp ? R[p] - other : other - R[p];
-          m.step_m[pa] = static_cast<float>(m.step_m[pa] + gap);
+          m.gap_m[pa] = static_cast<float>(gap);
           ++gaps[worker];
           gaps_abs[worker].push_back(std::abs(gap));
         }

@@ -59,7 +59,7 @@ struct EdgeModelOptions {
   // sigma = clamp(1/2 + sign sum v d / (2 released_switch_width sum v |d|), 0, 1) (where
   // sum v |d| = 0: 1 if no gap of the six is on the held side, else 0).
   int released_choice = 2;
-  double released_switch_width = 0.25;  // choice 2: in [0, 1] (0: a hard switch, a jump inside the triangle)
+  double released_switch_width = 0.05;  // choice 2: in [0, 1] (0: a hard switch, a jump inside the triangle)
   // False (and why, naming the field) unless every field is finite and in range.
   bool Check(std::string* why = nullptr) const;
 };
@@ -88,6 +88,10 @@ struct EdgeModel {
   // [P][A] the step s_a at each standard paraboloid, zero beyond 2 band half-widths of
   // the edge (where the query never reads it).
   std::vector<float> step_m;
+  // [P][A] the local gaps (gap_radius_edges; empty if off), apart from step_m so that the
+  // released branches' fit sees the model's own residual; the interpolator adds them to
+  // step_m after that fit and frees them.
+  std::vector<float> gap_m;
   // cos of the angle of the node to the axis bounding the query's step band:
   // |angle - theta_rim| <= band half-width <=> band_cos_low <= cos <= band_cos_high.
   double band_cos_low = 0, band_cos_high = 0;

@@ -294,6 +294,11 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
   es.released_zeroed = state->released.zeroed;
   es.released_time_s = state->released.time_s;
   es.time_s += state->released.time_s;
+  if (!state->model.gap_m.empty()) {
+    std::vector<float>& st = state->model.step_m;
+    for (size_t i = 0; i < st.size(); ++i) st[i] = static_cast<float>(static_cast<double>(st[i]) + state->model.gap_m[i]);
+    state->model.gap_m = {};
+  }
   state->gain_sg.reset(new float[pa]);
   const std::vector<double>& kappa = state->model.kappa;
   for (int p = 0; p < np_; ++p) {
