@@ -37,6 +37,7 @@ bool EdgeModelOptions::Check(std::string* why) const {
   if (!(std::isfinite(gap_radius_edges) && gap_radius_edges >= 0 && gap_radius_edges <= 10))
     return fail("EdgeModelOptions.gap_radius_edges must be in [0, 10] (0: off)");
   if (gap_min_points < 3) return fail("EdgeModelOptions.gap_min_points must be >= 3 (a plane)");
+  if (!(std::isfinite(gap_max_m) && gap_max_m > 0)) return fail("EdgeModelOptions.gap_max_m must be finite and > 0");
   if (gap_quadratic_min_points < 6) return fail("EdgeModelOptions.gap_quadratic_min_points must be >= 6 (a quadratic)");
   return true;
 }
@@ -245,6 +246,9 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
           const double other = LocalFitAtOrigin(pts, options.gap_min_points, options.gap_quadratic_min_points);
           if (!std::isfinite(other)) continue;
           const double gap = hp ? R[p] - other : other - R[p];
+          // A one-sided extrapolation from few or badly spread points can run away (up
+          // to 137 m was seen on the full database): such a gap is dropped.
+          if (!(std::abs(gap) <= options.gap_max_m)) continue;
           m.gap_m[pa] = static_cast<float>(gap);
           ++gaps[worker];
           gaps_abs[worker].push_back(std::abs(gap));

@@ -45,9 +45,10 @@ struct EdgeModelOptions {
   // actuator's edge, the jump across the edge of the model's residual R = S_C - kappa S_G
   // - H s (its own value minus a local fit of the other side's R within this many mean
   // edges) is added to its step (0: off).
-  double gap_radius_edges = 0;
+  double gap_radius_edges = 1.6;
   int gap_min_points = 3;             // fewer other-side points: no gap; else a plane ...
   int gap_quadratic_min_points = 10;  // ... or a quadratic from this many on
+  double gap_max_m = 0.02;            // a larger |gap| is taken as a failed extrapolation (dropped)
   // The released-node branches (ReleasedBranches below): an entry's other branch is
   // fitted from the entries of that branch within this many mean edges (0: off).
   double released_radius_edges = 1.6;
