@@ -1,8 +1,11 @@
 // Query latency and throughput, database open time and resident memory, on a
 // full-size synthetic database (benchmarks/synthetic_full_database.h).
 //
-// Usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N]
+// Usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N] [--edge-released-radius-edges R]
+//                    [--edge-gap-radius-edges G]
 //   --open-only: measure the open (time, its breakdown, memory) and stop;
+//   --edge-released-radius-edges / --edge-gap-radius-edges: the edge-model fit's
+//     (interp::EdgeModelOptions; 0 turns the released branches / local gaps off);
 //   --open-threads N: worker threads of the open (default 0: all cores).
 #include "benchmarks/bench_util.h"
 #include "benchmarks/synthetic_full_database.h"
@@ -48,6 +51,7 @@ int main(int argc, char** argv) {
   int queries = 20000;
   bool keep = false, open_only = false;
   int open_threads = 0;
+  fastcal::interp::EdgeModelOptions edge;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--db") && i + 1 < argc)
       path = argv[++i];
@@ -59,8 +63,14 @@ int main(int argc, char** argv) {
       open_only = true;
     else if (!std::strcmp(argv[i], "--open-threads") && i + 1 < argc)
       open_threads = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--edge-released-radius-edges") && i + 1 < argc)
+      edge.released_radius_edges = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--edge-gap-radius-edges") && i + 1 < argc)
+      edge.gap_radius_edges = std::atof(argv[++i]);
     else {
-      std::fprintf(stderr, "usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N]\n");
+      std::fprintf(stderr,
+                   "usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N] [--edge-released-radius-edges R] "
+                   "[--edge-gap-radius-edges G]\n");
       return 2;
     }
   }
@@ -73,7 +83,8 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
     // Open and measure in a fresh process, so that the memory figure is the reader's alone.
     std::vector<std::string> args = {
-        argv[0], "--db", path, "--queries", std::to_string(queries), "--open-threads", std::to_string(open_threads)};
+        argv[0], "--db", path, "--queries", std::to_string(queries), "--open-threads", std::to_string(open_threads),
+        "--edge-released-radius-edges", std::to_string(edge.released_radius_edges), "--edge-gap-radius-edges", std::to_string(edge.gap_radius_edges)};
     if (keep) args.push_back("--keep");
     if (open_only) args.push_back("--open-only");
     std::vector<char*> cargs;
@@ -89,6 +100,15 @@ int main(int argc, char** argv) {
   interp::OpenSummary open_summary;
   interp::OpenOptions open_options;
   open_options.threads = open_threads;
+  open_options.edge_model = edge;
+  {
+    std::string why;
+    if (!edge.Check(&why)) {
+      std::fprintf(stderr, "query_bench: %s\n", why.c_str());
+      return 2;
+    }
+  }
+  std::printf("edge-model options: released_radius_edges %g, gap_radius_edges %g\n", edge.released_radius_edges, edge.gap_radius_edges);
   const auto ip = interp::Interpolator::Open(path, open_options, &open_summary);
   const double open_s = std::chrono::duration<double>(Clock::now() - t_open).count();
   const double rss1 = bench::RssMb();
