@@ -20,6 +20,12 @@
 // inner products). Entries that are not converged or where the actuator is released
 // are left out. An actuator with too few points on either side of its edge keeps
 // kappa = 0 and s = 0 (the improved method's model).
+//
+// Two refinements, also fitted once (docs/interpolation.md "Local gaps" and "Released
+// nodes: the two branches"): the local gaps (the jump of the model's residual across the
+// edge at each paraboloid near it, from a one-sided local fit, added to the step) and the
+// released-node branches (ReleasedBranches below, a correction of the query where an
+// actuator's held / tracking status changes within a triangle).
 #pragma once
 
 #include "geometry/paraboloid.h"

@@ -24,7 +24,9 @@
 // rule H_a). It reads a single-precision table of kappa_a S_G(P_i) at the six nodes (the
 // query's own kappa_a S_G(P) is rounded alike, so that the two cancel exactly at the
 // nodes; the result therefore has steps of < 1e-8 m where that rounding changes), and
-// the step table only for the actuators whose edge is within a band of the apex. Stored strokes are
+// the step table only for the actuators whose edge is within a band of the apex (the
+// steps include the local gaps), and where a triangle's entries disagree on an actuator's
+// held status, adds the released branches' correction (edge_model.h ReleasedBranches). Stored strokes are
 // reproduced at every standard paraboloid, the result is continuous across triangle
 // edges (it jumps, like the FE strokes, only where an actuator's edge passes the apex).
 //
