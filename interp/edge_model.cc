@@ -440,7 +440,7 @@ ReleasedBranches FitReleasedBranches(const ReleasedBranchesInput& in, const Edge
   // The smooth residual of the edge model at entry (t, q) for actuator a.
   auto residual = [&](int t, int q, int a) {
     const size_t qa = static_cast<size_t>(q) * na + a;
-    return in.sc(t, q)[a] - in.edge->kappa[a] * in.sg[qa] - (in.inside[qa] ? static_cast<double>(in.edge->step_m[qa]) : 0.0);
+    return in.sc(t, q, a) - in.edge->kappa[a] * in.sg[qa] - (in.inside[qa] ? static_cast<double>(in.edge->step_m[qa]) : 0.0);
   };
   // The other branch's S_C at entry (t, p) for actuator a; NaN if too few points.
   auto other_branch = [&](int t, int p, int a, bool want_released) {
@@ -464,7 +464,7 @@ ReleasedBranches FitReleasedBranches(const ReleasedBranchesInput& in, const Edge
     for (size_t i = worker; i < want.size(); i += threads) {
       const Want& w = want[i];
       const bool rel = is_rel(w.t, w.p, w.a);
-      const double own = in.sc(w.t, w.p)[w.a], oth = other_branch(w.t, w.p, w.a, !rel);
+      const double own = in.sc(w.t, w.p, w.a), oth = other_branch(w.t, w.p, w.a, !rel);
       if (std::isfinite(oth)) raw[i] = rel ? oth - own : own - oth;
     }
   };

@@ -152,7 +152,7 @@ struct ReleasedBranches {
 struct ReleasedBranchesInput {
   const mesh::Layout* layout = nullptr;
   int num_temperatures = 0, num_points = 0, num_actuators = 0;
-  std::function<const double*(int t, int p)> sc;                  // S_C of entry (t, p), [A]
+  std::function<double(int t, int p, int a)> sc;                  // S_C of entry (t, p) at actuator a
   std::function<bool(int t, int p)> converged;                    // entry (t, p) converged
   std::function<const std::vector<int>&(int t, int p)> released;  // released actuators of entry (t, p), ascending
   const EdgeModel* edge = nullptr;                                // kappa and steps (the smooth residual)

@@ -321,11 +321,17 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
   rin.num_temperatures = nt_;
   rin.num_points = np_;
   rin.num_actuators = na_;
-  rin.sc = [&](int t, int p) -> const double* { return sc_.get() + (static_cast<size_t>(t) * np_ + p) * na_; };
+  // S_C formed element by element as CorrectedStrokes does (the same bits): the branches
+  // read a few actuators of many entries.
+  const double* s0 = db_.header.s0_m.data();
+  rin.sc = [&](int t, int p, int a) {
+    const double d = s0[a] + sg_.as<double>()[static_cast<size_t>(p) * na_ + a];
+    return Row(t, p)[a] - d;
+  };
   rin.converged = [&](int t, int p) { return db_.status[static_cast<size_t>(t) * np_ + p] == database::EntryStatus::kConverged; };
   rin.released = [&](int t, int p) -> const std::vector<int>& { return released_actuators_[static_cast<size_t>(t) * np_ + p]; };
   rin.edge = &state->model;
-  rin.sg = sg_.get();
+  rin.sg = sg_.as<double>();
   rin.inside = inside_.get();
   state->released = FitReleasedBranches(rin, options, std::max(1, threads));
   EdgeModelSummary& es = state->model.summary;
