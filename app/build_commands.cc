@@ -180,6 +180,7 @@ void RunBuildCommand(const BuildArgs& a) {
                  rate, std::floor(eta / 60), std::fmod(eta, 60.0), p.failed);
   });
   spdlog::info("{}", s.BriefReport());
+  spdlog::info("{}", s.work.BriefReport());
   for (const auto& f : s.failures) spdlog::warn("failed: {}", f);
   spdlog::info("wrote {}", a.out);
   if (!s.ok)

@@ -8,6 +8,7 @@
 #include "util/file.h"
 
 #include <omp.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -131,11 +132,14 @@ constexpr size_t kChainPredictorEntries = 3;
 constexpr const char* kBuildOrder =
     "breadth-first tree from the zenith point; chains over increasing temperature; each entry from the apex's last three entries "
     "extrapolated in temperature";
-// A warm-started build's order: the same chains; each entry starts from the chain
+// A warm-started build's order: the same chains; from an apex's third entry on, each
+// entry starts from the apex's last (up to three) new entries extrapolated in temperature
+// plus the old chain's extrapolation error there; the first two from the chain
 // neighbour's new solution plus the old database's change between the two entries.
 constexpr const char* kWarmBuildOrder =
-    "breadth-first tree from the zenith point; chains over increasing temperature; warm start: the neighbour's new entry plus the "
-    "old database's change along the chain";
+    "breadth-first tree from the zenith point; chains over increasing temperature; warm start: from the third entry the apex's "
+    "last three new entries extrapolated in temperature plus the old chain's extrapolation error, else the neighbour's new entry "
+    "plus the old database's change along the chain";
 
 }  // namespace
 
@@ -186,6 +190,28 @@ std::string BuildSummary::BriefReport() const {
   return fmt::format("build: complete, {} ({}): {} entries in this shard, {} computed, {} resumed, {} failed, {:.1f} s",
                      ok ? "every entry converged" : fmt::format("{} entries FAILED", entries_failed), message, entries_total, entries_done,
                      entries_resumed, entries_failed, time_s);
+}
+
+void BuildWork::Add(const BuildWork& w) {
+  entries += w.entries, retries += w.retries, newton_iterations += w.newton_iterations, active_set_rounds += w.active_set_rounds;
+  krylov_iterations += w.krylov_iterations, factorizations += w.factorizations, lu_factorizations += w.lu_factorizations;
+  verification_iterations += w.verification_iterations, verification_factorizations += w.verification_factorizations;
+  chain_starts += w.chain_starts, chain_start_iterations += w.chain_start_iterations;
+  chain_start_factorizations += w.chain_start_factorizations;
+  calibration_cpu_s += w.calibration_cpu_s, verification_s += w.verification_s, prediction_cpu_s += w.prediction_cpu_s;
+  chain_start_cpu_s += w.chain_start_cpu_s;
+}
+
+std::string BuildWork::BriefReport() const {
+  const double n = entries > 0 ? static_cast<double>(entries) : 1.0;
+  return fmt::format(
+      "work: {} entries ({} retried); per entry: Newton {:.3f}, active-set rounds {:.3f}, Krylov {:.2f}, factorisations {:.3f} "
+      "(LU {:.3f}), verification Newton {:.3f} / factorisations {:.3f}; chain starts {} (forward-solve Newton {}, factorisations {}); "
+      "thread CPU: calibration {:.1f} s ({:.2f} ms per entry; verification wall {:.1f} s), starts {:.2f} s, chain-start forward "
+      "solves {:.1f} s",
+      entries, retries, newton_iterations / n, active_set_rounds / n, krylov_iterations / n, factorizations / n, lu_factorizations / n,
+      verification_iterations / n, verification_factorizations / n, chain_starts, chain_start_iterations, chain_start_factorizations,
+      calibration_cpu_s, 1e3 * calibration_cpu_s / n, verification_s, prediction_cpu_s, chain_start_cpu_s);
 }
 
 void LayoutTree(const mesh::Layout& layout, std::vector<int>* parent, std::vector<int>* depth) {
@@ -294,6 +320,13 @@ database::EntryRecord ToRecord(int t, int p, const CalibrationResult& r, int att
   return e;
 }
 
+// This thread's CPU time [s].
+double ThreadCpuS() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
 // A solved start read back from a table (a database entry: strokes and actuator
 // statuses, no state): the state of `model` at those strokes by a forward solve from
 // the base state. False if that solve does not converge.
@@ -301,7 +334,8 @@ database::EntryRecord ToRecord(int t, int p, const CalibrationResult& r, int att
 // any thread), else a fresh solver's (mid-chain, where the calibrator's kept factor
 // must not change).
 bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal, const Vec3& axis, double temperature_c,
-                     const double* strokes_m, const std::int8_t* status, CalibrationResult* start) {
+                     const double* strokes_m, const std::int8_t* status, CalibrationResult* start, BuildWork* work) {
+  const double c0 = ThreadCpuS();
   const int na = model.num_nodes();
   start->axis = axis;
   start->temperature_c = temperature_c;
@@ -310,9 +344,18 @@ bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal
   for (int a = 0; a < na; ++a) start->status[a] = static_cast<NodeStatus>(status[a]);
   start->stress_cable.clear();
   start->stress_follows.clear();
-  if (cal) return cal->ForwardSolve(start->strokes_m, temperature_c, &start->state).converged;
-  fem::EquilibriumSolver fwd(model.structure());
-  return fwd.Solve(model.BaseLoadCase(), model.MakeLoadCase(start->strokes_m, temperature_c), &start->state).converged;
+  fem::EquilibriumSummary fs;
+  if (cal) {
+    fs = cal->ForwardSolve(start->strokes_m, temperature_c, &start->state);
+  } else {
+    fem::EquilibriumSolver fwd(model.structure());
+    fs = fwd.Solve(model.BaseLoadCase(), model.MakeLoadCase(start->strokes_m, temperature_c), &start->state);
+  }
+  work->chain_starts++;
+  work->chain_start_iterations += fs.iterations;
+  work->chain_start_factorizations += fs.factorizations;
+  work->chain_start_cpu_s += ThreadCpuS() - c0;
+  return fs.converged;
 }
 
 // The warm-started build's start of entry (t, p) (issue 16): the chain neighbour's new
@@ -527,6 +570,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         if (!slot) slot = std::make_unique<VirtualCalibrator>(model, o.calibration);
         VirtualCalibrator& cal = *slot;
         cal.Reset();
+        BuildWork cw;  // this chain's work
         // The chain's neighbour: the parent's lowest-temperature entry (its state
         // recomputed by a forward solve from the base state, by the calibrator's own
         // forward solver, just reset: the same on any thread), then the entry before.
@@ -541,7 +585,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
           }
           if (pe.status == database::EntryStatus::kConverged)
             have_warm = StartFromStored(model, &cal, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(),
-                                        pe.actuator_status.data(), &warm);
+                                        pe.actuator_status.data(), &warm, &cw);
         }
         auto old_converged = [&](int t, int q) {
           return old && old->status[static_cast<size_t>(t) * np + q] == database::EntryStatus::kConverged;
@@ -550,36 +594,64 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         // consecutive, converged): the cold build starts each entry from their
         // extrapolation in temperature (issue 18, calib/chain_predictor.h).
         std::vector<CalibrationResult> along;
+        auto old_status = [&](int t, int q) { return old->actuator_status.data() + (static_cast<size_t>(t) * np + q) * na; };
         for (int j = 0; j < nt; ++j) {
           const auto t0 = std::chrono::steady_clock::now();
-          // Warm start (issue 16): the neighbour moved by the old database's change; with
-          // no neighbour, the old entry itself (its state by a forward solve); an old
-          // entry that failed: the cold build's start.
+          const double c0 = ThreadCpuS();
+          // The cold build's start: the apex's last entries extrapolated in temperature,
+          // or the neighbour. Warm start (issue 16): that extrapolation corrected by the
+          // old chain's extrapolation error at this temperature (calib/chain_predictor.h,
+          // ExtrapolateWithOldChain); where the chain has fewer than two entries (or their
+          // old entries failed), the neighbour moved by the old database's change; with no
+          // neighbour, the old entry itself (its state by a forward solve); an old entry
+          // that failed: the cold build's start.
           const CalibrationResult* start = have_warm ? &warm : nullptr;
           CalibrationResult predicted;
-          if (!old && along.size() >= 2) {
-            std::vector<const CalibrationResult*> prev;
-            for (const CalibrationResult& a : along) prev.push_back(&a);
+          std::vector<const CalibrationResult*> prev;
+          for (const CalibrationResult& a : along) prev.push_back(&a);
+          bool old_along = old && old_converged(j, p) && prev.size() >= 2;
+          for (int a = 0; old_along && a < static_cast<int>(prev.size()); ++a) old_along = old_converged(j - static_cast<int>(prev.size()) + a, p);
+          if (old_along) {
+            std::vector<const double*> os;
+            std::vector<const std::int8_t*> ost;
+            for (int t = j - static_cast<int>(prev.size()); t <= j; ++t) os.push_back(old->Strokes(t, p)), ost.push_back(old_status(t, p));
+            predicted = ExtrapolateWithOldChain(model.structure(), prev, os, ost, temps[j]);
+            start = &predicted;
+          } else if (old && old_converged(j, p) && have_warm && old_converged(warm_t, warm_p)) {
+            predicted = PredictFromOld(model, o.calibration, warm, axis, *old, warm_t, warm_p, j, p);
+            start = &predicted;
+          } else if (old && old_converged(j, p) && !have_warm &&
+                     StartFromStored(model, nullptr, axis, temps[j], old->Strokes(j, p), old_status(j, p), &predicted, &cw)) {
+            start = &predicted;
+          } else if (prev.size() >= 2) {
             predicted = ExtrapolateAlongTemperature(model.structure(), prev, temps[j]);
             start = &predicted;
           }
-          if (old_converged(j, p)) {
-            if (have_warm && old_converged(warm_t, warm_p)) {
-              predicted = PredictFromOld(model, o.calibration, warm, axis, *old, warm_t, warm_p, j, p);
-              start = &predicted;
-            } else if (!have_warm && StartFromStored(model, nullptr, axis, temps[j], old->Strokes(j, p),
-                                                     old->actuator_status.data() + (static_cast<size_t>(j) * np + p) * na, &predicted)) {
-              start = &predicted;
-            }
-          }
+          const double c1 = ThreadCpuS();
+          cw.prediction_cpu_s += c1 - c0;
           CalibrationResult r = cal.Calibrate(axis, temps[j], start);
           int attempts = 1;
+          cw.entries++;
+          auto count = [&cw](const CalibrationReport& rep) {
+            cw.newton_iterations += rep.iterations;
+            cw.active_set_rounds += rep.active_set_rounds;
+            cw.krylov_iterations += rep.krylov_iterations;
+            cw.factorizations += rep.factorizations;
+            cw.lu_factorizations += rep.lu_factorizations;
+            cw.verification_iterations += rep.verification_iterations;
+            cw.verification_factorizations += rep.verification_factorizations;
+            cw.verification_s += rep.verification_time_s;
+          };
+          count(r.report);
           if (!r.report.converged) {
             // Retry with more robust settings: a cold start with a finer continuation.
             VirtualCalibrator robust(model, o.retry);
             r = robust.Calibrate(axis, temps[j], nullptr);
             attempts = 2;
+            cw.retries++;
+            count(r.report);
           }
+          cw.calibration_cpu_s += ThreadCpuS() - c1;
           database::EntryRecord e = ToRecord(j, p, r, attempts, na);
           const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           if (r.report.converged) {
@@ -606,6 +678,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         for (const auto& e : chain) bytes += EncodeRecord(e);
         std::lock_guard<std::mutex> lock(mu);
         journal.Append(bytes);
+        sum.work.Add(cw);
         for (auto& e : chain) {
           const size_t idx = static_cast<size_t>(e.t_index) * np + e.p_index;
           entries[idx] = std::move(e);

@@ -96,6 +96,28 @@ struct BuildProgress {
   double elapsed_s = 0;
 };
 
+// The work of the entries computed in this run (load-independent counts, and thread CPU
+// times), summed over the threads: what a warm-started build saves against a cold one
+// (docs/benchmarks.md, "Warm-started regeneration").
+struct BuildWork {
+  long entries = 0;               // calibrations of first attempts
+  long retries = 0;               // entries that needed the retry (a cold start)
+  long newton_iterations = 0;     // CalibrationReport::iterations, first attempts and retries
+  long active_set_rounds = 0;
+  long krylov_iterations = 0;
+  long factorizations = 0;        // preconditioner factorisations (reduced or LU)
+  long lu_factorizations = 0;     // of them, coupled LU
+  long verification_iterations = 0, verification_factorizations = 0;
+  long chain_starts = 0;          // forward solves from the base state at a chain's start (parent or old entry)
+  long chain_start_iterations = 0, chain_start_factorizations = 0;
+  double calibration_cpu_s = 0;   // thread CPU time in Calibrate (with the verification)
+  double verification_s = 0;      // wall time of the verification (part of the above)
+  double prediction_cpu_s = 0;    // thread CPU time forming the starts (extrapolations, old-database corrections)
+  double chain_start_cpu_s = 0;   // thread CPU time of the chain starts' forward solves
+  void Add(const BuildWork& w);
+  std::string BriefReport() const;
+};
+
 struct BuildSummary {
   bool ok = false;
   std::string message;
@@ -105,6 +127,7 @@ struct BuildSummary {
   int entries_failed = 0;
   std::vector<std::string> failures;  // "T=..., apex (az, zen): why"
   double time_s = 0;
+  BuildWork work;  // of the entries computed in this run
   std::string BriefReport() const;
 };
 

@@ -9,6 +9,7 @@
 
 #include "calib/calibration.h"
 
+#include <cstdint>
 #include <vector>
 
 namespace fastcal::calib {
@@ -27,5 +28,29 @@ namespace fastcal::calib {
 // or repeated temperatures.
 CalibrationResult ExtrapolateAlongTemperature(const fem::Structure& structure, const std::vector<const CalibrationResult*>& previous,
                                               double temperature_c);
+
+// The start of a warm-started build's entry (issue 16, `fastcal build --warm-start`): the
+// new chain's extrapolation in temperature (ExtrapolateAlongTemperature of `previous`)
+// corrected by the old database's extrapolation error at temperature_c. With s the new
+// strokes, o the old ones (the same apex, the same temperatures T_a of `previous`, and
+// T = temperature_c) and w_a the Lagrange weights,
+//     s(T) ~ sum_a w_a s(T_a) + [o(T) - sum_a w_a o(T_a)],
+// i.e. the model's change s - o extrapolated in temperature and added to the old entry:
+// what is left is the difference of two extrapolation errors. Each node's displacements
+// are the new extrapolation's, moved along the node's radial direction by minus the
+// old correction (a node follows its actuator nearly one to one). Where the old
+// statuses of a node differ among the T_a and T, or where ExtrapolateAlongTemperature
+// keeps the latest entry's values (a status change in the new chain, or a stroke limit),
+// the correction is the old change since the latest entry, o(T) - o(T_last) (none for
+// a node held at a stroke limit), added to the latest entry's values. A node whose old
+// status at T differs from its old status at T_last takes the old status at T (a
+// stress-held one stays as the new chain has it: the active set finds its cable); the
+// others keep the latest new status. old_strokes_m / old_status: previous.size() + 1
+// pointers to the old entry's `structure`-many actuator values, at the T_a in order,
+// then at T. Throws std::invalid_argument as ExtrapolateAlongTemperature does, or for a
+// pointer count that does not match.
+CalibrationResult ExtrapolateWithOldChain(const fem::Structure& structure, const std::vector<const CalibrationResult*>& previous,
+                                          const std::vector<const double*>& old_strokes_m, const std::vector<const std::int8_t*>& old_status,
+                                          double temperature_c);
 
 }  // namespace fastcal::calib

@@ -13,7 +13,8 @@
 #   BUILD ARGS: the layout and temperatures of OLD.h5, e.g.
 #     --layout small --small-rings 2 --temperatures-c 10,20,30     (a patch)
 #     (nothing)                                                    (the full default database)
-# The databases go to WORK_DIR (cold_R.h5, warm_R.h5; each round overwrites its own).
+# The databases go to WORK_DIR (cold_R.h5, warm_R.h5; each round overwrites its own), with
+# each build's log (cold_R.log, warm_R.log).
 set -euo pipefail
 fastcal=$1 model=$2 old=$3 work=$4 rounds=$5
 shift 5
@@ -29,8 +30,11 @@ run() {  # kind round
   local out="$work/${kind}_$round.h5"
   [ "$kind" = warm ] && extra=(--warm-start "$old")
   echo "load before $kind round $round: $(cut -d' ' -f1-3 /proc/loadavg)  ($(date -u +%H:%M:%S) UTC)"
-  /usr/bin/time -f "$kind round $round: wall %e s, user %U s, sys %S s, peak RSS %M kB" \
-    "$fastcal" -q build "$@" --model "$model" --threads 2 --overwrite --out "$out" "${extra[@]}" 2>&1 | grep -v '^\[' || true
+  /usr/bin/time -o "$work/${kind}_$round.time" -f "$kind round $round: wall %e s, user %U s, sys %S s, peak RSS %M kB" \
+    "$fastcal" build "$@" --model "$model" --threads 2 --overwrite --out "$out" "${extra[@]}" >"$work/${kind}_$round.log" 2>&1 || true
+  cat "$work/${kind}_$round.time"
+  # The build's own work counts (calib/build.h, BuildWork): Newton, Krylov, factorisations, thread CPU.
+  grep -o 'work: .*' "$work/${kind}_$round.log" | sed "s/^/$kind round $round /" || echo "$kind round $round: no work line (see $work/${kind}_$round.log)"
 }
 for r in $(seq 1 "$rounds"); do
   if [ $((r % 2)) -eq 1 ]; then run cold "$r" "$@"; run warm "$r" "$@"; else run warm "$r" "$@"; run cold "$r" "$@"; fi

@@ -189,7 +189,18 @@ TEST_F(CalibBuildIdentity, AWarmStartIsInTheIdentity) {
   w.warm_start_path = "old.h5";
   const std::string a = BuildIdentity("M", "L", w, "aaaa"), b = BuildIdentity("M", "L", w, "bbbb");
   EXPECT_NE(a.find("\nwarm_start=aaaa\n"), std::string::npos) << a;
-  EXPECT_NE(a.find("warm start: the neighbour's new entry"), std::string::npos) << a;
+  EXPECT_NE(a.find("warm start: from the third entry the apex's last three new entries extrapolated in temperature plus the old chain's "
+                   "extrapolation error"),
+            std::string::npos)
+      << a;
+  // A journal of the earlier warm start (each entry from the neighbour plus the old change)
+  // is refused, naming the order.
+  const std::string now_order = a.substr(a.find("\norder=") + 7, a.find('\n', a.find("\norder=") + 1) - a.find("\norder=") - 7);
+  std::string earlier = a;
+  earlier.replace(earlier.find(now_order), now_order.size(),
+                  "breadth-first tree from the zenith point; chains over increasing temperature; warm start: the neighbour's new entry "
+                  "plus the old database's change along the chain");
+  EXPECT_EQ(database::IdentityDifference(earlier, a).rfind("order (journal: breadth-first", 0), 0u) << database::IdentityDifference(earlier, a);
   EXPECT_EQ(cold.find("warm"), std::string::npos) << cold;
   EXPECT_EQ(database::IdentityDifference(a, b), "warm_start (journal: aaaa, this build: bbbb)");
   EXPECT_EQ(BuildIdentityFields("M", "L", w, "aaaa").size(), 6u + 2u * 38u);

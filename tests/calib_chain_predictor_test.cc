@@ -6,7 +6,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 
 namespace fastcal::calib {
@@ -81,6 +83,64 @@ TEST(CalibChainPredictor, RefusesNoEntryMismatchedSizesAndRepeatedTemperatures) 
   EXPECT_THROW(ExtrapolateAlongTemperature(m.structure(), {}, 1.0), std::invalid_argument);
   EXPECT_THROW(ExtrapolateAlongTemperature(m.structure(), {&a, &b}, 1.0), std::invalid_argument);
   EXPECT_THROW(ExtrapolateAlongTemperature(m.structure(), {&a, &c}, 1.0), std::invalid_argument);
+}
+
+// Old strokes o(T) with a cubic part that no two- or three-point extrapolation follows.
+std::vector<double> OldStrokes(int na, double t) {
+  std::vector<double> o(na);
+  for (int i = 0; i < na; ++i) o[i] = 0.5e-3 * i + 1e-4 * t + 3e-6 * t * t + 2e-7 * (i % 5 + 1) * t * t * t;
+  return o;
+}
+
+TEST(CalibChainPredictor, WithTheOldChainTheModelChangeIsExtrapolatedAndAddedToTheOldEntry) {
+  const models::ReflectorModel& m = Model();
+  const fem::Structure& st = m.structure();
+  const int na = m.num_nodes();
+  // New = old + a model change linear in T (exactly extrapolated by two entries): the
+  // start's strokes are the new entry's to round-off, though old and new are cubic.
+  const double ts[3] = {0, 5, 10};
+  std::vector<std::vector<double>> o;
+  std::vector<CalibrationResult> nw;
+  for (const double t : ts) {
+    o.push_back(OldStrokes(na, t));
+    CalibrationResult r = Synthetic(m, t, 0);
+    for (int i = 0; i < na; ++i) r.strokes_m[i] = o.back()[i] + 1e-3 + 2e-5 * t;
+    nw.push_back(r);
+  }
+  std::vector<std::int8_t> tracking(na, static_cast<std::int8_t>(NodeStatus::kTracking));
+  std::vector<std::int8_t> released = tracking;
+  released[13] = static_cast<std::int8_t>(NodeStatus::kMinTension);  // the old node 13 releases at 10 C
+  const CalibrationResult p = ExtrapolateWithOldChain(st, {&nw[0], &nw[1]}, {o[0].data(), o[1].data(), o[2].data()},
+                                                      {tracking.data(), tracking.data(), released.data()}, 10.0);
+  EXPECT_EQ(p.temperature_c, 10.0);
+  const CalibrationResult plain = ExtrapolateAlongTemperature(st, {&nw[0], &nw[1]}, 10.0);
+  double worst = 0;
+  for (int i = 0; i < na; ++i) {
+    if (i == 13) continue;
+    worst = std::max(worst, std::abs(p.strokes_m[i] - nw[2].strokes_m[i]));
+    // Displacements: the new extrapolation moved radially by minus the old correction.
+    const double corr = p.strokes_m[i] - plain.strokes_m[i];
+    const Vec3 radial = nw[1].state.Position(st, i).normalized();
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(p.state.u[st.Dof(i, c)], plain.state.u[st.Dof(i, c)] - corr * radial[c], 1e-14) << i;
+  }
+  EXPECT_LE(worst, 1e-14);
+  // The plain extrapolation misses the old chain's cubic part.
+  EXPECT_GT((plain.strokes_m - nw[2].strokes_m).lpNorm<Eigen::Infinity>(), 1e-5);
+  // Node 13 (its old status changes at 10 C): the latest new entry plus the old change
+  // since it, with the old status.
+  EXPECT_NEAR(p.strokes_m[13], nw[1].strokes_m[13] + (o[2][13] - o[1][13]), 1e-15);
+  EXPECT_EQ(p.status[13], NodeStatus::kMinTension);
+  EXPECT_EQ(p.stress_cable[13], -1);
+  for (int i = 0; i < na; ++i)
+    if (i != 13) EXPECT_EQ(p.status[i], nw[1].status[i]) << i;
+  // A node held at a stroke limit in the new chain keeps its stroke.
+  nw[0].status[21] = nw[1].status[21] = NodeStatus::kMaxStroke;
+  const CalibrationResult q = ExtrapolateWithOldChain(st, {&nw[0], &nw[1]}, {o[0].data(), o[1].data(), o[2].data()},
+                                                      {tracking.data(), tracking.data(), tracking.data()}, 10.0);
+  EXPECT_EQ(q.strokes_m[21], nw[1].strokes_m[21]);
+  // Refusals: the wrong number of old rows.
+  EXPECT_THROW(ExtrapolateWithOldChain(st, {&nw[0], &nw[1]}, {o[0].data(), o[1].data()}, {tracking.data(), tracking.data()}, 10.0),
+               std::invalid_argument);
 }
 
 TEST(CalibChainPredictor, OnTheModelTheExtrapolatedStartIsCloserAndGivesTheSameStrokes) {
