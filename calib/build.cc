@@ -332,9 +332,12 @@ double ThreadCpuS() {
 // the base state. False if that solve does not converge.
 // The forward solve is the calibrator's own when `cal` is given (just reset: the same on
 // any thread), else a fresh solver's (mid-chain, where the calibrator's kept factor
-// must not change).
+// must not change); with from_radial (and `cal`), from the state predicted by moving
+// each node radially by its stroke change from the base strokes (the warm build).
+// Counts the solve in `work`.
 bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal, const Vec3& axis, double temperature_c,
-                     const double* strokes_m, const std::int8_t* status, CalibrationResult* start, BuildWork* work) {
+                     const double* strokes_m, const std::int8_t* status, CalibrationResult* start, BuildWork* work,
+                     bool from_radial = false) {
   const double c0 = ThreadCpuS();
   const int na = model.num_nodes();
   start->axis = axis;
@@ -345,7 +348,23 @@ bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal
   start->stress_cable.clear();
   start->stress_follows.clear();
   fem::EquilibriumSummary fs;
-  if (cal) {
+  if (cal && from_radial) {
+    // Newton from the state predicted from the base state (each node moved along its
+    // radial direction by minus its stroke change from the base strokes), not from the
+    // base state with its load steps: 5 iterations and 1.2 factorisations per chain
+    // instead of 6 and 2.1 (docs/benchmarks.md, "Warm-started regeneration").
+    const fem::Structure& st = model.structure();
+    start->state.u = Eigen::VectorXd::Zero(st.num_free_dofs());
+    const Eigen::VectorXd& s0 = model.base_strokes();
+    for (int a = 0; a < na; ++a) {
+      const Vec3 radial = st.nodes[a].position_m.normalized();
+      for (int k = 0; k < 3; ++k) {
+        const int dof = st.Dof(a, k);
+        if (dof >= 0) start->state.u[dof] = -(start->strokes_m[a] - s0[a]) * radial[k];
+      }
+    }
+    fs = cal->ForwardSolve(start->strokes_m, temperature_c, &start->state, true);
+  } else if (cal) {
     fs = cal->ForwardSolve(start->strokes_m, temperature_c, &start->state);
   } else {
     fem::EquilibriumSolver fwd(model.structure());
@@ -585,7 +604,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
           }
           if (pe.status == database::EntryStatus::kConverged)
             have_warm = StartFromStored(model, &cal, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(),
-                                        pe.actuator_status.data(), &warm, &cw);
+                                        pe.actuator_status.data(), &warm, &cw, /*from_radial=*/old != nullptr);
         }
         auto old_converged = [&](int t, int q) {
           return old && old->status[static_cast<size_t>(t) * np + q] == database::EntryStatus::kConverged;

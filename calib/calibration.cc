@@ -96,10 +96,17 @@ void VirtualCalibrator::Reset() {
 
 VirtualCalibrator::~VirtualCalibrator() = default;
 
-fem::EquilibriumSummary VirtualCalibrator::ForwardSolve(const Eigen::VectorXd& strokes_m, double temperature_c, fem::State* state) {
+fem::EquilibriumSummary VirtualCalibrator::ForwardSolve(const Eigen::VectorXd& strokes_m, double temperature_c, fem::State* state,
+                                                        bool from_state) {
   Workspace& w = *ws_;
   if (strokes_m.size() != w.m)
     throw std::invalid_argument(fmt::format("VirtualCalibrator::ForwardSolve: {} strokes, the model has {}", strokes_m.size(), w.m));
+  if (from_state) {
+    if (state->u.size() != w.n)
+      throw std::invalid_argument(fmt::format("VirtualCalibrator::ForwardSolve: the start has {} displacements, the model {}", state->u.size(), w.n));
+    const fem::LoadCase lc = model_.MakeLoadCase(strokes_m, temperature_c);
+    return w.verifier->Solve(lc, lc, state);
+  }
   *state = fem::State{};
   return w.verifier->Solve(model_.BaseLoadCase(), model_.MakeLoadCase(strokes_m, temperature_c), state);
 }

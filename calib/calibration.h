@@ -189,7 +189,9 @@ class VirtualCalibrator {
   // the verification solver (its kept factor changes with it: part of the call
   // history, as a Calibrate call). For the state of a warm start known only by its
   // strokes. Throws std::invalid_argument if the size does not match the model.
-  fem::EquilibriumSummary ForwardSolve(const Eigen::VectorXd& strokes_m, double temperature_c, fem::State* state);
+  // from_state: Newton from *state (a prediction of the equilibrium, sized to the model's
+  // free dofs) instead of the base state.
+  fem::EquilibriumSummary ForwardSolve(const Eigen::VectorXd& strokes_m, double temperature_c, fem::State* state, bool from_state = false);
 
   const models::ReflectorModel& model() const { return model_; }
   const CalibrationOptions& options() const { return options_; }

@@ -115,6 +115,9 @@ CalibrationResult ExtrapolateWithOldChain(const fem::Structure& structure, const
     }
     if (move == 0) continue;
     start.strokes_m[i] += move;
+    // A tracking node stays where the extrapolation put it (on the target, which does not
+    // change with the temperature); a released node follows its actuator.
+    if (start.status[i] == NodeStatus::kTracking) continue;
     // The node's radial direction (from the sphere's centre, the frame's origin).
     const Vec3 radial = last.state.Position(structure, static_cast<int>(i)).normalized();
     for (int c = 0; c < 3; ++c) {

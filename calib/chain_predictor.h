@@ -36,9 +36,11 @@ CalibrationResult ExtrapolateAlongTemperature(const fem::Structure& structure, c
 // T = temperature_c) and w_a the Lagrange weights,
 //     s(T) ~ sum_a w_a s(T_a) + [o(T) - sum_a w_a o(T_a)],
 // i.e. the model's change s - o extrapolated in temperature and added to the old entry:
-// what is left is the difference of two extrapolation errors. Each node's displacements
-// are the new extrapolation's, moved along the node's radial direction by minus the
-// old correction (a node follows its actuator nearly one to one). Where the old
+// what is left is the difference of two extrapolation errors. A tracking node keeps the
+// new extrapolation's displacements (it stays on the target, which does not change with
+// the temperature: moving it with the stroke correction made the start's shape error
+// 3.4e-6 m instead of 2.3e-9 m at (30, 5) deg); a released node is moved along its
+// radial direction by minus its stroke correction (it follows its actuator). Where the old
 // statuses of a node differ among the T_a and T, or where ExtrapolateAlongTemperature
 // keeps the latest entry's values (a status change in the new chain, or a stroke limit),
 // the correction is the old change since the latest entry, o(T) - o(T_last) (none for

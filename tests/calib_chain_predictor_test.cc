@@ -118,10 +118,14 @@ TEST(CalibChainPredictor, WithTheOldChainTheModelChangeIsExtrapolatedAndAddedToT
   for (int i = 0; i < na; ++i) {
     if (i == 13) continue;
     worst = std::max(worst, std::abs(p.strokes_m[i] - nw[2].strokes_m[i]));
-    // Displacements: the new extrapolation moved radially by minus the old correction.
-    const double corr = p.strokes_m[i] - plain.strokes_m[i];
-    const Vec3 radial = nw[1].state.Position(st, i).normalized();
-    for (int c = 0; c < 3; ++c) EXPECT_NEAR(p.state.u[st.Dof(i, c)], plain.state.u[st.Dof(i, c)] - corr * radial[c], 1e-14) << i;
+    // A tracking node's displacements: the new extrapolation's (on the target).
+    for (int c = 0; c < 3; ++c) EXPECT_EQ(p.state.u[st.Dof(i, c)], plain.state.u[st.Dof(i, c)]) << i;
+  }
+  {
+    // Node 13, released at 10 C: the latest entry's position moved radially by minus its stroke change.
+    const double move = o[2][13] - o[1][13];
+    const Vec3 radial = nw[1].state.Position(st, 13).normalized();
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(p.state.u[st.Dof(13, c)], nw[1].state.u[st.Dof(13, c)] - move * radial[c], 1e-15);
   }
   EXPECT_LE(worst, 1e-14);
   // The plain extrapolation misses the old chain's cubic part.
@@ -132,7 +136,9 @@ TEST(CalibChainPredictor, WithTheOldChainTheModelChangeIsExtrapolatedAndAddedToT
   EXPECT_EQ(p.status[13], NodeStatus::kMinTension);
   EXPECT_EQ(p.stress_cable[13], -1);
   for (int i = 0; i < na; ++i)
-    if (i != 13) EXPECT_EQ(p.status[i], nw[1].status[i]) << i;
+    if (i != 13) {
+      EXPECT_EQ(p.status[i], nw[1].status[i]) << i;
+    }
   // A node held at a stroke limit in the new chain keeps its stroke.
   nw[0].status[21] = nw[1].status[21] = NodeStatus::kMaxStroke;
   const CalibrationResult q = ExtrapolateWithOldChain(st, {&nw[0], &nw[1]}, {o[0].data(), o[1].data(), o[2].data()},

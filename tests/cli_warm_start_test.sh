@@ -9,7 +9,9 @@ set -u
 fastcal=$1 py=$2 src=$3
 . "$(dirname "$0")/cli_lib.sh"
 export OPENBLAS_NUM_THREADS=1
-patch="--layout small --small-rings 1 --temperatures-c 20"
+# Four temperatures: the chain's first two entries start from the neighbour plus the old
+# change, the third and fourth from the extrapolation corrected by the old chain's.
+patch="--layout small --small-rings 1 --temperatures-c 10,15,20,25"
 "$fastcal" -q build $patch --threads 2 --out "$work/cold.h5"
 check "cold patch build" "[ $? -eq 0 ]"
 "$fastcal" -q build $patch --threads 2 --warm-start "$work/cold.h5" --out "$work/warm2.h5"
@@ -24,7 +26,7 @@ d = np.abs(s['cold'] - s['warm2']).max(); print('largest warm-cold difference', 
 sys.exit(0 if d < 1e-7 and (a['cold'] == a['warm2']).all() and np.array_equal(s['warm1'], s['warm2']) and (a['warm1'] == a['warm2']).all() else 1)\""
 "$fastcal" -q build --layout small --small-rings 1 --temperatures-c 10,20 --threads 2 --warm-start "$work/cold.h5" --out "$work/bad.h5" 2>"$work/err"
 check "another temperature list is refused with both identities" \
-  "[ $? -ne 0 ] && grep -q 'warm-start .*cold.h5: its layout and temperature list (layout sha256 .*19 apexes x 1 temperatures) differ from this build.s (layout sha256 .*19 apexes x 2 temperatures)' '$work/err' && [ ! -e '$work/bad.h5' ]"
+  "[ $? -ne 0 ] && grep -q 'warm-start .*cold.h5: its layout and temperature list (layout sha256 .*19 apexes x 4 temperatures) differ from this build.s (layout sha256 .*19 apexes x 2 temperatures)' '$work/err' && [ ! -e '$work/bad.h5' ]"
 # kill -9 in the middle of the warm build, then resume: the same table bit for bit.
 "$fastcal" -q build $patch --threads 2 --warm-start "$work/cold.h5" --out "$work/k.h5" & pid=$!
 for i in $(seq 1 1200); do
@@ -40,10 +42,10 @@ check "the resumed warm build completes and equals the uninterrupted one bit for
   "[ $? -eq 0 ] && [ ! -e '$work/k.h5.journal' ] && '$py' '$src/scripts/compare_databases.py' '$work/warm2.h5' '$work/k.h5'"
 # fastcal diff: cold against warm, nothing but rounding; the maps are written.
 "$fastcal" -q diff "$work/cold.h5" "$work/warm2.h5" --out-dir "$work/d" --python "$py"
-check "diff: 19 entries compared, largest change below 1e-7 m, no status change, PNG maps" "[ $? -eq 0 ] && [ -s '$work/d/cap.png' ] && [ -s '$work/d/net.png' ] && '$py' -c \"
+check "diff: 76 entries compared, largest change below 1e-7 m, no status change, PNG maps" "[ $? -eq 0 ] && [ -s '$work/d/cap.png' ] && [ -s '$work/d/net.png' ] && '$py' -c \"
 import json, sys; j = json.load(open('$work/d/diff.json')); e = j['entries']
 h = j['header_differences']
-sys.exit(0 if e['compared'] == 19 and j['stroke_change_m']['max'] < 1e-7 and e['became_failed'] == 0 and e['became_unsafe'] == 0
+sys.exit(0 if e['compared'] == 76 and j['stroke_change_m']['max'] < 1e-7 and e['became_failed'] == 0 and e['became_unsafe'] == 0
   and len(h) == 1 and h[0].startswith('build_options:') and 'warm_start_sha256' in h[0] else 1)\""
 "$fastcal" -q build --layout small --small-rings 1 --temperatures-c 10,20 --threads 2 --out "$work/two.h5" >/dev/null 2>&1
 "$fastcal" -q diff "$work/cold.h5" "$work/two.h5" --out-dir "$work/d2" --no-plot 2>"$work/err"
