@@ -54,9 +54,13 @@ struct BuildOptions {
   CalibrationOptions retry;              // retry of a failed entry (cold start, finer continuation)
   std::string software_version;          // stored in the database; a journal of another version is refused
   // Warm start (issue 16): regenerate from this old database (after a model update). The
-  // chains are the cold build's; each entry starts from its chain neighbour's NEW solution
-  // plus the old database's change between the two entries (docs/measurements.md,
-  // "Regenerating the database"), on the chain's calibrator as the cold build does; an
+  // chains are the cold build's; from an apex's third entry on, each entry starts from the
+  // apex's last new entries extrapolated in temperature plus the old chain's extrapolation
+  // error (ExtrapolateWithOldChain, calib/chain_predictor.h); the first two from the chain
+  // neighbour's NEW solution plus the old database's change between the two entries
+  // (docs/measurements.md, "Regenerating the database"), on the chain's calibrator as the
+  // cold build does (the parent's state by a forward solve from the radially predicted
+  // state); an
   // entry without a new neighbour (the root, or a parent that failed) starts from its old
   // entry (the new model's state at those strokes by a forward solve); an entry whose old
   // entry (or its neighbour's) failed starts as in the cold build. The old database must
