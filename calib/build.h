@@ -54,9 +54,13 @@ struct BuildOptions {
   CalibrationOptions retry;              // retry of a failed entry (cold start, finer continuation)
   std::string software_version;          // stored in the database; a journal of another version is refused
   // Warm start (issue 16): regenerate from this old database (after a model update). The
-  // chains are the cold build's; each entry starts from its chain neighbour's NEW solution
-  // plus the old database's change between the two entries (docs/measurements.md,
-  // "Regenerating the database"), on the chain's calibrator as the cold build does; an
+  // chains are the cold build's; from an apex's third entry on, each entry starts from the
+  // apex's last new entries extrapolated in temperature plus the old chain's extrapolation
+  // error (ExtrapolateWithOldChain, calib/chain_predictor.h); the first two from the chain
+  // neighbour's NEW solution plus the old database's change between the two entries
+  // (docs/measurements.md, "Regenerating the database"), on the chain's calibrator as the
+  // cold build does (the parent's state by a forward solve from the radially predicted
+  // state); an
   // entry without a new neighbour (the root, or a parent that failed) starts from its old
   // entry (the new model's state at those strokes by a forward solve); an entry whose old
   // entry (or its neighbour's) failed starts as in the cold build. The old database must
@@ -96,6 +100,28 @@ struct BuildProgress {
   double elapsed_s = 0;
 };
 
+// The work of the entries computed in this run (load-independent counts, and thread CPU
+// times), summed over the threads: what a warm-started build saves against a cold one
+// (docs/benchmarks.md, "Warm-started regeneration").
+struct BuildWork {
+  long entries = 0;               // calibrations of first attempts
+  long retries = 0;               // entries that needed the retry (a cold start)
+  long newton_iterations = 0;     // CalibrationReport::iterations, first attempts and retries
+  long active_set_rounds = 0;
+  long krylov_iterations = 0;
+  long factorizations = 0;        // preconditioner factorisations (reduced or LU)
+  long lu_factorizations = 0;     // of them, coupled LU
+  long verification_iterations = 0, verification_factorizations = 0;
+  long chain_starts = 0;          // forward solves from the base state at a chain's start (parent or old entry)
+  long chain_start_iterations = 0, chain_start_factorizations = 0;
+  double calibration_cpu_s = 0;   // thread CPU time in Calibrate (with the verification)
+  double verification_s = 0;      // wall time of the verification (part of the above)
+  double prediction_cpu_s = 0;    // thread CPU time forming the starts (extrapolations, old-database corrections)
+  double chain_start_cpu_s = 0;   // thread CPU time of the chain starts' forward solves
+  void Add(const BuildWork& w);
+  std::string BriefReport() const;
+};
+
 struct BuildSummary {
   bool ok = false;
   std::string message;
@@ -105,6 +131,7 @@ struct BuildSummary {
   int entries_failed = 0;
   std::vector<std::string> failures;  // "T=..., apex (az, zen): why"
   double time_s = 0;
+  BuildWork work;  // of the entries computed in this run
   std::string BriefReport() const;
 };
 
