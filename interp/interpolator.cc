@@ -690,6 +690,12 @@ Interpolator::SplineFactors Interpolator::FactorsAt(double temperature_c) const 
   return f;
 }
 
+Interpolator::NodeRows Interpolator::RowsOf(const SplineFactors& f, int p) const {
+  const size_t slab = static_cast<size_t>(np_) * na_, off = static_cast<size_t>(p) * na_;
+  const float* moments = moments_.as<const float>();
+  return {Row(f.j, p), Row(f.j1, p), moments + f.j * slab + off, moments + f.j1 * slab + off, sg_.as<const double>() + off};
+}
+
 void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature_c, Method method, QueryResult* r) const {
   if (!Locate(axis, temperature_c, r)) return;
   r->strokes_m.resize(na_);
@@ -712,19 +718,12 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
     }
   }
   const SplineFactors f = FactorsAt(temperature_c);
-  const size_t slab = static_cast<size_t>(np_) * na_;
   const double* s0 = db_.header.s0_m.data();
-  const float* moments = moments_.as<const float>();
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
     if (w == 0.0) continue;
-    const int p = r->point_ids[k];
-    const size_t off = static_cast<size_t>(p) * na_;
-    const UnalignedDouble* y0 = Row(f.j, p);
-    const UnalignedDouble* y1 = Row(f.j1, p);
-    const float* m0 = moments + f.j * slab + off;
-    const float* m1 = moments + f.j1 * slab + off;
-    const double* g = sg_.as<const double>() + off;
+    const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
+    const auto [y0, y1, m0, m1, g] = RowsOf(f, r->point_ids[k]);
     if (method == Method::kEdgeModel) {
       const double ws[4] = {w * f.fa, w * f.fb, w * f.ca, w * f.cb};
       AddEdgeRows(na_, w, ws, 0.0, nullptr, y0, y1, m0, m1, edge->gain_sg.get() + off, s0, g, s, nullptr);
@@ -801,21 +800,14 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
   const SplineFactors f = FactorsAt(temperature_c);
   const double tr = nt_ >= 2 ? temperature_rate_c_per_s : 0.0;
   const double dfa = -tr / f.h, dfb = tr / f.h, dca = -(3 * f.fa * f.fa - 1) * f.h / 6 * tr, dcb = (3 * f.fb * f.fb - 1) * f.h / 6 * tr;
-  const size_t slab = static_cast<size_t>(np_) * na_;
   // One pass over the four rows of each node for the strokes and their rate. A node of
   // zero weight adds exactly 0 to the strokes (as QueryAxisInto, which skips it) but
   // its shape function's derivative need not vanish.
   const double* s0 = db_.header.s0_m.data();
-  const float* moments = moments_.as<const float>();
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
-    const int p = r->point_ids[k];
-    const size_t off = static_cast<size_t>(p) * na_;
-    const UnalignedDouble* y0 = Row(f.j, p);
-    const UnalignedDouble* y1 = Row(f.j1, p);
-    const float* m0 = moments + f.j * slab + off;
-    const float* m1 = moments + f.j1 * slab + off;
-    const double* g = sg_.as<const double>() + off;
+    const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
+    const auto [y0, y1, m0, m1, g] = RowsOf(f, r->point_ids[k]);
     const double ws[4] = {w * f.fa, w * f.fb, w * f.ca, w * f.cb};
     const double dws[4] = {dw[k] * f.fa + w * dfa, dw[k] * f.fb + w * dfb, dw[k] * f.ca + w * dca, dw[k] * f.cb + w * dcb};
     if (method == Method::kEdgeModel) {

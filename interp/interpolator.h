@@ -244,6 +244,14 @@ class Interpolator {
 
   // The stored strokes S of entry (t, p): A values, possibly unaligned (mapped).
   const database::UnalignedDouble* Row(int t, int p) const { return strokes_.row(static_cast<size_t>(t) * np_ + p); }
+  // What the row kernels read of standard paraboloid p in the spline interval f: S at
+  // T_j and T_j1, their moments, and S_G(P_p) (each A values).
+  struct NodeRows {
+    const database::UnalignedDouble *y0, *y1;
+    const float *m0, *m1;
+    const double* g;
+  };
+  NodeRows RowsOf(const SplineFactors& f, int p) const;
 
   database::Database db_;
   int nt_ = 0, np_ = 0, na_ = 0;
