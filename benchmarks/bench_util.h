@@ -22,15 +22,6 @@ inline double LoadAverage() {
   return in ? l : -1;
 }
 
-// This process's resident memory [MB] (VmRSS of /proc/self/status), or -1 if unreadable.
-inline double RssMb() {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
-  return -1;
-}
-
 // A field of /proc/self/status in MB (e.g. "RssAnon", "RssFile", "VmHWM"), or -1.
 inline double StatusMb(const char* field) {
   std::ifstream in("/proc/self/status");
@@ -40,6 +31,9 @@ inline double StatusMb(const char* field) {
     if (line.rfind(key, 0) == 0) return std::stod(line.substr(key.size())) / 1024.0;
   return -1;
 }
+
+// This process's resident memory [MB] (VmRSS), or -1 if unreadable.
+inline double RssMb() { return StatusMb("VmRSS"); }
 
 // Counts the user-space instructions retired by this thread from construction to Read()
 // (Linux perf events; unlike wall time, independent of the machine's load). Read()
