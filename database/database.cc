@@ -768,11 +768,21 @@ bool TableReadOptions::Check(std::string* why) const {
   return false;
 }
 
-void PrefaultForWrite(void* p, size_t bytes) {
-#ifdef MADV_POPULATE_WRITE
+namespace {
+
+// madvise(advice) over the whole pages covering [p, p + bytes); its result is ignored
+// (the callers' advice only saves faults).
+[[maybe_unused]] void AdvisePages(const void* p, size_t bytes, int advice) {
   const uintptr_t page = 4096, a = reinterpret_cast<uintptr_t>(p) & ~(page - 1);
   const uintptr_t b = (reinterpret_cast<uintptr_t>(p) + bytes + page - 1) & ~(page - 1);
-  ::madvise(reinterpret_cast<void*>(a), b - a, MADV_POPULATE_WRITE);
+  ::madvise(reinterpret_cast<void*>(a), b - a, advice);
+}
+
+}  // namespace
+
+void PrefaultForWrite(void* p, size_t bytes) {
+#ifdef MADV_POPULATE_WRITE
+  AdvisePages(p, bytes, MADV_POPULATE_WRITE);
 #else
   (void)p, (void)bytes;
 #endif
@@ -785,9 +795,7 @@ namespace {
 // no-op where unsupported or if it fails (the reads then fault as usual).
 void PrefaultForRead(const void* p, size_t bytes) {
 #ifdef MADV_POPULATE_READ
-  const uintptr_t page = 4096, a = reinterpret_cast<uintptr_t>(p) & ~(page - 1);
-  const uintptr_t b = (reinterpret_cast<uintptr_t>(p) + bytes + page - 1) & ~(page - 1);
-  ::madvise(reinterpret_cast<void*>(a), b - a, MADV_POPULATE_READ);
+  AdvisePages(p, bytes, MADV_POPULATE_READ);
 #else
   (void)p, (void)bytes;
 #endif
