@@ -11,6 +11,8 @@
 #include <fstream>
 #include <string>
 
+#include "util/process.h"
+
 namespace fastcal::bench {
 
 // The 1-minute load average (/proc/loadavg), or -1 if unreadable: printed by every
@@ -24,12 +26,8 @@ inline double LoadAverage() {
 
 // A field of /proc/self/status in MB (e.g. "RssAnon", "RssFile", "VmHWM"), or -1.
 inline double StatusMb(const char* field) {
-  std::ifstream in("/proc/self/status");
-  const std::string key = std::string(field) + ":";
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind(key, 0) == 0) return std::stod(line.substr(key.size())) / 1024.0;
-  return -1;
+  const double kb = util::ProcStatusField(field);
+  return kb < 0 ? -1 : kb / 1024.0;
 }
 
 // This process's resident memory [MB] (VmRSS), or -1 if unreadable.

@@ -36,13 +36,7 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 // Threads of this process (/proc/self/status), to show the open leaves none behind.
-int ThreadCount() {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("Threads:", 0) == 0) return std::stoi(line.substr(8));
-  return -1;
-}
+int ThreadCount() { return static_cast<int>(util::ProcStatusField("Threads")); }
 
 }  // namespace
 

@@ -269,11 +269,8 @@ TEST(ServiceReload, ResidentMemoryIsStableOverAHundredThousandQueries) {
   int port = -1;
   ASSERT_EQ(::read(port_pipe[0], &port, sizeof port), static_cast<ssize_t>(sizeof port));
   auto child_rss_mb = [child] {
-    std::ifstream in("/proc/" + std::to_string(child) + "/status");
-    std::string line;
-    while (std::getline(in, line))
-      if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
-    return -1.0;
+    const double kb = util::ProcStatusField("VmRSS", child);
+    return kb < 0 ? -1 : kb / 1024.0;
   };
   std::atomic<int> failures{0};
   auto run = [&](int n, int seed, int clients) {

@@ -6,6 +6,7 @@
 #include "interp/interpolator.h"
 #include "service/server.h"
 #include "tests/synthetic_database.h"
+#include "util/process.h"
 
 #include <httplib.h>
 #include <nlohmann/json.hpp>
@@ -168,12 +169,10 @@ inline std::vector<Probe> ValidProbes(const interp::Interpolator& ip, int n, uns
   return out;
 }
 
+// This process's resident memory [MB] (VmRSS), or -1 if unreadable.
 inline double RssMb() {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
-  return -1;
+  const double kb = util::ProcStatusField("VmRSS");
+  return kb < 0 ? -1 : kb / 1024.0;
 }
 
 }  // namespace fastcal::service::testing

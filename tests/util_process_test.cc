@@ -8,6 +8,9 @@
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+#include <vector>
+
+#include <unistd.h>
 
 namespace fastcal::util {
 namespace {
@@ -92,6 +95,24 @@ TEST(UtilProcess, RefusesBadArguments) {
   o.timeout_s = 0;
   o.output = RunProgramOptions::Output::kFile;
   EXPECT_THROW(RunProgram({"/bin/true"}, o), std::invalid_argument);
+}
+
+TEST(UtilProcess, ReadsFieldsOfProcStatus) {
+  // This process: at least the test's own thread; resident memory grows when 64 MB are
+  // touched (the kernel's own accounting, so the figure can only be checked loosely).
+  EXPECT_GE(ProcStatusField("Threads"), 1);
+  const double before_kb = ProcStatusField("VmRSS");
+  ASSERT_GT(before_kb, 0);
+  std::vector<char> block(64 << 20, 1);
+  const double after_kb = ProcStatusField("VmRSS");
+  EXPECT_GT(after_kb, before_kb + 32 * 1024) << "64 MB touched: " << before_kb << " kB -> " << after_kb << " kB";
+  EXPECT_EQ(block[block.size() / 2], 1);
+  // Another process by pid, a field that does not exist, a process that does not exist.
+  EXPECT_GT(ProcStatusField("VmRSS", static_cast<int>(::getppid())), 0);
+  EXPECT_EQ(ProcStatusField("NoSuchField"), -1);
+  EXPECT_EQ(ProcStatusField("VmRSS", 1 << 30), -1);
+  // A field whose value is not a number.
+  EXPECT_EQ(ProcStatusField("Name"), -1);
 }
 
 }  // namespace

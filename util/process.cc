@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <stdexcept>
 #include <thread>
 
@@ -178,6 +179,21 @@ RunProgramResult RunProgram(const std::vector<std::string>& argv, const RunProgr
     res.message = fmt::format("{} was ended by signal {} ({})", argv[0], res.signal, strsignal(res.signal));
   }
   return res;
+}
+
+double ProcStatusField(const char* field, int pid) {
+  std::ifstream in(pid == 0 ? std::string("/proc/self/status") : fmt::format("/proc/{}/status", pid));
+  const std::string key = std::string(field) + ":";
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind(key, 0) == 0) {
+      try {
+        return std::stod(line.substr(key.size()));
+      } catch (const std::exception&) {
+        return -1;
+      }
+    }
+  return -1;
 }
 
 }  // namespace fastcal::util

@@ -43,4 +43,9 @@ struct RunProgramResult {
 // std::invalid_argument for an empty argv or options that fail Check().
 RunProgramResult RunProgram(const std::vector<std::string>& argv, const RunProgramOptions& options = {});
 
+// The number of a field of /proc/PID/status (pid 0: this process), e.g. "VmRSS",
+// "RssAnon", "VmHWM" (in kB, as the kernel writes them) or "Threads" (a count); -1 if
+// the file or the field is not there (another system, an ended process).
+double ProcStatusField(const char* field, int pid = 0);
+
 }  // namespace fastcal::util
