@@ -8,6 +8,7 @@
 #include "interp/interpolator.h"
 
 #include "database/database.h"
+#include "tests/strokes_rewrite.h"
 #include "tests/synthetic_database.h"
 
 #include <gtest/gtest.h>
@@ -129,38 +130,6 @@ TEST(InterpMappedOpen, AtTheKnotsTheInitialMethodIsThePreviousStoredTableFormula
   fs::remove(s.path);
 }
 
-// Rewrites /strokes_m (chunks [1][16][A], Fletcher-32, as the writer does) after a
-// 3-byte dataset so that the chunks land at addresses that are not 8-byte aligned.
-void RewriteUnaligned(const std::string& path) {
-  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-  ASSERT_GE(f, 0);
-  hid_t ds = H5Dopen2(f, "strokes_m", H5P_DEFAULT);
-  const hid_t space = H5Dget_space(ds);
-  hsize_t dims[3];
-  H5Sget_simple_extent_dims(space, dims, nullptr);
-  std::vector<double> v(dims[0] * dims[1] * dims[2]);
-  ASSERT_GE(H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
-  H5Dclose(ds);
-  H5Ldelete(f, "strokes_m", H5P_DEFAULT);
-  const hsize_t three = 3;
-  const hid_t pad_space = H5Screate_simple(1, &three, nullptr);
-  const hid_t pad = H5Dcreate2(f, "pad", H5T_NATIVE_UINT8, pad_space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-  const unsigned char bytes[3] = {1, 2, 3};
-  ASSERT_GE(H5Dwrite(pad, H5T_NATIVE_UINT8, H5S_ALL, H5S_ALL, H5P_DEFAULT, bytes), 0);
-  H5Dclose(pad);
-  H5Sclose(pad_space);
-  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
-  const hsize_t chunk[3] = {1, 16, dims[2]};
-  H5Pset_chunk(dcpl, 3, chunk);
-  H5Pset_fletcher32(dcpl);
-  ds = H5Dcreate2(f, "strokes_m", H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
-  ASSERT_GE(H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
-  H5Dclose(ds);
-  H5Pclose(dcpl);
-  H5Sclose(space);
-  H5Fclose(f);
-}
-
 int UnalignedChunks(const std::string& path) {
   const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   const hid_t ds = H5Dopen2(f, "strokes_m", H5P_DEFAULT);
@@ -184,7 +153,8 @@ int UnalignedChunks(const std::string& path) {
 
 TEST(InterpMappedOpen, ChunksAtUnalignedAddressesAreMappedAndGiveTheSameBits) {
   const SyntheticDb s = MakeSynthetic("m_unaligned");
-  RewriteUnaligned(s.path);
+  // Chunks [1][16][A] with Fletcher-32, as the writer makes them, after a 3-byte dataset.
+  testing::RewriteStrokes(s.path, {16, 0, true, 3});
   ASSERT_GT(UnalignedChunks(s.path), 0) << "the rewrite did not produce unaligned chunks; the test would not test them";
   OpenSummary sum;
   const auto mapped = Interpolator::Open(s.path, {}, &sum);

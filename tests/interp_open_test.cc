@@ -5,6 +5,7 @@
 #include "interp/interpolator.h"
 
 #include "database/database.h"
+#include "tests/strokes_rewrite.h"
 #include "tests/synthetic_database.h"
 
 #include <gtest/gtest.h>
@@ -21,36 +22,6 @@ namespace fastcal::interp {
 namespace {
 
 namespace fs = std::filesystem;
-
-// Rewrites /strokes_m with another storage layout (chunk {1, chunk_points, A} or
-// contiguous if chunk_points == 0; deflate_level > 0: shuffle + deflate).
-void RewriteStrokes(const std::string& path, int chunk_points, int deflate_level) {
-  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-  ASSERT_GE(f, 0);
-  hid_t ds = H5Dopen2(f, "strokes_m", H5P_DEFAULT);
-  const hid_t space = H5Dget_space(ds);
-  hsize_t dims[3];
-  H5Sget_simple_extent_dims(space, dims, nullptr);
-  std::vector<double> v(dims[0] * dims[1] * dims[2]);
-  ASSERT_GE(H5Dread(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
-  H5Dclose(ds);
-  H5Ldelete(f, "strokes_m", H5P_DEFAULT);
-  const hid_t dcpl = H5Pcreate(H5P_DATASET_CREATE);
-  if (chunk_points > 0) {
-    const hsize_t chunk[3] = {1, hsize_t(chunk_points), dims[2]};
-    H5Pset_chunk(dcpl, 3, chunk);
-    if (deflate_level > 0) {
-      H5Pset_shuffle(dcpl);
-      H5Pset_deflate(dcpl, deflate_level);
-    }
-  }
-  ds = H5Dcreate2(f, "strokes_m", H5T_IEEE_F64LE, space, H5P_DEFAULT, dcpl, H5P_DEFAULT);
-  ASSERT_GE(H5Dwrite(ds, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
-  H5Dclose(ds);
-  H5Pclose(dcpl);
-  H5Sclose(space);
-  H5Fclose(f);
-}
 
 // File offset and size of the k-th stored chunk of a dataset.
 std::pair<haddr_t, hsize_t> ChunkLocation(const std::string& path, const char* name, hsize_t k) {
@@ -125,11 +96,11 @@ TEST(InterpOpen, EveryLayoutAndThreadCountGivesTheSameInterpolator) {
   }
   // Chunks of 5 points (the status table's 16-point chunks then go through H5Dread),
   // unfiltered 7-point chunks, and a contiguous table (H5Dread block by block).
-  RewriteStrokes(packed.path, 5, 1);
+  testing::RewriteStrokes(packed.path, {5, 1});
   same(packed.path, 2, "shuffle+deflate(1)", true);
-  RewriteStrokes(packed.path, 7, 0);
+  testing::RewriteStrokes(packed.path, {7, 0});
   same(packed.path, 2, "none", true);
-  RewriteStrokes(packed.path, 0, 0);
+  testing::RewriteStrokes(packed.path, {0, 0});
   same(packed.path, 2, "none", false);
   // ReadDatabase (the whole tables, for info and merge) through the same reader.
   const database::Database a = database::ReadDatabase(plain.path), b = database::ReadDatabase(packed.path);
