@@ -6,6 +6,7 @@
 #include "database/journal.h"
 #include "database/temperature_list.h"
 #include "util/file.h"
+#include "util/utc_time.h"
 
 #include <omp.h>
 #include <time.h>
@@ -422,13 +423,6 @@ CalibrationResult PredictFromOld(const models::ReflectorModel& model, const Cali
   return start;
 }
 
-std::string NowUtc() {
-  const std::time_t t = std::time(nullptr);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
-  return buf;
-}
-
 }  // namespace
 
 BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& layout, const std::vector<double>& temps,
@@ -527,7 +521,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         have[static_cast<size_t>(e.t_index) * np + e.p_index] = true;
       }
   }
-  h.created_utc = NowUtc();
+  h.created_utc = util::UtcNow();
 
   std::vector<int> parent, depth;
   LayoutTree(layout, &parent, &depth);

@@ -7,6 +7,7 @@
 #include "database/temperature_list.h"
 #include "geometry/paraboloid.h"
 #include "util/file.h"
+#include "util/utc_time.h"
 
 #include <hdf5.h>
 #include <hdf5_hl.h>
@@ -203,13 +204,6 @@ void AttachScales(const Ctx& c, hid_t file, const std::vector<std::string>& targ
   }
 }
 
-std::string NowUtc() {
-  const std::time_t t = std::time(nullptr);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
-  return buf;
-}
-
 }  // namespace
 
 const std::vector<std::string>& ActuatorStatusCodeNames() {
@@ -294,7 +288,7 @@ void WriteDatabase(const std::string& path, const DatabaseHeader& h, const std::
       SetStringAttr(c, file, "model_sha256", h.model_sha256);
       SetStringAttr(c, file, "layout_sha256", h.layout_sha256);
       SetStringAttr(c, file, "created_utc", h.created_utc);
-      SetStringAttr(c, file, "finished_utc", complete ? (h.finished_utc.empty() ? NowUtc() : h.finished_utc) : "");
+      SetStringAttr(c, file, "finished_utc", complete ? (h.finished_utc.empty() ? util::UtcNow() : h.finished_utc) : "");
       SetIntAttr(c, file, "complete", complete ? 1 : 0);
       SetStringAttr(c, file, "shard", h.shard);
       SetStringAttr(c, file, "description",

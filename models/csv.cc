@@ -1,4 +1,5 @@
 #include "models/csv.h"
+#include "util/csv_table.h"
 
 #include <cerrno>
 #include <cmath>
@@ -12,15 +13,6 @@
 namespace fastcal::models {
 
 namespace {
-
-std::vector<std::string> Split(const std::string& s) {
-  std::vector<std::string> out;
-  std::string cell;
-  std::istringstream in(s);
-  while (std::getline(in, cell, ',')) out.push_back(cell);
-  if (!s.empty() && s.back() == ',') out.emplace_back();
-  return out;
-}
 
 std::string Join(const std::vector<std::string>& v) {
   std::string s;
@@ -43,7 +35,7 @@ CsvTable CsvTable::Read(const std::string& path, const std::vector<std::string>&
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (lineno == 1 && line.size() >= 3 && line.compare(0, 3, "\xEF\xBB\xBF") == 0) line.erase(0, 3);
     if (line.empty()) continue;
-    auto cells = Split(line);
+    auto cells = util::SplitCsvLine(line);
     if (!have_header) {
       if (cells != expected)
         throw std::runtime_error(fmt::format("{}: line {}: header is '{}', expected '{}'", path, lineno, line, Join(expected)));

@@ -6,6 +6,7 @@
 #include "database/database.h"
 #include "geometry/paraboloid.h"
 #include "interp/interpolator.h"
+#include "util/utc_time.h"
 
 #include <fmt/compile.h>
 #include <fmt/format.h>
@@ -106,15 +107,6 @@ struct Server::Loaded {
 
 namespace {
 
-std::string NowUtc() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 double Seconds(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); }
 
 // A refusal of a reload with its HTTP status.
@@ -186,7 +178,7 @@ std::shared_ptr<const Server::Loaded> OpenVerified(const std::string& path, cons
   out->path = path;
   out->limits = limits;
   out->failed_entries = failed;
-  out->loaded_utc = NowUtc();
+  out->loaded_utc = util::UtcNow();
   out->identity_json = json{
       {"file", name},
       {"model_name", h.model_name},
@@ -1044,7 +1036,7 @@ ReloadSummary Server::Reload(const ReloadRequest& request) {
   metrics_.CountReload(s.ok);
   {
     std::lock_guard<std::mutex> l(last_reload_mutex_);
-    last_reload_ = NowUtc() + ": " + s.BriefReport();
+    last_reload_ = util::UtcNow() + ": " + s.BriefReport();
   }
   if (s.ok)
     spdlog::info("{}", s.BriefReport());

@@ -36,6 +36,7 @@ fastcal_test(util_process_test unit fastcal_util)
 fastcal_test(util_csv_table_test unit fastcal_util)
 fastcal_test(util_random_test unit fastcal_util)
 fastcal_test(util_file_test unit fastcal_util)
+fastcal_test(util_utc_time_test unit fastcal_util)
 # geometry/, linalg/
 fastcal_test(geometry_paraboloid_test unit fastcal_geometry)
 fastcal_test(geometry_sphere_test unit fastcal_geometry)

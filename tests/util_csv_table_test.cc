@@ -39,5 +39,21 @@ TEST(UtilCsvTable, RefusesBadColumns) {
   EXPECT_THROW(CsvTable({"a,b"}), std::invalid_argument);
 }
 
+TEST(UtilCsvTable, SplitsALineIntoItsCells) {
+  using V = std::vector<std::string>;
+  EXPECT_EQ(SplitCsvLine("a,b,c"), (V{"a", "b", "c"}));
+  EXPECT_EQ(SplitCsvLine("a,,c"), (V{"a", "", "c"}));
+  EXPECT_EQ(SplitCsvLine("a,b,"), (V{"a", "b", ""}));
+  EXPECT_EQ(SplitCsvLine(",a"), (V{"", "a"}));
+  EXPECT_EQ(SplitCsvLine("one"), (V{"one"}));
+  EXPECT_EQ(SplitCsvLine(""), V{});
+  // What CsvTable writes reads back cell for cell.
+  CsvTable t({"x", "y", "z"});
+  t.NewRow().Set("x", "1.5").Set("z", 7);
+  const std::string text = t.Text();
+  const std::string row = text.substr(text.find('\n') + 1, text.size() - text.find('\n') - 2);
+  EXPECT_EQ(SplitCsvLine(row), (V{"1.5", "", "7"}));
+}
+
 }  // namespace
 }  // namespace fastcal::util

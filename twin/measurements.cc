@@ -5,6 +5,7 @@
 #include "models/csv.h"
 #include "twin/site_calibration.h"
 #include "util/file.h"
+#include "util/csv_table.h"
 
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
@@ -24,15 +25,6 @@ namespace fastcal::twin {
 namespace {
 
 const char* const kColumns = "kind,target,x_m,y_m,z_m,sigma_m,epoch_utc,ambient_temperature_c,station";
-
-std::vector<std::string> Split(const std::string& s) {
-  std::vector<std::string> out;
-  std::string cell;
-  std::istringstream in(s);
-  while (std::getline(in, cell, ',')) out.push_back(cell);
-  if (!s.empty() && s.back() == ',') out.emplace_back();
-  return out;
-}
 
 std::string Trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t\r");
@@ -110,7 +102,7 @@ Survey ReadSurvey(const std::string& path, const models::ReflectorModel& model, 
     }
     if (text[0] == '#') {
       if (columns_seen) Fail(path, line, "a header line after the column names");
-      const std::vector<std::string> kv = Split(text.substr(1));
+      const std::vector<std::string> kv = util::SplitCsvLine(text.substr(1));
       if (kv.size() != 2) Fail(path, line, fmt::format("a header line must be '# key,value', found '{}'", text));
       const std::string key = Trim(kv[0]), value = Trim(kv[1]);
       static const std::vector<std::string> kKeys = {
@@ -126,7 +118,7 @@ Survey ReadSurvey(const std::string& path, const models::ReflectorModel& model, 
       columns_seen = true;
       continue;
     }
-    const std::vector<std::string> c = Split(text);
+    const std::vector<std::string> c = util::SplitCsvLine(text);
     if (c.size() != 9) Fail(path, line, fmt::format("{} cells, the format has 9 ({})", c.size(), kColumns));
     SurveyRow r;
     r.line = line;

@@ -1,5 +1,6 @@
 #include "util/csv_table.h"
 
+#include <sstream>
 #include <stdexcept>
 
 namespace fastcal::util {
@@ -49,6 +50,15 @@ std::string CsvTable::Text() const {
   };
   line(columns_);
   for (const auto& r : rows_) line(r);
+  return out;
+}
+
+std::vector<std::string> SplitCsvLine(const std::string& line) {
+  std::vector<std::string> out;
+  std::string cell;
+  std::istringstream in(line);
+  while (std::getline(in, cell, ',')) out.push_back(cell);
+  if (!line.empty() && line.back() == ',') out.emplace_back();
   return out;
 }
 

@@ -47,4 +47,8 @@ class CsvTable {
   std::vector<std::vector<bool>> set_;
 };
 
+// The cells of one line of such a table (no quoting, as above): split at every comma; a
+// trailing comma gives a last empty cell, an empty line no cell.
+std::vector<std::string> SplitCsvLine(const std::string& line);
+
 }  // namespace fastcal::util
