@@ -2,8 +2,13 @@
 // full-size synthetic database (benchmarks/synthetic_full_database.h).
 //
 // Usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N] [--edge-released-radius-edges R]
-//                    [--edge-gap-radius-edges G]
+//                    [--edge-gap-radius-edges G] [--dump-bits FILE | --compare-bits FILE] [--bits-only]
 //   --open-only: measure the open (time, its breakdown, memory) and stop;
+//   --dump-bits FILE: write a hash of the strokes (QueryAxisInto) and of the strokes and
+//     rates (QueryRateInto) of every method at a fixed set of apexes (the tracking path,
+//     random apexes, standard paraboloids at and between knots, points on triangle edges)
+//     to FILE; --compare-bits FILE: compare them with FILE (written by another build) and
+//     report every query whose bits differ (exit status 3 if any); --bits-only: stop after that;
 //   --edge-released-radius-edges / --edge-gap-radius-edges: the edge-model fit's
 //     (interp::EdgeModelOptions; 0 turns the released branches / local gaps off);
 //   --open-threads N: worker threads of the open (default 0: all cores).
@@ -22,8 +27,10 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <random>
 #include <string>
 #include <vector>
@@ -44,12 +51,69 @@ int ThreadCount() {
   return -1;
 }
 
+// FNV-1a of the bytes of n doubles (bit-for-bit comparisons between builds).
+std::uint64_t HashDoubles(const double* x, int n, std::uint64_t h = 1469598103934665603ull) {
+  const unsigned char* b = reinterpret_cast<const unsigned char*>(x);
+  for (size_t i = 0; i < static_cast<size_t>(n) * sizeof(double); ++i) h = (h ^ b[i]) * 1099511628211ull;
+  return h;
+}
+
+// One line per (apex, method): kind, index, method, status of QueryAxisInto, the hash of
+// its strokes, the hash of QueryRateInto's strokes and of its rates (0 when refused).
+std::vector<std::string> BitLines(const interp::Interpolator& ip, int tracking_queries) {
+  std::vector<std::string> lines;
+  const auto& L = ip.header().layout;
+  const auto& tk = ip.header().temperatures_c;
+  struct Apex {
+    std::string kind;
+    Eigen::Vector3d axis;
+    double t_c;
+  };
+  std::vector<Apex> apexes;
+  for (int k = 0; k < tracking_queries; ++k)
+    apexes.push_back({"tracking", geometry::AxisFromPointing(20.0 + 0.005 * k, 2.0 + 36.0 * k / tracking_queries), 5.0 + 10.0 * k / tracking_queries});
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> uaz(0, 360), ucos(std::cos(40 * M_PI / 180), 1), u01(0, 1);
+  for (int k = 0; k < 2000; ++k) {
+    const double zen = std::acos(ucos(rng)) * 180 / M_PI;
+    apexes.push_back({"random", geometry::AxisFromPointing(uaz(rng), zen), tk.front() + (tk.back() - tk.front()) * u01(rng)});
+  }
+  const int np = static_cast<int>(L.points.size()), nt = static_cast<int>(tk.size());
+  for (int p = 0; p < np; p += std::max(1, np / 600)) {
+    apexes.push_back({"point_at_knot", L.points[p].direction, tk[p % nt]});
+    if (nt >= 2) apexes.push_back({"point_between_knots", L.points[p].direction, 0.5 * (tk[p % (nt - 1)] + tk[p % (nt - 1) + 1])});
+  }
+  const int nt_tri = static_cast<int>(L.triangles.size());
+  for (int t = 0; t < nt_tri; t += std::max(1, nt_tri / 600))
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d a = L.points[L.triangles[t][k]].direction, b = L.points[L.triangles[t][(k + 1) % 3]].direction;
+      apexes.push_back({"edge", (a + u01(rng) * (b - a)).normalized(), tk.front() + (tk.back() - tk.front()) * u01(rng)});
+    }
+  interp::QueryResult r, rr;
+  Eigen::VectorXd rate;
+  for (size_t i = 0; i < apexes.size(); ++i)
+    for (const interp::Method m : {interp::Method::kInitial, interp::Method::kImproved, interp::Method::kEdgeModel}) {
+      const Apex& x = apexes[i];
+      ip.QueryAxisInto(x.axis, x.t_c, m, &r);
+      const Eigen::Vector3d dp = 1e-4 * x.axis.unitOrthogonal() + 0.3e-4 * x.axis.cross(x.axis.unitOrthogonal());
+      ip.QueryRateInto(x.axis, dp, x.t_c, 1e-3, m, &rr, &rate);
+      const bool ok = r.ok() && rr.ok();
+      std::ostringstream os;
+      os << x.kind << ' ' << i << ' ' << interp::MethodName(m) << ' ' << static_cast<int>(r.status) << ' '
+         << (ok ? HashDoubles(r.strokes_m.data(), ip.num_actuators()) : 0) << ' '
+         << (ok ? HashDoubles(rr.strokes_m.data(), ip.num_actuators()) : 0) << ' ' << (ok ? HashDoubles(rate.data(), ip.num_actuators()) : 0);
+      lines.push_back(os.str());
+    }
+  return lines;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   std::string path = (std::filesystem::temp_directory_path() / "fastcal_query_bench.h5").string();
   int queries = 20000;
-  bool keep = false, open_only = false;
+  bool keep = false, open_only = false, bits_only = false;
+  std::string dump_bits, compare_bits;
   int open_threads = 0;
   fastcal::interp::EdgeModelOptions edge;
   for (int i = 1; i < argc; ++i) {
@@ -61,6 +125,12 @@ int main(int argc, char** argv) {
       keep = true;
     else if (!std::strcmp(argv[i], "--open-only"))
       open_only = true;
+    else if (!std::strcmp(argv[i], "--dump-bits") && i + 1 < argc)
+      dump_bits = argv[++i];
+    else if (!std::strcmp(argv[i], "--compare-bits") && i + 1 < argc)
+      compare_bits = argv[++i];
+    else if (!std::strcmp(argv[i], "--bits-only"))
+      bits_only = true;
     else if (!std::strcmp(argv[i], "--open-threads") && i + 1 < argc)
       open_threads = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--edge-released-radius-edges") && i + 1 < argc)
@@ -70,7 +140,7 @@ int main(int argc, char** argv) {
     else {
       std::fprintf(stderr,
                    "usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N] [--edge-released-radius-edges R] "
-                   "[--edge-gap-radius-edges G]\n");
+                   "[--edge-gap-radius-edges G] [--dump-bits FILE | --compare-bits FILE] [--bits-only]\n");
       return 2;
     }
   }
@@ -124,6 +194,35 @@ int main(int argc, char** argv) {
   std::printf("  edge-model fit (on first use, not part of the open): %.2f s, tables now %.0f MB, resident memory %.0f MB\n  %s\n",
               std::chrono::duration<double>(Clock::now() - t_fit).count(), ip->table_bytes() / 1048576.0, bench::RssMb(),
               ip->edge_model().summary.BriefReport().c_str());
+  if (!dump_bits.empty() || !compare_bits.empty()) {
+    const std::vector<std::string> lines = BitLines(*ip, 2000);
+    if (!dump_bits.empty()) {
+      std::ofstream out(dump_bits);
+      for (const auto& l : lines) out << l << '\n';
+      if (!out) {
+        std::fprintf(stderr, "query_bench: cannot write %s\n", dump_bits.c_str());
+        return 1;
+      }
+      std::printf("bits: %zu (apex, method) hashes written to %s\n", lines.size(), dump_bits.c_str());
+    } else {
+      std::ifstream in(compare_bits);
+      if (!in) {
+        std::fprintf(stderr, "query_bench: cannot read %s\n", compare_bits.c_str());
+        return 1;
+      }
+      std::vector<std::string> old;
+      for (std::string l; std::getline(in, l);) old.push_back(l);
+      size_t differ = 0;
+      for (size_t i = 0; i < std::max(old.size(), lines.size()); ++i)
+        if (i >= old.size() || i >= lines.size() || old[i] != lines[i]) {
+          if (++differ <= 20)
+            std::printf("bits differ: old '%s' new '%s'\n", i < old.size() ? old[i].c_str() : "-", i < lines.size() ? lines[i].c_str() : "-");
+        }
+      std::printf("bits: %zu (apex, method) hashes compared with %s: %zu differ\n", lines.size(), compare_bits.c_str(), differ);
+      if (differ) return 3;
+    }
+    if (bits_only) return 0;
+  }
 
   // Random apexes over the cap and random temperatures inside the range.
   std::mt19937 rng(7);
