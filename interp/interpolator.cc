@@ -176,6 +176,50 @@ void GeometricKernel(int n, const geometry::Paraboloid& para, const double* __re
   }
 }
 
+// The edge-model method's first terms for every actuator, in one pass over the node
+// directions (docs/interpolation.md "The edge-model method", "Its cost"): with c = node .
+// n and S_G = -d(theta) inside the aperture (c >= cos_rim, the paraboloid's) else 0,
+//   s = S0 + S_G + float(kappa S_G) + z,
+// and, if v, v = (inside ? -(1 + kappa) rho'(c) node . dn : 0) + z, where z = +0 for the
+// actuators whose membership at the apex (c >= cos_rim_h, the database's rim) is not
+// that of all six nodes of the triangle (tm: 0 / 1 all outside / inside, 2 mixed) and -0
+// (the identity of IEEE addition) elsewhere: the steps' sum, added afterwards for the
+// actuators of the triangle's step list only (AddEdgeSteps), is +0 for the others, and
+// adding that +0 is what turns a -0 into +0 (the same bits as adding the sum to every
+// actuator whose membership differs). Branch-free (rho is defined for every |c| <= 1) so
+// that it vectorises; the same IEEE operations as Interpolator::GeometricStrokes and
+// Paraboloid::RhoPrime.
+FASTCAL_QUERY_CLONES
+void EdgeGeometricKernel(int n, const geometry::Paraboloid& para, double cos_rim_h, const double* __restrict x, const double* __restrict y,
+                         const double* __restrict z, const double* __restrict s0, const double* __restrict kappa,
+                         const std::uint8_t* __restrict tm, const double dn[3], double* __restrict s, double* __restrict v) {
+  const double cos_rim = para.rim_cos(), r = para.sphere_radius_m();
+  const double n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
+  if (v) {
+    const double d0 = dn[0], d1 = dn[1], d2 = dn[2];
+    for (int a = 0; a < n; ++a) {
+      const double c = x[a] * n0 + y[a] * n1 + z[a] * n2, dc = x[a] * d0 + y[a] * d1 + z[a] * d2;
+      double rho, rho_prime;
+      para.RhoAndPrime(c, &rho, &rho_prime);
+      const bool in = c >= cos_rim;
+      const double g = in ? -(rho - r) : 0.0;  // -para.Deviation(c)
+      const double zero = static_cast<int>(c >= cos_rim_h) != tm[a] ? 0.0 : -0.0;
+      s[a] = s0[a] + g + static_cast<double>(static_cast<float>(kappa[a] * g)) + zero;
+      v[a] = (in ? -(1.0 + kappa[a]) * rho_prime * dc : 0.0) + zero;
+    }
+  } else {
+    for (int a = 0; a < n; ++a) {
+      const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;
+      const double g = c >= cos_rim ? -para.Deviation(c) : 0.0;
+      const double zero = static_cast<int>(c >= cos_rim_h) != tm[a] ? 0.0 : -0.0;
+      s[a] = s0[a] + g + static_cast<double>(static_cast<float>(kappa[a] * g)) + zero;
+    }
+  }
+}
+
+// True if the released branches have records in triangle t.
+bool HasReleasedRecords(const ReleasedBranches& rb, int t) { return !rb.tri_begin.empty() && rb.tri_begin[t] != rb.tri_begin[t + 1]; }
+
 }  // namespace
 
 std::string OpenSummary::BriefReport() const {
@@ -345,6 +389,23 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
     std::vector<float>& st = state->model.step_m;
     for (size_t i = 0; i < st.size(); ++i) st[i] = static_cast<float>(static_cast<double>(st[i]) + state->model.gap_m[i]);
     state->model.gap_m = {};
+  }
+  // The triangles' step lists (EdgeState::lists), from the final steps (gaps included).
+  {
+    EdgeState::TriangleLists& tl = state->lists;
+    const std::vector<float>& st = state->model.step_m;
+    tl.begin.assign(L.triangles.size() + 1, 0);
+    for (size_t t = 0; t < L.triangles.size(); ++t) {
+      const std::uint8_t* tm = state->tri_membership.get() + t * na_;
+      for (int a = 0; a < na_; ++a) {
+        bool listed = tm[a] == 2;
+        for (int k = 0; k < 6 && !listed; ++k) listed = st[static_cast<size_t>(L.triangles[t][k]) * na_ + a] != 0.0f;
+        if (!listed) continue;
+        tl.actuator.push_back(a);
+        tl.membership.push_back(tm[a]);
+      }
+      tl.begin[t + 1] = static_cast<int>(tl.actuator.size());
+    }
   }
   state->gain_sg.reset(new float[pa]);
   const std::vector<double>& kappa = state->model.kappa;
@@ -516,7 +577,7 @@ size_t Interpolator::table_bytes() const {
                  strokes_.rows.size() * sizeof(void*);
   if (const EdgeState* e = edge_ready_.load(std::memory_order_acquire))
     bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) + pa * sizeof(float) /* gain_sg */ +
-             db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->released.bytes();
+             db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->lists.bytes() + e->released.bytes();
   return bytes;
 }
 
@@ -534,21 +595,25 @@ void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out, do
   }
 }
 
-void Interpolator::AddEdgeSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w,
-                                const double* cos_p, double* out) const {
-  const double cos_rim = rim_cos_;
-  const std::uint8_t* tm = edge.tri_membership.get() + static_cast<size_t>(triangle) * na_;
+void Interpolator::AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloid& para, int triangle, const std::array<int, 6>& ids,
+                                const std::array<double, 6>& w, double* out) const {
+  const double cos_rim = rim_cos_, n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
+  const double *x = node_x_.data(), *y = node_y_.data(), *z = node_z_.data();
   const float* st[6];
   const std::uint8_t* in[6];
   for (int k = 0; k < 6; ++k) {
     st[k] = edge.model.step_m.data() + static_cast<size_t>(ids[k]) * na_;
     in[k] = inside_.get() + static_cast<size_t>(ids[k]) * na_;
   }
-  for (int a = 0; a < na_; ++a) {
-    // tm: 0 (1) if all six nodes are outside (inside), 2 if mixed; nothing to add
-    // where the apex's membership is that of all six nodes.
-    const int hp = cos_p[a] >= cos_rim;
-    if (hp == tm[a]) continue;
+  const EdgeState::TriangleLists& tl = edge.lists;
+  for (int i = tl.begin[triangle]; i < tl.begin[triangle + 1]; ++i) {
+    const int a = tl.actuator[i];
+    // The node's cosine to the apex axis as in GeometricStrokes (the same bits); nothing
+    // to add where the apex's membership is that of all six nodes (membership[i]: 0 / 1
+    // all outside / inside, 2 mixed).
+    const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;
+    const int hp = c >= cos_rim;
+    if (hp == tl.membership[i]) continue;
     double acc = 0;
     for (int k = 0; k < 6; ++k) acc += w[k] * (hp - in[k][a]) * st[k][a];
     out[a] += acc;
@@ -558,7 +623,7 @@ void Interpolator::AddEdgeSteps(const EdgeState& edge, int triangle, const std::
 void Interpolator::AddReleasedBranches(const EdgeState& edge, const QueryResult& r, const SplineFactors& f, const Eigen::Vector3d& L,
                                        const Eigen::Vector3d& dL, double dfa, double dfb, double* s, double* v) const {
   const ReleasedBranches& rb = edge.released;
-  if (rb.tri_begin.empty() || rb.tri_begin[r.triangle] == rb.tri_begin[r.triangle + 1]) return;
+  if (!HasReleasedRecords(rb, r.triangle)) return;
   std::array<double, 6> pw, dpw;
   PiecewiseLinearWeights(L, dL, &pw, v ? &dpw : nullptr);
   // The six-node weights' rates (the strokes' own weights are r.spatial_weights).
@@ -580,16 +645,18 @@ void Interpolator::AddReleasedBranches(const EdgeState& edge, const QueryResult&
   }
 }
 
-void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const QueryResult& r, double* s, double* cos_out) const {
+void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const Eigen::Vector3d& dn, const QueryResult& r,
+                                  const std::array<double, 6>* dw, double* s, double* v) const {
   // S0 + k_a S_G(P) - kappa_a sum_k w_k S_G(P_k) + sum_k w_k (H(P) - H_k) s_k + (the
   // caller's loop) sum_k w_k S_C,k. The gain term kappa_a S_G is rounded to single
   // precision as in the table gain_sg (so that it cancels exactly at the standard
   // paraboloids); its sum over the nodes is taken in the caller's interpolation loop.
-  GeometricStrokes(n, s, cos_out, nullptr);
-  const double* s0 = db_.header.s0_m.data();
-  const double* kappa = edge.model.kappa.data();
-  for (int a = 0; a < na_; ++a) s[a] = s0[a] + s[a] + static_cast<double>(static_cast<float>(kappa[a] * s[a]));
-  AddEdgeSteps(edge, r.triangle, r.point_ids, r.spatial_weights, cos_out, s);
+  const geometry::Paraboloid para(para_, n);
+  const double d[3] = {dn.x(), dn.y(), dn.z()};
+  EdgeGeometricKernel(na_, para, rim_cos_, node_x_.data(), node_y_.data(), node_z_.data(), db_.header.s0_m.data(), edge.model.kappa.data(),
+                      edge.tri_membership.get() + static_cast<size_t>(r.triangle) * na_, d, s, v);
+  AddEdgeSteps(edge, para, r.triangle, r.point_ids, r.spatial_weights, s);
+  if (v) AddEdgeSteps(edge, para, r.triangle, r.point_ids, *dw, v);
 }
 
 void Interpolator::GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const {
@@ -701,13 +768,11 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
   r->strokes_m.resize(na_);
   double* s = r->strokes_m.data();
   // S0 + (improved: S_G(P); initial: sum_k w_k S_G(P_k)) + sum_t sum_k w_t w_k S_C.
-  thread_local std::vector<double> cos_buf;
   const EdgeState* edge = method == Method::kEdgeModel ? &Edge() : nullptr;
   if (method == Method::kImproved) {
     GeometricPart(axis.normalized(), Eigen::Vector3d::Zero(), s, nullptr);
   } else if (method == Method::kEdgeModel) {
-    cos_buf.resize(na_);
-    EdgeModelPart(*edge, axis.normalized(), *r, s, cos_buf.data());
+    EdgeModelPart(*edge, axis.normalized(), Eigen::Vector3d::Zero(), *r, nullptr, s, nullptr);
   } else {
     const std::vector<double>& s0 = db_.header.s0_m;
     for (int a = 0; a < na_; ++a) s[a] = s0[a];
@@ -731,7 +796,7 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
       AddRows(na_, w * f.fa, w * f.fb, w * f.ca, w * f.cb, y0, y1, m0, m1, s0, g, s);
     }
   }
-  if (method == Method::kEdgeModel)
+  if (method == Method::kEdgeModel && HasReleasedRecords(edge->released, r->triangle))
     AddReleasedBranches(*edge, *r, f, TriangleAreaCoordinates(db_.header.layout, r->triangle, axis), Eigen::Vector3d::Zero(), 0, 0, s,
                         nullptr);
   r->status = QueryStatus::kOk;
@@ -776,17 +841,7 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
   } else if (method == Method::kEdgeModel) {
     // The strokes' first terms as in QueryAxisInto; their rate: k_a dS_G = -(1 + kappa_a)
     // rho'(c) node_dir . dn inside the aperture, and the steps' weights move with dw.
-    thread_local std::vector<double> cos_buf;
-    cos_buf.resize(na_);
-    EdgeModelPart(*edge, n, *r, s, cos_buf.data());
-    const geometry::Paraboloid para(para_, n);
-    const double cos_rim = para.rim_cos();
-    for (int a = 0; a < na_; ++a) {
-      const double c = cos_buf[a];
-      v[a] = c >= cos_rim ? -(1.0 + edge->model.kappa[a]) * para.RhoPrime(c) * (node_x_[a] * dn.x() + node_y_[a] * dn.y() + node_z_[a] * dn.z())
-                          : 0.0;
-    }
-    AddEdgeSteps(*edge, r->triangle, r->point_ids, dw, cos_buf.data(), v);
+    EdgeModelPart(*edge, n, dn, *r, &dw, s, v);
   } else {
     const double* s0 = db_.header.s0_m.data();
     for (int a = 0; a < na_; ++a) s[a] = s0[a], v[a] = 0.0;
@@ -820,7 +875,7 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
     }
   }
   // The strokes' area coordinates as QueryAxisInto's (the same bits), their rate dlam.
-  if (method == Method::kEdgeModel)
+  if (method == Method::kEdgeModel && HasReleasedRecords(edge->released, r->triangle))
     AddReleasedBranches(*edge, *r, f, TriangleAreaCoordinates(L, r->triangle, axis), dlam, dfa, dfb, s, v);
   r->status = QueryStatus::kOk;
 }

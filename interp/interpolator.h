@@ -181,6 +181,9 @@ class Interpolator {
   // most once per Interpolator). Throws std::invalid_argument if the fit refuses the
   // database (then nothing is stored and the next use tries again).
   const EdgeModel& edge_model() const { return Edge().model; }
+  // The edge model's released-node branches (edge_model.h ReleasedBranches; empty if
+  // off), fitted now if not yet, as edge_model().
+  const ReleasedBranches& released_branches() const { return Edge().released; }
   // Fits the edge model if it is not yet (the same as edge_model(), for a caller that
   // wants the pause now); true if it was fitted by this call.
   bool FitEdgeModelNow() const;
@@ -201,16 +204,30 @@ class Interpolator {
     EdgeModel model;                                  // gains and steps
     std::unique_ptr<float[]> gain_sg;                 // float(kappa_a S_G,a(P_i)) [P][A]
     std::unique_ptr<std::uint8_t[]> tri_membership;   // [triangle][A]: 0 / 1 all six nodes outside / inside, 2 mixed
+    // Per triangle, the actuators for which the steps' term sum_k w_k (H(P) - H_k) s_k
+    // can be other than +0 inside it: those of mixed membership (2) and those whose step
+    // is non-zero at one of its six nodes, ascending, with their tri_membership (a CSR
+    // list, built once with the fit; the place for any other per-(triangle, actuator)
+    // term of the query). For every other actuator the six steps are 0, so the term is
+    // +0 (EdgeGeometricKernel adds that zero where the membership differs).
+    struct TriangleLists {
+      std::vector<int> begin;                  // [triangles + 1]: triangle t's entries are [begin[t], begin[t + 1])
+      std::vector<int> actuator;               // [entries]
+      std::vector<std::uint8_t> membership;    // [entries]: tri_membership of (t, actuator)
+      size_t bytes() const { return begin.size() * sizeof(int) + actuator.size() * sizeof(int) + membership.size(); }
+    } lists;
     ReleasedBranches released;                        // the released-node branches (edge_model.h)
   };
   // The fitted state: fitted here on first use (under edge_mutex_; the other threads
   // wait), afterwards one acquire load.
   const EdgeState& Edge() const;
   // out[a] += sum_k w[k] (H_a(P) - H_a(P_k)) s_a(P_k) over the nodes of `triangle`
-  // (cos_p: the nodes' cosines to the apex axis), evaluated only for the actuators whose
-  // membership at the apex is not that of all six nodes (zero for the others).
-  void AddEdgeSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p,
-                    double* out) const;
+  // (para: the query's paraboloid, whose axis gives the nodes' cosines to the apex),
+  // evaluated for the actuators of the triangle's list (EdgeState::lists) whose
+  // membership at the apex is not that of all six nodes (+0 for the others: the
+  // caller's EdgeGeometricKernel adds it).
+  void AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloid& para, int triangle, const std::array<int, 6>& ids,
+                    const std::array<double, 6>& w, double* out) const;
   // The released-node branches' correction (edge_model.h ReleasedBranches) of r's
   // triangle added to s, linear in T between the knots f.j, f.j1, at area coordinates L;
   // if v is not null, its rate (dL: the area coordinates' rates, dfa / dfb: the knot
@@ -238,9 +255,11 @@ class Interpolator {
   // null, dS_G/dt = -rho'(c) node_dir . dn into v (sizes A).
   void GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const;
   // The edge model's first terms for the unit axis n into s: S0 + k_a S_G(n) and the
-  // aperture-edge steps of r's triangle (r: a located query); the node cosines into
-  // cos_out (size A).
-  void EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const QueryResult& r, double* s, double* cos_out) const;
+  // aperture-edge steps of r's triangle (r: a located query), in one vectorised pass
+  // over the actuators and one over the triangle's list; if v is not null, their rate
+  // for the axis rate dn into v (dw: the six-node weights' rates).
+  void EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const Eigen::Vector3d& dn, const QueryResult& r,
+                     const std::array<double, 6>* dw, double* s, double* v) const;
 
   // The stored strokes S of entry (t, p): A values, possibly unaligned (mapped).
   const database::UnalignedDouble* Row(int t, int p) const { return strokes_.row(static_cast<size_t>(t) * np_ + p); }
