@@ -210,7 +210,8 @@ void EdgeGeometricKernel(int n, const geometry::Paraboloid& para, double cos_rim
   } else {
     for (int a = 0; a < n; ++a) {
       const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;
-      const double g = c >= cos_rim ? -para.Deviation(c) : 0.0;
+      const double deviation = para.Deviation(c);  // evaluated for every node (so that the select vectorises)
+      const double g = c >= cos_rim ? -deviation : 0.0;
       const double zero = static_cast<int>(c >= cos_rim_h) != tm[a] ? 0.0 : -0.0;
       s[a] = s0[a] + g + static_cast<double>(static_cast<float>(kappa[a] * g)) + zero;
     }
@@ -403,6 +404,13 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
         if (!listed) continue;
         tl.actuator.push_back(a);
         tl.membership.push_back(tm[a]);
+        std::uint8_t bits = 0;
+        for (int k = 0; k < 6; ++k) {
+          const size_t pk = static_cast<size_t>(L.triangles[t][k]) * na_ + a;
+          bits |= static_cast<std::uint8_t>((inside_[pk] ? 1 : 0) << k);
+          tl.node_step_m.push_back(st[pk]);
+        }
+        tl.node_inside.push_back(bits);
       }
       tl.begin[t + 1] = static_cast<int>(tl.actuator.size());
     }
@@ -599,11 +607,15 @@ void Interpolator::AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloi
                                 const std::array<double, 6>& w, double* out) const {
   const double cos_rim = rim_cos_, n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
   const double *x = node_x_.data(), *y = node_y_.data(), *z = node_z_.data();
-  const float* st[6];
-  const std::uint8_t* in[6];
+  const mesh::TriangleNodes& nodes = db_.header.layout.triangles[triangle];
+  // Where node ids[k] is in the lists' copies (the layout's order of the triangle's
+  // nodes; ids is that order too, as the locator's weights are, but nothing here relies
+  // on it): the sum is taken in the order of ids.
+  std::array<int, 6> at;
   for (int k = 0; k < 6; ++k) {
-    st[k] = edge.model.step_m.data() + static_cast<size_t>(ids[k]) * na_;
-    in[k] = inside_.get() + static_cast<size_t>(ids[k]) * na_;
+    int j = 0;
+    while (j < 5 && nodes[j] != ids[k]) ++j;
+    at[k] = j;
   }
   const EdgeState::TriangleLists& tl = edge.lists;
   for (int i = tl.begin[triangle]; i < tl.begin[triangle + 1]; ++i) {
@@ -614,8 +626,10 @@ void Interpolator::AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloi
     const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;
     const int hp = c >= cos_rim;
     if (hp == tl.membership[i]) continue;
+    const float* st = tl.node_step_m.data() + static_cast<size_t>(i) * 6;
+    const int bits = tl.node_inside[i];
     double acc = 0;
-    for (int k = 0; k < 6; ++k) acc += w[k] * (hp - in[k][a]) * st[k][a];
+    for (int k = 0; k < 6; ++k) acc += w[k] * (hp - ((bits >> at[k]) & 1)) * st[at[k]];
     out[a] += acc;
   }
 }

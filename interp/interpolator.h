@@ -206,15 +206,22 @@ class Interpolator {
     std::unique_ptr<std::uint8_t[]> tri_membership;   // [triangle][A]: 0 / 1 all six nodes outside / inside, 2 mixed
     // Per triangle, the actuators for which the steps' term sum_k w_k (H(P) - H_k) s_k
     // can be other than +0 inside it: those of mixed membership (2) and those whose step
-    // is non-zero at one of its six nodes, ascending, with their tri_membership (a CSR
-    // list, built once with the fit; the place for any other per-(triangle, actuator)
-    // term of the query). For every other actuator the six steps are 0, so the term is
-    // +0 (EdgeGeometricKernel adds that zero where the membership differs).
+    // is non-zero at one of its six nodes, ascending, with their tri_membership and the
+    // six nodes' memberships and steps copied in (so that the query reads them in
+    // sequence instead of from six rows of [P][A] tables); a CSR list built once with the
+    // fit, the place for any other per-(triangle, actuator) term of the query. For every
+    // other actuator the six steps are 0, so the term is +0 (EdgeGeometricKernel adds
+    // that zero where the membership differs).
     struct TriangleLists {
       std::vector<int> begin;                  // [triangles + 1]: triangle t's entries are [begin[t], begin[t + 1])
       std::vector<int> actuator;               // [entries]
       std::vector<std::uint8_t> membership;    // [entries]: tri_membership of (t, actuator)
-      size_t bytes() const { return begin.size() * sizeof(int) + actuator.size() * sizeof(int) + membership.size(); }
+      std::vector<std::uint8_t> node_inside;   // [entries]: bit k = H_a(P_k), k in the order of the layout's triangle
+      std::vector<float> node_step_m;          // [entries][6]: s_a(P_k), the same order
+      size_t bytes() const {
+        return begin.size() * sizeof(int) + actuator.size() * sizeof(int) + membership.size() + node_inside.size() +
+               node_step_m.size() * sizeof(float);
+      }
     } lists;
     ReleasedBranches released;                        // the released-node branches (edge_model.h)
   };
