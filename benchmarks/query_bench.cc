@@ -107,6 +107,28 @@ std::vector<std::string> BitLines(const interp::Interpolator& ip, int tracking_q
   return lines;
 }
 
+// One symbol per (mode, method) around the timed query, so that valgrind's callgrind
+// counts each one's instructions apart (load-independent; perf's hardware counters are
+// not available on every machine): valgrind --tool=callgrind --instr-atstart=no
+// --toggle-collect='*CountedQuery*' query_bench ..., then callgrind_annotate --inclusive=yes.
+template <bool kTracking, interp::Method kMethod>
+__attribute__((noinline)) void CountedQuery(const interp::Interpolator& ip, const Eigen::Vector3d& axis, double t_c, interp::QueryResult* r) {
+  ip.QueryAxisInto(axis, t_c, kMethod, r);
+  asm volatile("" ::: "memory");  // no tail call: the query runs inside this frame (callgrind's toggle)
+}
+using CountedQueryFn = void (*)(const interp::Interpolator&, const Eigen::Vector3d&, double, interp::QueryResult*);
+CountedQueryFn CountedQueryFor(bool tracking, interp::Method m) {
+  switch (m) {
+    case interp::Method::kImproved:
+      return tracking ? CountedQuery<true, interp::Method::kImproved> : CountedQuery<false, interp::Method::kImproved>;
+    case interp::Method::kEdgeModel:
+      return tracking ? CountedQuery<true, interp::Method::kEdgeModel> : CountedQuery<false, interp::Method::kEdgeModel>;
+    case interp::Method::kInitial:
+      break;
+  }
+  return tracking ? CountedQuery<true, interp::Method::kInitial> : CountedQuery<false, interp::Method::kInitial>;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -253,6 +275,7 @@ int main(int argc, char** argv) {
     for (int round = 0; round < rounds; ++round)
       for (size_t m = 0; m < methods.size(); ++m) {
         interp::QueryResult r;
+        const CountedQueryFn query = CountedQueryFor(tracking, methods[m]);
         fastcal::bench::InstructionCounter ic;
         for (int i = 0; i < block; ++i) {
           const int k = round * block + i;
@@ -266,7 +289,7 @@ int main(int argc, char** argv) {
             t_c = temps[k % queries];
           }
           const auto t0 = Clock::now();
-          ip->QueryAxisInto(axis, t_c, methods[m], &r);
+          query(*ip, axis, t_c, &r);
           lat[m].push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
           refused[m] += r.ok() ? 0 : 1;
         }

@@ -125,24 +125,40 @@ void AddRate(int n, const double dw[4], const UnalignedDouble* __restrict y0, co
   }
 }
 
-// The edge-model method's rows: s += wa S_C0 + wb S_C1 + wca m0 + wcb m1 - w e (e: the
-// node's float(kappa S_G)), and, if v, v += the same with the rates' coefficients dw
-// and dwk (a node of zero weight w skips the strokes: it adds exactly 0 to them).
+// The edge-model method's rows: s += wa S_C0 + wb S_C1 + wca m0 + wcb m1 - w e, with e =
+// float(kappa S_G(P_k)) formed here from the node's S_G row g (the value the table of
+// kappa S_G the query used to read held, bit for bit: no extra stream), and, if v, v +=
+// the same with the rates' coefficients dw and dwk (a node of zero weight w skips the
+// strokes: it adds exactly 0 to them).
 FASTCAL_QUERY_CLONES
 void AddEdgeRows(int n, double w, const double ws[4], double dwk, const double* dws, const UnalignedDouble* __restrict y0,
-                 const UnalignedDouble* __restrict y1, const float* __restrict m0, const float* __restrict m1, const float* __restrict e,
+                 const UnalignedDouble* __restrict y1, const float* __restrict m0, const float* __restrict m1, const double* __restrict kappa,
                  const double* __restrict s0, const double* __restrict g, double* __restrict s, double* __restrict v) {
   const double wa = ws[0], wb = ws[1], wca = ws[2], wcb = ws[3];
+  if (w != 0.0 && v) {
+    const double a0 = dws[0], a1 = dws[1], b0 = dws[2], b1 = dws[3];
+    for (int a = 0; a < n; ++a) {
+      const double d = s0[a] + g[a];
+      const double p0 = y0[a] - d, p1 = y1[a] - d;
+      const double q0 = m0[a], q1 = m1[a];
+      const double e = static_cast<float>(kappa[a] * g[a]);
+      s[a] += wa * p0 + wb * p1 + wca * q0 + wcb * q1 - w * e;
+      v[a] += a0 * p0 + a1 * p1 + b0 * q0 + b1 * q1 - dwk * e;
+    }
+    return;
+  }
   if (w != 0.0)
     for (int a = 0; a < n; ++a) {
       const double d = s0[a] + g[a];
-      s[a] += wa * (y0[a] - d) + wb * (y1[a] - d) + wca * m0[a] + wcb * m1[a] - w * e[a];
+      const double e = static_cast<float>(kappa[a] * g[a]);
+      s[a] += wa * (y0[a] - d) + wb * (y1[a] - d) + wca * m0[a] + wcb * m1[a] - w * e;
     }
   if (v) {
     const double a0 = dws[0], a1 = dws[1], b0 = dws[2], b1 = dws[3];
     for (int a = 0; a < n; ++a) {
       const double d = s0[a] + g[a];
-      v[a] += a0 * (y0[a] - d) + a1 * (y1[a] - d) + b0 * m0[a] + b1 * m1[a] - dwk * e[a];
+      const double e = static_cast<float>(kappa[a] * g[a]);
+      v[a] += a0 * (y0[a] - d) + a1 * (y1[a] - d) + b0 * m0[a] + b1 * m1[a] - dwk * e;
     }
   }
 }
@@ -350,7 +366,6 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
   };
   auto state = std::make_unique<EdgeState>();
   state->model = FitEdgeModel(in, options, std::max(1, threads));
-  const size_t pa = static_cast<size_t>(np_) * na_;
   const auto& L = db_.header.layout;
   state->tri_membership.reset(new std::uint8_t[L.triangles.size() * na_]);
   for (size_t t = 0; t < L.triangles.size(); ++t) {
@@ -414,13 +429,6 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
       }
       tl.begin[t + 1] = static_cast<int>(tl.actuator.size());
     }
-  }
-  state->gain_sg.reset(new float[pa]);
-  const std::vector<double>& kappa = state->model.kappa;
-  for (int p = 0; p < np_; ++p) {
-    const double* g = sg_.as<double>() + static_cast<size_t>(p) * na_;
-    float* e = state->gain_sg.get() + static_cast<size_t>(p) * na_;
-    for (int a = 0; a < na_; ++a) e[a] = static_cast<float>(kappa[a] * g[a]);
   }
   return state;
 }
@@ -584,7 +592,7 @@ size_t Interpolator::table_bytes() const {
   size_t bytes = strokes_.owned_bytes() + pa * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size() + pa /* inside_ */ +
                  strokes_.rows.size() * sizeof(void*);
   if (const EdgeState* e = edge_ready_.load(std::memory_order_acquire))
-    bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) + pa * sizeof(float) /* gain_sg */ +
+    bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) +
              db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->lists.bytes() + e->released.bytes();
   return bytes;
 }
@@ -663,8 +671,8 @@ void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n
                                   const std::array<double, 6>* dw, double* s, double* v) const {
   // S0 + k_a S_G(P) - kappa_a sum_k w_k S_G(P_k) + sum_k w_k (H(P) - H_k) s_k + (the
   // caller's loop) sum_k w_k S_C,k. The gain term kappa_a S_G is rounded to single
-  // precision as in the table gain_sg (so that it cancels exactly at the standard
-  // paraboloids); its sum over the nodes is taken in the caller's interpolation loop.
+  // precision here as at the nodes in the row kernel AddEdgeRows (so that it cancels
+  // exactly at the standard paraboloids); its sum over the nodes is taken there.
   const geometry::Paraboloid para(para_, n);
   const double d[3] = {dn.x(), dn.y(), dn.z()};
   EdgeGeometricKernel(na_, para, rim_cos_, node_x_.data(), node_y_.data(), node_z_.data(), db_.header.s0_m.data(), edge.model.kappa.data(),
@@ -801,11 +809,10 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
     if (w == 0.0) continue;
-    const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
     const auto [y0, y1, m0, m1, g] = RowsOf(f, r->point_ids[k]);
     if (method == Method::kEdgeModel) {
       const double ws[4] = {w * f.fa, w * f.fb, w * f.ca, w * f.cb};
-      AddEdgeRows(na_, w, ws, 0.0, nullptr, y0, y1, m0, m1, edge->gain_sg.get() + off, s0, g, s, nullptr);
+      AddEdgeRows(na_, w, ws, 0.0, nullptr, y0, y1, m0, m1, edge->model.kappa.data(), s0, g, s, nullptr);
     } else {
       AddRows(na_, w * f.fa, w * f.fb, w * f.ca, w * f.cb, y0, y1, m0, m1, s0, g, s);
     }
@@ -875,13 +882,12 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
   const double* s0 = db_.header.s0_m.data();
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
-    const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
     const auto [y0, y1, m0, m1, g] = RowsOf(f, r->point_ids[k]);
     const double ws[4] = {w * f.fa, w * f.fb, w * f.ca, w * f.cb};
     const double dws[4] = {dw[k] * f.fa + w * dfa, dw[k] * f.fb + w * dfb, dw[k] * f.ca + w * dca, dw[k] * f.cb + w * dcb};
     if (method == Method::kEdgeModel) {
       // As QueryAxisInto's edge-model loop (the same bits for the strokes), and its rate.
-      AddEdgeRows(na_, w, ws, dw[k], dws, y0, y1, m0, m1, edge->gain_sg.get() + off, s0, g, s, v);
+      AddEdgeRows(na_, w, ws, dw[k], dws, y0, y1, m0, m1, edge->model.kappa.data(), s0, g, s, v);
     } else if (w == 0.0) {
       AddRate(na_, dws, y0, y1, m0, m1, s0, g, v);
     } else {

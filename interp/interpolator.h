@@ -202,7 +202,6 @@ class Interpolator {
   // The edge-model method's state: fitted at most once, published through edge_ready_.
   struct EdgeState {
     EdgeModel model;                                  // gains and steps
-    std::unique_ptr<float[]> gain_sg;                 // float(kappa_a S_G,a(P_i)) [P][A]
     std::unique_ptr<std::uint8_t[]> tri_membership;   // [triangle][A]: 0 / 1 all six nodes outside / inside, 2 mixed
     // Per triangle, the actuators for which the steps' term sum_k w_k (H(P) - H_k) s_k
     // can be other than +0 inside it: those of mixed membership (2) and those whose step
