@@ -21,6 +21,11 @@
 
 #include <omp.h>
 #include <unistd.h>
+#if __has_include(<valgrind/callgrind.h>)
+#include <valgrind/callgrind.h>
+#else
+#define CALLGRIND_START_INSTRUMENTATION
+#endif
 
 #include <algorithm>
 #include <chrono>
@@ -110,7 +115,8 @@ std::vector<std::string> BitLines(const interp::Interpolator& ip, int tracking_q
 // One symbol per (mode, method) around the timed query, so that valgrind's callgrind
 // counts each one's instructions apart (load-independent; perf's hardware counters are
 // not available on every machine): valgrind --tool=callgrind --instr-atstart=no
-// --toggle-collect='*CountedQuery*' query_bench ..., then callgrind_annotate --inclusive=yes.
+// --collect-atstart=no --toggle-collect='*CountedQuery*' query_bench ..., then
+// callgrind_annotate --inclusive=yes (the instrumentation starts after the edge-model fit).
 template <bool kTracking, interp::Method kMethod>
 __attribute__((noinline)) void CountedQuery(const interp::Interpolator& ip, const Eigen::Vector3d& axis, double t_c, interp::QueryResult* r) {
   ip.QueryAxisInto(axis, t_c, kMethod, r);
@@ -246,6 +252,9 @@ int main(int argc, char** argv) {
     if (bits_only) return 0;
   }
 
+  // Under callgrind started with --instr-atstart=no (the open and the fit uninstrumented),
+  // the instrumentation starts here; a no-op otherwise.
+  CALLGRIND_START_INSTRUMENTATION;
   // Random apexes over the cap and random temperatures inside the range.
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> uaz(0, 360), ucos(std::cos(40 * M_PI / 180), 1), ut(-10, 40);

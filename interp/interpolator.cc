@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <stdexcept>
 #include <thread>
 
@@ -193,22 +194,20 @@ void GeometricKernel(int n, const geometry::Paraboloid& para, const double* __re
 }
 
 // The edge-model method's first terms for every actuator, in one pass over the node
-// directions (docs/interpolation.md "The edge-model method", "Its cost"): with c = node .
-// n and S_G = -d(theta) inside the aperture (c >= cos_rim, the paraboloid's) else 0,
-//   s = S0 + S_G + float(kappa S_G) + z,
-// and, if v, v = (inside ? -(1 + kappa) rho'(c) node . dn : 0) + z, where z = +0 for the
-// actuators whose membership at the apex (c >= cos_rim_h, the database's rim) is not
-// that of all six nodes of the triangle (tm: 0 / 1 all outside / inside, 2 mixed) and -0
-// (the identity of IEEE addition) elsewhere: the steps' sum, added afterwards for the
-// actuators of the triangle's step list only (AddEdgeSteps), is +0 for the others, and
-// adding that +0 is what turns a -0 into +0 (the same bits as adding the sum to every
-// actuator whose membership differs). Branch-free (rho is defined for every |c| <= 1) so
+// directions (docs/interpolation.md "The edge-model query's passes"): with c = node . n
+// and S_G = -d(theta) inside the aperture (c >= cos_rim, the paraboloid's) else 0,
+//   s = S0 + S_G + float(kappa S_G),
+// and, if v, v = inside ? -(1 + kappa) rho'(c) node . dn : 0; differ[a] = 1 where the six
+// nodes of the triangle are all outside or all inside (tm 0 / 1; 2: mixed) and the apex
+// (hp = c >= cos_rim_h, the database's rim) is not (an edge that cuts the triangle
+// between its nodes: rare), else 0. Branch-free (rho is defined for every |c| <= 1) so
 // that it vectorises; the same IEEE operations as Interpolator::GeometricStrokes and
 // Paraboloid::RhoPrime.
 FASTCAL_QUERY_CLONES
 void EdgeGeometricKernel(int n, const geometry::Paraboloid& para, double cos_rim_h, const double* __restrict x, const double* __restrict y,
                          const double* __restrict z, const double* __restrict s0, const double* __restrict kappa,
-                         const std::uint8_t* __restrict tm, const double dn[3], double* __restrict s, double* __restrict v) {
+                         const std::uint8_t* __restrict tm, const double dn[3], double* __restrict s, double* __restrict v,
+                         std::uint8_t* __restrict differ) {
   const double cos_rim = para.rim_cos(), r = para.sphere_radius_m();
   const double n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
   if (v) {
@@ -219,17 +218,19 @@ void EdgeGeometricKernel(int n, const geometry::Paraboloid& para, double cos_rim
       para.RhoAndPrime(c, &rho, &rho_prime);
       const bool in = c >= cos_rim;
       const double g = in ? -(rho - r) : 0.0;  // -para.Deviation(c)
-      const double zero = static_cast<int>(c >= cos_rim_h) != tm[a] ? 0.0 : -0.0;
-      s[a] = s0[a] + g + static_cast<double>(static_cast<float>(kappa[a] * g)) + zero;
-      v[a] = (in ? -(1.0 + kappa[a]) * rho_prime * dc : 0.0) + zero;
+      const int hp = c >= cos_rim_h, t = tm[a];
+      s[a] = s0[a] + g + static_cast<double>(static_cast<float>(kappa[a] * g));
+      v[a] = in ? -(1.0 + kappa[a]) * rho_prime * dc : 0.0;
+      differ[a] = hp != t && t != 2;
     }
   } else {
     for (int a = 0; a < n; ++a) {
       const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;
       const double deviation = para.Deviation(c);  // evaluated for every node (so that the select vectorises)
       const double g = c >= cos_rim ? -deviation : 0.0;
-      const double zero = static_cast<int>(c >= cos_rim_h) != tm[a] ? 0.0 : -0.0;
-      s[a] = s0[a] + g + static_cast<double>(static_cast<float>(kappa[a] * g)) + zero;
+      const int hp = c >= cos_rim_h, t = tm[a];
+      s[a] = s0[a] + g + static_cast<double>(static_cast<float>(kappa[a] * g));
+      differ[a] = hp != t && t != 2;
     }
   }
 }
@@ -406,7 +407,7 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
     for (size_t i = 0; i < st.size(); ++i) st[i] = static_cast<float>(static_cast<double>(st[i]) + state->model.gap_m[i]);
     state->model.gap_m = {};
   }
-  // The triangles' step lists (EdgeState::lists), from the final steps (gaps included).
+  // The triangles' mixed lists (EdgeState::lists), with the final steps (gaps included).
   {
     EdgeState::TriangleLists& tl = state->lists;
     const std::vector<float>& st = state->model.step_m;
@@ -414,11 +415,8 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
     for (size_t t = 0; t < L.triangles.size(); ++t) {
       const std::uint8_t* tm = state->tri_membership.get() + t * na_;
       for (int a = 0; a < na_; ++a) {
-        bool listed = tm[a] == 2;
-        for (int k = 0; k < 6 && !listed; ++k) listed = st[static_cast<size_t>(L.triangles[t][k]) * na_ + a] != 0.0f;
-        if (!listed) continue;
+        if (tm[a] != 2) continue;
         tl.actuator.push_back(a);
-        tl.membership.push_back(tm[a]);
         std::uint8_t bits = 0;
         for (int k = 0; k < 6; ++k) {
           const size_t pk = static_cast<size_t>(L.triangles[t][k]) * na_ + a;
@@ -612,33 +610,47 @@ void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out, do
 }
 
 void Interpolator::AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloid& para, int triangle, const std::array<int, 6>& ids,
-                                const std::array<double, 6>& w, double* out) const {
+                                const std::array<double, 6>& w, const std::uint8_t* differ, double* out) const {
   const double cos_rim = rim_cos_, n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
   const double *x = node_x_.data(), *y = node_y_.data(), *z = node_z_.data();
   const mesh::TriangleNodes& nodes = db_.header.layout.triangles[triangle];
   // Where node ids[k] is in the lists' copies (the layout's order of the triangle's
   // nodes; ids is that order too, as the locator's weights are, but nothing here relies
-  // on it): the sum is taken in the order of ids.
+  // on it): every sum is taken in the order of ids.
   std::array<int, 6> at;
   for (int k = 0; k < 6; ++k) {
     int j = 0;
     while (j < 5 && nodes[j] != ids[k]) ++j;
     at[k] = j;
   }
+  // The mixed actuators: the apex's membership (0 or 1) always differs from 2.
   const EdgeState::TriangleLists& tl = edge.lists;
   for (int i = tl.begin[triangle]; i < tl.begin[triangle + 1]; ++i) {
     const int a = tl.actuator[i];
-    // The node's cosine to the apex axis as in GeometricStrokes (the same bits); nothing
-    // to add where the apex's membership is that of all six nodes (membership[i]: 0 / 1
-    // all outside / inside, 2 mixed).
-    const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;
+    const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;  // as in GeometricStrokes (the same bits)
     const int hp = c >= cos_rim;
-    if (hp == tl.membership[i]) continue;
     const float* st = tl.node_step_m.data() + static_cast<size_t>(i) * 6;
     const int bits = tl.node_inside[i];
     double acc = 0;
     for (int k = 0; k < 6; ++k) acc += w[k] * (hp - ((bits >> at[k]) & 1)) * st[at[k]];
     out[a] += acc;
+  }
+  // The flagged ones (all six nodes on one side, the apex on the other), eight flags at a time.
+  for (int a0 = 0; a0 < na_; a0 += 8) {
+    std::uint64_t word;
+    std::memcpy(&word, differ + a0, sizeof(word));
+    if (word == 0) continue;
+    for (int a = a0; a < std::min(na_, a0 + 8); ++a) {
+      if (!differ[a]) continue;
+      const std::uint8_t tm = inside_[static_cast<size_t>(ids[0]) * na_ + a];  // the six nodes' common membership
+      const int hp = 1 - tm;
+      double acc = 0;
+      for (int k = 0; k < 6; ++k) {
+        const size_t pk = static_cast<size_t>(ids[k]) * na_ + a;
+        acc += w[k] * (hp - inside_[pk]) * edge.model.step_m[pk];
+      }
+      out[a] += acc;
+    }
   }
 }
 
@@ -675,10 +687,12 @@ void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n
   // exactly at the standard paraboloids); its sum over the nodes is taken there.
   const geometry::Paraboloid para(para_, n);
   const double d[3] = {dn.x(), dn.y(), dn.z()};
+  thread_local std::vector<std::uint8_t> differ;
+  if (differ.size() != static_cast<size_t>(na_ + 8)) differ.assign(na_ + 8, 0);  // the padding stays 0
   EdgeGeometricKernel(na_, para, rim_cos_, node_x_.data(), node_y_.data(), node_z_.data(), db_.header.s0_m.data(), edge.model.kappa.data(),
-                      edge.tri_membership.get() + static_cast<size_t>(r.triangle) * na_, d, s, v);
-  AddEdgeSteps(edge, para, r.triangle, r.point_ids, r.spatial_weights, s);
-  if (v) AddEdgeSteps(edge, para, r.triangle, r.point_ids, *dw, v);
+                      edge.tri_membership.get() + static_cast<size_t>(r.triangle) * na_, d, s, v, differ.data());
+  AddEdgeSteps(edge, para, r.triangle, r.point_ids, r.spatial_weights, differ.data(), s);
+  if (v) AddEdgeSteps(edge, para, r.triangle, r.point_ids, *dw, differ.data(), v);
 }
 
 void Interpolator::GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const {

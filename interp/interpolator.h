@@ -203,23 +203,20 @@ class Interpolator {
   struct EdgeState {
     EdgeModel model;                                  // gains and steps
     std::unique_ptr<std::uint8_t[]> tri_membership;   // [triangle][A]: 0 / 1 all six nodes outside / inside, 2 mixed
-    // Per triangle, the actuators for which the steps' term sum_k w_k (H(P) - H_k) s_k
-    // can be other than +0 inside it: those of mixed membership (2) and those whose step
-    // is non-zero at one of its six nodes, ascending, with their tri_membership and the
-    // six nodes' memberships and steps copied in (so that the query reads them in
-    // sequence instead of from six rows of [P][A] tables); a CSR list built once with the
-    // fit, the place for any other per-(triangle, actuator) term of the query. For every
-    // other actuator the six steps are 0, so the term is +0 (EdgeGeometricKernel adds
-    // that zero where the membership differs).
+    // Per triangle, the actuators of mixed membership (tri_membership 2: the edge of
+    // the actuator passes between the triangle's nodes), ascending, with the six nodes'
+    // memberships and steps copied in (read in sequence by the query, not from six rows
+    // of [P][A] tables); a CSR list built once with the fit, the place for any other
+    // per-(triangle, actuator) term of the query. (The other actuators' steps' term is
+    // evaluated only where the apex's membership differs from that of all six nodes: the
+    // query finds those from EdgeGeometricKernel's flags.)
     struct TriangleLists {
       std::vector<int> begin;                  // [triangles + 1]: triangle t's entries are [begin[t], begin[t + 1])
       std::vector<int> actuator;               // [entries]
-      std::vector<std::uint8_t> membership;    // [entries]: tri_membership of (t, actuator)
       std::vector<std::uint8_t> node_inside;   // [entries]: bit k = H_a(P_k), k in the order of the layout's triangle
       std::vector<float> node_step_m;          // [entries][6]: s_a(P_k), the same order
       size_t bytes() const {
-        return begin.size() * sizeof(int) + actuator.size() * sizeof(int) + membership.size() + node_inside.size() +
-               node_step_m.size() * sizeof(float);
+        return begin.size() * sizeof(int) + actuator.size() * sizeof(int) + node_inside.size() + node_step_m.size() * sizeof(float);
       }
     } lists;
     ReleasedBranches released;                        // the released-node branches (edge_model.h)
@@ -228,12 +225,13 @@ class Interpolator {
   // wait), afterwards one acquire load.
   const EdgeState& Edge() const;
   // out[a] += sum_k w[k] (H_a(P) - H_a(P_k)) s_a(P_k) over the nodes of `triangle`
-  // (para: the query's paraboloid, whose axis gives the nodes' cosines to the apex),
-  // evaluated for the actuators of the triangle's list (EdgeState::lists) whose
-  // membership at the apex is not that of all six nodes (+0 for the others: the
-  // caller's EdgeGeometricKernel adds it).
+  // (para: the query's paraboloid, whose axis gives the nodes' cosines to the apex) for
+  // the actuators whose membership at the apex is not that of all six nodes: those of
+  // the triangle's mixed list (EdgeState::lists) and those flagged in `differ` (one byte
+  // per actuator, from EdgeGeometricKernel, zero-padded to a multiple of 8). The others
+  // get nothing (their term is 0).
   void AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloid& para, int triangle, const std::array<int, 6>& ids,
-                    const std::array<double, 6>& w, double* out) const;
+                    const std::array<double, 6>& w, const std::uint8_t* differ, double* out) const;
   // The released-node branches' correction (edge_model.h ReleasedBranches) of r's
   // triangle added to s, linear in T between the knots f.j, f.j1, at area coordinates L;
   // if v is not null, its rate (dL: the area coordinates' rates, dfa / dfb: the knot
