@@ -235,6 +235,34 @@ void EdgeGeometricKernel(int n, const geometry::Paraboloid& para, double cos_rim
   }
 }
 
+// The steps' sums of a triangle's mixed actuators (Interpolator::EdgeState::lists):
+// acc[i] = sum_k w[k] (hp_i - in[k][i]) st[k][i], hp_i = (x y z)_i . n >= cos_rim, with the
+// terms in the order of k (the caller passes the six nodes' arrays in the order of the
+// weights) and the sum from +0, as the scalar loop over the actuators did.
+FASTCAL_QUERY_CLONES
+void MixedStepsKernel(int n, const double axis[3], double cos_rim, const double* __restrict x, const double* __restrict y,
+                      const double* __restrict z, const std::uint8_t* const in[6], const float* const st[6], const double w[6],
+                      double* __restrict acc) {
+  const double n0 = axis[0], n1 = axis[1], n2 = axis[2];
+  const std::uint8_t *__restrict i0 = in[0], *__restrict i1 = in[1], *__restrict i2 = in[2], *__restrict i3 = in[3], *__restrict i4 = in[4],
+                                 *__restrict i5 = in[5];
+  const float *__restrict s0 = st[0], *__restrict s1 = st[1], *__restrict s2 = st[2], *__restrict s3 = st[3], *__restrict s4 = st[4],
+                           *__restrict s5 = st[5];
+  const double w0 = w[0], w1 = w[1], w2 = w[2], w3 = w[3], w4 = w[4], w5 = w[5];
+  for (int i = 0; i < n; ++i) {
+    const double c = x[i] * n0 + y[i] * n1 + z[i] * n2;
+    const int hp = c >= cos_rim;
+    double a = 0;
+    a += w0 * (hp - i0[i]) * s0[i];
+    a += w1 * (hp - i1[i]) * s1[i];
+    a += w2 * (hp - i2[i]) * s2[i];
+    a += w3 * (hp - i3[i]) * s3[i];
+    a += w4 * (hp - i4[i]) * s4[i];
+    a += w5 * (hp - i5[i]) * s5[i];
+    acc[i] = a;
+  }
+}
+
 // True if the released branches have records in triangle t.
 bool HasReleasedRecords(const ReleasedBranches& rb, int t) { return !rb.tri_begin.empty() && rb.tri_begin[t] != rb.tri_begin[t + 1]; }
 
@@ -417,13 +445,14 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
       for (int a = 0; a < na_; ++a) {
         if (tm[a] != 2) continue;
         tl.actuator.push_back(a);
-        std::uint8_t bits = 0;
+        tl.node_x.push_back(node_x_[a]);
+        tl.node_y.push_back(node_y_[a]);
+        tl.node_z.push_back(node_z_[a]);
         for (int k = 0; k < 6; ++k) {
           const size_t pk = static_cast<size_t>(L.triangles[t][k]) * na_ + a;
-          bits |= static_cast<std::uint8_t>((inside_[pk] ? 1 : 0) << k);
-          tl.node_step_m.push_back(st[pk]);
+          tl.inside[k].push_back(inside_[pk]);
+          tl.step_m[k].push_back(st[pk]);
         }
-        tl.node_inside.push_back(bits);
       }
       tl.begin[t + 1] = static_cast<int>(tl.actuator.size());
     }
@@ -612,7 +641,6 @@ void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out, do
 void Interpolator::AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloid& para, int triangle, const std::array<int, 6>& ids,
                                 const std::array<double, 6>& w, const std::uint8_t* differ, double* out) const {
   const double cos_rim = rim_cos_, n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
-  const double *x = node_x_.data(), *y = node_y_.data(), *z = node_z_.data();
   const mesh::TriangleNodes& nodes = db_.header.layout.triangles[triangle];
   // Where node ids[k] is in the lists' copies (the layout's order of the triangle's
   // nodes; ids is that order too, as the locator's weights are, but nothing here relies
@@ -625,15 +653,16 @@ void Interpolator::AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloi
   }
   // The mixed actuators: the apex's membership (0 or 1) always differs from 2.
   const EdgeState::TriangleLists& tl = edge.lists;
-  for (int i = tl.begin[triangle]; i < tl.begin[triangle + 1]; ++i) {
-    const int a = tl.actuator[i];
-    const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;  // as in GeometricStrokes (the same bits)
-    const int hp = c >= cos_rim;
-    const float* st = tl.node_step_m.data() + static_cast<size_t>(i) * 6;
-    const int bits = tl.node_inside[i];
-    double acc = 0;
-    for (int k = 0; k < 6; ++k) acc += w[k] * (hp - ((bits >> at[k]) & 1)) * st[at[k]];
-    out[a] += acc;
+  const int b = tl.begin[triangle], n = tl.begin[triangle + 1] - b;
+  if (n > 0) {
+    thread_local std::vector<double> acc;
+    if (acc.size() < static_cast<size_t>(n)) acc.resize(n);
+    const std::uint8_t* in[6];
+    const float* st[6];
+    for (int k = 0; k < 6; ++k) in[k] = tl.inside[at[k]].data() + b, st[k] = tl.step_m[at[k]].data() + b;
+    const double axis[3] = {n0, n1, n2};
+    MixedStepsKernel(n, axis, cos_rim, tl.node_x.data() + b, tl.node_y.data() + b, tl.node_z.data() + b, in, st, w.data(), acc.data());
+    for (int i = 0; i < n; ++i) out[tl.actuator[b + i]] += acc[i];
   }
   // The flagged ones (all six nodes on one side, the apex on the other), eight flags at a time.
   for (int a0 = 0; a0 < na_; a0 += 8) {

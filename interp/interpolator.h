@@ -204,19 +204,23 @@ class Interpolator {
     EdgeModel model;                                  // gains and steps
     std::unique_ptr<std::uint8_t[]> tri_membership;   // [triangle][A]: 0 / 1 all six nodes outside / inside, 2 mixed
     // Per triangle, the actuators of mixed membership (tri_membership 2: the edge of
-    // the actuator passes between the triangle's nodes), ascending, with the six nodes'
-    // memberships and steps copied in (read in sequence by the query, not from six rows
-    // of [P][A] tables); a CSR list built once with the fit, the place for any other
+    // the actuator passes between the triangle's nodes), ascending, with their node
+    // directions and the six nodes' memberships and steps copied in (read in sequence by
+    // a vectorised loop, not from six rows of [P][A] tables); a CSR list built once with
+    // the fit, the place for any other
     // per-(triangle, actuator) term of the query. (The other actuators' steps' term is
     // evaluated only where the apex's membership differs from that of all six nodes: the
     // query finds those from EdgeGeometricKernel's flags.)
     struct TriangleLists {
-      std::vector<int> begin;                  // [triangles + 1]: triangle t's entries are [begin[t], begin[t + 1])
-      std::vector<int> actuator;               // [entries]
-      std::vector<std::uint8_t> node_inside;   // [entries]: bit k = H_a(P_k), k in the order of the layout's triangle
-      std::vector<float> node_step_m;          // [entries][6]: s_a(P_k), the same order
+      std::vector<int> begin;                          // [triangles + 1]: triangle t's entries are [begin[t], begin[t + 1])
+      std::vector<int> actuator;                       // [entries]
+      std::vector<double> node_x, node_y, node_z;      // [entries]: the actuator's unit base-node direction (copies)
+      std::array<std::vector<std::uint8_t>, 6> inside; // [k][entries]: H_a(P_k), k in the order of the layout's triangle
+      std::array<std::vector<float>, 6> step_m;        // [k][entries]: s_a(P_k), the same order
       size_t bytes() const {
-        return begin.size() * sizeof(int) + actuator.size() * sizeof(int) + node_inside.size() + node_step_m.size() * sizeof(float);
+        size_t n = begin.size() * sizeof(int) + actuator.size() * (sizeof(int) + 3 * sizeof(double));
+        for (int k = 0; k < 6; ++k) n += inside[k].size() + step_m[k].size() * sizeof(float);
+        return n;
       }
     } lists;
     ReleasedBranches released;                        // the released-node branches (edge_model.h)
