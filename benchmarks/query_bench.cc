@@ -30,13 +30,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
-#include <cstdint>
 #include <filesystem>
 #include <fstream>
-#include <sstream>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -76,7 +76,8 @@ std::vector<std::string> BitLines(const interp::Interpolator& ip, int tracking_q
   };
   std::vector<Apex> apexes;
   for (int k = 0; k < tracking_queries; ++k)
-    apexes.push_back({"tracking", geometry::AxisFromPointing(20.0 + 0.005 * k, 2.0 + 36.0 * k / tracking_queries), 5.0 + 10.0 * k / tracking_queries});
+    apexes.push_back(
+        {"tracking", geometry::AxisFromPointing(20.0 + 0.005 * k, 2.0 + 36.0 * k / tracking_queries), 5.0 + 10.0 * k / tracking_queries});
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> uaz(0, 360), ucos(std::cos(40 * M_PI / 180), 1), u01(0, 1);
   for (int k = 0; k < 2000; ++k) {
@@ -106,7 +107,8 @@ std::vector<std::string> BitLines(const interp::Interpolator& ip, int tracking_q
       std::ostringstream os;
       os << x.kind << ' ' << i << ' ' << interp::MethodName(m) << ' ' << static_cast<int>(r.status) << ' '
          << (ok ? HashDoubles(r.strokes_m.data(), ip.num_actuators()) : 0) << ' '
-         << (ok ? HashDoubles(rr.strokes_m.data(), ip.num_actuators()) : 0) << ' ' << (ok ? HashDoubles(rate.data(), ip.num_actuators()) : 0);
+         << (ok ? HashDoubles(rr.strokes_m.data(), ip.num_actuators()) : 0) << ' '
+         << (ok ? HashDoubles(rate.data(), ip.num_actuators()) : 0);
       lines.push_back(os.str());
     }
   return lines;
@@ -118,7 +120,8 @@ std::vector<std::string> BitLines(const interp::Interpolator& ip, int tracking_q
 // --collect-atstart=no --toggle-collect='*CountedQuery*' query_bench ..., then
 // callgrind_annotate --inclusive=yes (the instrumentation starts after the edge-model fit).
 template <bool kTracking, interp::Method kMethod>
-__attribute__((noinline)) void CountedQuery(const interp::Interpolator& ip, const Eigen::Vector3d& axis, double t_c, interp::QueryResult* r) {
+__attribute__((noinline)) void CountedQuery(const interp::Interpolator& ip, const Eigen::Vector3d& axis, double t_c,
+                                            interp::QueryResult* r) {
   ip.QueryAxisInto(axis, t_c, kMethod, r);
   asm volatile("" ::: "memory");  // no tail call: the query runs inside this frame (callgrind's toggle)
 }
@@ -166,9 +169,10 @@ int main(int argc, char** argv) {
     else if (!std::strcmp(argv[i], "--edge-gap-radius-edges") && i + 1 < argc)
       edge.gap_radius_edges = std::atof(argv[++i]);
     else {
-      std::fprintf(stderr,
-                   "usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N] [--edge-released-radius-edges R] "
-                   "[--edge-gap-radius-edges G] [--dump-bits FILE | --compare-bits FILE] [--bits-only]\n");
+      std::fprintf(
+          stderr,
+          "usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N] [--edge-released-radius-edges R] "
+          "[--edge-gap-radius-edges G] [--dump-bits FILE | --compare-bits FILE] [--bits-only]\n");
       return 2;
     }
   }
@@ -244,7 +248,8 @@ int main(int argc, char** argv) {
       for (size_t i = 0; i < std::max(old.size(), lines.size()); ++i)
         if (i >= old.size() || i >= lines.size() || old[i] != lines[i]) {
           if (++differ <= 20)
-            std::printf("bits differ: old '%s' new '%s'\n", i < old.size() ? old[i].c_str() : "-", i < lines.size() ? lines[i].c_str() : "-");
+            std::printf("bits differ: old '%s' new '%s'\n", i < old.size() ? old[i].c_str() : "-",
+                        i < lines.size() ? lines[i].c_str() : "-");
         }
       std::printf("bits: %zu (apex, method) hashes compared with %s: %zu differ\n", lines.size(), compare_bits.c_str(), differ);
       if (differ) return 3;

@@ -133,8 +133,9 @@ void AddRate(int n, const double dw[4], const UnalignedDouble* __restrict y0, co
 // strokes: it adds exactly 0 to them).
 FASTCAL_QUERY_CLONES
 void AddEdgeRows(int n, double w, const double ws[4], double dwk, const double* dws, const UnalignedDouble* __restrict y0,
-                 const UnalignedDouble* __restrict y1, const float* __restrict m0, const float* __restrict m1, const double* __restrict kappa,
-                 const double* __restrict s0, const double* __restrict g, double* __restrict s, double* __restrict v) {
+                 const UnalignedDouble* __restrict y1, const float* __restrict m0, const float* __restrict m1,
+                 const double* __restrict kappa, const double* __restrict s0, const double* __restrict g, double* __restrict s,
+                 double* __restrict v) {
   const double wa = ws[0], wb = ws[1], wca = ws[2], wcb = ws[3];
   if (w != 0.0 && v) {
     const double a0 = dws[0], a1 = dws[1], b0 = dws[2], b1 = dws[3];
@@ -244,10 +245,8 @@ void MixedStepsKernel(int n, const double axis[3], double cos_rim, const double*
                       const double* __restrict z, const std::uint8_t* const in[6], const float* const st[6], const double w[6],
                       double* __restrict acc) {
   const double n0 = axis[0], n1 = axis[1], n2 = axis[2];
-  const std::uint8_t *__restrict i0 = in[0], *__restrict i1 = in[1], *__restrict i2 = in[2], *__restrict i3 = in[3], *__restrict i4 = in[4],
-                                 *__restrict i5 = in[5];
-  const float *__restrict s0 = st[0], *__restrict s1 = st[1], *__restrict s2 = st[2], *__restrict s3 = st[3], *__restrict s4 = st[4],
-                           *__restrict s5 = st[5];
+  const std::uint8_t* __restrict i0 = in[0], * __restrict i1 = in[1], * __restrict i2 = in[2], * __restrict i3 = in[3], * __restrict i4 = in[4], * __restrict i5 = in[5];
+  const float* __restrict s0 = st[0], * __restrict s1 = st[1], * __restrict s2 = st[2], * __restrict s3 = st[3], * __restrict s4 = st[4], * __restrict s5 = st[5];
   const double w0 = w[0], w1 = w[1], w2 = w[2], w3 = w[3], w4 = w[4], w5 = w[5];
   for (int i = 0; i < n; ++i) {
     const double c = x[i] * n0 + y[i] * n1 + z[i] * n2;
@@ -709,7 +708,7 @@ void Interpolator::AddReleasedBranches(const EdgeState& edge, const QueryResult&
 }
 
 void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const Eigen::Vector3d& dn, const QueryResult& r,
-                                  const std::array<double, 6>* dw, double* s, double* v) const {
+                                 const std::array<double, 6>* dw, double* s, double* v) const {
   // S0 + k_a S_G(P) - kappa_a sum_k w_k S_G(P_k) + sum_k w_k (H(P) - H_k) s_k + (the
   // caller's loop) sum_k w_k S_C,k. The gain term kappa_a S_G is rounded to single
   // precision here as at the nodes in the row kernel AddEdgeRows (so that it cancels

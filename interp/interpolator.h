@@ -212,11 +212,11 @@ class Interpolator {
     // evaluated only where the apex's membership differs from that of all six nodes: the
     // query finds those from EdgeGeometricKernel's flags.)
     struct TriangleLists {
-      std::vector<int> begin;                          // [triangles + 1]: triangle t's entries are [begin[t], begin[t + 1])
-      std::vector<int> actuator;                       // [entries]
-      std::vector<double> node_x, node_y, node_z;      // [entries]: the actuator's unit base-node direction (copies)
-      std::array<std::vector<std::uint8_t>, 6> inside; // [k][entries]: H_a(P_k), k in the order of the layout's triangle
-      std::array<std::vector<float>, 6> step_m;        // [k][entries]: s_a(P_k), the same order
+      std::vector<int> begin;                           // [triangles + 1]: triangle t's entries are [begin[t], begin[t + 1])
+      std::vector<int> actuator;                        // [entries]
+      std::vector<double> node_x, node_y, node_z;       // [entries]: the actuator's unit base-node direction (copies)
+      std::array<std::vector<std::uint8_t>, 6> inside;  // [k][entries]: H_a(P_k), k in the order of the layout's triangle
+      std::array<std::vector<float>, 6> step_m;         // [k][entries]: s_a(P_k), the same order
       size_t bytes() const {
         size_t n = begin.size() * sizeof(int) + actuator.size() * (sizeof(int) + 3 * sizeof(double));
         for (int k = 0; k < 6; ++k) n += inside[k].size() + step_m[k].size() * sizeof(float);

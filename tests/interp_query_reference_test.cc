@@ -38,7 +38,8 @@ SyntheticDb MakeEdgeDb(const std::string& name) {
   const int na = 2226, np = static_cast<int>(h.layout.points.size());
   geometry::ParaboloidParams pp;
   std::vector<Eigen::Vector3d> base(na);
-  for (int a = 0; a < na; ++a) base[a] = Eigen::Vector3d(h.node_positions_m[3 * a], h.node_positions_m[3 * a + 1], h.node_positions_m[3 * a + 2]);
+  for (int a = 0; a < na; ++a)
+    base[a] = Eigen::Vector3d(h.node_positions_m[3 * a], h.node_positions_m[3 * a + 1], h.node_positions_m[3 * a + 2]);
   const Eigen::Vector3d centre = geometry::AxisFromPointing(30.0, 15.0);
   std::vector<Eigen::Vector3d> grad(na, Eigen::Vector3d::Zero());
   for (int i = 0; i < 30; ++i) {
@@ -89,7 +90,8 @@ class Reference {
     para_.aperture_diameter_m = h_.aperture_diameter_m;
     rim_cos_ = geometry::Paraboloid(para_, Eigen::Vector3d(0, 0, -1)).rim_cos();
     for (int a = 0; a < na_; ++a)
-      dirs_.push_back(Eigen::Vector3d(h_.node_positions_m[3 * a], h_.node_positions_m[3 * a + 1], h_.node_positions_m[3 * a + 2]).normalized());
+      dirs_.push_back(
+          Eigen::Vector3d(h_.node_positions_m[3 * a], h_.node_positions_m[3 * a + 1], h_.node_positions_m[3 * a + 2]).normalized());
     sc_.resize(static_cast<size_t>(nt_) * np_ * na_);
     sg_.resize(static_cast<size_t>(np_) * na_);
     in_.resize(static_cast<size_t>(np_) * na_);
@@ -128,7 +130,7 @@ class Reference {
   // weights of the query's result r. Returns the number of actuators given a non-zero
   // step term plus the released records visited (edge model; 0 for the others).
   int Query(const Eigen::Vector3d& axis, const Eigen::Vector3d& axis_rate, double t_c, double t_rate, Method method, const QueryResult& r,
-             bool rate, std::vector<double>* s, std::vector<double>* v) const {
+            bool rate, std::vector<double>* s, std::vector<double>* v) const {
     s->assign(na_, 0.0);
     v->assign(na_, 0.0);
     int terms = 0;
@@ -139,14 +141,19 @@ class Reference {
     Eigen::Vector3d dlam = Eigen::Vector3d::Zero();
     if (rate) {
       const auto& L = h_.layout;
-      const Eigen::Vector3d &v1 = L.NodeDirection(r.triangle, 0), &v2 = L.NodeDirection(r.triangle, 1), &v3 = L.NodeDirection(r.triangle, 2);
+      const Eigen::Vector3d &v1 = L.NodeDirection(r.triangle, 0), &v2 = L.NodeDirection(r.triangle, 1),
+                            &v3 = L.NodeDirection(r.triangle, 2);
       const Eigen::Vector3d c[3] = {v2.cross(v3), v3.cross(v1), v1.cross(v2)};
       const Eigen::Vector3d vol(n.dot(c[0]), n.dot(c[1]), n.dot(c[2])), dvol(dn.dot(c[0]), dn.dot(c[1]), dn.dot(c[2]));
       const double sum = vol.sum(), dsum = dvol.sum();
       const Eigen::Vector3d lam = vol / sum;
       dlam = (dvol - lam * dsum) / sum;
-      dw = {(4 * lam[0] - 1) * dlam[0], (4 * lam[1] - 1) * dlam[1], (4 * lam[2] - 1) * dlam[2], 4 * (lam[0] * dlam[1] + lam[1] * dlam[0]),
-            4 * (lam[1] * dlam[2] + lam[2] * dlam[1]), 4 * (lam[2] * dlam[0] + lam[0] * dlam[2])};
+      dw = {(4 * lam[0] - 1) * dlam[0],
+            (4 * lam[1] - 1) * dlam[1],
+            (4 * lam[2] - 1) * dlam[2],
+            4 * (lam[0] * dlam[1] + lam[1] * dlam[0]),
+            4 * (lam[1] * dlam[2] + lam[2] * dlam[1]),
+            4 * (lam[2] * dlam[0] + lam[0] * dlam[2])};
     }
     const std::array<double, 6>& w = r.spatial_weights;
     const std::vector<double>& s0 = h_.s0_m;
@@ -219,17 +226,22 @@ class Reference {
     const Eigen::Vector3d dL = rate ? dlam : Eigen::Vector3d::Zero();
     std::array<double, 6> pw, dpw;
     PiecewiseLinearWeights(L, dL, &pw, rate ? &dpw : nullptr);
-    const std::array<double, 6> dqw = {(4 * L[0] - 1) * dL[0], (4 * L[1] - 1) * dL[1], (4 * L[2] - 1) * dL[2],
-                                       4 * (L[0] * dL[1] + L[1] * dL[0]), 4 * (L[1] * dL[2] + L[2] * dL[1]), 4 * (L[2] * dL[0] + L[0] * dL[2])};
+    const std::array<double, 6> dqw = {(4 * L[0] - 1) * dL[0],
+                                       (4 * L[1] - 1) * dL[1],
+                                       (4 * L[2] - 1) * dL[2],
+                                       4 * (L[0] * dL[1] + L[1] * dL[0]),
+                                       4 * (L[1] * dL[2] + L[2] * dL[1]),
+                                       4 * (L[2] * dL[0] + L[0] * dL[2])};
     const EdgeModelOptions o;
     for (int rec = rb.tri_begin[r.triangle]; rec < rb.tri_begin[r.triangle + 1]; ++rec) {
       const int a = rb.actuator[rec];
       const double* g = rb.gap_m.data() + static_cast<size_t>(rec) * nt_ * 6;
       double dc0 = 0, dc1 = 0;
-      const double c0 = ReleasedCorrection(g + j * 6, rb.sign[rec], pw, w, &dpw, &dqw, o.released_choice, o.released_switch_width, rate ? &dc0 : nullptr);
+      const double c0 =
+          ReleasedCorrection(g + j * 6, rb.sign[rec], pw, w, &dpw, &dqw, o.released_choice, o.released_switch_width, rate ? &dc0 : nullptr);
       const double c1 = j1 == j ? c0
-                                : ReleasedCorrection(g + j1 * 6, rb.sign[rec], pw, w, &dpw, &dqw, o.released_choice, o.released_switch_width,
-                                                     rate ? &dc1 : nullptr);
+                                : ReleasedCorrection(g + j1 * 6, rb.sign[rec], pw, w, &dpw, &dqw, o.released_choice,
+                                                     o.released_switch_width, rate ? &dc1 : nullptr);
       if (j1 == j) dc1 = dc0;
       (*s)[a] += fa * c0 + fb * c1;
       if (rate) (*v)[a] += fa * dc0 + fb * dc1 + dfa * c0 + dfb * c1;
@@ -290,7 +302,8 @@ TEST(InterpQueryReference, StrokesAndRatesAreTheFormulasBitForBit) {
     if (l1 + l2 > 1) l1 = 1 - l1, l2 = 1 - l2;
     const int t = static_cast<int>(u(rng) * L.triangles.size()) % static_cast<int>(L.triangles.size());
     const Eigen::Vector3d x = l1 * L.NodeDirection(t, 0) + l2 * L.NodeDirection(t, 1) + (1 - l1 - l2) * L.NodeDirection(t, 2);
-    apexes.push_back({2.5 * x, k % 4 == 0 ? tk[k % tk.size()] : tk[0] + (tk.back() - tk[0]) * u(rng), "inside a triangle (axis of length != 1)"});
+    apexes.push_back(
+        {2.5 * x, k % 4 == 0 ? tk[k % tk.size()] : tk[0] + (tk.back() - tk[0]) * u(rng), "inside a triangle (axis of length != 1)"});
   }
   int compared = 0, differ_s = 0, differ_rs = 0, differ_v = 0, steps_seen = 0;
   QueryResult r, rr;
@@ -302,20 +315,25 @@ TEST(InterpQueryReference, StrokesAndRatesAreTheFormulasBitForBit) {
       ip->QueryAxisInto(x.axis, x.t_c, m, &r);
       if (!r.ok()) continue;
       // Rates: none (a zero axis rate and temperature rate), and a motion with a drift.
-      const Eigen::Vector3d dp = i % 3 == 0 ? Eigen::Vector3d::Zero() : Eigen::Vector3d(1e-4 * x.axis.unitOrthogonal() + 0.5e-4 * x.axis.cross(x.axis.unitOrthogonal()));
+      const Eigen::Vector3d dp = i % 3 == 0
+                                     ? Eigen::Vector3d::Zero()
+                                     : Eigen::Vector3d(1e-4 * x.axis.unitOrthogonal() + 0.5e-4 * x.axis.cross(x.axis.unitOrthogonal()));
       const double dt = i % 3 == 0 ? 0.0 : 1e-3;
       ip->QueryRateInto(x.axis, dp, x.t_c, dt, m, &rr, &rate);
       ASSERT_TRUE(rr.ok());
       steps_seen += ref.Query(x.axis, dp, x.t_c, dt, m, r, false, &s, &v);
       ref.Query(x.axis, dp, x.t_c, dt, m, rr, true, &sr, &vr);
       ++compared;
-      if (!SameBits(r.strokes_m.data(), s) && ++differ_s <= 5) ADD_FAILURE() << MethodName(m) << " strokes differ at " << x.kind << " " << i;
-      if (!SameBits(rr.strokes_m.data(), sr) && ++differ_rs <= 5) ADD_FAILURE() << MethodName(m) << " QueryRateInto strokes differ at " << x.kind << " " << i;
+      if (!SameBits(r.strokes_m.data(), s) && ++differ_s <= 5)
+        ADD_FAILURE() << MethodName(m) << " strokes differ at " << x.kind << " " << i;
+      if (!SameBits(rr.strokes_m.data(), sr) && ++differ_rs <= 5)
+        ADD_FAILURE() << MethodName(m) << " QueryRateInto strokes differ at " << x.kind << " " << i;
       if (!SameBits(rate.data(), vr) && ++differ_v <= 5) ADD_FAILURE() << MethodName(m) << " rates differ at " << x.kind << " " << i;
     }
-  std::printf("%d (apex, method) pairs compared bit for bit (edge model: %d step terms and released records): strokes %d, "
-              "QueryRateInto strokes %d, rates %d differ\n",
-              compared, steps_seen, differ_s, differ_rs, differ_v);
+  std::printf(
+      "%d (apex, method) pairs compared bit for bit (edge model: %d step terms and released records): strokes %d, "
+      "QueryRateInto strokes %d, rates %d differ\n",
+      compared, steps_seen, differ_s, differ_rs, differ_v);
   EXPECT_GT(compared, 1500);
   EXPECT_EQ(differ_s + differ_rs + differ_v, 0);
   EXPECT_GT(steps_seen, 1000);
