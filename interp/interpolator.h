@@ -25,12 +25,14 @@
 // use of the method (or at open with OpenOptions::fit_edge_model; never per query):
 // the gain k_a carries the stroke's kink at the aperture edge, the step s_a the jump of
 // the stroke where the edge passes the node's base direction (the database's membership
-// rule H_a). It reads a single-precision table of kappa_a S_G(P_i) at the six nodes (the
-// query's own kappa_a S_G(P) is rounded alike, so that the two cancel exactly at the
-// nodes; the result therefore has steps of < 1e-8 m where that rounding changes), and
-// the step table only for the actuators whose edge is within a band of the apex (the
-// steps include the local gaps), and where a triangle's entries disagree on an actuator's
-// held status, adds the released branches' correction (edge_model.h ReleasedBranches). Stored strokes are
+// rule H_a). It subtracts kappa_a S_G(P_i) rounded to single precision at the six nodes
+// (formed in the row kernel from the S_G rows; the query's own kappa_a S_G(P) is rounded
+// alike, so that the two cancel exactly at the nodes; the result therefore has steps of
+// < 1e-8 m where that rounding changes), adds the steps (which include the local gaps)
+// for the actuators whose membership at the apex is not that of the six nodes (the
+// triangle's mixed actuators, from a per-triangle list, and the rare others a flag
+// finds), and where a triangle's entries disagree on an actuator's held status, adds
+// the released branches' correction (edge_model.h ReleasedBranches). Stored strokes are
 // reproduced at every standard paraboloid, the result is continuous across triangle
 // edges (it jumps, like the FE strokes, only where an actuator's edge passes the apex).
 //
@@ -94,7 +96,7 @@ struct QueryResult {
 struct OpenOptions {
   int threads = 0;              // worker threads of the open and of the edge-model fit (joined before returning; none stay behind); 0: all cores
   EdgeModelOptions edge_model;  // the fit of the edge-model method (on its first use, or at open below)
-  // Fit the edge model during the open (~0.45 s and 84 MB on the full database) instead
+  // Fit the edge model during the open (5-8 s on 2 threads and 62 MiB on the full database) instead
   // of on the first edge-model query: for a caller that must not pause on that query
   // (the service's loader). False: the improved and initial methods never pay for it.
   bool fit_edge_model = false;
