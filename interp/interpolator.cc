@@ -454,6 +454,7 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
         }
       }
       tl.begin[t + 1] = static_cast<int>(tl.actuator.size());
+      tl.max_entries = std::max(tl.max_entries, tl.begin[t + 1] - tl.begin[t]);
     }
   }
   return state;
@@ -655,7 +656,7 @@ void Interpolator::AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloi
   const int b = tl.begin[triangle], n = tl.begin[triangle + 1] - b;
   if (n > 0) {
     thread_local std::vector<double> acc;
-    if (acc.size() < static_cast<size_t>(n)) acc.resize(n);
+    if (acc.size() < static_cast<size_t>(tl.max_entries)) acc.resize(tl.max_entries);  // once per thread (and database)
     const std::uint8_t* in[6];
     const float* st[6];
     for (int k = 0; k < 6; ++k) in[k] = tl.inside[at[k]].data() + b, st[k] = tl.step_m[at[k]].data() + b;

@@ -215,6 +215,7 @@ class Interpolator {
     // query finds those from EdgeGeometricKernel's flags.)
     struct TriangleLists {
       std::vector<int> begin;                           // [triangles + 1]: triangle t's entries are [begin[t], begin[t + 1])
+      int max_entries = 0;                              // the longest triangle's (the query's buffer is sized to it once)
       std::vector<int> actuator;                        // [entries]
       std::vector<double> node_x, node_y, node_z;       // [entries]: the actuator's unit base-node direction (copies)
       std::array<std::vector<std::uint8_t>, 6> inside;  // [k][entries]: H_a(P_k), k in the order of the layout's triangle
