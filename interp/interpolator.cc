@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <stdexcept>
 #include <thread>
 
@@ -125,24 +126,41 @@ void AddRate(int n, const double dw[4], const UnalignedDouble* __restrict y0, co
   }
 }
 
-// The edge-model method's rows: s += wa S_C0 + wb S_C1 + wca m0 + wcb m1 - w e (e: the
-// node's float(kappa S_G)), and, if v, v += the same with the rates' coefficients dw
-// and dwk (a node of zero weight w skips the strokes: it adds exactly 0 to them).
+// The edge-model method's rows: s += wa S_C0 + wb S_C1 + wca m0 + wcb m1 - w e, with e =
+// float(kappa S_G(P_k)) formed here from the node's S_G row g (the value the table of
+// kappa S_G the query used to read held, bit for bit: no extra stream), and, if v, v +=
+// the same with the rates' coefficients dw and dwk (a node of zero weight w skips the
+// strokes: it adds exactly 0 to them).
 FASTCAL_QUERY_CLONES
 void AddEdgeRows(int n, double w, const double ws[4], double dwk, const double* dws, const UnalignedDouble* __restrict y0,
-                 const UnalignedDouble* __restrict y1, const float* __restrict m0, const float* __restrict m1, const float* __restrict e,
-                 const double* __restrict s0, const double* __restrict g, double* __restrict s, double* __restrict v) {
+                 const UnalignedDouble* __restrict y1, const float* __restrict m0, const float* __restrict m1,
+                 const double* __restrict kappa, const double* __restrict s0, const double* __restrict g, double* __restrict s,
+                 double* __restrict v) {
   const double wa = ws[0], wb = ws[1], wca = ws[2], wcb = ws[3];
+  if (w != 0.0 && v) {
+    const double a0 = dws[0], a1 = dws[1], b0 = dws[2], b1 = dws[3];
+    for (int a = 0; a < n; ++a) {
+      const double d = s0[a] + g[a];
+      const double p0 = y0[a] - d, p1 = y1[a] - d;
+      const double q0 = m0[a], q1 = m1[a];
+      const double e = static_cast<float>(kappa[a] * g[a]);
+      s[a] += wa * p0 + wb * p1 + wca * q0 + wcb * q1 - w * e;
+      v[a] += a0 * p0 + a1 * p1 + b0 * q0 + b1 * q1 - dwk * e;
+    }
+    return;
+  }
   if (w != 0.0)
     for (int a = 0; a < n; ++a) {
       const double d = s0[a] + g[a];
-      s[a] += wa * (y0[a] - d) + wb * (y1[a] - d) + wca * m0[a] + wcb * m1[a] - w * e[a];
+      const double e = static_cast<float>(kappa[a] * g[a]);
+      s[a] += wa * (y0[a] - d) + wb * (y1[a] - d) + wca * m0[a] + wcb * m1[a] - w * e;
     }
   if (v) {
     const double a0 = dws[0], a1 = dws[1], b0 = dws[2], b1 = dws[3];
     for (int a = 0; a < n; ++a) {
       const double d = s0[a] + g[a];
-      v[a] += a0 * (y0[a] - d) + a1 * (y1[a] - d) + b0 * m0[a] + b1 * m1[a] - dwk * e[a];
+      const double e = static_cast<float>(kappa[a] * g[a]);
+      v[a] += a0 * (y0[a] - d) + a1 * (y1[a] - d) + b0 * m0[a] + b1 * m1[a] - dwk * e;
     }
   }
 }
@@ -175,6 +193,77 @@ void GeometricKernel(int n, const geometry::Paraboloid& para, const double* __re
     }
   }
 }
+
+// The edge-model method's first terms for every actuator, in one pass over the node
+// directions (docs/interpolation.md "The edge-model query's passes"): with c = node . n
+// and S_G = -d(theta) inside the aperture (c >= cos_rim, the paraboloid's) else 0,
+//   s = S0 + S_G + float(kappa S_G),
+// and, if v, v = inside ? -(1 + kappa) rho'(c) node . dn : 0; differ[a] = 1 where the six
+// nodes of the triangle are all outside or all inside (tm 0 / 1; 2: mixed) and the apex
+// (hp = c >= cos_rim_h, the database's rim) is not (an edge that cuts the triangle
+// between its nodes: rare), else 0. Branch-free (rho is defined for every |c| <= 1) so
+// that it vectorises; the same IEEE operations as Interpolator::GeometricStrokes and
+// Paraboloid::RhoPrime.
+FASTCAL_QUERY_CLONES
+void EdgeGeometricKernel(int n, const geometry::Paraboloid& para, double cos_rim_h, const double* __restrict x, const double* __restrict y,
+                         const double* __restrict z, const double* __restrict s0, const double* __restrict kappa,
+                         const std::uint8_t* __restrict tm, const double dn[3], double* __restrict s, double* __restrict v,
+                         std::uint8_t* __restrict differ) {
+  const double cos_rim = para.rim_cos(), r = para.sphere_radius_m();
+  const double n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
+  if (v) {
+    const double d0 = dn[0], d1 = dn[1], d2 = dn[2];
+    for (int a = 0; a < n; ++a) {
+      const double c = x[a] * n0 + y[a] * n1 + z[a] * n2, dc = x[a] * d0 + y[a] * d1 + z[a] * d2;
+      double rho, rho_prime;
+      para.RhoAndPrime(c, &rho, &rho_prime);
+      const bool in = c >= cos_rim;
+      const double g = in ? -(rho - r) : 0.0;  // -para.Deviation(c)
+      const int hp = c >= cos_rim_h, t = tm[a];
+      s[a] = s0[a] + g + static_cast<double>(static_cast<float>(kappa[a] * g));
+      v[a] = in ? -(1.0 + kappa[a]) * rho_prime * dc : 0.0;
+      differ[a] = hp != t && t != 2;
+    }
+  } else {
+    for (int a = 0; a < n; ++a) {
+      const double c = x[a] * n0 + y[a] * n1 + z[a] * n2;
+      const double deviation = para.Deviation(c);  // evaluated for every node (so that the select vectorises)
+      const double g = c >= cos_rim ? -deviation : 0.0;
+      const int hp = c >= cos_rim_h, t = tm[a];
+      s[a] = s0[a] + g + static_cast<double>(static_cast<float>(kappa[a] * g));
+      differ[a] = hp != t && t != 2;
+    }
+  }
+}
+
+// The steps' sums of a triangle's mixed actuators (Interpolator::EdgeState::lists):
+// acc[i] = sum_k w[k] (hp_i - in[k][i]) st[k][i], hp_i = (x y z)_i . n >= cos_rim, with the
+// terms in the order of k (the caller passes the six nodes' arrays in the order of the
+// weights) and the sum from +0, as the scalar loop over the actuators did.
+FASTCAL_QUERY_CLONES
+void MixedStepsKernel(int n, const double axis[3], double cos_rim, const double* __restrict x, const double* __restrict y,
+                      const double* __restrict z, const std::uint8_t* const in[6], const float* const st[6], const double w[6],
+                      double* __restrict acc) {
+  const double n0 = axis[0], n1 = axis[1], n2 = axis[2];
+  const std::uint8_t* __restrict i0 = in[0], * __restrict i1 = in[1], * __restrict i2 = in[2], * __restrict i3 = in[3], * __restrict i4 = in[4], * __restrict i5 = in[5];
+  const float* __restrict s0 = st[0], * __restrict s1 = st[1], * __restrict s2 = st[2], * __restrict s3 = st[3], * __restrict s4 = st[4], * __restrict s5 = st[5];
+  const double w0 = w[0], w1 = w[1], w2 = w[2], w3 = w[3], w4 = w[4], w5 = w[5];
+  for (int i = 0; i < n; ++i) {
+    const double c = x[i] * n0 + y[i] * n1 + z[i] * n2;
+    const int hp = c >= cos_rim;
+    double a = 0;
+    a += w0 * (hp - i0[i]) * s0[i];
+    a += w1 * (hp - i1[i]) * s1[i];
+    a += w2 * (hp - i2[i]) * s2[i];
+    a += w3 * (hp - i3[i]) * s3[i];
+    a += w4 * (hp - i4[i]) * s4[i];
+    a += w5 * (hp - i5[i]) * s5[i];
+    acc[i] = a;
+  }
+}
+
+// True if the released branches have records in triangle t.
+bool HasReleasedRecords(const ReleasedBranches& rb, int t) { return !rb.tri_begin.empty() && rb.tri_begin[t] != rb.tri_begin[t + 1]; }
 
 }  // namespace
 
@@ -305,7 +394,6 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
   };
   auto state = std::make_unique<EdgeState>();
   state->model = FitEdgeModel(in, options, std::max(1, threads));
-  const size_t pa = static_cast<size_t>(np_) * na_;
   const auto& L = db_.header.layout;
   state->tri_membership.reset(new std::uint8_t[L.triangles.size() * na_]);
   for (size_t t = 0; t < L.triangles.size(); ++t) {
@@ -346,12 +434,28 @@ std::unique_ptr<Interpolator::EdgeState> Interpolator::FitEdge() const {
     for (size_t i = 0; i < st.size(); ++i) st[i] = static_cast<float>(static_cast<double>(st[i]) + state->model.gap_m[i]);
     state->model.gap_m = {};
   }
-  state->gain_sg.reset(new float[pa]);
-  const std::vector<double>& kappa = state->model.kappa;
-  for (int p = 0; p < np_; ++p) {
-    const double* g = sg_.as<double>() + static_cast<size_t>(p) * na_;
-    float* e = state->gain_sg.get() + static_cast<size_t>(p) * na_;
-    for (int a = 0; a < na_; ++a) e[a] = static_cast<float>(kappa[a] * g[a]);
+  // The triangles' mixed lists (EdgeState::lists), with the final steps (gaps included).
+  {
+    EdgeState::TriangleLists& tl = state->lists;
+    const std::vector<float>& st = state->model.step_m;
+    tl.begin.assign(L.triangles.size() + 1, 0);
+    for (size_t t = 0; t < L.triangles.size(); ++t) {
+      const std::uint8_t* tm = state->tri_membership.get() + t * na_;
+      for (int a = 0; a < na_; ++a) {
+        if (tm[a] != 2) continue;
+        tl.actuator.push_back(a);
+        tl.node_x.push_back(node_x_[a]);
+        tl.node_y.push_back(node_y_[a]);
+        tl.node_z.push_back(node_z_[a]);
+        for (int k = 0; k < 6; ++k) {
+          const size_t pk = static_cast<size_t>(L.triangles[t][k]) * na_ + a;
+          tl.inside[k].push_back(inside_[pk]);
+          tl.step_m[k].push_back(st[pk]);
+        }
+      }
+      tl.begin[t + 1] = static_cast<int>(tl.actuator.size());
+      tl.max_entries = std::max(tl.max_entries, tl.begin[t + 1] - tl.begin[t]);
+    }
   }
   return state;
 }
@@ -515,8 +619,8 @@ size_t Interpolator::table_bytes() const {
   size_t bytes = strokes_.owned_bytes() + pa * sizeof(double) + table_size_ * sizeof(float) + entry_released_.size() + pa /* inside_ */ +
                  strokes_.rows.size() * sizeof(void*);
   if (const EdgeState* e = edge_ready_.load(std::memory_order_acquire))
-    bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) + pa * sizeof(float) /* gain_sg */ +
-             db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->released.bytes();
+    bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) +
+             db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->lists.bytes() + e->released.bytes();
   return bytes;
 }
 
@@ -534,31 +638,55 @@ void Interpolator::GeometricStrokes(const Eigen::Vector3d& axis, double* out, do
   }
 }
 
-void Interpolator::AddEdgeSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w,
-                                const double* cos_p, double* out) const {
-  const double cos_rim = rim_cos_;
-  const std::uint8_t* tm = edge.tri_membership.get() + static_cast<size_t>(triangle) * na_;
-  const float* st[6];
-  const std::uint8_t* in[6];
+void Interpolator::AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloid& para, int triangle, const std::array<int, 6>& ids,
+                                const std::array<double, 6>& w, const std::uint8_t* differ, double* out) const {
+  const double cos_rim = rim_cos_, n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
+  const mesh::TriangleNodes& nodes = db_.header.layout.triangles[triangle];
+  // Where node ids[k] is in the lists' copies (the layout's order of the triangle's
+  // nodes; ids is that order too, as the locator's weights are, but nothing here relies
+  // on it): every sum is taken in the order of ids.
+  std::array<int, 6> at;
   for (int k = 0; k < 6; ++k) {
-    st[k] = edge.model.step_m.data() + static_cast<size_t>(ids[k]) * na_;
-    in[k] = inside_.get() + static_cast<size_t>(ids[k]) * na_;
+    int j = 0;
+    while (j < 5 && nodes[j] != ids[k]) ++j;
+    at[k] = j;
   }
-  for (int a = 0; a < na_; ++a) {
-    // tm: 0 (1) if all six nodes are outside (inside), 2 if mixed; nothing to add
-    // where the apex's membership is that of all six nodes.
-    const int hp = cos_p[a] >= cos_rim;
-    if (hp == tm[a]) continue;
-    double acc = 0;
-    for (int k = 0; k < 6; ++k) acc += w[k] * (hp - in[k][a]) * st[k][a];
-    out[a] += acc;
+  // The mixed actuators: the apex's membership (0 or 1) always differs from 2.
+  const EdgeState::TriangleLists& tl = edge.lists;
+  const int b = tl.begin[triangle], n = tl.begin[triangle + 1] - b;
+  if (n > 0) {
+    thread_local std::vector<double> acc;
+    if (acc.size() < static_cast<size_t>(tl.max_entries)) acc.resize(tl.max_entries);  // once per thread (and database)
+    const std::uint8_t* in[6];
+    const float* st[6];
+    for (int k = 0; k < 6; ++k) in[k] = tl.inside[at[k]].data() + b, st[k] = tl.step_m[at[k]].data() + b;
+    const double axis[3] = {n0, n1, n2};
+    MixedStepsKernel(n, axis, cos_rim, tl.node_x.data() + b, tl.node_y.data() + b, tl.node_z.data() + b, in, st, w.data(), acc.data());
+    for (int i = 0; i < n; ++i) out[tl.actuator[b + i]] += acc[i];
+  }
+  // The flagged ones (all six nodes on one side, the apex on the other), eight flags at a time.
+  for (int a0 = 0; a0 < na_; a0 += 8) {
+    std::uint64_t word;
+    std::memcpy(&word, differ + a0, sizeof(word));
+    if (word == 0) continue;
+    for (int a = a0; a < std::min(na_, a0 + 8); ++a) {
+      if (!differ[a]) continue;
+      const std::uint8_t tm = inside_[static_cast<size_t>(ids[0]) * na_ + a];  // the six nodes' common membership
+      const int hp = 1 - tm;
+      double acc = 0;
+      for (int k = 0; k < 6; ++k) {
+        const size_t pk = static_cast<size_t>(ids[k]) * na_ + a;
+        acc += w[k] * (hp - inside_[pk]) * edge.model.step_m[pk];
+      }
+      out[a] += acc;
+    }
   }
 }
 
 void Interpolator::AddReleasedBranches(const EdgeState& edge, const QueryResult& r, const SplineFactors& f, const Eigen::Vector3d& L,
                                        const Eigen::Vector3d& dL, double dfa, double dfb, double* s, double* v) const {
   const ReleasedBranches& rb = edge.released;
-  if (rb.tri_begin.empty() || rb.tri_begin[r.triangle] == rb.tri_begin[r.triangle + 1]) return;
+  if (!HasReleasedRecords(rb, r.triangle)) return;
   std::array<double, 6> pw, dpw;
   PiecewiseLinearWeights(L, dL, &pw, v ? &dpw : nullptr);
   // The six-node weights' rates (the strokes' own weights are r.spatial_weights).
@@ -580,16 +708,20 @@ void Interpolator::AddReleasedBranches(const EdgeState& edge, const QueryResult&
   }
 }
 
-void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const QueryResult& r, double* s, double* cos_out) const {
+void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const Eigen::Vector3d& dn, const QueryResult& r,
+                                 const std::array<double, 6>* dw, double* s, double* v) const {
   // S0 + k_a S_G(P) - kappa_a sum_k w_k S_G(P_k) + sum_k w_k (H(P) - H_k) s_k + (the
   // caller's loop) sum_k w_k S_C,k. The gain term kappa_a S_G is rounded to single
-  // precision as in the table gain_sg (so that it cancels exactly at the standard
-  // paraboloids); its sum over the nodes is taken in the caller's interpolation loop.
-  GeometricStrokes(n, s, cos_out, nullptr);
-  const double* s0 = db_.header.s0_m.data();
-  const double* kappa = edge.model.kappa.data();
-  for (int a = 0; a < na_; ++a) s[a] = s0[a] + s[a] + static_cast<double>(static_cast<float>(kappa[a] * s[a]));
-  AddEdgeSteps(edge, r.triangle, r.point_ids, r.spatial_weights, cos_out, s);
+  // precision here as at the nodes in the row kernel AddEdgeRows (so that it cancels
+  // exactly at the standard paraboloids); its sum over the nodes is taken there.
+  const geometry::Paraboloid para(para_, n);
+  const double d[3] = {dn.x(), dn.y(), dn.z()};
+  thread_local std::vector<std::uint8_t> differ;
+  if (differ.size() != static_cast<size_t>(na_ + 8)) differ.assign(na_ + 8, 0);  // the padding stays 0
+  EdgeGeometricKernel(na_, para, rim_cos_, node_x_.data(), node_y_.data(), node_z_.data(), db_.header.s0_m.data(), edge.model.kappa.data(),
+                      edge.tri_membership.get() + static_cast<size_t>(r.triangle) * na_, d, s, v, differ.data());
+  AddEdgeSteps(edge, para, r.triangle, r.point_ids, r.spatial_weights, differ.data(), s);
+  if (v) AddEdgeSteps(edge, para, r.triangle, r.point_ids, *dw, differ.data(), v);
 }
 
 void Interpolator::GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const {
@@ -701,13 +833,11 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
   r->strokes_m.resize(na_);
   double* s = r->strokes_m.data();
   // S0 + (improved: S_G(P); initial: sum_k w_k S_G(P_k)) + sum_t sum_k w_t w_k S_C.
-  thread_local std::vector<double> cos_buf;
   const EdgeState* edge = method == Method::kEdgeModel ? &Edge() : nullptr;
   if (method == Method::kImproved) {
     GeometricPart(axis.normalized(), Eigen::Vector3d::Zero(), s, nullptr);
   } else if (method == Method::kEdgeModel) {
-    cos_buf.resize(na_);
-    EdgeModelPart(*edge, axis.normalized(), *r, s, cos_buf.data());
+    EdgeModelPart(*edge, axis.normalized(), Eigen::Vector3d::Zero(), *r, nullptr, s, nullptr);
   } else {
     const std::vector<double>& s0 = db_.header.s0_m;
     for (int a = 0; a < na_; ++a) s[a] = s0[a];
@@ -722,16 +852,15 @@ void Interpolator::QueryAxisInto(const Eigen::Vector3d& axis, double temperature
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
     if (w == 0.0) continue;
-    const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
     const auto [y0, y1, m0, m1, g] = RowsOf(f, r->point_ids[k]);
     if (method == Method::kEdgeModel) {
       const double ws[4] = {w * f.fa, w * f.fb, w * f.ca, w * f.cb};
-      AddEdgeRows(na_, w, ws, 0.0, nullptr, y0, y1, m0, m1, edge->gain_sg.get() + off, s0, g, s, nullptr);
+      AddEdgeRows(na_, w, ws, 0.0, nullptr, y0, y1, m0, m1, edge->model.kappa.data(), s0, g, s, nullptr);
     } else {
       AddRows(na_, w * f.fa, w * f.fb, w * f.ca, w * f.cb, y0, y1, m0, m1, s0, g, s);
     }
   }
-  if (method == Method::kEdgeModel)
+  if (method == Method::kEdgeModel && HasReleasedRecords(edge->released, r->triangle))
     AddReleasedBranches(*edge, *r, f, TriangleAreaCoordinates(db_.header.layout, r->triangle, axis), Eigen::Vector3d::Zero(), 0, 0, s,
                         nullptr);
   r->status = QueryStatus::kOk;
@@ -776,17 +905,7 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
   } else if (method == Method::kEdgeModel) {
     // The strokes' first terms as in QueryAxisInto; their rate: k_a dS_G = -(1 + kappa_a)
     // rho'(c) node_dir . dn inside the aperture, and the steps' weights move with dw.
-    thread_local std::vector<double> cos_buf;
-    cos_buf.resize(na_);
-    EdgeModelPart(*edge, n, *r, s, cos_buf.data());
-    const geometry::Paraboloid para(para_, n);
-    const double cos_rim = para.rim_cos();
-    for (int a = 0; a < na_; ++a) {
-      const double c = cos_buf[a];
-      v[a] = c >= cos_rim ? -(1.0 + edge->model.kappa[a]) * para.RhoPrime(c) * (node_x_[a] * dn.x() + node_y_[a] * dn.y() + node_z_[a] * dn.z())
-                          : 0.0;
-    }
-    AddEdgeSteps(*edge, r->triangle, r->point_ids, dw, cos_buf.data(), v);
+    EdgeModelPart(*edge, n, dn, *r, &dw, s, v);
   } else {
     const double* s0 = db_.header.s0_m.data();
     for (int a = 0; a < na_; ++a) s[a] = s0[a], v[a] = 0.0;
@@ -806,13 +925,12 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
   const double* s0 = db_.header.s0_m.data();
   for (int k = 0; k < 6; ++k) {
     const double w = r->spatial_weights[k];
-    const size_t off = static_cast<size_t>(r->point_ids[k]) * na_;
     const auto [y0, y1, m0, m1, g] = RowsOf(f, r->point_ids[k]);
     const double ws[4] = {w * f.fa, w * f.fb, w * f.ca, w * f.cb};
     const double dws[4] = {dw[k] * f.fa + w * dfa, dw[k] * f.fb + w * dfb, dw[k] * f.ca + w * dca, dw[k] * f.cb + w * dcb};
     if (method == Method::kEdgeModel) {
       // As QueryAxisInto's edge-model loop (the same bits for the strokes), and its rate.
-      AddEdgeRows(na_, w, ws, dw[k], dws, y0, y1, m0, m1, edge->gain_sg.get() + off, s0, g, s, v);
+      AddEdgeRows(na_, w, ws, dw[k], dws, y0, y1, m0, m1, edge->model.kappa.data(), s0, g, s, v);
     } else if (w == 0.0) {
       AddRate(na_, dws, y0, y1, m0, m1, s0, g, v);
     } else {
@@ -820,7 +938,7 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
     }
   }
   // The strokes' area coordinates as QueryAxisInto's (the same bits), their rate dlam.
-  if (method == Method::kEdgeModel)
+  if (method == Method::kEdgeModel && HasReleasedRecords(edge->released, r->triangle))
     AddReleasedBranches(*edge, *r, f, TriangleAreaCoordinates(L, r->triangle, axis), dlam, dfa, dfb, s, v);
   r->status = QueryStatus::kOk;
 }

@@ -25,12 +25,14 @@
 // use of the method (or at open with OpenOptions::fit_edge_model; never per query):
 // the gain k_a carries the stroke's kink at the aperture edge, the step s_a the jump of
 // the stroke where the edge passes the node's base direction (the database's membership
-// rule H_a). It reads a single-precision table of kappa_a S_G(P_i) at the six nodes (the
-// query's own kappa_a S_G(P) is rounded alike, so that the two cancel exactly at the
-// nodes; the result therefore has steps of < 1e-8 m where that rounding changes), and
-// the step table only for the actuators whose edge is within a band of the apex (the
-// steps include the local gaps), and where a triangle's entries disagree on an actuator's
-// held status, adds the released branches' correction (edge_model.h ReleasedBranches). Stored strokes are
+// rule H_a). It subtracts kappa_a S_G(P_i) rounded to single precision at the six nodes
+// (formed in the row kernel from the S_G rows; the query's own kappa_a S_G(P) is rounded
+// alike, so that the two cancel exactly at the nodes; the result therefore has steps of
+// < 1e-8 m where that rounding changes), adds the steps (which include the local gaps)
+// for the actuators whose membership at the apex is not that of the six nodes (the
+// triangle's mixed actuators, from a per-triangle list, and the rare others a flag
+// finds), and where a triangle's entries disagree on an actuator's held status, adds
+// the released branches' correction (edge_model.h ReleasedBranches). Stored strokes are
 // reproduced at every standard paraboloid, the result is continuous across triangle
 // edges (it jumps, like the FE strokes, only where an actuator's edge passes the apex).
 //
@@ -94,7 +96,7 @@ struct QueryResult {
 struct OpenOptions {
   int threads = 0;              // worker threads of the open and of the edge-model fit (joined before returning; none stay behind); 0: all cores
   EdgeModelOptions edge_model;  // the fit of the edge-model method (on its first use, or at open below)
-  // Fit the edge model during the open (~0.45 s and 84 MB on the full database) instead
+  // Fit the edge model during the open (5-8 s on 2 threads and 62 MiB on the full database) instead
   // of on the first edge-model query: for a caller that must not pause on that query
   // (the service's loader). False: the improved and initial methods never pay for it.
   bool fit_edge_model = false;
@@ -181,6 +183,9 @@ class Interpolator {
   // most once per Interpolator). Throws std::invalid_argument if the fit refuses the
   // database (then nothing is stored and the next use tries again).
   const EdgeModel& edge_model() const { return Edge().model; }
+  // The edge model's released-node branches (edge_model.h ReleasedBranches; empty if
+  // off), fitted now if not yet, as edge_model().
+  const ReleasedBranches& released_branches() const { return Edge().released; }
   // Fits the edge model if it is not yet (the same as edge_model(), for a caller that
   // wants the pause now); true if it was fitted by this call.
   bool FitEdgeModelNow() const;
@@ -199,18 +204,41 @@ class Interpolator {
   // The edge-model method's state: fitted at most once, published through edge_ready_.
   struct EdgeState {
     EdgeModel model;                                  // gains and steps
-    std::unique_ptr<float[]> gain_sg;                 // float(kappa_a S_G,a(P_i)) [P][A]
     std::unique_ptr<std::uint8_t[]> tri_membership;   // [triangle][A]: 0 / 1 all six nodes outside / inside, 2 mixed
+    // Per triangle, the actuators of mixed membership (tri_membership 2: the edge of
+    // the actuator passes between the triangle's nodes), ascending, with their node
+    // directions and the six nodes' memberships and steps copied in (read in sequence by
+    // a vectorised loop, not from six rows of [P][A] tables); a CSR list built once with
+    // the fit, the place for any other
+    // per-(triangle, actuator) term of the query. (The other actuators' steps' term is
+    // evaluated only where the apex's membership differs from that of all six nodes: the
+    // query finds those from EdgeGeometricKernel's flags.)
+    struct TriangleLists {
+      std::vector<int> begin;                           // [triangles + 1]: triangle t's entries are [begin[t], begin[t + 1])
+      int max_entries = 0;                              // the longest triangle's (the query's buffer is sized to it once)
+      std::vector<int> actuator;                        // [entries]
+      std::vector<double> node_x, node_y, node_z;       // [entries]: the actuator's unit base-node direction (copies)
+      std::array<std::vector<std::uint8_t>, 6> inside;  // [k][entries]: H_a(P_k), k in the order of the layout's triangle
+      std::array<std::vector<float>, 6> step_m;         // [k][entries]: s_a(P_k), the same order
+      size_t bytes() const {
+        size_t n = begin.size() * sizeof(int) + actuator.size() * (sizeof(int) + 3 * sizeof(double));
+        for (int k = 0; k < 6; ++k) n += inside[k].size() + step_m[k].size() * sizeof(float);
+        return n;
+      }
+    } lists;
     ReleasedBranches released;                        // the released-node branches (edge_model.h)
   };
   // The fitted state: fitted here on first use (under edge_mutex_; the other threads
   // wait), afterwards one acquire load.
   const EdgeState& Edge() const;
   // out[a] += sum_k w[k] (H_a(P) - H_a(P_k)) s_a(P_k) over the nodes of `triangle`
-  // (cos_p: the nodes' cosines to the apex axis), evaluated only for the actuators whose
-  // membership at the apex is not that of all six nodes (zero for the others).
-  void AddEdgeSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p,
-                    double* out) const;
+  // (para: the query's paraboloid, whose axis gives the nodes' cosines to the apex) for
+  // the actuators whose membership at the apex is not that of all six nodes: those of
+  // the triangle's mixed list (EdgeState::lists) and those flagged in `differ` (one byte
+  // per actuator, from EdgeGeometricKernel, zero-padded to a multiple of 8). The others
+  // get nothing (their term is 0).
+  void AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloid& para, int triangle, const std::array<int, 6>& ids,
+                    const std::array<double, 6>& w, const std::uint8_t* differ, double* out) const;
   // The released-node branches' correction (edge_model.h ReleasedBranches) of r's
   // triangle added to s, linear in T between the knots f.j, f.j1, at area coordinates L;
   // if v is not null, its rate (dL: the area coordinates' rates, dfa / dfb: the knot
@@ -238,9 +266,11 @@ class Interpolator {
   // null, dS_G/dt = -rho'(c) node_dir . dn into v (sizes A).
   void GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const;
   // The edge model's first terms for the unit axis n into s: S0 + k_a S_G(n) and the
-  // aperture-edge steps of r's triangle (r: a located query); the node cosines into
-  // cos_out (size A).
-  void EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const QueryResult& r, double* s, double* cos_out) const;
+  // aperture-edge steps of r's triangle (r: a located query), in one vectorised pass
+  // over the actuators and one over the triangle's list; if v is not null, their rate
+  // for the axis rate dn into v (dw: the six-node weights' rates).
+  void EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n, const Eigen::Vector3d& dn, const QueryResult& r,
+                     const std::array<double, 6>* dw, double* s, double* v) const;
 
   // The stored strokes S of entry (t, p): A values, possibly unaligned (mapped).
   const database::UnalignedDouble* Row(int t, int p) const { return strokes_.row(static_cast<size_t>(t) * np_ + p); }
