@@ -146,7 +146,9 @@ TEST(InterpQuery, ConcurrentQueriesAgreeWithSerialOnes) {
   t2.join();
   for (int k = 0; k < 200; ++k) {
     ASSERT_EQ(serial[k].status, parallel[k].status);
-    if (serial[k].ok()) EXPECT_EQ(serial[k].strokes_m, parallel[k].strokes_m);
+    if (serial[k].ok()) {
+      EXPECT_EQ(serial[k].strokes_m, parallel[k].strokes_m);
+    }
   }
   fs::remove(s.path);
 }
