@@ -66,8 +66,10 @@ interp::OpenOptions EdgeOpenOptions(const ErrorStudyArgs& a) {
   o.edge_model.released_choice = a.edge_released_choice;
   o.edge_model.released_switch_width = a.edge_released_switch_width;
   o.edge_model.gap_quadratic_min_points = a.edge_gap_quadratic_min_points;
+  o.edge_model.coupling_radius_spacings = a.edge_coupling_radius_spacings;
+  o.edge_model.max_abs_coupling = a.edge_max_abs_coupling;
   std::string why;
-  if (!o.edge_model.Check(&why)) throw std::runtime_error("--edge-fit-halfwidth-edges/--edge-sector-arc-edges/--edge-released-radius-edges/--edge-gap-radius-edges: " + why);
+  if (!o.edge_model.Check(&why)) throw std::runtime_error("--edge-fit-halfwidth-edges/--edge-sector-arc-edges/--edge-released-radius-edges/--edge-gap-radius-edges/--edge-coupling-*: " + why);
   return o;
 }
 
@@ -607,6 +609,13 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
       ->capture_default_str();
   cmd->add_option("--edge-gap-quadratic-min-points", a->edge_gap_quadratic_min_points,
                   "Edge-model method: the gap refinement fits a quadratic from this many other-side points on, else a plane")
+      ->capture_default_str();
+  cmd->add_option("--edge-coupling-radius-spacings", a->edge_coupling_radius_spacings,
+                  "Edge-model method: the coupling through the net responds to the edges of the base nodes within this many median "
+                  "nearest-node distances (0: off)")
+      ->capture_default_str();
+  cmd->add_option("--edge-max-abs-coupling", a->edge_max_abs_coupling,
+                  "Edge-model method: an actuator whose fitted coupling ratio exceeds this in size keeps its fit without the coupling")
       ->capture_default_str();
   cmd->add_option("--convergence-rings", a->convergence_rings,
                   "--convergence: 0 (default) builds the triangle alone (six paraboloids); N builds the N-ring patch around it, so "

@@ -35,6 +35,8 @@ struct ErrorStudyArgs {
   double edge_released_switch_width = interp::EdgeModelOptions{}.released_switch_width;
   double edge_gap_radius_edges = interp::EdgeModelOptions{}.gap_radius_edges;
   int edge_gap_quadratic_min_points = interp::EdgeModelOptions{}.gap_quadratic_min_points;
+  double edge_coupling_radius_spacings = interp::EdgeModelOptions{}.coupling_radius_spacings;
+  double edge_max_abs_coupling = interp::EdgeModelOptions{}.max_abs_coupling;
   // --convergence
   bool convergence = false;
   std::string convergence_edges = "24.8,12.4,6.2,3.1";

@@ -39,6 +39,9 @@ bool EdgeModelOptions::Check(std::string* why) const {
   if (gap_min_points < 3) return fail("EdgeModelOptions.gap_min_points must be >= 3 (a plane)");
   if (!(std::isfinite(gap_max_m) && gap_max_m > 0)) return fail("EdgeModelOptions.gap_max_m must be finite and > 0");
   if (gap_quadratic_min_points < 6) return fail("EdgeModelOptions.gap_quadratic_min_points must be >= 6 (a quadratic)");
+  if (!(std::isfinite(coupling_radius_spacings) && coupling_radius_spacings >= 0 && coupling_radius_spacings <= 5))
+    return fail("EdgeModelOptions.coupling_radius_spacings must be in [0, 5] (0: off)");
+  if (!(std::isfinite(max_abs_coupling) && max_abs_coupling > 0)) return fail("EdgeModelOptions.max_abs_coupling must be finite and > 0");
   return true;
 }
 
@@ -46,9 +49,11 @@ std::string EdgeModelSummary::BriefReport() const {
   return fmt::format(
       "edge model: {} of {} actuators fitted ({} rejected) at temperature index {}; gain - 1 in [{:.3f}, {:.3f}], median {:.3f}; "
       "|step| median {:.3f} mm, max {:.3f} mm; step band +-{:.2f} deg; {} local gaps (|gap| median {:.3f} mm, max {:.3f} mm); released branches: {} records, {} of {} gaps fitted "
-      "({} of the wrong sign, set to 0) in {:.2f} s; {:.2f} s",
+      "({} of the wrong sign, set to 0) in {:.2f} s; coupling: {} actuators ({} fell back), {} ratios (|r| median {:.4f}, max {:.3f}), "
+      "{} triangle sources, {:.2f} s; {:.2f} s",
       fitted, actuators, rejected, t_index, kappa_min, kappa_max, kappa_median, 1e3 * step_abs_median_m, 1e3 * step_abs_max_m,
-      band_halfwidth_deg, gaps, 1e3 * gap_abs_median_m, 1e3 * gap_abs_max_m, released_records, released_fitted, released_wanted, released_zeroed, released_time_s, time_s);
+      band_halfwidth_deg, gaps, 1e3 * gap_abs_median_m, 1e3 * gap_abs_max_m, released_records, released_fitted, released_wanted, released_zeroed, released_time_s, coupled_actuators, coupling_fallbacks, couplings,
+      coupling_abs_median, coupling_abs_max, coupling_sources, coupling_time_s, time_s);
 }
 
 namespace {
@@ -150,131 +155,322 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
       for (int q = 0; q < np; ++q)
         if (q != p && L.points[q].direction.dot(L.points[p].direction) >= cos_g) gap_near[p].push_back(q);
   }
-  std::vector<int> fitted(threads, 0), rejected(threads, 0), gaps(threads, 0);
-  std::vector<std::vector<double>> steps_abs(threads), gaps_abs(threads);
+  // Per actuator: the sectors' steps (pass one; replaced by pass two where it is kept).
+  std::vector<std::vector<Sector>> sectors_of(na);
+  std::vector<int> rejected(threads, 0);
+  // Per-actuator geometry: u = angle to the point - theta_rim and the azimuth about the node.
+  struct Frame {
+    Eigen::Vector3d n, e1, e2;
+  };
+  std::vector<Frame> frames(na);
+  for (int a = 0; a < na; ++a) {
+    const Eigen::Vector3d n = in.node_dirs->row(a).transpose();
+    frames[a] = {n, n.unitOrthogonal(), n.cross(n.unitOrthogonal())};
+  }
+  auto u_of = [&](int a, int p) { return std::acos(std::clamp(frames[a].n.dot(L.points[p].direction), -1.0, 1.0)) - theta_rim; };
+  auto phi_of = [&](int a, int p) {
+    const Eigen::Vector3d& d = L.points[p].direction;
+    return std::atan2(d.dot(frames[a].e2), d.dot(frames[a].e1));
+  };
+  // The local gaps of actuator a from its residual R (NaN: not usable), written to gap_m
+  // for the points within the query's band (the others' gaps of a are cleared).
+  auto local_gaps = [&](int a, const std::vector<double>& u, const std::vector<double>& R, std::vector<std::array<double, 3>>* pts) {
+    for (int p = 0; p < np; ++p) {
+      const size_t pa = static_cast<size_t>(p) * na + a;
+      m.gap_m[pa] = 0.0f;
+      if (std::abs(u[p]) > band || !std::isfinite(R[p])) continue;
+      const bool hp = in.inside[pa] != 0;
+      const Eigen::Vector3d& d = L.points[p].direction;
+      const Eigen::Vector3d f1 = d.unitOrthogonal(), f2 = d.cross(f1);
+      pts->clear();
+      for (int q : gap_near[p]) {
+        const size_t qa = static_cast<size_t>(q) * na + a;
+        if ((in.inside[qa] != 0) == hp || !std::isfinite(R[q])) continue;
+        const Eigen::Vector3d& dq = L.points[q].direction;
+        pts->push_back({dq.dot(f1) / h, dq.dot(f2) / h, R[q]});
+      }
+      const double other = LocalFitAtOrigin(*pts, options.gap_min_points, options.gap_quadratic_min_points);
+      if (!std::isfinite(other)) continue;
+      const double gap = hp ? R[p] - other : other - R[p];
+      // A one-sided extrapolation from few or badly spread points can run away (up
+      // to 137 m was seen on the full database): such a gap is dropped.
+      if (!(std::abs(gap) <= options.gap_max_m)) continue;
+      m.gap_m[pa] = static_cast<float>(gap);
+    }
+  };
+  // One actuator's fit: per sector, project the data r = S_C and the shared columns (the
+  // gain column H S_G, then the coupling columns xcols) onto the complement of the
+  // sector's own columns (quadratic in u, v and the step H); the shared unknowns solve
+  // the normal equations of the projected columns, then each sector's step follows.
+  // False if no sector is usable or the shared columns are rank-deficient.
+  struct SharedFit {
+    std::vector<double> theta;  // [1 + couplings]: kappa, r_ab
+    std::vector<Sector> sectors;
+  };
+  auto fit_actuator = [&](int a, const std::vector<std::vector<int>>& rows, const std::vector<double>& u, const std::vector<double>& phi,
+                          const std::function<double(int j, int p)>& xcol, int n_x, SharedFit* out) {
+    const int ns = 1 + n_x;
+    Eigen::MatrixXd N = Eigen::MatrixXd::Zero(ns, ns);
+    Eigen::VectorXd c = Eigen::VectorXd::Zero(ns);
+    struct Fit {
+      double phi_c;
+      Eigen::VectorXd xr;
+      Eigen::MatrixXd xg;
+    };
+    std::vector<Fit> fits;
+    for (int s = 0; s < n_sectors; ++s) {
+      const std::vector<int>& rs = rows[s];
+      if (static_cast<int>(rs.size()) < options.min_sector_points) continue;
+      int n_in = 0;
+      for (int p : rs) n_in += in.inside[static_cast<size_t>(p) * na + a] != 0;
+      if (n_in < options.min_side_points || static_cast<int>(rs.size()) - n_in < options.min_side_points) continue;
+      const double phi_c = -kPi + (s + 0.5) * dphi;
+      Eigen::MatrixXd A(rs.size(), 7), G(rs.size(), ns);
+      Eigen::VectorXd r(rs.size());
+      for (size_t i = 0; i < rs.size(); ++i) {
+        const int p = rs[i];
+        const double uu = u[p] / h, vv = WrapPi(phi[p] - phi_c) * sin_rim / h;
+        const double H = in.inside[static_cast<size_t>(p) * na + a] != 0 ? 1.0 : 0.0;
+        A.row(i) << 1, uu, vv, uu * uu, uu * vv, vv * vv, H;
+        r[i] = in.sc(p)[a];
+        G(i, 0) = H * in.sg[static_cast<size_t>(p) * na + a];
+        for (int j = 0; j < n_x; ++j) G(i, 1 + j) = xcol(j, p);
+      }
+      const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(A);
+      if (qr.rank() < 7) continue;
+      Fit f{phi_c, qr.solve(r), qr.solve(G)};
+      const Eigen::VectorXd rp = r - A * f.xr;
+      const Eigen::MatrixXd gp = G - A * f.xg;
+      N += gp.transpose() * gp;
+      c += gp.transpose() * rp;
+      fits.push_back(std::move(f));
+    }
+    // N(0, 0) is the gain column's squared norm left after the sector columns: it must
+    // not be round-off (the kink has to be seen on both sides).
+    if (fits.empty() || !(N(0, 0) > 1e-14)) return false;
+    Eigen::VectorXd theta(ns);
+    if (ns == 1) {
+      theta[0] = c[0] / N(0, 0);
+    } else {
+      // Scaled so that the rank test sees the columns' directions, not their sizes.
+      const Eigen::VectorXd d = N.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+      const Eigen::MatrixXd Ns = d.asDiagonal() * N * d.asDiagonal();
+      Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qn(Ns);
+      qn.setThreshold(1e-8);
+      if (qn.rank() < ns) return false;
+      theta = d.asDiagonal() * qn.solve(d.asDiagonal() * c);
+    }
+    out->theta.assign(theta.data(), theta.data() + ns);
+    out->sectors.clear();
+    for (const Fit& f : fits) out->sectors.push_back({f.phi_c, f.xr[6] - f.xg.row(6).dot(theta)});
+    return true;
+  };
+  // The rows of actuator a (points within the fit band, not excluded) by sector, u and phi.
+  auto collect = [&](int a, std::vector<std::vector<int>>* rows, std::vector<double>* u, std::vector<double>* phi) {
+    for (auto& r : *rows) r.clear();
+    for (int p = 0; p < np; ++p) {
+      (*u)[p] = u_of(a, p);
+      if (std::abs((*u)[p]) > store_w) continue;
+      (*phi)[p] = phi_of(a, p);
+      if (std::abs((*u)[p]) > fit_w || in.excluded(p, a)) continue;
+      const int s = std::min(n_sectors - 1, static_cast<int>(((*phi)[p] + kPi) / dphi));
+      (*rows)[s].push_back(p);
+    }
+  };
+  auto store_steps = [&](int a, const std::vector<double>& u, const std::vector<double>& phi) {
+    for (int p = 0; p < np; ++p) {
+      const size_t pa = static_cast<size_t>(p) * na + a;
+      m.step_m[pa] = std::abs(u[p]) <= store_w ? static_cast<float>(StepAt(sectors_of[a], phi[p])) : 0.0f;
+    }
+  };
+  // Pass one: the gain, the sectors' steps and the local gaps of each actuator alone.
   auto work = [&](int worker) {
     std::vector<std::vector<int>> rows(n_sectors);
     std::vector<double> u(np), phi(np), res(np);
     std::vector<std::array<double, 3>> pts;
+    SharedFit fit;
     for (int a = worker; a < na; a += threads) {
-      const Eigen::Vector3d n = in.node_dirs->row(a).transpose();
-      const Eigen::Vector3d e1 = n.unitOrthogonal(), e2 = n.cross(e1);
-      for (auto& r : rows) r.clear();
-      for (int p = 0; p < np; ++p) {
-        const Eigen::Vector3d& d = L.points[p].direction;
-        u[p] = std::acos(std::clamp(n.dot(d), -1.0, 1.0)) - theta_rim;
-        if (std::abs(u[p]) > store_w) continue;
-        phi[p] = std::atan2(d.dot(e2), d.dot(e1));
-        if (std::abs(u[p]) > fit_w || in.excluded(p, a)) continue;
-        const int s = std::min(n_sectors - 1, static_cast<int>((phi[p] + kPi) / dphi));
-        rows[s].push_back(p);
-      }
-      // Per sector: project the data r = S_C and the gain column g = H S_G onto the
-      // complement of the sector's own columns (quadratic in u, v and the step H).
-      double num = 0, den = 0;
-      struct Fit {
-        double phi_c;
-        Eigen::VectorXd xr, xg;
-      };
-      std::vector<Fit> fits;
-      for (int s = 0; s < n_sectors; ++s) {
-        const std::vector<int>& rs = rows[s];
-        if (static_cast<int>(rs.size()) < options.min_sector_points) continue;
-        int n_in = 0;
-        for (int p : rs) n_in += in.inside[static_cast<size_t>(p) * na + a] != 0;
-        if (n_in < options.min_side_points || static_cast<int>(rs.size()) - n_in < options.min_side_points) continue;
-        const double phi_c = -kPi + (s + 0.5) * dphi;
-        Eigen::MatrixXd A(rs.size(), 7);
-        Eigen::VectorXd r(rs.size()), g(rs.size());
-        for (size_t i = 0; i < rs.size(); ++i) {
-          const int p = rs[i];
-          const double uu = u[p] / h, vv = WrapPi(phi[p] - phi_c) * sin_rim / h;
-          const double H = in.inside[static_cast<size_t>(p) * na + a] != 0 ? 1.0 : 0.0;
-          A.row(i) << 1, uu, vv, uu * uu, uu * vv, vv * vv, H;
-          r[i] = in.sc(p)[a];
-          g[i] = H * in.sg[static_cast<size_t>(p) * na + a];
-        }
-        const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(A);
-        if (qr.rank() < 7) continue;
-        Fit f{phi_c, qr.solve(r), qr.solve(g)};
-        const Eigen::VectorXd rp = r - A * f.xr, gp = g - A * f.xg;
-        num += rp.dot(gp);
-        den += gp.dot(gp);
-        fits.push_back(std::move(f));
-      }
-      // den is the gain column's squared norm left after the sector columns: it must
-      // not be round-off (the kink has to be seen on both sides).
-      if (fits.empty() || !(den > 1e-14)) continue;
-      const double kappa = num / den;
+      collect(a, &rows, &u, &phi);
+      if (!fit_actuator(a, rows, u, phi, nullptr, 0, &fit)) continue;
+      const double kappa = fit.theta[0];
       if (!(std::abs(kappa) <= options.max_abs_kappa)) {
         ++rejected[worker];
         continue;
       }
-      std::vector<Sector> sectors;
-      for (const Fit& f : fits) {
-        sectors.push_back({f.phi_c, f.xr[6] - kappa * f.xg[6]});
-        steps_abs[worker].push_back(std::abs(sectors.back().step_m));
-      }
       m.kappa[a] = kappa;
-      for (int p = 0; p < np; ++p)
-        if (std::abs(u[p]) <= store_w) m.step_m[static_cast<size_t>(p) * na + a] = static_cast<float>(StepAt(sectors, phi[p]));
-      ++fitted[worker];
+      sectors_of[a] = fit.sectors;
+      store_steps(a, u, phi);
       if (options.gap_radius_edges > 0) {
         // The residual R = S_C - kappa S_G - H s near the edge, then at each point of the
         // query's band its jump across the edge: the own value minus the other side's
         // local fit, added to the step (the query applies it as the step).
-        std::vector<double>& R = res;
         for (int p = 0; p < np; ++p) {
           const size_t pa = static_cast<size_t>(p) * na + a;
-          R[p] = std::abs(u[p]) <= store_w && !in.excluded(p, a)
-                     ? in.sc(p)[a] - kappa * in.sg[pa] - (in.inside[pa] ? static_cast<double>(m.step_m[pa]) : 0.0)
-                     : std::numeric_limits<double>::quiet_NaN();
+          res[p] = std::abs(u[p]) <= store_w && !in.excluded(p, a)
+                       ? in.sc(p)[a] - kappa * in.sg[pa] - (in.inside[pa] ? static_cast<double>(m.step_m[pa]) : 0.0)
+                       : std::numeric_limits<double>::quiet_NaN();
         }
-        for (int p = 0; p < np; ++p) {
-          if (std::abs(u[p]) > band || !std::isfinite(R[p])) continue;
-          const size_t pa = static_cast<size_t>(p) * na + a;
-          const bool hp = in.inside[pa] != 0;
-          const Eigen::Vector3d& d = L.points[p].direction;
-          const Eigen::Vector3d f1 = d.unitOrthogonal(), f2 = d.cross(f1);
-          pts.clear();
-          for (int q : gap_near[p]) {
-            const size_t qa = static_cast<size_t>(q) * na + a;
-            if ((in.inside[qa] != 0) == hp || !std::isfinite(R[q])) continue;
-            const Eigen::Vector3d& dq = L.points[q].direction;
-            pts.push_back({dq.dot(f1) / h, dq.dot(f2) / h, R[q]});
-          }
-          const double other = LocalFitAtOrigin(pts, options.gap_min_points, options.gap_quadratic_min_points);
-          if (!std::isfinite(other)) continue;
-          const double gap = hp ? R[p] - other : other - R[p];
-          // A one-sided extrapolation from few or badly spread points can run away (up
-          // to 137 m was seen on the full database): such a gap is dropped.
-          if (!(std::abs(gap) <= options.gap_max_m)) continue;
-          m.gap_m[pa] = static_cast<float>(gap);
-          ++gaps[worker];
-          gaps_abs[worker].push_back(std::abs(gap));
-        }
+        local_gaps(a, u, res, &pts);
       }
     }
   };
-  std::vector<std::thread> pool;
-  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
-  work(0);
-  for (auto& t : pool) t.join();
+  auto run = [&](const std::function<void(int)>& f) {
+    std::vector<std::thread> pool;
+    for (int w = 1; w < threads; ++w) pool.emplace_back(f, w);
+    f(0);
+    for (auto& t : pool) t.join();
+  };
+  run(work);
 
   EdgeModelSummary& sum = m.summary;
+  // Pass two: the coupling through the net (EdgeModelOptions::coupling_radius_spacings).
+  if (options.coupling_radius_spacings > 0) {
+    const auto tc = std::chrono::steady_clock::now();
+    // The neighbours: base nodes within the radius (angles; the median nearest-node angle).
+    std::vector<double> nn(na, kPi);
+    for (int a = 0; a < na; ++a)
+      for (int b = 0; b < na; ++b)
+        if (b != a) nn[a] = std::min(nn[a], Angle(frames[a].n, frames[b].n));
+    std::vector<double> nn_sorted = nn;
+    std::nth_element(nn_sorted.begin(), nn_sorted.begin() + na / 2, nn_sorted.end());
+    const double radius = options.coupling_radius_spacings * nn_sorted[na / 2];
+    std::vector<std::vector<int>> near(na);
+    for (int a = 0; a < na; ++a)
+      for (int b = 0; b < na; ++b)
+        if (b != a && Angle(frames[a].n, frames[b].n) <= radius) near[a].push_back(b);
+    // The sources' jumps J_b in the step form, from pass one (frozen: pass two changes
+    // the fits of the responding actuators only): within the band from the table (the
+    // local gaps are there), beyond it from the gain and the sectors.
+    const std::vector<double> kappa1 = m.kappa;
+    const std::vector<std::vector<Sector>> sectors1 = sectors_of;
+    std::vector<geometry::Paraboloid> paras;
+    paras.reserve(np);
+    for (int p = 0; p < np; ++p) paras.emplace_back(in.paraboloid, L.points[p].direction);
+    auto jump_raw = [&](int b, int p, double u_b) {
+      const double c = frames[b].n.dot(L.points[p].direction);
+      const double g = -paras[p].Deviation(c);
+      double j = (1 + kappa1[b]) * g + StepAt(sectors1[b], phi_of(b, p));
+      if (!m.gap_m.empty() && std::abs(u_b) <= band) j += m.gap_m[static_cast<size_t>(p) * na + b];
+      return j;
+    };
+    m.jump_m.assign(static_cast<size_t>(np) * na, 0.0f);
+    run([&](int worker) {
+      for (int p = worker; p < np; p += threads)
+        for (int b = 0; b < na; ++b) {
+          const double ub = u_of(b, p);
+          if (std::abs(ub) <= band) m.jump_m[static_cast<size_t>(p) * na + b] = static_cast<float>(jump_raw(b, p, ub));
+        }
+    });
+    // The coupling columns of a: H_b(P) J_b(P) of the neighbours whose edge is seen on
+    // both sides among a's rows; J_b the float values of the table within the band (what
+    // the query reads), the same expression beyond it (where the local gaps are 0).
+    // gap_m is rewritten by pass two for the responding actuator only: the sources'
+    // gaps are read from jump_m, frozen above.
+    std::vector<std::vector<std::pair<int, double>>> ratios(na);  // per responding a: (b, r_ab)
+    std::vector<int> coupled(threads, 0), fallbacks(threads, 0);
+    auto jump_frozen = [&](int b, int p) {
+      const double ub = u_of(b, p);
+      if (std::abs(ub) <= band) return static_cast<double>(m.jump_m[static_cast<size_t>(p) * na + b]);
+      const double c = frames[b].n.dot(L.points[p].direction);
+      return (1 + kappa1[b]) * -paras[p].Deviation(c) + StepAt(sectors1[b], phi_of(b, p));
+    };
+    run([&](int worker) {
+      std::vector<std::vector<int>> rows(n_sectors);
+      std::vector<double> u(np), phi(np), res(np);
+      std::vector<std::array<double, 3>> pts;
+      std::vector<int> act;
+      std::vector<std::vector<double>> xv;  // [j][p] the coupling columns at a's rows and band
+      SharedFit fit;
+      for (int a = worker; a < na; a += threads) {
+        if (m.kappa[a] == 0 && sectors_of[a].empty()) continue;  // not fitted in pass one
+        collect(a, &rows, &u, &phi);
+        act.clear();
+        for (int b : near[a]) {
+          int n_in = 0, n_out = 0;
+          for (const auto& rs : rows)
+            for (int p : rs) (in.inside[static_cast<size_t>(p) * na + b] ? n_in : n_out)++;
+          if (n_in >= options.min_side_points && n_out >= options.min_side_points) act.push_back(b);
+        }
+        if (act.empty()) continue;
+        xv.assign(act.size(), std::vector<double>(np, 0.0));
+        for (size_t j = 0; j < act.size(); ++j)
+          for (int p = 0; p < np; ++p)
+            if (std::abs(u[p]) <= store_w && in.inside[static_cast<size_t>(p) * na + act[j]]) xv[j][p] = jump_frozen(act[j], p);
+        const bool ok = fit_actuator(a, rows, u, phi, [&](int j, int p) { return xv[j][p]; }, static_cast<int>(act.size()), &fit);
+        bool keep = ok && std::abs(fit.theta[0]) <= options.max_abs_kappa;
+        for (size_t j = 0; keep && j < act.size(); ++j) keep = std::abs(fit.theta[1 + j]) <= options.max_abs_coupling;
+        if (!keep) {
+          ++fallbacks[worker];
+          continue;
+        }
+        ++coupled[worker];
+        m.kappa[a] = fit.theta[0];
+        sectors_of[a] = fit.sectors;
+        store_steps(a, u, phi);
+        for (size_t j = 0; j < act.size(); ++j) ratios[a].push_back({act[j], fit.theta[1 + j]});
+        if (options.gap_radius_edges > 0) {
+          for (int p = 0; p < np; ++p) {
+            const size_t pa = static_cast<size_t>(p) * na + a;
+            if (!(std::abs(u[p]) <= store_w) || in.excluded(p, a)) {
+              res[p] = std::numeric_limits<double>::quiet_NaN();
+              continue;
+            }
+            double r = in.sc(p)[a] - m.kappa[a] * in.sg[pa] - (in.inside[pa] ? static_cast<double>(m.step_m[pa]) : 0.0);
+            for (size_t j = 0; j < act.size(); ++j) r -= fit.theta[1 + j] * xv[j][p];
+            res[p] = r;
+          }
+          local_gaps(a, u, res, &pts);
+        }
+      }
+    });
+    // Invert: per source b, the responding actuators and their ratios.
+    m.coupling_begin.assign(na + 1, 0);
+    for (int a = 0; a < na; ++a)
+      for (const auto& [b, r] : ratios[a]) ++m.coupling_begin[b + 1];
+    for (int b = 0; b < na; ++b) m.coupling_begin[b + 1] += m.coupling_begin[b];
+    m.coupled.assign(m.coupling_begin[na], 0);
+    m.coupling.assign(m.coupling_begin[na], 0.0);
+    {
+      std::vector<int> fill(m.coupling_begin.begin(), m.coupling_begin.end() - 1);
+      for (int a = 0; a < na; ++a)
+        for (const auto& [b, r] : ratios[a]) m.coupled[fill[b]] = a, m.coupling[fill[b]++] = r;
+    }
+    // Per triangle: the sources whose edge can pass it (all six nodes within the band).
+    const int ntri = static_cast<int>(L.triangles.size());
+    m.tri_source_begin.assign(ntri + 1, 0);
+    for (int t = 0; t < ntri; ++t) {
+      m.tri_source_begin[t] = static_cast<int>(m.tri_source.size());
+      for (int b = 0; b < na; ++b) {
+        if (m.coupling_begin[b] == m.coupling_begin[b + 1]) continue;
+        bool all = true;
+        for (int k = 0; k < 6 && all; ++k) {
+          const double c = frames[b].n.dot(L.points[L.triangles[t][k]].direction);
+          all = c >= m.band_cos_low && c <= m.band_cos_high;
+        }
+        if (all) m.tri_source.push_back(b);
+      }
+    }
+    m.tri_source_begin[ntri] = static_cast<int>(m.tri_source.size());
+    for (int w = 0; w < threads; ++w) sum.coupled_actuators += coupled[w], sum.coupling_fallbacks += fallbacks[w];
+    sum.couplings = static_cast<int>(m.coupling.size());
+    sum.coupling_sources = static_cast<long long>(m.tri_source.size());
+    sum.coupling_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - tc).count();
+  }
+
   sum.actuators = na;
   sum.t_index = in.t_index;
   sum.band_halfwidth_deg = band * 180 / kPi;
-  std::vector<double> ks, sa, ga;
-  for (int w = 0; w < threads; ++w) {
-    sum.gaps += gaps[w];
-    ga.insert(ga.end(), gaps_abs[w].begin(), gaps_abs[w].end());
-    sum.fitted += fitted[w];
-    sum.rejected += rejected[w];
-    sa.insert(sa.end(), steps_abs[w].begin(), steps_abs[w].end());
-  }
-  for (int a = 0; a < na; ++a)
+  for (int w = 0; w < threads; ++w) sum.rejected += rejected[w];
+  std::vector<double> ks, sa, ga, ca;
+  for (int a = 0; a < na; ++a) {
     if (m.kappa[a] != 0) ks.push_back(m.kappa[a]);
+    if (!sectors_of[a].empty()) ++sum.fitted;
+    for (const Sector& s : sectors_of[a]) sa.push_back(std::abs(s.step_m));
+  }
+  for (float g : m.gap_m)
+    if (g != 0) ga.push_back(std::abs(g));
+  sum.gaps = static_cast<int>(ga.size());
+  for (double r : m.coupling) ca.push_back(std::abs(r));
   auto median = [](std::vector<double> v) {
     if (v.empty()) return 0.0;
     std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
@@ -292,6 +488,10 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
   if (!sa.empty()) {
     sum.step_abs_median_m = median(sa);
     sum.step_abs_max_m = *std::max_element(sa.begin(), sa.end());
+  }
+  if (!ca.empty()) {
+    sum.coupling_abs_median = median(ca);
+    sum.coupling_abs_max = *std::max_element(ca.begin(), ca.end());
   }
   sum.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return m;

@@ -67,6 +67,14 @@ struct EdgeModelOptions {
   // sum v |d| = 0: 1 if no gap of the six is on the held side, else 0).
   int released_choice = 2;
   double released_switch_width = 0.05;  // choice 2: in [0, 1] (0: a hard switch, a jump inside the triangle)
+  // The coupling through the net (docs/interpolation.md "Coupling through the net"):
+  // where the edge passes a neighbour b of actuator a, b's target kinks and steps and a's
+  // stroke responds through the cables. Each actuator a gets a ratio r_ab per neighbour b
+  // (base nodes within this many median nearest-node distances; 0: off), fitted with its
+  // gain and steps, and the query adds r_ab times b's edge jump J_b (below) where b's
+  // membership changes within the triangle.
+  double coupling_radius_spacings = 1.5;
+  double max_abs_coupling = 1.0;  // an actuator whose fitted |r_ab| exceeds this keeps its fit without coupling
   // False (and why, naming the field) unless every field is finite and in range.
   bool Check(std::string* why = nullptr) const;
 };
@@ -85,6 +93,13 @@ struct EdgeModelSummary {
   // fitted, and fitted but of the wrong sign (set to 0), and their time (part of time_s).
   int released_records = 0, released_wanted = 0, released_fitted = 0, released_zeroed = 0;
   double released_time_s = 0;
+  // The coupling: actuators fitted with it, falling back without it (a ratio above
+  // max_abs_coupling or a rank-deficient fit), the ratios kept, their |r| median and
+  // largest, the per-triangle source lists' total length, and the coupling pass's time.
+  int coupled_actuators = 0, coupling_fallbacks = 0, couplings = 0;
+  double coupling_abs_median = 0, coupling_abs_max = 0;
+  long long coupling_sources = 0;
+  double coupling_time_s = 0;
   double time_s = 0;
   std::string BriefReport() const;
 };
@@ -102,6 +117,23 @@ struct EdgeModel {
   // cos of the angle of the node to the axis bounding the query's step band:
   // |angle - theta_rim| <= band half-width <=> band_cos_low <= cos <= band_cos_high.
   double band_cos_low = 0, band_cos_high = 0;
+  // The coupling (EdgeModelOptions::coupling_radius_spacings; all empty if off). The jump
+  // of actuator b's stroke where its membership changes, in the step form the query
+  // uses: J_b(P_i) = (1 + kappa_b) g_b(P_i) + s_b(P_i), g_b the geometric stroke S_G,b
+  // continued across the rim (-(rho(c) - R) on both sides) and s_b the pass-one step
+  // (sectors and local gaps); [P][A], zero where |angle - theta_rim| exceeds the band.
+  std::vector<float> jump_m;
+  // Per source b: the actuators a that respond to b's jump and their ratios r_ab,
+  // [coupling_begin[b], coupling_begin[b + 1]) of coupled / coupling ([A + 1], [C]).
+  std::vector<int> coupling_begin, coupled;
+  std::vector<double> coupling;
+  // Per triangle: the sources b with couplings whose edge can pass the triangle (every
+  // node within the band), [tri_source_begin[t], tri_source_begin[t + 1]) of tri_source.
+  std::vector<int> tri_source_begin, tri_source;
+  size_t coupling_bytes() const {
+    return jump_m.size() * sizeof(float) + (coupling_begin.size() + coupled.size() + tri_source_begin.size() + tri_source.size()) * sizeof(int) +
+           coupling.size() * sizeof(double);
+  }
   EdgeModelSummary summary;
 };
 

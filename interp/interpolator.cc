@@ -516,7 +516,7 @@ size_t Interpolator::table_bytes() const {
                  strokes_.rows.size() * sizeof(void*);
   if (const EdgeState* e = edge_ready_.load(std::memory_order_acquire))
     bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) + pa * sizeof(float) /* gain_sg */ +
-             db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->released.bytes();
+             db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->released.bytes() + e->model.coupling_bytes();
   return bytes;
 }
 
@@ -555,6 +555,28 @@ void Interpolator::AddEdgeSteps(const EdgeState& edge, int triangle, const std::
   }
 }
 
+void Interpolator::AddCouplingSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w,
+                                    const double* cos_p, double* out) const {
+  const EdgeModel& m = edge.model;
+  if (m.tri_source_begin.empty()) return;
+  const double cos_rim = rim_cos_;
+  const std::uint8_t* tm = edge.tri_membership.get() + static_cast<size_t>(triangle) * na_;
+  const float* jp[6];
+  const std::uint8_t* in[6];
+  for (int k = 0; k < 6; ++k) {
+    jp[k] = m.jump_m.data() + static_cast<size_t>(ids[k]) * na_;
+    in[k] = inside_.get() + static_cast<size_t>(ids[k]) * na_;
+  }
+  for (int i = m.tri_source_begin[triangle]; i < m.tri_source_begin[triangle + 1]; ++i) {
+    const int b = m.tri_source[i];
+    const int hp = cos_p[b] >= cos_rim;
+    if (hp == tm[b]) continue;
+    double d = 0;
+    for (int k = 0; k < 6; ++k) d += w[k] * (hp - in[k][b]) * jp[k][b];
+    for (int c = m.coupling_begin[b]; c < m.coupling_begin[b + 1]; ++c) out[m.coupled[c]] += m.coupling[c] * d;
+  }
+}
+
 void Interpolator::AddReleasedBranches(const EdgeState& edge, const QueryResult& r, const SplineFactors& f, const Eigen::Vector3d& L,
                                        const Eigen::Vector3d& dL, double dfa, double dfb, double* s, double* v) const {
   const ReleasedBranches& rb = edge.released;
@@ -590,6 +612,7 @@ void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n
   const double* kappa = edge.model.kappa.data();
   for (int a = 0; a < na_; ++a) s[a] = s0[a] + s[a] + static_cast<double>(static_cast<float>(kappa[a] * s[a]));
   AddEdgeSteps(edge, r.triangle, r.point_ids, r.spatial_weights, cos_out, s);
+  AddCouplingSteps(edge, r.triangle, r.point_ids, r.spatial_weights, cos_out, s);
 }
 
 void Interpolator::GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const {
@@ -787,6 +810,7 @@ void Interpolator::QueryRateInto(const Eigen::Vector3d& axis, const Eigen::Vecto
                           : 0.0;
     }
     AddEdgeSteps(*edge, r->triangle, r->point_ids, dw, cos_buf.data(), v);
+    AddCouplingSteps(*edge, r->triangle, r->point_ids, dw, cos_buf.data(), v);
   } else {
     const double* s0 = db_.header.s0_m.data();
     for (int a = 0; a < na_; ++a) s[a] = s0[a], v[a] = 0.0;

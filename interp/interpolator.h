@@ -211,6 +211,12 @@ class Interpolator {
   // membership at the apex is not that of all six nodes (zero for the others).
   void AddEdgeSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w, const double* cos_p,
                     double* out) const;
+  // The coupling through the net (edge_model.h EdgeModel::coupling): for each source b
+  // of the triangle's list whose membership at the apex is not that of all six nodes,
+  // D_b = sum_k w[k] (H_b(P) - H_b(P_k)) J_b(P_k), and out[a] += r_ab D_b for the
+  // actuators a that respond to b (nothing if the coupling is off).
+  void AddCouplingSteps(const EdgeState& edge, int triangle, const std::array<int, 6>& ids, const std::array<double, 6>& w,
+                        const double* cos_p, double* out) const;
   // The released-node branches' correction (edge_model.h ReleasedBranches) of r's
   // triangle added to s, linear in T between the knots f.j, f.j1, at area coordinates L;
   // if v is not null, its rate (dL: the area coordinates' rates, dfa / dfb: the knot

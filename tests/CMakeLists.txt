@@ -73,6 +73,7 @@ fastcal_test(interp_mapped_open_test unit fastcal_query fastcal_calib HDF5::HDF5
 fastcal_test(interp_edge_model_test unit fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_edge_model_lazy_test unit fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_released_branches_test unit fastcal_query fastcal_calib HDF5::HDF5)
+fastcal_test(interp_edge_coupling_test unit fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_unsafe_test "unit;reliability" fastcal_query fastcal_calib HDF5::HDF5)
 fastcal_test(interp_fe_truth_test verification fastcal_studies)
 # calib/
