@@ -68,6 +68,7 @@ interp::OpenOptions EdgeOpenOptions(const ErrorStudyArgs& a) {
   o.edge_model.gap_quadratic_min_points = a.edge_gap_quadratic_min_points;
   o.edge_model.coupling_radius_spacings = a.edge_coupling_radius_spacings;
   o.edge_model.max_abs_coupling = a.edge_max_abs_coupling;
+  o.edge_model.coupling_min_separation_edges = a.edge_coupling_min_separation_edges;
   std::string why;
   if (!o.edge_model.Check(&why)) throw std::runtime_error("--edge-fit-halfwidth-edges/--edge-sector-arc-edges/--edge-released-radius-edges/--edge-gap-radius-edges/--edge-coupling-*: " + why);
   return o;
@@ -616,6 +617,9 @@ void AddErrorStudyOptions(CLI::App* cmd, ErrorStudyArgs* a) {
       ->capture_default_str();
   cmd->add_option("--edge-max-abs-coupling", a->edge_max_abs_coupling,
                   "Edge-model method: an actuator whose fitted coupling ratio exceeds this in size keeps its fit without the coupling")
+      ->capture_default_str();
+  cmd->add_option("--edge-coupling-min-separation-edges", a->edge_coupling_min_separation_edges,
+                  "Edge-model method: base nodes closer than this many mean edges are not coupled (their edges are not resolved)")
       ->capture_default_str();
   cmd->add_option("--convergence-rings", a->convergence_rings,
                   "--convergence: 0 (default) builds the triangle alone (six paraboloids); N builds the N-ring patch around it, so "

@@ -37,6 +37,7 @@ struct ErrorStudyArgs {
   int edge_gap_quadratic_min_points = interp::EdgeModelOptions{}.gap_quadratic_min_points;
   double edge_coupling_radius_spacings = interp::EdgeModelOptions{}.coupling_radius_spacings;
   double edge_max_abs_coupling = interp::EdgeModelOptions{}.max_abs_coupling;
+  double edge_coupling_min_separation_edges = interp::EdgeModelOptions{}.coupling_min_separation_edges;
   // --convergence
   bool convergence = false;
   std::string convergence_edges = "24.8,12.4,6.2,3.1";

@@ -42,6 +42,8 @@ bool EdgeModelOptions::Check(std::string* why) const {
   if (!(std::isfinite(coupling_radius_spacings) && coupling_radius_spacings >= 0 && coupling_radius_spacings <= 5))
     return fail("EdgeModelOptions.coupling_radius_spacings must be in [0, 5] (0: off)");
   if (!(std::isfinite(max_abs_coupling) && max_abs_coupling > 0)) return fail("EdgeModelOptions.max_abs_coupling must be finite and > 0");
+  if (!(std::isfinite(coupling_min_separation_edges) && coupling_min_separation_edges >= 0 && coupling_min_separation_edges <= 5))
+    return fail("EdgeModelOptions.coupling_min_separation_edges must be in [0, 5]");
   return true;
 }
 
@@ -49,11 +51,11 @@ std::string EdgeModelSummary::BriefReport() const {
   return fmt::format(
       "edge model: {} of {} actuators fitted ({} rejected) at temperature index {}; gain - 1 in [{:.3f}, {:.3f}], median {:.3f}; "
       "|step| median {:.3f} mm, max {:.3f} mm; step band +-{:.2f} deg; {} local gaps (|gap| median {:.3f} mm, max {:.3f} mm); released branches: {} records, {} of {} gaps fitted "
-      "({} of the wrong sign, set to 0) in {:.2f} s; coupling: {} actuators ({} fell back), {} ratios (|r| median {:.4f}, max {:.3f}), "
+      "({} of the wrong sign, set to 0) in {:.2f} s; coupling: {} actuators ({} fell back), {} ratios (|r| median {:.4f}, max {:.3f}; base nodes {:.2f}-{:.2f} deg apart), "
       "{} triangle sources, {:.2f} s; {:.2f} s",
       fitted, actuators, rejected, t_index, kappa_min, kappa_max, kappa_median, 1e3 * step_abs_median_m, 1e3 * step_abs_max_m,
       band_halfwidth_deg, gaps, 1e3 * gap_abs_median_m, 1e3 * gap_abs_max_m, released_records, released_fitted, released_wanted, released_zeroed, released_time_s, coupled_actuators, coupling_fallbacks, couplings,
-      coupling_abs_median, coupling_abs_max, coupling_sources, coupling_time_s, time_s);
+      coupling_abs_median, coupling_abs_max, coupling_min_separation_deg, coupling_radius_deg, coupling_sources, coupling_time_s, time_s);
 }
 
 namespace {
@@ -333,11 +335,16 @@ EdgeModel FitEdgeModel(const EdgeModelInput& in, const EdgeModelOptions& options
         if (b != a) nn[a] = std::min(nn[a], Angle(frames[a].n, frames[b].n));
     std::vector<double> nn_sorted = nn;
     std::nth_element(nn_sorted.begin(), nn_sorted.begin() + na / 2, nn_sorted.end());
-    const double radius = options.coupling_radius_spacings * nn_sorted[na / 2];
+    const double radius = options.coupling_radius_spacings * nn_sorted[na / 2], min_sep = options.coupling_min_separation_edges * h;
+    sum.coupling_radius_deg = radius * 180 / kPi;
+    sum.coupling_min_separation_deg = min_sep * 180 / kPi;
     std::vector<std::vector<int>> near(na);
     for (int a = 0; a < na; ++a)
       for (int b = 0; b < na; ++b)
-        if (b != a && Angle(frames[a].n, frames[b].n) <= radius) near[a].push_back(b);
+        if (b != a) {
+          const double ab = Angle(frames[a].n, frames[b].n);
+          if (ab <= radius && ab >= min_sep) near[a].push_back(b);
+        }
     // The sources' jumps J_b in the step form, from pass one (frozen: pass two changes
     // the fits of the responding actuators only): within the band from the table (the
     // local gaps are there), beyond it from the gain and the sectors.

@@ -75,6 +75,10 @@ struct EdgeModelOptions {
   // membership changes within the triangle.
   double coupling_radius_spacings = 1.5;
   double max_abs_coupling = 1.0;  // an actuator whose fitted |r_ab| exceeds this keeps its fit without coupling
+  // Base nodes closer than this many mean edges of the layout are not coupled: their
+  // edges are not resolved by the layout (the coupling column is then nearly the
+  // actuator's own kink and step, and the fit trades one for the other).
+  double coupling_min_separation_edges = 0.5;
   // False (and why, naming the field) unless every field is finite and in range.
   bool Check(std::string* why = nullptr) const;
 };
@@ -99,6 +103,7 @@ struct EdgeModelSummary {
   int coupled_actuators = 0, coupling_fallbacks = 0, couplings = 0;
   double coupling_abs_median = 0, coupling_abs_max = 0;
   long long coupling_sources = 0;
+  double coupling_radius_deg = 0, coupling_min_separation_deg = 0;  // the neighbours' annulus (base-node angles)
   double coupling_time_s = 0;
   double time_s = 0;
   std::string BriefReport() const;

@@ -18,7 +18,10 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <functional>
+#include <sstream>
+#include <string>
 #include <random>
 #include <vector>
 
@@ -37,8 +40,10 @@ struct CoupledDb {
 
 // S_a = S0 + (1 + kappa_a) S_G,a + H_a s_a + sum_b r_ab H_b ((1 + kappa_b) g_b + s_b) + q_a,
 // g_b the geometric stroke continued across the rim, s the affine steps and q the smooth
-// rest of InterpEdgeModel.RecoversAKnownEdgeModel; the sources b are a's two nearest base
-// nodes (both within the fit's default radius, 1.5 median nearest-node distances).
+// rest of InterpEdgeModel.RecoversAKnownEdgeModel; the base nodes are the FAST model's
+// (a net of ~11 m spacing, so that neighbouring nodes' edges are about one layout edge
+// apart, as on the real reflector) and the sources b are a's two nearest nodes (within
+// the fit's default radius, 1.5 median nearest-node distances, or not coupled).
 CoupledDb MakeCoupledDb(const std::string& name) {
   CoupledDb c;
   c.s = MakeSynthetic(name);
@@ -46,6 +51,19 @@ CoupledDb MakeCoupledDb(const std::string& name) {
   h.layout = mesh::SmallLayout(30.0, 15.0, 12.4, 5);
   h.layout_sha256 = database::LayoutHash(h.layout, h.temperatures_c);
   const int na = 2226, np = static_cast<int>(h.layout.points.size());
+  {
+    std::ifstream f(std::string(FASTCAL_SOURCE_DIR) + "/models/fast/nodes.csv");
+    std::string line;
+    std::getline(f, line);  // id,x,y,z
+    h.node_positions_m.clear();
+    while (std::getline(f, line)) {
+      std::stringstream ss(line);
+      std::string id, x, y, z;
+      std::getline(ss, id, ','), std::getline(ss, x, ','), std::getline(ss, y, ','), std::getline(ss, z, ',');
+      h.node_positions_m.insert(h.node_positions_m.end(), {std::stod(x), std::stod(y), std::stod(z)});
+    }
+    EXPECT_EQ(h.node_positions_m.size(), 3u * na);
+  }
   std::vector<Eigen::Vector3d> base(na);
   for (int a = 0; a < na; ++a)
     base[a] = Eigen::Vector3d(h.node_positions_m[3 * a], h.node_positions_m[3 * a + 1], h.node_positions_m[3 * a + 2]);
@@ -199,7 +217,10 @@ TEST(InterpEdgeCoupling, RateMatchesFiniteDifferences) {
   for (int k = 0; k < 60; ++k) {
     const Eigen::Vector3d axis = geometry::AxisFromPointing(30 + daz(rng) / std::sin(15 * M_PI / 180), 15 + dzen(rng));
     const Eigen::Vector3d dp = 1e-3 * axis.unitOrthogonal();
-    const double e = 1e-6;
+    // A step of 2e-5 rad: the strokes carry float(kappa S_G) (up to ~0.3 m, an ulp of
+    // 3e-8 m), whose rounding is ~1.5e-6 m/s in the difference below; the coupling's
+    // own part of the rate is ~1e-4 m/s, far above it.
+    const double e = 0.02;
     ip->QueryRateInto(axis, dp, 12.0, 0.01, Method::kEdgeModel, &r, &rate);
     ip->QueryRateInto(axis + e * dp, dp, 12.0 + e * 0.01, 0.01, Method::kEdgeModel, &rp, &tmp);
     ip->QueryRateInto(axis - e * dp, dp, 12.0 - e * 0.01, 0.01, Method::kEdgeModel, &rm, &tmp);
@@ -209,12 +230,12 @@ TEST(InterpEdgeCoupling, RateMatchesFiniteDifferences) {
       EXPECT_EQ(q.strokes_m[a], r.strokes_m[a]);
       const double fd = (rp.strokes_m[a] - rm.strokes_m[a]) / (2 * e);
       // An edge passing a node (its own or a source's) between the probes spoils the difference; rare.
-      if (std::abs(fd - rate[a]) > 1e-9 + 1e-4 * std::abs(fd)) ++mismatched;
+      if (std::abs(fd - rate[a]) > 2e-6 + 1e-4 * std::abs(fd)) ++mismatched;
       ++checked;
     }
   }
   EXPECT_GT(checked, 300 * 30);
-  EXPECT_LE(mismatched, checked / 200) << checked << " rates checked";
+  EXPECT_LE(mismatched, checked / 100) << checked << " rates checked";
   fs::remove(c.s.path);
 }
 
