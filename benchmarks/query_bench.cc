@@ -2,10 +2,11 @@
 // full-size synthetic database (benchmarks/synthetic_full_database.h).
 //
 // Usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N] [--edge-released-radius-edges R]
-//                    [--edge-gap-radius-edges G]
+//                    [--edge-gap-radius-edges G] [--edge-coupling-radius-spacings C]
 //   --open-only: measure the open (time, its breakdown, memory) and stop;
 //   --edge-released-radius-edges / --edge-gap-radius-edges: the edge-model fit's
 //     (interp::EdgeModelOptions; 0 turns the released branches / local gaps off);
+//   --edge-coupling-radius-spacings: the coupling through the net's radius (0: off);
 //   --open-threads N: worker threads of the open (default 0: all cores).
 #include "benchmarks/bench_util.h"
 #include "benchmarks/synthetic_full_database.h"
@@ -67,10 +68,12 @@ int main(int argc, char** argv) {
       edge.released_radius_edges = std::atof(argv[++i]);
     else if (!std::strcmp(argv[i], "--edge-gap-radius-edges") && i + 1 < argc)
       edge.gap_radius_edges = std::atof(argv[++i]);
+    else if (!std::strcmp(argv[i], "--edge-coupling-radius-spacings") && i + 1 < argc)
+      edge.coupling_radius_spacings = std::atof(argv[++i]);
     else {
       std::fprintf(stderr,
                    "usage: query_bench [--db PATH] [--queries N] [--keep] [--open-only] [--open-threads N] [--edge-released-radius-edges R] "
-                   "[--edge-gap-radius-edges G]\n");
+                   "[--edge-gap-radius-edges G] [--edge-coupling-radius-spacings C]\n");
       return 2;
     }
   }
@@ -84,7 +87,8 @@ int main(int argc, char** argv) {
     // Open and measure in a fresh process, so that the memory figure is the reader's alone.
     std::vector<std::string> args = {
         argv[0], "--db", path, "--queries", std::to_string(queries), "--open-threads", std::to_string(open_threads),
-        "--edge-released-radius-edges", std::to_string(edge.released_radius_edges), "--edge-gap-radius-edges", std::to_string(edge.gap_radius_edges)};
+        "--edge-released-radius-edges", std::to_string(edge.released_radius_edges), "--edge-gap-radius-edges", std::to_string(edge.gap_radius_edges),
+        "--edge-coupling-radius-spacings", std::to_string(edge.coupling_radius_spacings)};
     if (keep) args.push_back("--keep");
     if (open_only) args.push_back("--open-only");
     std::vector<char*> cargs;
@@ -108,7 +112,8 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  std::printf("edge-model options: released_radius_edges %g, gap_radius_edges %g\n", edge.released_radius_edges, edge.gap_radius_edges);
+  std::printf("edge-model options: released_radius_edges %g, gap_radius_edges %g, coupling_radius_spacings %g\n", edge.released_radius_edges,
+              edge.gap_radius_edges, edge.coupling_radius_spacings);
   const auto ip = interp::Interpolator::Open(path, open_options, &open_summary);
   const double open_s = std::chrono::duration<double>(Clock::now() - t_open).count();
   const double rss1 = bench::RssMb();
