@@ -42,7 +42,11 @@
 namespace fastcal::interp {
 
 struct EdgeModelOptions {
-  double fit_halfwidth_edges = 2.0;  // points with |angle to the node - theta_rim| below this many mean edges enter the fit
+  // Points with |angle to the node - theta_rim| below this many mean edges enter the fit
+  // (1.0 with the coupling: on the full default database 0.0463 mm RMS against 0.0512 at
+  // 2.0, docs/error-study.md; the band is narrower because the coupling now models what
+  // the wider band's quadratic had to average over).
+  double fit_halfwidth_edges = 1.0;
   double sector_arc_edges = 3.0;     // arc length of one sector along C_a, in mean edges
   int min_sector_points = 14;        // a sector is used with at least this many points ...
   int min_side_points = 4;           // ... of which at least this many on each side of the edge
@@ -50,14 +54,15 @@ struct EdgeModelOptions {
   // The local gap refinement: at every paraboloid within the query's step band of an
   // actuator's edge, the jump across the edge of the model's residual R = S_C - kappa S_G
   // - H s (its own value minus a local fit of the other side's R within this many mean
-  // edges) is added to its step (0: off).
-  double gap_radius_edges = 1.6;
+  // edges) is added to its step (0: off; off by default since the coupling: with it the
+  // gaps' one-sided extrapolations add more error than they remove, docs/error-study.md).
+  double gap_radius_edges = 0.0;
   int gap_min_points = 3;             // fewer other-side points: no gap; else a plane ...
   int gap_quadratic_min_points = 10;  // ... or a quadratic from this many on
   double gap_max_m = 0.02;            // a larger |gap| is taken as a failed extrapolation (dropped)
   // The released-node branches (ReleasedBranches below): an entry's other branch is
   // fitted from the entries of that branch within this many mean edges (0: off).
-  double released_radius_edges = 1.6;
+  double released_radius_edges = 2.0;
   int released_min_points = 3;  // fewer such entries: no gap (d = 0); a quadratic from 10 on, else a plane
   // How the query's correction chooses the branch (ReleasedBranches; docs/error-study.md):
   // 0: C = f(sum v d) - sum v f(d), the hats v throughout; 1: the same with the six-node

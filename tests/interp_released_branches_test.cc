@@ -251,7 +251,10 @@ TEST(InterpReleasedBranches, RateMatchesFiniteDifferences) {
   for (int k = 0; k < 100; ++k) {
     const Eigen::Vector3d axis = geometry::AxisFromPointing(30 + daz(rng) / std::sin(15 * M_PI / 180), 15 + dzen(rng));
     const Eigen::Vector3d dp = 1e-3 * axis.unitOrthogonal();
-    const double e = 1e-6;
+    // A step of 1e-6 rad: the strokes carry float(kappa S_G), and the fitted kappa is not
+    // exactly 0 here (|kappa| < 5e-4); with the fit band of 1.0 edges its rounding spoiled
+    // 2.5 % of the differences over 1e-9 rad (the tolerance below is unchanged).
+    const double e = 1e-3;
     ip->QueryRateInto(axis, dp, 12.0, 0.01, Method::kEdgeModel, &r, &rate);
     ip->QueryRateInto(axis + e * dp, dp, 12.0 + e * 0.01, 0.01, Method::kEdgeModel, &rp, &tmp);
     ip->QueryRateInto(axis - e * dp, dp, 12.0 - e * 0.01, 0.01, Method::kEdgeModel, &rm, &tmp);
