@@ -620,7 +620,8 @@ size_t Interpolator::table_bytes() const {
                  strokes_.rows.size() * sizeof(void*);
   if (const EdgeState* e = edge_ready_.load(std::memory_order_acquire))
     bytes += e->model.step_m.size() * sizeof(float) + e->model.kappa.size() * sizeof(double) +
-             db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->lists.bytes() + e->released.bytes();
+             db_.header.layout.triangles.size() * na_ /* tri_membership */ + e->lists.bytes() + e->released.bytes() +
+             e->model.coupling_bytes();
   return bytes;
 }
 
@@ -683,6 +684,30 @@ void Interpolator::AddEdgeSteps(const EdgeState& edge, const geometry::Paraboloi
   }
 }
 
+void Interpolator::AddCouplingSteps(const EdgeState& edge, const geometry::Paraboloid& para, int triangle, const std::array<int, 6>& ids,
+                                    const std::array<double, 6>& w, double* out) const {
+  const EdgeModel& m = edge.model;
+  if (m.tri_source_begin.empty()) return;
+  const double cos_rim = rim_cos_, n0 = para.axis().x(), n1 = para.axis().y(), n2 = para.axis().z();
+  const std::uint8_t* tm = edge.tri_membership.get() + static_cast<size_t>(triangle) * na_;
+  const float* jp[6];
+  const std::uint8_t* in[6];
+  for (int k = 0; k < 6; ++k) {
+    jp[k] = m.jump_m.data() + static_cast<size_t>(ids[k]) * na_;
+    in[k] = inside_.get() + static_cast<size_t>(ids[k]) * na_;
+  }
+  for (int i = m.tri_source_begin[triangle]; i < m.tri_source_begin[triangle + 1]; ++i) {
+    const int b = m.tri_source[i];
+    // The source's membership at the apex, as the edge kernels decide it (the node's
+    // cosine to the axis against the database's rim).
+    const int hp = node_x_[b] * n0 + node_y_[b] * n1 + node_z_[b] * n2 >= cos_rim;
+    if (hp == tm[b]) continue;
+    double d = 0;
+    for (int k = 0; k < 6; ++k) d += w[k] * (hp - in[k][b]) * jp[k][b];
+    for (int c = m.coupling_begin[b]; c < m.coupling_begin[b + 1]; ++c) out[m.coupled[c]] += m.coupling[c] * d;
+  }
+}
+
 void Interpolator::AddReleasedBranches(const EdgeState& edge, const QueryResult& r, const SplineFactors& f, const Eigen::Vector3d& L,
                                        const Eigen::Vector3d& dL, double dfa, double dfb, double* s, double* v) const {
   const ReleasedBranches& rb = edge.released;
@@ -721,7 +746,11 @@ void Interpolator::EdgeModelPart(const EdgeState& edge, const Eigen::Vector3d& n
   EdgeGeometricKernel(na_, para, rim_cos_, node_x_.data(), node_y_.data(), node_z_.data(), db_.header.s0_m.data(), edge.model.kappa.data(),
                       edge.tri_membership.get() + static_cast<size_t>(r.triangle) * na_, d, s, v, differ.data());
   AddEdgeSteps(edge, para, r.triangle, r.point_ids, r.spatial_weights, differ.data(), s);
-  if (v) AddEdgeSteps(edge, para, r.triangle, r.point_ids, *dw, differ.data(), v);
+  AddCouplingSteps(edge, para, r.triangle, r.point_ids, r.spatial_weights, s);
+  if (v) {
+    AddEdgeSteps(edge, para, r.triangle, r.point_ids, *dw, differ.data(), v);
+    AddCouplingSteps(edge, para, r.triangle, r.point_ids, *dw, v);
+  }
 }
 
 void Interpolator::GeometricPart(const Eigen::Vector3d& n, const Eigen::Vector3d& dn, double* s, double* v) const {
