@@ -181,6 +181,7 @@ void RunBuildCommand(const BuildArgs& a) {
   });
   spdlog::info("{}", s.BriefReport());
   spdlog::info("{}", s.work.BriefReport());
+  spdlog::info("{}", s.times.BriefReport());
   for (const auto& f : s.failures) spdlog::warn("failed: {}", f);
   spdlog::info("wrote {}", a.out);
   if (!s.ok)

@@ -135,11 +135,14 @@ constexpr const char* kBuildOrder =
 // A warm-started build's order: the same chains; from an apex's third entry on, each
 // entry starts from the apex's last (up to three) new entries extrapolated in temperature
 // plus the old chain's extrapolation error there; the first two from the chain
-// neighbour's new solution plus the old database's change between the two entries.
+// neighbour's new solution plus the old database's change between the two entries; the
+// neighbour of a chain's first entry is its parent's first entry with the state that
+// calibration converged to (no forward solve; the state is kept in the journal).
 constexpr const char* kWarmBuildOrder =
     "breadth-first tree from the zenith point; chains over increasing temperature; warm start: from the third entry the apex's "
     "last three new entries extrapolated in temperature plus the old chain's extrapolation error, else the neighbour's new entry "
-    "plus the old database's change along the chain";
+    "plus the old database's change along the chain; a chain's first entry from its parent's first entry with the state its "
+    "calibration converged to (kept in the journal), the verification solver reset without a factor";
 
 }  // namespace
 
@@ -192,11 +195,18 @@ std::string BuildSummary::BriefReport() const {
                      entries_resumed, entries_failed, time_s);
 }
 
+std::string BuildTimes::BriefReport() const {
+  return fmt::format(
+      "times: reading the old database {:.1f} s, journal open {:.1f} s, chains {:.1f} s (journal appends {:.1f} s, {:.0f} MB), "
+      "{} snapshots {:.1f} s, final write {:.1f} s",
+      read_old_s, journal_open_s, chains_s, journal_append_s, journal_bytes / 1e6, snapshots, snapshot_s, final_write_s);
+}
+
 void BuildWork::Add(const BuildWork& w) {
   entries += w.entries, retries += w.retries, newton_iterations += w.newton_iterations, active_set_rounds += w.active_set_rounds;
   krylov_iterations += w.krylov_iterations, factorizations += w.factorizations, lu_factorizations += w.lu_factorizations;
   verification_iterations += w.verification_iterations, verification_factorizations += w.verification_factorizations;
-  chain_starts += w.chain_starts, chain_start_iterations += w.chain_start_iterations;
+  chain_starts += w.chain_starts, chain_starts_kept += w.chain_starts_kept, chain_start_iterations += w.chain_start_iterations;
   chain_start_factorizations += w.chain_start_factorizations;
   calibration_cpu_s += w.calibration_cpu_s, verification_s += w.verification_s, prediction_cpu_s += w.prediction_cpu_s;
   chain_start_cpu_s += w.chain_start_cpu_s;
@@ -206,12 +216,13 @@ std::string BuildWork::BriefReport() const {
   const double n = entries > 0 ? static_cast<double>(entries) : 1.0;
   return fmt::format(
       "work: {} entries ({} retried); per entry: Newton {:.3f}, active-set rounds {:.3f}, Krylov {:.2f}, factorisations {:.3f} "
-      "(LU {:.3f}), verification Newton {:.3f} / factorisations {:.3f}; chain starts {} (forward-solve Newton {}, factorisations {}); "
+      "(LU {:.3f}), verification Newton {:.3f} / factorisations {:.3f}; chain starts {} (forward-solve Newton {}, factorisations {}), "
+      "from a kept state {}; "
       "thread CPU: calibration {:.1f} s ({:.2f} ms per entry; verification wall {:.1f} s), starts {:.2f} s, chain-start forward "
       "solves {:.1f} s",
       entries, retries, newton_iterations / n, active_set_rounds / n, krylov_iterations / n, factorizations / n, lu_factorizations / n,
       verification_iterations / n, verification_factorizations / n, chain_starts, chain_start_iterations, chain_start_factorizations,
-      calibration_cpu_s, 1e3 * calibration_cpu_s / n, verification_s, prediction_cpu_s, chain_start_cpu_s);
+      chain_starts_kept, calibration_cpu_s, 1e3 * calibration_cpu_s / n, verification_s, prediction_cpu_s, chain_start_cpu_s);
 }
 
 void LayoutTree(const mesh::Layout& layout, std::vector<int>* parent, std::vector<int>* depth) {
@@ -332,12 +343,9 @@ double ThreadCpuS() {
 // the base state. False if that solve does not converge.
 // The forward solve is the calibrator's own when `cal` is given (just reset: the same on
 // any thread), else a fresh solver's (mid-chain, where the calibrator's kept factor
-// must not change); with from_radial (and `cal`), from the state predicted by moving
-// each node radially by its stroke change from the base strokes (the warm build).
-// Counts the solve in `work`.
+// must not change). Counts the solve in `work`.
 bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal, const Vec3& axis, double temperature_c,
-                     const double* strokes_m, const std::int8_t* status, CalibrationResult* start, BuildWork* work,
-                     bool from_radial = false) {
+                     const double* strokes_m, const std::int8_t* status, CalibrationResult* start, BuildWork* work) {
   const double c0 = ThreadCpuS();
   const int na = model.num_nodes();
   start->axis = axis;
@@ -348,23 +356,7 @@ bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal
   start->stress_cable.clear();
   start->stress_follows.clear();
   fem::EquilibriumSummary fs;
-  if (cal && from_radial) {
-    // Newton from the state predicted from the base state (each node moved along its
-    // radial direction by minus its stroke change from the base strokes), not from the
-    // base state with its load steps: 5 iterations and 1.2 factorisations per chain
-    // instead of 6 and 2.1 (docs/benchmarks.md, "Warm-started regeneration").
-    const fem::Structure& st = model.structure();
-    start->state.u = Eigen::VectorXd::Zero(st.num_free_dofs());
-    const Eigen::VectorXd& s0 = model.base_strokes();
-    for (int a = 0; a < na; ++a) {
-      const Vec3 radial = st.nodes[a].position_m.normalized();
-      for (int k = 0; k < 3; ++k) {
-        const int dof = st.Dof(a, k);
-        if (dof >= 0) start->state.u[dof] = -(start->strokes_m[a] - s0[a]) * radial[k];
-      }
-    }
-    fs = cal->ForwardSolve(start->strokes_m, temperature_c, &start->state, true);
-  } else if (cal) {
+  if (cal) {
     fs = cal->ForwardSolve(start->strokes_m, temperature_c, &start->state);
   } else {
     fem::EquilibriumSolver fwd(model.structure());
@@ -375,6 +367,24 @@ bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal
   work->chain_start_factorizations += fs.factorizations;
   work->chain_start_cpu_s += ThreadCpuS() - c0;
   return fs.converged;
+}
+
+// A warm-started chain's start from its parent's first entry (issue 16): the stored
+// strokes and actuator statuses (stress-held nodes start tracking, as for any status
+// read back from a table) with the parent chain's converged state u_m, kept in memory
+// and in the journal. No solve: the same bits as the parent's calibration left them.
+void StartFromKept(const models::ReflectorModel& model, const Vec3& axis, double temperature_c, const double* strokes_m,
+                   const std::int8_t* status, Eigen::VectorXd u_m, CalibrationResult* start) {
+  const int na = model.num_nodes();
+  start->axis = axis;
+  start->temperature_c = temperature_c;
+  start->strokes_m = Eigen::Map<const Eigen::VectorXd>(strokes_m, na);
+  start->status.resize(na);
+  for (int a = 0; a < na; ++a) start->status[a] = static_cast<NodeStatus>(status[a]);
+  start->stress_cable.clear();
+  start->stress_follows.clear();
+  start->state.u = std::move(u_m);
+  start->report = CalibrationReport();
 }
 
 // The warm-started build's start of entry (t, p) (issue 16): the chain neighbour's new
@@ -468,6 +478,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   std::unique_ptr<database::Database> old;
   std::string warm_sha256;
   if (!o.warm_start_path.empty()) {
+    const auto t0 = std::chrono::steady_clock::now();
     old = std::make_unique<database::Database>(database::ReadDatabase(o.warm_start_path, true));
     if (old->header.layout_sha256 != h.layout_sha256)
       throw std::invalid_argument(fmt::format(
@@ -478,6 +489,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
       throw std::invalid_argument(
           fmt::format("--warm-start {}: its {} actuators are not this model's {}", o.warm_start_path, old->num_actuators, na));
     warm_sha256 = util::Sha256FileHex(o.warm_start_path);
+    sum.times.read_old_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
   // Merge compares this text up to its "shard" field, which must stay last.
   h.build_options_json =
@@ -509,28 +521,59 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
           o.out_path));
   }
 
+  std::vector<int> parent, depth;
+  LayoutTree(layout, &parent, &depth);
+  // Warm start: the points another chain starts from. Their chain's first entry keeps its
+  // converged state (in memory and in the journal) for the children's starts.
+  std::vector<char> has_child(np, 0);
+  for (int p = 0; p < np; ++p)
+    if (parent[p] >= 0) has_child[parent[p]] = 1;
+  const Eigen::Index num_dofs = model.structure().num_free_dofs();
+
   // The journal, and what it already holds (only complete chains count).
+  const auto t_journal = std::chrono::steady_clock::now();
   std::vector<database::EntryRecord> recovered;
+  std::vector<database::StateRecord> recovered_states;
   int dropped = 0;
   bool started = false;
-  database::Journal journal(journal_path, identity, o.resume, &recovered, &dropped, &started);
+  database::Journal journal(journal_path, identity, o.resume, &recovered, &dropped, &started, old ? &recovered_states : nullptr);
   // A killed run's temporary files (.OUT.tmpPID, .OUT.partial.tmpPID) whose process is gone.
   const std::vector<std::string> stale = database::RemoveStaleTemporaries(o.out_path);
   std::vector<database::EntryRecord> entries(static_cast<size_t>(nt) * np);
   std::vector<bool> have(static_cast<size_t>(nt) * np, false);
+  // Warm start: the state of (T_0, p) for the points with children (freed when their
+  // children's level is done).
+  std::vector<Eigen::VectorXd> first_state(np);
   {
-    std::map<int, int> per_point;
-    for (const auto& e : recovered) per_point[e.p_index]++;
+    for (auto& st : recovered_states)
+      if (st.t_index == 0 && st.p_index >= 0 && st.p_index < np && static_cast<Eigen::Index>(st.u_m.size()) == num_dofs)
+        first_state[st.p_index] = Eigen::Map<const Eigen::VectorXd>(st.u_m.data(), num_dofs);
+    recovered_states.clear();
+    // A chain is complete when the journal holds an entry at each of its temperatures
+    // (a chain recomputed after a torn append may appear twice: the same bits) and, in a
+    // warm-started build, the state of its first entry if that converged and another
+    // chain starts from it.
+    std::vector<std::set<int>> temps_of(np);
+    std::vector<const database::EntryRecord*> first_of(np, nullptr);
     for (const auto& e : recovered)
-      if (per_point[e.p_index] == nt && e.t_index < nt && e.p_index < np) {
+      if (e.t_index >= 0 && e.t_index < nt && e.p_index >= 0 && e.p_index < np) {
+        temps_of[e.p_index].insert(e.t_index);
+        if (e.t_index == 0) first_of[e.p_index] = &e;
+      }
+    auto complete = [&](int p) {
+      if (static_cast<int>(temps_of[p].size()) != nt) return false;
+      return !old || !has_child[p] || first_of[p]->status != database::EntryStatus::kConverged || first_state[p].size() == num_dofs;
+    };
+    for (const auto& e : recovered)
+      if (e.t_index >= 0 && e.t_index < nt && e.p_index >= 0 && e.p_index < np && complete(e.p_index)) {
         entries[static_cast<size_t>(e.t_index) * np + e.p_index] = e;
         have[static_cast<size_t>(e.t_index) * np + e.p_index] = true;
       }
+    for (int p = 0; p < np; ++p)
+      if (!have[p]) first_state[p].resize(0);
   }
+  sum.times.journal_open_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_journal).count();
   h.created_utc = NowUtc();
-
-  std::vector<int> parent, depth;
-  LayoutTree(layout, &parent, &depth);
   const std::vector<int> mine = ShardPoints(layout, o.shard_index, o.shard_count);
   std::vector<bool> in_shard(np, false);
   for (int p : mine) in_shard[p] = true;
@@ -558,10 +601,13 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     progress({done.load(), to_do, failed.load(), sum.entries_resumed, std::chrono::duration<double>(now - t_start).count()});
   };
   auto snapshot = [&]() {
+    const auto t0 = std::chrono::steady_clock::now();
     std::vector<database::EntryRecord> list;
     for (size_t k = 0; k < have.size(); ++k)
       if (have[k]) list.push_back(entries[k]);
     database::WriteDatabase(partial_path, h, list, o.write);
+    sum.times.snapshots++;
+    sum.times.snapshot_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
   report(true);
   if (o.threads > 0) omp_set_num_threads(o.threads);
@@ -569,12 +615,19 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
   // One calibrator per thread, Reset() at the start of every chain: a chain's result
   // does not depend on which thread ran it or what ran before.
   std::vector<std::unique_ptr<VirtualCalibrator>> calibrators(omp_get_max_threads());
+  // The journal's appends (fsync'ed) under their own lock, so that a thread waiting for
+  // the disk does not hold up the other threads' entries (they take `mu` after each).
+  std::mutex journal_mu;
+  const auto t_loop = std::chrono::steady_clock::now();
 
   std::string first_error;
   for (int d = 0; d <= max_depth && first_error.empty(); ++d) {
     std::vector<int> level;
     for (int p : mine)
       if (depth[p] == d && !have[p]) level.push_back(p);
+    // The kept states of the level above the parents are no longer needed.
+    for (int p : mine)
+      if (depth[p] < d - 1) first_state[p] = Eigen::VectorXd();
 #pragma omp parallel for schedule(dynamic, 1)
     for (size_t k = 0; k < level.size(); ++k) {
       {
@@ -588,24 +641,41 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
         auto& slot = calibrators[omp_get_thread_num()];
         if (!slot) slot = std::make_unique<VirtualCalibrator>(model, o.calibration);
         VirtualCalibrator& cal = *slot;
-        cal.Reset();
+        // A warm-started chain does not forward-solve its parent's strokes: its
+        // verification solver starts without a factor (it factorises at the chain's first
+        // verification) instead of at the base state.
+        cal.Reset(/*prepare_verifier=*/old == nullptr);
         BuildWork cw;  // this chain's work
-        // The chain's neighbour: the parent's lowest-temperature entry (its state
-        // recomputed by a forward solve from the base state, by the calibrator's own
-        // forward solver, just reset: the same on any thread), then the entry before.
+        // The chain's neighbour: the parent's lowest-temperature entry, then the entry
+        // before. The cold build recomputes the parent's state by a forward solve of its
+        // stored strokes from the base state, by the calibrator's own forward solver, just
+        // reset: the same on any thread. The warm build takes the parent's converged state
+        // kept from its chain (first_state; in the journal for a resume): the same bits
+        // whoever computed it and whenever.
         CalibrationResult warm;
         bool have_warm = false;
         int warm_t = 0, warm_p = parent[p];
         if (parent[p] >= 0) {
           database::EntryRecord pe;
+          Eigen::VectorXd pu;
           {
             std::lock_guard<std::mutex> lock(mu);
             pe = entries[static_cast<size_t>(0) * np + parent[p]];
+            if (old) pu = first_state[parent[p]];
           }
-          if (pe.status == database::EntryStatus::kConverged)
+          if (pe.status == database::EntryStatus::kConverged && old) {
+            if (pu.size() != num_dofs)
+              throw std::logic_error(fmt::format("build: the kept state of point {} (the parent of {}) is missing", parent[p], p));
+            StartFromKept(model, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(), pe.actuator_status.data(),
+                          std::move(pu), &warm);
+            cw.chain_starts_kept++;
+            have_warm = true;
+          } else if (pe.status == database::EntryStatus::kConverged) {
             have_warm = StartFromStored(model, &cal, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(),
-                                        pe.actuator_status.data(), &warm, &cw, /*from_radial=*/old != nullptr);
+                                        pe.actuator_status.data(), &warm, &cw);
+          }
         }
+        Eigen::VectorXd kept_state;  // warm: this chain's first entry's converged state, if a chain starts from it
         auto old_converged = [&](int t, int q) {
           return old && old->status[static_cast<size_t>(t) * np + q] == database::EntryStatus::kConverged;
         };
@@ -673,6 +743,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
           cw.calibration_cpu_s += ThreadCpuS() - c1;
           database::EntryRecord e = ToRecord(j, p, r, attempts, na);
           const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          if (old && j == 0 && has_child[p] && r.report.converged) kept_state = r.state.u;
           if (r.report.converged) {
             if (attempts == 1) {
               along.push_back(r);
@@ -693,11 +764,24 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
           std::lock_guard<std::mutex> lock(mu);
           report(false);
         }
+        // The chain's records, then (warm) its first entry's state: a chain counts as
+        // done on resume only with both.
         std::string bytes;
         for (const auto& e : chain) bytes += EncodeRecord(e);
+        if (kept_state.size() > 0)
+          bytes += database::EncodeStateRecord({0, p, std::vector<double>(kept_state.data(), kept_state.data() + kept_state.size())});
+        {
+          const auto a0 = std::chrono::steady_clock::now();
+          std::lock_guard<std::mutex> jlock(journal_mu);
+          journal.Append(bytes);
+          const double a = std::chrono::duration<double>(std::chrono::steady_clock::now() - a0).count();
+          std::lock_guard<std::mutex> lock(mu);
+          sum.times.journal_append_s += a;
+          sum.times.journal_bytes += static_cast<double>(bytes.size());
+        }
         std::lock_guard<std::mutex> lock(mu);
-        journal.Append(bytes);
         sum.work.Add(cw);
+        if (kept_state.size() > 0) first_state[p] = std::move(kept_state);
         for (auto& e : chain) {
           const size_t idx = static_cast<size_t>(e.t_index) * np + e.p_index;
           entries[idx] = std::move(e);
@@ -720,6 +804,7 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     }
   }
   report(true);
+  sum.times.chains_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_loop).count();
   sum.entries_done = done.load();
   sum.entries_failed = failed.load();
   for (int p : mine)
@@ -748,10 +833,12 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     throw std::runtime_error(keep_note(first_error));
   }
   try {
+    const auto t0 = std::chrono::steady_clock::now();
     std::vector<database::EntryRecord> list;
     for (size_t k = 0; k < have.size(); ++k)
       if (have[k]) list.push_back(entries[k]);
     database::WriteDatabase(o.out_path, h, list, o.write);
+    sum.times.final_write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   } catch (const std::exception& e) {
     throw std::runtime_error(keep_note(e.what()));
   }

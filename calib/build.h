@@ -6,14 +6,16 @@
 // breadth-first tree from the point nearest the zenith gives each point a parent. A
 // point's entries form a chain over the temperatures in increasing order: entry
 // (T_0, p) starts from its parent's (T_0, parent) strokes (their equilibrium state
-// recomputed by a forward solve from the base state), entry (T_j, p) from (T_{j-1}, p).
-// Each chain runs on a fresh calibrator, so every entry is a pure function of the
-// model, the options and its parent's stored strokes: the table is the same bit for
-// bit whatever the number of threads, and after an interruption. Chains of one tree
-// level run in parallel (OpenMP).
+// recomputed by a forward solve from the base state; a warm-started build takes the
+// state the parent's calibration converged to, kept in the journal), entry (T_j, p)
+// from (T_{j-1}, p). Each chain runs on a fresh calibrator, so every entry is a pure
+// function of the model, the options and its parent's stored strokes (and kept state):
+// the table is the same bit for bit whatever the number of threads, and after an
+// interruption. Chains of one tree level run in parallel (OpenMP).
 //
 // Checkpoint: each finished chain is appended to OUT.journal (records with CRC-32,
-// fsync'ed); a kill -9 at any moment loses at most the chains in flight. --resume
+// fsync'ed; a warm-started build adds the state of the chain's first entry when another
+// chain starts from it); a kill -9 at any moment loses at most the chains in flight. --resume
 // reads the journal (dropping a torn last record and any incomplete chain), skips
 // the chains done and ends with the same file as an uninterrupted build. A journal
 // from another model, layout, temperature list, options or shard is refused.
@@ -59,8 +61,9 @@ struct BuildOptions {
   // error (ExtrapolateWithOldChain, calib/chain_predictor.h); the first two from the chain
   // neighbour's NEW solution plus the old database's change between the two entries
   // (docs/measurements.md, "Regenerating the database"), on the chain's calibrator as the
-  // cold build does (the parent's state by a forward solve from the radially predicted
-  // state); an
+  // cold build does, but the parent's state is the one its calibration converged to (kept
+  // in memory and in the journal: no forward solve; the chain's calibrator is reset
+  // without a verification factor); an
   // entry without a new neighbour (the root, or a parent that failed) starts from its old
   // entry (the new model's state at those strokes by a forward solve); an entry whose old
   // entry (or its neighbour's) failed starts as in the cold build. The old database must
@@ -113,12 +116,27 @@ struct BuildWork {
   long lu_factorizations = 0;     // of them, coupled LU
   long verification_iterations = 0, verification_factorizations = 0;
   long chain_starts = 0;          // forward solves from the base state at a chain's start (parent or old entry)
+  long chain_starts_kept = 0;     // warm build: chain starts from the parent's kept state (no solve)
   long chain_start_iterations = 0, chain_start_factorizations = 0;
   double calibration_cpu_s = 0;   // thread CPU time in Calibrate (with the verification)
   double verification_s = 0;      // wall time of the verification (part of the above)
   double prediction_cpu_s = 0;    // thread CPU time forming the starts (extrapolations, old-database corrections)
   double chain_start_cpu_s = 0;   // thread CPU time of the chain starts' forward solves
   void Add(const BuildWork& w);
+  std::string BriefReport() const;
+};
+
+// Wall time of what is not an entry's calibration (measured, not part of the table):
+// where a build's time goes besides the chains.
+struct BuildTimes {
+  double read_old_s = 0;        // reading and checking the warm-start database, and its sha256
+  double journal_open_s = 0;    // creating or replaying the journal (resume), with the recovered records
+  double chains_s = 0;          // the tree levels' chains (the parallel part), wall
+  double journal_append_s = 0;  // summed over the appends (write + fsync; other threads go on meanwhile)
+  double journal_bytes = 0;     // appended by this run
+  int snapshots = 0;            // partial databases written
+  double snapshot_s = 0;        // their wall time (every thread waits for a snapshot)
+  double final_write_s = 0;     // writing the database at the end
   std::string BriefReport() const;
 };
 
@@ -132,6 +150,7 @@ struct BuildSummary {
   std::vector<std::string> failures;  // "T=..., apex (az, zen): why"
   double time_s = 0;
   BuildWork work;  // of the entries computed in this run
+  BuildTimes times;
   std::string BriefReport() const;
 };
 

@@ -89,9 +89,12 @@ VirtualCalibrator::VirtualCalibrator(const models::ReflectorModel& model, const 
   ws_ = std::make_unique<Workspace>(model, options_.shape_weight_n_per_m, options_.verification);
 }
 
-void VirtualCalibrator::Reset() {
+void VirtualCalibrator::Reset(bool prepare_verifier) {
   ws_->ClearFactors();
-  ws_->ResetVerifier();
+  if (prepare_verifier)
+    ws_->ResetVerifier();
+  else
+    ws_->verifier->DropFactor();
 }
 
 VirtualCalibrator::~VirtualCalibrator() = default;

@@ -198,8 +198,12 @@ class VirtualCalibrator {
 
   // Forgets everything kept from earlier calls (the coupled factorisation and the
   // verification solver's factorisation): the next call gives bit-identically what
-  // it gives on a freshly constructed calibrator.
-  void Reset();
+  // it gives on a freshly constructed calibrator. prepare_verifier = false: the
+  // verification solver is left without a factor (its next solve factorises at its own
+  // start) instead of factorised at the base state as on construction: as reproducible
+  // (the next calls give the same bits after any history), but not the bits of a fresh
+  // calibrator; cheaper where the next forward solve does not start near the base state.
+  void Reset(bool prepare_verifier = true);
 
  private:
   struct Workspace;

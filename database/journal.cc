@@ -22,6 +22,7 @@ namespace fs = std::filesystem;
 
 constexpr std::uint32_t kJournalMagic = 0x314a4346;  // "FCJ1"
 constexpr std::uint32_t kRecordMagic = 0x31434552;   // "REC1"
+constexpr std::uint32_t kStateMagic = 0x31415453;    // "STA1"
 
 struct Writer {
   std::string bytes;
@@ -124,6 +125,39 @@ bool DecodeRecord(const char** cursor, const char* end, EntryRecord* e) {
   return true;
 }
 
+std::string EncodeStateRecord(const StateRecord& st) {
+  Writer w;
+  w.Put(static_cast<std::uint32_t>(st.t_index));
+  w.Put(static_cast<std::uint32_t>(st.p_index));
+  w.Put(static_cast<std::uint32_t>(st.u_m.size()));
+  w.bytes.append(reinterpret_cast<const char*>(st.u_m.data()), st.u_m.size() * sizeof(double));
+  Writer rec;
+  rec.Put(kStateMagic);
+  rec.Put(static_cast<std::uint32_t>(w.bytes.size()));
+  rec.bytes += w.bytes;
+  rec.Put(static_cast<std::uint32_t>(crc32(0L, reinterpret_cast<const Bytef*>(w.bytes.data()), w.bytes.size())));
+  return rec.bytes;
+}
+
+bool DecodeStateRecord(const char** cursor, const char* end, StateRecord* st) {
+  ReaderBuf in{*cursor, end};
+  std::uint32_t magic, len;
+  if (!in.Get(&magic) || magic != kStateMagic || !in.Get(&len) || in.end - in.p < static_cast<std::ptrdiff_t>(len) + 4) return false;
+  const char* payload = in.p;
+  std::uint32_t crc;
+  std::memcpy(&crc, payload + len, 4);
+  if (crc != crc32(0L, reinterpret_cast<const Bytef*>(payload), len)) return false;
+  ReaderBuf r{payload, payload + len};
+  std::uint32_t t = 0, p = 0, n = 0;
+  if (!(r.Get(&t) && r.Get(&p) && r.Get(&n)) || r.end - r.p != static_cast<std::ptrdiff_t>(n) * 8) return false;
+  st->t_index = static_cast<int>(t);
+  st->p_index = static_cast<int>(p);
+  st->u_m.resize(n);
+  std::memcpy(st->u_m.data(), r.p, n * sizeof(double));
+  *cursor = payload + len + 4;
+  return true;
+}
+
 std::string IdentityDifference(const std::string& journal_identity, const std::string& build_identity) {
   const auto a = IdentityFields(journal_identity), b = IdentityFields(build_identity);
   std::string out;
@@ -148,7 +182,7 @@ Journal::Lock::~Lock() {
 }
 
 Journal::Journal(const std::string& path, const std::string& identity, bool resume, std::vector<EntryRecord>* recovered, int* dropped_bytes,
-                 bool* started)
+                 bool* started, std::vector<StateRecord>* recovered_states)
     : path_(path) {
   *dropped_bytes = 0;
   if (started) *started = false;
@@ -187,8 +221,17 @@ Journal::Journal(const std::string& path, const std::string& identity, bool resu
                       "refusing to resume it. Differing: {}",
                       path, IdentityDifference(id, identity)));
     EntryRecord e;
+    StateRecord st;
     const char* cursor = in.p;
-    while (cursor < in.end && DecodeRecord(&cursor, in.end, &e)) recovered->push_back(e);
+    while (cursor < in.end) {
+      if (DecodeRecord(&cursor, in.end, &e)) {
+        recovered->push_back(e);
+      } else if (DecodeStateRecord(&cursor, in.end, &st)) {
+        if (recovered_states) recovered_states->push_back(std::move(st));
+      } else {
+        break;
+      }
+    }
     const size_t good = static_cast<size_t>(cursor - bytes.data());
     *dropped_bytes = static_cast<int>(bytes.size() - good);
     if (::truncate(path.c_str(), static_cast<off_t>(good)) != 0)

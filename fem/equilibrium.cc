@@ -298,6 +298,13 @@ bool EquilibriumSolver::Prepare(const LoadCase& lc, const State& state) {
   return true;
 }
 
+void EquilibriumSolver::DropFactor() {
+  have_factor_ = false;
+  use_rounded_ = false;
+  factor_shifted_ = false;
+  tangent_is_prepared_ = false;
+}
+
 bool EquilibriumSolver::Predict(const LoadCase& from, const LoadCase& target, Eigen::VectorXd* u_io, EquilibriumSummary* sum,
                                 Evaluation* at_prediction, bool prepared) {
   const Eigen::VectorXd& u = *u_io;

@@ -114,6 +114,11 @@ class EquilibriumSolver {
   // is not positive definite.
   bool Prepare(const LoadCase& lc, const State& state);
 
+  // Forgets the kept factorisation (and a Prepare's evaluation; the symbolic analysis
+  // stays): the next solve factorises the tangent at its first Newton iteration. What a
+  // solve gives after DropFactor does not depend on the solver's earlier calls.
+  void DropFactor();
+
   const Assembler& assembler() const { return assembler_; }
   const Structure& structure() const { return structure_; }
 

@@ -201,6 +201,15 @@ TEST_F(CalibBuildIdentity, AWarmStartIsInTheIdentity) {
                   "breadth-first tree from the zenith point; chains over increasing temperature; warm start: the neighbour's new entry "
                   "plus the old database's change along the chain");
   EXPECT_EQ(database::IdentityDifference(earlier, a).rfind("order (journal: breadth-first", 0), 0u) << database::IdentityDifference(earlier, a);
+  // The fifth wave's warm start (a chain's parent state by a forward solve of its stored
+  // strokes; no state records in its journal) is refused too, naming the order.
+  EXPECT_NE(now_order.find("a chain's first entry from its parent's first entry with the state its calibration converged to (kept in "
+                           "the journal)"),
+            std::string::npos)
+      << now_order;
+  std::string fifth = a;
+  fifth.replace(fifth.find(now_order), now_order.size(), now_order.substr(0, now_order.find("; a chain's first entry")));
+  EXPECT_EQ(database::IdentityDifference(fifth, a).rfind("order (journal: breadth-first", 0), 0u) << database::IdentityDifference(fifth, a);
   EXPECT_EQ(cold.find("warm"), std::string::npos) << cold;
   EXPECT_EQ(database::IdentityDifference(a, b), "warm_start (journal: aaaa, this build: bbbb)");
   EXPECT_EQ(BuildIdentityFields("M", "L", w, "aaaa").size(), 6u + 2u * 38u);

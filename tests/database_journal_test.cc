@@ -1,13 +1,15 @@
 // The build journal's torn tail (issue 17, defect 2): a journal cut at any byte offset of
 // its last two records resumes with exactly the whole records before the cut, is
 // truncated at the last whole record (never inside one), and the records appended by that
-// resume are all there at the next resume.
+// resume are all there at the next resume. The same for a journal whose records are
+// interleaved with state records (issue 16, a warm-started build's kept states).
 #include "database/journal.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -114,6 +116,95 @@ TEST_F(DatabaseJournal, TornAtEveryOffsetOfTheLastTwoRecordsResumesTwice) {
     EXPECT_EQ(again[whole].p_index, 100);
     EXPECT_EQ(again[whole + 1].p_index, 101);
     EXPECT_EQ(again[whole + 1].strokes_m, Entry(101, kActuators).strokes_m);
+  }
+}
+
+StateRecord State(int p, int n) {
+  StateRecord st;
+  st.t_index = 0;
+  st.p_index = p;
+  for (int k = 0; k < n; ++k) st.u_m.push_back(std::ldexp(1.0 + k, -p - 3) * (k % 2 ? -1 : 1) + 1e-17 * k);
+  return st;
+}
+
+TEST_F(DatabaseJournal, StateRecordRoundTripsBitForBitAndIsNotAnEntry) {
+  const StateRecord st = State(4, 11);
+  const std::string rec = EncodeStateRecord(st);
+  for (size_t n = 0; n < rec.size(); ++n) {
+    const char* cursor = rec.data();
+    StateRecord got;
+    EXPECT_FALSE(DecodeStateRecord(&cursor, rec.data() + n, &got)) << "a state record cut at " << n << " bytes decoded";
+    EXPECT_EQ(cursor, rec.data());
+  }
+  const char* cursor = rec.data();
+  StateRecord got;
+  ASSERT_TRUE(DecodeStateRecord(&cursor, rec.data() + rec.size(), &got));
+  EXPECT_EQ(cursor, rec.data() + rec.size());
+  EXPECT_EQ(got.p_index, 4);
+  EXPECT_EQ(got.t_index, 0);
+  ASSERT_EQ(got.u_m.size(), st.u_m.size());
+  EXPECT_EQ(std::memcmp(got.u_m.data(), st.u_m.data(), st.u_m.size() * sizeof(double)), 0);
+  // Neither decoder takes the other's record.
+  EntryRecord e;
+  cursor = rec.data();
+  EXPECT_FALSE(DecodeRecord(&cursor, rec.data() + rec.size(), &e));
+  const std::string entry = EncodeRecord(Entry(1, 3));
+  cursor = entry.data();
+  EXPECT_FALSE(DecodeStateRecord(&cursor, entry.data() + entry.size(), &got));
+  // A flipped payload byte fails the CRC.
+  std::string bad = rec;
+  bad[12] ^= 1;
+  cursor = bad.data();
+  EXPECT_FALSE(DecodeStateRecord(&cursor, bad.data() + bad.size(), &got));
+}
+
+// Entries and states interleaved, torn at every offset of the last entry and state: the
+// resume keeps the whole ones of each kind, in order, truncates at the last whole record
+// of either kind, and a reader that takes no states still reads every entry.
+TEST_F(DatabaseJournal, TornAmongStateRecordsResumesWithTheWholeOnes) {
+  constexpr int kActuators = 5, kDofs = 9;
+  const std::string identity = "model=M\norder=warm\n";
+  const fs::path full = dir_ / "states.journal";
+  std::vector<std::string> recs;  // entry p, then state p, for p = 0, 1, 2
+  for (int p = 0; p < 3; ++p) {
+    recs.push_back(EncodeRecord(Entry(p, kActuators)));
+    recs.push_back(EncodeStateRecord(State(p, kDofs)));
+  }
+  {
+    std::vector<EntryRecord> recovered;
+    int dropped = 0;
+    Journal j(full.string(), identity, false, &recovered, &dropped);
+    for (const auto& r : recs) j.Append(r);
+  }
+  const std::string bytes = ReadAll(full);
+  const size_t header = 8 + identity.size();
+  std::vector<size_t> end;
+  size_t at = header;
+  for (const auto& r : recs) end.push_back(at += r.size());
+  ASSERT_EQ(end.back(), bytes.size());
+  const fs::path torn = dir_ / "torn_states.journal";
+  for (size_t cut = end[3]; cut <= bytes.size(); ++cut) {
+    WriteAll(torn, bytes.substr(0, cut));
+    int whole = 0;
+    while (whole < 6 && end[whole] <= cut) ++whole;
+    std::vector<EntryRecord> entries;
+    std::vector<StateRecord> states;
+    int dropped = -1;
+    {
+      Journal j(torn.string(), identity, true, &entries, &dropped, nullptr, &states);
+      EXPECT_EQ(static_cast<int>(entries.size()), (whole + 1) / 2) << "cut at " << cut;
+      ASSERT_EQ(static_cast<int>(states.size()), whole / 2) << "cut at " << cut;
+      for (size_t k = 0; k < states.size(); ++k) {
+        EXPECT_EQ(states[k].p_index, static_cast<int>(k));
+        EXPECT_EQ(states[k].u_m, State(static_cast<int>(k), kDofs).u_m);
+      }
+      EXPECT_EQ(fs::file_size(torn), end[whole - 1]) << "cut at " << cut;
+      EXPECT_EQ(dropped, static_cast<int>(cut - end[whole - 1]));
+    }
+    std::vector<EntryRecord> only;
+    Journal j(torn.string(), identity, true, &only, &dropped);
+    EXPECT_EQ(only.size(), entries.size()) << "a reader without states lost entries, cut at " << cut;
+    EXPECT_EQ(dropped, 0);
   }
 }
 
