@@ -27,6 +27,7 @@
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <thread>
 
 #include <fmt/format.h>
 
@@ -610,11 +611,18 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     sum.times.snapshot_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
   report(true);
-  if (o.threads > 0) omp_set_num_threads(o.threads);
   if (openblas_set_num_threads) openblas_set_num_threads(1);
+  // The workers: std::threads, not an OpenMP team. The chains' code opens OpenMP regions
+  // (CHOLMOD's supernodal factorisation: ~5300 per factorisation); from a thread outside
+  // any OpenMP region linalg::SerialOpenMp runs them directly on the thread, where inside
+  // a team's worker libgomp starts a nested one-thread team for each (futex calls, ~25 %
+  // of a factorisation). Either way each region's body runs on one thread alone: the same
+  // bits. Each worker sets its OpenMP thread count to 1, so a region outside a
+  // SerialOpenMp scope is a one-thread team too, as a nested region of the team was.
+  const int num_threads = o.threads > 0 ? o.threads : std::max(1, omp_get_max_threads());
   // One calibrator per thread, Reset() at the start of every chain: a chain's result
   // does not depend on which thread ran it or what ran before.
-  std::vector<std::unique_ptr<VirtualCalibrator>> calibrators(omp_get_max_threads());
+  std::vector<std::unique_ptr<VirtualCalibrator>> calibrators(num_threads);
   // The journal's appends (fsync'ed) under their own lock, so that a thread waiting for
   // the disk does not hold up the other threads' entries (they take `mu` after each).
   std::mutex journal_mu;
@@ -628,175 +636,184 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     // The kept states of the level above the parents are no longer needed.
     for (int p : mine)
       if (depth[p] < d - 1) first_state[p] = Eigen::VectorXd();
-#pragma omp parallel for schedule(dynamic, 1)
-    for (size_t k = 0; k < level.size(); ++k) {
-      {
-        std::lock_guard<std::mutex> lock(mu);
-        if (!first_error.empty()) continue;
-      }
-      const int p = level[k];
-      try {
-        const Vec3 axis = layout.points[p].direction;
-        std::vector<database::EntryRecord> chain;
-        auto& slot = calibrators[omp_get_thread_num()];
-        if (!slot) slot = std::make_unique<VirtualCalibrator>(model, o.calibration);
-        VirtualCalibrator& cal = *slot;
-        // A warm-started chain does not forward-solve its parent's strokes: its
-        // verification solver starts without a factor (it factorises at the chain's first
-        // verification) instead of at the base state.
-        cal.Reset(/*prepare_verifier=*/old == nullptr);
-        BuildWork cw;  // this chain's work
-        // The chain's neighbour: the parent's lowest-temperature entry, then the entry
-        // before. The cold build recomputes the parent's state by a forward solve of its
-        // stored strokes from the base state, by the calibrator's own forward solver, just
-        // reset: the same on any thread. The warm build takes the parent's converged state
-        // kept from its chain (first_state; in the journal for a resume): the same bits
-        // whoever computed it and whenever.
-        CalibrationResult warm;
-        bool have_warm = false;
-        int warm_t = 0, warm_p = parent[p];
-        if (parent[p] >= 0) {
-          database::EntryRecord pe;
-          Eigen::VectorXd pu;
-          {
-            std::lock_guard<std::mutex> lock(mu);
-            pe = entries[static_cast<size_t>(0) * np + parent[p]];
-            if (old) pu = first_state[parent[p]];
-          }
-          if (pe.status == database::EntryStatus::kConverged && old) {
-            if (pu.size() != num_dofs)
-              throw std::logic_error(fmt::format("build: the kept state of point {} (the parent of {}) is missing", parent[p], p));
-            StartFromKept(model, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(), pe.actuator_status.data(),
-                          std::move(pu), &warm);
-            cw.chain_starts_kept++;
-            have_warm = true;
-          } else if (pe.status == database::EntryStatus::kConverged) {
-            have_warm = StartFromStored(model, &cal, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(),
-                                        pe.actuator_status.data(), &warm, &cw);
-          }
-        }
-        Eigen::VectorXd kept_state;  // warm: this chain's first entry's converged state, if a chain starts from it
-        auto old_converged = [&](int t, int q) {
-          return old && old->status[static_cast<size_t>(t) * np + q] == database::EntryStatus::kConverged;
-        };
-        // This apex's last entries along the chain (at most kChainPredictorEntries,
-        // consecutive, converged): the cold build starts each entry from their
-        // extrapolation in temperature (issue 18, calib/chain_predictor.h).
-        std::vector<CalibrationResult> along;
-        auto old_status = [&](int t, int q) { return old->actuator_status.data() + (static_cast<size_t>(t) * np + q) * na; };
-        for (int j = 0; j < nt; ++j) {
-          const auto t0 = std::chrono::steady_clock::now();
-          const double c0 = ThreadCpuS();
-          // The cold build's start: the apex's last entries extrapolated in temperature,
-          // or the neighbour. Warm start (issue 16): that extrapolation corrected by the
-          // old chain's extrapolation error at this temperature (calib/chain_predictor.h,
-          // ExtrapolateWithOldChain); where the chain has fewer than two entries (or their
-          // old entries failed), the neighbour moved by the old database's change; with no
-          // neighbour, the old entry itself (its state by a forward solve); an old entry
-          // that failed: the cold build's start.
-          const CalibrationResult* start = have_warm ? &warm : nullptr;
-          CalibrationResult predicted;
-          std::vector<const CalibrationResult*> prev;
-          for (const CalibrationResult& a : along) prev.push_back(&a);
-          bool old_along = old && old_converged(j, p) && prev.size() >= 2;
-          for (int a = 0; old_along && a < static_cast<int>(prev.size()); ++a) old_along = old_converged(j - static_cast<int>(prev.size()) + a, p);
-          if (old_along) {
-            std::vector<const double*> os;
-            std::vector<const std::int8_t*> ost;
-            for (int t = j - static_cast<int>(prev.size()); t <= j; ++t) os.push_back(old->Strokes(t, p)), ost.push_back(old_status(t, p));
-            predicted = ExtrapolateWithOldChain(model.structure(), prev, os, ost, temps[j]);
-            start = &predicted;
-          } else if (old && old_converged(j, p) && have_warm && old_converged(warm_t, warm_p)) {
-            predicted = PredictFromOld(model, o.calibration, warm, axis, *old, warm_t, warm_p, j, p);
-            start = &predicted;
-          } else if (old && old_converged(j, p) && !have_warm &&
-                     StartFromStored(model, nullptr, axis, temps[j], old->Strokes(j, p), old_status(j, p), &predicted, &cw)) {
-            start = &predicted;
-          } else if (prev.size() >= 2) {
-            predicted = ExtrapolateAlongTemperature(model.structure(), prev, temps[j]);
-            start = &predicted;
-          }
-          const double c1 = ThreadCpuS();
-          cw.prediction_cpu_s += c1 - c0;
-          CalibrationResult r = cal.Calibrate(axis, temps[j], start);
-          int attempts = 1;
-          cw.entries++;
-          auto count = [&cw](const CalibrationReport& rep) {
-            cw.newton_iterations += rep.iterations;
-            cw.active_set_rounds += rep.active_set_rounds;
-            cw.krylov_iterations += rep.krylov_iterations;
-            cw.factorizations += rep.factorizations;
-            cw.lu_factorizations += rep.lu_factorizations;
-            cw.verification_iterations += rep.verification_iterations;
-            cw.verification_factorizations += rep.verification_factorizations;
-            cw.verification_s += rep.verification_time_s;
-          };
-          count(r.report);
-          if (!r.report.converged) {
-            // Retry with more robust settings: a cold start with a finer continuation.
-            VirtualCalibrator robust(model, o.retry);
-            r = robust.Calibrate(axis, temps[j], nullptr);
-            attempts = 2;
-            cw.retries++;
-            count(r.report);
-          }
-          cw.calibration_cpu_s += ThreadCpuS() - c1;
-          database::EntryRecord e = ToRecord(j, p, r, attempts, na);
-          const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-          if (old && j == 0 && has_child[p] && r.report.converged) kept_state = r.state.u;
-          if (r.report.converged) {
-            if (attempts == 1) {
-              along.push_back(r);
-              if (along.size() > kChainPredictorEntries) along.erase(along.begin());
-            } else {
-              along.clear();  // a retried entry's solution may lie on another branch of the active set
-            }
-            warm = std::move(r);
-            have_warm = true;
-            warm_t = j, warm_p = p;
-          } else {
-            along.clear();
-            failed++;
-          }
-          e.time_s = wall;  // informational; not part of the deterministic table
-          chain.push_back(std::move(e));
-          done++;
-          std::lock_guard<std::mutex> lock(mu);
-          report(false);
-        }
-        // The chain's records, then (warm) its first entry's state: a chain counts as
-        // done on resume only with both.
-        std::string bytes;
-        for (const auto& e : chain) bytes += EncodeRecord(e);
-        if (kept_state.size() > 0)
-          bytes += database::EncodeStateRecord({0, p, std::vector<double>(kept_state.data(), kept_state.data() + kept_state.size())});
+    // The level's chains, dealt one at a time to the first free worker.
+    std::atomic<size_t> next_chain{0};
+    auto run_chains = [&](int worker) {
+      omp_set_num_threads(1);
+      for (size_t k = next_chain++; k < level.size(); k = next_chain++) {
         {
-          const auto a0 = std::chrono::steady_clock::now();
-          std::lock_guard<std::mutex> jlock(journal_mu);
-          journal.Append(bytes);
-          const double a = std::chrono::duration<double>(std::chrono::steady_clock::now() - a0).count();
           std::lock_guard<std::mutex> lock(mu);
-          sum.times.journal_append_s += a;
-          sum.times.journal_bytes += static_cast<double>(bytes.size());
+          if (!first_error.empty()) continue;
         }
-        std::lock_guard<std::mutex> lock(mu);
-        sum.work.Add(cw);
-        if (kept_state.size() > 0) first_state[p] = std::move(kept_state);
-        for (auto& e : chain) {
-          const size_t idx = static_cast<size_t>(e.t_index) * np + e.p_index;
-          entries[idx] = std::move(e);
-          have[idx] = true;
+        const int p = level[k];
+        try {
+          const Vec3 axis = layout.points[p].direction;
+          std::vector<database::EntryRecord> chain;
+          auto& slot = calibrators[worker];
+          if (!slot) slot = std::make_unique<VirtualCalibrator>(model, o.calibration);
+          VirtualCalibrator& cal = *slot;
+          // A warm-started chain does not forward-solve its parent's strokes: its
+          // verification solver starts without a factor (it factorises at the chain's first
+          // verification) instead of at the base state.
+          cal.Reset(/*prepare_verifier=*/old == nullptr);
+          BuildWork cw;  // this chain's work
+          // The chain's neighbour: the parent's lowest-temperature entry, then the entry
+          // before. The cold build recomputes the parent's state by a forward solve of its
+          // stored strokes from the base state, by the calibrator's own forward solver, just
+          // reset: the same on any thread. The warm build takes the parent's converged state
+          // kept from its chain (first_state; in the journal for a resume): the same bits
+          // whoever computed it and whenever.
+          CalibrationResult warm;
+          bool have_warm = false;
+          int warm_t = 0, warm_p = parent[p];
+          if (parent[p] >= 0) {
+            database::EntryRecord pe;
+            Eigen::VectorXd pu;
+            {
+              std::lock_guard<std::mutex> lock(mu);
+              pe = entries[static_cast<size_t>(0) * np + parent[p]];
+              if (old) pu = first_state[parent[p]];
+            }
+            if (pe.status == database::EntryStatus::kConverged && old) {
+              if (pu.size() != num_dofs)
+                throw std::logic_error(fmt::format("build: the kept state of point {} (the parent of {}) is missing", parent[p], p));
+              StartFromKept(model, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(), pe.actuator_status.data(),
+                            std::move(pu), &warm);
+              cw.chain_starts_kept++;
+              have_warm = true;
+            } else if (pe.status == database::EntryStatus::kConverged) {
+              have_warm = StartFromStored(model, &cal, layout.points[parent[p]].direction, temps[0], pe.strokes_m.data(),
+                                          pe.actuator_status.data(), &warm, &cw);
+            }
+          }
+          Eigen::VectorXd kept_state;  // warm: this chain's first entry's converged state, if a chain starts from it
+          auto old_converged = [&](int t, int q) {
+            return old && old->status[static_cast<size_t>(t) * np + q] == database::EntryStatus::kConverged;
+          };
+          // This apex's last entries along the chain (at most kChainPredictorEntries,
+          // consecutive, converged): the cold build starts each entry from their
+          // extrapolation in temperature (issue 18, calib/chain_predictor.h).
+          std::vector<CalibrationResult> along;
+          auto old_status = [&](int t, int q) { return old->actuator_status.data() + (static_cast<size_t>(t) * np + q) * na; };
+          for (int j = 0; j < nt; ++j) {
+            const auto t0 = std::chrono::steady_clock::now();
+            const double c0 = ThreadCpuS();
+            // The cold build's start: the apex's last entries extrapolated in temperature,
+            // or the neighbour. Warm start (issue 16): that extrapolation corrected by the
+            // old chain's extrapolation error at this temperature (calib/chain_predictor.h,
+            // ExtrapolateWithOldChain); where the chain has fewer than two entries (or their
+            // old entries failed), the neighbour moved by the old database's change; with no
+            // neighbour, the old entry itself (its state by a forward solve); an old entry
+            // that failed: the cold build's start.
+            const CalibrationResult* start = have_warm ? &warm : nullptr;
+            CalibrationResult predicted;
+            std::vector<const CalibrationResult*> prev;
+            for (const CalibrationResult& a : along) prev.push_back(&a);
+            bool old_along = old && old_converged(j, p) && prev.size() >= 2;
+            for (int a = 0; old_along && a < static_cast<int>(prev.size()); ++a)
+              old_along = old_converged(j - static_cast<int>(prev.size()) + a, p);
+            if (old_along) {
+              std::vector<const double*> os;
+              std::vector<const std::int8_t*> ost;
+              for (int t = j - static_cast<int>(prev.size()); t <= j; ++t)
+                os.push_back(old->Strokes(t, p)), ost.push_back(old_status(t, p));
+              predicted = ExtrapolateWithOldChain(model.structure(), prev, os, ost, temps[j]);
+              start = &predicted;
+            } else if (old && old_converged(j, p) && have_warm && old_converged(warm_t, warm_p)) {
+              predicted = PredictFromOld(model, o.calibration, warm, axis, *old, warm_t, warm_p, j, p);
+              start = &predicted;
+            } else if (old && old_converged(j, p) && !have_warm &&
+                       StartFromStored(model, nullptr, axis, temps[j], old->Strokes(j, p), old_status(j, p), &predicted, &cw)) {
+              start = &predicted;
+            } else if (prev.size() >= 2) {
+              predicted = ExtrapolateAlongTemperature(model.structure(), prev, temps[j]);
+              start = &predicted;
+            }
+            const double c1 = ThreadCpuS();
+            cw.prediction_cpu_s += c1 - c0;
+            CalibrationResult r = cal.Calibrate(axis, temps[j], start);
+            int attempts = 1;
+            cw.entries++;
+            auto count = [&cw](const CalibrationReport& rep) {
+              cw.newton_iterations += rep.iterations;
+              cw.active_set_rounds += rep.active_set_rounds;
+              cw.krylov_iterations += rep.krylov_iterations;
+              cw.factorizations += rep.factorizations;
+              cw.lu_factorizations += rep.lu_factorizations;
+              cw.verification_iterations += rep.verification_iterations;
+              cw.verification_factorizations += rep.verification_factorizations;
+              cw.verification_s += rep.verification_time_s;
+            };
+            count(r.report);
+            if (!r.report.converged) {
+              // Retry with more robust settings: a cold start with a finer continuation.
+              VirtualCalibrator robust(model, o.retry);
+              r = robust.Calibrate(axis, temps[j], nullptr);
+              attempts = 2;
+              cw.retries++;
+              count(r.report);
+            }
+            cw.calibration_cpu_s += ThreadCpuS() - c1;
+            database::EntryRecord e = ToRecord(j, p, r, attempts, na);
+            const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+            if (old && j == 0 && has_child[p] && r.report.converged) kept_state = r.state.u;
+            if (r.report.converged) {
+              if (attempts == 1) {
+                along.push_back(r);
+                if (along.size() > kChainPredictorEntries) along.erase(along.begin());
+              } else {
+                along.clear();  // a retried entry's solution may lie on another branch of the active set
+              }
+              warm = std::move(r);
+              have_warm = true;
+              warm_t = j, warm_p = p;
+            } else {
+              along.clear();
+              failed++;
+            }
+            e.time_s = wall;  // informational; not part of the deterministic table
+            chain.push_back(std::move(e));
+            done++;
+            std::lock_guard<std::mutex> lock(mu);
+            report(false);
+          }
+          // The chain's records, then (warm) its first entry's state: a chain counts as
+          // done on resume only with both.
+          std::string bytes;
+          for (const auto& e : chain) bytes += EncodeRecord(e);
+          if (kept_state.size() > 0)
+            bytes += database::EncodeStateRecord({0, p, std::vector<double>(kept_state.data(), kept_state.data() + kept_state.size())});
+          {
+            const auto a0 = std::chrono::steady_clock::now();
+            std::lock_guard<std::mutex> jlock(journal_mu);
+            journal.Append(bytes);
+            const double a = std::chrono::duration<double>(std::chrono::steady_clock::now() - a0).count();
+            std::lock_guard<std::mutex> lock(mu);
+            sum.times.journal_append_s += a;
+            sum.times.journal_bytes += static_cast<double>(bytes.size());
+          }
+          std::lock_guard<std::mutex> lock(mu);
+          sum.work.Add(cw);
+          if (kept_state.size() > 0) first_state[p] = std::move(kept_state);
+          for (auto& e : chain) {
+            const size_t idx = static_cast<size_t>(e.t_index) * np + e.p_index;
+            entries[idx] = std::move(e);
+            have[idx] = true;
+          }
+          // Snapshots on time, not only between tree levels (one level can take hours).
+          if (std::chrono::steady_clock::now() - last_snapshot > std::chrono::duration<double>(o.snapshot_interval_s)) {
+            snapshot();
+            last_snapshot = std::chrono::steady_clock::now();
+          }
+        } catch (const std::exception& ex) {
+          std::lock_guard<std::mutex> lock(mu);
+          if (first_error.empty()) first_error = ex.what();
         }
-        // Snapshots on time, not only between tree levels (one level can take hours).
-        if (std::chrono::steady_clock::now() - last_snapshot > std::chrono::duration<double>(o.snapshot_interval_s)) {
-          snapshot();
-          last_snapshot = std::chrono::steady_clock::now();
-        }
-      } catch (const std::exception& ex) {
-        std::lock_guard<std::mutex> lock(mu);
-        if (first_error.empty()) first_error = ex.what();
       }
-    }
+    };
+    std::vector<std::thread> workers;
+    for (int t = 0; t < num_threads && static_cast<size_t>(t) < level.size(); ++t) workers.emplace_back(run_chains, t);
+    for (std::thread& w : workers) w.join();
     if (!first_error.empty()) break;
     if (std::chrono::steady_clock::now() - last_snapshot > std::chrono::duration<double>(o.snapshot_interval_s)) {
       snapshot();

@@ -46,7 +46,7 @@ struct BuildOptions {
   std::string out_path;                  // the database (HDF5); not in the identity: where, not what
   bool resume = false;                   // continue from OUT.journal; not in the identity: how to start
   bool overwrite = false;                // replace an existing database (never a journal); not in the identity
-  int threads = 0;                       // 0: OpenMP default; not in the identity: the table is the same
+  int threads = 0;                       // 0: OpenMP default (omp_get_max_threads); not in the identity: the table is the same
                                          // bit for bit for any thread count (see the file comment)
   int shard_index = 0, shard_count = 1;  // build shard k (0-based) of N
   double snapshot_interval_s = 600;      // partial database rewrite interval [s], > 0; not in the

@@ -84,6 +84,7 @@ fastcal_test(calib_fixed_ear_test "verification;reliability" fastcal_calib)
 fastcal_test(calib_reduced_preconditioner_test verification fastcal_calib fastcal_linalg)
 fastcal_test(calib_chain_predictor_test verification fastcal_calib)
 fastcal_test(calib_build_identity_test unit fastcal_calib)
+fastcal_test(calib_warm_build_test "unit;reliability" fastcal_calib)
 fastcal_test(calib_database_header_test unit fastcal_calib)
 # twin/, studies/
 fastcal_test(twin_twin_test verification fastcal_twin)
