@@ -115,7 +115,8 @@ class CalibWarmBuild : public ::testing::Test {
     o.resume = resume;
     const std::string journal = o.out_path + ".journal";
     return RunBuild(*model_, *layout_, kTemps, o, [&](const BuildProgress& p) {
-      if (!keep_journal.empty() && p.total > 0 && p.done == p.total) fs::copy_file(journal, keep_journal, fs::copy_options::overwrite_existing);
+      if (!keep_journal.empty() && p.total > 0 && p.done == p.total)
+        fs::copy_file(journal, keep_journal, fs::copy_options::overwrite_existing);
     });
   }
   static database::Database Read(const std::string& name) { return database::ReadDatabase((*dir_ / name).string(), true); }
