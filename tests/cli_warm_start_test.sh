@@ -2,7 +2,8 @@
 # `fastcal build --warm-start OLD.h5` (issue 16): on a one-ring patch, a build warm-started
 # from the cold database of the same model equals it to the calibration's shape tolerance
 # (1e-7 m), is the same table for 1 and 2 threads, and an old database of another
-# temperature list is refused with both identities; a warm build killed with -9 resumes to
+# temperature list is refused with both identities; two warm shards merged equal the
+# unsharded warm build; a warm build killed with -9 resumes to
 # the same table bit for bit, and a resume with another old database is refused. Usage:
 # cli_warm_start_test.sh FASTCAL PYTHON SOURCE_DIR
 set -u
@@ -27,6 +28,13 @@ sys.exit(0 if d < 1e-7 and (a['cold'] == a['warm2']).all() and np.array_equal(s[
 "$fastcal" -q build --layout small --small-rings 1 --temperatures-c 10,20 --threads 2 --warm-start "$work/cold.h5" --out "$work/bad.h5" 2>"$work/err"
 check "another temperature list is refused with both identities" \
   "[ $? -ne 0 ] && grep -q 'warm-start .*cold.h5: its layout and temperature list (layout sha256 .*19 apexes x 4 temperatures) differ from this build.s (layout sha256 .*19 apexes x 2 temperatures)' '$work/err' && [ ! -e '$work/bad.h5' ]"
+# Two shards of the warm build (each computes the shared top levels and keeps their
+# states itself), merged: the unsharded warm table bit for bit.
+"$fastcal" -q build $patch --threads 2 --warm-start "$work/cold.h5" --shard 1/2 --out "$work/ws1.h5" &&
+  "$fastcal" -q build $patch --threads 1 --warm-start "$work/cold.h5" --shard 2/2 --out "$work/ws2.h5" &&
+  "$fastcal" -q merge --db "$work/ws1.h5" --db "$work/ws2.h5" --out "$work/wmerged.h5"
+check "two warm shards merged equal the unsharded warm build bit for bit" \
+  "[ $? -eq 0 ] && '$py' '$src/scripts/compare_databases.py' '$work/warm2.h5' '$work/wmerged.h5'"
 # kill -9 in the middle of the warm build, then resume: the same table bit for bit.
 "$fastcal" -q build $patch --threads 2 --warm-start "$work/cold.h5" --out "$work/k.h5" & pid=$!
 for i in $(seq 1 1200); do
