@@ -35,6 +35,8 @@ run() {  # kind round
   cat "$work/${kind}_$round.time"
   # The build's own work counts (calib/build.h, BuildWork): Newton, Krylov, factorisations, thread CPU.
   grep -o 'work: .*' "$work/${kind}_$round.log" | sed "s/^/$kind round $round /" || echo "$kind round $round: no work line (see $work/${kind}_$round.log)"
+  # Where the wall time goes besides the chains (calib/build.h, BuildTimes).
+  grep -o 'times: .*' "$work/${kind}_$round.log" | sed "s/^/$kind round $round /" || true
 }
 for r in $(seq 1 "$rounds"); do
   if [ $((r % 2)) -eq 1 ]; then run cold "$r" "$@"; run warm "$r" "$@"; else run warm "$r" "$@"; run cold "$r" "$@"; fi
