@@ -141,6 +141,45 @@ TEST(FemEquilibriumSlack, PredictorAndFactorUpdatesAgreeWithPlainNewton) {
       }
 }
 
+// DropFactor (issue 16: a warm-started build's chain resets its verification solver so):
+// after solves that leave a factor with slack cables modified in and out, and a Prepare,
+// a solve after DropFactor gives what a new solver gives, bit for bit, with the same work.
+TEST(FemEquilibriumSlack, ASolveAfterDropFactorIsAFreshSolversBitForBit) {
+  const Structure s = Net();
+  const LoadCase base_lc = BaseCase(s);
+  LoadCase other = base_lc, target = base_lc;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> dz(-0.3, 0.3);
+  for (Vec3& a : other.anchors_m) a.z() += dz(rng);
+  for (Vec3& a : target.anchors_m) a.z() += dz(rng);
+  // The start of the solve compared: the equilibrium under `other` (some cables slack).
+  State start;
+  EquilibriumSolver used(s);
+  ASSERT_TRUE(used.Solve(base_lc, other, &start).converged);
+  ASSERT_GT(used.Solve(base_lc, other, &start).slack_cables, 0);
+  State scratch;
+  ASSERT_TRUE(used.Solve(base_lc, target, &scratch).converged);
+  ASSERT_TRUE(used.Prepare(base_lc, State{}));
+  used.DropFactor();
+  State a = start, b = start;
+  const EquilibriumSummary sa = used.Solve(target, target, &a);
+  EquilibriumSolver fresh(s);
+  const EquilibriumSummary sb = fresh.Solve(target, target, &b);
+  ASSERT_TRUE(sa.converged) << sa.BriefReport();
+  ASSERT_TRUE(sb.converged) << sb.BriefReport();
+  EXPECT_EQ(a.u.size(), b.u.size());
+  EXPECT_TRUE((a.u.array() == b.u.array()).all()) << "largest difference " << (a.u - b.u).lpNorm<Eigen::Infinity>() << " m";
+  EXPECT_EQ(sa.iterations, sb.iterations);
+  EXPECT_EQ(sa.factorizations, sb.factorizations);
+  EXPECT_EQ(sa.factorizations, 1);
+  EXPECT_EQ(sa.cg_iterations, sb.cg_iterations);
+  EXPECT_EQ(sa.factor_modifications, sb.factor_modifications);
+  // Without DropFactor the kept factor is used (no factorisation): the history matters.
+  State c = start;
+  const EquilibriumSummary sc = used.Solve(target, target, &c);
+  EXPECT_EQ(sc.factorizations, 0) << sc.BriefReport();
+}
+
 TEST(FemEquilibriumSlack, OptionsCheckNamesTheViolation) {
   std::string why;
   EquilibriumOptions o;
