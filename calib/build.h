@@ -11,7 +11,7 @@
 // from (T_{j-1}, p). Each chain runs on a fresh calibrator, so every entry is a pure
 // function of the model, the options and its parent's stored strokes (and kept state):
 // the table is the same bit for bit whatever the number of threads, and after an
-// interruption. Chains of one tree level run in parallel (OpenMP).
+// interruption. Chains of one tree level run in parallel (`threads` std::threads).
 //
 // Checkpoint: each finished chain is appended to OUT.journal (records with CRC-32,
 // fsync'ed; a warm-started build adds the state of the chain's first entry when another
