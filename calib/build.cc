@@ -611,6 +611,9 @@ BuildSummary RunBuild(const models::ReflectorModel& model, const mesh::Layout& l
     sum.times.snapshot_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
   report(true);
+  // The calling thread's OpenMP thread count, as before the workers were std::threads
+  // (callers' later OpenMP regions rely on it).
+  if (o.threads > 0) omp_set_num_threads(o.threads);
   if (openblas_set_num_threads) openblas_set_num_threads(1);
   // The workers: std::threads, not an OpenMP team. The chains' code opens OpenMP regions
   // (CHOLMOD's supernodal factorisation: ~5300 per factorisation); from a thread outside
