@@ -242,12 +242,12 @@ bool ExactNewton(const ReflectorModel& mdl, const Names& names, CoupledSystem& s
     std::printf(" | step |du| %.3g m |ds| %.3g m, lin.res %.2g, dmerit/dt %.4e (Newton -2|F|^2 = %.4e)\n", dumax, dsmax, lin,
                 (mh - nm.merit) / h, -2 * nm.merit);
     std::printf("          merit(t):");
-    double t = 1, best_t = 0, best = nm.merit;
+    double t = 1, best_t = 0;
     for (int ls = 0; ls < 12; ++ls, t *= 0.5) {
       Eigen::VectorXd ut = *u + t * dz.head(n), st = *s + t * dz.tail(m);
       const auto tn = sys.Evaluate(bt, temp_c, as, ut, st, false, &ft);
       std::printf(" %.3g:%.4e", t, tn.merit);
-      if (tn.merit < (1 - 1e-4 * t) * nm.merit && best_t == 0) best_t = t, best = tn.merit;
+      if (tn.merit < (1 - 1e-4 * t) * nm.merit && best_t == 0) best_t = t;
     }
     std::printf("\n");
     if (best_t == 0) {

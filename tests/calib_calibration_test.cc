@@ -73,8 +73,9 @@ TEST(CalibCalibration, SweepOfApexesAndTemperaturesIsConvergedAndSafe) {
         EXPECT_LE(r.report.max_shape_error_m, 1e-6);
         const TargetSurface target(p, m.geometry().nodes_m);
         for (const ReleasedNode& rn : r.report.released) {
-          if (zeniths[k] <= 26.0 && t == 20.0)
+          if (zeniths[k] <= 26.0 && t == 20.0) {
             EXPECT_FALSE(target.in_aperture(rn.node)) << m.geometry().ids[rn.node] << " released at zenith " << zeniths[k];
+          }
           if (zeniths[k] >= 30.0) {
             // At large zenith angles the released nodes lie on the rim side: toward the
             // axis's tilt and far out on the net.

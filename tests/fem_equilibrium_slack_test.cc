@@ -92,7 +92,9 @@ Outcome SolveFromBase(const Structure& s, const State& base, const LoadCase& bas
   EquilibriumSolver solver(s, opt);
   Outcome r;
   r.state = base;
-  if (warm) EXPECT_TRUE(solver.Prepare(base_lc, base));
+  if (warm) {
+    EXPECT_TRUE(solver.Prepare(base_lc, base));
+  }
   r.summary = solver.Solve(base_lc, target, &r.state);
   return r;
 }
@@ -134,10 +136,16 @@ TEST(FemEquilibriumSlack, PredictorAndFactorUpdatesAgreeWithPlainNewton) {
         EXPECT_EQ(r.summary.slack_cables, ref.summary.slack_cables);
         EXPECT_LT((r.state.u - ref.state.u).lpNorm<Eigen::Infinity>(), 1e-9);
         EXPECT_LE(r.summary.final_residual_n, 1e-6);
-        if (modify && warm) EXPECT_GT(r.summary.factor_modifications, 0);
-        if (!modify) EXPECT_EQ(r.summary.factor_modifications, 0);
+        if (modify && warm) {
+          EXPECT_GT(r.summary.factor_modifications, 0);
+        }
+        if (!modify) {
+          EXPECT_EQ(r.summary.factor_modifications, 0);
+        }
         EXPECT_EQ(r.summary.predictor_used, predictor);
-        if (warm && modify) EXPECT_EQ(r.summary.factorizations, 0) << r.summary.BriefReport();
+        if (warm && modify) {
+          EXPECT_EQ(r.summary.factorizations, 0) << r.summary.BriefReport();
+        }
       }
 }
 

@@ -93,7 +93,6 @@ void StateShapeCost::SetParameters(double const* const* p) const {
 
 bool StateShapeCost::Evaluate(double const* const* p, double* residuals, double** jacobians) const {
   SetParameters(p);
-  const int n = nominal_.num_nodes();
   const double theta = with_modulus_ ? p[down_.empty() ? 0 : 1][0] : 1.0;
   if (!(theta > 0.2 && theta < 5)) return false;
   const fem::EquilibriumSummary sum = solver_->Solve(lc_, lc_, &state_);
