@@ -340,6 +340,21 @@ double ThreadCpuS() {
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
 }
 
+// The part of a chain's start read back from a table entry (StartFromStored,
+// StartFromKept): its axis, temperature, strokes and actuator statuses; no stress-held
+// cables (a stress-held node starts tracking: the active set finds its cable again).
+void StartOfEntry(const models::ReflectorModel& model, const Vec3& axis, double temperature_c, const double* strokes_m,
+                  const std::int8_t* status, CalibrationResult* start) {
+  const int na = model.num_nodes();
+  start->axis = axis;
+  start->temperature_c = temperature_c;
+  start->strokes_m = Eigen::Map<const Eigen::VectorXd>(strokes_m, na);
+  start->status.resize(na);
+  for (int a = 0; a < na; ++a) start->status[a] = static_cast<NodeStatus>(status[a]);
+  start->stress_cable.clear();
+  start->stress_follows.clear();
+}
+
 // A solved start read back from a table (a database entry: strokes and actuator
 // statuses, no state): the state of `model` at those strokes by a forward solve from
 // the base state. False if that solve does not converge.
@@ -349,14 +364,7 @@ double ThreadCpuS() {
 bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal, const Vec3& axis, double temperature_c,
                      const double* strokes_m, const std::int8_t* status, CalibrationResult* start, BuildWork* work) {
   const double c0 = ThreadCpuS();
-  const int na = model.num_nodes();
-  start->axis = axis;
-  start->temperature_c = temperature_c;
-  start->strokes_m = Eigen::Map<const Eigen::VectorXd>(strokes_m, na);
-  start->status.resize(na);
-  for (int a = 0; a < na; ++a) start->status[a] = static_cast<NodeStatus>(status[a]);
-  start->stress_cable.clear();
-  start->stress_follows.clear();
+  StartOfEntry(model, axis, temperature_c, strokes_m, status, start);
   fem::EquilibriumSummary fs;
   if (cal) {
     fs = cal->ForwardSolve(start->strokes_m, temperature_c, &start->state);
@@ -377,14 +385,7 @@ bool StartFromStored(const models::ReflectorModel& model, VirtualCalibrator* cal
 // and in the journal. No solve: the same bits as the parent's calibration left them.
 void StartFromKept(const models::ReflectorModel& model, const Vec3& axis, double temperature_c, const double* strokes_m,
                    const std::int8_t* status, Eigen::VectorXd u_m, CalibrationResult* start) {
-  const int na = model.num_nodes();
-  start->axis = axis;
-  start->temperature_c = temperature_c;
-  start->strokes_m = Eigen::Map<const Eigen::VectorXd>(strokes_m, na);
-  start->status.resize(na);
-  for (int a = 0; a < na; ++a) start->status[a] = static_cast<NodeStatus>(status[a]);
-  start->stress_cable.clear();
-  start->stress_follows.clear();
+  StartOfEntry(model, axis, temperature_c, strokes_m, status, start);
   start->state.u = std::move(u_m);
   start->report = CalibrationReport();
 }
